@@ -1,0 +1,35 @@
+"""srnn_envs: spatio-temporal graph problems as Gymnasium environments (no torch needed).
+
+Importing the package registers every env id (lazily, by string entry point); Gymnasium also finds them through
+the ``gymnasium.envs`` entry point of this distribution.
+"""
+
+from __future__ import annotations
+
+from .stgraph import EdgeType, NodeType, STGraph, STGraphError, STSequence, stack_sequences
+
+__all__ = ["EdgeType", "NodeType", "STGraph", "STGraphError", "STSequence", "stack_sequences", "register_envs", "ENV_IDS"]
+
+#: id -> (entry point, vector entry point, default kwargs)
+_ENVS: dict[str, tuple[str, str | None, dict]] = {
+    "srnn/SyntheticCoupled-v0": (
+        "srnn_envs.synthetic:make_synthetic_env",
+        "srnn_envs.synthetic:make_synthetic_vector_env",
+        {},
+    ),
+}
+
+ENV_IDS = tuple(_ENVS)
+
+
+def register_envs() -> None:
+    """Register every srnn env id with Gymnasium; calling it again does nothing."""
+    from gymnasium.envs.registration import register, registry
+
+    for env_id, (entry, vector_entry, kwargs) in _ENVS.items():
+        if env_id in registry:
+            continue
+        register(id=env_id, entry_point=entry, vector_entry_point=vector_entry, kwargs=dict(kwargs))
+
+
+register_envs()

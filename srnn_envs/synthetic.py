@@ -1,0 +1,89 @@
+"""A tiny synthetic st-graph task with known coupled dynamics, registered as ``srnn/SyntheticCoupled-v0``.
+
+The st-graph: one ``hub`` node and ``leaves`` nodes of type ``leaf``; spatial edges hub-leaf for every leaf and
+leaf-leaf along a chain; a temporal self edge on every node. Every node carries a hidden 2-D oscillator state
+(rotation by its own angular velocity, damped); only the first coordinate (plus a slowly varying drive) is
+observed, so predicting the next observation needs memory (velocity is not in one frame). Each leaf is pushed by
+the hub's position and by its chain neighbours, so spatial edges carry information.
+
+Targets are the next step's node features: the predictor does one-step forecasting, open loop.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from .core import STGraphEnv, STGraphTask
+from .stgraph import NodeType, STGraph, STSequence
+
+__all__ = ["synthetic_graph", "generate_coupled_sequences", "SyntheticCoupledTask", "make_synthetic_env"]
+
+
+def synthetic_graph(leaves: int = 3) -> STGraph:
+    if leaves < 1:
+        raise ValueError(f"leaves must be >= 1, got {leaves}")
+    nodes = {"hub": "hub", **{f"leaf{i}": "leaf" for i in range(leaves)}}
+    spatial = [("hub", f"leaf{i}") for i in range(leaves)] + [(f"leaf{i}", f"leaf{i + 1}") for i in range(leaves - 1)]
+    temporal = [(n, n) for n in nodes]
+    return STGraph(
+        [NodeType("hub", 2, output=2), NodeType("leaf", 2, output=2)], nodes, spatial, temporal
+    )
+
+
+def generate_coupled_sequences(
+    graph: STGraph, count: int, length: int, seed: int, noise: float = 0.01
+) -> list[STSequence]:
+    """``count`` sequences of ``length`` steps from the coupled oscillators (deterministic given ``seed``)."""
+    rng = np.random.default_rng(seed)
+    hubs = graph.nodes_of_type("hub")
+    leaves = graph.nodes_of_type("leaf")
+    n_leaf = len(leaves)
+    out = []
+    for k in range(count):
+        omega_h = rng.uniform(0.15, 0.35)
+        omega_l = rng.uniform(0.2, 0.5, size=n_leaf)
+        h = rng.normal(size=2)
+        z = rng.normal(size=(n_leaf, 2))
+        obs_h, obs_l = [], []
+        for t in range(length + 1):
+            obs_h.append([h[0], np.tanh(h[1])])
+            obs_l.append(np.stack([z[:, 0], np.tanh(z[:, 1])], axis=1))
+            c, s = np.cos(omega_h), np.sin(omega_h)
+            h = 0.995 * np.array([c * h[0] - s * h[1], s * h[0] + c * h[1]]) + noise * rng.normal(size=2)
+            neigh = np.zeros(n_leaf)
+            if n_leaf > 1:
+                neigh[1:] += z[:-1, 0]
+                neigh[:-1] += z[1:, 0]
+            cl, sl = np.cos(omega_l), np.sin(omega_l)
+            z = np.stack([cl * z[:, 0] - sl * z[:, 1], sl * z[:, 0] + cl * z[:, 1]], axis=1) * 0.97
+            z[:, 1] += 0.3 * obs_h[-1][0] + 0.1 * neigh
+            z += noise * rng.normal(size=z.shape)
+        xh = np.asarray(obs_h, dtype=np.float32)[:, None, :].repeat(len(hubs), axis=1)
+        xl = np.asarray(obs_l, dtype=np.float32)
+        nodes = {"hub": xh[:-1], "leaf": xl[:-1]}
+        targets = {"hub": xh[1:], "leaf": xl[1:]}
+        nm, em = graph.empty_masks()
+        out.append(STSequence(nodes, graph.default_edge_features(nodes), nm, em, targets, {"id": f"coupled-{seed}-{k}"}))
+    return out
+
+
+class SyntheticCoupledTask(STGraphTask):
+    """One-step forecasting of the coupled oscillators; reward = negative MSE of the prediction."""
+
+    def __init__(self, leaves: int = 3, sequences: int = 64, length: int = 40, seed: int = 0) -> None:
+        graph = synthetic_graph(leaves)
+        super().__init__(graph, generate_coupled_sequences(graph, sequences, length, seed), source="synthetic-coupled")
+
+
+def make_synthetic_env(render_mode: str | None = None, **kwargs: Any) -> STGraphEnv:
+    """Entry point of ``srnn/SyntheticCoupled-v0``; kwargs go to :class:`SyntheticCoupledTask`."""
+    return STGraphEnv(SyntheticCoupledTask(**kwargs), render_mode=render_mode)
+
+
+def make_synthetic_vector_env(num_envs: int = 1, **kwargs: Any):
+    from .vector import STGraphVectorEnv
+
+    kwargs.pop("render_mode", None)
+    return STGraphVectorEnv(SyntheticCoupledTask(**kwargs), num_envs)

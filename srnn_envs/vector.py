@@ -1,0 +1,84 @@
+"""Native batched vector env: B sequence-backed episodes stepped in one numpy operation.
+
+:class:`STGraphVectorEnv` runs one :class:`~srnn_envs.core.STGraphTask` over B episode slots; observation, reward
+and target arrays are gathered for all slots with one fancy-indexing operation per key, not B Python env steps.
+Autoreset follows Gymnasium's default ``NEXT_STEP`` mode: the step after a slot's episode ends resets that slot
+(its action is ignored, reward 0, not terminated).
+
+Use it through the registry: ``gymnasium.make_vec("srnn/SyntheticCoupled-v0", num_envs=8,
+vectorization_mode="vector_entry_point")``.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Mapping
+
+import numpy as np
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+from gymnasium.utils import seeding
+
+from .core import EpisodeState, STGraphTask
+from .stgraph import STGraph
+
+__all__ = ["STGraphVectorEnv"]
+
+
+class STGraphVectorEnv(VectorEnv):
+    """B slots of one task. ``env.unwrapped.stgraph`` is the task's st-graph, as for the single env."""
+
+    def __init__(self, task: STGraphTask, num_envs: int) -> None:
+        if num_envs < 1:
+            raise ValueError(f"num_envs must be >= 1, got {num_envs}")
+        self.task = task
+        self.num_envs = int(num_envs)
+        self.metadata = {**task.metadata, "autoreset_mode": AutoresetMode.NEXT_STEP}
+        self.render_mode = None
+        self.single_observation_space = task.observation_space
+        self.single_action_space = task.action_space
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self._state = EpisodeState.empty(self.num_envs)
+        self._needs_reset = np.ones(self.num_envs, dtype=bool)
+        self._np_random, _ = seeding.np_random(None)
+        self._started = False
+
+    @property
+    def stgraph(self) -> STGraph:
+        return self.task.graph
+
+    def reset(self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None):
+        if isinstance(seed, (list, tuple)):
+            # one generator drives all slots; a list seeds it from its first entry (slots are drawn in order)
+            seed = seed[0]
+        if seed is not None or not self._started:
+            self._np_random, _ = seeding.np_random(seed)
+        self._started = True
+        slots = np.arange(self.num_envs)
+        self.task.reset_slots(self._state, slots, self._np_random, options)
+        self._needs_reset[:] = False
+        obs = self.task.observe(self._state)
+        return obs, {"sequence": self._state.seq.copy(), "start": self._state.start.copy()}
+
+    def step(self, actions: Mapping[str, np.ndarray]):
+        if not self._started:
+            raise RuntimeError("step() called before reset(); call reset() first")
+        resetting = self._needs_reset.copy()
+        reward, terminated, info = self.task.step_batch(self._state, {k: np.asarray(v) for k, v in actions.items()})
+        if resetting.any():
+            slots = np.flatnonzero(resetting)
+            self.task.reset_slots(self._state, slots, self._np_random, None)
+            reward[slots] = 0.0
+            terminated[slots] = False
+        self._needs_reset = terminated.copy()
+        obs = self.task.observe(self._state)
+        truncated = np.zeros(self.num_envs, dtype=bool)
+        info = dict(info)
+        info["_reset"] = resetting
+        return obs, reward, terminated, truncated, info
+
+    def render(self):
+        return None
+
+    def close_extras(self, **kwargs: Any) -> None:
+        pass

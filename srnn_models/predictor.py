@@ -1,0 +1,167 @@
+"""The one Predictor interface through which every model plays every env, and rollouts.
+
+A predictor keeps its own recurrent state: ``reset(num_envs)`` clears it, ``act(obs)`` maps one observation (of a
+single env, or a batch from a vector env) to an action of the env's action space. ``rollout`` plays whole episodes
+and collects each step's reward and info for the task's metrics.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Callable, Mapping
+
+import gymnasium as gym
+import numpy as np
+import torch
+from gymnasium import spaces
+
+from srnn_envs.stgraph import STGraph, obs_key
+
+from .srnn import observation_to_batch
+
+__all__ = ["Predictor", "ModelPredictor", "MemorylessPredictor", "Episode", "rollout", "rollout_vector", "outputs_to_action"]
+
+
+class Predictor:
+    """Base class. Subclasses implement :meth:`act`; stateful ones also :meth:`reset` and :meth:`reset_slots`."""
+
+    name: str = "predictor"
+
+    def reset(self, num_envs: int = 1) -> None:
+        """Start new episodes for ``num_envs`` slots (clears recurrent state)."""
+
+    def reset_slots(self, done: np.ndarray) -> None:
+        """Clear the state of the slots where ``done`` (B,) is True (vector-env autoreset)."""
+
+    def act(self, observation: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+        raise NotImplementedError
+
+
+def outputs_to_action(
+    graph: STGraph, outputs: Mapping[str, torch.Tensor], action_space: spaces.Space, single: bool
+) -> dict[str, np.ndarray]:
+    """Model outputs {type: (B, N, out)} -> an action of ``action_space`` (a Dict keyed ``node:<type>``).
+
+    Regression types give their values; classification types give labels (MultiDiscrete) or probabilities (Box).
+    """
+    if not isinstance(action_space, spaces.Dict):
+        raise TypeError("outputs_to_action handles Dict action spaces; give the predictor a to_action function")
+    action = {}
+    for key, sub in action_space.spaces.items():
+        t = key.split(":", 1)[1]
+        out = outputs[t].detach()
+        if graph.node_type(t).is_classification:
+            a = out.argmax(-1).cpu().numpy().astype(np.int64) if isinstance(sub, spaces.MultiDiscrete) else torch.softmax(out, -1).cpu().numpy().astype(np.float32)
+        else:
+            a = out.cpu().numpy().astype(np.float32)
+        action[key] = a[0] if single else a
+    return action
+
+
+class ModelPredictor(Predictor):
+    """Plays an env with any model that has ``step(batch, state) -> (outputs, state)`` (StructuralRNN and the
+    baselines). ``to_action(outputs, single)`` overrides the default output-to-action mapping."""
+
+    def __init__(
+        self,
+        model: torch.nn.Module,
+        graph: STGraph,
+        action_space: spaces.Space,
+        to_action: Callable[[Mapping[str, torch.Tensor], bool], Any] | None = None,
+        name: str = "srnn",
+    ) -> None:
+        self.model = model
+        self.graph = graph
+        self.action_space = action_space
+        self.to_action = to_action
+        self.name = name
+        self.state = None
+
+    def reset(self, num_envs: int = 1) -> None:
+        self.state = None
+
+    def reset_slots(self, done: np.ndarray) -> None:
+        if self.state is not None and np.any(done):
+            self.state = self.model.reset_state(self.state, torch.as_tensor(~np.asarray(done, dtype=bool)))
+
+    @torch.no_grad()
+    def act(self, observation: Mapping[str, np.ndarray]) -> Any:
+        key0 = obs_key("node", self.graph.node_type_names[0])
+        single = np.asarray(observation[key0]).ndim == 2
+        was_training = self.model.training
+        self.model.eval()
+        device = next(self.model.parameters()).device
+        outputs, self.state = self.model.step(observation_to_batch(self.graph, observation, device), self.state)
+        self.model.train(was_training)
+        if self.to_action is not None:
+            return self.to_action(outputs, single)
+        return outputs_to_action(self.graph, outputs, self.action_space, single)
+
+
+class MemorylessPredictor(Predictor):
+    """Wraps a predictor and clears its state before every step: an ablation showing that state carries information."""
+
+    def __init__(self, inner: Predictor) -> None:
+        self.inner = inner
+        self.name = f"{inner.name}-memoryless"
+
+    def act(self, observation: Mapping[str, np.ndarray]) -> Any:
+        self.inner.reset()
+        return self.inner.act(observation)
+
+
+@dataclass
+class Episode:
+    """One played episode: the reset info, each step's reward and info."""
+
+    reset_info: dict[str, Any]
+    rewards: list[float] = field(default_factory=list)
+    infos: list[dict[str, Any]] = field(default_factory=list)
+
+    @property
+    def total_reward(self) -> float:
+        return float(np.sum(self.rewards))
+
+
+def rollout(
+    env: gym.Env, predictor: Predictor, episodes: int = 1, seed: int | None = None, options: dict | None = None,
+    progress: bool = False,
+) -> list[Episode]:
+    """Play ``episodes`` episodes of ``env`` with ``predictor``; the first reset uses ``seed``."""
+    from tqdm.auto import tqdm
+
+    out = []
+    for k in tqdm(range(episodes), disable=not progress, desc="rollout", unit="ep"):
+        obs, info = env.reset(seed=seed if k == 0 else None, options=options)
+        predictor.reset(1)
+        ep = Episode(dict(info))
+        done = False
+        while not done:
+            obs, reward, terminated, truncated, step_info = env.step(predictor.act(obs))
+            ep.rewards.append(float(reward))
+            ep.infos.append(step_info)
+            done = terminated or truncated
+        out.append(ep)
+    return out
+
+
+def rollout_vector(env: gym.vector.VectorEnv, predictor: Predictor, steps: int, seed: int | None = None) -> dict[str, np.ndarray]:
+    """Play ``steps`` batched steps of a vector env; returns rewards (steps, B) and episode-end flags (steps, B).
+
+    Slots that autoreset have their predictor state cleared, so no state leaks between episodes.
+    """
+    obs, _ = env.reset(seed=seed)
+    predictor.reset(env.num_envs)
+    rewards = np.zeros((steps, env.num_envs))
+    dones = np.zeros((steps, env.num_envs), dtype=bool)
+    resetting = np.zeros(env.num_envs, dtype=bool)
+    for i in range(steps):
+        action = predictor.act(obs)
+        obs, r, term, trunc, info = env.step(action)
+        rewards[i] = np.where(resetting, np.nan, r)
+        done = np.asarray(term) | np.asarray(trunc)
+        dones[i] = done
+        # a slot that ended is reset on the next step; its state is cleared now so the first new obs starts fresh
+        resetting = done
+        predictor.reset_slots(done)
+    return {"rewards": rewards, "dones": dones}

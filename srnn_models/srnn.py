@@ -1,0 +1,349 @@
+"""Structural-RNN (Jain, Zamir, Savarese, Saxena, CVPR 2016), vectorised.
+
+:class:`StructuralRNN` is built from an :class:`~srnn_models.architecture.Architecture`: one edgeRNN per semantic
+edge type, one nodeRNN per semantic node type, wired as a bipartite graph. For node v and edge type E the edgeRNN
+input is the sum of the features of v's incident edges of type E (the paper's s^T F, an incidence-matrix product);
+the nodeRNN reads the concatenation of v's features and the outputs of its edgeRNNs. All nodes of one type, over the
+whole batch, go through their nodeRNN in one call; all (node, edge type) pairs of one edgeRNN likewise. Padded
+nodes and edges (mask 0) contribute nothing and receive no gradient.
+
+Batches are dicts in the house data shape (time-major):
+``{"nodes": {type: (T, B, N, F)}, "edges": {etype: (T, B, E, F)}, "node_mask": {type: (B, N)},
+"edge_mask": {etype: (B, E)}}``; outputs are ``{type: (T, B, N, out)}`` (logits for classification types).
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field, replace
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+import torch
+from torch import Tensor, nn
+
+from srnn_envs.stgraph import STGraph, obs_key
+
+from .architecture import Architecture
+
+__all__ = ["SRNNConfig", "LayerStack", "StructuralRNN", "to_batch", "observation_to_batch", "State"]
+
+State = dict[str, list]
+
+_LAYER = re.compile(r"^(fc|lstm|gru|rnn):(\d+)$")
+
+
+def _parse_layers(layers: Sequence[str], where: str) -> list[tuple[str, int]]:
+    out = []
+    for spec in layers:
+        m = _LAYER.match(str(spec).strip().lower())
+        if not m:
+            raise ValueError(f"{where}: layer {spec!r} is not of the form fc:N, lstm:N, gru:N or rnn:N")
+        out.append((m.group(1), int(m.group(2))))
+    if not out:
+        raise ValueError(f"{where}: a layer stack needs at least one layer")
+    return out
+
+
+@dataclass(frozen=True)
+class SRNNConfig:
+    """Layer stacks and options of an S-RNN. Layers are strings ``fc:N``, ``lstm:N``, ``gru:N``, ``rnn:N``.
+
+    Args:
+        edge_layers: default stack of every edgeRNN.
+        node_layers: default stack of every nodeRNN (an output layer is added after it).
+        edge_overrides: per edgeRNN name, a stack that replaces the default.
+        node_overrides: per nodeRNN name, a stack that replaces the default.
+        skip: skip connections in nodeRNN stacks: every layer after the first also reads the stack's input.
+        use_edge_rnns: False gives the paper's "S-RNN without edgeRNNs": the summed edge features of each type go
+            straight into the nodeRNN, concatenated with the node features.
+        residual: regression outputs are the node's input features plus the predicted change (velocity output);
+            needs output size == feature size for those node types.
+        dropout: dropout before the output layer.
+    """
+
+    edge_layers: tuple[str, ...] = ("lstm:128",)
+    node_layers: tuple[str, ...] = ("lstm:256",)
+    edge_overrides: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
+    node_overrides: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
+    skip: bool = False
+    use_edge_rnns: bool = True
+    residual: bool = False
+    dropout: float = 0.0
+
+    @classmethod
+    def paper_motion(cls, **kw: Any) -> "SRNNConfig":
+        """The paper's motion sizes: FC(256)-FC(256)-LSTM(512) edgeRNNs, LSTM(512)-FC(256)-FC(100)-FC(out)
+        nodeRNNs with skip connections."""
+        return cls(edge_layers=("fc:256", "fc:256", "lstm:512"), node_layers=("lstm:512", "fc:256", "fc:100"), skip=True, **kw)
+
+    @classmethod
+    def paper_activity(cls, **kw: Any) -> "SRNNConfig":
+        """CAD-120: LSTM(128) edgeRNNs, LSTM(256) nodeRNNs, softmax outputs."""
+        return cls(edge_layers=("lstm:128",), node_layers=("lstm:256",), **kw)
+
+    @classmethod
+    def paper_driving(cls, **kw: Any) -> "SRNNConfig":
+        """Brain4Cars: LSTM(64) edgeRNNs, RNN(64) nodeRNN, softmax(5)."""
+        return cls(edge_layers=("lstm:64",), node_layers=("rnn:64",), **kw)
+
+    @classmethod
+    def tiny(cls, **kw: Any) -> "SRNNConfig":
+        """A few-second config for tests."""
+        return cls(edge_layers=("lstm:16",), node_layers=("lstm:32",), **kw)
+
+    def with_(self, **kw: Any) -> "SRNNConfig":
+        return replace(self, **kw)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "edge_layers": list(self.edge_layers),
+            "node_layers": list(self.node_layers),
+            "edge_overrides": {k: list(v) for k, v in self.edge_overrides.items()},
+            "node_overrides": {k: list(v) for k, v in self.node_overrides.items()},
+            "skip": self.skip,
+            "use_edge_rnns": self.use_edge_rnns,
+            "residual": self.residual,
+            "dropout": self.dropout,
+        }
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> "SRNNConfig":
+        known = set(cls().to_dict())
+        unknown = set(d) - known
+        if unknown:
+            raise ValueError(f"SRNNConfig: unknown key(s) {sorted(unknown)}; known keys {sorted(known)}")
+        kw = dict(d)
+        for k in ("edge_layers", "node_layers"):
+            if k in kw:
+                kw[k] = tuple(kw[k])
+        for k in ("edge_overrides", "node_overrides"):
+            if k in kw:
+                kw[k] = {n: tuple(v) for n, v in kw[k].items()}
+        return cls(**kw)
+
+
+class LayerStack(nn.Module):
+    """A stack of FC (ReLU) and recurrent layers over (T, M, F) sequences with explicit recurrent state.
+
+    With ``skip``, every layer after the first reads ``[previous output, stack input]``.
+    """
+
+    def __init__(self, input_size: int, layers: Sequence[str], skip: bool = False, where: str = "stack") -> None:
+        super().__init__()
+        self.specs = _parse_layers(layers, where)
+        self.skip = skip
+        self.layers = nn.ModuleList()
+        size = input_size
+        for i, (kind, width) in enumerate(self.specs):
+            in_size = size + (input_size if skip and i > 0 else 0)
+            if kind == "fc":
+                self.layers.append(nn.Linear(in_size, width))
+            elif kind == "lstm":
+                self.layers.append(nn.LSTM(in_size, width))
+            elif kind == "gru":
+                self.layers.append(nn.GRU(in_size, width))
+            else:
+                self.layers.append(nn.RNN(in_size, width, nonlinearity="tanh"))
+            size = width
+        self.output_size = size
+
+    def forward(self, x: Tensor, state: list | None = None) -> tuple[Tensor, list]:
+        # x: [T, M, F] -> y: [T, M, H]; state: one entry per layer (None for FC layers)
+        inp = x
+        h = x
+        new_state: list = []
+        for i, ((kind, _), layer) in enumerate(zip(self.specs, self.layers)):
+            z = torch.cat([h, inp], dim=-1) if self.skip and i > 0 else h
+            if kind == "fc":
+                h = torch.relu(layer(z))
+                new_state.append(None)
+            else:
+                s = state[i] if state is not None else None
+                h, s = layer(z, s)
+                new_state.append(s)
+        return h, new_state
+
+
+def _scale_state(state: Any, m: Tensor) -> Any:
+    if state is None:
+        return None
+    if isinstance(state, Tensor):
+        return state * m.to(state.dtype)
+    return type(state)(_scale_state(s, m) for s in state)
+
+
+class StructuralRNN(nn.Module):
+    """S-RNN from an st-graph. Build with :meth:`from_stgraph`.
+
+    ``forward(batch, state=None) -> (outputs, state)`` runs a whole (T, B, ...) sequence; ``step(obs_batch, state)``
+    runs one time step (T = 1) with explicit state, for env loops. Both give the same outputs on the same input.
+    """
+
+    def __init__(self, architecture: Architecture, config: SRNNConfig | None = None) -> None:
+        super().__init__()
+        self.architecture = architecture
+        self.graph: STGraph = architecture.graph
+        self.config = config or SRNNConfig()
+        cfg = self.config
+        g = self.graph
+        for name in cfg.edge_overrides:
+            architecture.edge_rnn(name)  # raises on unknown names
+        node_names = {n.name for n in architecture.node_rnns}
+        for name in cfg.node_overrides:
+            if name not in node_names:
+                raise KeyError(f"node_overrides names unknown nodeRNN {name!r}; nodeRNNs: {sorted(node_names)}")
+        # incidence matrices s (N_V, E_E) for every wired pair, as buffers
+        self._wired = list(architecture.wiring)
+        for e, v in self._wired:
+            self.register_buffer(self._inc_name(e, v), torch.from_numpy(g.incidence(e, v)), persistent=False)
+        self.edge_rnns = nn.ModuleDict()
+        edge_out: dict[str, int] = {}
+        for spec in architecture.edge_rnns:
+            if cfg.use_edge_rnns:
+                layers = cfg.edge_overrides.get(spec.name, cfg.edge_layers)
+                stack = LayerStack(spec.input_size, layers, where=f"edgeRNN {spec.name}")
+                self.edge_rnns[self._key(spec.name)] = stack
+                edge_out[spec.name] = stack.output_size
+            else:
+                edge_out[spec.name] = spec.input_size
+        self.node_rnns = nn.ModuleDict()
+        self.heads = nn.ModuleDict()
+        self.dropout = nn.Dropout(cfg.dropout)
+        for spec in architecture.node_rnns:
+            in_size = spec.input_size + sum(edge_out[e] for e in spec.edge_rnns)
+            layers = cfg.node_overrides.get(spec.name, cfg.node_layers)
+            stack = LayerStack(in_size, layers, skip=cfg.skip, where=f"nodeRNN {spec.name}")
+            self.node_rnns[self._key(spec.name)] = stack
+            if spec.output_size:
+                self.heads[self._key(spec.name)] = nn.Linear(stack.output_size, spec.output_size)
+                if cfg.residual and not spec.classification and spec.output_size != spec.input_size:
+                    raise ValueError(
+                        f"residual output needs output size == feature size for node type {spec.name!r} "
+                        f"({spec.output_size} != {spec.input_size})"
+                    )
+
+    # names with '/' or '.' cannot be ModuleDict keys
+    @staticmethod
+    def _key(name: str) -> str:
+        return name.replace("/", "__").replace(".", "_").replace("-", "_to_")
+
+    @staticmethod
+    def _inc_name(e: str, v: str) -> str:
+        return "inc__" + StructuralRNN._key(e) + "__" + StructuralRNN._key(v)
+
+    @classmethod
+    def from_stgraph(cls, graph: STGraph, sizes: SRNNConfig | None = None) -> "StructuralRNN":
+        return cls(Architecture.from_stgraph(graph), sizes)
+
+    def num_parameters(self) -> int:
+        return sum(p.numel() for p in self.parameters())
+
+    # ------------------------------------------------------------------ forward
+    def forward(self, batch: Mapping[str, Mapping[str, Tensor]], state: State | None = None) -> tuple[dict[str, Tensor], State]:
+        g = self.graph
+        nodes = batch["nodes"]
+        node_mask = {k: v.to(nodes[k].dtype) for k, v in batch["node_mask"].items()}
+        T, B = next(iter(nodes.values())).shape[:2]
+        new_state: State = {}
+        # 1) edgeRNN inputs: for each wired (E, V), the sum of v's incident edges of type E
+        summed: dict[tuple[str, str], Tensor] = {}
+        for e, v in self._wired:
+            feat = batch["edges"][e] * batch["edge_mask"][e].to(nodes[v].dtype)[None, :, :, None]  # [T, B, E, F]
+            s = getattr(self, self._inc_name(e, v))  # [N, E]
+            summed[(e, v)] = torch.einsum("nj,tbjf->tbnf", s, feat)  # [T, B, N, F]
+        # 2) every edgeRNN once, over all (node, batch) pairs of all node types it feeds
+        edge_outputs: dict[tuple[str, str], Tensor] = {}
+        for spec in self.architecture.edge_rnns:
+            fed = self.architecture.node_types_fed_by(spec.name)
+            if not self.config.use_edge_rnns:
+                for v in fed:
+                    edge_outputs[(spec.name, v)] = summed[(spec.name, v)]
+                continue
+            parts = [summed[(spec.name, v)].reshape(T, -1, spec.input_size) for v in fed]  # [T, B*N_v, F]
+            x = torch.cat(parts, dim=1)
+            y, st = self.edge_rnns[self._key(spec.name)](x, None if state is None else state[f"edge:{spec.name}"])
+            new_state[f"edge:{spec.name}"] = st
+            offset = 0
+            for v, p in zip(fed, parts):
+                n_v = nodes[v].shape[2]
+                edge_outputs[(spec.name, v)] = y[:, offset : offset + p.shape[1]].reshape(T, B, n_v, -1)
+                offset += p.shape[1]
+        # 3) every nodeRNN once, over all nodes of its type across the batch
+        outputs: dict[str, Tensor] = {}
+        for spec in self.architecture.node_rnns:
+            v = spec.node_type
+            xv = nodes[v] * node_mask[v][None, :, :, None]  # [T, B, N, F]
+            z = torch.cat([xv] + [edge_outputs[(e, v)] for e in spec.edge_rnns], dim=-1)
+            n_v = z.shape[2]
+            h, st = self.node_rnns[self._key(v)](z.reshape(T, B * n_v, -1), None if state is None else state[f"node:{v}"])
+            new_state[f"node:{v}"] = st
+            if not spec.output_size:
+                continue
+            out = self.heads[self._key(v)](self.dropout(h)).reshape(T, B, n_v, -1)
+            if self.config.residual and not spec.classification:
+                out = out + xv
+            outputs[v] = out * node_mask[v][None, :, :, None]  # padded nodes: zero output, no gradient
+        return outputs, new_state
+
+    def reset_state(self, state: State | None, keep: Tensor) -> State | None:
+        """Zero the recurrent state of batch entries where ``keep`` (B,) is False (a vector-env slot reset)."""
+        if state is None:
+            return None
+        keep = keep.to(torch.float32)
+        out: State = {}
+        for key, layers in state.items():
+            kind, name = key.split(":", 1)
+            fed = self.architecture.node_types_fed_by(name) if kind == "edge" else (name,)
+            # the M axis of a stack's state is [B*N_v for v in fed], batch-major within each node type
+            parts = [keep.repeat_interleave(len(self.graph.nodes_of_type(v))) for v in fed]
+            m = torch.cat(parts)[None, :, None]
+            out[key] = [_scale_state(s, m) for s in layers]
+        return out
+
+    def step(self, batch: Mapping[str, Mapping[str, Tensor]], state: State | None = None) -> tuple[dict[str, Tensor], State]:
+        """One time step: ``batch`` holds (B, N, F) node and (B, E, F) edge tensors (no T axis)."""
+        lifted = {
+            "nodes": {k: v[None] for k, v in batch["nodes"].items()},
+            "edges": {k: v[None] for k, v in batch["edges"].items()},
+            "node_mask": batch["node_mask"],
+            "edge_mask": batch["edge_mask"],
+        }
+        out, state = self.forward(lifted, state)
+        return {k: v[0] for k, v in out.items()}, state
+
+
+def to_batch(arrays: Mapping[str, Mapping[str, Any]], device: torch.device | str | None = None) -> dict[str, dict[str, Tensor]]:
+    """numpy data-shape dicts (from :func:`srnn_envs.stgraph.stack_sequences`) -> tensors."""
+    out: dict[str, dict[str, Tensor]] = {}
+    for part, d in arrays.items():
+        conv = {}
+        for k, v in d.items():
+            t = torch.as_tensor(np.asarray(v))
+            if part in ("node_mask", "edge_mask"):
+                t = t.bool()
+            elif t.is_floating_point():
+                t = t.float()
+            conv[k] = t.to(device) if device is not None else t
+        out[part] = conv
+    return out
+
+
+def observation_to_batch(
+    graph: STGraph, obs: Mapping[str, Any], device: torch.device | str | None = None
+) -> dict[str, dict[str, Tensor]]:
+    """An env observation (single: (N, F); vector: (B, N, F)) -> a step batch with a batch axis (B, N, F)."""
+    key0 = obs_key("node", graph.node_type_names[0])
+    single = np.asarray(obs[key0]).ndim == 2
+
+    def get(part: str, name: str) -> np.ndarray:
+        a = np.asarray(obs[obs_key(part, name)])
+        return a[None] if single else a
+
+    arrays = {
+        "nodes": {t: get("node", t) for t in graph.node_type_names},
+        "edges": {e.name: get("edge", e.name) for e in graph.edge_types},
+        "node_mask": {t: get("node_mask", t) for t in graph.node_type_names},
+        "edge_mask": {e.name: get("edge_mask", e.name) for e in graph.edge_types},
+    }
+    return to_batch(arrays, device)
