@@ -154,14 +154,13 @@ def rollout_vector(env: gym.vector.VectorEnv, predictor: Predictor, steps: int, 
     predictor.reset(env.num_envs)
     rewards = np.zeros((steps, env.num_envs))
     dones = np.zeros((steps, env.num_envs), dtype=bool)
-    resetting = np.zeros(env.num_envs, dtype=bool)
     for i in range(steps):
         action = predictor.act(obs)
         obs, r, term, trunc, info = env.step(action)
+        resetting = np.asarray(info.get("_reset", np.zeros(env.num_envs, dtype=bool)), dtype=bool)
+        # NEXT_STEP autoreset: on a resetting step the action was ignored and obs is a new episode's first one,
+        # so the slot's state is cleared now, before the predictor sees that obs
+        predictor.reset_slots(resetting)
         rewards[i] = np.where(resetting, np.nan, r)
-        done = np.asarray(term) | np.asarray(trunc)
-        dones[i] = done
-        # a slot that ended is reset on the next step; its state is cleared now so the first new obs starts fresh
-        resetting = done
-        predictor.reset_slots(done)
+        dones[i] = np.asarray(term) | np.asarray(trunc)
     return {"rewards": rewards, "dones": dones}

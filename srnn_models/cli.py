@@ -1,0 +1,126 @@
+"""The `srnn` command.
+
+``srnn architecture GRAPH.json [--json]``, ``srnn demo``, ``srnn train --task T ...``, ``srnn evaluate --task T ...``,
+``srnn render --task T ...``, ``srnn data check --task T ...``, ``srnn generate NAME ...``.
+
+Task-specific commands live in :mod:`srnn_models.tasks` modules; each defines ``register(registry)`` and fills
+``registry[command][task] = (add_arguments(parser), run(args) -> int)``. A task module that is absent only removes
+its tasks from the choices.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from typing import Callable
+
+from .tasks import TASK_MODULES
+
+Handler = tuple[Callable[[argparse.ArgumentParser], None], Callable[[argparse.Namespace], int]]
+TASK_COMMANDS = ("train", "evaluate", "render", "data check", "generate")
+
+
+def load_registry() -> dict[str, dict[str, Handler]]:
+    registry: dict[str, dict[str, Handler]] = {c: {} for c in TASK_COMMANDS}
+    for name in TASK_MODULES:
+        try:
+            mod = importlib.import_module(f"srnn_models.tasks.{name}")
+        except ModuleNotFoundError as err:
+            if err.name == f"srnn_models.tasks.{name}":
+                continue
+            raise
+        mod.register(registry)
+    return registry
+
+
+def _cmd_architecture(argv: list[str]) -> int:
+    from srnn_envs.stgraph import STGraph, STGraphError
+
+    from .architecture import Architecture
+    from .srnn import SRNNConfig, StructuralRNN
+
+    p = argparse.ArgumentParser(prog="srnn architecture", description="print the S-RNN that Algorithm 1 derives")
+    p.add_argument("graph", help="graph JSON file (see README: the graph file)")
+    p.add_argument("--json", action="store_true", help="print one JSON object on the last line")
+    args = p.parse_args(argv)
+    try:
+        graph = STGraph.from_json(args.graph)
+    except STGraphError as err:
+        print(f"srnn architecture: {err}", file=sys.stderr)
+        return 2
+    arch = Architecture.from_stgraph(graph)
+    cfg = SRNNConfig()
+    params = StructuralRNN(arch, cfg).num_parameters()
+    print(arch.describe())
+    print(f"\nparameters with default sizes (edgeRNN {list(cfg.edge_layers)}, nodeRNN {list(cfg.node_layers)}): {params}")
+    if args.json:
+        print(arch.to_json(params))
+    return 0
+
+
+def _cmd_demo(argv: list[str]) -> int:
+    from . import demo
+
+    return int(demo.main(argv) or 0)
+
+
+USAGE = """usage: srnn COMMAND ...
+
+commands:
+  architecture GRAPH.json [--json]   the S-RNN that Algorithm 1 derives from a graph file
+  demo                               synthetic human-object demo (architecture, a few seconds of training)
+  train --task T ...                 train a predictor on a task
+  evaluate --task T ...              evaluate predictors and print the paper's table
+  render --task T ...                pictures (forecast GIFs, plots)
+  data check --task T ...            read a data set and report what it holds
+  generate NAME ...                  write a synthetic data set (e.g. highway)
+
+`srnn COMMAND --task T --help` lists a task's options; tasks: {tasks}
+"""
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] in ("-h", "--help"):
+        reg = load_registry()
+        tasks = sorted({t for c in reg.values() for t in c})
+        print(USAGE.format(tasks=", ".join(tasks)))
+        return 0 if argv else 2
+    cmd, rest = argv[0], argv[1:]
+    if cmd == "architecture":
+        return _cmd_architecture(rest)
+    if cmd == "demo":
+        return _cmd_demo(rest)
+    if cmd == "data":
+        if not rest or rest[0] != "check":
+            print("usage: srnn data check --task T ...", file=sys.stderr)
+            return 2
+        cmd, rest = "data check", rest[1:]
+    registry = load_registry()
+    if cmd == "generate":
+        handlers = registry["generate"]
+        if not rest or rest[0] not in handlers:
+            print(f"usage: srnn generate NAME ...; NAME one of {sorted(handlers)}", file=sys.stderr)
+            return 2
+        name, rest = rest[0], rest[1:]
+        add, run = handlers[name]
+        p = argparse.ArgumentParser(prog=f"srnn generate {name}")
+        add(p)
+        return int(run(p.parse_args(rest)) or 0)
+    if cmd not in registry:
+        print(f"srnn: unknown command {cmd!r}\n" + USAGE.format(tasks=""), file=sys.stderr)
+        return 2
+    handlers = registry[cmd]
+    pre = argparse.ArgumentParser(prog=f"srnn {cmd}", add_help=False)
+    pre.add_argument("--task", choices=sorted(handlers), required=True)
+    known, _ = pre.parse_known_args(rest)
+    add, run = handlers[known.task]
+    p = argparse.ArgumentParser(prog=f"srnn {cmd} --task {known.task}")
+    p.add_argument("--task", choices=sorted(handlers), required=True)
+    add(p)
+    return int(run(p.parse_args(rest)) or 0)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
