@@ -1,0 +1,422 @@
+"""The generic trainer: losses from the output spec, clipping, noise curriculum, LR decay, checkpoints, logs,
+torchrun data parallel.
+
+The recipe follows the S-RNN paper's supplementary material: SGD with momentum, step size decayed by a factor on
+plateau or at given iterations, the gradient clipped element-wise and in L2 norm, truncated back-propagation
+through time, and a Gaussian noise curriculum on the inputs. Everything is in :class:`TrainConfig`.
+
+Data comes from ``sample_batch(rng, noise_std)``: it returns a batch in the house data shape (numpy or torch,
+time-major; see :func:`srnn_envs.stgraph.stack_sequences`) with ``targets`` and, optionally, ``time_mask`` (T, B)
+marking the valid steps of padded sequences. Classification targets below 0 are ignored.
+
+Data parallel: started under ``torchrun --nproc_per_node=N``, every process builds the same model, parameters are
+broadcast from rank 0, each rank samples its own batches (seed + rank) and gradients are averaged with an
+all-reduce (gloo on CPU) before the optimiser step, so replicas stay equal. Only rank 0 logs and checkpoints.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+from typing import Any, Callable, Mapping
+
+import numpy as np
+import torch
+from torch import Tensor, nn
+
+from srnn_envs.stgraph import STGraph
+
+from .srnn import to_batch
+
+__all__ = ["TrainConfig", "Trainer", "masked_loss", "PAPER_NOISE_SCHEDULE", "atomic_save", "load_checkpoint"]
+
+#: the paper's Gaussian noise curriculum for motion: (iteration, std) -- std applies from that iteration on
+PAPER_NOISE_SCHEDULE: tuple[tuple[int, float], ...] = (
+    (250, 0.01), (500, 0.05), (1000, 0.1), (1300, 0.2), (2000, 0.3), (2500, 0.5), (3300, 0.7),
+)
+
+LossFn = Callable[[nn.Module, Mapping[str, Any], Any], tuple[Tensor, dict[str, float], Any]]
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Training hyper-parameters. Unknown keys are rejected by :meth:`from_dict`."""
+
+    iterations: int = 1000
+    """number of optimiser steps"""
+    batch_size: int = 100
+    """sequences per batch (the sampler reads it from the trainer)"""
+    optimizer: str = "sgd"
+    """sgd (with momentum) or adam"""
+    lr: float = 1e-3
+    """initial step size"""
+    momentum: float = 0.9
+    """SGD momentum"""
+    weight_decay: float = 0.0
+    clip_norm: float = 25.0
+    """gradient L2-norm clip (0 disables)"""
+    clip_value: float = 5.0
+    """element-wise gradient clip to [-v, v] (0 disables)"""
+    lr_decay: float = 0.1
+    """factor applied at decay_at iterations and on plateau"""
+    decay_at: tuple[int, ...] = ()
+    """iterations at which the step size is multiplied by lr_decay"""
+    plateau_patience: int = 0
+    """validations without improvement before a decay (0 disables)"""
+    noise_schedule: tuple[tuple[int, float], ...] = ()
+    """(iteration, std) pairs: input noise std from that iteration on"""
+    bptt: int = 100
+    """truncated BPTT window in steps (0: whole sequence)"""
+    validate_every: int = 0
+    """iterations between validations (0: never)"""
+    checkpoint_every: int = 0
+    """iterations between checkpoints (0: only at the end); needs out_dir"""
+    out_dir: str | None = None
+    """where metrics.jsonl and checkpoint.pt go"""
+    seed: int = 0
+    progress: bool = True
+    """show a progress bar"""
+    resume: bool = False
+    """continue from out_dir/checkpoint.pt when it exists"""
+    max_seconds: float = 0.0
+    """stop after this wall time (0: no limit)"""
+    device: str = "cpu"
+
+    def __post_init__(self) -> None:
+        if self.iterations < 1:
+            raise ValueError(f"TrainConfig.iterations must be >= 1, got {self.iterations}")
+        if self.optimizer not in ("sgd", "adam"):
+            raise ValueError(f"TrainConfig.optimizer must be 'sgd' or 'adam', got {self.optimizer!r}")
+        if self.lr <= 0:
+            raise ValueError(f"TrainConfig.lr must be > 0, got {self.lr}")
+        if self.bptt < 0:
+            raise ValueError(f"TrainConfig.bptt must be >= 0, got {self.bptt}")
+        its = [i for i, _ in self.noise_schedule]
+        if its != sorted(its):
+            raise ValueError(f"TrainConfig.noise_schedule iterations must increase, got {its}")
+
+    def noise_at(self, iteration: int) -> float:
+        std = 0.0
+        for it, s in self.noise_schedule:
+            if iteration >= it:
+                std = s
+        return std
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["decay_at"] = list(self.decay_at)
+        d["noise_schedule"] = [list(p) for p in self.noise_schedule]
+        return d
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> "TrainConfig":
+        names = {f.name for f in fields(cls)}
+        unknown = set(d) - names
+        if unknown:
+            raise ValueError(f"TrainConfig: unknown key(s) {sorted(unknown)}; known keys {sorted(names)}")
+        kw = dict(d)
+        if "decay_at" in kw:
+            kw["decay_at"] = tuple(int(x) for x in kw["decay_at"])
+        if "noise_schedule" in kw:
+            kw["noise_schedule"] = tuple((int(a), float(b)) for a, b in kw["noise_schedule"])
+        return cls(**kw)
+
+
+def masked_loss(graph: STGraph) -> LossFn:
+    """The default loss from the graph's output spec.
+
+    Regression node types: squared error summed over features, averaged over valid (t, b, node) entries.
+    Classification node types: cross-entropy averaged over valid entries (targets < 0 ignored). Valid = node mask
+    and, when the batch has one, ``time_mask``. The total is the sum over node types.
+    """
+
+    def loss_fn(model: nn.Module, batch: Mapping[str, Any], state: Any) -> tuple[Tensor, dict[str, float], Any]:
+        outputs, state = model(batch, state)
+        total = torch.zeros((), device=next(iter(outputs.values())).device)
+        metrics: dict[str, float] = {}
+        for t in graph.node_types:
+            if not t.output_size or t.name not in outputs:
+                continue
+            out = outputs[t.name]  # [T, B, N, out]
+            y = batch["targets"][t.name]
+            valid = batch["node_mask"][t.name].bool()[None].expand(out.shape[:3])  # [T, B, N]
+            if "time_mask" in batch:
+                valid = valid & batch["time_mask"].bool()[:, :, None]
+            if t.is_classification:
+                valid = valid & (y >= 0)
+                ce = nn.functional.cross_entropy(out.reshape(-1, t.classes), y.clamp_min(0).reshape(-1).long(), reduction="none")
+                per = ce.reshape(valid.shape)
+            else:
+                per = ((out - y) ** 2).sum(-1)
+            n = valid.sum().clamp_min(1)
+            lt = (per * valid).sum() / n
+            metrics[f"loss:{t.name}"] = float(lt.detach())
+            total = total + lt
+        return total, metrics, state
+
+    return loss_fn
+
+
+def _time_slice(batch: Mapping[str, Any], a: int, b: int) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for part, d in batch.items():
+        if part in ("node_mask", "edge_mask"):
+            out[part] = d
+        elif part == "time_mask":
+            out[part] = d[a:b]
+        elif isinstance(d, Mapping):
+            out[part] = {k: v[a:b] for k, v in d.items()}
+        else:
+            out[part] = d
+    return out
+
+
+def _detach(state: Any) -> Any:
+    if state is None:
+        return None
+    if isinstance(state, Tensor):
+        return state.detach()
+    if isinstance(state, dict):
+        return {k: _detach(v) for k, v in state.items()}
+    if isinstance(state, (list, tuple)):
+        return type(state)(_detach(s) for s in state)
+    return state
+
+
+def atomic_save(obj: Any, path: str | os.PathLike) -> None:
+    """torch.save to a temporary file in the same folder, then rename: a crash never leaves a half checkpoint."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    torch.save(obj, tmp)
+    os.replace(tmp, path)
+
+
+def load_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"{path}: no such checkpoint")
+    try:
+        return torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as err:  # torch raises several kinds on a corrupt file
+        raise ValueError(f"{path}: not a readable checkpoint ({err})") from None
+
+
+class Trainer:
+    """Train ``model`` on batches from ``sample_batch``.
+
+    Args:
+        model: a module with ``forward(batch, state) -> (outputs, state)`` (StructuralRNN or a baseline).
+        config: the :class:`TrainConfig`.
+        sample_batch: ``(rng, noise_std) -> batch`` (numpy or torch data-shape dict with targets).
+        loss_fn: ``(model, batch, state) -> (loss, metrics, state)``; default :func:`masked_loss` of
+            ``model.graph``.
+        validate: ``(model) -> float``, lower is better; logged as ``val_loss`` and used for plateau decay.
+        extra: anything to store in checkpoints beside the weights (model config, normalisation stats, graph).
+    """
+
+    def __init__(
+        self,
+        model: nn.Module,
+        config: TrainConfig,
+        sample_batch: Callable[[np.random.Generator, float], Mapping[str, Any]],
+        loss_fn: LossFn | None = None,
+        validate: Callable[[nn.Module], float] | None = None,
+        extra: Mapping[str, Any] | None = None,
+    ) -> None:
+        self.model = model
+        self.config = config
+        self.sample_batch = sample_batch
+        if loss_fn is None:
+            graph = getattr(model, "graph", None)
+            if graph is None:
+                raise ValueError("Trainer: the model has no .graph; pass a loss_fn")
+            loss_fn = masked_loss(graph)
+        self.loss_fn = loss_fn
+        self.validate = validate
+        self.extra = dict(extra or {})
+        self.device = torch.device(config.device)
+        self.model.to(self.device)
+        # data parallel under torchrun
+        self.world_size = int(os.environ.get("WORLD_SIZE", "1"))
+        self.rank = int(os.environ.get("RANK", "0"))
+        if self.world_size > 1:
+            import torch.distributed as dist
+
+            if not dist.is_initialized():
+                dist.init_process_group("gloo")
+            for p in self.model.parameters():
+                dist.broadcast(p.data, src=0)
+        params = [p for p in model.parameters() if p.requires_grad]
+        if config.optimizer == "sgd":
+            self.optimizer: torch.optim.Optimizer = torch.optim.SGD(
+                params, lr=config.lr, momentum=config.momentum, weight_decay=config.weight_decay
+            )
+        else:
+            self.optimizer = torch.optim.Adam(params, lr=config.lr, weight_decay=config.weight_decay)
+        self.rng = np.random.default_rng([config.seed, self.rank])
+        self.iteration = 0  # iterations completed
+        self.best = math.inf
+        self.bad_validations = 0
+        self.history: list[dict[str, Any]] = []
+        self.out_dir = Path(config.out_dir) if config.out_dir else None
+        if config.resume:
+            if self.out_dir is None:
+                raise ValueError("TrainConfig.resume needs out_dir")
+            if (self.out_dir / "checkpoint.pt").exists():
+                self._restore(self.out_dir / "checkpoint.pt")
+
+    # ------------------------------------------------------------------ checkpoints
+    @property
+    def is_main(self) -> bool:
+        return self.rank == 0
+
+    @property
+    def lr(self) -> float:
+        return float(self.optimizer.param_groups[0]["lr"])
+
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "model": self.model.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+            "iteration": self.iteration,
+            "rng": self.rng.bit_generator.state,
+            "torch_rng": torch.get_rng_state(),
+            "best": self.best,
+            "bad_validations": self.bad_validations,
+            "train_config": self.config.to_dict(),
+            "extra": self.extra,
+        }
+
+    def save(self, path: str | os.PathLike | None = None) -> Path:
+        if path is None:
+            if self.out_dir is None:
+                raise ValueError("Trainer.save: no path and no out_dir")
+            path = self.out_dir / "checkpoint.pt"
+        atomic_save(self.state_dict(), path)
+        return Path(path)
+
+    def _restore(self, path: Path) -> None:
+        ck = load_checkpoint(path)
+        self.model.load_state_dict(ck["model"])
+        self.optimizer.load_state_dict(ck["optimizer"])
+        self.iteration = int(ck["iteration"])
+        self.rng.bit_generator.state = ck["rng"]
+        torch.set_rng_state(ck["torch_rng"])
+        self.best = float(ck["best"])
+        self.bad_validations = int(ck["bad_validations"])
+        log = path.parent / "metrics.jsonl"
+        if log.exists():
+            # drop log lines written after the checkpoint, so the log and the weights agree
+            kept = [ln for ln in log.read_text().splitlines() if ln.strip() and json.loads(ln)["iteration"] <= self.iteration]
+            log.write_text("".join(ln + "\n" for ln in kept))
+            self.history = [json.loads(ln) for ln in kept]
+
+    # ------------------------------------------------------------------ one step
+    def _to_device(self, batch: Mapping[str, Any]) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        for part, d in batch.items():
+            if part == "time_mask":
+                out[part] = torch.as_tensor(np.asarray(d) if not isinstance(d, Tensor) else d).bool().to(self.device)
+            elif isinstance(d, Mapping):
+                out[part] = to_batch({part: d}, self.device)[part]
+            else:
+                out[part] = d
+        return out
+
+    def train_step(self, batch: Mapping[str, Any]) -> dict[str, float]:
+        """One optimiser step on ``batch``, with truncated BPTT over windows of ``bptt`` steps."""
+        cfg = self.config
+        self.model.train()
+        batch = self._to_device(batch)
+        T = next(iter(batch["nodes"].values())).shape[0]
+        window = cfg.bptt if cfg.bptt and cfg.bptt < T else T
+        chunks = list(range(0, T, window))
+        self.optimizer.zero_grad(set_to_none=True)
+        state = None
+        total = 0.0
+        metrics: dict[str, float] = {}
+        for a in chunks:
+            loss, m, state = self.loss_fn(self.model, _time_slice(batch, a, min(a + window, T)), state)
+            (loss / len(chunks)).backward()
+            state = _detach(state)
+            total += float(loss.detach()) / len(chunks)
+            for k, v in m.items():
+                metrics[k] = metrics.get(k, 0.0) + v / len(chunks)
+        params = [p for p in self.model.parameters() if p.grad is not None]
+        if self.world_size > 1:
+            import torch.distributed as dist
+
+            for p in params:
+                dist.all_reduce(p.grad, op=dist.ReduceOp.SUM)
+                p.grad /= self.world_size
+        if cfg.clip_value:
+            torch.nn.utils.clip_grad_value_(params, cfg.clip_value)
+        grad_norm = torch.nn.utils.clip_grad_norm_(params, cfg.clip_norm if cfg.clip_norm else float("inf"))
+        self.optimizer.step()
+        metrics["grad_norm"] = float(grad_norm)
+        metrics["train_loss"] = total
+        return metrics
+
+    def _decay(self) -> None:
+        for g in self.optimizer.param_groups:
+            g["lr"] *= self.config.lr_decay
+
+    # ------------------------------------------------------------------ loop
+    def fit(self) -> list[dict[str, Any]]:
+        from tqdm.auto import tqdm
+
+        cfg = self.config
+        log = None
+        if self.is_main and self.out_dir is not None:
+            self.out_dir.mkdir(parents=True, exist_ok=True)
+            log = open(self.out_dir / "metrics.jsonl", "a", encoding="utf-8")
+        start = time.perf_counter()
+        bar = tqdm(
+            total=cfg.iterations, initial=self.iteration, disable=not (cfg.progress and self.is_main),
+            desc="train", unit="it", dynamic_ncols=True,
+        )
+        try:
+            while self.iteration < cfg.iterations:
+                it = self.iteration + 1
+                if it in cfg.decay_at:
+                    self._decay()
+                noise = cfg.noise_at(it)
+                batch = self.sample_batch(self.rng, noise)
+                row: dict[str, Any] = {"iteration": it, "lr": self.lr, "noise_std": noise}
+                row.update(self.train_step(batch))
+                self.iteration = it
+                if self.validate is not None and cfg.validate_every and it % cfg.validate_every == 0:
+                    self.model.eval()
+                    with torch.no_grad():
+                        val = float(self.validate(self.model))
+                    row["val_loss"] = val
+                    if val < self.best - 1e-12:
+                        self.best, self.bad_validations = val, 0
+                    else:
+                        self.bad_validations += 1
+                        if cfg.plateau_patience and self.bad_validations >= cfg.plateau_patience:
+                            self._decay()
+                            self.bad_validations = 0
+                row["elapsed_s"] = round(time.perf_counter() - start, 3)
+                self.history.append(row)
+                if log is not None:
+                    log.write(json.dumps(row) + "\n")
+                    log.flush()
+                bar.update(1)
+                bar.set_postfix(loss=f"{row['train_loss']:.4g}", lr=f"{self.lr:.2g}", noise=noise)
+                if self.is_main and self.out_dir is not None and cfg.checkpoint_every and it % cfg.checkpoint_every == 0:
+                    self.save()
+                if cfg.max_seconds and time.perf_counter() - start > cfg.max_seconds:
+                    break
+        finally:
+            bar.close()
+            if log is not None:
+                log.close()
+        if self.is_main and self.out_dir is not None:
+            self.save()
+        return self.history
