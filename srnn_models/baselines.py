@@ -1,0 +1,323 @@
+"""Baselines of the S-RNN paper's motion experiments, all behind the StructuralRNN interface.
+
+Every model here is a ``torch.nn.Module`` with ``forward(batch, state) -> (outputs, state)``, ``step(batch, state)``
+and ``reset_state(state, keep)`` like :class:`srnn_models.srnn.StructuralRNN`: it reads batches in the house data
+shape (``{"nodes": {type: (T, B, N, F)}, "node_mask": {type: (B, N)}, ...}``) and emits per-node-type outputs
+``{type: (T, B, N, out)}``, so :class:`srnn_models.predictor.ModelPredictor` plays any of them.
+
+- :class:`FrameRNN`: a recurrent network on the whole frame (the concatenation of every node's features, in the
+  graph's node-type then node order). Its presets are
+
+  * ``erd``: Fragkiadaki et al., ICCV 2015, as configured in the S-RNN paper's supplementary: encoder FC(500)-FC(500),
+    LSTM(1000)-LSTM(1000), decoder FC(500)-FC(100)-FC(out);
+  * ``lstm3lr``: three LSTM(1000) layers and a linear output (Fragkiadaki et al.'s LSTM-3LR);
+  * ``rgru``: Martinez, Black, Romero, CVPR 2017 ("On human motion prediction using recurrent neural networks"):
+    one GRU(1024) with a linear output added to the input frame (residual / velocity output). The paper's
+    sequence-to-sequence model with a tied encoder and decoder is exactly this cell run over the seed frames and
+    then on its own predictions, which is how the forecasting env plays it; it is *trained* on its own predictions
+    with :func:`srnn_models.motion.closed_loop_loss`.
+
+- :class:`ZeroVelocity`: predicts the last seen frame (Martinez et al.'s zero-velocity baseline); no parameters.
+- :func:`build_model`: every predictor by name (``srnn``, ``srnn-noedge``, ``erd``, ``lstm3lr``, ``rgru``,
+  ``zero-velocity``) at the ``paper``, ``small`` or ``tiny`` size, and :func:`model_spec` / :func:`model_from_spec`
+  to rebuild one from a checkpoint.
+
+Only :mod:`srnn_envs.stgraph` is imported from the envs: the models work on any st-graph whose regression node types
+predict their own next features.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from typing import Any, Mapping, Sequence
+
+import torch
+from torch import Tensor, nn
+
+from srnn_envs.stgraph import STGraph
+
+from .srnn import LayerStack, SRNNConfig, State, StructuralRNN, _parse_layers, _scale_state
+
+__all__ = [
+    "FrameRNNConfig",
+    "FrameRNN",
+    "ZeroVelocity",
+    "MODEL_NAMES",
+    "SIZES",
+    "build_model",
+    "model_spec",
+    "model_from_spec",
+]
+
+
+# ---------------------------------------------------------------------------------------------------- frame layout
+def _frame_layout(graph: STGraph) -> tuple[list[tuple[str, int, int, int]], int, int]:
+    """[(node type, N, F, out)] in graph order, total input width, total output width."""
+    layout = []
+    d_in = d_out = 0
+    for t in graph.node_types:
+        n = len(graph.nodes_of_type(t.name))
+        out = 0 if t.is_classification else (t.output or 0)
+        if t.is_classification:
+            raise ValueError(
+                f"frame models regress node features; node type {t.name!r} is a classification type"
+            )
+        layout.append((t.name, n, t.features, out))
+        d_in += n * t.features
+        d_out += n * out
+    return layout, d_in, d_out
+
+
+def _concat_frame(batch: Mapping[str, Mapping[str, Tensor]], layout: Sequence[tuple[str, int, int, int]]) -> Tensor:
+    # nodes[type]: [T, B, N, F] -> x: [T, B, sum N*F], padded nodes zeroed
+    parts = []
+    for name, n, f, _ in layout:
+        x = batch["nodes"][name]
+        m = batch["node_mask"][name].to(x.dtype)[None, :, :, None]
+        parts.append((x * m).reshape(x.shape[0], x.shape[1], n * f))
+    return torch.cat(parts, dim=-1)
+
+
+def _split_frame(
+    y: Tensor, batch: Mapping[str, Mapping[str, Tensor]], layout: Sequence[tuple[str, int, int, int]]
+) -> dict[str, Tensor]:
+    # y: [T, B, sum N*out] -> {type: [T, B, N, out]}, padded nodes zeroed
+    out: dict[str, Tensor] = {}
+    offset = 0
+    T, B = y.shape[:2]
+    for name, n, _, o in layout:
+        if not o:
+            continue
+        part = y[..., offset : offset + n * o].reshape(T, B, n, o)
+        m = batch["node_mask"][name].to(y.dtype)[None, :, :, None]
+        out[name] = part * m
+        offset += n * o
+    return out
+
+
+def _lift(batch: Mapping[str, Mapping[str, Tensor]]) -> dict[str, Any]:
+    """A step batch (B, N, F) -> a T = 1 sequence batch."""
+    return {
+        "nodes": {k: v[None] for k, v in batch["nodes"].items()},
+        "edges": {k: v[None] for k, v in batch.get("edges", {}).items()},
+        "node_mask": batch["node_mask"],
+        "edge_mask": batch.get("edge_mask", {}),
+    }
+
+
+# ---------------------------------------------------------------------------------------------------- FrameRNN
+@dataclass(frozen=True)
+class FrameRNNConfig:
+    """A whole-frame recurrent model: a layer stack (``fc:N`` ReLU, ``lstm:N``, ``gru:N``, ``rnn:N``) and a linear
+    output layer.
+
+    Args:
+        layers: the stack between the frame and the output layer.
+        residual: the output is the input frame plus the predicted change (velocity output).
+        dropout: dropout before the output layer.
+        kind: a label saved with checkpoints (``erd``, ``lstm3lr``, ``rgru`` or ``frame``).
+    """
+
+    layers: tuple[str, ...] = ("lstm:1000", "lstm:1000", "lstm:1000")
+    residual: bool = False
+    dropout: float = 0.0
+    kind: str = "frame"
+
+    def __post_init__(self) -> None:
+        _parse_layers(self.layers, f"FrameRNNConfig({self.kind})")
+        if not 0.0 <= self.dropout < 1.0:
+            raise ValueError(f"FrameRNNConfig: dropout must be in [0, 1), got {self.dropout}")
+
+    @classmethod
+    def erd(cls, **kw: Any) -> "FrameRNNConfig":
+        """Fragkiadaki's ERD at the S-RNN paper's sizes: FC(500)-FC(500)-LSTM(1000)-LSTM(1000)-FC(500)-FC(100)."""
+        return cls(layers=("fc:500", "fc:500", "lstm:1000", "lstm:1000", "fc:500", "fc:100"), kind="erd", **kw)
+
+    @classmethod
+    def lstm3lr(cls, **kw: Any) -> "FrameRNNConfig":
+        """LSTM-3LR: three LSTM(1000) layers."""
+        return cls(layers=("lstm:1000",) * 3, kind="lstm3lr", **kw)
+
+    @classmethod
+    def rgru(cls, **kw: Any) -> "FrameRNNConfig":
+        """Martinez et al.'s residual GRU: GRU(1024), velocity output."""
+        kw.setdefault("residual", True)
+        return cls(layers=("gru:1024",), kind="rgru", **kw)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"layers": list(self.layers), "residual": self.residual, "dropout": self.dropout, "kind": self.kind}
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> "FrameRNNConfig":
+        known = {"layers", "residual", "dropout", "kind"}
+        unknown = set(d) - known
+        if unknown:
+            raise ValueError(f"FrameRNNConfig: unknown key(s) {sorted(unknown)}; known keys {sorted(known)}")
+        kw = dict(d)
+        if "layers" in kw:
+            kw["layers"] = tuple(kw["layers"])
+        return cls(**kw)
+
+
+class FrameRNN(nn.Module):
+    """A recurrent network over the whole frame (ERD, LSTM-3LR, residual GRU); see the module docstring.
+
+    ``forward(batch, state=None) -> (outputs, state)``: outputs ``{type: (T, B, N, out)}``; ``state`` is one entry
+    per layer of the stack (None for FC layers; the LSTM's (h, c) or the GRU's h, each (1, B, H)).
+    """
+
+    def __init__(self, graph: STGraph, config: FrameRNNConfig | None = None) -> None:
+        super().__init__()
+        self.graph = graph
+        self.config = config or FrameRNNConfig()
+        self.layout, self.input_size, self.output_size = _frame_layout(graph)
+        if self.config.residual and self.input_size != self.output_size:
+            raise ValueError(
+                f"residual output needs the frame's output size == its feature size ({self.output_size} != "
+                f"{self.input_size}); every regression node type must predict its own features"
+            )
+        if self.config.residual:
+            for name, _, f, o in self.layout:
+                if o != f:
+                    raise ValueError(f"residual output needs output size == feature size for node type {name!r} ({o} != {f})")
+        self.stack = LayerStack(self.input_size, self.config.layers, where=f"{self.config.kind} stack")
+        self.dropout = nn.Dropout(self.config.dropout)
+        self.head = nn.Linear(self.stack.output_size, self.output_size)
+
+    def num_parameters(self) -> int:
+        return sum(p.numel() for p in self.parameters())
+
+    def forward(self, batch: Mapping[str, Mapping[str, Tensor]], state: State | None = None) -> tuple[dict[str, Tensor], State]:
+        x = _concat_frame(batch, self.layout)  # [T, B, D_in]
+        h, st = self.stack(x, None if state is None else state["frame"])  # [T, B, H]
+        y = self.head(self.dropout(h))  # [T, B, D_out]
+        if self.config.residual:
+            y = y + x
+        return _split_frame(y, batch, self.layout), {"frame": st}
+
+    def step(self, batch: Mapping[str, Mapping[str, Tensor]], state: State | None = None) -> tuple[dict[str, Tensor], State]:
+        """One time step: ``batch`` holds (B, N, F) node tensors (no T axis)."""
+        out, state = self.forward(_lift(batch), state)
+        return {k: v[0] for k, v in out.items()}, state
+
+    def reset_state(self, state: State | None, keep: Tensor) -> State | None:
+        """Zero the recurrent state of batch entries where ``keep`` (B,) is False."""
+        if state is None:
+            return None
+        m = keep.to(torch.float32)[None, :, None]
+        return {k: [_scale_state(s, m) for s in layers] for k, layers in state.items()}
+
+
+# ---------------------------------------------------------------------------------------------------- zero velocity
+class ZeroVelocity(nn.Module):
+    """The zero-velocity baseline: the prediction of the next frame is the current (last seen) frame.
+
+    No parameters are learnt. It keeps one zero-size parameter only so that code asking a model for its device
+    (``next(model.parameters()).device``) works; ``num_parameters()`` is 0.
+    """
+
+    def __init__(self, graph: STGraph) -> None:
+        super().__init__()
+        self.graph = graph
+        self.layout, d_in, d_out = _frame_layout(graph)
+        for name, _, f, o in self.layout:
+            if o and o != f:
+                raise ValueError(f"zero-velocity needs output size == feature size for node type {name!r} ({o} != {f})")
+        self._device_anchor = nn.Parameter(torch.zeros(0), requires_grad=False)
+
+    def num_parameters(self) -> int:
+        return 0
+
+    def forward(self, batch: Mapping[str, Mapping[str, Tensor]], state: State | None = None) -> tuple[dict[str, Tensor], State]:
+        out = {}
+        for name, _, _, o in self.layout:
+            if not o:
+                continue
+            x = batch["nodes"][name]  # [T, B, N, F]
+            out[name] = x * batch["node_mask"][name].to(x.dtype)[None, :, :, None]
+        return out, {}
+
+    def step(self, batch: Mapping[str, Mapping[str, Tensor]], state: State | None = None) -> tuple[dict[str, Tensor], State]:
+        out, state = self.forward(_lift(batch), state)
+        return {k: v[0] for k, v in out.items()}, state
+
+    def reset_state(self, state: State | None, keep: Tensor) -> State | None:
+        return state
+
+
+# ---------------------------------------------------------------------------------------------------- registry
+MODEL_NAMES = ("srnn", "srnn-noedge", "erd", "lstm3lr", "rgru", "zero-velocity")
+SIZES = ("paper", "small", "tiny")
+
+
+def _frame_config(name: str, size: str) -> FrameRNNConfig:
+    if name == "erd":
+        cfg = FrameRNNConfig.erd()
+        layers = {"paper": cfg.layers, "small": ("fc:128", "fc:128", "lstm:256", "lstm:256", "fc:128", "fc:64"),
+                  "tiny": ("fc:16", "lstm:32", "fc:16")}[size]
+    elif name == "lstm3lr":
+        cfg = FrameRNNConfig.lstm3lr()
+        layers = {"paper": cfg.layers, "small": ("lstm:256",) * 3, "tiny": ("lstm:24",) * 3}[size]
+    else:
+        cfg = FrameRNNConfig.rgru()
+        layers = {"paper": cfg.layers, "small": ("gru:256",), "tiny": ("gru:32",)}[size]
+    return replace(cfg, layers=layers)
+
+
+def _srnn_config(size: str, **kw: Any) -> SRNNConfig:
+    if size == "paper":
+        return SRNNConfig.paper_motion(**kw)
+    if size == "small":
+        return SRNNConfig(edge_layers=("fc:64", "fc:64", "lstm:128"), node_layers=("lstm:256", "fc:128", "fc:64"), skip=True, **kw)
+    return SRNNConfig(edge_layers=("fc:16", "lstm:16"), node_layers=("lstm:32", "fc:16"), skip=True, **kw)
+
+
+def build_model(name: str, graph: STGraph, size: str = "paper", residual: bool | None = None, dropout: float = 0.0) -> nn.Module:
+    """A predictor by name for ``graph`` at one of :data:`SIZES`.
+
+    Args:
+        name: one of :data:`MODEL_NAMES`.
+        size: ``paper`` (the published sizes), ``small`` (about a tenth of the parameters, for CPU runs) or
+            ``tiny`` (seconds, for tests).
+        residual: velocity output; default False for S-RNN, ERD and LSTM-3LR, True for the residual GRU.
+        dropout: dropout before the output layer.
+    """
+    if name not in MODEL_NAMES:
+        raise ValueError(f"unknown model {name!r}; choose from {list(MODEL_NAMES)}")
+    if size not in SIZES:
+        raise ValueError(f"unknown size {size!r}; choose from {list(SIZES)}")
+    if name == "zero-velocity":
+        return ZeroVelocity(graph)
+    if name in ("srnn", "srnn-noedge"):
+        cfg = _srnn_config(size, use_edge_rnns=(name == "srnn"), residual=bool(residual), dropout=dropout)
+        return StructuralRNN.from_stgraph(graph, cfg)
+    cfg = _frame_config(name, size)
+    cfg = replace(cfg, dropout=dropout, residual=cfg.residual if residual is None else bool(residual))
+    return FrameRNN(graph, cfg)
+
+
+def model_spec(model: nn.Module) -> dict[str, Any]:
+    """A JSON-able description from which :func:`model_from_spec` rebuilds the (untrained) model."""
+    if isinstance(model, StructuralRNN):
+        return {"class": "StructuralRNN", "config": model.config.to_dict(), "graph": model.graph.to_dict()}
+    if isinstance(model, FrameRNN):
+        return {"class": "FrameRNN", "config": model.config.to_dict(), "graph": model.graph.to_dict()}
+    if isinstance(model, ZeroVelocity):
+        return {"class": "ZeroVelocity", "config": {}, "graph": model.graph.to_dict()}
+    raise TypeError(f"model_spec: unsupported model class {type(model).__name__}")
+
+
+def model_from_spec(spec: Mapping[str, Any]) -> nn.Module:
+    """Rebuild a model from :func:`model_spec`'s dictionary (weights are loaded separately)."""
+    for key in ("class", "config", "graph"):
+        if key not in spec:
+            raise ValueError(f"model spec: missing field {key!r}; expected 'class', 'config' and 'graph'")
+    graph = STGraph.from_dict(spec["graph"], source="model spec graph")
+    cls = spec["class"]
+    if cls == "StructuralRNN":
+        return StructuralRNN.from_stgraph(graph, SRNNConfig.from_dict(spec["config"]))
+    if cls == "FrameRNN":
+        return FrameRNN(graph, FrameRNNConfig.from_dict(spec["config"]))
+    if cls == "ZeroVelocity":
+        return ZeroVelocity(graph)
+    raise ValueError(f"model spec: unknown class {cls!r}; expected StructuralRNN, FrameRNN or ZeroVelocity")

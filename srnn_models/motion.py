@@ -1,0 +1,245 @@
+"""Training pieces for motion forecasting that need torch but no task module: edge features from predicted frames,
+a window sampler for the generic :class:`~srnn_models.train.Trainer`, and the closed-loop (own-prediction) loss.
+
+Everything works on any st-graph whose regression node types predict their own next features (the Human3.6M
+graph, or a user's); the mocap CLI glue (:mod:`srnn_models.tasks.mocap`) feeds it the normalised frames.
+
+Data layout: a *motion sequence* is ``{node type: (T, N_type, F_type)}`` float32 (one frame per step, nodes in the
+graph's order). A window of ``length + 1`` frames gives inputs ``x[0:length]`` (plus the curriculum's Gaussian
+noise) and targets ``x[1:length+1]`` (clean): the next frame at every step.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+import torch
+from torch import Tensor, nn
+
+from srnn_envs.stgraph import STGraph, STGraphError
+
+__all__ = ["EdgeFeatureBuilder", "MotionWindows", "closed_loop_loss", "forecast"]
+
+
+class EdgeFeatureBuilder:
+    """The torch counterpart of :meth:`STGraph.default_edge_features` (concatenation features), differentiable.
+
+    ``builder(nodes, previous=None)``: ``nodes[type]`` is (T, B, N, F) (or any leading shape with the node axis
+    second to last); temporal edges use ``previous`` (the previous step's features, shaped like ``nodes``) when given, else ``nodes`` shifted by one step along axis 0 with x(-1) = x(0).
+    Returns ``{edge type: (T, B, E, F_edge)}``.
+    """
+
+    def __init__(self, graph: STGraph) -> None:
+        self.graph = graph
+        index: dict[str, tuple[str, int]] = {}
+        for t in graph.node_type_names:
+            for i, n in enumerate(graph.nodes_of_type(t)):
+                index[n] = (t, i)
+        self.plan: list[tuple[str, str, list[tuple[str, int, str, int]]]] = []
+        for et in graph.edge_types:
+            default = sum(graph.node_type(t).features for t in et.node_types)
+            if et.features != default:
+                raise STGraphError(
+                    f"edge type {et.name!r} declares {et.features} features, not the concatenation ({default}); "
+                    "edge features of predicted frames can only be built for concatenation edges"
+                )
+            ends = []
+            for a, b in graph.edges_of_type(et.name):
+                ends.append(index[a] + index[b])
+            self.plan.append((et.name, et.kind, ends))
+
+    def __call__(self, nodes: Mapping[str, Tensor], previous: Mapping[str, Tensor] | None = None) -> dict[str, Tensor]:
+        out: dict[str, Tensor] = {}
+        for name, kind, ends in self.plan:
+            cols = []
+            for ta, ia, tb, ib in ends:
+                xb = nodes[tb][..., ib, :]
+                if kind == "spatial":
+                    xa = nodes[ta][..., ia, :]
+                elif previous is not None:
+                    xa = previous[ta][..., ia, :]
+                else:
+                    cur = nodes[ta][..., ia, :]
+                    xa = torch.cat([cur[:1], cur[:-1]], dim=0)
+                cols.append(torch.cat([xa, xb], dim=-1))
+            out[name] = torch.stack(cols, dim=-2)
+        return out
+
+
+class MotionWindows:
+    """Random training windows of motion sequences, as ``sample_batch(rng, noise_std)`` for the Trainer.
+
+    Args:
+        graph: the st-graph (regression node types predicting their own features).
+        sequences: motion sequences ``{type: (T_i, N, F)}`` (normalised); each needs at least ``length + 1`` frames.
+        length: steps per window (inputs ``x[s:s+length]``, targets ``x[s+1:s+length+1]``).
+        batch_size: windows per batch.
+        source: names the data in errors.
+
+    Noise of std ``noise_std`` is added to the input node features only (the paper's curriculum); the edge
+    features are the concatenation features of the noisy nodes; targets stay clean.
+    """
+
+    def __init__(
+        self, graph: STGraph, sequences: Sequence[Mapping[str, np.ndarray]], length: int, batch_size: int, source: str = "motion data"
+    ) -> None:
+        if length < 1:
+            raise ValueError(f"MotionWindows: length must be >= 1, got {length}")
+        if batch_size < 1:
+            raise ValueError(f"MotionWindows: batch_size must be >= 1, got {batch_size}")
+        if not sequences:
+            raise ValueError(f"{source}: no training sequence")
+        self.graph = graph
+        self.length = int(length)
+        self.batch_size = int(batch_size)
+        self.sequences = []
+        for i, s in enumerate(sequences):
+            T = None
+            for t in graph.node_types:
+                if t.name not in s:
+                    raise STGraphError(f"{source}: sequence {i} has no node type {t.name!r}")
+                a = np.asarray(s[t.name], dtype=np.float32)
+                n = len(graph.nodes_of_type(t.name))
+                if a.ndim != 3 or a.shape[1:] != (n, t.features):
+                    raise STGraphError(f"{source}: sequence {i}[{t.name!r}]: expected shape (T, {n}, {t.features}), got {a.shape}")
+                if T is not None and a.shape[0] != T:
+                    raise STGraphError(f"{source}: sequence {i}: node types have different lengths")
+                T = a.shape[0]
+            if T < length + 1:
+                raise ValueError(f"{source}: sequence {i} has {T} frames; a window of {length} steps needs {length + 1}")
+            self.sequences.append({t: np.asarray(s[t], dtype=np.float32) for t in graph.node_type_names})
+        # sample sequences in proportion to their number of windows
+        counts = np.array([next(iter(s.values())).shape[0] - length for s in self.sequences], dtype=np.float64)
+        self.weights = counts / counts.sum()
+        self._nm, self._em = graph.empty_masks()
+
+    def __call__(self, rng: np.random.Generator, noise_std: float = 0.0) -> dict[str, dict[str, np.ndarray]]:
+        L, B = self.length, self.batch_size
+        seq_idx = rng.choice(len(self.sequences), size=B, p=self.weights)
+        windows = {t: np.empty((L + 1, B) + self.sequences[0][t].shape[1:], np.float32) for t in self.graph.node_type_names}
+        for b, i in enumerate(seq_idx):
+            s = self.sequences[i]
+            T = next(iter(s.values())).shape[0]
+            start = int(rng.integers(0, T - L))
+            for t in windows:
+                windows[t][:, b] = s[t][start : start + L + 1]
+        nodes = {t: w[:L].copy() for t, w in windows.items()}
+        if noise_std > 0:
+            for t in nodes:
+                nodes[t] += rng.normal(0.0, noise_std, size=nodes[t].shape).astype(np.float32)
+        targets = {t: w[1:].copy() for t, w in windows.items() if self.graph.node_type(t).output_size}
+        return {
+            "nodes": nodes,
+            "edges": self.graph.default_edge_features(nodes),
+            "node_mask": {k: np.repeat(v[None], B, axis=0) for k, v in self._nm.items()},
+            "edge_mask": {k: np.repeat(v[None], B, axis=0) for k, v in self._em.items()},
+            "targets": targets,
+        }
+
+
+def _frame_loss(graph: STGraph, outputs: Mapping[str, Tensor], targets: Mapping[str, Tensor], node_mask: Mapping[str, Tensor]) -> tuple[Tensor, dict[str, float]]:
+    """Squared error summed over features, averaged over valid (t, b, node), summed over node types."""
+    total = None
+    metrics: dict[str, float] = {}
+    for t in graph.node_types:
+        if not t.output_size:
+            continue
+        out = outputs[t.name]  # [T, B, N, F]
+        valid = node_mask[t.name].to(out.dtype)[None, :, :].expand(out.shape[:3])
+        per = ((out - targets[t.name]) ** 2).sum(-1)
+        lt = (per * valid).sum() / valid.sum().clamp_min(1)
+        metrics[f"loss:{t.name}"] = float(lt.detach())
+        total = lt if total is None else total + lt
+    assert total is not None, "the graph has no regression node type"
+    return total, metrics
+
+
+def forecast(
+    model: nn.Module,
+    seed_nodes: Mapping[str, Tensor],
+    node_mask: Mapping[str, Tensor],
+    steps: int,
+    builder: EdgeFeatureBuilder | None = None,
+    state: Any = None,
+) -> tuple[dict[str, Tensor], dict[str, Tensor], Any]:
+    """Run the seed frames teacher-forced, then ``steps - 1`` further steps on the model's own predictions.
+
+    Args:
+        model: a StructuralRNN or baseline (``forward`` / ``step``).
+        seed_nodes: ``{type: (S, B, N, F)}`` seed inputs.
+        node_mask: ``{type: (B, N)}``.
+        steps: number of predicted frames H >= 1 (the first comes from the last seed step).
+
+    Returns ``(seed_outputs {type: (S, B, N, F)}, predictions {type: (H, B, N, F)}, state)``. Gradients flow through
+    the fed-back predictions (the model learns from its own errors, as in Martinez et al. 2017).
+    """
+    if steps < 1:
+        raise ValueError(f"forecast: steps must be >= 1, got {steps}")
+    g = model.graph
+    builder = builder or EdgeFeatureBuilder(g)
+    edge_mask = {e.name: _edge_mask(g, node_mask, e.name) for e in g.edge_types}
+    seed_batch = {"nodes": dict(seed_nodes), "edges": builder(seed_nodes), "node_mask": node_mask, "edge_mask": edge_mask}
+    seed_out, state = model(seed_batch, state)
+    preds = [{t: v[-1] for t, v in seed_out.items()}]  # [B, N, F] each
+    previous = {t: v[-1] for t, v in seed_nodes.items()}
+    for _ in range(steps - 1):
+        cur = {t: preds[-1].get(t, previous[t]) for t in previous}
+        edges = builder({t: v[None] for t, v in cur.items()}, {t: v[None] for t, v in previous.items()})
+        step_batch = {"nodes": cur, "edges": {k: v[0] for k, v in edges.items()}, "node_mask": node_mask, "edge_mask": edge_mask}
+        out, state = model.step(step_batch, state)
+        preds.append(out)
+        previous = cur
+    predictions = {t: torch.stack([p[t] for p in preds], dim=0) for t in preds[0]}
+    return seed_out, predictions, state
+
+
+def _edge_mask(graph: STGraph, node_mask: Mapping[str, Tensor], edge_type: str) -> Tensor:
+    # an edge is present iff both ends are: (B, E)
+    index = {}
+    for t in graph.node_type_names:
+        for i, n in enumerate(graph.nodes_of_type(t)):
+            index[n] = (t, i)
+    cols = []
+    for a, b in graph.edges_of_type(edge_type):
+        ta, ia = index[a]
+        tb, ib = index[b]
+        cols.append(node_mask[ta][:, ia].bool() & node_mask[tb][:, ib].bool())
+    return torch.stack(cols, dim=1)
+
+
+def closed_loop_loss(graph: STGraph, seed: int, seed_weight: float = 0.0):
+    """A ``loss_fn`` for the Trainer that trains on the model's own predictions.
+
+    The batch (from :class:`MotionWindows` with ``length = seed + horizon - 1``) has inputs x[0:L] and targets
+    x[1:L+1]. The first ``seed`` inputs run teacher-forced; the prediction of frame ``seed`` (from the last seed
+    step) and every later frame are fed back as the next input, with edge features rebuilt from the predicted
+    frames (:class:`EdgeFeatureBuilder`). The loss is the error of the ``horizon`` fed-back predictions plus
+    ``seed_weight`` times the one-step error on the seed steps (0 gives Martinez et al.'s decoder-only loss).
+
+    The window must fit one truncated-BPTT chunk: use ``TrainConfig(bptt=0)`` or ``bptt >= L``.
+    """
+    if seed < 1:
+        raise ValueError(f"closed_loop_loss: seed must be >= 1, got {seed}")
+    builder = EdgeFeatureBuilder(graph)
+
+    def loss_fn(model: nn.Module, batch: Mapping[str, Any], state: Any) -> tuple[Tensor, dict[str, float], Any]:
+        L = next(iter(batch["nodes"].values())).shape[0]
+        if L <= seed:
+            raise ValueError(
+                f"closed_loop_loss: the batch has {L} steps, no more than the {seed} seed steps; sample windows of "
+                f"seed + horizon - 1 steps and set TrainConfig.bptt to 0 or at least that"
+            )
+        seed_nodes = {t: v[:seed] for t, v in batch["nodes"].items()}
+        seed_out, preds, _ = forecast(model, seed_nodes, batch["node_mask"], L - seed + 1, builder)
+        targets = batch["targets"]
+        loss, metrics = _frame_loss(graph, preds, {t: v[seed - 1 :] for t, v in targets.items()}, batch["node_mask"])
+        metrics = {f"closed_{k}": v for k, v in metrics.items()}
+        metrics["closed_loss"] = float(loss.detach())
+        if seed_weight:
+            sl, sm = _frame_loss(graph, seed_out, {t: v[:seed] for t, v in targets.items()}, batch["node_mask"])
+            metrics["seed_loss"] = float(sl.detach())
+            loss = loss + seed_weight * sl
+        return loss, metrics, None
+
+    return loss_fn

@@ -1,0 +1,234 @@
+"""Every motion predictor behind the one model interface: shapes, step == forward, zero-velocity exactness, the
+torch edge features, the closed-loop (own-prediction) loss, checkpoint specs.
+
+The graph is a small body-like st-graph (torso, two arms, two legs; the paper's edge types) built here, so these
+tests need no task module."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from srnn_envs.stgraph import NodeType, STGraph
+from srnn_models.baselines import (
+    MODEL_NAMES,
+    FrameRNN,
+    FrameRNNConfig,
+    ZeroVelocity,
+    build_model,
+    model_from_spec,
+    model_spec,
+)
+from srnn_models.motion import EdgeFeatureBuilder, MotionWindows, closed_loop_loss, forecast
+from srnn_models.srnn import StructuralRNN, to_batch
+from srnn_models.train import TrainConfig, Trainer
+
+
+def body_graph() -> STGraph:
+    nodes = {"torso": "torso", "right_arm": "arm", "left_arm": "arm", "right_leg": "leg", "left_leg": "leg"}
+    spatial = [("torso", "right_arm"), ("torso", "left_arm"), ("torso", "right_leg"), ("torso", "left_leg"),
+               ("right_arm", "left_arm"), ("right_leg", "left_leg")]
+    temporal = [(n, n) for n in nodes]
+    return STGraph([NodeType("torso", 6, output=6), NodeType("arm", 4, output=4), NodeType("leg", 3, output=3)],
+                   nodes, spatial, temporal)
+
+
+GRAPH = body_graph()
+
+
+def smooth_sequences(count: int, T: int, seed: int) -> list[dict[str, np.ndarray]]:
+    """Coupled sinusoids per node: predictable, so a few training steps lower the loss."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(count):
+        phase = rng.uniform(0, 2 * np.pi)
+        seq = {}
+        for t in GRAPH.node_types:
+            n = len(GRAPH.nodes_of_type(t.name))
+            f = rng.uniform(0.1, 0.3, size=(n, t.features))
+            ph = rng.uniform(0, 2 * np.pi, size=(n, t.features))
+            time = np.arange(T)[:, None, None]
+            seq[t.name] = np.sin(f * time + ph + phase).astype(np.float32)
+        out.append(seq)
+    return out
+
+
+def batch_from(seqs: list[dict[str, np.ndarray]], T: int) -> dict:
+    windows = MotionWindows(GRAPH, seqs, length=T, batch_size=len(seqs))
+    return to_batch(windows(np.random.default_rng(1), 0.0))
+
+
+@pytest.mark.parametrize("name", MODEL_NAMES)
+def test_shapes_and_step_equals_forward(name: str) -> None:
+    torch.manual_seed(0)
+    model = build_model(name, GRAPH, size="tiny").eval()
+    batch = batch_from(smooth_sequences(3, 12, 0), 8)
+    with torch.no_grad():
+        out, _ = model(batch)
+        for t in GRAPH.node_types:
+            n = len(GRAPH.nodes_of_type(t.name))
+            assert out[t.name].shape == (8, 3, n, t.features)
+        state = None
+        for k in range(8):
+            step = {"nodes": {t: v[k] for t, v in batch["nodes"].items()},
+                    "edges": {e: v[k] for e, v in batch["edges"].items()},
+                    "node_mask": batch["node_mask"], "edge_mask": batch["edge_mask"]}
+            o, state = model.step(step, state)
+            for t in out:
+                torch.testing.assert_close(o[t], out[t][k], atol=1e-5, rtol=1e-5)
+
+
+def test_zero_velocity_is_exactly_the_last_frame() -> None:
+    model = build_model("zero-velocity", GRAPH)
+    assert isinstance(model, ZeroVelocity) and model.num_parameters() == 0
+    batch = batch_from(smooth_sequences(2, 10, 3), 6)
+    out, _ = model(batch)
+    for t, x in batch["nodes"].items():
+        assert torch.equal(out[t], x)
+
+
+def test_masked_node_gets_zero_output() -> None:
+    torch.manual_seed(0)
+    model = build_model("erd", GRAPH, size="tiny")
+    batch = batch_from(smooth_sequences(2, 10, 3), 6)
+    batch["node_mask"]["arm"][0, 1] = False
+    out, _ = model(batch)
+    assert torch.all(out["arm"][:, 0, 1] == 0)
+    assert torch.any(out["arm"][:, 1, 1] != 0)
+
+
+def test_paper_sizes() -> None:
+    erd = build_model("erd", GRAPH)
+    assert isinstance(erd, FrameRNN) and erd.config.layers == ("fc:500", "fc:500", "lstm:1000", "lstm:1000", "fc:500", "fc:100")
+    assert build_model("lstm3lr", GRAPH).config.layers == ("lstm:1000",) * 3
+    rgru = build_model("rgru", GRAPH)
+    assert rgru.config.layers == ("gru:1024",) and rgru.config.residual
+    srnn = build_model("srnn", GRAPH)
+    assert isinstance(srnn, StructuralRNN) and srnn.config.edge_layers == ("fc:256", "fc:256", "lstm:512")
+    noedge = build_model("srnn-noedge", GRAPH, size="tiny")
+    assert not noedge.config.use_edge_rnns and len(noedge.edge_rnns) == 0
+
+
+def test_residual_output_adds_the_input() -> None:
+    torch.manual_seed(0)
+    model = FrameRNN(GRAPH, FrameRNNConfig(layers=("gru:8",), residual=True))
+    with torch.no_grad():
+        model.head.weight.zero_()
+        model.head.bias.zero_()
+    batch = batch_from(smooth_sequences(2, 10, 3), 6)
+    out, _ = model(batch)
+    for t, x in batch["nodes"].items():
+        torch.testing.assert_close(out[t], x)
+
+
+def test_hidden_state_carries_information_and_reset_clears_it() -> None:
+    torch.manual_seed(0)
+    model = build_model("lstm3lr", GRAPH, size="tiny").eval()
+    batch = batch_from(smooth_sequences(2, 10, 3), 6)
+    with torch.no_grad():
+        _, state = model({k: {t: v[:3] for t, v in d.items()} if k in ("nodes", "edges") else d for k, d in batch.items()})
+        last = {k: {t: v[3:4] for t, v in d.items()} if k in ("nodes", "edges") else d for k, d in batch.items()}
+        with_state, _ = model(last, state)
+        fresh, _ = model(last, None)
+        assert not torch.allclose(with_state["torso"], fresh["torso"])
+        cleared = model.reset_state(state, torch.tensor([False, True]))
+        out, _ = model(last, cleared)
+        torch.testing.assert_close(out["torso"][:, 0], fresh["torso"][:, 0])
+        torch.testing.assert_close(out["torso"][:, 1], with_state["torso"][:, 1])
+
+
+def test_edge_feature_builder_matches_numpy() -> None:
+    rng = np.random.default_rng(0)
+    nodes = {t.name: rng.normal(size=(5, 2, len(GRAPH.nodes_of_type(t.name)), t.features)).astype(np.float32) for t in GRAPH.node_types}
+    prev = {k: rng.normal(size=v.shape).astype(np.float32) for k, v in nodes.items()}
+    builder = EdgeFeatureBuilder(GRAPH)
+    for p in (None, prev):
+        ref = GRAPH.default_edge_features(nodes, p)
+        got = builder({k: torch.from_numpy(v) for k, v in nodes.items()},
+                      None if p is None else {k: torch.from_numpy(v) for k, v in p.items()})
+        assert set(got) == set(ref)
+        for k in ref:
+            np.testing.assert_array_equal(got[k].numpy(), ref[k])
+
+
+def test_forecast_feeds_predictions_back_with_their_edges() -> None:
+    torch.manual_seed(0)
+    model = build_model("srnn", GRAPH, size="tiny").eval()
+    batch = batch_from(smooth_sequences(2, 20, 3), 12)
+    seed = {t: v[:5] for t, v in batch["nodes"].items()}
+    with torch.no_grad():
+        _, preds, _ = forecast(model, seed, batch["node_mask"], 4)
+        # reference: step by step, building numpy edge features from the fed-back frames
+        state = None
+        prev = None
+        frames = [{t: v[k].numpy() for t, v in seed.items()} for k in range(5)]
+        outs = []
+        for k in range(8):
+            cur = frames[k] if k < 5 else {t: outs[-1][t].numpy() for t in outs[-1]}
+            if k >= 5:
+                frames.append(cur)
+            e = GRAPH.default_edge_features({t: v[None] for t, v in cur.items()},
+                                            None if prev is None else {t: v[None] for t, v in prev.items()})
+            step = {"nodes": {t: torch.from_numpy(v) for t, v in cur.items()},
+                    "edges": {n: torch.from_numpy(v[0]) for n, v in e.items()},
+                    "node_mask": batch["node_mask"], "edge_mask": batch["edge_mask"]}
+            o, state = model.step(step, state)
+            outs.append(o)
+            prev = cur
+    for h in range(4):
+        for t in preds:
+            torch.testing.assert_close(preds[t][h], outs[4 + h][t], atol=1e-5, rtol=1e-5)
+
+
+@pytest.mark.parametrize("name", ["rgru", "srnn"])
+def test_closed_loop_loss_runs_and_decreases(name: str) -> None:
+    torch.manual_seed(0)
+    model = build_model(name, GRAPH, size="tiny", residual=True)
+    seed, horizon = 6, 5
+    windows = MotionWindows(GRAPH, smooth_sequences(8, 40, 0), length=seed + horizon - 1, batch_size=8)
+    cfg = TrainConfig(iterations=25, batch_size=8, optimizer="adam", lr=1e-2, bptt=0, progress=False, seed=0)
+    history = Trainer(model, cfg, windows, loss_fn=closed_loop_loss(GRAPH, seed)).fit()
+    first = np.mean([h["train_loss"] for h in history[:3]])
+    last = np.mean([h["train_loss"] for h in history[-3:]])
+    assert "closed_loss" in history[0]
+    assert last < 0.7 * first, (first, last)
+
+
+def test_closed_loop_loss_rejects_a_window_without_horizon() -> None:
+    model = build_model("rgru", GRAPH, size="tiny")
+    batch = batch_from(smooth_sequences(2, 10, 3), 4)
+    with pytest.raises(ValueError, match="seed steps"):
+        closed_loop_loss(GRAPH, seed=4)(model, batch, None)
+
+
+@pytest.mark.parametrize("name", MODEL_NAMES)
+def test_model_spec_round_trip(name: str) -> None:
+    torch.manual_seed(0)
+    model = build_model(name, GRAPH, size="tiny", residual=(name != "zero-velocity"))
+    rebuilt = model_from_spec(model_spec(model))
+    rebuilt.load_state_dict(model.state_dict())
+    batch = batch_from(smooth_sequences(2, 10, 3), 4)
+    with torch.no_grad():
+        a, _ = model.eval()(batch)
+        b, _ = rebuilt.eval()(batch)
+    for t in a:
+        torch.testing.assert_close(a[t], b[t])
+
+
+def test_bad_names_and_specs_raise() -> None:
+    with pytest.raises(ValueError, match="unknown model"):
+        build_model("gpt", GRAPH)
+    with pytest.raises(ValueError, match="unknown size"):
+        build_model("erd", GRAPH, size="huge")
+    with pytest.raises(ValueError, match="missing field"):
+        model_from_spec({"class": "FrameRNN"})
+    with pytest.raises(ValueError, match="unknown key"):
+        FrameRNNConfig.from_dict({"layers": ["gru:4"], "colour": 1})
+    with pytest.raises(ValueError, match="not of the form"):
+        FrameRNNConfig(layers=("conv:3",))
+
+
+def test_windows_reject_short_sequences() -> None:
+    with pytest.raises(ValueError, match="needs 11"):
+        MotionWindows(GRAPH, smooth_sequences(1, 10, 0), length=10, batch_size=2)
