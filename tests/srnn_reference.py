@@ -78,8 +78,10 @@ def random_stgraph(rng: np.random.Generator, node_types: int = 3, max_nodes: int
         else:
             types.append(NodeType(f"t{k}", feats, output=feats))
     nodes = {}
-    for t in types:
-        for i in range(int(rng.integers(1, max_nodes + 1))):
+    for k, t in enumerate(types):
+        # the first two types get at least two nodes, so sums over several edges of one type always occur
+        count = int(rng.integers(1, max_nodes + 1))
+        for i in range(max(count, 2) if k < 2 else count):
             nodes[f"{t.name}_{i}"] = t.name
     names = list(nodes)
     spatial = []
