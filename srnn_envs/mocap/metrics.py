@@ -1,0 +1,154 @@
+"""The Euler-angle error of the Human3.6M forecasting protocol (float64), as the field reports it.
+
+Per window: predictions mapped back to the 99 columns; every exp-map triplet (columns 3..98) converted to a rotation
+matrix (Rodrigues) and then to Euler angles with the conventions of the S-RNN Matlab code that Martinez et al.
+ported (``expmap2rotmat``, ``rotmat2euler``); columns 0-5 (global translation and rotation) set to zero; the columns
+kept are those whose ground-truth std over the window exceeds 1e-4; per frame the L2 norm over those columns. The
+table is the mean over the 8 windows at frames 1, 3, 7, 9, 13, 24 (80 .. 1000 ms at 25 Hz).
+
+Ground truth as the published code evaluates it went through normalise -> unnormalise with the training statistics
+(its dropped dimensions hold the training mean): :func:`evaluation_ground_truth` does that.
+"""
+
+from __future__ import annotations
+
+from typing import Iterable, Mapping, Sequence
+
+import numpy as np
+
+__all__ = [
+    "MS_FRAMES",
+    "expmap_to_rotmat",
+    "rotmat_to_euler",
+    "expmap_to_euler",
+    "euler_columns",
+    "euler_error",
+    "mean_over_windows",
+    "at_horizons",
+    "evaluation_ground_truth",
+    "format_table",
+]
+
+#: milliseconds -> 0-based frame index of the 25 Hz forecast (frame k is (k + 1) * 40 ms ahead).
+MS_FRAMES: dict[int, int] = {80: 1, 160: 3, 320: 7, 400: 9, 560: 13, 1000: 24}
+
+_EPS = float(np.finfo(np.float32).eps)  # the published Rodrigues divides by (theta + float32 eps)
+
+
+def expmap_to_rotmat(r: np.ndarray) -> np.ndarray:
+    """Rodrigues' formula: exp-maps (..., 3) -> rotation matrices (..., 3, 3), float64.
+
+    ``R = I + sin(theta) K + (1 - cos(theta)) K^2`` with K the cross-product matrix of ``r / (theta + eps)``,
+    eps the float32 machine epsilon exactly as the published code (so r = 0 gives I).
+    """
+    r = np.asarray(r, dtype=np.float64)
+    if r.shape[-1] != 3:
+        raise ValueError(f"expmap_to_rotmat: expected (..., 3) exp-maps, got shape {r.shape}")
+    theta = np.linalg.norm(r, axis=-1)
+    u = r / (theta + _EPS)[..., None]
+    K = np.zeros(r.shape[:-1] + (3, 3))
+    K[..., 0, 1], K[..., 0, 2], K[..., 1, 2] = -u[..., 2], u[..., 1], -u[..., 0]
+    K[..., 1, 0], K[..., 2, 0], K[..., 2, 1] = u[..., 2], -u[..., 1], u[..., 0]
+    s = np.sin(theta)[..., None, None]
+    c = (1.0 - np.cos(theta))[..., None, None]
+    return np.eye(3) + s * K + c * (K @ K)
+
+
+def rotmat_to_euler(R: np.ndarray) -> np.ndarray:
+    """Rotation matrices (..., 3, 3) -> Euler angles (..., 3) = (E1, E2, E3), the S-RNN Matlab convention.
+
+    General case: ``E2 = -asin(R[0,2])``, ``E1 = atan2(R[1,2]/cos E2, R[2,2]/cos E2)``,
+    ``E3 = atan2(R[0,1]/cos E2, R[0,0]/cos E2)``. When ``R[0,2]`` is exactly +-1 (gimbal lock): ``E3 = 0``,
+    ``d = atan2(R[0,1], R[0,2])``; ``R[0,2] == -1`` gives ``E2 = pi/2, E1 = d``, ``+1`` gives ``E2 = -pi/2, E1 = d``.
+    """
+    R = np.asarray(R, dtype=np.float64)
+    if R.shape[-2:] != (3, 3):
+        raise ValueError(f"rotmat_to_euler: expected (..., 3, 3) matrices, got shape {R.shape}")
+    r02 = R[..., 0, 2]
+    lock = (r02 == 1.0) | (r02 == -1.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        e2 = -np.arcsin(np.clip(r02, -1.0, 1.0))
+        c2 = np.cos(e2)
+        e1 = np.arctan2(R[..., 1, 2] / c2, R[..., 2, 2] / c2)
+        e3 = np.arctan2(R[..., 0, 1] / c2, R[..., 0, 0] / c2)
+    if np.any(lock):
+        d = np.arctan2(R[..., 0, 1], r02)
+        e3 = np.where(lock, 0.0, e3)
+        e2 = np.where(lock, np.where(r02 == -1.0, np.pi / 2, -np.pi / 2), e2)
+        e1 = np.where(lock, d, e1)
+    return np.stack([e1, e2, e3], axis=-1)
+
+
+def expmap_to_euler(frames: np.ndarray) -> np.ndarray:
+    """(..., 99) exp-map frames -> (..., 99) with every triplet of columns 3..98 in Euler angles (columns 0-2 kept)."""
+    frames = np.asarray(frames, dtype=np.float64)
+    D = frames.shape[-1]
+    if D < 6 or D % 3 != 0:
+        raise ValueError(f"expmap_to_euler: expected a multiple of 3 columns (99), got {D}")
+    out = frames.copy()
+    trip = frames[..., 3:].reshape(frames.shape[:-1] + ((D - 3) // 3, 3))
+    out[..., 3:] = rotmat_to_euler(expmap_to_rotmat(trip)).reshape(frames.shape[:-1] + (D - 3,))
+    return out
+
+
+def euler_columns(gt_euler: np.ndarray, threshold: float = 1e-4) -> np.ndarray:
+    """Columns scored in a window: those (outside 0-5) whose ground-truth Euler std over the window > ``threshold``.
+
+    ``gt_euler``: (T, 99) Euler-angle ground truth of the window (columns 0-5 are ignored).
+    """
+    g = np.array(gt_euler, dtype=np.float64, copy=True)
+    g[:, 0:6] = 0.0
+    return np.flatnonzero(np.std(g, axis=0) > threshold)
+
+
+def euler_error(pred: np.ndarray, gt: np.ndarray, columns: np.ndarray | None = None) -> np.ndarray:
+    """Per-frame Euler-angle error of one window: (T,) float64.
+
+    ``pred``, ``gt``: (T, 99) exp-map frames (raw scale, 99 columns). Both are converted to Euler angles, columns 0-5
+    zeroed, and the L2 norm is taken over the columns whose ground-truth std over the window exceeds 1e-4 (or over
+    ``columns`` when given, e.g. the columns of the full window while scoring one step).
+    """
+    pred = np.asarray(pred, dtype=np.float64)
+    gt = np.asarray(gt, dtype=np.float64)
+    if pred.shape != gt.shape or pred.ndim != 2:
+        raise ValueError(f"euler_error: pred {pred.shape} and gt {gt.shape} must both be (T, 99)")
+    pe, ge = expmap_to_euler(pred), expmap_to_euler(gt)
+    pe[:, 0:6] = 0.0
+    ge[:, 0:6] = 0.0
+    idx = euler_columns(ge) if columns is None else np.asarray(columns, dtype=np.int64)
+    return np.sqrt(np.sum((ge[:, idx] - pe[:, idx]) ** 2, axis=1))
+
+
+def mean_over_windows(errors: Sequence[np.ndarray] | np.ndarray) -> np.ndarray:
+    """Mean per-frame error over windows: list of (H,) or (W, H) -> (H,)."""
+    e = np.asarray(errors, dtype=np.float64)
+    if e.ndim != 2:
+        raise ValueError(f"mean_over_windows: expected (windows, horizon) errors, got shape {e.shape}")
+    return e.mean(axis=0)
+
+
+def at_horizons(mean_error: np.ndarray, ms: Iterable[int] = tuple(MS_FRAMES)) -> dict[int, float]:
+    """``{ms: error}`` at the reported horizons (those that fit the forecast length)."""
+    mean_error = np.asarray(mean_error, dtype=np.float64)
+    out = {}
+    for m in ms:
+        k = MS_FRAMES[int(m)]
+        if k < mean_error.shape[0]:
+            out[int(m)] = float(mean_error[k])
+    return out
+
+
+def evaluation_ground_truth(frames: np.ndarray, stats) -> np.ndarray:
+    """Ground truth as the published evaluation sees it: ``stats.unnormalize(stats.normalize(frames))`` (the dropped
+    dimensions hold the training mean). ``stats`` is a :class:`~srnn_envs.mocap.data.NormStats`."""
+    return stats.unnormalize(stats.normalize(frames))
+
+
+def format_table(results: Mapping[str, Mapping[int, float]], title: str = "") -> str:
+    """The paper-style table: one row per action, one column per horizon (ms)."""
+    ms = sorted({int(m) for r in results.values() for m in r})
+    head = f"{title or 'milliseconds':<16}|" + "|".join(f"{m:>6d} " for m in ms)
+    lines = [head, "-" * len(head)]
+    for action, r in results.items():
+        lines.append(f"{action:<16}|" + "|".join(f"{r[m]:>6.2f} " if m in r else "   n/a " for m in ms))
+    return "\n".join(lines)
