@@ -17,6 +17,11 @@ _ENVS: dict[str, tuple[str, str | None, dict]] = {
         "srnn_envs.synthetic:make_synthetic_vector_env",
         {},
     ),
+    "srnn/MocapForecast-v0": ("srnn_envs.mocap.env:make_env", "srnn_envs.mocap.env:make_vector_env", {}),
+    "srnn/ActivityAnticipation-v0": ("srnn_envs.activity.env:make_env", "srnn_envs.activity.env:make_vector_env", {}),
+    "srnn/ManeuverAnticipation-v0": ("srnn_envs.driving.env:make_env", "srnn_envs.driving.env:make_vector_env", {}),
+    # a live simulation: no sequence bank to batch, so gymnasium's own vector envs wrap it
+    "srnn/HighwayManeuver-v0": ("srnn_envs.driving.highway:make_env", None, {}),
 }
 
 ENV_IDS = tuple(_ENVS)

@@ -268,7 +268,7 @@ def _srnn_config(size: str, **kw: Any) -> SRNNConfig:
     if size == "paper":
         return SRNNConfig.paper_motion(**kw)
     if size == "small":
-        return SRNNConfig(edge_layers=("fc:64", "fc:64", "lstm:128"), node_layers=("lstm:256", "fc:128", "fc:64"), skip=True, **kw)
+        return SRNNConfig(edge_layers=("fc:64", "lstm:64"), node_layers=("lstm:128", "fc:64"), skip=True, **kw)
     return SRNNConfig(edge_layers=("fc:16", "lstm:16"), node_layers=("lstm:32", "fc:16"), skip=True, **kw)
 
 
@@ -278,7 +278,9 @@ def build_model(name: str, graph: STGraph, size: str = "paper", residual: bool |
     Args:
         name: one of :data:`MODEL_NAMES`.
         size: ``paper`` (the published sizes), ``small`` (about a tenth of the parameters, for CPU runs) or
-            ``tiny`` (seconds, for tests).
+            ``tiny`` (seconds, for tests). ``small``: S-RNN edgeRNNs FC(64)-LSTM(64), nodeRNNs LSTM(128)-FC(64)
+            with skip connections; ERD FC(128)-FC(128)-LSTM(256)x2-FC(128)-FC(64); LSTM-3LR LSTM(256)x3; residual
+            GRU GRU(256).
         residual: velocity output; default False for S-RNN, ERD and LSTM-3LR, True for the residual GRU.
         dropout: dropout before the output layer.
     """
