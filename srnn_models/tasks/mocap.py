@@ -1,0 +1,626 @@
+"""`srnn train|evaluate|render --task mocap`: human motion forecasting on Human3.6M exp-map data.
+
+The data is the real distribution under ``--data-root`` (or ``$SRNN_H36M_ROOT``), else the synthetic source in
+the same 99-column format (``--synthetic`` forces it). ``--subject`` is the held-out validation / test subject;
+the training subjects default to the standard ones (S1, S6, S7, S8, S9, S11) minus that subject.
+
+train
+    The S-RNN paper's supplementary recipe is the default (``--config paper``): SGD with momentum 0.9, step size
+    1e-3 decayed by 0.1 on a validation plateau or at ``--decay-at`` iterations, gradient L2 norm clipped to 25 and
+    each element to [-5, 5], truncated BPTT of 100 steps on windows of 100 frames, batches of 100 windows, the
+    Gaussian noise curriculum (0.01 .. 0.7 from iteration 250 .. 3300). ``--config tiny`` runs in seconds.
+    ``--own-predictions`` trains closed loop (Martinez et al.): ``--seed-frames`` teacher-forced frames, then
+    ``--train-horizon`` frames each fed back from the model's own prediction; the residual GRU trains so by default.
+    Validation (every ``--validate-every`` iterations) is the mean Euler-angle error over the first
+    ``--val-horizon`` forecast frames of the held-out subject's standard test windows; it drives the plateau decay.
+    ``OUT/metrics.jsonl`` has one line per iteration, ``OUT/checkpoint.pt`` (written atomically) holds the weights,
+    the optimiser, the model spec and the normalisation statistics, so ``evaluate`` rebuilds the model from it and
+    ``--resume`` continues an interrupted run. Under ``torchrun --nproc_per_node=N`` training is data parallel.
+
+evaluate
+    Every predictor (``zero-velocity`` needs no checkpoint; a trained one needs ``--checkpoint`` or
+    ``--predictor NAME=CHECKPOINT``) plays ``srnn/MocapForecast-v0`` through :class:`~srnn_models.predictor.
+    ModelPredictor` on the standard test windows, closed loop after the seed frames, and the paper-style table
+    (Euler-angle error at 80, 160, 320, 400, 560, 1000 ms) is printed. ``--json``: the last line is one JSON
+    object, ``{"predictor": P, "subject": S, "errors": {action: {"80": x, ...}}}`` for one predictor and
+    ``{"subject": S, "results": [<that object for each predictor>, ...]}`` for several (so
+    ``obj.get("results", [obj])`` reads both).
+
+render
+    A GIF of one window's forecast beside the ground truth (for every trained predictor given) and a plot of the
+    error against the horizon for every predictor.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+__all__ = ["register", "CONFIGS", "TRAINABLE", "load_predictor", "evaluate_predictors"]
+
+DEFAULT_ACTIONS = ("walking", "eating", "smoking", "discussion")
+TRAINABLE = ("srnn", "srnn-noedge", "erd", "lstm3lr", "rgru")
+PREDICTORS = TRAINABLE + ("zero-velocity",)
+
+#: Named training configurations; any explicit option overrides the config's value.
+CONFIGS: dict[str, dict[str, Any]] = {
+    # the S-RNN paper's supplementary
+    "paper": dict(
+        size="paper", iterations=10000, batch_size=100, seq_length=100, bptt=100, optimizer="sgd", lr=1e-3,
+        momentum=0.9, clip_norm=25.0, clip_value=5.0, lr_decay=0.1, decay_at=(), plateau_patience=5,
+        noise="paper", seed_frames=50, train_horizon=25, validate_every=250, val_horizon=25, checkpoint_every=250,
+    ),
+    # seconds on a CPU: for tests and smoke runs
+    "tiny": dict(
+        size="tiny", iterations=10, batch_size=8, seq_length=20, bptt=10, optimizer="adam", lr=3e-3,
+        momentum=0.9, clip_norm=25.0, clip_value=5.0, lr_decay=0.1, decay_at=(), plateau_patience=0,
+        noise="paper", seed_frames=10, train_horizon=5, validate_every=5, val_horizon=10, checkpoint_every=5,
+    ),
+}
+
+
+class MocapCLIError(ValueError):
+    """A bad option combination or input; printed as ``srnn COMMAND --task mocap: error: ...`` with exit status 2."""
+
+
+# ------------------------------------------------------------------------------------------------------ arguments
+def _csv(value: str) -> list[str]:
+    items = [v.strip() for v in value.split(",") if v.strip()]
+    if not items:
+        raise argparse.ArgumentTypeError(f"expected a comma-separated list, got {value!r}")
+    return items
+
+
+def _subject(value: str) -> str:
+    from srnn_envs.mocap.data import subject_name
+
+    try:
+        return subject_name(value)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+
+
+def _subjects(value: str) -> list[str]:
+    return [_subject(v) for v in _csv(value)]
+
+
+def _ints(value: str) -> tuple[int, ...]:
+    try:
+        return tuple(int(v) for v in _csv(value))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated iteration numbers, got {value!r}") from None
+
+
+def _positive(kind: type):
+    def parse(value: str):
+        try:
+            x = kind(value)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a {kind.__name__}, got {value!r}") from None
+        if x <= 0:
+            raise argparse.ArgumentTypeError(f"expected a value > 0, got {value!r}")
+        return x
+
+    return parse
+
+
+def _nonneg(kind: type):
+    def parse(value: str):
+        try:
+            x = kind(value)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a {kind.__name__}, got {value!r}") from None
+        if x < 0:
+            raise argparse.ArgumentTypeError(f"expected a value >= 0, got {value!r}")
+        return x
+
+    return parse
+
+
+def _add_data_arguments(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("data")
+    g.add_argument("--data-root", default=None,
+                   help="Human3.6M exp-map root (holding dataset/S*/ACTION_N.txt); default $SRNN_H36M_ROOT, "
+                        "else the synthetic source")
+    g.add_argument("--synthetic", action="store_true", help="use the synthetic source even when a root is set")
+    g.add_argument("--data-seed", type=int, default=0, help="seed of the synthetic source")
+    g.add_argument("--subject", type=_subject, default="S5",
+                   help="held-out validation / test subject (default S5, the standard test subject)")
+    g.add_argument("--train-subjects", type=_subjects, default=None,
+                   help="comma-separated training subjects (default S1,S6,S7,S8,S9,S11 minus --subject); they "
+                        "also give the normalisation statistics")
+    g.add_argument("--actions", type=_csv, default=list(DEFAULT_ACTIONS),
+                   help="comma-separated actions (default walking,eating,smoking,discussion)")
+    g.add_argument("--skip-missing", action="store_true",
+                   help="train on the training files present and list the missing ones (default: a missing "
+                        "training file is an error)")
+
+
+# ---------------------------------------------------------------------------------------------------------- data
+def _root(args: argparse.Namespace) -> Path | None:
+    from srnn_envs.mocap.data import resolve_root
+
+    return None if args.synthetic else resolve_root(args.data_root)
+
+
+def _train_subjects(args: argparse.Namespace) -> list[str]:
+    from srnn_envs.mocap.data import TRAIN_SUBJECTS
+
+    subjects = args.train_subjects if args.train_subjects is not None else [s for s in TRAIN_SUBJECTS if s != args.subject]
+    if args.subject in subjects:
+        raise MocapCLIError(f"--subject {args.subject} is held out; it cannot also be in --train-subjects {','.join(subjects)}")
+    if not subjects:
+        raise MocapCLIError("no training subject left (check --train-subjects and --subject)")
+    return list(subjects)
+
+
+def load_training_frames(args: argparse.Namespace, quiet: bool = False) -> tuple[dict[tuple[str, str, int], np.ndarray], dict[str, Any]]:
+    """The training subjects' 50 Hz frames and a description of the source (for the checkpoint)."""
+    from srnn_envs.mocap.data import available_h36m, h36m_path, read_h36m_file, synthetic_h36m
+
+    subjects = _train_subjects(args)
+    root = _root(args)
+    if root is None:
+        data = synthetic_h36m(subjects, args.actions, seed=args.data_seed)
+        return data, {"source": "synthetic", "data_seed": args.data_seed, "train_subjects": subjects, "missing": []}
+    present, missing = available_h36m(root, subjects, args.actions)
+    if missing and not args.skip_missing:
+        names = ", ".join(str(h36m_path(root, *k)) for k in missing)
+        raise MocapCLIError(
+            f"{len(missing)} training file(s) missing under {root}: {names}; pass --skip-missing to use the "
+            f"{len(present)} present, or name --train-subjects / --actions that the copy holds"
+        )
+    if not present:
+        raise MocapCLIError(f"no training file of subjects {subjects} and actions {args.actions} under {root}")
+    if missing and not quiet:
+        print(f"note: {len(missing)} training file(s) missing, training without them: "
+              + ", ".join(f"{s}/{a}_{n}" for s, a, n in missing), file=sys.stderr)
+    from tqdm.auto import tqdm
+
+    data = {k: read_h36m_file(h36m_path(root, *k)) for k in tqdm(present, desc="h36m", unit="file", disable=quiet)}
+    covered = {a for _, a, _ in present}
+    lacking = [a for a in args.actions if a not in covered]
+    if lacking:
+        raise MocapCLIError(f"no training file at all for action(s) {lacking} under {root}")
+    return data, {"source": "h36m", "data_root": str(root), "train_subjects": subjects,
+                  "missing": [list(k) for k in missing]}
+
+
+def load_test_frames(args: argparse.Namespace) -> dict[tuple[str, str, int], np.ndarray]:
+    """The held-out subject's 50 Hz frames of every action (both subactions; a missing one is an error)."""
+    from srnn_envs.mocap.data import load_h36m, synthetic_h36m
+
+    root = _root(args)
+    if root is None:
+        return synthetic_h36m([args.subject], args.actions, seed=args.data_seed)
+    return load_h36m(root, [args.subject], args.actions)
+
+
+def motion_sequences(data: Mapping[Any, np.ndarray], stats, graph, odd_phase: bool) -> list[dict[str, np.ndarray]]:
+    """Normalised 25 Hz motion sequences ``{type: (T, N, F)}`` float32 (even frames, and odd ones when asked)."""
+    from srnn_envs.mocap.data import downsample, split_nodes
+
+    out = []
+    for frames in data.values():
+        for phase in (0, 1) if odd_phase else (0,):
+            x = stats.normalize(downsample(frames, phase))
+            out.append({k: v.astype(np.float32) for k, v in split_nodes(x, stats, graph).items()})
+    return out
+
+
+class ProtocolWindows:
+    """The standard test windows of one subject as model inputs: normalised seed frames and evaluation ground truth.
+
+    ``seed_nodes``: ``{type: (S, W, N, F)}`` float32 tensors; ``truth``: (W, H, 99) float64 (normalised then
+    unnormalised with the training statistics, as the published evaluation sees it); ``columns``: per window the
+    Euler columns scored (ground-truth std over the window's targets > 1e-4); ``actions``: per window its action.
+    """
+
+    def __init__(self, data: Mapping[Any, np.ndarray], subject: str, actions: Sequence[str], stats, graph,
+                 seed_frames: int = 50, horizon: int = 100) -> None:
+        import torch
+
+        from srnn_envs.mocap.data import split_nodes
+        from srnn_envs.mocap.metrics import euler_columns, evaluation_ground_truth, expmap_to_euler
+        from srnn_envs.mocap.protocol import protocol_windows
+
+        self.windows = [w for a in actions for w in protocol_windows(data, subject, a, seed_frames, horizon)]
+        self.actions = [w.action for w in self.windows]
+        seed = np.stack([stats.normalize(w.seed) for w in self.windows], axis=1)  # [S, W, D]
+        self.seed_nodes = {t: torch.from_numpy(v.astype(np.float32)) for t, v in split_nodes(seed, stats, graph).items()}
+        self.truth = np.stack([evaluation_ground_truth(w.target, stats) for w in self.windows])  # [W, H, 99]
+        self.columns = [euler_columns(expmap_to_euler(t)) for t in self.truth]
+        self.node_mask = {t: torch.ones(len(self.windows), len(graph.nodes_of_type(t)), dtype=torch.bool)
+                          for t in graph.node_type_names}
+        self.stats, self.graph, self.horizon = stats, graph, horizon
+
+
+def forecast_raw(model, windows: ProtocolWindows, steps: int) -> np.ndarray:
+    """(W, steps, 99) raw-scale forecasts of ``model`` on the windows (seed teacher-forced, then closed loop)."""
+    import torch
+
+    from srnn_envs.mocap.data import join_nodes
+
+    from ..motion import forecast
+
+    with torch.no_grad():
+        _, preds, _ = forecast(model, windows.seed_nodes, windows.node_mask, steps)
+    x = join_nodes({t: v.permute(1, 0, 2, 3).double().numpy() for t, v in preds.items()}, windows.stats, windows.graph)
+    return windows.stats.unnormalize(x)
+
+
+def make_validator(windows: ProtocolWindows, horizon: int):
+    """``validate(model) -> float``: the mean Euler error over the first ``horizon`` forecast frames of every window."""
+    from srnn_envs.mocap.metrics import euler_error
+
+    def validate(model) -> float:
+        was = model.training
+        model.eval()
+        raw = forecast_raw(model, windows, horizon)
+        model.train(was)
+        errs = [euler_error(raw[i], windows.truth[i, :horizon], windows.columns[i]) for i in range(raw.shape[0])]
+        return float(np.mean(errs))
+
+    return validate
+
+
+# -------------------------------------------------------------------------------------------------------- train
+def _add_train_arguments(p: argparse.ArgumentParser) -> None:
+    p.description = "Train a motion forecaster on Human3.6M exp-map data (or the synthetic source)."
+    p.add_argument("--config", choices=sorted(CONFIGS), default="paper",
+                   help="named defaults: paper (the S-RNN supplementary, default) or tiny (seconds)")
+    p.add_argument("--model", choices=TRAINABLE, default="srnn", help="predictor to train (default srnn)")
+    p.add_argument("--size", choices=("paper", "small", "tiny"), default=None, help="model size (default: the config's)")
+    p.add_argument("--residual", action=argparse.BooleanOptionalAction, default=None,
+                   help="velocity (residual) output; default on for rgru, off otherwise")
+    p.add_argument("--own-predictions", action=argparse.BooleanOptionalAction, default=None,
+                   help="train closed loop on the model's own predictions; default on for rgru, off otherwise")
+    p.add_argument("--dropout", type=float, default=0.0, help="dropout before the output layer")
+    p.add_argument("--out", required=True, help="output folder: metrics.jsonl, checkpoint.pt")
+    p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.pt when it exists")
+    _add_data_arguments(p)
+    p.add_argument("--odd-phase", action=argparse.BooleanOptionalAction, default=True,
+                   help="add the odd-frame 25 Hz sequences to the training data (the S-RNN code does; default on)")
+    g = p.add_argument_group("optimisation (defaults: the --config's values)")
+    g.add_argument("--iterations", type=_positive(int), default=None, help="total optimiser steps")
+    g.add_argument("--batch-size", type=_positive(int), default=None, help="windows per batch")
+    g.add_argument("--seq-length", type=_positive(int), default=None, help="teacher-forced window length in frames")
+    g.add_argument("--bptt", type=_nonneg(int), default=None, help="truncated BPTT steps (0: whole window)")
+    g.add_argument("--seed-frames", type=_positive(int), default=None, help="closed-loop training: teacher-forced frames")
+    g.add_argument("--train-horizon", type=_positive(int), default=None, help="closed-loop training: fed-back frames")
+    g.add_argument("--optimizer", choices=("sgd", "adam"), default=None)
+    g.add_argument("--lr", type=_positive(float), default=None, help="initial step size")
+    g.add_argument("--momentum", type=_nonneg(float), default=None)
+    g.add_argument("--clip-norm", type=_nonneg(float), default=None, help="gradient L2-norm clip (0: off)")
+    g.add_argument("--clip-value", type=_nonneg(float), default=None, help="element-wise gradient clip (0: off)")
+    g.add_argument("--lr-decay", type=_positive(float), default=None, help="decay factor")
+    g.add_argument("--decay-at", type=_ints, default=None, help="comma-separated iterations to decay the step size at")
+    g.add_argument("--plateau-patience", type=_nonneg(int), default=None,
+                   help="validations without improvement before a decay (0: off)")
+    g.add_argument("--noise", default=None,
+                   help="input noise curriculum: 'paper', 'none' or ITER:STD,ITER:STD,...")
+    g.add_argument("--validate-every", type=_nonneg(int), default=None, help="iterations between validations (0: never)")
+    g.add_argument("--val-horizon", type=_positive(int), default=None, help="forecast frames scored in validation")
+    g.add_argument("--checkpoint-every", type=_nonneg(int), default=None, help="iterations between checkpoints")
+    g.add_argument("--max-seconds", type=_nonneg(float), default=0.0, help="stop after this wall time (0: no limit)")
+    g.add_argument("--seed", type=int, default=0, help="seed of the initialisation and the window sampler")
+    g.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def _noise_schedule(spec: str) -> tuple[tuple[int, float], ...]:
+    from ..train import PAPER_NOISE_SCHEDULE
+
+    if spec == "paper":
+        return PAPER_NOISE_SCHEDULE
+    if spec == "none":
+        return ()
+    out = []
+    for item in spec.split(","):
+        try:
+            it, std = item.split(":")
+            out.append((int(it), float(std)))
+        except ValueError:
+            raise MocapCLIError(f"--noise {spec!r}: expected 'paper', 'none' or ITER:STD,... (bad item {item!r})") from None
+    return tuple(out)
+
+
+def _settings(args: argparse.Namespace) -> dict[str, Any]:
+    s = dict(CONFIGS[args.config])
+    for key in list(s):
+        v = getattr(args, key, None)
+        if v is not None:
+            s[key] = v
+    s["residual"] = (args.model == "rgru") if args.residual is None else bool(args.residual)
+    s["own_predictions"] = (args.model == "rgru") if args.own_predictions is None else bool(args.own_predictions)
+    s["noise_schedule"] = _noise_schedule(s.pop("noise"))
+    if not 0.0 <= args.dropout < 1.0:
+        raise MocapCLIError(f"--dropout must be in [0, 1), got {args.dropout}")
+    return s
+
+
+def _spec_summary(spec: Mapping[str, Any]) -> dict[str, Any]:
+    return {"class": spec["class"], "config": spec["config"]}
+
+
+def run_train(args: argparse.Namespace) -> int:
+    import torch
+
+    from srnn_envs.mocap.data import NormStats, mocap_graph
+
+    from ..baselines import build_model, model_spec
+    from ..motion import MotionWindows, closed_loop_loss
+    from ..train import TrainConfig, Trainer, load_checkpoint
+
+    torch.set_num_threads(int(os.environ.get("SRNN_THREADS", "1")))
+    s = _settings(args)
+    rank0 = int(os.environ.get("RANK", "0")) == 0
+    out = Path(args.out)
+    ck_path = out / "checkpoint.pt"
+    resuming = bool(args.resume and ck_path.exists())
+
+    data, source = load_training_frames(args, quiet=not rank0)
+    if resuming:
+        previous = load_checkpoint(ck_path)
+        extra = previous.get("extra", {})
+        if extra.get("task") != "mocap":
+            raise MocapCLIError(f"{ck_path}: not a mocap checkpoint (task {extra.get('task')!r})")
+        stats = NormStats.load(extra["stats"])
+    else:
+        stats = NormStats.fit(list(data.values()))
+    graph = mocap_graph(stats)
+    torch.manual_seed(args.seed)
+    model = build_model(args.model, graph, s["size"], residual=s["residual"], dropout=args.dropout)
+    spec = model_spec(model)
+    if resuming and _spec_summary(extra["spec"]) != _spec_summary(spec):
+        raise MocapCLIError(
+            f"{ck_path} holds a {extra.get('model')} {_spec_summary(extra['spec'])}, but the options ask for "
+            f"{args.model} {_spec_summary(spec)}; resume with the options of the first run"
+        )
+    seqs = motion_sequences(data, stats, graph, args.odd_phase)
+    if s["own_predictions"]:
+        length = s["seed_frames"] + s["train_horizon"] - 1
+        loss_fn = closed_loop_loss(graph, s["seed_frames"])
+        bptt = 0  # the closed-loop window is one chunk
+    else:
+        length, loss_fn, bptt = s["seq_length"], None, s["bptt"]
+    sampler = MotionWindows(graph, seqs, length, s["batch_size"], source=source["source"])
+    validate = None
+    if s["validate_every"]:
+        val = ProtocolWindows(load_test_frames(args), args.subject, args.actions, stats, graph)
+        validate = make_validator(val, min(s["val_horizon"], val.horizon))
+    cfg = TrainConfig(
+        iterations=s["iterations"], batch_size=s["batch_size"], optimizer=s["optimizer"], lr=s["lr"],
+        momentum=s["momentum"], clip_norm=s["clip_norm"], clip_value=s["clip_value"], lr_decay=s["lr_decay"],
+        decay_at=tuple(s["decay_at"]), plateau_patience=s["plateau_patience"], noise_schedule=s["noise_schedule"],
+        bptt=bptt, validate_every=s["validate_every"], checkpoint_every=s["checkpoint_every"], out_dir=str(out),
+        seed=args.seed, progress=not args.no_progress, resume=bool(args.resume), max_seconds=args.max_seconds,
+    )
+    settings = {k: (list(v) if isinstance(v, tuple) else v) for k, v in s.items()}
+    settings["noise_schedule"] = [list(p) for p in s["noise_schedule"]]
+    extra = {
+        "task": "mocap", "model": args.model, "spec": spec, "stats": stats.to_dict(), "actions": list(args.actions),
+        "subject": args.subject, "odd_phase": bool(args.odd_phase), "settings": settings, **source,
+    }
+    if rank0:
+        n_params = sum(p.numel() for p in model.parameters())
+        print(f"mocap train: {args.model} ({s['size']}, residual={s['residual']}, own predictions="
+              f"{s['own_predictions']}), {n_params} parameters; {len(seqs)} training sequences from "
+              f"{source['source']} subjects {','.join(source['train_subjects'])}, held out {args.subject}; "
+              f"{stats.size} normalised dimensions; windows of {length} frames, batch {s['batch_size']}, "
+              f"{cfg.optimizer} lr {cfg.lr}", file=sys.stderr)
+    trainer = Trainer(model, cfg, sampler, loss_fn=loss_fn, validate=validate, extra=extra)
+    start_it = trainer.iteration
+    t0 = time.perf_counter()
+    history = trainer.fit()
+    wall = time.perf_counter() - t0
+    if rank0:
+        vals = [r["val_loss"] for r in history if "val_loss" in r]
+        last = history[-1] if history else {}
+        summary = {
+            "model": args.model, "iterations": trainer.iteration, "resumed_from": start_it,
+            "wall_s": round(wall, 2), "train_loss": last.get("train_loss"),
+            "val_loss": vals[-1] if vals else None, "best_val_loss": min(vals) if vals else None,
+            "checkpoint": str(ck_path), "metrics": str(out / "metrics.jsonl"),
+        }
+        print(f"mocap train: {trainer.iteration} iterations ({trainer.iteration - start_it} this run, {wall:.1f} s), "
+              f"checkpoint {ck_path}")
+        print(json.dumps(summary))
+    return 0
+
+
+# ----------------------------------------------------------------------------------------------------- predictors
+def _parse_predictors(args: argparse.Namespace) -> list[tuple[str, str | None]]:
+    """(name, checkpoint) pairs: ``NAME=CHECKPOINT`` inline, else the ``--checkpoint``s in order, for the
+    predictors that need one."""
+    names = args.predictor or ["zero-velocity"]
+    ckpts = list(args.checkpoint or [])
+    pairs: list[tuple[str, str | None]] = []
+    for item in names:
+        name, _, inline = item.partition("=")
+        name = name.strip()
+        if name not in PREDICTORS:
+            raise MocapCLIError(f"--predictor {name!r}: unknown predictor; choose from {list(PREDICTORS)}")
+        if name == "zero-velocity":
+            if inline:
+                raise MocapCLIError("--predictor zero-velocity takes no checkpoint")
+            pairs.append((name, None))
+            continue
+        if inline:
+            pairs.append((name, inline))
+        elif ckpts:
+            pairs.append((name, ckpts.pop(0)))
+        else:
+            raise MocapCLIError(f"--predictor {name} needs a trained model: add --checkpoint PATH (or {name}=PATH)")
+    if ckpts:
+        raise MocapCLIError(f"{len(ckpts)} --checkpoint(s) left without a predictor: {ckpts}")
+    return pairs
+
+
+def load_predictor(name: str, checkpoint: str | None, args: argparse.Namespace, cache: dict) -> tuple[Any, Any, dict]:
+    """(model, NormStats, checkpoint extra) for one predictor. Zero-velocity uses statistics fitted on the
+    training subjects of the data source (cached)."""
+    from srnn_envs.mocap.data import NormStats, mocap_graph
+
+    from ..baselines import build_model, model_from_spec
+    from ..train import load_checkpoint
+
+    if checkpoint is None:
+        if "stats" not in cache:
+            data, _ = load_training_frames(args, quiet=True)
+            cache["stats"] = NormStats.fit(list(data.values()))
+        stats = cache["stats"]
+        return build_model(name, mocap_graph(stats)).eval(), stats, {}
+    ck = load_checkpoint(checkpoint)
+    extra = ck.get("extra") or {}
+    if extra.get("task") != "mocap" or "spec" not in extra or "stats" not in extra:
+        raise MocapCLIError(f"{checkpoint}: not a checkpoint of `srnn train --task mocap` (no mocap model spec)")
+    if extra.get("model") != name:
+        raise MocapCLIError(f"{checkpoint}: holds a {extra.get('model')!r} model, not {name!r}")
+    stats = NormStats.load(extra["stats"])
+    model = model_from_spec(extra["spec"])
+    model.load_state_dict(ck["model"])
+    if extra.get("source") == "synthetic" and _root(args) is not None:
+        print(f"note: {checkpoint} was trained on the synthetic source; evaluating on real data", file=sys.stderr)
+    return model.eval(), stats, extra
+
+
+def evaluate_predictors(args: argparse.Namespace, pairs: Sequence[tuple[str, str | None]], keep_forecasts: bool = False) -> list[dict[str, Any]]:
+    """Every predictor on the held-out subject's standard windows: ``[{"predictor", "label", "checkpoint",
+    "mean": {action: (H,) error}, "forecasts": (W, H, 99) (when asked), "windows"}]``."""
+    from srnn_envs.mocap.data import mocap_graph
+    from srnn_envs.mocap.metrics import euler_error, mean_over_windows
+
+    test = load_test_frames(args)
+    cache: dict = {}
+    counts: dict[str, int] = {}
+    for name, _ in pairs:
+        counts[name] = counts.get(name, 0) + 1
+    results = []
+    for name, ck in pairs:
+        model, stats, extra = load_predictor(name, ck, args, cache)
+        graph = mocap_graph(stats)
+        windows = ProtocolWindows(test, args.subject, args.actions, stats, graph, args.seed_frames, args.horizon)
+        raw = forecast_raw(model, windows, args.horizon)
+        errs = np.stack([euler_error(raw[i], windows.truth[i], windows.columns[i]) for i in range(raw.shape[0])])
+        mean = {a: mean_over_windows(errs[[i for i, b in enumerate(windows.actions) if b == a]]) for a in args.actions}
+        label = name if counts[name] == 1 else f"{name}:{Path(ck).parent.name if ck else ''}"
+        row = {"predictor": name, "label": label, "checkpoint": ck, "mean": mean, "windows": windows}
+        if keep_forecasts:
+            row["forecasts"] = raw
+        results.append(row)
+    return results
+
+
+# ----------------------------------------------------------------------------------------------------- evaluate
+def _add_eval_common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--predictor", action="append", default=None, metavar="NAME[=CHECKPOINT]",
+                   help=f"a predictor, repeatable: {', '.join(PREDICTORS)}; trained ones need a checkpoint "
+                        "(inline NAME=PATH or the next --checkpoint); default zero-velocity")
+    p.add_argument("--checkpoint", action="append", default=None,
+                   help="checkpoint of `srnn train --task mocap`, paired in order with the --predictor(s) that "
+                        "need one")
+    _add_data_arguments(p)
+    p.add_argument("--seed-frames", type=_positive(int), default=50, help="seed frames per window (default 50)")
+    p.add_argument("--horizon", type=_positive(int), default=100, help="forecast frames per window (default 100)")
+
+
+def _add_evaluate_arguments(p: argparse.ArgumentParser) -> None:
+    p.description = "Evaluate motion forecasters on the standard Human3.6M test windows (Euler-angle error)."
+    _add_eval_common(p)
+    p.add_argument("--json", action="store_true", help="print one JSON object on the last line")
+
+
+def _errors_json(mean: Mapping[str, np.ndarray]) -> dict[str, dict[str, float]]:
+    from srnn_envs.mocap.metrics import at_horizons
+
+    return {a: {str(ms): round(v, 6) for ms, v in at_horizons(e).items()} for a, e in mean.items()}
+
+
+def run_evaluate(args: argparse.Namespace) -> int:
+    import torch
+
+    from srnn_envs.mocap.metrics import at_horizons, format_table
+
+    torch.set_num_threads(int(os.environ.get("SRNN_THREADS", "1")))
+    pairs = _parse_predictors(args)
+    t0 = time.perf_counter()
+    results = evaluate_predictors(args, pairs)
+    source = "synthetic" if _root(args) is None else str(_root(args))
+    print(f"mocap evaluate: subject {args.subject}, {source}, {len(results[0]['windows'].windows)} windows "
+          f"({args.seed_frames} seed frames, {args.horizon} forecast), {time.perf_counter() - t0:.1f} s")
+    if len(results) == 1:
+        r = results[0]
+        print(format_table({a: at_horizons(e) for a, e in r["mean"].items()}, title=r["label"]))
+    else:
+        for a in args.actions:
+            print()
+            print(format_table({r["label"]: at_horizons(r["mean"][a]) for r in results}, title=a))
+    if args.json:
+        objs = [{"predictor": r["label"], "subject": args.subject, "errors": _errors_json(r["mean"])} for r in results]
+        print(json.dumps(objs[0] if len(objs) == 1 else {"subject": args.subject, "results": objs}))
+    return 0
+
+
+# ------------------------------------------------------------------------------------------------------- render
+def _add_render_arguments(p: argparse.ArgumentParser) -> None:
+    p.description = "A forecast GIF beside the ground truth and an error-vs-horizon plot."
+    _add_eval_common(p)
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--gif-action", default=None, help="action of the GIF window (default: the first of --actions)")
+    p.add_argument("--window", type=int, default=0, help="index (0-7) of the GIF's test window within the action")
+
+
+def run_render(args: argparse.Namespace) -> int:
+    import torch
+
+    from srnn_envs.mocap import skeleton
+
+    torch.set_num_threads(int(os.environ.get("SRNN_THREADS", "1")))
+    pairs = _parse_predictors(args)
+    action = args.gif_action or args.actions[0]
+    if action not in args.actions:
+        raise MocapCLIError(f"--gif-action {action!r} is not among --actions {args.actions}")
+    if not 0 <= args.window < 8:
+        raise MocapCLIError(f"--window must be 0..7 (the 8 standard windows of an action), got {args.window}")
+    results = evaluate_predictors(args, pairs, keep_forecasts=True)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    plot = out / "error_vs_horizon.png"
+    skeleton.plot_error_vs_horizon({r["label"]: r["mean"] for r in results}, plot)
+    print(f"wrote {plot}")
+    for r in results:
+        w = r["windows"]
+        idx = [i for i, a in enumerate(w.actions) if a == action][args.window]
+        path = out / f"forecast_{r['label'].replace(':', '_')}_{action}_{args.window}.gif"
+        skeleton.render_gif(r["forecasts"][idx], w.truth[idx], path)
+        print(f"wrote {path}")
+    return 0
+
+
+# ----------------------------------------------------------------------------------------------------- register
+def _guard(command: str, fn):
+    def run(args: argparse.Namespace) -> int:
+        from srnn_envs.mocap.data import H36MFormatError
+        from srnn_envs.stgraph import STGraphError
+
+        try:
+            return fn(args)
+        except (MocapCLIError, H36MFormatError, STGraphError, FileNotFoundError, KeyError, ValueError) as err:
+            msg = err.args[0] if isinstance(err, KeyError) and err.args else err
+            print(f"srnn {command} --task mocap: error: {msg}", file=sys.stderr)
+            return 2
+
+    return run
+
+
+def register(registry: dict) -> None:
+    registry["train"]["mocap"] = (_add_train_arguments, _guard("train", run_train))
+    registry["evaluate"]["mocap"] = (_add_evaluate_arguments, _guard("evaluate", run_evaluate))
+    registry["render"]["mocap"] = (_add_render_arguments, _guard("render", run_render))
