@@ -26,7 +26,7 @@ from gymnasium import spaces
 
 from .stgraph import STGraph, STGraphError, STSequence, obs_key
 
-__all__ = ["SequenceBank", "EpisodeState", "STGraphTask", "STGraphEnv", "obs_key"]
+__all__ = ["SequenceBank", "EpisodeState", "STGraphTask", "STGraphEnv", "obs_key", "batch_action", "ARRAY_ACTION_KEY"]
 
 
 class SequenceBank:
@@ -234,10 +234,23 @@ def _unbatch(tree: Mapping[str, np.ndarray]) -> dict[str, Any]:
     return {k: (v[0].copy() if isinstance(v, np.ndarray) and v.ndim > 0 else v) for k, v in tree.items()}
 
 
+#: key under which a task's hooks receive an action that is a plain array (a Box action space, not a Dict)
+ARRAY_ACTION_KEY = "action"
+
+
+def batch_action(action: Any, batched: bool = False) -> dict[str, np.ndarray]:
+    """An env action -> the dict of (B, ...) arrays the task hooks read: a Dict action keeps its keys, an array
+    action (Box, Discrete, ...) is passed under :data:`ARRAY_ACTION_KEY`. ``batched``: the action already has B."""
+    if isinstance(action, Mapping):
+        return {k: np.asarray(v) if batched else np.asarray(v)[None] for k, v in action.items()}
+    if isinstance(action, (np.ndarray, list, tuple, int, float, np.number)):
+        a = np.asarray(action)
+        return {ARRAY_ACTION_KEY: a if batched else a[None]}
+    raise TypeError(f"action must be a dict keyed like the action space or an array, got {type(action).__name__}")
+
+
 def _batch_action(action: Any) -> dict[str, np.ndarray]:
-    if not isinstance(action, Mapping):
-        raise TypeError(f"action must be a dict keyed like the action space, got {type(action).__name__}")
-    return {k: np.asarray(v)[None] for k, v in action.items()}
+    return batch_action(action)
 
 
 class STGraphEnv(gym.Env):

@@ -18,7 +18,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from gymnasium.utils import seeding
 
-from .core import EpisodeState, STGraphTask
+from .core import EpisodeState, STGraphTask, batch_action
 from .stgraph import STGraph
 
 __all__ = ["STGraphVectorEnv"]
@@ -60,11 +60,11 @@ class STGraphVectorEnv(VectorEnv):
         obs = self.task.observe(self._state)
         return obs, {"sequence": self._state.seq.copy(), "start": self._state.start.copy()}
 
-    def step(self, actions: Mapping[str, np.ndarray]):
+    def step(self, actions: Mapping[str, np.ndarray] | np.ndarray):
         if not self._started:
             raise RuntimeError("step() called before reset(); call reset() first")
         resetting = self._needs_reset.copy()
-        reward, terminated, info = self.task.step_batch(self._state, {k: np.asarray(v) for k, v in actions.items()})
+        reward, terminated, info = self.task.step_batch(self._state, batch_action(actions, batched=True))
         if resetting.any():
             slots = np.flatnonzero(resetting)
             self.task.reset_slots(self._state, slots, self._np_random, None)

@@ -1,0 +1,326 @@
+"""``srnn/ManeuverAnticipation-v0``: driver maneuver anticipation on the Brain4Cars st-graph.
+
+``gymnasium.make("srnn/ManeuverAnticipation-v0", data_root=None, fold=0, split="train", folds="stratified")``
+plays the sequences of one split of one cross-validation fold; without ``data_root`` (and without
+``$SRNN_BRAIN4CARS_ROOT``) a synthetic source with the release's shapes is used. ``make_vector_env(num_envs, ...)``
+is the native batched version (``gymnasium.make_vec(..., vectorization_mode="vector_entry_point")``).
+
+The contract shared with ``srnn/HighwayManeuver-v0`` (same observation keys and action):
+
+- observation: ``spaces.Dict`` in the house layout (:mod:`srnn_envs.core`) of the st-graph of
+  :mod:`srnn_envs.driving.graph`: ``node:driver`` (1, 1) = 1, ``node:inside`` (1, F_in), ``node:outside``
+  (1, F_out), ``edge:driver-inside`` (1, 1 + F_in), ``edge:driver-outside`` (1, 1 + F_out), and ``node_mask:*`` /
+  ``edge_mask:*`` (MultiBinary, all ones). Brain4Cars: F_in = 9, F_out = 4.
+- action: ``Box(0, 1, (5,), float32)``, the probability of each maneuver in MANEUVERS order (straight, left lane
+  change, right lane change, left turn, right turn). The env divides by the sum (a zero vector counts as uniform).
+- reward: ``reward="correct"`` (default): 1.0 when the most likely maneuver of the action is the sequence's
+  maneuver, else 0.0; ``"probability"``: the probability given to it; ``"log_probability"``: its log (floored at
+  log 1e-6). Every step is labelled with the sequence's maneuver (the anticipation target).
+- info of each step: ``label`` (int, the maneuver index), ``time_to_maneuver`` (seconds from this step to the
+  maneuver: ``(T - 1 - t) * step_seconds`` for 0-based step t of a T-step sequence, so the last observation is
+  0 s before the maneuver and, for Brain4Cars' T = 7, step t = 1 is 4.0 s), ``correct`` (bool),
+  ``probability`` (the normalised probability of the label), ``target:driver`` and ``t``. The reset info has
+  ``sequence`` (index in the split), ``id`` (``"<class>:<index in its file>"``), ``label``, ``length``.
+
+One episode is one sequence, one step per observation (0.8 s in the release).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+from gymnasium import spaces
+
+from ..core import ARRAY_ACTION_KEY, EpisodeState, STGraphEnv, STGraphTask
+from ..stgraph import STGraphError
+from .brain4cars import (
+    BRAIN4CARS_FEATURE_NAMES,
+    MANEUVERS,
+    STEP_SECONDS,
+    ManeuverDataError,
+    ManeuverDataset,
+    load_maneuver_dataset,
+    released_split,
+    resolve_root,
+)
+from .folds import fold_splits, stratified_holdout
+from .graph import DRIVER, maneuver_graph, maneuver_to_sequence
+
+__all__ = [
+    "SETTINGS",
+    "SPLITS",
+    "REWARDS",
+    "RELEASE_CLASS_COUNTS",
+    "synthetic_maneuver_dataset",
+    "load_source",
+    "split_indices",
+    "ManeuverTask",
+    "ManeuverEnv",
+    "make_env",
+    "make_vector_env",
+]
+
+#: the paper's three settings: the classes whose sequences are used (straight is always in)
+SETTINGS: dict[str, tuple[str, ...]] = {
+    "lane": ("end_action", "lchange", "rchange"),
+    "turns": ("end_action", "lturn", "rturn"),
+    "all": MANEUVERS,
+}
+#: "train"/"test": the fold's split; "fit"/"val": the training split cut into a fitting part and a stratified
+#: validation part (thresholds and early stopping are chosen on "val", never on "test"); "all": every sequence
+SPLITS = ("train", "test", "fit", "val", "all")
+REWARDS = ("correct", "probability", "log_probability")
+RELEASE_CLASS_COUNTS: dict[str, int] = {"end_action": 235, "lchange": 124, "rchange": 123, "lturn": 58, "rturn": 55}
+
+
+# ------------------------------------------------------------------------------------------ synthetic source
+def synthetic_maneuver_dataset(
+    sequences: int = 200, steps: int = 7, seed: int = 0, noise: float = 0.15
+) -> ManeuverDataset:
+    """A synthetic data set with the release's shapes (13 features: 9 inside, 4 outside; ``steps`` steps of
+    0.8 s) and class proportions, whose signals depend on the class and grow as the maneuver approaches.
+
+    Inside (face) features: bins 0-1 rise for left maneuvers, 2-3 for right ones (the driver looks to that side),
+    bins 4-7 are noise, feature 8 (a head-yaw-like angle) drifts negative / positive. Outside features: the lane on
+    the side of a lane change is present, turns happen at intersections and slow down; straight driving has
+    random lanes, few intersections and now and then a distracting glance. A signal's strength ramps as
+    ``((t + 1) / T) ** 1.5`` times a per-sequence gain, so late steps are easier than early ones.
+    """
+    if sequences < len(MANEUVERS):
+        raise ValueError(f"synthetic_maneuver_dataset: sequences must be >= {len(MANEUVERS)}, got {sequences}")
+    if steps < 1:
+        raise ValueError(f"synthetic_maneuver_dataset: steps must be >= 1, got {steps}")
+    rng = np.random.default_rng(seed)
+    total = sum(RELEASE_CLASS_COUNTS.values())
+    counts = [max(1, int(round(sequences * RELEASE_CLASS_COUNTS[c] / total))) for c in MANEUVERS]
+    counts[0] += sequences - sum(counts)
+    feats: list[np.ndarray] = []
+    labels: list[int] = []
+    ramp = ((np.arange(steps) + 1.0) / steps) ** 1.5  # (T,)
+    for ci, (cls, n) in enumerate(zip(MANEUVERS, counts)):
+        for _ in range(n):
+            gain = rng.uniform(0.5, 1.5)
+            side = {"lchange": -1, "lturn": -1, "rchange": 1, "rturn": 1}.get(cls, 0)
+            if side == 0 and rng.random() < 0.25:  # a straight sequence with a glance to one side
+                side, gain = int(rng.choice([-1, 1])), rng.uniform(0.2, 0.6)
+            x = np.zeros((steps, 13))
+            face = np.clip(0.25 + noise * rng.normal(size=(steps, 8)), 0.0, 1.0)
+            if side < 0:
+                face[:, 0:2] += 0.6 * gain * ramp[:, None]
+            elif side > 0:
+                face[:, 2:4] += 0.6 * gain * ramp[:, None]
+            x[:, :8] = np.clip(face, 0.0, 1.0)
+            x[:, 8] = 4.0 * side * gain * ramp + 1.5 * rng.normal(size=steps)
+            turn = cls in ("lturn", "rturn")
+            left_lane = 1.0 if cls == "lchange" or rng.random() < 0.5 else 0.0
+            right_lane = 1.0 if cls == "rchange" or rng.random() < 0.5 else 0.0
+            inter = 1.0 if (turn and rng.random() < 0.9) or (not turn and rng.random() < 0.15) else 0.0
+            speed0 = rng.uniform(0.5, 1.0) if not turn else rng.uniform(0.3, 0.6)
+            speed = speed0 - (0.25 * gain * ramp if turn else 0.0) + 0.03 * rng.normal(size=steps)
+            x[:, 9], x[:, 10], x[:, 11] = left_lane, right_lane, inter
+            x[:, 12] = np.clip(speed, 0.0, None)
+            feats.append(x.astype(np.float32))
+            labels.append(ci)
+    return ManeuverDataset(feats, np.array(labels), 9, MANEUVERS, BRAIN4CARS_FEATURE_NAMES, [], STEP_SECONDS,
+                           f"synthetic(sequences={sequences}, steps={steps}, seed={seed})")
+
+
+def load_source(data_root: str | None = None, synthetic: Mapping[str, Any] | None = None) -> ManeuverDataset:
+    """The real data set under ``data_root`` (or ``$SRNN_BRAIN4CARS_ROOT``), else the synthetic one."""
+    root = resolve_root(data_root)
+    if root is None:
+        return synthetic_maneuver_dataset(**dict(synthetic or {}))
+    return load_maneuver_dataset(root)
+
+
+def split_indices(
+    dataset: ManeuverDataset, split: str = "train", fold: int = 0, folds: str = "stratified", k: int = 5,
+    seed: int = 0, setting: str = "all", data_root: str | None = None, val_fraction: float = 0.2,
+) -> np.ndarray:
+    """Indices into ``dataset`` of one split of one fold (see :data:`SPLITS`), restricted to ``setting``'s classes.
+
+    ``folds="stratified"``: :func:`~srnn_envs.driving.folds.fold_splits` (k folds, ``seed``); ``"released"``: the
+    authors' split read from ``data_root/rnn_splits/all/fold_<fold + 1>`` (needs the real data).
+    """
+    if split not in SPLITS:
+        raise ValueError(f"split must be one of {SPLITS}, got {split!r}")
+    if setting not in SETTINGS:
+        raise ValueError(f"setting must be one of {sorted(SETTINGS)}, got {setting!r}")
+    missing = [c for c in SETTINGS[setting] if c not in dataset.classes]
+    if missing:
+        raise ValueError(f"setting {setting!r} needs classes {missing}, which the data set {dataset.source} lacks")
+    keep = np.isin(dataset.labels, [dataset.classes.index(c) for c in SETTINGS[setting]])
+    if split == "all":
+        return np.flatnonzero(keep)
+    if folds == "stratified":
+        splits = fold_splits(dataset.labels, k, seed)
+        if not 0 <= fold < k:
+            raise ValueError(f"fold must be in [0, {k}), got {fold}")
+        train, test = splits[fold]
+    elif folds == "released":
+        root = resolve_root(data_root)
+        if root is None:
+            raise ManeuverDataError("folds='released' reads the authors' split: give data_root (the Brain4Cars folder)")
+        rs = released_split(dataset, root, fold=f"fold_{fold + 1}")
+        train, test = rs.train, rs.test
+    else:
+        raise ValueError(f"folds must be 'stratified' or 'released', got {folds!r}")
+    train = train[keep[train]]
+    test = test[keep[test]]
+    if split == "train":
+        return train
+    if split == "test":
+        return test
+    fit, val = stratified_holdout(train, dataset.labels, val_fraction, seed)
+    return fit if split == "fit" else val
+
+
+# ------------------------------------------------------------------------------------------ the task
+class ManeuverTask(STGraphTask):
+    """Batched episode logic: one episode is one sequence of ``dataset.subset(indices)``.
+
+    Args:
+        dataset: the maneuver data set.
+        indices: the sequences to play (default: all).
+        stats: (mean, std) arrays (F,) to z-score features with (the env passes training-split statistics).
+        reward: one of :data:`REWARDS`.
+    """
+
+    metadata = {"render_modes": []}
+
+    def __init__(
+        self, dataset: ManeuverDataset, indices: Sequence[int] | np.ndarray | None = None,
+        stats: tuple[np.ndarray, np.ndarray] | None = None, reward: str = "correct",
+    ) -> None:
+        if reward not in REWARDS:
+            raise ValueError(f"reward must be one of {REWARDS}, got {reward!r}")
+        idx = np.arange(len(dataset)) if indices is None else np.asarray(indices, dtype=np.int64)
+        if len(idx) == 0:
+            raise STGraphError(f"{dataset.source}: the chosen split holds no sequence")
+        self.dataset = dataset.subset(idx)
+        self.indices = idx
+        self.reward_kind = reward
+        self.classes = tuple(dataset.classes)
+        self.step_seconds = float(dataset.step_seconds)
+        self.stats = stats
+        graph = maneuver_graph(dataset.n_inside, dataset.n_outside, len(self.classes))
+        mean, std = stats if stats is not None else (None, None)
+        seqs = [
+            maneuver_to_sequence(graph, x, int(y), {"id": sid, "label": int(y)}, mean, std)
+            for x, y, sid in zip(self.dataset.features, self.dataset.labels, self.dataset.ids)
+        ]
+        super().__init__(graph, seqs, source=dataset.source)
+
+    def build_action_space(self) -> spaces.Space:
+        return spaces.Box(0.0, 1.0, (len(self.classes),), np.float32)
+
+    def reward_and_info(
+        self, state: EpisodeState, action: Mapping[str, np.ndarray], targets: Mapping[str, np.ndarray]
+    ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        if ARRAY_ACTION_KEY not in action:
+            raise TypeError(f"action must be an array of {len(self.classes)} maneuver probabilities, got a dict")
+        B, C = state.seq.shape[0], len(self.classes)
+        a = np.asarray(action[ARRAY_ACTION_KEY], dtype=np.float64)
+        if a.shape != (B, C):
+            raise ValueError(f"action has shape {a.shape[1:] if a.ndim else ()}, expected ({C},) maneuver probabilities")
+        if not np.all(np.isfinite(a)) or np.any(a < 0):
+            raise ValueError("action must hold finite, non-negative maneuver probabilities")
+        s = a.sum(axis=1, keepdims=True)
+        p = np.where(s > 0, a / np.where(s > 0, s, 1.0), 1.0 / C)
+        y = targets[DRIVER][:, 0].astype(np.int64)
+        p_y = p[np.arange(B), y]
+        correct = p.argmax(axis=1) == y
+        if self.reward_kind == "correct":
+            reward = correct.astype(np.float64)
+        elif self.reward_kind == "probability":
+            reward = p_y.copy()
+        else:
+            reward = np.log(np.maximum(p_y, 1e-6))
+        ttm = np.round((state.length - 1 - state.t).astype(np.float64) * self.step_seconds, 9)
+        info = {
+            "label": y, "time_to_maneuver": ttm, "correct": correct, "probability": p_y,
+            f"target:{DRIVER}": targets[DRIVER],
+        }
+        return reward, info
+
+    def episode_meta(self, state: EpisodeState, b: int) -> dict[str, Any]:
+        meta = super().episode_meta(state, b)
+        meta["maneuver"] = self.classes[meta["label"]]
+        return meta
+
+
+class ManeuverEnv(STGraphEnv):
+    """Driver maneuver anticipation on the Brain4Cars st-graph.
+
+    ## Description
+    One episode is one maneuver sequence (Brain4Cars: the 7 observations of the 5.6 s before the maneuver, one
+    step per 0.8 s). At each step the agent sees the inside (face) and outside (lanes, intersection, speed)
+    observations as the driver / inside / outside st-graph and gives the probability of each maneuver. The
+    evaluation (:mod:`srnn_envs.driving.metrics`) turns the per-step probabilities into the paper's precision,
+    recall and time-to-maneuver.
+
+    ## Observation Space
+    ``Dict``: ``node:driver`` Box (1, 1) (the constant 1), ``node:inside`` Box (1, F_in), ``node:outside``
+    Box (1, F_out), ``edge:driver-inside`` Box (1, 1 + F_in), ``edge:driver-outside`` Box (1, 1 + F_out), masks
+    ``node_mask:*`` / ``edge_mask:*`` MultiBinary (all ones). Features are z-scored with the statistics of the
+    fold's training split unless ``normalize=False``.
+
+    ## Action Space
+    ``Box(0, 1, (5,), float32)``: the probability of straight, left lane change, right lane change, left turn,
+    right turn (normalised by the env).
+
+    ## Rewards
+    ``reward="correct"``: 1 when the most likely maneuver is the sequence's, else 0 (``"probability"``,
+    ``"log_probability"``: the probability of the true maneuver, its log).
+
+    ## Episode End
+    Terminates after the sequence's last observation (the step just before the maneuver); never truncates.
+
+    ## Arguments
+    ``data_root`` (None: ``$SRNN_BRAIN4CARS_ROOT`` or the synthetic source), ``fold`` (0-based), ``split``
+    (train, test, fit, val, all), ``folds`` ("stratified" k-fold with ``k`` and ``seed``, or "released": the
+    authors' split), ``setting`` (all, lane, turns: which classes' sequences), ``reward``, ``normalize``,
+    ``val_fraction`` (the validation share of the training split for fit / val), ``synthetic`` (kwargs of
+    :func:`synthetic_maneuver_dataset`), ``dataset`` (a :class:`ManeuverDataset` to use instead of loading).
+
+    ## Version History
+    * v0: initial version
+    """
+
+    @property
+    def dataset(self) -> ManeuverDataset:
+        return self.task.dataset  # type: ignore[attr-defined]
+
+
+def _build_task(
+    data_root: str | None = None, fold: int = 0, split: str = "train", folds: str = "stratified", k: int = 5,
+    seed: int = 0, setting: str = "all", reward: str = "correct", normalize: bool = True, val_fraction: float = 0.2,
+    synthetic: Mapping[str, Any] | None = None, dataset: ManeuverDataset | None = None,
+) -> ManeuverTask:
+    data = dataset if dataset is not None else load_source(data_root, synthetic)
+    kw = dict(fold=fold, folds=folds, k=k, seed=seed, setting=setting, data_root=data_root, val_fraction=val_fraction)
+    idx = split_indices(data, split, **kw)
+    stats = None
+    if normalize:
+        # statistics of the fitting sequences only: the training split, less the validation part when the env
+        # plays fit / val, so nothing of a held-out sequence leaks into the features
+        ref = split_indices(data, "fit" if split in ("fit", "val") else ("all" if split == "all" else "train"), **kw)
+        allx = np.concatenate([data.features[i] for i in ref], axis=0).astype(np.float64)
+        mean = allx.mean(axis=0)
+        std = allx.std(axis=0)
+        stats = (mean.astype(np.float32), np.where(std > 1e-8, std, 1.0).astype(np.float32))
+    return ManeuverTask(data, idx, stats, reward)
+
+
+def make_env(render_mode: str | None = None, **kwargs: Any) -> ManeuverEnv:
+    """Entry point of ``srnn/ManeuverAnticipation-v0``; kwargs as in :class:`ManeuverEnv` (Arguments)."""
+    return ManeuverEnv(_build_task(**kwargs), render_mode=render_mode)
+
+
+def make_vector_env(num_envs: int = 1, **kwargs: Any):
+    """Vector entry point: :class:`~srnn_envs.vector.STGraphVectorEnv` over the same task."""
+    from ..vector import STGraphVectorEnv
+
+    kwargs.pop("render_mode", None)
+    return STGraphVectorEnv(_build_task(**kwargs), num_envs)
