@@ -86,3 +86,143 @@ def test_own_predictions_log_the_closed_loop_loss(tmp_path: Path) -> None:
     assert "closed_loss" in rows[0]
     ck = torch.load(tmp_path / "run" / "checkpoint.pt", weights_only=False)
     assert ck["extra"]["settings"]["own_predictions"] and ck["extra"]["spec"]["config"]["residual"]
+
+
+# ------------------------------------------------------------------------------------------------------ evaluate
+def evaluate(*args: str) -> int:
+    return main(["evaluate", "--task", "mocap", "--synthetic", *ACTIONS, *args])
+
+
+def direct_zero_velocity(actions: list[str]) -> dict[str, dict[str, float]]:
+    """The zero-velocity row computed straight from metrics.py and protocol.py."""
+    from srnn_envs.mocap.data import NormStats, synthetic_h36m
+    from srnn_envs.mocap.metrics import at_horizons, euler_error, evaluation_ground_truth, mean_over_windows
+    from srnn_envs.mocap.protocol import protocol_windows
+
+    stats = NormStats.fit(list(synthetic_h36m(["S1", "S6", "S7", "S8", "S9", "S11"], actions).values()))
+    test = synthetic_h36m(["S5"], actions)
+    out = {}
+    for a in actions:
+        errs = []
+        for w in protocol_windows(test, "S5", a):
+            last = evaluation_ground_truth(w.seed[-1:], stats)
+            errs.append(euler_error(np.repeat(last, w.target.shape[0], axis=0), evaluation_ground_truth(w.target, stats)))
+        out[a] = {str(k): v for k, v in at_horizons(mean_over_windows(errs)).items()}
+    return out
+
+
+def test_zero_velocity_json_equals_direct_computation(capsys) -> None:
+    assert evaluate("--predictor", "zero-velocity", "--json") == 0
+    out = capsys.readouterr().out
+    obj = last_json(out)
+    assert set(obj) == {"predictor", "subject", "errors"}
+    assert obj["predictor"] == "zero-velocity" and obj["subject"] == "S5"
+    assert list(obj["errors"]) == ["walking", "eating"]
+    ref = direct_zero_velocity(["walking", "eating"])
+    for a, row in ref.items():
+        assert list(obj["errors"][a]) == HORIZONS
+        for ms, v in row.items():
+            # the env plays float32 observations; the metric itself is float64
+            assert obj["errors"][a][ms] == pytest.approx(v, abs=1e-5), (a, ms)
+    assert "walking" in out and "1000" in out  # the table is printed above the JSON line
+
+
+def test_every_predictor_evaluates(trained, capsys) -> None:
+    args = ["--predictor", "zero-velocity"]
+    for name, ck in trained.items():
+        args += ["--predictor", name, "--checkpoint", str(ck)]
+    assert evaluate(*args, "--json") == 0
+    obj = last_json(capsys.readouterr().out)
+    assert obj["subject"] == "S5"
+    assert [r["predictor"] for r in obj["results"]] == ["zero-velocity", *trained]
+    for r in obj["results"]:
+        assert set(r) == {"predictor", "subject", "errors"}
+        for a in ("walking", "eating"):
+            assert list(r["errors"][a]) == HORIZONS
+            assert all(np.isfinite(v) and v >= 0 for v in r["errors"][a].values())
+    # trained models predict something other than the last frame
+    zv = obj["results"][0]["errors"]["walking"]
+    assert any(r["errors"]["walking"] != zv for r in obj["results"][1:])
+
+
+def test_inline_checkpoint_and_duplicate_labels(trained, capsys) -> None:
+    ck = str(trained["erd"])
+    assert evaluate("--predictor", f"erd={ck}", "--predictor", "erd", "--checkpoint", ck, "--json") == 0
+    obj = last_json(capsys.readouterr().out)
+    a, b = obj["results"]
+    assert a["predictor"] == b["predictor"] == "erd:erd"
+    assert a["errors"] == b["errors"]
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--predictor", "gpt"], "unknown predictor"),
+        (["--predictor", "srnn"], "needs a trained model"),
+        (["--predictor", "zero-velocity", "--checkpoint", "x.pt"], "left without a predictor"),
+        (["--predictor", "zero-velocity=x.pt"], "takes no checkpoint"),
+        (["--predictor", "srnn", "--checkpoint", "/nonexistent/checkpoint.pt"], "no such checkpoint"),
+    ],
+)
+def test_bad_evaluate_arguments(args, message, capsys) -> None:
+    assert evaluate(*args) == 2
+    err = capsys.readouterr().err
+    assert "srnn evaluate --task mocap: error:" in err and message in err
+
+
+def test_checkpoint_of_another_model_is_refused(trained, capsys, tmp_path) -> None:
+    assert evaluate("--predictor", "srnn", "--checkpoint", str(trained["erd"])) == 2
+    assert "holds a 'erd' model, not 'srnn'" in capsys.readouterr().err
+    junk = tmp_path / "junk.pt"
+    junk.write_text("not a checkpoint")
+    assert evaluate("--predictor", "srnn", "--checkpoint", str(junk)) == 2
+    assert "not a readable checkpoint" in capsys.readouterr().err
+
+
+def test_bad_train_arguments(tmp_path, capsys) -> None:
+    assert train(tmp_path / "a", "--train-subjects", "S1,S5") == 2
+    assert "is held out" in capsys.readouterr().err
+    assert train(tmp_path / "b", "--noise", "lots") == 2
+    assert "--noise 'lots'" in capsys.readouterr().err
+    assert train(tmp_path / "c", "--model", "erd", "--zero-init") == 2
+    assert "--zero-init needs --residual" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        train(tmp_path / "d", "--model", "zero-velocity")
+    assert "invalid choice" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        train(tmp_path / "e", "--iterations", "0")
+    assert "expected a value > 0" in capsys.readouterr().err
+    rc = main(["train", "--task", "mocap", "--config", "tiny", "--data-root", str(tmp_path / "nowhere"), "--out", str(tmp_path / "f")])
+    assert rc == 2 and "no such directory" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------------------------------------- real file format
+def write_h36m_root(root: Path, subjects: list[str], actions: list[str]) -> None:
+    """A root in the real layout (ROOT/dataset/S{n}/{action}_{k}.txt, 99 comma-separated values per line)."""
+    from srnn_envs.mocap.data import synthetic_h36m
+
+    for (s, a, k), frames in synthetic_h36m(subjects, actions, frames=500).items():
+        d = root / "dataset" / s
+        d.mkdir(parents=True, exist_ok=True)
+        np.savetxt(d / f"{a}_{k}.txt", frames, delimiter=",", fmt="%.8f")
+
+
+def test_real_layout_missing_files_need_skip_missing(tmp_path, capsys) -> None:
+    root = tmp_path / "h36m"
+    write_h36m_root(root, ["S1", "S5"], ["walking", "eating"])
+    write_h36m_root(root, ["S6"], ["walking"])
+    base = ["train", "--task", "mocap", "--config", "tiny", "--no-progress", "--data-root", str(root),
+            "--train-subjects", "S1,S6", "--actions", "walking,eating", "--iterations", "2"]
+    assert main([*base, "--out", str(tmp_path / "a")]) == 2
+    err = capsys.readouterr().err
+    assert "2 training file(s) missing" in err and "S6/eating_1.txt" in err and "--skip-missing" in err
+    assert main([*base, "--skip-missing", "--out", str(tmp_path / "b")]) == 0
+    assert "training without them: S6/eating_1, S6/eating_2" in capsys.readouterr().err
+    ck = torch.load(tmp_path / "b" / "checkpoint.pt", weights_only=False)
+    assert ck["extra"]["source"] == "h36m" and ck["extra"]["missing"] == [["S6", "eating", 1], ["S6", "eating", 2]]
+    rc = main(["evaluate", "--task", "mocap", "--data-root", str(root), "--train-subjects", "S1", "--actions",
+               "walking,eating", "--predictor", "srnn", "--checkpoint", str(tmp_path / "b" / "checkpoint.pt"), "--json"])
+    assert rc == 0 and set(last_json(capsys.readouterr().out)["errors"]) == {"walking", "eating"}
+    rc = main(["evaluate", "--task", "mocap", "--data-root", str(root), "--subject", "S11", "--predictor", "zero-velocity",
+               "--train-subjects", "S1", "--actions", "walking"])
+    assert rc == 2 and "S11/walking_1.txt: no such file" in capsys.readouterr().err

@@ -283,6 +283,9 @@ def _add_train_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--own-predictions", action=argparse.BooleanOptionalAction, default=None,
                    help="train closed loop on the model's own predictions; default on for rgru, off otherwise")
     p.add_argument("--dropout", type=float, default=0.0, help="dropout before the output layer")
+    p.add_argument("--zero-init", action=argparse.BooleanOptionalAction, default=None,
+                   help="residual models: initialise the output layer to zero, so training starts from the "
+                        "zero-velocity baseline (default on with --residual)")
     p.add_argument("--out", required=True, help="output folder: metrics.jsonl, checkpoint.pt")
     p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.pt when it exists")
     _add_data_arguments(p)
@@ -339,10 +342,24 @@ def _settings(args: argparse.Namespace) -> dict[str, Any]:
             s[key] = v
     s["residual"] = (args.model == "rgru") if args.residual is None else bool(args.residual)
     s["own_predictions"] = (args.model == "rgru") if args.own_predictions is None else bool(args.own_predictions)
+    s["zero_init"] = s["residual"] if args.zero_init is None else bool(args.zero_init)
+    if s["zero_init"] and not s["residual"]:
+        raise MocapCLIError("--zero-init needs --residual (a zero output layer predicts the input frame only then)")
     s["noise_schedule"] = _noise_schedule(s.pop("noise"))
     if not 0.0 <= args.dropout < 1.0:
         raise MocapCLIError(f"--dropout must be in [0, 1), got {args.dropout}")
     return s
+
+
+def zero_output_layers(model) -> None:
+    """Zero the output layer(s) of a residual model: its first forecast is the zero-velocity baseline's."""
+    import torch
+
+    heads = list(model.heads.values()) if hasattr(model, "heads") else [model.head]
+    with torch.no_grad():
+        for h in heads:
+            h.weight.zero_()
+            h.bias.zero_()
 
 
 def _spec_summary(spec: Mapping[str, Any]) -> dict[str, Any]:
@@ -377,6 +394,8 @@ def run_train(args: argparse.Namespace) -> int:
     graph = mocap_graph(stats)
     torch.manual_seed(args.seed)
     model = build_model(args.model, graph, s["size"], residual=s["residual"], dropout=args.dropout)
+    if s["zero_init"]:
+        zero_output_layers(model)
     spec = model_spec(model)
     if resuming and _spec_summary(extra["spec"]) != _spec_summary(spec):
         raise MocapCLIError(
@@ -395,6 +414,11 @@ def run_train(args: argparse.Namespace) -> int:
     if s["validate_every"]:
         val = ProtocolWindows(load_test_frames(args), args.subject, args.actions, stats, graph)
         validate = make_validator(val, min(s["val_horizon"], val.horizon))
+        if rank0:
+            zv = validate(build_model("zero-velocity", graph))
+            print(f"mocap train: validation = mean Euler error over the first {min(s['val_horizon'], val.horizon)} "
+                  f"forecast frames of {args.subject}'s {len(val.windows)} test windows; zero-velocity gives {zv:.4f}",
+                  file=sys.stderr)
     cfg = TrainConfig(
         iterations=s["iterations"], batch_size=s["batch_size"], optimizer=s["optimizer"], lr=s["lr"],
         momentum=s["momentum"], clip_norm=s["clip_norm"], clip_value=s["clip_value"], lr_decay=s["lr_decay"],
