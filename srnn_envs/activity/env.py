@@ -1,0 +1,285 @@
+"""CAD-120 activity detection and anticipation as a Gymnasium env: ``srnn/ActivityAnticipation-v0``.
+
+Built on :class:`~srnn_envs.core.STGraphTask` (one video = one episode, one segment = one step), so the single env
+(:class:`ActivityEnv`) and the native batched vector env (:class:`ActivityVectorEnv`) share one episode logic.
+No torch here.
+
+Sources: the real release read by :func:`~srnn_envs.activity.loader.load_cad120` when ``data_root`` (or the
+``SRNN_CAD120_ROOT`` environment variable) names a folder, else the synthetic videos of
+:func:`~srnn_envs.activity.synthetic.generate_videos` (the default: no download needed).
+
+Leave-one-subject-out: ``fold`` names the held-out subject (its name, e.g. ``"S3"``, or its index in the sorted
+subject list); ``split="test"`` plays that subject's videos, ``split="train"`` every other subject's; with
+``fold=None`` the split must be ``"all"`` (every video).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+from gymnasium import spaces
+
+from ..core import EpisodeState, STGraphEnv, STGraphTask
+from ..stgraph import STSequence, obs_key
+from ..vector import STGraphVectorEnv
+from .graph import MODES, NEXT_SUFFIX, activity_graph, video_to_sequence
+from .loader import AFFORDANCES, SUB_ACTIVITIES, Video, load_cad120, resolve_root
+from .synthetic import generate_videos
+
+__all__ = [
+    "ACTION_FORMATS",
+    "SPLITS",
+    "ActivityTask",
+    "ActivityEnv",
+    "ActivityVectorEnv",
+    "select_fold",
+    "load_videos",
+    "make_env",
+    "make_vector_env",
+]
+
+ACTION_FORMATS = ("dict", "multidiscrete")
+SPLITS = ("all", "train", "test")
+_SYNTHETIC_KEYS = {"subjects", "videos_per_subject", "seed", "signal", "informative", "world_seed"}
+
+
+def load_videos(data_root: str | None = None, synthetic: Mapping[str, Any] | None = None,
+                include_unlisted: bool = False) -> list[Video]:
+    """The real videos under ``data_root`` (or ``SRNN_CAD120_ROOT``), else the synthetic ones (``synthetic`` are
+    keyword arguments of :func:`generate_videos`)."""
+    root = resolve_root(data_root)
+    if root is not None:
+        if synthetic:
+            raise ValueError("synthetic= options apply to the synthetic source only; a data_root was given")
+        return load_cad120(root, include_unlisted=include_unlisted).videos
+    syn = dict(synthetic or {})
+    unknown = set(syn) - _SYNTHETIC_KEYS
+    if unknown:
+        raise ValueError(f"synthetic: unknown option(s) {sorted(unknown)}; known {sorted(_SYNTHETIC_KEYS)}")
+    return generate_videos(**syn)
+
+
+def select_fold(videos: Sequence[Video], fold: str | int | None, split: str) -> list[Video]:
+    """The videos of one leave-one-subject-out split (see the module docstring)."""
+    if split not in SPLITS:
+        raise ValueError(f"split must be one of {SPLITS}, got {split!r}")
+    if fold is None:
+        if split != "all":
+            raise ValueError(f"split={split!r} needs a fold (the held-out subject); use split='all' without a fold")
+        return list(videos)
+    if split == "all":
+        raise ValueError("a fold was given: choose split='train' (other subjects) or split='test' (the held-out one)")
+    subjects = sorted({v.subject for v in videos if v.subject is not None})
+    missing = [v.video_id for v in videos if v.subject is None]
+    if missing:
+        raise ValueError(f"folds need a subject for every video; no subject for {missing[:5]} (subjects.tsv?)")
+    if isinstance(fold, (int, np.integer)) and not isinstance(fold, bool):
+        if not 0 <= fold < len(subjects):
+            raise ValueError(f"fold index {fold} out of range: {len(subjects)} subjects {subjects}")
+        subject = subjects[int(fold)]
+    else:
+        subject = str(fold)
+        if subject not in subjects:
+            raise ValueError(f"fold {subject!r} is not a subject of this source; subjects: {subjects}")
+    out = [v for v in videos if (v.subject == subject) == (split == "test")]
+    if not out:
+        raise ValueError(f"fold {subject!r}, split {split!r} holds no video")
+    return out
+
+
+class ActivityTask(STGraphTask):
+    """Detection / anticipation / multitask labelling of CAD-120 videos over the human-object st-graph.
+
+    Targets per mode are those of :func:`~srnn_envs.activity.graph.video_to_sequence`; a label of -1 (padded
+    object slot, or the next-segment label of a video's last segment) is never scored.
+    """
+
+    def __init__(
+        self,
+        videos: Sequence[Video],
+        mode: str = "detection",
+        max_objects: int = 5,
+        action_format: str = "dict",
+        source: str = "cad120",
+    ) -> None:
+        if mode not in MODES:
+            raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+        if action_format not in ACTION_FORMATS:
+            raise ValueError(f"action_format must be one of {ACTION_FORMATS}, got {action_format!r}")
+        self.mode = mode
+        self.action_format = action_format
+        self.max_objects = int(max_objects)
+        graph = activity_graph(max_objects)
+        seqs = [video_to_sequence(v, graph, mode) for v in videos]
+        self.sequences: list[STSequence] = seqs
+        # (action key, target key, node type) of every labelled output
+        self.outputs: list[tuple[str, str, str]] = []
+        suffixes = {"detection": [""], "anticipation": [""], "multitask": ["", NEXT_SUFFIX]}[mode]
+        for suffix in suffixes:
+            for t in ("human", "object"):
+                self.outputs.append((obs_key("node", t + suffix), t + suffix, t))
+        super().__init__(graph, seqs, source=source)
+
+    # ------------------------------------------------------------------ spaces
+    def build_observation_space(self) -> spaces.Dict:
+        """The base Dict; feature Boxes get the bounds [0, 1] when every feature of the source lies there (the
+        release's features are binary), else they stay unbounded."""
+        base = super().build_observation_space()
+        parts = list(self.bank.nodes.values()) + list(self.bank.edges.values())
+        if not all(float(a.min(initial=0.0)) >= 0.0 and float(a.max(initial=0.0)) <= 1.0 for a in parts):
+            return base
+        d = {}
+        for k, sp in base.spaces.items():
+            d[k] = spaces.Box(0.0, 1.0, sp.shape, np.float32) if isinstance(sp, spaces.Box) else sp
+        return spaces.Dict(d)
+
+    def build_action_space(self) -> spaces.Space:
+        n = {t: len(self.graph.nodes_of_type(t)) for t in ("human", "object")}
+        classes = {"human": len(SUB_ACTIVITIES), "object": len(AFFORDANCES)}
+        if self.action_format == "dict":
+            return spaces.Dict(
+                {k: spaces.MultiDiscrete(np.full(n[t], classes[t], dtype=np.int64)) for k, _, t in self.outputs}
+            )
+        nvec = np.concatenate([np.full(n[t], classes[t], dtype=np.int64) for _, _, t in self.outputs])
+        return spaces.MultiDiscrete(nvec)
+
+    def split_flat_action(self, flat: np.ndarray) -> dict[str, np.ndarray]:
+        """A (B, K) flat MultiDiscrete action -> the dict form keyed like the outputs."""
+        flat = np.asarray(flat)
+        want = int(self.action_space.shape[0])  # type: ignore[index]
+        if flat.ndim != 2 or flat.shape[1] != want:
+            raise ValueError(f"flat action: expected {want} labels per env, got shape {flat.shape[1:]}")
+        out, i = {}, 0
+        for k, _, t in self.outputs:
+            n = len(self.graph.nodes_of_type(t))
+            out[k] = flat[:, i : i + n]
+            i += n
+        return out
+
+    # ------------------------------------------------------------------ reward
+    def reward_and_info(
+        self, state: EpisodeState, action: Mapping[str, np.ndarray], targets: Mapping[str, np.ndarray]
+    ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """Reward = number of correct labels (unmasked nodes with a target >= 0) over every output of the mode.
+
+        Info per output ``<key>`` in {human, object, human:next, object:next}: ``target:<key>`` (B, N) labels,
+        ``correct:<key>`` and ``scored:<key>`` counts; ``object_ids`` (B, M) the file object id in each slot
+        (-1 for padding), stable over the episode.
+        """
+        B = state.seq.shape[0]
+        reward = np.zeros(B, dtype=np.float64)
+        info: dict[str, np.ndarray] = {}
+        for akey, tkey, t in self.outputs:
+            if akey not in action:
+                raise KeyError(f"action has no entry {akey!r}; expected keys {[k for k, _, _ in self.outputs]}")
+            a = np.asarray(action[akey])
+            y = targets[tkey]
+            if a.shape != y.shape:
+                raise ValueError(f"action[{akey!r}]: expected shape {y.shape[1:]} per env, got {a.shape[1:]}")
+            valid = self.bank.node_mask[t][state.seq] & (y >= 0)
+            correct = ((a == y) & valid).sum(axis=1)
+            reward += correct
+            info[f"target:{tkey}"] = y.copy()
+            info[f"correct:{tkey}"] = correct
+            info[f"scored:{tkey}"] = valid.sum(axis=1)
+        info["object_ids"] = np.stack([self.bank.meta[int(i)]["object_ids"] for i in state.seq])
+        return reward, info
+
+    def episode_meta(self, state: EpisodeState, b: int) -> dict[str, Any]:
+        meta = super().episode_meta(state, b)
+        meta["object_ids"] = np.array(meta["object_ids"], copy=True)
+        return meta
+
+
+class ActivityEnv(STGraphEnv):
+    """CAD-120 activity detection / anticipation: one episode is one video, one step is one segment.
+
+    ## Description
+    The paper's human-object st-graph (Jain et al., CVPR 2016, Figure 3; Koppula et al.'s features): a human node
+    and up to ``max_objects`` object nodes. At step t the agent sees segment t's features and labels the human's
+    sub-activity (10 classes) and every object's affordance (12 classes): those of segment t (``detection``), of
+    segment t+1 (``anticipation``), or both (``multitask``).
+
+    ## Observation Space
+    ``Dict``: ``node:human`` (1, 630), ``node:object`` (M, 180), ``edge:human-object`` (M, 400),
+    ``edge:object-object`` (M(M-1)/2, 200; absent when M = 1; the mean of the two directed release vectors),
+    ``edge:human/temporal`` (1, 160), ``edge:object/temporal`` (M, 40) (segment t-1 to t; zeros at t = 0), and a
+    ``node_mask:``/``edge_mask:`` MultiBinary per type. Objects fill the first slots in increasing file id;
+    padded slots are zeros with mask 0.
+
+    ## Action Space
+    ``action_format="dict"``: ``node:human`` MultiDiscrete([10]), ``node:object`` MultiDiscrete([12] * M);
+    multitask adds ``node:human:next`` and ``node:object:next`` (the next segment's labels).
+    ``action_format="multidiscrete"``: the same labels flattened in that order into one MultiDiscrete (what
+    stable-baselines3's algorithms accept). Labels of padded slots are ignored.
+
+    ## Rewards
+    The number of correct labels of the step over every scored node (unmasked, target >= 0).
+
+    ## Episode End
+    Terminates after the video's last segment; never truncates. In anticipation the last segment has no next
+    segment: it is still a step, with nothing scored (reward 0).
+
+    ## Arguments
+    ``mode`` ("detection" | "anticipation" | "multitask"), ``data_root`` (None: ``SRNN_CAD120_ROOT`` or the
+    synthetic source), ``fold`` (held-out subject name or index, None for all videos), ``split`` ("all" | "train"
+    | "test"), ``max_objects`` (object slots, default 5; a video with more objects is an error, nothing is
+    dropped), ``action_format``, ``include_unlisted`` (the release's unlisted segments, see the loader),
+    ``synthetic`` (options of the synthetic source), ``videos`` (pre-loaded videos instead of a source).
+
+    Info: reset gives ``video_id``, ``subject``, ``object_ids`` (stable file ids per slot, -1 = padding),
+    ``num_objects``; every step gives ``target:<key>``, ``correct:<key>``, ``scored:<key>``, ``object_ids``.
+
+    ## Version History
+    * v0: initial version
+    """
+
+    def step(self, action: Any):
+        task: ActivityTask = self.task  # type: ignore[assignment]
+        if task.action_format == "multidiscrete":
+            if self._needs_reset:
+                raise RuntimeError("step() called before reset() or after the episode ended; call reset() first")
+            action = {k: v[0] for k, v in task.split_flat_action(np.asarray(action)[None]).items()}
+        return super().step(action)
+
+
+class ActivityVectorEnv(STGraphVectorEnv):
+    """B slots of one :class:`ActivityTask`, stepped together (NEXT_STEP autoreset)."""
+
+    def step(self, actions: Any):
+        task: ActivityTask = self.task  # type: ignore[assignment]
+        if task.action_format == "multidiscrete":
+            actions = task.split_flat_action(np.asarray(actions))
+        return super().step(actions)
+
+
+def _task(
+    mode: str = "detection",
+    data_root: str | None = None,
+    fold: str | int | None = None,
+    split: str = "all",
+    max_objects: int = 5,
+    action_format: str = "dict",
+    include_unlisted: bool = False,
+    synthetic: Mapping[str, Any] | None = None,
+    videos: Sequence[Video] | None = None,
+) -> ActivityTask:
+    if videos is not None and (data_root is not None or synthetic):
+        raise ValueError("give either videos= or a source (data_root= / synthetic=), not both")
+    pool = list(videos) if videos is not None else load_videos(data_root, synthetic, include_unlisted)
+    root = resolve_root(data_root) if videos is None else None
+    chosen = select_fold(pool, fold, split)
+    source = f"cad120 {root}" if root else "cad120 synthetic"
+    return ActivityTask(chosen, mode=mode, max_objects=max_objects, action_format=action_format, source=source)
+
+
+def make_env(render_mode: str | None = None, **kwargs: Any) -> ActivityEnv:
+    """Entry point of ``srnn/ActivityAnticipation-v0``; keyword arguments in :class:`ActivityEnv`'s docstring."""
+    return ActivityEnv(_task(**kwargs), render_mode=render_mode)
+
+
+def make_vector_env(num_envs: int = 1, **kwargs: Any) -> ActivityVectorEnv:
+    """Vector entry point: ``gymnasium.make_vec(..., vectorization_mode="vector_entry_point")``."""
+    kwargs.pop("render_mode", None)
+    return ActivityVectorEnv(_task(**kwargs), num_envs)
