@@ -1,0 +1,124 @@
+"""`srnn data check|train|evaluate --task cad120` on the synthetic default (tiny budgets) and on the real data."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from srnn_envs.activity.graph import activity_graph, video_to_sequence
+from srnn_envs.activity.synthetic import generate_videos
+from srnn_models.cli import main
+from srnn_models.tasks.cad120 import PUBLISHED, build_model, predict
+from srnn_models.train import TrainConfig
+
+
+def _last_json(capsys) -> dict:
+    out = capsys.readouterr().out.strip().split("\n")
+    return json.loads(out[-1]), "\n".join(out[:-1])
+
+
+def test_data_check_synthetic(capsys):
+    assert main(["data", "check", "--task", "cad120", "--json", "--no-progress"]) == 0
+    d, text = _last_json(capsys)
+    assert d["root"] == "synthetic" and d["videos"] == 96 and d["segments"] > 96 * 3
+    assert set(d["objects_histogram"]) <= {"1", "2", "3", "4", "5"} and sum(d["objects_histogram"].values()) == 96
+    assert "quirks: none" in text
+
+
+def test_evaluate_tiny_synthetic(tmp_path: Path, capsys):
+    out = tmp_path / "eval"
+    args = ["evaluate", "--task", "cad120", "--size", "tiny", "--iterations", "3", "--batch-size", "4",
+            "--folds", "S1", "--out", str(out), "--json", "--no-progress"]
+    assert main(args) == 0
+    d, text = _last_json(capsys)
+    assert d["folds"] == ["S1"] and d["source"] == "synthetic"
+    assert set(d["results"]) == {"srnn", "multitask", "no-edge"}
+    for v, r in d["results"].items():
+        assert len(r["folds"]) == 1
+        for key in ("detection/sub_activity", "detection/affordance", "anticipation/sub_activity", "anticipation/affordance"):
+            for way in ("f1_mean", "f1_of_means"):
+                m = r["mean"][key][way]["mean"]
+                assert 0.0 <= m <= 1.0
+                assert m == pytest.approx(np.mean([f[key][way] for f in r["folds"]]))
+        # anticipation scores one segment fewer per video than detection
+        n_det = sum(f["detection/sub_activity"]["count"] for f in r["folds"])
+        n_ant = sum(f["anticipation/sub_activity"]["count"] for f in r["folds"])
+        assert n_det - n_ant == sum(f["test_videos"] for f in r["folds"])
+    assert d["published"]["S-RNN"]["anticipation/affordance"] == 80.7
+    for name, row in PUBLISHED.items():
+        assert " ".join(f"{x:>12.1f}" for x in row) in text
+    assert "S-RNN w/o edgeRNNs (ours)" in text and "mean of per-class F1" in text and "last segment" in text
+    assert len(d["plots"]) == 12 and all(Path(p).read_bytes()[:4] == b"\x89PNG" for p in d["plots"])
+    assert json.loads((out / "results.json").read_text())["iterations"] == 3
+
+
+def test_evaluate_bad_fold_is_a_clear_error(capsys):
+    assert main(["evaluate", "--task", "cad120", "--folds", "S9", "--no-progress"]) == 2
+    assert "'S9' is not a subject" in capsys.readouterr().err
+
+
+def test_train_tiny_writes_a_checkpoint(tmp_path: Path, capsys):
+    args = ["train", "--task", "cad120", "--variant", "multitask", "--size", "tiny", "--iterations", "2",
+            "--fold", "S3", "--out", str(tmp_path / "run"), "--json", "--no-progress"]
+    assert main(args) == 0
+    d, _ = _last_json(capsys)
+    assert d["mode"] == "multitask" and d["fold"] == "S3" and Path(d["checkpoint"]).exists()
+    assert 0.0 <= d["anticipation/affordance"]["f1_mean"] <= 1.0
+    assert (tmp_path / "run" / "metrics.jsonl").read_text().count("\n") == 2
+
+
+def test_multitask_model_has_two_softmaxes_per_node_rnn():
+    g = activity_graph(3)
+    single = build_model("srnn", g, "tiny")
+    multi = build_model("multitask", g, "tiny")
+    noedge = build_model("no-edge", g, "tiny")
+    assert len(noedge.edge_rnns) == 0 and len(single.edge_rnns) == 4
+    assert multi.num_parameters() - single.num_parameters() == (32 + 1) * (10 + 12)  # one more linear head each
+    seqs = [video_to_sequence(v, g, "multitask") for v in generate_videos(1, 8, seed=3) if v.num_objects <= 3]
+    torch.manual_seed(0)
+    out = predict(multi, "multitask", seqs, g)
+    assert set(out["pred"]) == {"detection", "anticipation"}
+    total = sum(s.length for s in seqs)
+    assert out["pred"]["detection"]["object"].shape == (total, 3)
+    assert (out["true"]["anticipation"]["human"] == -1).sum() == len(seqs)  # the last segments
+    with pytest.raises(ValueError, match="variant must be one of"):
+        build_model("erd", g)
+
+
+def test_training_learns_the_synthetic_task():
+    """A few hundred tiny-model steps beat chance on a held-out synthetic subject (the labels are learnable)."""
+    from srnn_envs.activity.env import select_fold
+    from srnn_envs.activity.metrics import confusion_matrix, macro_scores
+    from srnn_models.tasks.cad120 import train_model
+
+    torch.manual_seed(0)
+    videos = generate_videos(subjects=2, videos_per_subject=16, seed=0)
+    g = activity_graph(5)
+    tr = [video_to_sequence(v, g, "detection") for v in select_fold(videos, "S2", "train")]
+    te = [video_to_sequence(v, g, "multitask") for v in select_fold(videos, "S2", "test")]
+    cfg = TrainConfig(iterations=120, batch_size=8, optimizer="adam", lr=3e-3, bptt=0, progress=False)
+    model, hist = train_model("srnn", "detection", tr, g, cfg, "tiny")
+    assert np.mean([h["train_loss"] for h in hist[-10:]]) < 0.6 * np.mean([h["train_loss"] for h in hist[:5]])
+    out = predict(model, "detection", te, g)
+    acc = macro_scores(confusion_matrix(out["true"]["detection"]["human"], out["pred"]["detection"]["human"], 10))
+    assert acc["accuracy"] > 0.5  # the majority class (moving) is about 30%
+
+
+@pytest.mark.realdata
+def test_data_check_real(real_data_root, capsys):
+    root = real_data_root("SRNN_CAD120_ROOT", "cad120")
+    assert main(["data", "check", "--task", "cad120", "--data-root", str(root), "--json", "--no-progress"]) == 0
+    d, text = _last_json(capsys)
+    assert d["videos"] > 0 and d["segments"] >= d["videos"]
+    assert sum(d["objects_histogram"].values()) == d["videos"]
+    assert set(d["sub_activity_counts"]) == {"reaching", "moving", "pouring", "eating", "drinking", "opening",
+                                             "placing", "closing", "null", "cleaning"}
+    assert "quirks of the release met" in text
+    if d["videos"] == 93:  # the development copy (subjects 1, 3, 4)
+        assert d["segments"] == 878 and d["objects_histogram"] == {"1": 27, "2": 38, "3": 18, "4": 6, "5": 4}
+        assert d["quirks"] == {"temporal_past_last_segment": 38, "unlisted_segments": 12, "subjects_without_video": 0}
+        assert d["videos_per_subject"] == {"S1": 31, "S3": 31, "S4": 31}
