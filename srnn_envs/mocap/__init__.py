@@ -19,6 +19,8 @@ from .data import (
     split_nodes,
     synthetic_h36m,
 )
+from .env import MocapForecastTask, ProtocolResult, evaluate_protocol, make_env, make_vector_env
+from .skeleton import forward_kinematics, plot_error_vs_horizon, render_gif
 
 __all__ = [
     "NODE_COLUMNS",
@@ -33,4 +35,12 @@ __all__ = [
     "mocap_graph",
     "split_nodes",
     "synthetic_h36m",
+    "MocapForecastTask",
+    "ProtocolResult",
+    "evaluate_protocol",
+    "make_env",
+    "make_vector_env",
+    "forward_kinematics",
+    "plot_error_vs_horizon",
+    "render_gif",
 ]

@@ -1,0 +1,609 @@
+"""``srnn/MocapForecast-v0``: Human3.6M motion forecasting as a closed-loop st-graph environment (no torch).
+
+One episode is one window of a 25 Hz exp-map sequence of the test subject: ``seed_frames`` ground-truth frames, then
+``horizon`` frames to forecast. The agent predicts the next frame at every step. During the seed frames the
+observation is the ground truth; from then on the env runs closed loop, exactly as the evaluation protocol does: the
+next observation is built from the agent's own prediction (its node features are the action, its temporal edges
+join the previous observation to it). ``protocol=True`` replays the standard test windows of
+:mod:`srnn_envs.mocap.protocol` in order, so a rollout gives the published error table
+(:func:`evaluate_protocol`, :func:`protocol_errors_from_episodes`).
+
+Time line of an episode (S = seed_frames, H = horizon, x_k the window's k-th frame, normalised):
+
+======================  ===============================  ================================  =====================
+step t                  observation                      action = prediction of            ``forecast_step``
+======================  ===============================  ================================  =====================
+0 .. S-2                ground truth x_t                 x_{t+1} (a seed frame)            -1
+S-1                     ground truth x_{S-1}             x_S (first target)                0
+S .. S+H-2              the action of step t-1           x_{t+1} (target t+1-S)            t+1-S
+======================  ===============================  ================================  =====================
+
+The episode has S + H - 1 steps and terminates after the last one. The standard protocol has S = 50, H = 100.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from typing import Any, Callable, Iterable, Mapping, Sequence
+
+import numpy as np
+from gymnasium import spaces
+
+from ..core import EpisodeState, STGraphEnv, STGraphTask
+from ..stgraph import obs_key
+from ..vector import STGraphVectorEnv
+from .data import (
+    ACTIONS,
+    N_COLUMNS,
+    TRAIN_SUBJECTS,
+    NormStats,
+    available_h36m,
+    downsample,
+    frames_to_sequence,
+    h36m_path,
+    join_nodes,
+    load_h36m,
+    mocap_graph,
+    resolve_root,
+    subject_name,
+    synthetic_h36m,
+)
+from .metrics import MS_FRAMES, at_horizons, euler_columns, evaluation_ground_truth, expmap_to_euler, mean_over_windows
+from .protocol import N_WINDOWS, protocol_windows, window_frames
+
+__all__ = [
+    "DEFAULT_ACTIONS",
+    "ALL_SUBJECTS",
+    "MocapForecastTask",
+    "MocapForecastEnv",
+    "MocapForecastVectorEnv",
+    "make_env",
+    "make_vector_env",
+    "ProtocolResult",
+    "evaluate_protocol",
+    "protocol_errors_from_episodes",
+    "step_euler_error",
+]
+
+#: The four actions of the S-RNN paper's table.
+DEFAULT_ACTIONS = ("walking", "eating", "smoking", "discussion")
+#: The seven subjects of the exp-map distribution (S5 is the standard test subject).
+ALL_SUBJECTS = ("S1", "S5", "S6", "S7", "S8", "S9", "S11")
+_RESET_OPTIONS = ("protocol", "window", "sequence", "start")
+
+
+def _parse_actions(actions: str | Iterable[str] | None) -> tuple[str, ...]:
+    if actions is None:
+        return DEFAULT_ACTIONS
+    if isinstance(actions, str):
+        actions = [a for a in actions.split(",")]
+    out = tuple(str(a).strip() for a in actions)
+    if not out:
+        raise ValueError("actions: give at least one action, e.g. actions=['walking']")
+    for a in out:
+        if a not in ACTIONS:
+            raise ValueError(f"actions: unknown action {a!r}; the Human3.6M actions are {', '.join(ACTIONS)}")
+    if len(set(out)) != len(out):
+        raise ValueError(f"actions: {list(out)} names an action twice")
+    return out
+
+
+def _positive_int(name: str, v: Any) -> int:
+    if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or int(v) < 1:
+        raise ValueError(f"{name} must be a positive integer, got {v!r}")
+    return int(v)
+
+
+def step_euler_error(pred: np.ndarray, gt: np.ndarray, columns: np.ndarray) -> np.ndarray:
+    """Euler-angle error of one frame per slot, batched: (B,) float64.
+
+    ``pred``, ``gt``: (B, 99) exp-map frames; ``columns``: (B, 99) bool, the window's scored columns
+    (:func:`~srnn_envs.mocap.metrics.euler_columns` of the window's ground truth). The same operations as
+    :func:`~srnn_envs.mocap.metrics.euler_error` on a whole window (slots sharing a column set are reduced together),
+    so a rollout reproduces the directly computed numbers (bit for bit on numpy 2: a lone slot is reduced as one
+    row of a 2-row block, because numpy sums a one-row block in another order than the rows of a window).
+    """
+    pe, ge = expmap_to_euler(pred), expmap_to_euler(gt)
+    pe[:, 0:6] = 0.0
+    ge[:, 0:6] = 0.0
+    out = np.zeros(pred.shape[0], dtype=np.float64)
+    masks, inverse = np.unique(np.asarray(columns, dtype=bool), axis=0, return_inverse=True)
+    inverse = np.asarray(inverse).reshape(-1)
+    for g, mask in enumerate(masks):
+        rows = np.flatnonzero(inverse == g)
+        idx = np.flatnonzero(mask)
+        block = rows if rows.size > 1 else np.repeat(rows, 2)
+        err = np.sqrt(np.sum((ge[block][:, idx] - pe[block][:, idx]) ** 2, axis=1))
+        out[rows] = err[: rows.size]
+    return out
+
+
+@dataclass(frozen=True)
+class _Episode:
+    """A protocol window as an episode: bank sequence, first frame, window index, the draw s."""
+
+    seq: int
+    start: int
+    window: int
+    action: str
+    subaction: int
+    draw: int
+
+
+class MocapForecastTask(STGraphTask):
+    """Batched episode logic of ``srnn/MocapForecast-v0`` (see the module docstring and :class:`MocapForecastEnv`).
+
+    Attributes useful to a caller: ``stats`` (the :class:`NormStats` in use), ``graph`` (``mocap_graph(stats)``),
+    ``actions``, ``subject``, ``seed_frames``, ``horizon``, ``windows`` (the protocol's episodes in order),
+    ``sequence_keys`` (``(subject, action, subaction)`` of every bank sequence), ``ground_truth`` (per bank
+    sequence the (T, 99) float64 frames as the evaluation sees them), ``stats_files`` (what the statistics were fitted
+    on).
+    """
+
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 25}
+
+    def __init__(
+        self,
+        actions: str | Iterable[str] | None = None,
+        data_root: str | os.PathLike | None = None,
+        subject: str | int = "S5",
+        seed_frames: int = 50,
+        horizon: int = 100,
+        protocol: bool = False,
+        stats: NormStats | Mapping[str, Any] | str | os.PathLike | None = None,
+        train_subjects: Iterable[str | int] | None = None,
+        source_seed: int = 0,
+        synthetic_frames: int = 1200,
+    ) -> None:
+        self.actions = _parse_actions(actions)
+        self.seed_frames = _positive_int("seed_frames", seed_frames)
+        self.horizon = _positive_int("horizon", horizon)
+        if not isinstance(protocol, (bool, np.bool_)):
+            raise ValueError(f"protocol must be True or False, got {protocol!r}")
+        self.subject = subject_name(subject)
+        self.root = resolve_root(data_root)
+        self.source = "synthetic" if self.root is None else str(self.root)
+        self.source_seed = int(source_seed)
+        self.synthetic_frames = _positive_int("synthetic_frames", synthetic_frames)
+
+        # ---- the test subject's sequences (50 Hz), then the normalisation statistics
+        data = self._load([self.subject], self.actions)
+        L = self.seed_frames + self.horizon
+        for key, raw in data.items():
+            n = downsample(raw).shape[0]
+            if n < L:
+                raise ValueError(
+                    f"{self._where(key)}: {n} frames at 25 Hz ({raw.shape[0]} at 50 Hz), but a window of "
+                    f"seed_frames={self.seed_frames} + horizon={self.horizon} needs {L}"
+                )
+        self.stats, self.stats_files = self._resolve_stats(stats, train_subjects)
+        graph = mocap_graph(self.stats)
+
+        # ---- one bank sequence per (action, subaction), 25 Hz (even frames)
+        keys, seqs, gts = [], [], []
+        for a in self.actions:
+            for sub in (1, 2):
+                key = (self.subject, a, sub)
+                x = downsample(data[key])
+                meta = {"subject": self.subject, "action": a, "subaction": sub, "file": self._where(key)}
+                keys.append(key)
+                seqs.append(frames_to_sequence(graph, self.stats, x, meta))
+                gts.append(evaluation_ground_truth(x, self.stats))
+        self.sequence_keys: tuple[tuple[str, str, int], ...] = tuple(keys)
+        self._frames25 = [len(g) for g in gts]
+        T = max(self._frames25)
+        self.ground_truth = np.zeros((len(gts), T, N_COLUMNS), dtype=np.float64)
+        for i, g in enumerate(gts):
+            self.ground_truth[i, : g.shape[0]] = g
+        super().__init__(graph, seqs, source=f"mocap {self.source} {self.subject}")
+
+        # ---- the standard test windows, in protocol order (8 per action)
+        self.windows: list[_Episode] = []
+        for a in self.actions:
+            for w in protocol_windows(data, self.subject, a, self.seed_frames, self.horizon):
+                seed_sl, _ = window_frames(w.start, self.seed_frames, self.horizon)
+                seq = keys.index((self.subject, a, w.subaction))
+                self.windows.append(_Episode(seq, seed_sl.start, w.index, a, w.subaction, w.start))
+        self._protocol_columns = np.stack([self._window_columns(w.seq, w.start) for w in self.windows])
+
+        self.protocol = bool(protocol)
+        self._cursor = 0
+        self._batch = 0
+        self._alloc(1)
+
+    # ------------------------------------------------------------------ data
+    def _where(self, key: tuple[str, str, int]) -> str:
+        if self.root is None:
+            return f"synthetic {key[0]} {key[1]}_{key[2]}"
+        return os.fspath(h36m_path(self.root, *key))
+
+    def _load(self, subjects: Sequence[str], actions: Sequence[str]) -> dict[tuple[str, str, int], np.ndarray]:
+        if self.root is None:
+            return synthetic_h36m(subjects, actions, seed=self.source_seed, frames=self.synthetic_frames)
+        return load_h36m(self.root, subjects, actions)
+
+    def _resolve_stats(
+        self, stats: Any, train_subjects: Iterable[str | int] | None
+    ) -> tuple[NormStats, tuple[str, ...]]:
+        if stats is not None:
+            if train_subjects is not None:
+                raise ValueError("give either stats= (a trained model's statistics) or train_subjects=, not both")
+            if isinstance(stats, NormStats):
+                return stats, ()
+            if isinstance(stats, (Mapping, str, os.PathLike)):
+                return NormStats.load(stats), ()
+            raise TypeError(f"stats must be a NormStats, its to_dict() or an .npz path, got {type(stats).__name__}")
+        if train_subjects is not None:
+            subjects = [subject_name(s) for s in train_subjects]
+            if not subjects:
+                raise ValueError("train_subjects: give at least one subject")
+            if self.subject in subjects:
+                raise ValueError(f"train_subjects: {subjects} includes the test subject {self.subject}")
+            data = self._load(subjects, self.actions)  # every named file must exist
+        elif self.root is None:
+            subjects = [s for s in ALL_SUBJECTS if s != self.subject]
+            data = self._load(subjects, self.actions)
+        else:
+            # a copy of the distribution may lack some files: use every file present of the other subjects, and
+            # say which (``stats_files`` and ``stats.meta``); name train_subjects= to require specific files
+            candidates = [s for s in ALL_SUBJECTS if s != self.subject]
+            present, missing = available_h36m(self.root, candidates, self.actions)
+            if not present:
+                raise FileNotFoundError(
+                    f"{self.root}: no training file for the normalisation statistics (looked for subjects "
+                    f"{candidates}, actions {list(self.actions)}); pass stats= or train_subjects="
+                )
+            data = {}
+            for key in present:
+                data[key] = load_h36m(self.root, [key[0]], [key[1]], [key[2]])[key]
+        files = tuple(self._where(k) for k in data)
+        st = NormStats.fit(list(data.values()))
+        st.meta.update({"source": self.source, "files": list(files), "test_subject": self.subject})
+        return st, files
+
+    def _window_columns(self, seq: int, start: int) -> np.ndarray:
+        """(99,) bool: the columns scored in the window starting at ``start`` (std of its target frames)."""
+        first = start + self.seed_frames
+        g = expmap_to_euler(self.ground_truth[seq, first : first + self.horizon])
+        mask = np.zeros(N_COLUMNS, dtype=bool)
+        mask[euler_columns(g)] = True
+        return mask
+
+    # ------------------------------------------------------------------ per-slot buffers
+    def _alloc(self, B: int) -> None:
+        if self._batch == B:
+            return
+        self._batch = B
+        g = self.graph
+        self._fed = {t.name: np.zeros((B, len(g.nodes_of_type(t.name)), t.features), np.float32) for t in g.node_types}
+        self._prev = {k: v.copy() for k, v in self._fed.items()}
+        self._columns = np.zeros((B, N_COLUMNS), dtype=bool)
+        self._window = np.full(B, -1, dtype=np.int64)
+
+    @property
+    def episode_length(self) -> int:
+        return self.seed_frames + self.horizon - 1
+
+    def rewind(self) -> None:
+        """Restart the protocol replay at its first window (a seeded reset does this)."""
+        self._cursor = 0
+
+    # ------------------------------------------------------------------ episodes
+    def reset_slots(
+        self, state: EpisodeState, slots: np.ndarray, rng: np.random.Generator, options: Mapping[str, Any] | None
+    ) -> None:
+        """Start new episodes in ``slots`` (in order).
+
+        Reset options: ``{"protocol": True}`` replays the standard windows from here on (from the first one when the
+        replay was off), ``{"protocol": False}`` goes back to random windows; ``{"window": i}`` continues the replay
+        at window i (slot k of a vector reset gets window i + k); ``{"sequence": i, "start": s}`` plays the window
+        of bank sequence i (see ``sequence_keys``) whose first seed frame is s (each optional, else drawn).
+        The replay mode persists over later resets (vector autoresets included).
+        """
+        self._alloc(state.seq.shape[0])
+        opts = dict(options or {})
+        unknown = sorted(set(opts) - set(_RESET_OPTIONS))
+        if unknown:
+            raise ValueError(f"unknown reset option(s) {unknown}; MocapForecast accepts {list(_RESET_OPTIONS)}")
+        if "protocol" in opts:
+            on = bool(opts["protocol"])
+            if on and not self.protocol:
+                self._cursor = 0
+            self.protocol = on
+        if "window" in opts:
+            w = opts["window"]
+            if isinstance(w, bool) or not isinstance(w, (int, np.integer)) or not 0 <= int(w) < len(self.windows):
+                raise ValueError(f"reset option 'window'={w!r}: expected an integer in [0, {len(self.windows)})")
+            self.protocol, self._cursor = True, int(w)
+        explicit = "sequence" in opts or "start" in opts
+        if explicit and self.protocol and ("protocol" in opts or "window" in opts):
+            raise ValueError("reset options: 'sequence'/'start' pick a random-mode window; do not combine them with 'protocol'/'window'")
+        L = self.episode_length
+        for b in np.asarray(slots):
+            if self.protocol and not explicit:
+                window = self._cursor % len(self.windows)
+                self._cursor += 1
+                seq, start = self.windows[window].seq, self.windows[window].start
+                self._columns[b] = self._protocol_columns[window]
+            else:
+                seq, start = self._draw(rng, opts)
+                window = -1
+                self._columns[b] = self._window_columns(seq, start)
+            state.seq[b], state.start[b], state.length[b], state.t[b] = seq, start, L, 0
+            self._window[b] = window
+        self.on_reset(state, np.asarray(slots))
+
+    def _draw(self, rng: np.random.Generator, opts: Mapping[str, Any]) -> tuple[int, int]:
+        n = len(self.sequence_keys)
+        if "sequence" in opts:
+            seq = opts["sequence"]
+            if isinstance(seq, bool) or not isinstance(seq, (int, np.integer)) or not 0 <= int(seq) < n:
+                raise ValueError(f"reset option 'sequence'={seq!r}: expected an integer in [0, {n}) (see sequence_keys)")
+            seq = int(seq)
+        else:
+            seq = int(rng.integers(n))
+        last = self._frames25[seq] - (self.seed_frames + self.horizon)
+        if "start" in opts:
+            s = opts["start"]
+            if isinstance(s, bool) or not isinstance(s, (int, np.integer)) or not 0 <= int(s) <= last:
+                raise ValueError(
+                    f"reset option 'start'={s!r}: sequence {self.sequence_keys[seq]} has {self._frames25[seq]} frames, "
+                    f"so a window of {self.seed_frames + self.horizon} frames starts in [0, {last}]"
+                )
+            return seq, int(s)
+        return seq, int(rng.integers(last + 1))
+
+    def on_reset(self, state: EpisodeState, slots: np.ndarray) -> None:
+        for k in self._fed:
+            self._fed[k][slots] = 0.0
+            self._prev[k][slots] = 0.0
+
+    def episode_meta(self, state: EpisodeState, b: int) -> dict[str, Any]:
+        meta = super().episode_meta(state, b)
+        w = int(self._window[b])
+        meta.update(
+            window=w,
+            draw=self.windows[w].draw if w >= 0 else -1,
+            seed_frames=self.seed_frames,
+            horizon=self.horizon,
+            first_target=int(state.start[b]) + self.seed_frames,
+        )
+        return meta
+
+    # ------------------------------------------------------------------ closed loop
+    def node_features(self, state: EpisodeState) -> dict[str, np.ndarray]:
+        idx = state.start + np.minimum(state.t, state.length - 1)
+        closed = (state.t >= self.seed_frames)[:, None, None]
+        return {k: np.where(closed, self._fed[k], v[state.seq, idx]) for k, v in self.bank.nodes.items()}
+
+    def edge_features(self, state: EpisodeState, nodes: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+        first = (state.t == 0)[:, None, None]
+        previous = {k: np.where(first, nodes[k], self._prev[k]) for k in nodes}  # x(-1) = x(0), as in training
+        return self.graph.default_edge_features(nodes, previous)
+
+    def on_step(self, state: EpisodeState, action: Mapping[str, np.ndarray]) -> None:
+        current = self.node_features(state)
+        for k in self._fed:
+            self._prev[k][...] = current[k]
+            self._fed[k][...] = action[obs_key("node", k)]
+
+    def _check_action(self, action: Mapping[str, np.ndarray], B: int) -> dict[str, np.ndarray]:
+        expected = {k: (B,) + sp.shape for k, sp in self.action_space.spaces.items()}
+        if set(action) != set(expected):
+            raise ValueError(
+                f"action keys {sorted(action)} do not match the action space {sorted(expected)} "
+                "(the predicted next frame per node type, normalised)"
+            )
+        out = {}
+        for k, shape in expected.items():
+            a = np.asarray(action[k], dtype=np.float32)
+            if a.shape != shape:
+                raise ValueError(f"action[{k!r}] has shape {a.shape[1:]}, expected {shape[1:]} (per slot)")
+            if not np.isfinite(a).all():
+                raise ValueError(f"action[{k!r}] holds a non-finite value (NaN or inf)")
+            out[k] = a
+        return out
+
+    def step_batch(self, state: EpisodeState, action: Mapping[str, np.ndarray]):
+        return super().step_batch(state, self._check_action(action, state.seq.shape[0]))
+
+    def reward_and_info(
+        self, state: EpisodeState, action: Mapping[str, np.ndarray], targets: Mapping[str, np.ndarray]
+    ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """Reward = minus the Euler-angle error of the predicted frame (the protocol's metric, float64)."""
+        idx = state.start + np.minimum(state.t, state.length - 1) + 1  # 25 Hz index of the predicted frame
+        pred = self.stats.unnormalize(
+            join_nodes({t: action[obs_key("node", t)] for t in self.graph.node_type_names}, self.stats, self.graph)
+        )
+        gt = self.ground_truth[state.seq, idx]
+        err = step_euler_error(pred, gt, self._columns)
+        k = state.t - (self.seed_frames - 1)
+        info: dict[str, np.ndarray] = {f"target:{t}": targets[t] for t in self.graph.node_type_names}
+        info.update(
+            euler_error=err,
+            frame=gt,
+            prediction=pred,
+            forecast_step=np.where(k >= 0, k, -1).astype(np.int64),
+            window=self._window.copy(),
+            frame_index=idx.astype(np.int64),
+        )
+        return -err, info
+
+
+# ---------------------------------------------------------------------------------------------------- the envs
+class MocapForecastEnv(STGraphEnv):
+    """Human3.6M motion forecasting, closed loop after the seed frames.
+
+    ## Description
+    One episode is one window of a 25 Hz exp-map sequence of ``subject``: ``seed_frames`` ground-truth frames, then
+    ``horizon`` forecast frames (see the module docstring for the time line). The st-graph is the paper's
+    (``env.unwrapped.stgraph``: torso, two arms, two legs; node types torso, arm, leg).
+
+    ## Observation Space
+    ``Dict``: ``node:torso`` (1, 18), ``node:arm`` (2, 10), ``node:leg`` (2, 8) normalised node features (sizes on
+    the real data), ``edge:<type>`` the concatenation edge features, and all-ones masks. During the seed frames the
+    features are the ground truth's; afterwards they are built from the agent's previous action.
+
+    ## Action Space
+    ``Dict`` of ``node:<type>`` -> Box (N, F) float32: the predicted next frame per node type, normalised with
+    ``env.unwrapped.task.stats`` (a trained model's statistics when ``stats=`` was given).
+
+    ## Rewards
+    Minus the Euler-angle error of the predicted frame against the ground truth (the protocol's metric, float64: the
+    prediction mapped back to 99 columns, Euler angles, columns 0-5 zeroed, the window's columns whose ground-truth
+    std over the forecast exceeds 1e-4). ``info``: ``euler_error``, ``frame`` (the ground truth, 99 columns, as the
+    evaluation sees it), ``prediction`` (the action in 99 columns), ``target:<type>`` (normalised ground truth),
+    ``forecast_step`` (k >= 0 when the action predicts forecast frame k, -1 during the seed), ``window`` (protocol
+    window index, -1 for a random window), ``frame_index`` (25 Hz index of the predicted frame).
+
+    ## Episode End
+    Terminates after ``seed_frames + horizon - 1`` steps (the prediction of the last forecast frame); never truncates.
+
+    ## Arguments
+    ``actions`` (names or a comma-separated string; default the paper's four), ``data_root`` (the folder holding
+    ``dataset/S*/``; None reads ``$SRNN_H36M_ROOT``, else the synthetic source), ``subject`` (default "S5"),
+    ``seed_frames`` (50), ``horizon`` (100), ``protocol`` (replay the standard test windows in order),
+    ``stats`` (NormStats, its dict or an .npz; default: fitted on the other subjects' frames of these actions),
+    ``train_subjects`` (fit on exactly these; every file must exist), ``source_seed`` and ``synthetic_frames`` (the
+    synthetic source), ``render_mode`` ("rgb_array": the current pose beside the ground truth).
+
+    Reset: ``reset(seed=...)`` draws random windows reproducibly and restarts the protocol replay at its first
+    window; options ``protocol``, ``window``, ``sequence``, ``start`` (:meth:`MocapForecastTask.reset_slots`).
+
+    ## Version History
+    * v0: initial version
+    """
+
+    def __init__(self, task: MocapForecastTask, render_mode: str | None = None) -> None:
+        super().__init__(task, render_mode=render_mode)
+        self._last_info: dict[str, Any] | None = None
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        if seed is not None:
+            self.task.rewind()
+        self._last_info = None
+        return super().reset(seed=seed, options=options)
+
+    def step(self, action: Any):
+        out = super().step(action)
+        self._last_info = out[4]
+        return out
+
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        from .skeleton import render_pose_rgb
+
+        task: MocapForecastTask = self.task
+        st = self._state
+        if self._last_info is None:  # just reset: the first seed frame
+            frame = task.ground_truth[st.seq[0], st.start[0]]
+            return render_pose_rgb(frame, frame, title="seed frame 0")
+        info = self._last_info
+        k = int(info["forecast_step"])
+        title = f"forecast frame {k}" if k >= 0 else f"seed frame {int(info['t']) + 1}"
+        return render_pose_rgb(info["prediction"], info["frame"], title=title)
+
+
+class MocapForecastVectorEnv(STGraphVectorEnv):
+    """B windows stepped in one numpy operation; a seeded reset restarts the protocol replay (slot k gets window k)."""
+
+    def reset(self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None):
+        if seed is not None:
+            self.task.rewind()
+        obs, info = super().reset(seed=seed, options=options)
+        info["window"] = self.task._window.copy()
+        info["first_target"] = self._state.start + self.task.seed_frames
+        return obs, info
+
+
+def make_env(render_mode: str | None = None, **kwargs: Any) -> MocapForecastEnv:
+    """Entry point of ``srnn/MocapForecast-v0``; kwargs go to :class:`MocapForecastTask`."""
+    return MocapForecastEnv(MocapForecastTask(**kwargs), render_mode=render_mode)
+
+
+def make_vector_env(num_envs: int = 1, **kwargs: Any) -> MocapForecastVectorEnv:
+    """Vector entry point: ``gymnasium.make_vec("srnn/MocapForecast-v0", num_envs=B,
+    vectorization_mode="vector_entry_point", ...)``."""
+    if kwargs.pop("render_mode", None) is not None:
+        raise ValueError("the native vector env does not render; use make_env(render_mode='rgb_array')")
+    return MocapForecastVectorEnv(MocapForecastTask(**kwargs), num_envs)
+
+
+# ---------------------------------------------------------------------------------------------------- evaluation
+@dataclass
+class ProtocolResult:
+    """Per action the per-window forecast errors (8, H) float64, their mean (H,) and the table at the horizons."""
+
+    subject: str
+    errors: dict[str, np.ndarray]
+
+    @property
+    def mean(self) -> dict[str, np.ndarray]:
+        return {a: mean_over_windows(e) for a, e in self.errors.items()}
+
+    def table(self, ms: Iterable[int] = tuple(MS_FRAMES)) -> dict[str, dict[int, float]]:
+        """``{action: {ms: error}}`` (the paper's table)."""
+        ms = tuple(ms)
+        return {a: at_horizons(m, ms) for a, m in self.mean.items()}
+
+
+def _as_policy(predictor: Any) -> tuple[Callable[[int], None], Callable[[Any], Any]]:
+    if hasattr(predictor, "act"):
+        return getattr(predictor, "reset", lambda n: None), predictor.act
+    if callable(predictor):
+        return (lambda n: None), predictor
+    raise TypeError("predictor must have act(observation) (the Predictor interface) or be a callable obs -> action")
+
+
+def evaluate_protocol(predictor: Any, env: MocapForecastVectorEnv | None = None, **env_kwargs: Any) -> ProtocolResult:
+    """Play every standard test window once, all in one batch, and collect the forecast errors.
+
+    ``predictor``: anything with ``reset(num_envs)`` and ``act(obs) -> action`` (e.g.
+    :class:`srnn_models.predictor.ModelPredictor`) or a callable obs -> action, applied to batched observations.
+    ``env``: a vector env built with ``make_vector_env(num_envs=len(windows), ...)``; else one is built from
+    ``env_kwargs`` (``protocol`` is forced on).
+    """
+    if env is None:
+        env_kwargs = {**env_kwargs, "protocol": True}
+        probe = MocapForecastTask(**env_kwargs)
+        env = MocapForecastVectorEnv(probe, len(probe.windows))
+    elif env_kwargs:
+        raise ValueError("give either env= or env kwargs, not both")
+    task: MocapForecastTask = env.task
+    W = len(task.windows)
+    if env.num_envs != W:
+        raise ValueError(f"evaluate_protocol: the vector env has {env.num_envs} slots; it needs one per window ({W})")
+    reset, act = _as_policy(predictor)
+    obs, _ = env.reset(seed=0, options={"protocol": True})
+    reset(W)
+    errors = np.full((W, task.horizon), np.nan)
+    for _ in range(task.episode_length):
+        obs, _, _, _, info = env.step(act(obs))
+        k = info["forecast_step"]
+        rows = np.flatnonzero(k >= 0)
+        errors[info["window"][rows], k[rows]] = info["euler_error"][rows]
+    out = {}
+    for i, a in enumerate(task.actions):
+        out[a] = errors[i * N_WINDOWS : (i + 1) * N_WINDOWS]
+    assert not np.isnan(errors).any(), "every window's forecast must have been scored"
+    return ProtocolResult(task.subject, out)
+
+
+def protocol_errors_from_episodes(episodes: Sequence[Any], actions: Sequence[str] | None = None) -> dict[str, np.ndarray]:
+    """Forecast errors ``{action: (windows, H)}`` from played single-env episodes (objects with ``reset_info`` and
+    ``infos``, as :func:`srnn_models.predictor.rollout` returns), in the order played; windows of an action in
+    protocol order when the episodes replayed the protocol."""
+    per: dict[str, list[np.ndarray]] = {}
+    for ep in episodes:
+        info0 = ep.reset_info
+        steps = [(int(i["forecast_step"]), float(i["euler_error"])) for i in ep.infos if int(i["forecast_step"]) >= 0]
+        e = np.full(int(info0["horizon"]), np.nan)
+        for k, v in steps:
+            e[k] = v
+        if np.isnan(e).any():
+            raise ValueError(f"episode of {info0.get('action')} window {info0.get('window')} was not played to its end")
+        per.setdefault(str(info0["action"]), []).append(e)
+    order = list(actions) if actions is not None else list(per)
+    return {a: np.stack(per[a]) for a in order}
