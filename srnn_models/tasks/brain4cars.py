@@ -1,0 +1,564 @@
+"""`srnn ... --task brain4cars`: data check, train and the paper's maneuver-anticipation table.
+
+``srnn data check --task brain4cars --data-root R [--json]``
+    sequences per class, steps, feature ranges (and the released split when R has ``rnn_splits``).
+``srnn train --task brain4cars [--data-root R] [--predictor srnn] [--fold F] --out DIR``
+    trains one predictor on a fold's training split, picks its threshold on the validation part, writes
+    ``DIR/checkpoint.pt`` (S-RNN weights + config + threshold) and ``DIR/metrics.jsonl``, reports the test fold.
+``srnn evaluate --task brain4cars [--data-root R] [--folds stratified|released] [--predictors srnn,srnn-noedge,linear]``
+    cross-validation: for every setting (Lane change, Turns, All) and fold, each predictor is trained on the
+    fold's training split less a stratified validation part, its threshold is chosen on that validation part
+    (training folds only), and it plays the test fold through ``srnn/ManeuverAnticipation-v0``; the table gives
+    precision, recall and time-to-maneuver (mean over folds, std in parentheses) beside the published rows, and
+    the last line is one JSON object. ``--out DIR`` also writes the threshold sweep plot and results.json.
+
+Adding a predictor (the hook the highway / SB3 helper uses for "ppo"): :data:`PREDICTOR_BUILDERS` maps a name to
+``builder(ctx: PredictorContext) -> Predictor`` or to a lazy ``"module:function"`` string (imported on first
+use, so optional dependencies stay optional). ``ctx.make_env(split)`` builds the fold's env (``split`` in fit,
+val, train, test; extra kwargs go to the env, e.g. ``reward="probability"``), ``ctx.iterations`` /
+``ctx.seed`` / ``ctx.progress`` / ``ctx.size`` are the budget. The returned predictor's ``act(obs)`` must give the
+Box action of maneuver probabilities, (5,) for a single env; it is played one sequence at a time with
+``reset(1)`` before each. Register with :func:`register_predictor` or by editing the dict.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import importlib
+import json
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Mapping, Sequence
+
+import numpy as np
+
+__all__ = [
+    "PUBLISHED",
+    "PredictorContext",
+    "PREDICTOR_BUILDERS",
+    "register_predictor",
+    "get_builder",
+    "collect_probabilities",
+    "run_cross_validation",
+    "register",
+]
+
+#: the published "All maneuvers" rows (S-RNN paper, maneuver-anticipation table): precision %, recall %,
+#: time-to-maneuver s. Only the All setting is quoted here; Lane change / Turns print as "-".
+PUBLISHED: dict[str, dict[str, tuple[float, float, float]]] = {
+    "SVM (published)": {"all": (43.7, 37.7, 1.20)},
+    "AIO-HMM (published)": {"all": (77.4, 71.2, 3.53)},
+    "S-RNN (published)": {"all": (82.2, 75.9, 3.75)},
+}
+SETTING_ORDER = ("lane", "turns", "all")
+
+
+# ------------------------------------------------------------------------------------------ predictors
+@dataclass
+class PredictorContext:
+    """What a predictor builder gets for one (setting, fold): env factory and budget."""
+
+    make_env: Callable[..., Any]
+    iterations: int = 600
+    seed: int = 0
+    progress: bool = False
+    size: str = "paper"
+    setting: str = "all"
+    fold: int = 0
+    log: Callable[[str], None] = field(default=lambda s: None)
+    train_log: list[dict[str, Any]] = field(default_factory=list)
+
+
+def _bank_batch(task: Any, idx: np.ndarray) -> dict[str, Any]:
+    """A time-major training batch (house data shape + time_mask) from a ManeuverTask's bank."""
+    import torch
+
+    bank = task.bank
+    T = int(bank.lengths[idx].max())
+    batch: dict[str, Any] = {
+        "nodes": {k: np.ascontiguousarray(v[idx, :T].swapaxes(0, 1)) for k, v in bank.nodes.items()},
+        "edges": {k: np.ascontiguousarray(v[idx, :T].swapaxes(0, 1)) for k, v in bank.edges.items()},
+        "node_mask": {k: v[idx] for k, v in bank.node_mask.items()},
+        "edge_mask": {k: v[idx] for k, v in bank.edge_mask.items()},
+        "targets": {k: np.ascontiguousarray(v[idx, :T].swapaxes(0, 1)) for k, v in bank.targets.items()},
+    }
+    lengths = bank.lengths[idx]
+    t = np.arange(T)[:, None]
+    batch["time_mask"] = t < lengths[None, :]
+    # the authors' softmax_decay_loss: step t of a T-step sequence weighs exp(-(T - 1 - t)), the last step 1
+    w = np.where(t < lengths[None, :], np.exp(-(lengths[None, :] - 1 - t).clip(min=0)), 0.0)
+    batch["step_weight"] = torch.as_tensor(w, dtype=torch.float32)
+    return batch
+
+
+def decay_loss(label_type: str = "driver") -> Callable:
+    """Cross-entropy of the labelled node weighted by ``step_weight`` (T, B), summed over time, mean over batch."""
+    import torch
+
+    def loss_fn(model: Any, batch: Mapping[str, Any], state: Any):
+        outputs, state = model(batch, state)
+        logits = outputs[label_type][:, :, 0, :]  # [T, B, C]
+        y = batch["targets"][label_type][:, :, 0].long()  # [T, B]
+        T, B, C = logits.shape
+        ce = torch.nn.functional.cross_entropy(logits.reshape(-1, C), y.clamp_min(0).reshape(-1), reduction="none").reshape(T, B)
+        w = batch["step_weight"][:T].to(ce.device)
+        loss = (ce * w).sum(0).mean()
+        return loss, {f"loss:{label_type}": float(loss.detach())}, state
+
+    return loss_fn
+
+
+def _model_probabilities(model: Any, task: Any, label_type: str = "driver") -> list[np.ndarray]:
+    """Whole-sequence forward pass over a task's bank (validation only; the test fold is played via the env)."""
+    import torch
+
+    from ..srnn import to_batch
+
+    idx = np.arange(len(task.bank))
+    batch = _bank_batch(task, idx)
+    with torch.no_grad():
+        model.eval()
+        out, _ = model(to_batch({k: batch[k] for k in ("nodes", "edges", "node_mask", "edge_mask")}))
+        model.train()
+        p = torch.softmax(out[label_type][:, :, 0, :], dim=-1).numpy()  # [T, B, C]
+    return [p[: int(task.bank.lengths[i]), i] for i in idx]
+
+
+def _val_nll(model: Any, task: Any) -> float:
+    probs = _model_probabilities(model, task)
+    y = task.dataset.labels
+    return float(-np.mean([np.log(max(float(p[-1, int(c)]), 1e-9)) for p, c in zip(probs, y)]))
+
+
+def _build_srnn(ctx: PredictorContext, use_edge_rnns: bool = True):
+    import torch
+
+    from ..predictor import ModelPredictor
+    from ..srnn import SRNNConfig, StructuralRNN
+    from ..train import TrainConfig, Trainer
+
+    torch.manual_seed(ctx.seed)
+    fit_env = ctx.make_env("fit")
+    val_env = ctx.make_env("val")
+    graph = fit_env.unwrapped.stgraph
+    task = fit_env.unwrapped.task
+    if ctx.size == "paper":
+        cfg = SRNNConfig.paper_driving(use_edge_rnns=use_edge_rnns)
+    else:
+        cfg = SRNNConfig(edge_layers=("lstm:16",), node_layers=("rnn:16",), use_edge_rnns=use_edge_rnns)
+    model = StructuralRNN.from_stgraph(graph, cfg)
+    n = len(task.bank)
+    batch_size = min(64, n)
+
+    def sample(rng: np.random.Generator, noise: float) -> dict[str, Any]:
+        return _bank_batch(task, rng.choice(n, size=batch_size, replace=n < batch_size))
+
+    best = {"val": math.inf, "state": copy.deepcopy(model.state_dict()), "iteration": 0}
+
+    def validate(m: Any) -> float:
+        v = _val_nll(m, val_env.unwrapped.task)
+        if v < best["val"]:
+            best.update(val=v, state=copy.deepcopy(m.state_dict()))
+        return v
+
+    tc = TrainConfig(
+        iterations=ctx.iterations, batch_size=batch_size, optimizer="adam", lr=3e-3, clip_norm=5.0, clip_value=0.0,
+        bptt=0, validate_every=max(1, ctx.iterations // 20), seed=ctx.seed, progress=ctx.progress,
+    )
+    hist = Trainer(model, tc, sample, loss_fn=decay_loss(), validate=validate).fit()
+    model.load_state_dict(best["state"])  # early stopping on the validation part of the training folds
+    ctx.train_log.extend(hist)
+    space = fit_env.action_space
+
+    def to_action(outputs: Mapping[str, Any], single: bool) -> np.ndarray:
+        p = torch.softmax(outputs["driver"][:, 0, :], dim=-1).numpy().astype(np.float32)
+        return p[0] if single else p
+
+    name = "srnn" if use_edge_rnns else "srnn-noedge"
+    pred = ModelPredictor(model, graph, space, to_action=to_action, name=name)
+    pred.model_config = cfg  # type: ignore[attr-defined]
+    return pred
+
+
+def build_srnn(ctx: PredictorContext):
+    """S-RNN on the driver/inside/outside graph: LSTM(64) edgeRNNs, RNN(64) driver nodeRNN, softmax(5)."""
+    return _build_srnn(ctx, True)
+
+
+def build_srnn_noedge(ctx: PredictorContext):
+    """S-RNN without edgeRNNs: the summed edge features go straight into the RNN(64) nodeRNN."""
+    return _build_srnn(ctx, False)
+
+
+def build_linear(ctx: PredictorContext):
+    """The SVM-style linear classifier on the concatenated inside + outside features of the last 7 steps."""
+    from ..linear import LinearClassifier, LinearPredictor
+
+    env = ctx.make_env("fit")
+    task = env.unwrapped.task
+    model = LinearClassifier(env.unwrapped.stgraph, "driver", window=7)
+    bank = task.bank
+    seqs = [model.step_features({t: bank.nodes[t][i, : bank.lengths[i]] for t in model.input_types}) for i in range(len(bank))]
+    labels = [bank.targets["driver"][i, : bank.lengths[i], 0] for i in range(len(bank))]
+    stats = model.fit(seqs, labels, l2=1e-3, iterations=max(50, min(ctx.iterations, 300)), seed=ctx.seed)
+    ctx.train_log.append(stats)
+    return LinearPredictor(model)
+
+
+#: name -> builder(ctx) or "module:function" (imported lazily)
+PREDICTOR_BUILDERS: dict[str, Callable[[PredictorContext], Any] | str] = {
+    "srnn": build_srnn,
+    "srnn-noedge": build_srnn_noedge,
+    "linear": build_linear,
+    "ppo": "srnn_models.sb3_predictor:build_maneuver_ppo",
+}
+PREDICTOR_TITLES = {"srnn": "S-RNN (ours)", "srnn-noedge": "S-RNN w/o edgeRNNs (ours)", "linear": "Linear/SVM-style (ours)", "ppo": "SB3 PPO (ours)"}
+
+
+def register_predictor(name: str, builder: Callable[[PredictorContext], Any] | str) -> None:
+    PREDICTOR_BUILDERS[name] = builder
+
+
+def get_builder(name: str) -> Callable[[PredictorContext], Any]:
+    if name not in PREDICTOR_BUILDERS:
+        raise ValueError(f"unknown predictor {name!r}; known: {sorted(PREDICTOR_BUILDERS)}")
+    b = PREDICTOR_BUILDERS[name]
+    if isinstance(b, str):
+        mod, fn = b.split(":")
+        try:
+            b = getattr(importlib.import_module(mod), fn)
+        except (ImportError, AttributeError) as err:
+            raise ValueError(f"predictor {name!r} needs {b} ({type(err).__name__}: {err})") from None
+        PREDICTOR_BUILDERS[name] = b
+    return b  # type: ignore[return-value]
+
+
+def collect_probabilities(env: Any, predictor: Any) -> tuple[list[np.ndarray], np.ndarray]:
+    """Play every sequence of ``env`` (in order) with ``predictor``; per-step probabilities (T_k, C) and labels."""
+    probs, labels = [], []
+    for i in range(len(env.unwrapped.dataset)):
+        obs, info = env.reset(options={"sequence": i})
+        predictor.reset(1)
+        rows = []
+        done = False
+        while not done:
+            a = np.asarray(predictor.act(obs), dtype=np.float64)
+            s = a.sum()
+            rows.append(a / s if s > 0 else np.full_like(a, 1.0 / len(a)))
+            obs, _, term, trunc, _ = env.step(a.astype(np.float32))
+            done = term or trunc
+        probs.append(np.array(rows))
+        labels.append(int(info["label"]))
+    return probs, np.array(labels, dtype=np.int64)
+
+
+# ------------------------------------------------------------------------------------------ cross-validation
+def run_cross_validation(
+    data_root: str | None = None, folds: str = "stratified", k: int = 5, fold_seed: int = 0,
+    predictors: Sequence[str] = ("srnn", "srnn-noedge", "linear"), settings: Sequence[str] = SETTING_ORDER,
+    iterations: int = 600, size: str = "paper", seed: int = 0, only_folds: Sequence[int] | None = None,
+    synthetic: Mapping[str, Any] | None = None, progress: bool = False, log: Callable[[str], None] = lambda s: None,
+) -> dict[str, Any]:
+    """The whole protocol; returns per (predictor, setting) fold scores, summaries and sweep curves."""
+    from srnn_envs.driving.env import load_source, make_env
+    from srnn_envs.driving.metrics import DEFAULT_THRESHOLDS, choose_threshold, evaluate_probabilities, fold_summary, threshold_sweep
+
+    for p in predictors:
+        get_builder(p)  # fail fast on an unknown / unavailable predictor
+    dataset = load_source(data_root, synthetic)
+    fold_ids = list(range(k)) if folds == "stratified" else [0]
+    if only_folds is not None:
+        fold_ids = [f for f in fold_ids if f in set(only_folds)]
+    results: dict[str, Any] = {"source": dataset.source, "folds": folds, "k": len(fold_ids), "scores": {}, "sweeps": {}}
+    t0 = time.perf_counter()
+    for setting in settings:
+        maneuvers = [dataset.classes.index(c) for c in _setting_classes(setting) if c != dataset.classes[0]]
+        for fold in fold_ids:
+            env_kw = dict(dataset=dataset, data_root=data_root, fold=fold, folds=folds, k=k, seed=fold_seed, setting=setting)
+
+            def mk(split: str, **extra: Any) -> Any:
+                return make_env(split=split, **{**env_kw, **extra})
+
+            test_env = mk("test")
+            val_env = mk("val")
+            for name in predictors:
+                ctx = PredictorContext(mk, iterations, seed + fold, progress, size, setting, fold, log)
+                ts = time.perf_counter()
+                pred = get_builder(name)(ctx)
+                vp, vy = collect_probabilities(val_env, pred)
+                vsweep = threshold_sweep(vp, vy, maneuvers, DEFAULT_THRESHOLDS, dataset.step_seconds)
+                th = choose_threshold(vsweep)
+                tp, ty = collect_probabilities(test_env, pred)
+                sc = evaluate_probabilities(tp, ty, th, maneuvers, dataset.step_seconds)
+                tsweep = threshold_sweep(tp, ty, maneuvers, DEFAULT_THRESHOLDS, dataset.step_seconds)
+                key = f"{name}/{setting}"
+                results["scores"].setdefault(key, []).append(sc)
+                results["sweeps"].setdefault(key, []).append((vsweep, tsweep))
+                log(
+                    f"[{time.perf_counter() - t0:7.1f}s] {setting:5s} fold {fold} {name:12s} th={th:.2f} "
+                    f"Pr={100 * sc.precision:5.1f} Re={100 * sc.recall:5.1f} TTM={sc.time_to_maneuver:.2f}s "
+                    f"FPR={100 * sc.false_positive_rate:5.1f} ({time.perf_counter() - ts:.1f}s, {len(ty)} test seq)"
+                )
+    results["summary"] = {key: fold_summary(v) for key, v in results["scores"].items()}
+    results["thresholds"] = list(DEFAULT_THRESHOLDS)
+    results["seconds"] = round(time.perf_counter() - t0, 1)
+    return results
+
+
+def _setting_classes(setting: str) -> tuple[str, ...]:
+    from srnn_envs.driving.env import SETTINGS
+
+    return SETTINGS[setting]
+
+
+def format_table(results: Mapping[str, Any], predictors: Sequence[str], settings: Sequence[str] = SETTING_ORDER) -> str:
+    from srnn_envs.driving.metrics import SETTING_TITLES
+
+    head = f"{'Method':28s}" + "".join(f"| {SETTING_TITLES[s]:^27s}" for s in settings)
+    sub = f"{'':28s}" + "".join(f"| {'Pr (%)':>8s} {'Re (%)':>8s} {'t (s)':>8s} " for _ in settings)
+    lines = [head, sub, "-" * len(sub)]
+    for name, rows in PUBLISHED.items():
+        lines.append(f"{name:28s}" + "".join(
+            f"| {rows[s][0]:8.1f} {rows[s][1]:8.1f} {rows[s][2]:8.2f} " if s in rows else f"| {'-':>8s} {'-':>8s} {'-':>8s} "
+            for s in settings))
+    for p in predictors:
+        cells = []
+        for s in settings:
+            sm = results["summary"].get(f"{p}/{s}")
+            if sm is None:
+                cells.append(f"| {'-':>8s} {'-':>8s} {'-':>8s} ")
+                continue
+            t = sm["time_to_maneuver"]
+            cells.append(f"| {100 * sm['precision']:8.1f} {100 * sm['recall']:8.1f} {t if t is not None else float('nan'):8.2f} ")
+        lines.append(f"{PREDICTOR_TITLES.get(p, p):28s}" + "".join(cells))
+    lines.append("")
+    lines.append("std over folds (Pr, Re, t) and false positive rate on straight sequences:")
+    for p in predictors:
+        parts = []
+        for s in settings:
+            sm = results["summary"].get(f"{p}/{s}")
+            if sm is None:
+                continue
+            parts.append(
+                f"{s}: ±{100 * (sm['precision_std'] or 0):.1f} ±{100 * (sm['recall_std'] or 0):.1f} ±{sm['time_to_maneuver_std'] or 0:.2f}"
+                f" FPR {100 * (sm['false_positive_rate'] or 0):.1f}% th {sm['threshold']:.2f}"
+            )
+        lines.append(f"  {p:12s} " + "; ".join(parts))
+    return "\n".join(lines)
+
+
+def _json_summary(results: Mapping[str, Any], predictors: Sequence[str], settings: Sequence[str], extra: Mapping[str, Any]) -> dict[str, Any]:
+    table: dict[str, Any] = {}
+    for p in predictors:
+        for s in settings:
+            sm = results["summary"].get(f"{p}/{s}")
+            if sm is not None:
+                table.setdefault(p, {})[s] = {
+                    k: (None if v is None else round(float(v), 4)) for k, v in sm.items() if k != "folds"
+                }
+    return {
+        "task": "brain4cars", "source": results["source"], "folds": results["folds"], "k": results["k"],
+        "predictors": list(predictors), "settings": list(settings), "results": table,
+        "published": {k: {s: dict(zip(("precision", "recall", "time_to_maneuver"), v[s])) for s in settings if s in v} for k, v in PUBLISHED.items()},
+        "seconds": results["seconds"], **extra,
+    }
+
+
+def _plot(results: Mapping[str, Any], path: Path) -> str:
+    """Mean over folds of the test-fold sweep (precision / recall / F1 vs threshold) with the mean chosen threshold."""
+    from srnn_envs.driving.metrics import ManeuverScores, plot_threshold_sweep
+
+    curves, chosen = {}, {}
+    ths = results["thresholds"]
+    for key, pairs in results["sweeps"].items():
+        mean = []
+        for j in range(len(ths)):
+            pr = float(np.mean([t[j].precision for _, t in pairs]))
+            re = float(np.mean([t[j].recall for _, t in pairs]))
+            mean.append(ManeuverScores(pr, re, float("nan"), float("nan"), ths[j]))
+        curves[f"{key} (test folds)"] = (ths, mean)
+        chosen[f"{key} (test folds)"] = float(np.mean([s.threshold for s in results["scores"][key]]))
+    return plot_threshold_sweep(curves, str(path), title="maneuver anticipation: threshold sweep (chosen on training folds)", chosen=chosen)
+
+
+# ------------------------------------------------------------------------------------------ commands
+def _add_common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--data-root", default=None, help="Brain4Cars folder (features/*.mat); default $SRNN_BRAIN4CARS_ROOT, else synthetic")
+    p.add_argument("--synthetic-sequences", type=int, default=200, help="size of the synthetic source (no data root)")
+    p.add_argument("--json", action="store_true", help="print one JSON object on the last line")
+
+
+def _add_data_check(p: argparse.ArgumentParser) -> None:
+    _add_common(p)
+
+
+def _run_data_check(args: argparse.Namespace) -> int:
+    from srnn_envs.driving.brain4cars import ManeuverDataError, released_split
+    from srnn_envs.driving.env import load_source
+
+    try:
+        ds = load_source(args.data_root, {"sequences": args.synthetic_sequences})
+    except ManeuverDataError as err:
+        print(f"srnn data check: {err}", file=sys.stderr)
+        return 2
+    s = ds.summary()
+    print(f"source: {s['source']}")
+    print(f"sequences: {s['sequences']}   features: {s['features']} ({s['inside_features']} inside, {s['outside_features']} outside)   step: {s['step_seconds']} s")
+    print(f"steps per sequence: min {s['steps']['min']}, max {s['steps']['max']}, histogram {s['steps']['histogram']}")
+    print("sequences per class:")
+    for c, n in s["class_counts"].items():
+        print(f"  {c:12s} {n:5d}")
+    print("feature ranges:")
+    for name, (lo, hi) in s["feature_ranges"].items():
+        print(f"  {name:14s} [{lo:9.4f}, {hi:9.4f}]")
+    out = {k: v for k, v in s.items() if k != "class_counts"}
+    out["steps"] = {**s["steps"], "histogram": {str(k): v for k, v in s["steps"]["histogram"].items()}}
+    root = Path(args.data_root) if args.data_root else None
+    if root is not None and (root / "rnn_splits").is_dir():
+        try:
+            rs = released_split(ds, root).summary()
+            print(f"released split (rnn_splits/all/fold_1): {rs['train']} train, {rs['test']} test, {rs['unused']} unused sequences "
+                  f"({rs['train_columns_matched']}/{rs['train_columns']} augmented training columns matched)")
+            out["released_split"] = rs
+        except ManeuverDataError as err:
+            print(f"released split: {err}", file=sys.stderr)
+            return 2
+    out["class_counts"] = s["class_counts"]  # last key, as documented
+    if args.json:
+        print(json.dumps(out))
+    return 0
+
+
+def _add_cv_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--folds", choices=("stratified", "released"), default="stratified",
+                   help="stratified k-fold split (seeded) or the authors' released split (one shared test set)")
+    p.add_argument("--k", type=int, default=5, help="number of stratified folds")
+    p.add_argument("--fold-seed", type=int, default=0, help="seed of the stratified folds")
+    p.add_argument("--iterations", type=int, default=600, help="training iterations per S-RNN (batch 64)")
+    p.add_argument("--size", choices=("paper", "small"), default="paper", help="paper sizes (LSTM 64 / RNN 64) or small (16)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--no-progress", action="store_true", help="no progress lines on stderr")
+
+
+def _add_train(p: argparse.ArgumentParser) -> None:
+    _add_common(p)
+    _add_cv_args(p)
+    p.add_argument("--predictor", default="srnn", help=f"one of {sorted(PREDICTOR_BUILDERS)}")
+    p.add_argument("--fold", type=int, default=0, help="0-based fold")
+    p.add_argument("--setting", choices=SETTING_ORDER, default="all")
+    p.add_argument("--out", default=None, help="folder for checkpoint.pt, metrics.jsonl, results.json")
+
+
+def _run_train(args: argparse.Namespace) -> int:
+    import torch
+
+    from srnn_envs.driving.brain4cars import ManeuverDataError
+    from srnn_envs.driving.env import load_source, make_env
+    from srnn_envs.driving.metrics import DEFAULT_THRESHOLDS, choose_threshold, evaluate_probabilities, threshold_sweep
+
+    from ..train import atomic_save
+
+    torch.set_num_threads(1)
+    try:
+        dataset = load_source(args.data_root, {"sequences": args.synthetic_sequences})
+        env_kw = dict(dataset=dataset, data_root=args.data_root, fold=args.fold, folds=args.folds, k=args.k, seed=args.fold_seed, setting=args.setting)
+        test_env = make_env(split="test", **env_kw)
+    except (ManeuverDataError, ValueError) as err:
+        print(f"srnn train: {err}", file=sys.stderr)
+        return 2
+    log = (lambda s: None) if args.no_progress else (lambda s: print(s, file=sys.stderr))
+    ctx = PredictorContext(lambda split, **kw: make_env(split=split, **{**env_kw, **kw}), args.iterations, args.seed,
+                           not args.no_progress, args.size, args.setting, args.fold, log)
+    try:
+        pred = get_builder(args.predictor)(ctx)
+    except ValueError as err:
+        print(f"srnn train: {err}", file=sys.stderr)
+        return 2
+    maneuvers = [dataset.classes.index(c) for c in _setting_classes(args.setting) if c != dataset.classes[0]]
+    vp, vy = collect_probabilities(ctx.make_env("val"), pred)
+    th = choose_threshold(threshold_sweep(vp, vy, maneuvers, DEFAULT_THRESHOLDS, dataset.step_seconds))
+    tp, ty = collect_probabilities(test_env, pred)
+    sc = evaluate_probabilities(tp, ty, th, maneuvers, dataset.step_seconds)
+    print(f"{args.predictor} fold {args.fold} ({args.folds}, {args.setting}): threshold {th:.2f} (validation part of the training folds)")
+    print(f"test: precision {100 * sc.precision:.1f}%  recall {100 * sc.recall:.1f}%  time-to-maneuver {sc.time_to_maneuver:.2f} s  "
+          f"FPR {100 * sc.false_positive_rate:.1f}%  ({sc.sequences} sequences)")
+    row = {"task": "brain4cars", "predictor": args.predictor, "fold": args.fold, "folds": args.folds, "setting": args.setting,
+           "source": dataset.source, **sc.to_dict()}
+    if args.out:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        model = getattr(pred, "model", None)
+        if model is not None:
+            cfg = getattr(pred, "model_config", None)
+            atomic_save({"model": model.state_dict(), "predictor": args.predictor, "threshold": th,
+                         "model_config": cfg.to_dict() if cfg is not None else None,
+                         "graph": test_env.unwrapped.stgraph.to_dict(), "stats": [s.tolist() for s in test_env.unwrapped.task.stats or ()]},
+                        out / "checkpoint.pt")
+        with open(out / "metrics.jsonl", "w", encoding="utf-8") as fh:
+            for r in ctx.train_log:
+                fh.write(json.dumps(r) + "\n")
+        with open(out / "results.json", "w", encoding="utf-8") as fh:
+            json.dump(row, fh, indent=1)
+        row["out"] = str(out)
+    if args.json:
+        print(json.dumps(row))
+    return 0
+
+
+def _add_evaluate(p: argparse.ArgumentParser) -> None:
+    _add_common(p)
+    _add_cv_args(p)
+    p.add_argument("--predictors", default="srnn,srnn-noedge,linear", help=f"comma-separated, from {sorted(PREDICTOR_BUILDERS)}")
+    p.add_argument("--settings", default=",".join(SETTING_ORDER), help="comma-separated from lane, turns, all")
+    p.add_argument("--only-folds", default=None, help="comma-separated 0-based folds to run (default: all)")
+    p.add_argument("--out", default=None, help="folder for threshold_sweep.png and results.json")
+
+
+def _run_evaluate(args: argparse.Namespace) -> int:
+    import torch
+
+    from srnn_envs.driving.brain4cars import ManeuverDataError
+
+    torch.set_num_threads(1)
+    predictors = [s.strip() for s in args.predictors.split(",") if s.strip()]
+    settings = [s.strip() for s in args.settings.split(",") if s.strip()]
+    bad = [s for s in settings if s not in SETTING_ORDER]
+    if bad:
+        print(f"srnn evaluate: unknown setting(s) {bad}; choose from {list(SETTING_ORDER)}", file=sys.stderr)
+        return 2
+    only = [int(x) for x in args.only_folds.split(",")] if args.only_folds else None
+    log = (lambda s: None) if args.no_progress else (lambda s: print(s, file=sys.stderr, flush=True))
+    try:
+        res = run_cross_validation(
+            args.data_root, args.folds, args.k, args.fold_seed, predictors, settings, args.iterations, args.size,
+            args.seed, only, {"sequences": args.synthetic_sequences}, progress=False, log=log,
+        )
+    except (ManeuverDataError, ValueError) as err:
+        print(f"srnn evaluate: {err}", file=sys.stderr)
+        return 2
+    print(f"Maneuver anticipation on {res['source']} ({res['folds']} folds: {res['k']}; thresholds chosen on the training folds)")
+    print(format_table(res, predictors, settings))
+    extra: dict[str, Any] = {"iterations": args.iterations, "size": args.size}
+    if args.out:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        extra["plot"] = _plot(res, out / "threshold_sweep.png")
+        full = _json_summary(res, predictors, settings, extra)
+        full["per_fold"] = {k: [s.to_dict() for s in v] for k, v in res["scores"].items()}
+        with open(out / "results.json", "w", encoding="utf-8") as fh:
+            json.dump(full, fh, indent=1)
+        print(f"wrote {out / 'results.json'} and {extra['plot']}")
+    summary = _json_summary(res, predictors, settings, extra)
+    if args.json:
+        print(json.dumps(summary))
+    return 0
+
+
+def register(registry: dict[str, dict[str, Any]]) -> None:
+    registry["data check"]["brain4cars"] = (_add_data_check, _run_data_check)
+    registry["train"]["brain4cars"] = (_add_train, _run_train)
+    registry["evaluate"]["brain4cars"] = (_add_evaluate, _run_evaluate)

@@ -1,0 +1,129 @@
+"""`srnn data check / train / evaluate --task brain4cars`, the linear baseline and the predictor hook."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from srnn_models.cli import main
+
+
+@pytest.fixture(autouse=True)
+def _no_data_env(monkeypatch):
+    monkeypatch.delenv("SRNN_BRAIN4CARS_ROOT", raising=False)
+
+
+def _last_json(capsys):
+    out = capsys.readouterr().out.strip().splitlines()
+    return json.loads(out[-1]), "\n".join(out)
+
+
+@pytest.mark.realdata
+def test_data_check_on_real_data(real_data_root, capsys):
+    root = real_data_root("SRNN_BRAIN4CARS_ROOT", "brain4cars")
+    assert main(["data", "check", "--task", "brain4cars", "--data-root", str(root), "--json"]) == 0
+    js, text = _last_json(capsys)
+    assert list(js)[-1] == "class_counts"
+    assert js["class_counts"] == {"end_action": 235, "lchange": 124, "rchange": 123, "lturn": 58, "rturn": 55}
+    assert js["sequences"] == 595 and js["steps"]["min"] == js["steps"]["max"] == 7
+    assert js["released_split"]["test"] == 99
+    assert js["feature_ranges"]["face_8"][0] < -9 and "left_lane" in text
+
+
+def test_data_check_synthetic_and_bad_root(tmp_path, capsys):
+    assert main(["data", "check", "--task", "brain4cars", "--synthetic-sequences", "50", "--json"]) == 0
+    js, _ = _last_json(capsys)
+    assert sum(js["class_counts"].values()) == 50 and js["features"] == 13
+    assert main(["data", "check", "--task", "brain4cars", "--data-root", str(tmp_path / "missing")]) == 2
+    assert "no such folder" in capsys.readouterr().err
+
+
+def test_tiny_evaluate_on_synthetic_default(tmp_path, capsys):
+    argv = ["evaluate", "--task", "brain4cars", "--synthetic-sequences", "100", "--iterations", "30", "--size", "small",
+            "--only-folds", "0", "--settings", "lane,all", "--predictors", "srnn,srnn-noedge,linear", "--no-progress",
+            "--out", str(tmp_path), "--json"]
+    assert main(argv) == 0
+    js, text = _last_json(capsys)
+    assert "S-RNN (published)" in text and "82.2" in text and "Lane change" in text
+    assert set(js["results"]) == {"srnn", "srnn-noedge", "linear"}
+    for p in js["results"].values():
+        for s in ("lane", "all"):
+            assert 0.0 <= p[s]["precision"] <= 1.0 and 0.0 <= p[s]["recall"] <= 1.0
+            assert 0.2 <= p[s]["threshold"] <= 0.95
+    # the linear baseline learns the synthetic signals
+    assert js["results"]["linear"]["all"]["recall"] > 0.4
+    assert (tmp_path / "threshold_sweep.png").stat().st_size > 1000
+    full = json.loads((tmp_path / "results.json").read_text())
+    assert len(full["per_fold"]["srnn/all"]) == 1 and len(full["per_fold"]["srnn/all"][0]["confusion"]) == 5
+    assert main(["evaluate", "--task", "brain4cars", "--predictors", "nope", "--no-progress"]) == 2
+    assert "unknown predictor" in capsys.readouterr().err
+
+
+def test_train_writes_checkpoint(tmp_path, capsys):
+    argv = ["train", "--task", "brain4cars", "--synthetic-sequences", "60", "--iterations", "20", "--size", "small",
+            "--no-progress", "--out", str(tmp_path), "--json"]
+    assert main(argv) == 0
+    js, _ = _last_json(capsys)
+    assert js["predictor"] == "srnn" and 0.2 <= js["threshold"] <= 0.95
+    import torch
+
+    ck = torch.load(tmp_path / "checkpoint.pt", weights_only=False)
+    assert ck["model_config"]["node_layers"] == ["rnn:16"] and "driver" in ck["graph"]["node_types"]
+    assert len((tmp_path / "metrics.jsonl").read_text().splitlines()) == 20
+
+
+def test_linear_classifier_and_predictor():
+    from srnn_envs.driving.env import make_env
+    from srnn_models.linear import LinearClassifier, LinearPredictor, window_features
+    from srnn_models.tasks.brain4cars import collect_probabilities
+
+    np.testing.assert_array_equal(window_features(np.array([[1.0], [2.0], [3.0]]), 2), [[0, 1], [1, 2], [2, 3]])
+    env = make_env(synthetic={"sequences": 80}, split="train")
+    bank = env.unwrapped.task.bank
+    model = LinearClassifier(env.unwrapped.stgraph, "driver", window=3)
+    assert model.input_types == ("inside", "outside") and model.step_size == 13
+    seqs = [model.step_features({t: bank.nodes[t][i] for t in model.input_types}) for i in range(len(bank))]
+    labels = [bank.targets["driver"][i, :, 0] for i in range(len(bank))]
+    stats = model.fit(seqs, labels, iterations=100)
+    assert stats["accuracy"] > 0.6
+    pred = LinearPredictor(model)
+    probs, y = collect_probabilities(env, pred)
+    assert len(probs) == len(bank) and probs[0].shape == (7, 5)
+    np.testing.assert_allclose(probs[0].sum(axis=1), 1.0, rtol=1e-5)
+    # the streaming predictor equals the offline windowed features
+    import torch
+
+    with torch.no_grad():
+        offline = torch.softmax(model(torch.from_numpy(window_features(seqs[0], 3))), -1).numpy()
+    np.testing.assert_allclose(probs[0], offline, atol=1e-5)
+    assert (np.array([p[-1].argmax() for p in probs]) == y).mean() > 0.6
+
+
+def test_predictor_hook_accepts_new_builders():
+    from srnn_models.tasks import brain4cars as b4c
+
+    calls = []
+
+    class Uniform:
+        def reset(self, num_envs=1):
+            pass
+
+        def act(self, obs):
+            return np.full(5, 0.2, np.float32)
+
+    def build(ctx):
+        calls.append((ctx.setting, ctx.fold, ctx.make_env("fit").unwrapped.dataset.source))
+        return Uniform()
+
+    b4c.register_predictor("uniform-test", build)
+    try:
+        res = b4c.run_cross_validation(predictors=["uniform-test"], settings=["all"], only_folds=[1], synthetic={"sequences": 50})
+    finally:
+        b4c.PREDICTOR_BUILDERS.pop("uniform-test")
+    assert calls and calls[0][:2] == ("all", 1)
+    sm = res["summary"]["uniform-test/all"]
+    assert sm["recall"] == 0.0 and sm["false_positive_rate"] == 0.0  # uniform never fires: everything "straight"
+    with pytest.raises(ValueError, match="unknown predictor"):
+        b4c.get_builder("nope")
