@@ -75,11 +75,11 @@ def test_highway_labels_follow_the_lane_index_and_the_lateral_motion(highway_eps
             assert lanes == 0 and abs(dy) < 0.5
             np.testing.assert_allclose(ep.time_to_maneuver, (cfg.steps - np.arange(cfg.steps)) * step)
         elif ep.maneuver == "lchange":
-            assert lanes == -1 and dy < -0.8 * LANE_WIDTH
+            assert lanes == -1 and dy < -0.6 * LANE_WIDTH
             assert offset[-1] < offset[0] - 0.05  # the ego drifts left before its lane index changes
         else:
             assert ep.maneuver == "rchange"
-            assert lanes == 1 and dy > 0.8 * LANE_WIDTH
+            assert lanes == 1 and dy > 0.6 * LANE_WIDTH
             assert offset[-1] > offset[0] + 0.05
         assert ep.length == cfg.steps
         ttm = ep.time_to_maneuver

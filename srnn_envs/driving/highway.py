@@ -710,7 +710,7 @@ def _highway_episode(scene: HighwayScene, maneuver: str, seed: int, rng: np.rand
         if new_lane[:2] != start_lane[:2] or new_lane[2] - start_lane[2] != direction:
             raise _Rejected("wrong lane reached")
         # settle in the new lane (verification data for the track), then cut the window before the crossing
-        _run_steps(scene, frames, track, int(math.ceil(2 * c.lane_change_seconds / step)))
+        _run_steps(scene, frames, track, int(math.ceil(c.lane_change_seconds / step)))
         last = int(math.floor(cross_time / step + 1e-9))  # frames[i] is at time i * step; the last one before
         if cross_time - last * step < 1e-9:
             last -= 1
