@@ -7,8 +7,10 @@ columns 3+3j .. 5+3j the exp-map of joint j's rotation relative to its parent.
 
 Forward kinematics in row-vector form (the published convention): ``R_j = E_j @ R_parent`` and
 ``p_j = OFFSETS[j] @ R_parent + p_parent``, ``p_root = OFFSETS[0] + root position``, ``R_root = E_root``, where
-``E_j`` is the Rodrigues matrix of joint j's exp-map. (The published Python port also adds exp-map values as
-per-joint translations, a leftover of the Euler-channel layout; a joint here has no translation but the root's.)
+``E_j`` is the Rodrigues matrix of joint j's exp-map. Two differences from the published Python port, both on
+purpose: the rotation matrices are exact (the port divides by theta + float32 eps, which the error metric keeps
+for bit-exactness, but which would shrink bones by ~1e-7), and a joint has no translation but the root's (the port
+also adds exp-map values as per-joint translations, a leftover of the Euler-channel layout).
 
 Pictures use matplotlib's Agg backend and pillow: :func:`render_gif` (a forecast beside the ground truth),
 :func:`render_pose_rgb` (one frame as an RGB array, the env's ``rgb_array`` render) and
@@ -24,7 +26,6 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from .data import NODE_COLUMNS, N_COLUMNS
-from .metrics import expmap_to_rotmat
 
 __all__ = [
     "N_JOINTS",
@@ -32,6 +33,7 @@ __all__ = [
     "OFFSETS",
     "BONES",
     "JOINT_NODE",
+    "rotation_matrices",
     "forward_kinematics",
     "rest_pose",
     "bone_lengths",
@@ -87,6 +89,20 @@ _NODE_COLOURS = {
 }
 
 
+def rotation_matrices(r: np.ndarray) -> np.ndarray:
+    """Exact Rodrigues: exp-maps (..., 3) -> rotation matrices (..., 3, 3), float64 (r = 0 gives I)."""
+    r = np.asarray(r, dtype=np.float64)
+    theta = np.linalg.norm(r, axis=-1)[..., None, None]
+    K = np.zeros(r.shape[:-1] + (3, 3))
+    K[..., 0, 1], K[..., 0, 2], K[..., 1, 2] = -r[..., 2], r[..., 1], -r[..., 0]
+    K[..., 1, 0], K[..., 2, 0], K[..., 2, 1] = r[..., 2], -r[..., 1], r[..., 0]
+    small = theta < 1e-8
+    safe = np.where(small, 1.0, theta)
+    a = np.where(small, 1.0 - theta**2 / 6, np.sin(safe) / safe)  # sin(t)/t
+    b = np.where(small, 0.5 - theta**2 / 24, (1.0 - np.cos(safe)) / safe**2)  # (1 - cos t)/t^2
+    return np.eye(3) + a * K + b * (K @ K)
+
+
 def forward_kinematics(frames: np.ndarray, zero_root: bool = False) -> np.ndarray:
     """Joint positions of exp-map frames: (..., 99) -> (..., 32, 3) float64, millimetres, the dataset's axes (y up).
 
@@ -104,7 +120,7 @@ def forward_kinematics(frames: np.ndarray, zero_root: bool = False) -> np.ndarra
         frames = frames.copy()
         frames[..., 0:6] = 0.0
         root = frames[..., 0:3]
-    E = expmap_to_rotmat(frames[..., 3:].reshape(lead + (N_JOINTS, 3)))  # (..., 32, 3, 3)
+    E = rotation_matrices(frames[..., 3:].reshape(lead + (N_JOINTS, 3)))  # (..., 32, 3, 3)
     pos = np.zeros(lead + (N_JOINTS, 3))
     rot = np.zeros(lead + (N_JOINTS, 3, 3))
     pos[..., 0, :] = OFFSETS[0] + root
