@@ -1,0 +1,332 @@
+"""The env contract, driven by the registry: every id in ``srnn_envs.ENV_IDS`` is checked the same way.
+
+For each id: gymnasium's and stable-baselines3's ``check_env`` with every warning either in the commented allow-list
+below or a failure; seeded determinism (same seed, same trace; different seeds, different traces);
+``env.unwrapped.stgraph``; observations that match the space and the graph; the native vector env (batch shapes,
+NEXT_STEP autoreset with ``info["_reset"]``, a one-slot vector env replaying the single env across an autoreset).
+Task envs whose module has not been written yet are skipped ("env module not landed") and are covered as soon as
+their module imports. Last, on the synthetic task: a trained S-RNN played through ModelPredictor with its recurrent
+state beats the same model with its state cleared every step.
+"""
+
+from __future__ import annotations
+
+import importlib
+import re
+import warnings
+from typing import Any, Callable
+
+import gymnasium
+import numpy as np
+import pytest
+from gymnasium import spaces
+from gymnasium.utils.env_checker import check_env as gym_check_env
+from gymnasium.vector.utils import concatenate, create_empty_array
+
+import srnn_envs
+from srnn_envs.stgraph import STGraph, obs_key
+
+#: Small configurations so every id checks in well under a second; ids not listed use their registered defaults
+#: (which must be the synthetic source: the data-root variables are cleared below).
+SMALL_KWARGS: dict[str, dict[str, Any]] = {
+    "srnn/SyntheticCoupled-v0": {"sequences": 8, "length": 12},
+    "srnn/MocapForecast-v0": {"seed_frames": 5, "horizon": 5, "synthetic_frames": 400},  # 9-step episodes
+    "srnn/HighwayManeuver-v0": {"traffic": 4},  # a live simulation: fewer vehicles to simulate per step
+}
+#: The variables that point a task at its real data; cleared so every env runs on its synthetic source, offline.
+DATA_ENV_VARS = ("SRNN_H36M_ROOT", "SRNN_CAD120_ROOT", "SRNN_BRAIN4CARS_ROOT")
+
+#: Warnings that are acceptable, each with why. Anything else the checkers (or the passive checker of
+#: gymnasium.make) emit fails the test.
+ALLOWED_WARNINGS: tuple[tuple[str, str], ...] = (
+    # gymnasium: features are unbounded reals (normalised exp-map angles, positions, sums of edge features) and a
+    # regression action is an unbounded prediction of them; a finite bound would be a made-up number.
+    (r"A Box observation space minimum value is -infinity", "unbounded real-valued node/edge features"),
+    (r"A Box observation space maximum value is infinity", "unbounded real-valued node/edge features"),
+    (r"A Box action space minimum value is -infinity", "a regression action predicts unbounded features"),
+    (r"A Box action space maximum value is infinity", "a regression action predicts unbounded features"),
+    # stable-baselines3: the action is one prediction per node type (a Dict); these envs are played by predictors
+    # (srnn_models.predictor), while the observation Dict is what SB3's MultiInputPolicy accepts.
+    (r"The action space is not based off a numpy array", "Dict action: one prediction per node type"),
+    # stable-baselines3: the maneuver envs' action is a probability per maneuver, Box(0, 1, (classes,)); it is a
+    # forecast scored against the label, not a control, so rescaling it to [-1, 1] would change its meaning.
+    (r"We recommend you to use a symmetric and normalized Box action space", "probability-vector action in [0, 1]"),
+    # stable-baselines3: node/edge features are (N, F) per type, neither an image nor a vector; MultiInputPolicy
+    # flattens each key, and keeping the node axis is what the S-RNN reads.
+    (r"has an unconventional shape \(neither an image, nor a 1D vector\)", "(N, F) node/edge feature Boxes"),
+)
+
+
+def unexplained(records: list[warnings.WarningMessage]) -> list[str]:
+    return [
+        f"{r.category.__name__}: {r.message}"
+        for r in records
+        if not any(re.search(pattern, str(r.message)) for pattern, _ in ALLOWED_WARNINGS)
+    ]
+
+
+@pytest.fixture(autouse=True)
+def _synthetic_sources(monkeypatch):
+    for name in DATA_ENV_VARS:
+        monkeypatch.delenv(name, raising=False)
+
+
+def require_landed(env_id: str, vector: bool = False) -> None:
+    """Skip when the id's entry module is not in the tree yet (a task issue still being written)."""
+    spec = gymnasium.spec(env_id)
+    entry = spec.vector_entry_point if vector else spec.entry_point
+    if not isinstance(entry, str):
+        return
+    module, _, attr = entry.partition(":")
+    try:
+        loaded = importlib.import_module(module)
+    except ModuleNotFoundError as err:
+        # only the entry module itself (or its package) missing means "not landed"; a missing dependency is an error
+        if err.name and (module == err.name or module.startswith(err.name + ".")):
+            pytest.skip(f"env module not landed: {module}")
+        raise
+    if attr and not hasattr(loaded, attr):  # the module is being written and has no entry point yet
+        pytest.skip(f"env module not landed: {module} has no {attr} yet")
+
+
+def make(env_id: str) -> gymnasium.Env:
+    require_landed(env_id)
+    return gymnasium.make(env_id, **SMALL_KWARGS.get(env_id, {}))
+
+
+def make_vec(env_id: str, num_envs: int) -> gymnasium.vector.VectorEnv:
+    require_landed(env_id, vector=True)
+    return gymnasium.make_vec(
+        env_id, num_envs=num_envs, vectorization_mode="vector_entry_point", **SMALL_KWARGS.get(env_id, {})
+    )
+
+
+VECTOR_IDS = [i for i in srnn_envs.ENV_IDS if gymnasium.spec(i).vector_entry_point is not None]
+
+
+def assert_same(a: Any, b: Any, where: str = "") -> None:
+    """Exact equality of nested dicts / sequences / arrays / scalars."""
+    if isinstance(a, dict):
+        assert isinstance(b, dict) and a.keys() == b.keys(), f"{where}: keys {sorted(a)} != {sorted(b)}"
+        for k in a:
+            assert_same(a[k], b[k], f"{where}[{k!r}]")
+    elif isinstance(a, (np.ndarray, np.generic)) or isinstance(b, (np.ndarray, np.generic)):
+        assert np.array_equal(np.asarray(a), np.asarray(b)), f"{where}: arrays differ"
+    elif isinstance(a, (list, tuple)):
+        assert len(a) == len(b), f"{where}: lengths differ"
+        for i, (x, y) in enumerate(zip(a, b)):
+            assert_same(x, y, f"{where}[{i}]")
+    else:
+        assert a == b, f"{where}: {a!r} != {b!r}"
+
+
+def play(env: gymnasium.Env, seed: int, steps: int, action_seed: int = 0) -> list[tuple]:
+    """A trace of ``steps`` steps from ``reset(seed=seed)``, resetting (unseeded) after each episode end."""
+    env.action_space.seed(action_seed)
+    obs, info = env.reset(seed=seed)
+    trace: list[tuple] = [("reset", obs, info)]
+    for _ in range(steps):
+        obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+        trace.append(("step", obs, reward, terminated, truncated, info))
+        if terminated or truncated:
+            obs, info = env.reset()
+            trace.append(("reset", obs, info))
+    return trace
+
+
+# ------------------------------------------------------------------------------------------- the checkers
+@pytest.mark.parametrize("env_id", srnn_envs.ENV_IDS)
+def test_env_checkers_pass_with_no_unexplained_warning(env_id):
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    with warnings.catch_warnings(record=True) as records:
+        warnings.simplefilter("always")
+        env = make(env_id)
+        gym_check_env(env.unwrapped)
+        sb3_check_env(env.unwrapped)
+        # the passive checker that gymnasium.make wraps around the env sees a reset and a step too
+        env.reset(seed=0)
+        env.step(env.action_space.sample())
+        env.close()
+    bad = unexplained(records)
+    assert not bad, f"{env_id}: warnings outside the allow-list of tests/test_envs.py:\n" + "\n".join(bad)
+
+
+def test_allow_list_does_not_hide_other_warnings():
+    records = []
+    with warnings.catch_warnings(record=True) as records:
+        warnings.simplefilter("always")
+        warnings.warn("A Box observation space minimum value is -infinity. This is probably too low.")
+        warnings.warn("The obs returned by the `step()` method is not within the observation space.")
+    assert unexplained(records) == ["UserWarning: The obs returned by the `step()` method is not within the observation space."]
+
+
+# ------------------------------------------------------------------------------------------- determinism
+@pytest.mark.parametrize("env_id", srnn_envs.ENV_IDS)
+def test_seeded_determinism(env_id):
+    steps = 15  # enough for an episode end and an unseeded reset in every small configuration
+    first = play(make(env_id), seed=3, steps=steps)
+    again = play(make(env_id), seed=3, steps=steps)
+    assert_same(first, again, f"{env_id} seed 3")
+    other = play(make(env_id), seed=4, steps=steps)
+    with pytest.raises(AssertionError):
+        assert_same(first, other, f"{env_id} seed 3 vs 4")
+
+
+# ------------------------------------------------------------------------------------------- graph and spaces
+@pytest.mark.parametrize("env_id", srnn_envs.ENV_IDS)
+def test_stgraph_and_observations_match_the_space(env_id):
+    env = make(env_id)
+    graph = env.unwrapped.stgraph
+    assert isinstance(graph, STGraph)
+    space = env.observation_space
+    assert isinstance(space, spaces.Dict)
+    # the graph's features are in the observation with the graph's shapes
+    for t in graph.node_types:
+        n = len(graph.nodes_of_type(t.name))
+        assert space[obs_key("node", t.name)].shape == (n, t.features), t.name
+        assert space[obs_key("node_mask", t.name)].shape == (n,), t.name
+    for e in graph.edge_types:
+        m = len(graph.edges_of_type(e.name))
+        assert space[obs_key("edge", e.name)].shape == (m, e.features), e.name
+        assert space[obs_key("edge_mask", e.name)].shape == (m,), e.name
+    assert all(isinstance(s, (spaces.Box, spaces.MultiBinary, spaces.Discrete, spaces.MultiDiscrete))
+               for s in space.spaces.values()), "fixed-shape spaces only (vector envs and SB3 accept them)"
+
+    def check(obs, when):
+        assert obs.keys() == space.spaces.keys(), when
+        for k, v in obs.items():
+            assert isinstance(v, np.ndarray), f"{when}: {k} is a {type(v).__name__}"
+            assert v.shape == space[k].shape and v.dtype == space[k].dtype, f"{when}: {k} {v.shape} {v.dtype}"
+        assert space.contains(obs), when
+
+    env.action_space.seed(0)
+    obs, _ = env.reset(seed=0)
+    check(obs, "reset")
+    for i in range(10):
+        obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+        check(obs, f"step {i}")
+        assert np.isfinite(reward)
+        if terminated or truncated:
+            break
+
+
+# ------------------------------------------------------------------------------------------- vector env
+@pytest.mark.parametrize("env_id", VECTOR_IDS)
+def test_vector_env_batches_and_autoresets(env_id):
+    B = 4
+    venv = make_vec(env_id, B)
+    assert isinstance(venv, gymnasium.vector.VectorEnv) and venv.num_envs == B
+    assert isinstance(venv.unwrapped.stgraph, STGraph)
+    single = venv.single_observation_space
+    venv.action_space.seed(0)
+    obs, _ = venv.reset(seed=0)
+
+    def check(obs, when):
+        assert obs.keys() == single.spaces.keys(), when
+        for k, v in obs.items():
+            assert v.shape == (B,) + single[k].shape, f"{when}: {k} {v.shape}"
+            for b in range(B):
+                assert single[k].contains(v[b].astype(single[k].dtype)), f"{when}: slot {b} of {k}"
+
+    check(obs, "reset")
+    pending = np.zeros(B, dtype=bool)  # slots whose episode ended on the previous step
+    resets_seen = 0
+    for i in range(400):
+        obs, reward, terminated, truncated, info = venv.step(venv.action_space.sample())
+        check(obs, f"step {i}")
+        assert reward.shape == terminated.shape == truncated.shape == (B,)
+        assert terminated.dtype == truncated.dtype == np.bool_
+        reset = np.asarray(info["_reset"])
+        assert reset.shape == (B,) and reset.dtype == np.bool_
+        # NEXT_STEP autoreset: exactly the slots that ended last step reset now, with reward 0 and not done
+        assert np.array_equal(reset, pending), f"step {i}: _reset {reset} after ends {pending}"
+        assert np.all(reward[reset] == 0) and not np.any(terminated[reset] | truncated[reset])
+        resets_seen += int(reset.sum())
+        pending = terminated | truncated
+        if resets_seen >= 2:
+            break
+    assert resets_seen >= 2, f"{env_id}: no autoreset within 400 steps"
+    venv.close()
+
+
+@pytest.mark.parametrize("env_id", VECTOR_IDS)
+def test_one_slot_vector_env_replays_the_single_env(env_id):
+    """Same seed, same actions: a one-slot vector env equals the single env, across an autoreset."""
+    env = make(env_id)
+    venv = make_vec(env_id, 1)
+    env.action_space.seed(0)
+    obs, _ = env.reset(seed=5)
+    vobs, _ = venv.reset(seed=5)
+    ended, resets, after = False, 0, 0
+    for i in range(400):
+        action = env.action_space.sample()
+        batched = concatenate(env.action_space, [action], create_empty_array(env.action_space, 1))
+        vobs, vreward, vterm, vtrunc, vinfo = venv.step(batched)
+        if ended:  # the single env resets where the vector env autoresets (that step's action is ignored)
+            assert vinfo["_reset"][0]
+            obs, _ = env.reset()
+            resets += 1
+            ended = False
+        else:
+            assert not vinfo["_reset"][0]
+            obs, reward, terminated, truncated, _ = env.step(action)
+            assert vreward[0] == pytest.approx(reward, rel=1e-6, abs=1e-9)
+            assert (bool(vterm[0]), bool(vtrunc[0])) == (terminated, truncated), f"step {i}"
+            ended = terminated or truncated
+        for k in obs:
+            np.testing.assert_array_equal(vobs[k][0], obs[k], err_msg=f"step {i}: {k}")
+        after += resets > 0
+        if after > 3:  # a few steps into the second episode
+            break
+    assert resets >= 1, f"{env_id}: no episode ended within 400 steps"
+
+
+def test_vector_slot_zero_matches_the_single_env_on_the_synthetic_task():
+    # each slot draws its episode in order from one generator, so with B slots slot 0's first episode is the single
+    # env's (a task that draws more per slot in on_reset would not keep this; the synthetic one draws nothing)
+    env_id = "srnn/SyntheticCoupled-v0"
+    env, venv = make(env_id), make_vec(env_id, 4)
+    obs, info = env.reset(seed=11)
+    vobs, vinfo = venv.reset(seed=11)
+    assert vinfo["sequence"][0] == info["sequence"]
+    for _ in range(info["length"]):
+        for k in obs:
+            np.testing.assert_array_equal(vobs[k][0], obs[k])
+        action = {k: np.zeros(s.shape, s.dtype) for k, s in env.action_space.spaces.items()}
+        obs, reward, *_ = env.step(action)
+        vobs, vreward, *_ = venv.step({k: np.stack([v] * 4) for k, v in action.items()})
+        assert vreward[0] == pytest.approx(reward)
+
+
+# ------------------------------------------------------------------------------------------- recurrent state matters
+def test_recurrent_state_carries_information_on_the_synthetic_task():
+    """A briefly trained tiny S-RNN with its state beats the same model with its state cleared at every step."""
+    torch = pytest.importorskip("torch")
+    from srnn_envs.stgraph import stack_sequences
+    from srnn_envs.synthetic import generate_coupled_sequences, synthetic_graph
+    from srnn_models.predictor import MemorylessPredictor, ModelPredictor, rollout
+    from srnn_models.srnn import SRNNConfig, StructuralRNN
+    from srnn_models.train import TrainConfig, Trainer
+
+    graph = synthetic_graph(3)
+    pool = generate_coupled_sequences(graph, 48, 24, seed=101)  # training data: not the env's sequences (seed 0)
+
+    def sample(rng: np.random.Generator, noise: float):
+        return stack_sequences([pool[i] for i in rng.choice(len(pool), size=16, replace=False)])
+
+    torch.manual_seed(0)
+    model = StructuralRNN.from_stgraph(graph, SRNNConfig.tiny())
+    Trainer(model, TrainConfig(iterations=40, optimizer="adam", lr=1e-2, bptt=0, progress=False), sample).fit()
+
+    env = gymnasium.make("srnn/SyntheticCoupled-v0", sequences=12, length=24)
+    assert env.unwrapped.stgraph.to_dict() == graph.to_dict()
+    with_state = ModelPredictor(model, graph, env.action_space)
+    scores = {}
+    for name, predictor in (("state", with_state), ("memoryless", MemorylessPredictor(with_state))):
+        episodes = rollout(env, predictor, episodes=6, seed=0)
+        scores[name] = float(np.mean([np.mean(ep.rewards) for ep in episodes]))  # mean negative MSE per step
+    # deterministic (seeded data, parameters and episodes); measured: -0.035 with state, -0.140 memoryless (an
+    # untrained model scores -1.33 both ways, so the gap is what training the recurrent state bought)
+    assert scores["state"] > scores["memoryless"] + 0.05, scores
+    assert scores["memoryless"] < 2.0 * scores["state"], scores  # at least twice the per-step MSE
