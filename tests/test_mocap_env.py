@@ -402,3 +402,43 @@ def test_real_s11_protocol_zero_velocity(real_data_root):
     np.testing.assert_allclose(result.mean["walking"], mean_over_windows(direct), rtol=1e-5, atol=1e-7)
     e = result.table()["walking"]
     assert 0.05 < e[80] < e[1000] < 3.0
+
+
+# ------------------------------------------------------------------------------------------------ with the models
+def test_models_play_the_env_through_the_predictor_interface():
+    """ZeroVelocity through ModelPredictor gives the numbers above; a tiny S-RNN's closed-loop rollout in the env
+    equals srnn_models.motion.forecast on the same seed frames (the env feeds back exactly what forecast does)."""
+    torch = pytest.importorskip("torch")
+    from srnn_models.baselines import build_model
+    from srnn_models.motion import forecast
+    from srnn_models.predictor import ModelPredictor
+
+    kwargs = dict(actions=["walking"], seed_frames=10, horizon=15)
+    venv = make_vector_env(8, protocol=True, **kwargs)
+    graph = venv.stgraph
+    zv = ModelPredictor(build_model("zero-velocity", graph), graph, venv.single_action_space, name="zero-velocity")
+    a = evaluate_protocol(zv, env=venv)
+    b = evaluate_protocol(zero_velocity, **kwargs)
+    np.testing.assert_array_equal(a.errors["walking"], b.errors["walking"])
+
+    torch.manual_seed(0)
+    model = build_model("srnn", graph, size="tiny")
+    pred = ModelPredictor(model, graph, venv.single_action_space)
+    obs, _ = venv.reset(seed=0)
+    pred.reset(8)
+    seeds, actions = [], []
+    task = venv.task
+    for t in range(task.episode_length):
+        if t < task.seed_frames:
+            seeds.append({k: obs[obs_key("node", k)].copy() for k in graph.node_type_names})
+        act = pred.act(obs)
+        actions.append(act)
+        obs, *_ = venv.step(act)
+    seed_nodes = {k: torch.as_tensor(np.stack([s[k] for s in seeds])) for k in graph.node_type_names}
+    mask = {k: torch.ones(8, len(graph.nodes_of_type(k)), dtype=torch.bool) for k in graph.node_type_names}
+    model.eval()
+    with torch.no_grad():
+        _, preds, _ = forecast(model, seed_nodes, mask, task.horizon)
+    for k in graph.node_type_names:
+        env_preds = np.stack([a_[obs_key("node", k)] for a_ in actions[task.seed_frames - 1 :]])
+        np.testing.assert_allclose(env_preds, preds[k].numpy(), rtol=1e-4, atol=1e-5)
