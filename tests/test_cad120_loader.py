@@ -139,6 +139,18 @@ def test_quirk_unlisted_segments(tmp_path: Path):
     assert both.quirks["unlisted_segments"] == ["3001_4.txt", "3001_5.txt"]
 
 
+def test_files_that_are_not_read_are_reported(small_root: Path):
+    feat = small_root / "features_binary_svm_format"
+    (feat / "README.txt").write_text("notes\n")
+    write_video(small_root / "other", "5001", [1, 2], [[1], [1]])
+    for f in (small_root / "other" / "features_binary_svm_format").iterdir():
+        (feat / f.name).write_text(f.read_text())  # features of a video with no list file
+    data = load_cad120(small_root)
+    assert [v.video_id for v in data.videos] == ["1001", "1002"]
+    assert data.quirks["files_not_read"] == ["README.txt", "5001_1.txt", "5001_1_2.txt", "5001_2.txt"]
+    assert data.summary()["quirks"]["files_not_read"] == 4
+
+
 def test_unlisted_segment_that_breaks_the_chain_is_an_error(tmp_path: Path):
     write_video(tmp_path, "3002", [1, 2, 3], [[1]] * 3, unlisted=1)
     (tmp_path / "features_binary_svm_format" / "3002_3_4.txt").unlink()

@@ -25,10 +25,13 @@ Features must be dense (indices 1..F in order) and of the release's sizes (:data
 that a file repeats (edge lines, temporal files) must agree with the node lines. Anything else malformed raises
 :class:`CAD120FormatError` naming the file, the line and what was expected.
 
-The release's two known quirks are handled deliberately and recorded in :attr:`CAD120Data.quirks`:
+The release's two known quirks are handled deliberately and recorded in :attr:`CAD120Data.quirks` (with a third
+record for files that are not read):
 
 - ``temporal_past_last_segment``: temporal files ``{video}_{k}_{k+1}.txt`` whose segment k+1 has no segment file
   (the list ends at k). They describe no segment pair of the video and are ignored (listed in the record).
+- ``files_not_read`` (only when there are such files): names in ``features_binary_svm_format`` that are not
+  ``{video}_{k}.txt`` / ``{video}_{k}_{k+1}.txt`` or belong to a video without a list file; never read.
 - ``unlisted_segments``: segment files beyond the list's last segment that do exist, with their temporal file
   (e.g. ``0510141923_4.txt`` while the list says 3 segments). By default they are NOT used: the list is the
   release's definition of the video, and the published evaluations read the list. ``include_unlisted=True``
@@ -491,10 +494,14 @@ def load_cad120(
         listed = sorted(want)
     # feature files by video
     by_video: dict[str, tuple[set[int], set[int]]] = {}
-    for f in os.listdir(feat_dir):
+    files_of: dict[str, list[str]] = {}
+    not_features: list[str] = []
+    for f in sorted(os.listdir(feat_dir)):
         m = _FEATURE_NAME.match(f)
         if not m:
+            not_features.append(f)
             continue
+        files_of.setdefault(m.group("vid"), []).append(f)
         segs, temps = by_video.setdefault(m.group("vid"), (set(), set()))
         if m.group("b") is None:
             segs.add(int(m.group("a")))
@@ -504,6 +511,11 @@ def load_cad120(
                 raise CAD120FormatError(f"{os.path.join(feat_dir, f)}: temporal file name joins segments {a} and {b}, expected k and k+1")
             temps.add(a)
     quirks: dict[str, list[str]] = {"temporal_past_last_segment": [], "unlisted_segments": [], "subjects_without_video": []}
+    if videos is None:
+        # nothing is skipped silently: files that belong to no listed video are reported
+        unread = not_features + [f for v in sorted(set(files_of) - set(listed)) for f in files_of[v]]
+        if unread:
+            quirks["files_not_read"] = unread
     subj_path = os.path.join(root, "subjects.tsv")
     subjects = read_subjects(subj_path) if os.path.exists(subj_path) else None
     out: list[Video] = []
