@@ -127,3 +127,21 @@ def test_predictor_hook_accepts_new_builders():
     assert sm["recall"] == 0.0 and sm["false_positive_rate"] == 0.0  # uniform never fires: everything "straight"
     with pytest.raises(ValueError, match="unknown predictor"):
         b4c.get_builder("nope")
+
+
+def test_evaluate_reads_a_generated_lane_only_data_set(tmp_path, capsys):
+    """A data set in the release layout with other sizes and no turns (what `srnn generate highway` writes)."""
+    from srnn_envs.driving.brain4cars import save_maneuver_dataset
+
+    rng = np.random.default_rng(0)
+    names = [f"ego{i}" for i in range(3)] + [f"road{i}" for i in range(5)]
+    by_class = {}
+    for c, shift in (("end_action", 0.0), ("lchange", -1.0), ("rchange", 1.0)):
+        by_class[c] = [rng.normal(size=(6, 8)) + shift * np.linspace(0, 2, 6)[:, None] for _ in range(15)]
+    save_maneuver_dataset(tmp_path, by_class, names, 5)
+    argv = ["evaluate", "--task", "brain4cars", "--data-root", str(tmp_path), "--iterations", "10", "--size", "small",
+            "--k", "3", "--only-folds", "0", "--predictors", "linear,srnn", "--no-progress", "--json"]
+    assert main(argv) == 0
+    js, _ = _last_json(capsys)
+    assert set(js["results"]["linear"]) == {"lane", "all"}  # turns: no turn in the data set, skipped
+    assert js["results"]["linear"]["lane"]["recall"] > 0.5

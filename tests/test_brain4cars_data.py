@@ -183,3 +183,4 @@ def test_real_release_and_released_split(real_data_root):
     assert len(np.intersect1d(rs.train, rs.test)) == 0
     assert rs.train_columns_matched == rs.train_columns
     assert len(rs.train) + len(rs.test) + len(rs.unused) == len(ds)
+    assert rs.summary()["overlap"] == rs.overlap <= 3  # the release holds 3 duplicated pairs; the test side keeps them

@@ -108,9 +108,6 @@ class ManeuverDataset:
         if len(self.features) != len(self.labels):
             raise ManeuverDataError(f"{self.source}: {len(self.features)} sequences but {len(self.labels)} labels")
         if not self.ids:
-            counters: dict[int, int] = {}
-            for y in self.labels:
-                counters[int(y)] = counters.get(int(y), 0) + 1
             seen: dict[int, int] = {}
             ids = []
             for y in self.labels:
@@ -292,19 +289,20 @@ def load_maneuver_dataset(root: str | os.PathLike, classes: Sequence[str] = MANE
     F = K = None
     names: tuple[str, ...] | None = None
     step: float | None = None
-    first = None
+    first = f_file = None
     for ci, cls in enumerate(classes):
         path = class_file(root, cls)
         seqs, k, nm, st = _read_class_file(path)
+        first = first or path
         for name, val, ref in (("outside feature count (inputObs rows)", k, K), ("feature names", nm, names), ("step_seconds", st, step)):
             if val is not None and ref is not None and val != ref:
                 raise ManeuverDataError(f"{path}: {name} {val!r} differs from {ref!r} in {first}")
         if seqs:
             f = seqs[0].shape[1]
             if F is not None and f != F:
-                raise ManeuverDataError(f"{path}: sequences have {f} features, but {first} has {F}")
-            F = f
-            first = first or path
+                raise ManeuverDataError(f"{path}: sequences have {f} features, but {f_file} has {F}")
+            if F is None:
+                F, f_file = f, path
         K = k if k is not None else K
         names = nm if nm is not None else names
         step = st if st is not None else step
@@ -473,12 +471,13 @@ class ReleasedSplit:
     train_columns_matched: int
     test_sequences: int
     files: tuple[str, str]
+    overlap: int = 0  # sequences matched by both a training column and a test sequence (kept on the test side)
 
     def summary(self) -> dict[str, Any]:
         return {
             "train": int(len(self.train)), "test": int(len(self.test)), "unused": int(len(self.unused)),
             "train_columns": self.train_columns, "train_columns_matched": self.train_columns_matched,
-            "test_sequences": self.test_sequences, "files": list(self.files),
+            "test_sequences": self.test_sequences, "overlap": self.overlap, "files": list(self.files),
         }
 
 
@@ -544,5 +543,6 @@ def released_split(dataset: ManeuverDataset, root: str | os.PathLike, fold: str 
     train = np.array(sorted(train_set - test_set), dtype=np.int64)
     test = np.array(sorted(test_set), dtype=np.int64)
     unused = np.array(sorted(set(range(len(dataset))) - train_set - test_set), dtype=np.int64)
-    del overlap  # a duplicated sequence can appear on both sides; the test side wins
-    return ReleasedSplit(train, test, unused, len(tr.features), matched, len(te.features), (str(train_path), str(test_path)))
+    # a sequence duplicated in the release can be matched on both sides; the test side wins (counted, not hidden)
+    return ReleasedSplit(train, test, unused, len(tr.features), matched, len(te.features), (str(train_path), str(test_path)),
+                         len(overlap))

@@ -276,7 +276,13 @@ def run_cross_validation(
     results: dict[str, Any] = {"source": dataset.source, "folds": folds, "k": len(fold_ids), "scores": {}, "sweeps": {}}
     t0 = time.perf_counter()
     for setting in settings:
-        maneuvers = [dataset.classes.index(c) for c in _setting_classes(setting) if c != dataset.classes[0]]
+        counts = dataset.class_counts()
+        # maneuver classes of the setting that the data set holds (a generated highway set may lack turns)
+        maneuvers = [dataset.classes.index(c) for c in _setting_classes(setting) if c != dataset.classes[0] and counts.get(c, 0) > 0]
+        if not maneuvers:
+            log(f"setting {setting}: the data set holds no maneuver of {_setting_classes(setting)[1:]}; skipped")
+            results.setdefault("skipped_settings", []).append(setting)
+            continue
         for fold in fold_ids:
             env_kw = dict(dataset=dataset, data_root=data_root, fold=fold, folds=folds, k=k, seed=fold_seed, setting=setting)
 
@@ -478,7 +484,11 @@ def _run_train(args: argparse.Namespace) -> int:
     except ValueError as err:
         print(f"srnn train: {err}", file=sys.stderr)
         return 2
-    maneuvers = [dataset.classes.index(c) for c in _setting_classes(args.setting) if c != dataset.classes[0]]
+    counts = dataset.class_counts()
+    maneuvers = [dataset.classes.index(c) for c in _setting_classes(args.setting) if c != dataset.classes[0] and counts.get(c, 0) > 0]
+    if not maneuvers:
+        print(f"srnn train: the data set holds no maneuver of setting {args.setting!r}", file=sys.stderr)
+        return 2
     vp, vy = collect_probabilities(ctx.make_env("val"), pred)
     th = choose_threshold(threshold_sweep(vp, vy, maneuvers, DEFAULT_THRESHOLDS, dataset.step_seconds))
     tp, ty = collect_probabilities(test_env, pred)
