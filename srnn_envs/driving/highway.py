@@ -63,6 +63,7 @@ from __future__ import annotations
 
 import math
 import time as _time
+from collections import deque
 from dataclasses import asdict, dataclass, field, fields
 from typing import Any, Mapping, Sequence
 
@@ -325,7 +326,9 @@ class HighwayScene:
         self._prev_nodes: dict[str, np.ndarray] | None = None
         self._prev_slot_ids = self.slot_ids.copy()
         self._prev_speed: dict[int, float] = {}
-        self.lane_history: list[tuple[float, Any]] = []
+        # (time, lane index) per frame, bounded so a long streaming run does not grow; it spans a whole episode
+        steps_kept = c.warmup_steps + c.steps + 3 * int(math.ceil(c.lookahead / c.step_seconds)) + 16
+        self.lane_history: deque[tuple[float, Any]] = deque(maxlen=steps_kept * c.frames_per_step)
 
     # -------------------------------------------------------------- scene set-up
     @property
@@ -367,7 +370,8 @@ class HighwayScene:
         self._prev_slot_ids = self.slot_ids.copy()
         self._prev_speed = {}
         self._ego_prev = (float(ego.speed), float(ego.heading))
-        self.lane_history = [(0.0, ego.lane_index)]
+        self.lane_history.clear()
+        self.lane_history.append((0.0, ego.lane_index))
 
     def _approach_length(self) -> float:
         c = self.config
