@@ -215,3 +215,27 @@ def test_folds_and_arguments():
         make_env(synthetic={"subject": 3})
     with pytest.raises(ValueError, match="more than max_objects=2"):  # nothing is dropped
         make_env(videos=[_video(5)], max_objects=2)
+
+
+@pytest.mark.parametrize("mode", ["detection", "anticipation"])
+def test_env_rollout_matches_batched_predictions(mode: str):
+    """A model played step by step through the env scores exactly what its batched forward predicts."""
+    from srnn_models.predictor import ModelPredictor, rollout
+    from srnn_models.tasks.cad120 import build_model, predict
+
+    torch.manual_seed(1)
+    env = make_env(mode=mode, synthetic=SMALL)
+    g = env.unwrapped.stgraph
+    model = build_model("srnn", g, "tiny")
+    task = env.unwrapped.task
+    rewards = []
+    for i in range(len(task.sequences)):
+        ep = rollout(env, ModelPredictor(model, g, env.action_space), 1, seed=0, options={"sequence": i})[0]
+        rewards.append(ep.total_reward)
+    seqs = [video_to_sequence(v, g, "multitask") for v in generate_videos(**SMALL)]
+    out = predict(model, mode, seqs, g)
+    correct = 0
+    for t in ("human", "object"):
+        y, p = out["true"][mode][t], out["pred"][mode][t]
+        correct += int(((y == p) & (y >= 0)).sum())
+    assert sum(rewards) == correct
