@@ -226,3 +226,45 @@ def test_real_layout_missing_files_need_skip_missing(tmp_path, capsys) -> None:
     rc = main(["evaluate", "--task", "mocap", "--data-root", str(root), "--subject", "S11", "--predictor", "zero-velocity",
                "--train-subjects", "S1", "--actions", "walking"])
     assert rc == 2 and "S11/walking_1.txt: no such file" in capsys.readouterr().err
+
+
+def test_existing_checkpoint_needs_resume(tmp_path, capsys) -> None:
+    assert train(tmp_path / "run", "--iterations", "2", "--validate-every", "0") == 0
+    assert train(tmp_path / "run", "--iterations", "2", "--validate-every", "0") == 2
+    assert "pass --resume" in capsys.readouterr().err
+
+
+def test_env_rollout_equals_direct_forecast(trained) -> None:
+    """The env (closed loop, its own edge features from the fed-back prediction) and motion.forecast agree."""
+    import argparse
+
+    from srnn_envs.mocap.data import mocap_graph
+    from srnn_envs.mocap.metrics import euler_error
+    from srnn_models.tasks import mocap
+
+    args = argparse.Namespace(synthetic=True, data_root=None, data_seed=0, subject="S5", actions=["walking"],
+                              seed_frames=50, horizon=100, train_subjects=None, skip_missing=False)
+    (r,) = mocap.evaluate_predictors(args, [("srnn", str(trained["srnn"]))])
+    model, stats, _ = mocap.load_predictor("srnn", str(trained["srnn"]), args, {})
+    windows = mocap.ProtocolWindows(mocap.load_test_frames(args), "S5", ["walking"], stats, mocap_graph(stats))
+    raw = mocap.forecast_raw(model, windows, 100)
+    np.testing.assert_allclose(r["play"]["forecasts"], raw, rtol=1e-4, atol=1e-5)
+    np.testing.assert_allclose(r["play"]["truth"], windows.truth, rtol=1e-12, atol=1e-12)
+    direct = np.mean([euler_error(raw[i], windows.truth[i], windows.columns[i]) for i in range(8)], axis=0)
+    np.testing.assert_allclose(r["mean"]["walking"], direct, rtol=1e-4, atol=1e-5)
+
+
+def test_render_writes_gif_and_plots(trained, tmp_path, capsys) -> None:
+    from PIL import Image
+
+    rc = main(["render", "--task", "mocap", "--synthetic", "--actions", "walking", "--predictor", "zero-velocity",
+               "--predictor", f"rgru={trained['rgru']}", "--seed-frames", "5", "--horizon", "6", "--out", str(tmp_path)])
+    assert rc == 0
+    gif = tmp_path / "forecast_rgru_S5_walking_0.gif"
+    with Image.open(gif) as im:
+        assert im.n_frames == 11  # 5 seed frames + 6 forecast frames
+    assert (tmp_path / "error_vs_horizon_S5.png").stat().st_size > 0
+    assert not (tmp_path / "forecast_zero-velocity_S5_walking_0.gif").exists()
+    assert main(["render", "--task", "mocap", "--synthetic", "--actions", "walking", "--window", "9",
+                 "--out", str(tmp_path)]) == 2
+    assert "--window must be 0..7" in capsys.readouterr().err

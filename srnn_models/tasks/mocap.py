@@ -38,6 +38,7 @@ import json
 import os
 import sys
 import time
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
@@ -381,6 +382,8 @@ def run_train(args: argparse.Namespace) -> int:
     out = Path(args.out)
     ck_path = out / "checkpoint.pt"
     resuming = bool(args.resume and ck_path.exists())
+    if ck_path.exists() and not args.resume:
+        raise MocapCLIError(f"{ck_path} exists: pass --resume to continue that run, or choose another --out")
 
     data, source = load_training_frames(args, quiet=not rank0)
     if resuming:
@@ -441,15 +444,15 @@ def run_train(args: argparse.Namespace) -> int:
               f"{cfg.optimizer} lr {cfg.lr}", file=sys.stderr)
     trainer = Trainer(model, cfg, sampler, loss_fn=loss_fn, validate=validate, extra=extra)
     start_it = trainer.iteration
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     history = trainer.fit()
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     if rank0:
         vals = [r["val_loss"] for r in history if "val_loss" in r]
         last = history[-1] if history else {}
         summary = {
             "model": args.model, "iterations": trainer.iteration, "resumed_from": start_it,
-            "wall_s": round(wall, 2), "train_loss": last.get("train_loss"),
+            "wall_s": round(wall, 2), "cpu_s": round(cpu, 2), "train_loss": last.get("train_loss"),
             "val_loss": vals[-1] if vals else None, "best_val_loss": min(vals) if vals else None,
             "checkpoint": str(ck_path), "metrics": str(out / "metrics.jsonl"),
         }
@@ -515,30 +518,85 @@ def load_predictor(name: str, checkpoint: str | None, args: argparse.Namespace, 
     return model.eval(), stats, extra
 
 
-def evaluate_predictors(args: argparse.Namespace, pairs: Sequence[tuple[str, str | None]], keep_forecasts: bool = False) -> list[dict[str, Any]]:
-    """Every predictor on the held-out subject's standard windows: ``[{"predictor", "label", "checkpoint",
-    "mean": {action: (H,) error}, "forecasts": (W, H, 99) (when asked), "windows"}]``."""
-    from srnn_envs.mocap.data import mocap_graph
-    from srnn_envs.mocap.metrics import euler_error, mean_over_windows
+@contextmanager
+def _source_env(args: argparse.Namespace):
+    """``--synthetic`` must win over ``$SRNN_H36M_ROOT`` inside the env too (the env reads the variable when its
+    ``data_root`` is None): hide the variable while the env loads its data."""
+    from srnn_envs.mocap.data import ENV_VAR
 
-    test = load_test_frames(args)
+    saved = os.environ.pop(ENV_VAR, None) if args.synthetic else None
+    try:
+        yield
+    finally:
+        if saved is not None:
+            os.environ[ENV_VAR] = saved
+
+
+def protocol_env(args: argparse.Namespace, stats):
+    """The native vector env of ``srnn/MocapForecast-v0`` replaying the standard test windows, one slot each."""
+    from srnn_envs.mocap.env import make_vector_env
+    from srnn_envs.mocap.protocol import N_WINDOWS
+
+    kwargs = dict(
+        actions=list(args.actions), data_root=None if args.synthetic else args.data_root, subject=args.subject,
+        seed_frames=args.seed_frames, horizon=args.horizon, protocol=True, stats=stats, source_seed=args.data_seed,
+    )
+    with _source_env(args):
+        return make_vector_env(num_envs=N_WINDOWS * len(args.actions), **kwargs)
+
+
+def play_protocol(env, predictor) -> dict[str, np.ndarray]:
+    """Play every window of a protocol vector env once with a :class:`~srnn_models.predictor.Predictor`.
+
+    Returns ``errors`` (W, H) (the env's per-step Euler error), ``forecasts`` (W, H, 99) (the env's raw-scale
+    ``info["prediction"]``), ``truth`` (W, H, 99) and ``seed`` (W, S, 99) (ground truth as evaluated), with windows
+    in protocol order (action by action, 8 each).
+    """
+    task = env.task
+    W, H, S = len(task.windows), task.horizon, task.seed_frames
+    obs, _ = env.reset(seed=0, options={"protocol": True})
+    predictor.reset(W)
+    errors = np.full((W, H), np.nan)
+    forecasts = np.zeros((W, H, 99))
+    truth = np.zeros((W, H, 99))
+    for _ in range(task.episode_length):
+        obs, _, _, _, info = env.step(predictor.act(obs))
+        k = np.asarray(info["forecast_step"])
+        rows = np.flatnonzero(k >= 0)
+        w = np.asarray(info["window"])[rows]
+        errors[w, k[rows]] = info["euler_error"][rows]
+        forecasts[w, k[rows]] = info["prediction"][rows]
+        truth[w, k[rows]] = info["frame"][rows]
+    if np.isnan(errors).any():
+        raise RuntimeError("play_protocol: some forecast frames were never scored")  # an env bug, not user input
+    seed = np.stack([task.ground_truth[ep.seq, ep.start : ep.start + S] for ep in task.windows])
+    return {"errors": errors, "forecasts": forecasts, "truth": truth, "seed": seed,
+            "actions": [ep.action for ep in task.windows]}
+
+
+def evaluate_predictors(args: argparse.Namespace, pairs: Sequence[tuple[str, str | None]]) -> list[dict[str, Any]]:
+    """Every predictor plays ``srnn/MocapForecast-v0`` (protocol replay, closed loop) through
+    :class:`~srnn_models.predictor.ModelPredictor`: ``[{"predictor", "label", "checkpoint", "mean": {action: (H,)},
+    "play": play_protocol's dict}]``."""
+    from srnn_envs.mocap.metrics import mean_over_windows
+
+    from ..predictor import ModelPredictor
+
     cache: dict = {}
     counts: dict[str, int] = {}
     for name, _ in pairs:
         counts[name] = counts.get(name, 0) + 1
     results = []
     for name, ck in pairs:
-        model, stats, extra = load_predictor(name, ck, args, cache)
-        graph = mocap_graph(stats)
-        windows = ProtocolWindows(test, args.subject, args.actions, stats, graph, args.seed_frames, args.horizon)
-        raw = forecast_raw(model, windows, args.horizon)
-        errs = np.stack([euler_error(raw[i], windows.truth[i], windows.columns[i]) for i in range(raw.shape[0])])
-        mean = {a: mean_over_windows(errs[[i for i, b in enumerate(windows.actions) if b == a]]) for a in args.actions}
+        model, stats, _ = load_predictor(name, ck, args, cache)
+        env = protocol_env(args, stats)
+        predictor = ModelPredictor(model, env.task.graph, env.single_action_space, name=name)
+        play = play_protocol(env, predictor)
+        env.close()
+        mean = {a: mean_over_windows(play["errors"][[i for i, b in enumerate(play["actions"]) if b == a]])
+                for a in args.actions}
         label = name if counts[name] == 1 else f"{name}:{Path(ck).parent.name if ck else ''}"
-        row = {"predictor": name, "label": label, "checkpoint": ck, "mean": mean, "windows": windows}
-        if keep_forecasts:
-            row["forecasts"] = raw
-        results.append(row)
+        results.append({"predictor": name, "label": label, "checkpoint": ck, "mean": mean, "play": play})
     return results
 
 
@@ -577,7 +635,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     results = evaluate_predictors(args, pairs)
     source = "synthetic" if _root(args) is None else str(_root(args))
-    print(f"mocap evaluate: subject {args.subject}, {source}, {len(results[0]['windows'].windows)} windows "
+    print(f"mocap evaluate: subject {args.subject}, {source}, {len(results[0]['play']['actions'])} windows "
           f"({args.seed_frames} seed frames, {args.horizon} forecast), {time.perf_counter() - t0:.1f} s")
     if len(results) == 1:
         r = results[0]
@@ -605,6 +663,7 @@ def run_render(args: argparse.Namespace) -> int:
     import torch
 
     from srnn_envs.mocap import skeleton
+    from srnn_envs.mocap.metrics import at_horizons
 
     torch.set_num_threads(int(os.environ.get("SRNN_THREADS", "1")))
     pairs = _parse_predictors(args)
@@ -613,17 +672,27 @@ def run_render(args: argparse.Namespace) -> int:
         raise MocapCLIError(f"--gif-action {action!r} is not among --actions {args.actions}")
     if not 0 <= args.window < 8:
         raise MocapCLIError(f"--window must be 0..7 (the 8 standard windows of an action), got {args.window}")
-    results = evaluate_predictors(args, pairs, keep_forecasts=True)
+    results = evaluate_predictors(args, pairs)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    plot = out / "error_vs_horizon.png"
-    skeleton.plot_error_vs_horizon({r["label"]: r["mean"] for r in results}, plot)
+    plot = out / f"error_vs_horizon_{args.subject}.png"
+    curves = {r["label"]: {ms: float(np.mean([at_horizons(r["mean"][a])[ms] for a in args.actions]))
+                           for ms in at_horizons(r["mean"][args.actions[0]])} for r in results}
+    skeleton.plot_error_vs_horizon(curves, plot, title=f"{args.subject}, mean over {', '.join(args.actions)}")
     print(f"wrote {plot}")
+    for a in args.actions:
+        p = out / f"error_vs_horizon_{args.subject}_{a}.png"
+        skeleton.plot_error_vs_horizon({r["label"]: at_horizons(r["mean"][a]) for r in results}, p,
+                                       title=f"{args.subject} {a}")
+        print(f"wrote {p}")
     for r in results:
-        w = r["windows"]
-        idx = [i for i, a in enumerate(w.actions) if a == action][args.window]
-        path = out / f"forecast_{r['label'].replace(':', '_')}_{action}_{args.window}.gif"
-        skeleton.render_gif(r["forecasts"][idx], w.truth[idx], path)
+        if r["checkpoint"] is None and len(results) > 1:
+            continue  # zero-velocity's GIF is a frozen pose; draw it only when it is the only predictor
+        play = r["play"]
+        idx = [i for i, a in enumerate(play["actions"]) if a == action][args.window]
+        path = out / f"forecast_{r['label'].replace(':', '_')}_{args.subject}_{action}_{args.window}.gif"
+        skeleton.render_gif(play["forecasts"][idx], play["truth"][idx], path, seed_frames=play["seed"][idx],
+                            title=f"{r['label']} {args.subject} {action} #{args.window}")
         print(f"wrote {path}")
     return 0
 
