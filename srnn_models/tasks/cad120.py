@@ -220,6 +220,9 @@ def evaluate_folds(
                 fold_row[f"final_train_loss/{mode}"] = float(np.mean([r["train_loss"] for r in hist[-10:]]))
             fold_row["train_seconds"] = round(seconds, 2)
             train_seconds += seconds
+            log(f"fold {fold}: {variant} F1 (mean of per-class, %): " + ", ".join(
+                f"{k} {100 * fold_row[k]['f1_mean']:.1f}" for k in fold_row if "/" in k and isinstance(fold_row[k], dict)
+            ) + f"; trained in {seconds:.1f} s")
             result[variant]["folds"].append(fold_row)
     for variant in variants:
         summary = {}
@@ -400,7 +403,9 @@ def _run_evaluate(args: argparse.Namespace) -> int:
     out = Path(args.out or os.path.join("runs", "cad120-evaluate"))
     out.mkdir(parents=True, exist_ok=True)
     cfg = _train_config(args)
-    log = (lambda *a: None) if args.json and args.no_progress else (lambda *a: print(*a, file=sys.stderr))
+    def log(*a: Any) -> None:  # progress lines go to stderr, so that stdout ends with the JSON line
+        print(*a, file=sys.stderr, flush=True)
+
     t0 = time.perf_counter()
     result = evaluate_folds(videos, folds, variants, cfg, args.size, args.max_objects, log=log)
     wall = time.perf_counter() - t0
