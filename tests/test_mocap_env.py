@@ -266,6 +266,7 @@ def test_vector_env_matches_single_envs_and_autoresets():
     # NEXT_STEP autoreset: the next step ignores the action and starts windows B .. 2B-1
     obs, r, term, trunc, info = venv.step(actions[L])
     assert info["_reset"].all() and (r == 0).all() and not term.any()
+    assert (info["forecast_step"] == -1).all() and (info["euler_error"] == 0).all()
     assert venv.unwrapped.task._window.tolist() == list(range(B, 2 * B))
     first = single.reset(options={"window": B})[0]
     for k in first:
@@ -313,6 +314,15 @@ def test_window_longer_than_a_real_file_names_the_file(tmp_path):
         make_env(data_root=tmp_path, actions=["walking"], seed_frames=50, horizon=200)
     with pytest.raises(FileNotFoundError, match="no such directory"):
         make_env(data_root=tmp_path / "nope", actions=["walking"])
+
+
+def test_a_source_too_short_for_the_protocol_still_plays_random_windows():
+    env = make_env(actions=["walking"], seed_frames=10, horizon=20, synthetic_frames=300)  # 150 frames at 25 Hz
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="standard test windows do not fit.*too short"):
+        env.reset(options={"protocol": True})
+    with pytest.raises(ValueError, match="standard test windows do not fit"):
+        make_env(actions=["walking"], seed_frames=10, horizon=20, synthetic_frames=300, protocol=True)
 
 
 def test_bad_actions_and_options_raise():

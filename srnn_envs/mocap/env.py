@@ -28,7 +28,6 @@ from dataclasses import dataclass
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
 import numpy as np
-from gymnasium import spaces
 
 from ..core import EpisodeState, STGraphEnv, STGraphTask
 from ..stgraph import obs_key
@@ -36,7 +35,6 @@ from ..vector import STGraphVectorEnv
 from .data import (
     ACTIONS,
     N_COLUMNS,
-    TRAIN_SUBJECTS,
     NormStats,
     available_h36m,
     downsample,
@@ -199,18 +197,31 @@ class MocapForecastTask(STGraphTask):
         super().__init__(graph, seqs, source=f"mocap {self.source} {self.subject}")
 
         # ---- the standard test windows, in protocol order (8 per action)
+        # (a source too short for them still plays random windows; asking for the protocol then raises)
         self.windows: list[_Episode] = []
-        for a in self.actions:
-            for w in protocol_windows(data, self.subject, a, self.seed_frames, self.horizon):
-                seed_sl, _ = window_frames(w.start, self.seed_frames, self.horizon)
-                seq = keys.index((self.subject, a, w.subaction))
-                self.windows.append(_Episode(seq, seed_sl.start, w.index, a, w.subaction, w.start))
-        self._protocol_columns = np.stack([self._window_columns(w.seq, w.start) for w in self.windows])
+        self._protocol_error: str | None = None
+        try:
+            for a in self.actions:
+                for w in protocol_windows(data, self.subject, a, self.seed_frames, self.horizon):
+                    seed_sl, _ = window_frames(w.start, self.seed_frames, self.horizon)
+                    seq = keys.index((self.subject, a, w.subaction))
+                    self.windows.append(_Episode(seq, seed_sl.start, w.index, a, w.subaction, w.start))
+        except ValueError as err:
+            self.windows = []
+            self._protocol_error = f"{self.source} {self.subject}: the standard test windows do not fit: {err}"
+        self._protocol_columns = np.stack([self._window_columns(w.seq, w.start) for w in self.windows]) if self.windows else None
 
-        self.protocol = bool(protocol)
         self._cursor = 0
         self._batch = 0
+        self.protocol = False
+        if protocol:
+            self._require_protocol()
+            self.protocol = True
         self._alloc(1)
+
+    def _require_protocol(self) -> None:
+        if self._protocol_error is not None:
+            raise ValueError(self._protocol_error)
 
     # ------------------------------------------------------------------ data
     def _where(self, key: tuple[str, str, int]) -> str:
@@ -308,10 +319,13 @@ class MocapForecastTask(STGraphTask):
             raise ValueError(f"unknown reset option(s) {unknown}; MocapForecast accepts {list(_RESET_OPTIONS)}")
         if "protocol" in opts:
             on = bool(opts["protocol"])
+            if on:
+                self._require_protocol()
             if on and not self.protocol:
                 self._cursor = 0
             self.protocol = on
         if "window" in opts:
+            self._require_protocol()
             w = opts["window"]
             if isinstance(w, bool) or not isinstance(w, (int, np.integer)) or not 0 <= int(w) < len(self.windows):
                 raise ValueError(f"reset option 'window'={w!r}: expected an integer in [0, {len(self.windows)})")
@@ -419,6 +433,10 @@ class MocapForecastTask(STGraphTask):
         gt = self.ground_truth[state.seq, idx]
         err = step_euler_error(pred, gt, self._columns)
         k = state.t - (self.seed_frames - 1)
+        # a slot past its episode's end (the vector env's autoreset step: the action is ignored) scores nothing
+        over = state.t >= state.length
+        err[over] = 0.0
+        k[over] = -1
         info: dict[str, np.ndarray] = {f"target:{t}": targets[t] for t in self.graph.node_type_names}
         info.update(
             euler_error=err,
