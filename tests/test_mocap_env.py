@@ -12,7 +12,9 @@ import pytest
 import srnn_envs  # noqa: F401  (registers the ids)
 from srnn_envs.mocap import data as mdata
 from srnn_envs.mocap.env import (
+    MocapForecastEnv,
     MocapForecastTask,
+    MocapForecastVectorEnv,
     evaluate_protocol,
     make_env,
     make_vector_env,
@@ -187,8 +189,8 @@ def test_protocol_option_and_random_windows():
 
 def test_zero_velocity_rollout_reproduces_the_metric_computed_directly():
     kwargs = dict(actions=["walking", "smoking"], seed_frames=50, horizon=100)
-    result = evaluate_protocol(zero_velocity, **kwargs)
     task = MocapForecastTask(**kwargs)
+    result = evaluate_protocol(zero_velocity, env=MocapForecastVectorEnv(task, len(task.windows)))
     raw = mdata.synthetic_h36m([task.subject], task.actions)
     for action in task.actions:
         exact, f64 = [], []
@@ -211,10 +213,10 @@ def test_zero_velocity_rollout_reproduces_the_metric_computed_directly():
         reset_info: dict
         infos: list = field(default_factory=list)
 
-    env = make_env(protocol=True, **kwargs)
+    env = MocapForecastEnv(task)  # the same task behind the single env (its slot buffers follow the batch size)
     eps = []
     for i in range(len(task.windows)):
-        obs, info = env.reset(seed=0 if i == 0 else None)
+        obs, info = env.reset(seed=0, options={"protocol": True}) if i == 0 else env.reset()
         ep = Ep(info)
         done = False
         while not done:
@@ -401,8 +403,8 @@ def test_real_s11_protocol_zero_velocity(real_data_root):
     present, _ = mdata.available_h36m(root, ["S11"], ["walking"])
     if len(present) < 2:
         pytest.skip(f"{root} has no S11 walking files")
-    result = evaluate_protocol(zero_velocity, data_root=root, subject="S11", actions=["walking"])
     task = MocapForecastTask(data_root=root, subject="S11", actions=["walking"])
+    result = evaluate_protocol(zero_velocity, env=MocapForecastVectorEnv(task, len(task.windows)))
     assert task.stats.size == 54 and all("S11" not in f for f in task.stats_files)
     raw = mdata.load_h36m(root, ["S11"], ["walking"])
     direct = []

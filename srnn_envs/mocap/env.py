@@ -106,11 +106,16 @@ def step_euler_error(pred: np.ndarray, gt: np.ndarray, columns: np.ndarray) -> n
     pe[:, 0:6] = 0.0
     ge[:, 0:6] = 0.0
     out = np.zeros(pred.shape[0], dtype=np.float64)
-    masks, inverse = np.unique(np.asarray(columns, dtype=bool), axis=0, return_inverse=True)
-    inverse = np.asarray(inverse).reshape(-1)
-    for g, mask in enumerate(masks):
-        rows = np.flatnonzero(inverse == g)
-        idx = np.flatnonzero(mask)
+    columns = np.asarray(columns, dtype=bool)
+    if (columns == columns[:1]).all():
+        groups = [np.arange(columns.shape[0])]
+    else:
+        by_mask: dict[bytes, list[int]] = {}
+        for b, key in enumerate(np.packbits(columns, axis=1)):
+            by_mask.setdefault(key.tobytes(), []).append(b)
+        groups = [np.asarray(v) for v in by_mask.values()]
+    for rows in groups:
+        idx = np.flatnonzero(columns[rows[0]])
         block = rows if rows.size > 1 else np.repeat(rows, 2)
         err = np.sqrt(np.sum((ge[block][:, idx] - pe[block][:, idx]) ** 2, axis=1))
         out[rows] = err[: rows.size]
