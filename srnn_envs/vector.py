@@ -3,7 +3,9 @@
 :class:`STGraphVectorEnv` runs one :class:`~srnn_envs.core.STGraphTask` over B episode slots; observation, reward
 and target arrays are gathered for all slots with one fancy-indexing operation per key, not B Python env steps.
 Autoreset follows Gymnasium's default ``NEXT_STEP`` mode: the step after a slot's episode ends resets that slot
-(its action is ignored, reward 0, not terminated).
+(its action is ignored, reward 0, not terminated). Step info follows Gymnasium's vector convention: ``info[k]`` is
+(B, ...) and ``info["_" + k]`` (B,) marks the slots where it holds a value; on a resetting slot the step's metric
+terms are masked out and ``info["sequence"]`` / ``info["start"]`` give the new episode, as :meth:`reset` does.
 
 Use it through the registry: ``gymnasium.make_vec("srnn/SyntheticCoupled-v0", num_envs=8,
 vectorization_mode="vector_entry_point")``.
@@ -73,7 +75,11 @@ class STGraphVectorEnv(VectorEnv):
         self._needs_reset = terminated.copy()
         obs = self.task.observe(self._state)
         truncated = np.zeros(self.num_envs, dtype=bool)
-        info = dict(info)
+        # Gymnasium's vector-info convention: "_<key>" marks the slots whose entry is real. A resetting slot took no
+        # step (its metric terms and target are left over from the ended episode); it reports its new episode instead.
+        info = {**info, **{f"_{k}": ~resetting for k in info}}
+        info["sequence"], info["_sequence"] = self._state.seq.copy(), resetting.copy()
+        info["start"], info["_start"] = self._state.start.copy(), resetting.copy()
         info["_reset"] = resetting
         return obs, reward, terminated, truncated, info
 

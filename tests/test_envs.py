@@ -120,17 +120,22 @@ def assert_same(a: Any, b: Any, where: str = "") -> None:
         assert a == b, f"{where}: {a!r} != {b!r}"
 
 
-def play(env: gymnasium.Env, seed: int, steps: int, action_seed: int = 0) -> list[tuple]:
-    """A trace of ``steps`` steps from ``reset(seed=seed)``, resetting (unseeded) after each episode end."""
+def play(env: gymnasium.Env, seed: int, steps: int, action_seed: int = 0, max_steps: int = 300) -> list[tuple]:
+    """A trace from ``reset(seed=seed)``: at least ``steps`` steps and at least one unseeded reset after an episode
+    end (at most ``max_steps`` steps)."""
     env.action_space.seed(action_seed)
     obs, info = env.reset(seed=seed)
     trace: list[tuple] = [("reset", obs, info)]
-    for _ in range(steps):
+    n = resets = 0
+    while n < steps or (resets == 0 and n < max_steps):
         obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
         trace.append(("step", obs, reward, terminated, truncated, info))
+        n += 1
         if terminated or truncated:
             obs, info = env.reset()
             trace.append(("reset", obs, info))
+            resets += 1
+    assert resets, f"no episode ended within {max_steps} steps"
     return trace
 
 
@@ -164,7 +169,7 @@ def test_allow_list_does_not_hide_other_warnings():
 # ------------------------------------------------------------------------------------------- determinism
 @pytest.mark.parametrize("env_id", srnn_envs.ENV_IDS)
 def test_seeded_determinism(env_id):
-    steps = 15  # enough for an episode end and an unseeded reset in every small configuration
+    steps = 5  # play() goes on to the first episode end and an unseeded reset
     first = play(make(env_id), seed=3, steps=steps)
     again = play(make(env_id), seed=3, steps=steps)
     assert_same(first, again, f"{env_id} seed 3")
@@ -242,6 +247,10 @@ def test_vector_env_batches_and_autoresets(env_id):
         # NEXT_STEP autoreset: exactly the slots that ended last step reset now, with reward 0 and not done
         assert np.array_equal(reset, pending), f"step {i}: _reset {reset} after ends {pending}"
         assert np.all(reward[reset] == 0) and not np.any(terminated[reset] | truncated[reset])
+        # Gymnasium's vector-info masks: a resetting slot took no step, so its step entries are masked out
+        for k in [k for k in info if not k.startswith("_") and k not in ("sequence", "start")]:
+            assert np.array_equal(info[f"_{k}"], ~reset), f"step {i}: mask of info[{k!r}]"
+        assert np.array_equal(info["_sequence"], reset) and np.array_equal(info["_start"], reset)
         resets_seen += int(reset.sum())
         pending = terminated | truncated
         if resets_seen >= 2:
@@ -264,8 +273,10 @@ def test_one_slot_vector_env_replays_the_single_env(env_id):
         batched = concatenate(env.action_space, [action], create_empty_array(env.action_space, 1))
         vobs, vreward, vterm, vtrunc, vinfo = venv.step(batched)
         if ended:  # the single env resets where the vector env autoresets (that step's action is ignored)
-            assert vinfo["_reset"][0]
-            obs, _ = env.reset()
+            assert vinfo["_reset"][0] and vinfo["_sequence"][0]
+            obs, reset_info = env.reset()
+            if "sequence" in reset_info:  # the autoreset step reports the new episode as reset() does
+                assert vinfo["sequence"][0] == reset_info["sequence"]
             resets += 1
             ended = False
         else:
