@@ -145,3 +145,28 @@ def test_evaluate_reads_a_generated_lane_only_data_set(tmp_path, capsys):
     js, _ = _last_json(capsys)
     assert set(js["results"]["linear"]) == {"lane", "all"}  # turns: no turn in the data set, skipped
     assert js["results"]["linear"]["lane"]["recall"] > 0.5
+
+
+def test_training_batches_and_the_authors_augmentation():
+    from srnn_envs.driving.env import make_env
+    from srnn_models.tasks.brain4cars import _bank_batch
+
+    env = make_env(synthetic={"sequences": 40}, split="train")
+    bank = env.unwrapped.task.bank
+    idx = np.arange(8)
+    plain = _bank_batch(env.unwrapped.task, idx)
+    assert plain["nodes"]["inside"].shape == (7, 8, 1, 9) and plain["time_mask"].all()
+    np.testing.assert_allclose(plain["step_weight"][:, 0].numpy(), np.exp(-np.arange(6, -1, -1)), rtol=1e-6)
+    aug = _bank_batch(env.unwrapped.task, idx, np.random.default_rng(0), augment=1.0, min_length=4)
+    lengths = aug["time_mask"].sum(axis=0)
+    assert lengths.min() >= 4 and lengths.max() <= 7 and (lengths < 7).any()
+    for j, i in enumerate(idx):
+        L = int(lengths[j])
+        x = aug["nodes"]["inside"][:L, j, 0]
+        full = bank.nodes["inside"][i, :, 0]
+        np.testing.assert_array_equal(x[0], full[0])  # the start state is kept
+        starts = [a for a in range(1, 8 - (L - 1) + 1) if np.array_equal(full[a : a + L - 1], x[1:])]
+        assert starts, "the rest is a contiguous block of later steps"
+        w = aug["step_weight"][:, j].numpy()
+        assert w[L - 1] == 1.0 and (w[L:] == 0).all()
+        assert (aug["targets"]["driver"][:L, j, 0] == bank.targets["driver"][i, 0, 0]).all()

@@ -70,28 +70,54 @@ class PredictorContext:
     setting: str = "all"
     fold: int = 0
     log: Callable[[str], None] = field(default=lambda s: None)
+    augment: float = 0.8
     train_log: list[dict[str, Any]] = field(default_factory=list)
 
 
-def _bank_batch(task: Any, idx: np.ndarray) -> dict[str, Any]:
-    """A time-major training batch (house data shape + time_mask) from a ManeuverTask's bank."""
+def _bank_batch(
+    task: Any, idx: np.ndarray, rng: np.random.Generator | None = None, augment: float = 0.0, min_length: int = 4
+) -> dict[str, Any]:
+    """A time-major training batch (house data shape + time_mask + step_weight) from a ManeuverTask's bank.
+
+    ``augment`` > 0: each sequence is, with that probability, replaced by one of the authors' augmented
+    sub-sequences (their ``use_data_augmentation`` / ``copy_start_state``): step 0 followed by a contiguous block
+    of later steps, at least ``min_length`` steps in all, labelled with the maneuver and weighted from its own end.
+    """
     import torch
 
     bank = task.bank
-    T = int(bank.lengths[idx].max())
+    rows = []
+    for i in idx:
+        L = int(bank.lengths[i])
+        r = np.arange(L)
+        if rng is not None and augment > 0 and L > min_length and rng.random() < augment:
+            e = int(rng.integers(min_length, L + 1))  # block end (exclusive)
+            a = int(rng.integers(1, e - min_length + 2))  # block start >= 1, so len = 1 + e - a >= min_length
+            r = np.concatenate([[0], np.arange(a, e)])
+        rows.append(r)
+    lengths = np.array([len(r) for r in rows], dtype=np.int64)
+    T = int(lengths.max())
+    take = np.zeros((len(idx), T), dtype=np.int64)
+    for j, r in enumerate(rows):
+        take[j, : len(r)] = r
+        take[j, len(r):] = r[-1]
+    src = np.asarray(idx)[:, None]
+
+    def gather(v: np.ndarray) -> np.ndarray:
+        return np.ascontiguousarray(v[src, take].swapaxes(0, 1))  # [T, B, ...]
+
     batch: dict[str, Any] = {
-        "nodes": {k: np.ascontiguousarray(v[idx, :T].swapaxes(0, 1)) for k, v in bank.nodes.items()},
-        "edges": {k: np.ascontiguousarray(v[idx, :T].swapaxes(0, 1)) for k, v in bank.edges.items()},
+        "nodes": {k: gather(v) for k, v in bank.nodes.items()},
+        "edges": {k: gather(v) for k, v in bank.edges.items()},
         "node_mask": {k: v[idx] for k, v in bank.node_mask.items()},
         "edge_mask": {k: v[idx] for k, v in bank.edge_mask.items()},
-        "targets": {k: np.ascontiguousarray(v[idx, :T].swapaxes(0, 1)) for k, v in bank.targets.items()},
+        "targets": {k: gather(v) for k, v in bank.targets.items()},
     }
-    lengths = bank.lengths[idx]
     t = np.arange(T)[:, None]
-    batch["time_mask"] = t < lengths[None, :]
+    valid = t < lengths[None, :]
+    batch["time_mask"] = valid
     # the authors' softmax_decay_loss: step t of a T-step sequence weighs exp(-(T - 1 - t)), the last step 1
-    w = np.where(t < lengths[None, :], np.exp(-(lengths[None, :] - 1 - t).clip(min=0)), 0.0)
-    batch["step_weight"] = torch.as_tensor(w, dtype=torch.float32)
+    batch["step_weight"] = torch.as_tensor(np.where(valid, np.exp(-(lengths[None, :] - 1 - t).clip(min=0)), 0.0), dtype=torch.float32)
     return batch
 
 
@@ -155,7 +181,7 @@ def _build_srnn(ctx: PredictorContext, use_edge_rnns: bool = True):
     batch_size = min(64, n)
 
     def sample(rng: np.random.Generator, noise: float) -> dict[str, Any]:
-        return _bank_batch(task, rng.choice(n, size=batch_size, replace=n < batch_size))
+        return _bank_batch(task, rng.choice(n, size=batch_size, replace=n < batch_size), rng, ctx.augment)
 
     best = {"val": math.inf, "state": copy.deepcopy(model.state_dict()), "iteration": 0}
 
@@ -262,6 +288,7 @@ def run_cross_validation(
     predictors: Sequence[str] = ("srnn", "srnn-noedge", "linear"), settings: Sequence[str] = SETTING_ORDER,
     iterations: int = 600, size: str = "paper", seed: int = 0, only_folds: Sequence[int] | None = None,
     synthetic: Mapping[str, Any] | None = None, progress: bool = False, log: Callable[[str], None] = lambda s: None,
+    augment: float = 0.8,
 ) -> dict[str, Any]:
     """The whole protocol; returns per (predictor, setting) fold scores, summaries and sweep curves."""
     from srnn_envs.driving.env import load_source, make_env
@@ -292,7 +319,7 @@ def run_cross_validation(
             test_env = mk("test")
             val_env = mk("val")
             for name in predictors:
-                ctx = PredictorContext(mk, iterations, seed + fold, progress, size, setting, fold, log)
+                ctx = PredictorContext(mk, iterations, seed + fold, progress, size, setting, fold, log, augment)
                 ts = time.perf_counter()
                 pred = get_builder(name)(ctx)
                 vp, vy = collect_probabilities(val_env, pred)
@@ -447,6 +474,8 @@ def _add_cv_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--iterations", type=int, default=600, help="training iterations per S-RNN (batch 64)")
     p.add_argument("--size", choices=("paper", "small"), default="paper", help="paper sizes (LSTM 64 / RNN 64) or small (16)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--augment", type=float, default=0.8,
+                   help="probability of replacing an S-RNN training sequence by an augmented sub-sequence (0.8: the authors' 4 extra samples per sequence; 0 disables)")
     p.add_argument("--no-progress", action="store_true", help="no progress lines on stderr")
 
 
@@ -478,7 +507,7 @@ def _run_train(args: argparse.Namespace) -> int:
         return 2
     log = (lambda s: None) if args.no_progress else (lambda s: print(s, file=sys.stderr))
     ctx = PredictorContext(lambda split, **kw: make_env(split=split, **{**env_kw, **kw}), args.iterations, args.seed,
-                           not args.no_progress, args.size, args.setting, args.fold, log)
+                           not args.no_progress, args.size, args.setting, args.fold, log, args.augment)
     try:
         pred = get_builder(args.predictor)(ctx)
     except ValueError as err:
@@ -545,14 +574,14 @@ def _run_evaluate(args: argparse.Namespace) -> int:
     try:
         res = run_cross_validation(
             args.data_root, args.folds, args.k, args.fold_seed, predictors, settings, args.iterations, args.size,
-            args.seed, only, {"sequences": args.synthetic_sequences}, progress=False, log=log,
+            args.seed, only, {"sequences": args.synthetic_sequences}, progress=False, log=log, augment=args.augment,
         )
     except (ManeuverDataError, ValueError) as err:
         print(f"srnn evaluate: {err}", file=sys.stderr)
         return 2
     print(f"Maneuver anticipation on {res['source']} ({res['folds']} folds: {res['k']}; thresholds chosen on the training folds)")
     print(format_table(res, predictors, settings))
-    extra: dict[str, Any] = {"iterations": args.iterations, "size": args.size}
+    extra: dict[str, Any] = {"iterations": args.iterations, "size": args.size, "augment": args.augment}
     if args.out:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
