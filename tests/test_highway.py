@@ -112,6 +112,17 @@ def test_no_ego_crash_in_generated_episodes(highway_eps, intersection_eps):
         assert crashes <= len(eps) // 3  # the IDM ego and the gap check keep crashes rare; the rest are redrawn
         for ep in eps:
             assert ep.meta["retries"] < 10
+            assert ep.meta["ego_crashed"] is False  # the scene at the end of the simulated run
+
+
+def test_missing_highway_env_gives_a_clear_error(monkeypatch):
+    import sys
+
+    from srnn_envs.driving import highway
+
+    monkeypatch.setitem(sys.modules, "highway_env", None)
+    with pytest.raises(ImportError, match=r"install the highway extra"):
+        highway.HighwayScene(HighwayConfig(**FAST))
 
 
 def test_slots_are_stable_by_identity_and_masks_match():

@@ -652,7 +652,8 @@ def generate_episode(scene: HighwayScene, maneuver: str, rng: np.random.Generato
         except _Rejected as why:
             reasons[str(why)] = reasons.get(str(why), 0) + 1
             continue
-        ep.meta.update({"seed": seed, "retries": attempt, "rejected": dict(reasons), "scenario": c.scenario})
+        ep.meta.update({"seed": seed, "retries": attempt, "rejected": dict(reasons), "scenario": c.scenario,
+                        "ego_crashed": scene.crashed})
         return ep
     raise ManeuverGenerationError(
         f"no valid {maneuver!r} episode in {c.max_tries} scene draws ({c.scenario}, traffic={c.traffic}); "
