@@ -142,7 +142,7 @@ def play(env: gymnasium.Env, seed: int, steps: int, action_seed: int = 0, max_st
 # ------------------------------------------------------------------------------------------- the checkers
 @pytest.mark.parametrize("env_id", srnn_envs.ENV_IDS)
 def test_env_checkers_pass_with_no_unexplained_warning(env_id):
-    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+    sb3_check_env = pytest.importorskip("stable_baselines3.common.env_checker", reason="needs the sb3 extra").check_env
 
     with warnings.catch_warnings(record=True) as records:
         warnings.simplefilter("always")
@@ -158,7 +158,6 @@ def test_env_checkers_pass_with_no_unexplained_warning(env_id):
 
 
 def test_allow_list_does_not_hide_other_warnings():
-    records = []
     with warnings.catch_warnings(record=True) as records:
         warnings.simplefilter("always")
         warnings.warn("A Box observation space minimum value is -infinity. This is probably too low.")
