@@ -36,11 +36,46 @@ def test_generate_highway_rejects_bad_arguments(tmp_path, capsys):
 
 def test_evaluate_highway_prints_the_table_and_json(capsys):
     pytest.importorskip("torch")
-    code = main(["evaluate", "--task", "highway", "--episodes", "12", "--predictors", "linear", "--k", "2",
+    code = main(["evaluate", "--task", "highway", "--episodes", "12", "--predictors", "srnn-graph,linear", "--k", "2",
                  "--iterations", "20", "--no-progress", "--json", *TINY])
     assert code == 0
     lines = capsys.readouterr().out.strip().splitlines()
     summary = json.loads(lines[-1])
-    assert summary["settings"] == ["lane"] and "linear" in summary["results"]
+    assert summary["settings"] == ["lane"] and {"linear", "srnn-graph"} <= set(summary["results"])
+    for p in ("linear", "srnn-graph"):
+        r = summary["results"][p]["lane"]
+        assert 0 <= r["precision"] <= 1 and 0 <= r["recall"] <= 1
     assert summary["generated"]["class_counts"]["rchange"] == 4
     assert any("Lane" in l or "lane" in l for l in lines[:-1])
+
+
+def test_evaluate_highway_graph_srnn_needs_the_scenes(tmp_path, capsys):
+    assert main(["evaluate", "--task", "highway", "--data-root", str(tmp_path), "--predictors", "srnn-graph"]) == 2
+    assert "srnn-graph needs the scenes" in capsys.readouterr().err
+
+
+def test_graph_srnn_batches_match_the_streaming_env():
+    """The batch the graph S-RNN trains on holds the env's observations, step by step, and the model's forward
+    over the batch equals its streaming step() over the env's observations (per-step masks)."""
+    import gymnasium as gym
+    import numpy as np
+    import torch
+
+    from srnn_envs.driving.highway import HighwayConfig, generate_episodes, highway_graph
+    from srnn_models.srnn import SRNNConfig, StructuralRNN, observation_to_batch, to_batch
+    from srnn_models.tasks.highway import episodes_batch
+
+    cfg = HighwayConfig(vehicles=3, horizon=2.4, traffic=8, warmup_steps=1, lookahead=4.0)
+    eps = generate_episodes(cfg, 2, seed=5, progress=False)
+    graph = highway_graph(3)
+    batch = episodes_batch(eps, graph)
+    assert batch["nodes"]["vehicle"].shape == (cfg.steps, 2, 3, 7)
+    torch.manual_seed(0)
+    model = StructuralRNN.from_stgraph(graph, SRNNConfig.tiny()).eval()
+    with torch.no_grad():
+        full = model(to_batch(batch))[0]["ego"][:, 1, 0]  # [T, C] of the second episode
+        state, steps = None, []
+        for f in eps[1].frames:
+            out, state = model.step(observation_to_batch(graph, f), state)
+            steps.append(out["ego"][0, 0])
+    np.testing.assert_allclose(torch.stack(steps).numpy(), full.numpy(), atol=1e-5)

@@ -83,6 +83,9 @@ __all__ = [
     "highway_graph",
     "generate_episode",
     "generate_dataset",
+    "generate_episodes",
+    "write_dataset",
+    "dataset_order",
     "flatten_frames",
     "flat_feature_names",
     "make_env",
@@ -906,34 +909,56 @@ def flatten_frames(frames: Sequence[Mapping[str, np.ndarray]], vehicles: int) ->
     return np.asarray(rows, dtype=np.float32)
 
 
+def generate_episodes(
+    config: HighwayConfig, episodes: int, seed: int = 0, progress: bool = True, desc: str | None = None,
+) -> list[HighwayEpisode]:
+    """``episodes`` verified episodes, the scenario's classes in turn (balanced), deterministic given ``seed``."""
+    from tqdm.auto import tqdm
+
+    if episodes < 1:
+        raise ValueError(f"generate_episodes: episodes must be >= 1, got {episodes}")
+    scene = HighwayScene(config)
+    rng = np.random.default_rng(seed)
+    out = []
+    for i in tqdm(range(episodes), disable=not progress, desc=desc or f"highway {config.scenario}", unit="ep"):
+        out.append(generate_episode(scene, config.classes[i % len(config.classes)], rng))
+    return out
+
+
+def write_dataset(out: str, episodes: Sequence[HighwayEpisode], vehicles: int, step_seconds: float = STEP_SECONDS) -> list:
+    """Write episodes in the Brain4Cars layout (per class, in the given order); returns the paths. The loaded data
+    set lists the sequences by class (MANEUVERS order), each class in this order (see :func:`dataset_order`)."""
+    from .brain4cars import save_maneuver_dataset
+
+    by_class: dict[str, list[np.ndarray]] = {m: [] for m in MANEUVERS}
+    for ep in episodes:
+        by_class[ep.maneuver].append(flatten_frames(ep.frames, vehicles))
+    names, n_outside = flat_feature_names(vehicles)
+    return save_maneuver_dataset(out, by_class, names, n_outside, step_seconds=step_seconds)
+
+
+def dataset_order(episodes: Sequence[HighwayEpisode]) -> list[int]:
+    """Indices of ``episodes`` in the order :func:`load_maneuver_dataset` lists them after :func:`write_dataset`."""
+    return sorted(range(len(episodes)), key=lambda i: (episodes[i].label, i))
+
+
 def generate_dataset(
     out: str, episodes: int, scenario: str = "highway", vehicles: int = 5, seed: int = 0, progress: bool = True,
     **kwargs: Any,
 ) -> dict[str, Any]:
     """Write ``episodes`` sequences, classes of the scenario in turn (balanced), in the Brain4Cars layout under
     ``out`` (readable by :func:`srnn_envs.driving.brain4cars.load_maneuver_dataset`). Returns a summary."""
-    from tqdm.auto import tqdm
-
-    from .brain4cars import save_maneuver_dataset
-
     if episodes < 1:
         raise ValueError(f"generate_dataset: episodes must be >= 1, got {episodes}")
     cfg = HighwayConfig.from_kwargs(scenario=scenario, vehicles=vehicles, **kwargs)
-    scene = HighwayScene(cfg)
-    rng = np.random.default_rng(seed)
-    by_class: dict[str, list[np.ndarray]] = {m: [] for m in MANEUVERS}
-    retries = 0
     t0 = _time.perf_counter()
-    for i in tqdm(range(episodes), disable=not progress, desc=f"highway {scenario}", unit="ep"):
-        maneuver = cfg.classes[i % len(cfg.classes)]
-        ep = generate_episode(scene, maneuver, rng)
-        retries += ep.meta["retries"]
-        by_class[maneuver].append(flatten_frames(ep.frames, vehicles))
+    eps = generate_episodes(cfg, episodes, seed, progress)
+    paths = write_dataset(out, eps, vehicles, cfg.step_seconds)
     names, n_outside = flat_feature_names(vehicles)
-    paths = save_maneuver_dataset(out, by_class, names, n_outside, step_seconds=cfg.step_seconds)
     return {
         "out": str(out), "scenario": scenario, "episodes": episodes, "vehicles": vehicles, "seed": seed,
-        "class_counts": {m: len(v) for m, v in by_class.items()}, "features": len(names), "outside_features": n_outside,
-        "steps": cfg.steps, "step_seconds": cfg.step_seconds, "retries": retries,
-        "seconds": round(_time.perf_counter() - t0, 3), "files": [str(p) for p in paths], "config": cfg.to_dict(),
+        "class_counts": {m: sum(ep.maneuver == m for ep in eps) for m in MANEUVERS}, "features": len(names),
+        "outside_features": n_outside, "steps": cfg.steps, "step_seconds": cfg.step_seconds,
+        "retries": int(sum(ep.meta["retries"] for ep in eps)), "seconds": round(_time.perf_counter() - t0, 3),
+        "files": [str(p) for p in paths], "config": cfg.to_dict(),
     }
