@@ -194,7 +194,7 @@ def evaluate_folds(
     """Train and test every variant on every fold; confusion matrices pooled over folds and per-fold scores."""
     graph = activity_graph(max_objects)
     result: dict[str, Any] = {v: {"folds": [], "confusion": {}} for v in variants}
-    train_seconds = 0.0
+    train_seconds = train_cpu = 0.0
     for fold in folds:
         train_v = select_fold(videos, fold, "train")
         test_v = select_fold(videos, fold, "test")
@@ -202,13 +202,14 @@ def evaluate_folds(
         for variant in variants:
             modes = ["multitask"] if variant == "multitask" else list(TASKS)
             fold_row: dict[str, Any] = {"subject": fold, "train_videos": len(train_v), "test_videos": len(test_v)}
-            seconds = 0.0
+            seconds = cpu = 0.0
             for mode in modes:
                 tr = [video_to_sequence(v, graph, mode) for v in train_v]
                 log(f"fold {fold}: training {variant} ({mode}) on {len(train_v)} videos, {config.iterations} iterations")
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.process_time()
                 model, hist = train_model(variant, mode, tr, graph, config, size)
                 seconds += time.perf_counter() - t0
+                cpu += time.process_time() - c0
                 out = predict(model, mode, test_seqs, graph)
                 for task in out["pred"]:
                     for label, t, names in LABELS:
@@ -219,7 +220,9 @@ def evaluate_folds(
                         pooled += cm
                 fold_row[f"final_train_loss/{mode}"] = float(np.mean([r["train_loss"] for r in hist[-10:]]))
             fold_row["train_seconds"] = round(seconds, 2)
+            fold_row["train_cpu_seconds"] = round(cpu, 2)
             train_seconds += seconds
+            train_cpu += cpu
             log(f"fold {fold}: {variant} F1 (mean of per-class, %): " + ", ".join(
                 f"{k} {100 * fold_row[k]['f1_mean']:.1f}" for k in fold_row if "/" in k and isinstance(fold_row[k], dict)
             ) + f"; trained in {seconds:.1f} s")
@@ -232,7 +235,9 @@ def evaluate_folds(
                 summary[key] = average_folds([f[key] for f in result[variant]["folds"]])
         result[variant]["mean"] = summary
         result[variant]["train_seconds"] = round(sum(f["train_seconds"] for f in result[variant]["folds"]), 2)
+        result[variant]["train_cpu_seconds"] = round(sum(f["train_cpu_seconds"] for f in result[variant]["folds"]), 2)
     result["train_seconds"] = round(train_seconds, 2)
+    result["train_cpu_seconds"] = round(train_cpu, 2)
     return result
 
 
@@ -417,7 +422,7 @@ def _run_evaluate(args: argparse.Namespace) -> int:
             sc = macro_scores(cm)
             path = out / f"confusion_{v}_{task}_{label}.png"
             plot_confusion(cm, names, path, f"{_OURS_NAME[v]}: {task} {label.replace('_', '-')} (pooled over "
-                                            f"{len(folds)} folds), F1 {100 * sc['f1_mean']:.1f}")
+                                            f"{len(folds)} fold{'s' if len(folds) > 1 else ''}), F1 {100 * sc['f1_mean']:.1f}")
             plots.append(str(path))
     print(f"CAD-120 (source: {name}), leave-one-subject-out over {len(folds)} folds {folds}; "
           f"size {args.size}, {args.iterations} iterations of batch {args.batch_size} per model")
@@ -428,18 +433,20 @@ def _run_evaluate(args: argparse.Namespace) -> int:
         print(f"\nper fold ({title}):")
         print(format_folds(result, variants, way))
     per = ", ".join(f"{_OURS_NAME[v]} {result[v]['train_seconds']:.1f} s" for v in variants)
-    print(f"\ntraining time: {result['train_seconds']:.1f} s in all ({per}); wall {wall:.1f} s, "
-          f"{args.threads} torch thread(s)")
+    print(f"\ntraining time (wall clock): {result['train_seconds']:.1f} s in all ({per}); CPU time of training "
+          f"{result['train_cpu_seconds']:.1f} s; whole command {wall:.1f} s wall, {args.threads} torch thread(s)")
     print("confusion plots: " + ", ".join(plots))
     summary = {
         "task": "cad120", "source": name, "folds": folds, "size": args.size, "iterations": args.iterations,
-        "batch_size": args.batch_size, "train_seconds": result["train_seconds"], "wall_seconds": round(wall, 2),
+        "batch_size": args.batch_size, "train_seconds": result["train_seconds"],
+        "train_cpu_seconds": result["train_cpu_seconds"], "wall_seconds": round(wall, 2),
         "anticipation_last_segment": ANTICIPATION_LAST_SEGMENT,
         "published": {k: dict(zip([f"{t}/{lab}" for t in TASKS for lab, _, _ in LABELS], v)) for k, v in PUBLISHED.items()},
         "results": {
             v: {
                 "mean": result[v]["mean"],
                 "train_seconds": result[v]["train_seconds"],
+                "train_cpu_seconds": result[v]["train_cpu_seconds"],
                 "folds": result[v]["folds"],
                 "confusion": {k: cm.tolist() for k, cm in result[v]["confusion"].items()},
             }
