@@ -100,6 +100,8 @@ def test_intersection_labels_follow_the_route_and_the_heading_change(intersectio
         expected = {"end_action": ("o2", 0.0), "lturn": ("o1", -np.pi / 2), "rturn": ("o3", np.pi / 2)}[ep.maneuver]
         assert ep.meta["exit"] == expected[0]
         assert abs(dh - expected[1]) < 0.35, (ep.maneuver, dh)
+        offset = ep.frames[-1][obs_key("node", "ego")][0, 2]  # keeps to the turn's side of its lane (+ right)
+        assert {"end_action": abs(offset) < 0.01, "lturn": offset < -0.02, "rturn": offset > 0.02}[ep.maneuver], offset
         dist = [f[obs_key("node", "road")][0, 5] for f in ep.frames]
         assert all(d > 0 for d in dist) and np.all(np.diff(dist) <= 1e-6)  # approaching, not yet inside
         assert np.all(ep.time_to_maneuver > 0)

@@ -57,7 +57,6 @@ def test_evaluate_highway_graph_srnn_needs_the_scenes(tmp_path, capsys):
 def test_graph_srnn_batches_match_the_streaming_env():
     """The batch the graph S-RNN trains on holds the env's observations, step by step, and the model's forward
     over the batch equals its streaming step() over the env's observations (per-step masks)."""
-    import gymnasium as gym
     import numpy as np
     import torch
 

@@ -16,7 +16,8 @@ and yields at the intersection; highway-env's default ego does neither), with MO
 we command its lane change (only when the target lane has a safe gap: the follower brakes less than
 ``IDMVehicle.LANE_CHANGE_MAX_BRAKING_IMPOSED`` and both gaps exceed a time headway) or plan its route to the exit
 of the chosen turn. Like a driver, the ego shows its intent before the maneuver: its lateral controller is slower
-than highway-env's (``lane_change_seconds``), and before a turn it slows to ``turn_speed``.
+than highway-env's (``lane_change_seconds``), and within ``approach_distance`` of a turn it slows to the turn's
+speed (``turn_speed`` right, ``left_turn_speed`` left) and keeps ``turn_offset`` metres to that side of its lane.
 
 ## Labels and the time axis
 One step is ``step_seconds`` (0.8 s, as Brain4Cars). The maneuver instant is measured in the simulation, per
@@ -143,8 +144,31 @@ def _ego_class() -> type:
     if "ego" not in _CLASS_CACHE:
         _, _, IDMVehicle = _highway_env()
 
+        from highway_env import utils
+
         class EgoIDMVehicle(IDMVehicle):
-            """highway-env's IDM vehicle as the ego: IDM braking, no MOBIL (lane changes are commanded)."""
+            """highway-env's IDM vehicle as the ego: IDM braking, no MOBIL (lane changes are commanded), and a
+            lateral target ``lateral_bias`` metres off the lane centre (a driver keeping to the side of a turn)."""
+
+            lateral_bias = 0.0
+
+            def steering_control(self, target_lane_index):
+                if not self.lateral_bias:
+                    return super().steering_control(target_lane_index)
+                # ControlledVehicle.steering_control (highway-env 1.12) with the lateral set-point moved
+                target_lane = self.road.network.get_lane(target_lane_index)
+                lane_coords = target_lane.local_coordinates(self.position)
+                lane_next_coords = lane_coords[0] + self.speed * self.TAU_PURSUIT
+                lane_future_heading = target_lane.heading_at(lane_next_coords)
+                lateral_speed_command = -self.KP_LATERAL * (lane_coords[1] - self.lateral_bias)
+                heading_command = np.arcsin(np.clip(lateral_speed_command / utils.not_zero(self.speed), -1, 1))
+                heading_ref = lane_future_heading + np.clip(heading_command, -np.pi / 4, np.pi / 4)
+                heading_rate_command = self.KP_HEADING * utils.wrap_to_pi(heading_ref - self.heading)
+                slip_angle = np.arcsin(
+                    np.clip(self.LENGTH / 2 / utils.not_zero(self.speed) * heading_rate_command, -1, 1)
+                )
+                steering_angle = np.arctan(2 * np.tan(slip_angle))
+                return float(np.clip(steering_angle, -self.MAX_STEERING_ANGLE, self.MAX_STEERING_ANGLE))
 
         _CLASS_CACHE["ego"] = EgoIDMVehicle
     return _CLASS_CACHE["ego"]
@@ -189,7 +213,9 @@ class HighwayConfig:
         warmup_steps: steps simulated before the observation window may start.
         lookahead: seconds simulated after the window to reach and verify the maneuver.
         lane_change_seconds: time constant of the ego's lateral controller (highway-env's is 0.6 s).
-        turn_speed: the ego's target speed (m/s) approaching a turn (straight: the lane's limit).
+        turn_speed: the ego's target speed (m/s) approaching and taking a right turn (straight: the lane's limit).
+        left_turn_speed: the same for a left turn (its radius is larger).
+        turn_offset: metres off the lane centre, towards the turn's side, that the ego keeps before a turn.
         approach_distance: metres before the intersection where the ego adapts its speed.
         perception_distance: vehicles farther than this from the ego are not observed.
         max_tries: scene draws per episode before :class:`ManeuverGenerationError`.
@@ -207,7 +233,9 @@ class HighwayConfig:
     warmup_steps: int = 2
     lookahead: float = 8.0
     lane_change_seconds: float = 3.0
-    turn_speed: float = 5.0
+    turn_speed: float = 4.5
+    left_turn_speed: float = 6.0
+    turn_offset: float = 0.6
     approach_distance: float = 35.0
     perception_distance: float = 100.0
     max_tries: int = 30
@@ -222,6 +250,7 @@ class HighwayConfig:
             ("spawn_probability", 0 <= self.spawn_probability <= 1), ("simulation_frequency", self.simulation_frequency >= 1),
             ("warmup_steps", self.warmup_steps >= 0), ("lookahead", self.lookahead > 0),
             ("lane_change_seconds", self.lane_change_seconds > 0), ("turn_speed", self.turn_speed > 0),
+            ("left_turn_speed", self.left_turn_speed > 0), ("turn_offset", abs(self.turn_offset) < 1.5),
             ("approach_distance", self.approach_distance >= 0), ("perception_distance", self.perception_distance > 0),
             ("max_tries", self.max_tries >= 1),
         ]
@@ -405,14 +434,23 @@ class HighwayScene:
             self.env._spawn_vehicle(spawn_probability=c.spawn_probability)
 
     def _approach_speed(self) -> None:
+        """Before a turn the ego slows to its turn's speed and keeps to that side of its lane (the cues a driver
+        gives); inside the intersection it follows the lane centre at that speed."""
         ego, c = self.ego, self.config
+        exits = {r[1] for r in (ego.route or [])}
+        turn = "right" if "il3" in exits or "o3" in exits else "left" if "il1" in exits or "o1" in exits else None
+        speed = {"right": c.turn_speed, "left": c.left_turn_speed, None: None}[turn]
+        yielding = getattr(ego, "is_yielding", False)
         if ego.lane_index[0] == "o0":
             remaining = ego.lane.length - ego.lane.local_coordinates(ego.position)[0]
-            turning = ego.route is not None and any(r[1] in ("o1", "o3") for r in ego.route)
-            if turning and remaining < c.approach_distance and not getattr(ego, "is_yielding", False):
-                ego.target_speed = min(ego.target_speed, c.turn_speed)
-        elif ego.lane_index[0] == "ir0" and not getattr(ego, "is_yielding", False):
-            ego.target_speed = min(ego.lane.speed_limit, c.turn_speed) if ego.lane_index[1] != "il2" else ego.lane.speed_limit
+            if turn is not None and remaining < c.approach_distance:
+                ego.lateral_bias = c.turn_offset if turn == "right" else -c.turn_offset
+                if not yielding:
+                    ego.target_speed = min(ego.target_speed, speed)
+        else:
+            ego.lateral_bias = 0.0
+            if ego.lane_index[0] == "ir0" and not yielding:
+                ego.target_speed = min(ego.lane.speed_limit, speed) if speed is not None else ego.lane.speed_limit
 
     def _remember_speeds(self) -> None:
         self._prev_speed = {getattr(v, "_srnn_id", -1): float(v.speed) for v in self._slot_vehicle if v is not None}
