@@ -193,6 +193,7 @@ def main() -> int:
         })
         print(f"K={k:3d} done", file=sys.stderr, flush=True)
 
+    del scene, frames  # the sweep's last scene: only the long run's scene may hold vehicles below
     # ---------------------------------------------------------------- the long episode: rate and memory slope
     # pass 1, untraced: extraction time per step and RSS; pass 2, traced: tracemalloc's current bytes. The
     # bookkeeping arrays are allocated up front so the measurement itself does not grow.
@@ -222,7 +223,17 @@ def main() -> int:
         seconds = time.perf_counter() - t_start
         if traced:
             tracemalloc.stop()
+        alive.append(live_vehicles())
         return times, samples[:n], (resets, crashes), seconds
+
+    from highway_env.vehicle.kinematics import Vehicle
+
+    def live_vehicles() -> int:
+        """highway-env vehicles still alive (the scene holds traffic + 1; more would be a leak across resets)."""
+        gc.collect()
+        return sum(isinstance(o, Vehicle) for o in gc.get_objects())
+
+    alive: list[int] = []
 
     def slope(samples: np.ndarray) -> float:
         half = samples[len(samples) // 2:]
@@ -237,6 +248,7 @@ def main() -> int:
         "rss_slope_bytes_per_step": slope(rss), "rss_mib_start": rss[0, 1] / 2**20, "rss_mib_end": rss[-1, 1] / 2**20,
         "traced_steps": int(args.leak_steps or args.long_steps), "traced_slope_bytes_per_step": slope(traced),
         "traced_bytes_start": int(traced[0, 1]), "traced_bytes_end": int(traced[-1, 1]),
+        "vehicles_alive_after_run": max(alive), "vehicles_in_scene": args.long_vehicles + 1,
     }
 
     # ---------------------------------------------------------------- table, then the JSON line
@@ -255,7 +267,8 @@ def main() -> int:
     print(f"memory slope over the second half: RSS {lr['rss_slope_bytes_per_step']:.1f} B/step "
           f"({lr['rss_mib_start']:.1f} -> {lr['rss_mib_end']:.1f} MiB); tracemalloc ({lr['traced_steps']} steps) "
           f"{lr['traced_slope_bytes_per_step']:.2f} B/step ({lr['traced_bytes_start'] / 1024:.1f} -> "
-          f"{lr['traced_bytes_end'] / 1024:.1f} KiB traced)")
+          f"{lr['traced_bytes_end'] / 1024:.1f} KiB traced); highway-env vehicles alive after the run "
+          f"{lr['vehicles_alive_after_run']} (the scene holds {lr['vehicles_in_scene']})")
     out = {
         "benchmark": "highway_stress", "machine": f"{platform.machine()} {os.cpu_count()} cpu, {platform.python_version()}",
         "args": vars(args), "per_vehicles": rows, "long": long_row,
