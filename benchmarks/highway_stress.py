@@ -35,6 +35,7 @@ import resource
 import sys
 import time
 import tracemalloc
+import warnings
 from dataclasses import dataclass, fields
 from pathlib import Path
 
@@ -231,7 +232,9 @@ def main() -> int:
     def live_vehicles() -> int:
         """highway-env vehicles still alive (the scene holds traffic + 1; more would be a leak across resets)."""
         gc.collect()
-        return sum(isinstance(o, Vehicle) for o in gc.get_objects())
+        with warnings.catch_warnings():  # isinstance on every live object touches deprecated torch attributes
+            warnings.simplefilter("ignore")
+            return sum(isinstance(o, Vehicle) for o in gc.get_objects())
 
     alive: list[int] = []
 
