@@ -176,10 +176,11 @@ def _check_env_quietly(env, checker):
     assert not bad, bad
 
 
-def test_check_env_gymnasium_and_sb3():
+@pytest.mark.parametrize("scenario", ["highway", "intersection"])
+def test_check_env_gymnasium_and_sb3(scenario):
     from gymnasium.utils.env_checker import check_env
 
-    env = gym.make("srnn/HighwayManeuver-v0", **FAST)
+    env = gym.make("srnn/HighwayManeuver-v0", scenario=scenario, **FAST)
     _check_env_quietly(env.unwrapped, check_env)
     sb3 = pytest.importorskip("stable_baselines3.common.env_checker")
     _check_env_quietly(env.unwrapped, sb3.check_env)
