@@ -26,7 +26,22 @@ from gymnasium import spaces
 
 from .stgraph import STGraph, STGraphError, STSequence, obs_key
 
-__all__ = ["SequenceBank", "EpisodeState", "STGraphTask", "STGraphEnv", "obs_key", "batch_action", "ARRAY_ACTION_KEY"]
+__all__ = ["graph_observation_space", "SequenceBank", "EpisodeState", "STGraphTask", "STGraphEnv", "obs_key", "batch_action", "ARRAY_ACTION_KEY"]
+
+
+def graph_observation_space(graph: STGraph) -> spaces.Dict:
+    """The observation space of an st-graph: per node type ``node:<type>`` Box (N, F) and ``node_mask:<type>``
+    MultiBinary (N); per edge type ``edge:<type>`` Box (E, F) and ``edge_mask:<type>`` MultiBinary (E)."""
+    d: dict[str, spaces.Space] = {}
+    for t in graph.node_types:
+        n = len(graph.nodes_of_type(t.name))
+        d[obs_key("node", t.name)] = spaces.Box(-np.inf, np.inf, (n, t.features), np.float32)
+        d[obs_key("node_mask", t.name)] = spaces.MultiBinary(n)
+    for e in graph.edge_types:
+        m = len(graph.edges_of_type(e.name))
+        d[obs_key("edge", e.name)] = spaces.Box(-np.inf, np.inf, (m, e.features), np.float32)
+        d[obs_key("edge_mask", e.name)] = spaces.MultiBinary(m)
+    return spaces.Dict(d)
 
 
 class SequenceBank:
@@ -98,17 +113,7 @@ class STGraphTask:
 
     # ------------------------------------------------------------------ spaces
     def build_observation_space(self) -> spaces.Dict:
-        g = self.graph
-        d: dict[str, spaces.Space] = {}
-        for t in g.node_types:
-            n = len(g.nodes_of_type(t.name))
-            d[obs_key("node", t.name)] = spaces.Box(-np.inf, np.inf, (n, t.features), np.float32)
-            d[obs_key("node_mask", t.name)] = spaces.MultiBinary(n)
-        for e in g.edge_types:
-            m = len(g.edges_of_type(e.name))
-            d[obs_key("edge", e.name)] = spaces.Box(-np.inf, np.inf, (m, e.features), np.float32)
-            d[obs_key("edge_mask", e.name)] = spaces.MultiBinary(m)
-        return spaces.Dict(d)
+        return graph_observation_space(self.graph)
 
     def build_action_space(self) -> spaces.Space:
         """Default: for each node type with an output, ``"node:<type>"`` -> Box (N, output) for regression,

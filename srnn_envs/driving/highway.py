@@ -73,6 +73,7 @@ import numpy as np
 from gymnasium import spaces
 
 from .brain4cars import MANEUVERS, STEP_SECONDS
+from ..core import graph_observation_space
 from ..stgraph import NodeType, STGraph, obs_key
 
 __all__ = [
@@ -857,17 +858,7 @@ class HighwayManeuverEnv(gym.Env):
             if m not in self.config.classes:
                 raise ValueError(f"maneuvers: {m!r} is not a class of the {self.config.scenario!r} scenario {self.config.classes}")
         self.scene = HighwayScene(self.config)
-        g = self.scene.graph
-        d: dict[str, spaces.Space] = {}
-        for t in g.node_types:
-            n = len(g.nodes_of_type(t.name))
-            d[obs_key("node", t.name)] = spaces.Box(-np.inf, np.inf, (n, t.features), np.float32)
-            d[obs_key("node_mask", t.name)] = spaces.MultiBinary(n)
-        for e in g.edge_types:
-            m = len(g.edges_of_type(e.name))
-            d[obs_key("edge", e.name)] = spaces.Box(-np.inf, np.inf, (m, e.features), np.float32)
-            d[obs_key("edge_mask", e.name)] = spaces.MultiBinary(m)
-        self.observation_space = spaces.Dict(d)
+        self.observation_space = graph_observation_space(self.scene.graph)
         self.action_space = spaces.Box(0.0, 1.0, (len(MANEUVERS),), np.float32)
         self.episode: HighwayEpisode | None = None
         self._t = 0
