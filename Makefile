@@ -29,7 +29,8 @@ run: $(STAMP)
 	  --predictor srnn=$(MOCAP_RUN)/srnn/checkpoint.pt
 
 test: $(STAMP)
-	$(PY) -m pytest -q -p no:cacheprovider
+	# one BLAS thread: the suite shares a small machine and multi-threaded OpenBLAS stalls against torch there
+	OPENBLAS_NUM_THREADS=1 $(PY) -m pytest -q -p no:cacheprovider
 
 bench: $(STAMP)
 	$(PY) benchmarks/forward_throughput.py
