@@ -383,3 +383,15 @@ def test_synthetic_body_parts_are_coupled():
     assert ratio("eating", "left_arm", ["right_arm"]) < 0.9  # the left arm echoes the right arm's bursts
     # and the check can fail: a part that does not drive the legs does not help predict them
     assert ratio("walking", "left_leg", ["right_arm"]) > 0.95
+
+
+def test_synthetic_root_wins_over_the_environment_variable(tmp_path, monkeypatch):
+    from srnn_envs.mocap.data import ENV_VAR, SYNTHETIC, resolve_root
+
+    monkeypatch.setenv(ENV_VAR, str(tmp_path))
+    assert resolve_root(None) == tmp_path
+    assert resolve_root(SYNTHETIC) is None
+    monkeypatch.setenv(ENV_VAR, str(tmp_path / "absent"))
+    assert resolve_root(SYNTHETIC) is None  # the variable is not even read
+    with pytest.raises(FileNotFoundError, match=ENV_VAR):
+        resolve_root(None)

@@ -108,11 +108,18 @@ def subject_name(subject: str | int) -> str:
     return f"S{int(s)}"
 
 
+#: ``data_root`` value that selects the synthetic source whatever ``$SRNN_H36M_ROOT`` says
+SYNTHETIC = "synthetic"
+
+
 def resolve_root(root: str | os.PathLike | None) -> Path | None:
     """The data root: ``root`` when given, else ``$SRNN_H36M_ROOT`` when set, else None (use the synthetic source).
+    ``root="synthetic"`` (:data:`SYNTHETIC`) asks for the synthetic source even when the variable is set.
 
     Raises when the named folder does not exist (a wrong path is a user error, never a silent fallback).
     """
+    if isinstance(root, str) and root == SYNTHETIC:
+        return None
     if root is None:
         env = os.environ.get(ENV_VAR)
         if not env:

@@ -485,7 +485,8 @@ class MocapForecastEnv(STGraphEnv):
 
     ## Arguments
     ``actions`` (names or a comma-separated string; default the paper's four), ``data_root`` (the folder holding
-    ``dataset/S*/``; None reads ``$SRNN_H36M_ROOT``, else the synthetic source), ``subject`` (default "S5"),
+    ``dataset/S*/``; None reads ``$SRNN_H36M_ROOT``, else the synthetic source; "synthetic" forces the synthetic
+    source), ``subject`` (default "S5"),
     ``seed_frames`` (50), ``horizon`` (100), ``protocol`` (replay the standard test windows in order),
     ``stats`` (NormStats, its dict or an .npz; default: fitted on the other subjects' frames of these actions),
     ``train_subjects`` (fit on exactly these; every file must exist), ``source_seed`` and ``synthetic_frames`` (the

@@ -38,7 +38,6 @@ import json
 import os
 import sys
 import time
-from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
@@ -518,31 +517,17 @@ def load_predictor(name: str, checkpoint: str | None, args: argparse.Namespace, 
     return model.eval(), stats, extra
 
 
-@contextmanager
-def _source_env(args: argparse.Namespace):
-    """``--synthetic`` must win over ``$SRNN_H36M_ROOT`` inside the env too (the env reads the variable when its
-    ``data_root`` is None): hide the variable while the env loads its data."""
-    from srnn_envs.mocap.data import ENV_VAR
-
-    saved = os.environ.pop(ENV_VAR, None) if args.synthetic else None
-    try:
-        yield
-    finally:
-        if saved is not None:
-            os.environ[ENV_VAR] = saved
-
-
 def protocol_env(args: argparse.Namespace, stats):
     """The native vector env of ``srnn/MocapForecast-v0`` replaying the standard test windows, one slot each."""
+    from srnn_envs.mocap.data import SYNTHETIC
     from srnn_envs.mocap.env import make_vector_env
     from srnn_envs.mocap.protocol import N_WINDOWS
 
     kwargs = dict(
-        actions=list(args.actions), data_root=None if args.synthetic else args.data_root, subject=args.subject,
+        actions=list(args.actions), data_root=SYNTHETIC if args.synthetic else args.data_root, subject=args.subject,
         seed_frames=args.seed_frames, horizon=args.horizon, protocol=True, stats=stats, source_seed=args.data_seed,
     )
-    with _source_env(args):
-        return make_vector_env(num_envs=N_WINDOWS * len(args.actions), **kwargs)
+    return make_vector_env(num_envs=N_WINDOWS * len(args.actions), **kwargs)
 
 
 def play_protocol(env, predictor) -> dict[str, np.ndarray]:
