@@ -23,14 +23,13 @@ same for CPU time.
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import platform
 import statistics
 import sys
 import time
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -40,6 +39,8 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "tests"))  # the per-node reference lives with the tests that check it
 
 from srnn_reference import per_node_forward, random_batch  # noqa: E402
+
+from _args import parse_dataclass_args  # noqa: E402
 
 from srnn_envs.stgraph import STGraph  # noqa: E402
 from srnn_models.srnn import SRNNConfig, StructuralRNN  # noqa: E402
@@ -71,18 +72,7 @@ class Args:
 
 
 def parse_args(argv: list[str] | None = None) -> Args:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    doc = {  # the field docstrings above, as --help text
-        "graph": "the st-graph file (default: the motion graph examples/graphs/h36m.json)",
-        "size": "layer sizes: paper (the paper's motion S-RNN) or small (quarter widths)",
-        "batch": "sequences per batch", "steps": "time steps per sequence",
-        "repeats": "timed iterations per implementation", "threads": "torch intra-op threads",
-        "seed": "seed of the parameters and the random batch",
-    }
-    for f in fields(Args):
-        kw = {"choices": sorted(SIZES)} if f.name == "size" else {}
-        p.add_argument(f"--{f.name}", type=type(f.default), default=f.default, help=doc[f.name], **kw)
-    args = Args(**vars(p.parse_args(argv)))
+    args, p = parse_dataclass_args(Args, __doc__.splitlines()[0], argv, choices={"size": sorted(SIZES)})
     for name in ("batch", "steps", "repeats", "threads"):
         if getattr(args, name) < 1:
             p.error(f"--{name} must be >= 1, got {getattr(args, name)}")
@@ -98,7 +88,7 @@ def one_iteration(model: StructuralRNN, forward, batch) -> tuple[float, float]:
     model.zero_grad(set_to_none=True)
     t0, c0 = time.perf_counter(), time.process_time()
     out = forward(model, batch)
-    loss = sum(((y - 0.0) ** 2).mean() for y in out.values())
+    loss = sum((y**2).mean() for y in out.values())
     loss.backward()
     return time.perf_counter() - t0, time.process_time() - c0
 

@@ -254,10 +254,6 @@ def batch_action(action: Any, batched: bool = False) -> dict[str, np.ndarray]:
     raise TypeError(f"action must be a dict keyed like the action space or an array, got {type(action).__name__}")
 
 
-def _batch_action(action: Any) -> dict[str, np.ndarray]:
-    return batch_action(action)
-
-
 class STGraphEnv(gym.Env):
     """A sequence-backed st-graph environment: one episode is one sequence of a task.
 
@@ -309,7 +305,7 @@ class STGraphEnv(gym.Env):
     def step(self, action: Any):
         if self._needs_reset:
             raise RuntimeError("step() called before reset() or after the episode ended; call reset() first")
-        reward, terminated, info = self.task.step_batch(self._state, _batch_action(action))
+        reward, terminated, info = self.task.step_batch(self._state, batch_action(action))
         done = bool(terminated[0])
         self._needs_reset = done
         obs = _unbatch(self.task.observe(self._state))
