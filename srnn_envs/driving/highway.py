@@ -626,9 +626,6 @@ class HighwayScene:
         out[obs_key("edge_mask", "ego/temporal")] = np.ones(1, dtype=np.int8)
         out[obs_key("edge_mask", "vehicle/temporal")] = m8.copy()
         out[obs_key("edge_mask", "road/temporal")] = np.ones(1, dtype=np.int8)
-        for key in out:
-            if key.startswith("edge:"):
-                out[key] = out[key].astype(np.float32, copy=False)
         out["slot_ids"] = self.slot_ids.copy()
         return out
 
@@ -712,6 +709,18 @@ def _run_steps(scene: HighwayScene, frames: list, track: list, n: int) -> None:
         track.append(scene.ego_track())
 
 
+def _window_before(instant: float, c: HighwayConfig) -> tuple[int, int]:
+    """(first, last) step of the T-step window just before ``instant`` (frames[i] is at time i * step; the last
+    one strictly before the instant); rejects a window that overlaps the warm-up."""
+    last = int(math.floor(instant / c.step_seconds + 1e-9))
+    if instant - last * c.step_seconds < 1e-9:
+        last -= 1
+    first = last - c.steps + 1
+    if first < c.warmup_steps:
+        raise _Rejected("window overlaps the warm-up")
+    return first, last
+
+
 def _highway_episode(scene: HighwayScene, maneuver: str, seed: int, rng: np.random.Generator) -> HighwayEpisode:
     c = scene.config
     T, step = c.steps, c.step_seconds
@@ -758,12 +767,7 @@ def _highway_episode(scene: HighwayScene, maneuver: str, seed: int, rng: np.rand
             raise _Rejected("wrong lane reached")
         # settle in the new lane (verification data for the track), then cut the window before the crossing
         _run_steps(scene, frames, track, int(math.ceil(c.lane_change_seconds / step)))
-        last = int(math.floor(cross_time / step + 1e-9))  # frames[i] is at time i * step; the last one before
-        if cross_time - last * step < 1e-9:
-            last -= 1
-        first = last - T + 1
-        if first < c.warmup_steps:
-            raise _Rejected("window overlaps the warm-up")
+        first, last = _window_before(cross_time, c)
         window = frames[first: last + 1]
         ttm = cross_time - np.arange(first, last + 1) * step
         meta = {"start_lane": start_lane[2], "end_lane": scene.ego.lane_index[2], "maneuver_time": float(cross_time),
@@ -797,12 +801,7 @@ def _intersection_episode(scene: HighwayScene, maneuver: str, seed: int) -> High
         raise _Rejected("ego never left the intersection")
     if exit_lane[1] != destination:
         raise _Rejected("wrong exit")
-    last = int(math.floor(enter_time / step + 1e-9))
-    if enter_time - last * step < 1e-9:
-        last -= 1
-    first = last - T + 1
-    if first < c.warmup_steps:
-        raise _Rejected("window overlaps the warm-up")
+    first, last = _window_before(enter_time, c)
     ttm = enter_time - np.arange(first, last + 1) * step
     meta = {"entry": "o0", "exit": exit_lane[1], "maneuver_time": float(enter_time), "window_start": first,
             "track": np.asarray(track, dtype=np.float64)}
