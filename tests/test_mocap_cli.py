@@ -192,6 +192,12 @@ def test_bad_train_arguments(tmp_path, capsys) -> None:
     with pytest.raises(SystemExit):
         train(tmp_path / "e", "--iterations", "0")
     assert "expected a value > 0" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        train(tmp_path / "e", "--bptt", "-1")
+    assert "expected a value >= 0, got '-1'" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        train(tmp_path / "e", "--lr", "fast")
+    assert "expected a float, got 'fast'" in capsys.readouterr().err
     rc = main(["train", "--task", "mocap", "--config", "tiny", "--data-root", str(tmp_path / "nowhere"), "--out", str(tmp_path / "f")])
     assert rc == 2 and "no such directory" in capsys.readouterr().err
 

@@ -98,27 +98,16 @@ def _ints(value: str) -> tuple[int, ...]:
         raise argparse.ArgumentTypeError(f"expected comma-separated iteration numbers, got {value!r}") from None
 
 
-def _positive(kind: type):
+def _number(kind: type, zero_ok: bool = False):
+    """argparse type: a ``kind`` number > 0 (>= 0 with ``zero_ok``)."""
+
     def parse(value: str):
         try:
             x = kind(value)
         except ValueError:
             raise argparse.ArgumentTypeError(f"expected a {kind.__name__}, got {value!r}") from None
-        if x <= 0:
-            raise argparse.ArgumentTypeError(f"expected a value > 0, got {value!r}")
-        return x
-
-    return parse
-
-
-def _nonneg(kind: type):
-    def parse(value: str):
-        try:
-            x = kind(value)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected a {kind.__name__}, got {value!r}") from None
-        if x < 0:
-            raise argparse.ArgumentTypeError(f"expected a value >= 0, got {value!r}")
+        if x < 0 or (x == 0 and not zero_ok):
+            raise argparse.ArgumentTypeError(f"expected a value {'>=' if zero_ok else '>'} 0, got {value!r}")
         return x
 
     return parse
@@ -292,27 +281,27 @@ def _add_train_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--odd-phase", action=argparse.BooleanOptionalAction, default=True,
                    help="add the odd-frame 25 Hz sequences to the training data (the S-RNN code does; default on)")
     g = p.add_argument_group("optimisation (defaults: the --config's values)")
-    g.add_argument("--iterations", type=_positive(int), default=None, help="total optimiser steps")
-    g.add_argument("--batch-size", type=_positive(int), default=None, help="windows per batch")
-    g.add_argument("--seq-length", type=_positive(int), default=None, help="teacher-forced window length in frames")
-    g.add_argument("--bptt", type=_nonneg(int), default=None, help="truncated BPTT steps (0: whole window)")
-    g.add_argument("--seed-frames", type=_positive(int), default=None, help="closed-loop training: teacher-forced frames")
-    g.add_argument("--train-horizon", type=_positive(int), default=None, help="closed-loop training: fed-back frames")
+    g.add_argument("--iterations", type=_number(int), default=None, help="total optimiser steps")
+    g.add_argument("--batch-size", type=_number(int), default=None, help="windows per batch")
+    g.add_argument("--seq-length", type=_number(int), default=None, help="teacher-forced window length in frames")
+    g.add_argument("--bptt", type=_number(int, zero_ok=True), default=None, help="truncated BPTT steps (0: whole window)")
+    g.add_argument("--seed-frames", type=_number(int), default=None, help="closed-loop training: teacher-forced frames")
+    g.add_argument("--train-horizon", type=_number(int), default=None, help="closed-loop training: fed-back frames")
     g.add_argument("--optimizer", choices=("sgd", "adam"), default=None)
-    g.add_argument("--lr", type=_positive(float), default=None, help="initial step size")
-    g.add_argument("--momentum", type=_nonneg(float), default=None)
-    g.add_argument("--clip-norm", type=_nonneg(float), default=None, help="gradient L2-norm clip (0: off)")
-    g.add_argument("--clip-value", type=_nonneg(float), default=None, help="element-wise gradient clip (0: off)")
-    g.add_argument("--lr-decay", type=_positive(float), default=None, help="decay factor")
+    g.add_argument("--lr", type=_number(float), default=None, help="initial step size")
+    g.add_argument("--momentum", type=_number(float, zero_ok=True), default=None)
+    g.add_argument("--clip-norm", type=_number(float, zero_ok=True), default=None, help="gradient L2-norm clip (0: off)")
+    g.add_argument("--clip-value", type=_number(float, zero_ok=True), default=None, help="element-wise gradient clip (0: off)")
+    g.add_argument("--lr-decay", type=_number(float), default=None, help="decay factor")
     g.add_argument("--decay-at", type=_ints, default=None, help="comma-separated iterations to decay the step size at")
-    g.add_argument("--plateau-patience", type=_nonneg(int), default=None,
+    g.add_argument("--plateau-patience", type=_number(int, zero_ok=True), default=None,
                    help="validations without improvement before a decay (0: off)")
     g.add_argument("--noise", default=None,
                    help="input noise curriculum: 'paper', 'none' or ITER:STD,ITER:STD,...")
-    g.add_argument("--validate-every", type=_nonneg(int), default=None, help="iterations between validations (0: never)")
-    g.add_argument("--val-horizon", type=_positive(int), default=None, help="forecast frames scored in validation")
-    g.add_argument("--checkpoint-every", type=_nonneg(int), default=None, help="iterations between checkpoints")
-    g.add_argument("--max-seconds", type=_nonneg(float), default=0.0, help="stop after this wall time (0: no limit)")
+    g.add_argument("--validate-every", type=_number(int, zero_ok=True), default=None, help="iterations between validations (0: never)")
+    g.add_argument("--val-horizon", type=_number(int), default=None, help="forecast frames scored in validation")
+    g.add_argument("--checkpoint-every", type=_number(int, zero_ok=True), default=None, help="iterations between checkpoints")
+    g.add_argument("--max-seconds", type=_number(float, zero_ok=True), default=0.0, help="stop after this wall time (0: no limit)")
     g.add_argument("--seed", type=int, default=0, help="seed of the initialisation and the window sampler")
     g.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -594,8 +583,8 @@ def _add_eval_common(p: argparse.ArgumentParser) -> None:
                    help="checkpoint of `srnn train --task mocap`, paired in order with the --predictor(s) that "
                         "need one")
     _add_data_arguments(p)
-    p.add_argument("--seed-frames", type=_positive(int), default=50, help="seed frames per window (default 50)")
-    p.add_argument("--horizon", type=_positive(int), default=100, help="forecast frames per window (default 100)")
+    p.add_argument("--seed-frames", type=_number(int), default=50, help="seed frames per window (default 50)")
+    p.add_argument("--horizon", type=_number(int), default=100, help="forecast frames per window (default 100)")
 
 
 def _add_evaluate_arguments(p: argparse.ArgumentParser) -> None:
