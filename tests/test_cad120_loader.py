@@ -186,6 +186,28 @@ def test_error_wrong_header_counts(small_root: Path):
     _expect(small_root, re.escape(str(p)) + r": line 1: header declares 1 object-object edges, expected nObj\*\(nObj-1\) = 2")
 
 
+def test_error_empty_file_and_header_field_count(small_root: Path):
+    """Both file kinds: an empty file and a header with the wrong number of fields name the file, line 1 and the
+    expected header; a header field that is not an integer too."""
+    seg, tmp = _seg(small_root), _seg(small_root, "1001_1_2.txt")
+    for p, parse, layout in ((seg, parse_segment_file, "nObj nObjObj nSkelObj 12 10 k"),
+                             (tmp, parse_temporal_file, "nObj nSkel k k+1")):
+        body = p.read_text()
+        head = _line_of(p, 1)
+        _set_line(p, 1, head + ["7"])
+        with pytest.raises(CAD120FormatError, match=re.escape(
+                f"{p}: line 1: header has {len(head) + 1} fields, expected {len(head)} '{layout}'")):
+            parse(p)
+        _set_line(p, 1, ["x"] + head[1:])
+        with pytest.raises(CAD120FormatError, match=re.escape(f"{p}: line 1: expected integer header counts")):
+            parse(p)
+        p.write_text("")
+        with pytest.raises(CAD120FormatError, match=re.escape(f"{p}: line 1: empty file, expected the header '{layout}'")):
+            parse(p)
+        p.write_text(body)
+        parse(p)
+
+
 def test_error_wrong_line_count(small_root: Path):
     p = _seg(small_root)
     p.write_text("\n".join(p.read_text().rstrip("\n").split("\n")[:-1]) + "\n")

@@ -210,6 +210,18 @@ def _read_lines(path: str) -> list[str]:
     return lines
 
 
+def _read_header(path: str, layout: str) -> tuple[list[str], list[int]]:
+    """The file's lines and its integer header: line 1 holds the fields named by ``layout`` (e.g. 'nObj nSkel k k+1')."""
+    lines = _read_lines(path)
+    if not lines:
+        raise CAD120FormatError(f"{path}: line 1: empty file, expected the header '{layout}'")
+    head = lines[0].split()
+    want = len(layout.split())
+    if len(head) != want:
+        raise CAD120FormatError(f"{path}: line 1: header has {len(head)} fields, expected {want} '{layout}'")
+    return lines, _ints(head, path, 1, "header counts")
+
+
 @dataclass
 class Segment:
     """One parsed segment file (0-based labels, objects in file order)."""
@@ -226,15 +238,7 @@ class Segment:
 def parse_segment_file(path: str | os.PathLike, segment: int | None = None) -> Segment:
     """Parse one segment file (format in the module docstring); ``segment`` checks the header's segment number."""
     path = os.fspath(path)
-    lines = _read_lines(path)
-    if not lines:
-        raise CAD120FormatError(f"{path}: line 1: empty file, expected the header 'nObj nObjObj nSkelObj 12 10 k'")
-    head = lines[0].split()
-    if len(head) != 6:
-        raise CAD120FormatError(
-            f"{path}: line 1: header has {len(head)} fields, expected 6 'nObj nObjObj nSkelObj 12 10 k'"
-        )
-    n_obj, n_oo, n_so, n_aff, n_sub, k = _ints(head, path, 1, "header counts")
+    lines, (n_obj, n_oo, n_so, n_aff, n_sub, k) = _read_header(path, "nObj nObjObj nSkelObj 12 10 k")
     if n_aff != len(AFFORDANCES) or n_sub != len(SUB_ACTIVITIES):
         raise CAD120FormatError(
             f"{path}: line 1: header declares {n_aff} affordance and {n_sub} sub-activity classes, expected 12 and 10"
@@ -328,13 +332,7 @@ class TemporalLink:
 def parse_temporal_file(path: str | os.PathLike, segments: tuple[int, int] | None = None) -> TemporalLink:
     """Parse one temporal file; ``segments`` = (k, k+1) checks the header."""
     path = os.fspath(path)
-    lines = _read_lines(path)
-    if not lines:
-        raise CAD120FormatError(f"{path}: line 1: empty file, expected the header 'nObj nSkel k k+1'")
-    head = lines[0].split()
-    if len(head) != 4:
-        raise CAD120FormatError(f"{path}: line 1: header has {len(head)} fields, expected 4 'nObj nSkel k k+1'")
-    n_obj, n_skel, k0, k1 = _ints(head, path, 1, "header counts")
+    lines, (n_obj, n_skel, k0, k1) = _read_header(path, "nObj nSkel k k+1")
     if n_obj < 1 or n_skel != 1:
         raise CAD120FormatError(f"{path}: line 1: header declares {n_obj} objects and {n_skel} skeletons, expected >= 1 and 1")
     if k1 != k0 + 1 or (segments is not None and (k0, k1) != tuple(segments)):
