@@ -10,7 +10,7 @@ import pytest
 import torch
 
 import srnn_envs  # noqa: F401  (registers the ids)
-from srnn_envs.activity.env import ActivityTask, make_env, select_fold
+from srnn_envs.activity.env import ActivityTask, make_env, make_vector_env, select_fold
 from srnn_envs.activity.graph import NEXT_SUFFIX, activity_graph, pad_batch, video_to_sequence
 from srnn_envs.activity.synthetic import generate_videos
 from srnn_models.srnn import SRNNConfig, StructuralRNN, to_batch
@@ -169,6 +169,41 @@ def test_reward_counts_correct_labels():
     assert r == 1 + info["num_objects"]
     with pytest.raises(KeyError, match="node:object"):
         env.step({"node:human": seq.targets["human"][1]})
+
+
+def test_multidiscrete_actions_score_like_dict_actions():
+    """The flat MultiDiscrete action is the dict's labels in output order: same rewards and info, single and vector."""
+    envs = {f: make_env(mode="multitask", action_format=f, synthetic=SMALL) for f in ("dict", "multidiscrete")}
+    task = envs["dict"].task
+    keys = [k for k, _, _ in task.outputs]
+    rng = np.random.default_rng(0)
+    for e in envs.values():
+        e.reset(seed=0, options={"sequence": 2})
+    done, rewards = False, []
+    while not done:
+        labels = {k: rng.integers(0, 2, task.action_space[k].shape) for k in keys}  # classes 0/1: hits and misses
+        _, r_d, done, _, si_d = envs["dict"].step(labels)
+        _, r_f, done_f, _, si_f = envs["multidiscrete"].step(np.concatenate([labels[k] for k in keys]))
+        assert r_d == r_f and done == done_f
+        assert si_d.keys() == si_f.keys() and all(np.array_equal(si_d[k], si_f[k]) for k in si_d)
+        rewards.append(r_d)
+    assert len(set(rewards)) > 1  # the labels were not all scored the same way
+    flat = envs["multidiscrete"]
+    flat.reset(seed=0)
+    with pytest.raises(ValueError, match="expected 12 labels per env"):
+        flat.step(np.zeros(11, dtype=np.int64))
+    with pytest.raises(ValueError, match="expected one flat array of labels"):
+        flat.step({k: np.zeros(task.action_space[k].shape, dtype=np.int64) for k in keys})
+    venv = make_vector_env(2, mode="multitask", action_format="multidiscrete", synthetic=SMALL)
+    dvenv = make_vector_env(2, mode="multitask", synthetic=SMALL)
+    venv.reset(seed=1)
+    dvenv.reset(seed=1)
+    for _ in range(8):
+        labels = {k: rng.integers(0, 2, (2,) + task.action_space[k].shape) for k in keys}
+        _, r_f, _, _, si_f = venv.step(np.concatenate([labels[k] for k in keys], axis=1))
+        _, r_d, _, _, si_d = dvenv.step(labels)
+        np.testing.assert_array_equal(r_f, r_d)
+        np.testing.assert_array_equal(si_f["object_ids"], si_d["object_ids"])
 
 
 def test_determinism_and_vector_env():

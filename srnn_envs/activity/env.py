@@ -20,7 +20,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 from gymnasium import spaces
 
-from ..core import EpisodeState, STGraphEnv, STGraphTask
+from ..core import ARRAY_ACTION_KEY, EpisodeState, STGraphEnv, STGraphTask
 from ..stgraph import STSequence, obs_key
 from ..vector import STGraphVectorEnv
 from .graph import MODES, NEXT_SUFFIX, activity_graph, video_to_sequence
@@ -119,7 +119,10 @@ class ActivityTask(STGraphTask):
         for suffix in suffixes:
             for t in ("human", "object"):
                 self.outputs.append((obs_key("node", t + suffix), t + suffix, t))
+        self._slots = {t: len(graph.nodes_of_type(t)) for t in ("human", "object")}
         super().__init__(graph, seqs, source=source)
+        # (S, M) file object id per slot of every sequence, read by each step's info
+        self._object_ids = np.stack([m["object_ids"] for m in self.bank.meta])
 
     # ------------------------------------------------------------------ spaces
     def build_observation_space(self) -> spaces.Dict:
@@ -135,7 +138,7 @@ class ActivityTask(STGraphTask):
         return spaces.Dict(d)
 
     def build_action_space(self) -> spaces.Space:
-        n = {t: len(self.graph.nodes_of_type(t)) for t in ("human", "object")}
+        n = self._slots
         classes = {"human": len(SUB_ACTIVITIES), "object": len(AFFORDANCES)}
         if self.action_format == "dict":
             return spaces.Dict(
@@ -152,7 +155,7 @@ class ActivityTask(STGraphTask):
             raise ValueError(f"flat action: expected {want} labels per env, got shape {flat.shape[1:]}")
         out, i = {}, 0
         for k, _, t in self.outputs:
-            n = len(self.graph.nodes_of_type(t))
+            n = self._slots[t]
             out[k] = flat[:, i : i + n]
             i += n
         return out
@@ -165,8 +168,15 @@ class ActivityTask(STGraphTask):
 
         Info per output ``<key>`` in {human, object, human:next, object:next}: ``target:<key>`` (B, N) labels,
         ``correct:<key>`` and ``scored:<key>`` counts; ``object_ids`` (B, M) the file object id in each slot
-        (-1 for padding), stable over the episode.
+        (-1 for padding), stable over the episode. A ``multidiscrete`` action arrives as one flat (B, K) array
+        under :data:`~srnn_envs.core.ARRAY_ACTION_KEY` (see :func:`~srnn_envs.core.batch_action`) and is split here.
         """
+        if self.action_format == "multidiscrete":
+            if ARRAY_ACTION_KEY not in action:
+                raise ValueError(
+                    f"action_format='multidiscrete': expected one flat array of labels, got keys {sorted(action)}"
+                )
+            action = self.split_flat_action(action[ARRAY_ACTION_KEY])
         B = state.seq.shape[0]
         reward = np.zeros(B, dtype=np.float64)
         info: dict[str, np.ndarray] = {}
@@ -180,10 +190,10 @@ class ActivityTask(STGraphTask):
             valid = self.bank.node_mask[t][state.seq] & (y >= 0)
             correct = ((a == y) & valid).sum(axis=1)
             reward += correct
-            info[f"target:{tkey}"] = y.copy()
+            info[f"target:{tkey}"] = y  # the bank's rows taken by fancy indexing: already a fresh array
             info[f"correct:{tkey}"] = correct
             info[f"scored:{tkey}"] = valid.sum(axis=1)
-        info["object_ids"] = np.stack([self.bank.meta[int(i)]["object_ids"] for i in state.seq])
+        info["object_ids"] = self._object_ids[state.seq]
         return reward, info
 
     def episode_meta(self, state: EpisodeState, b: int) -> dict[str, Any]:
@@ -235,23 +245,9 @@ class ActivityEnv(STGraphEnv):
     * v0: initial version
     """
 
-    def step(self, action: Any):
-        task: ActivityTask = self.task  # type: ignore[assignment]
-        if task.action_format == "multidiscrete":
-            if self._needs_reset:
-                raise RuntimeError("step() called before reset() or after the episode ended; call reset() first")
-            action = {k: v[0] for k, v in task.split_flat_action(np.asarray(action)[None]).items()}
-        return super().step(action)
-
 
 class ActivityVectorEnv(STGraphVectorEnv):
     """B slots of one :class:`ActivityTask`, stepped together (NEXT_STEP autoreset)."""
-
-    def step(self, actions: Any):
-        task: ActivityTask = self.task  # type: ignore[assignment]
-        if task.action_format == "multidiscrete":
-            actions = task.split_flat_action(np.asarray(actions))
-        return super().step(actions)
 
 
 def _task(
