@@ -40,9 +40,9 @@ from .data import (
     downsample,
     frames_to_sequence,
     h36m_path,
-    join_nodes,
     load_h36m,
     mocap_graph,
+    node_indices,
     resolve_root,
     subject_name,
     synthetic_h36m,
@@ -102,21 +102,33 @@ def step_euler_error(pred: np.ndarray, gt: np.ndarray, columns: np.ndarray) -> n
     so a rollout reproduces the directly computed numbers (bit for bit on numpy 2: a lone slot is reduced as one
     row of a 2-row block, because numpy sums a one-row block in another order than the rows of a window).
     """
-    pe, ge = expmap_to_euler(pred), expmap_to_euler(gt)
-    pe[:, 0:6] = 0.0
-    ge[:, 0:6] = 0.0
-    out = np.zeros(pred.shape[0], dtype=np.float64)
     columns = np.asarray(columns, dtype=bool)
+    return _euler_rows_error(_scored_euler(pred), _scored_euler(gt), _column_groups(columns))
+
+
+def _scored_euler(frames: np.ndarray) -> np.ndarray:
+    """Exp-map frames -> Euler angles with columns 0-5 zeroed (as the metric scores them)."""
+    e = expmap_to_euler(frames)
+    e[..., 0:6] = 0.0
+    return e
+
+
+def _column_groups(columns: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Slots sharing a column set: ``(rows, block, idx)`` per set, ``block`` the rows reduced together (a lone slot
+    twice, see :func:`step_euler_error`), ``idx`` the scored columns."""
     if (columns == columns[:1]).all():
-        groups = [np.arange(columns.shape[0])]
+        sets = [np.arange(columns.shape[0])]
     else:
         by_mask: dict[bytes, list[int]] = {}
         for b, key in enumerate(np.packbits(columns, axis=1)):
             by_mask.setdefault(key.tobytes(), []).append(b)
-        groups = [np.asarray(v) for v in by_mask.values()]
-    for rows in groups:
-        idx = np.flatnonzero(columns[rows[0]])
-        block = rows if rows.size > 1 else np.repeat(rows, 2)
+        sets = [np.asarray(v) for v in by_mask.values()]
+    return [(rows, rows if rows.size > 1 else np.repeat(rows, 2), np.flatnonzero(columns[rows[0]])) for rows in sets]
+
+
+def _euler_rows_error(pe: np.ndarray, ge: np.ndarray, groups) -> np.ndarray:
+    out = np.zeros(pe.shape[0], dtype=np.float64)
+    for rows, block, idx in groups:
         err = np.sqrt(np.sum((ge[block][:, idx] - pe[block][:, idx]) ** 2, axis=1))
         out[rows] = err[: rows.size]
     return out
@@ -199,7 +211,12 @@ class MocapForecastTask(STGraphTask):
         self.ground_truth = np.zeros((len(gts), T, N_COLUMNS), dtype=np.float64)
         for i, g in enumerate(gts):
             self.ground_truth[i, : g.shape[0]] = g
+        self._gt_euler = _scored_euler(self.ground_truth)  # what every step's reward compares against
         super().__init__(graph, seqs, source=f"mocap {self.source} {self.subject}")
+        # per node type, the positions of its (N, F) features in the normalised vector (join_nodes, flattened)
+        idx = node_indices(self.stats)
+        self._positions = {t: np.concatenate([idx[n] for n in graph.nodes_of_type(t)]) for t in graph.node_type_names}
+        self._action_shapes = {k: sp.shape for k, sp in self.action_space.spaces.items()}
 
         # ---- the standard test windows, in protocol order (8 per action)
         # (a source too short for them still plays random windows; asking for the protocol then raises)
@@ -281,9 +298,8 @@ class MocapForecastTask(STGraphTask):
     def _window_columns(self, seq: int, start: int) -> np.ndarray:
         """(99,) bool: the columns scored in the window starting at ``start`` (std of its target frames)."""
         first = start + self.seed_frames
-        g = expmap_to_euler(self.ground_truth[seq, first : first + self.horizon])
         mask = np.zeros(N_COLUMNS, dtype=bool)
-        mask[euler_columns(g)] = True
+        mask[euler_columns(self._gt_euler[seq, first : first + self.horizon])] = True
         return mask
 
     # ------------------------------------------------------------------ per-slot buffers
@@ -295,6 +311,7 @@ class MocapForecastTask(STGraphTask):
         self._fed = {t.name: np.zeros((B, len(g.nodes_of_type(t.name)), t.features), np.float32) for t in g.node_types}
         self._prev = {k: v.copy() for k, v in self._fed.items()}
         self._columns = np.zeros((B, N_COLUMNS), dtype=bool)
+        self._groups: list | None = None  # _column_groups(self._columns), rebuilt after a reset
         self._window = np.full(B, -1, dtype=np.int64)
 
     @property
@@ -351,6 +368,7 @@ class MocapForecastTask(STGraphTask):
                 self._columns[b] = self._window_columns(seq, start)
             state.seq[b], state.start[b], state.length[b], state.t[b] = seq, start, L, 0
             self._window[b] = window
+        self._groups = None
         self.on_reset(state, np.asarray(slots))
 
     def _draw(self, rng: np.random.Generator, opts: Mapping[str, Any]) -> tuple[int, int]:
@@ -408,8 +426,8 @@ class MocapForecastTask(STGraphTask):
             self._fed[k][...] = action[obs_key("node", k)]
 
     def _check_action(self, action: Mapping[str, np.ndarray], B: int) -> dict[str, np.ndarray]:
-        expected = {k: (B,) + sp.shape for k, sp in self.action_space.spaces.items()}
-        if set(action) != set(expected):
+        expected = self._action_shapes
+        if action.keys() != expected.keys():
             raise ValueError(
                 f"action keys {sorted(action)} do not match the action space {sorted(expected)} "
                 "(the predicted next frame per node type, normalised)"
@@ -417,8 +435,8 @@ class MocapForecastTask(STGraphTask):
         out = {}
         for k, shape in expected.items():
             a = np.asarray(action[k], dtype=np.float32)
-            if a.shape != shape:
-                raise ValueError(f"action[{k!r}] has shape {a.shape[1:]}, expected {shape[1:]} (per slot)")
+            if a.shape != (B,) + shape:
+                raise ValueError(f"action[{k!r}] has shape {a.shape[1:]}, expected {shape} (per slot)")
             if not np.isfinite(a).all():
                 raise ValueError(f"action[{k!r}] holds a non-finite value (NaN or inf)")
             out[k] = a
@@ -432,11 +450,15 @@ class MocapForecastTask(STGraphTask):
     ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """Reward = minus the Euler-angle error of the predicted frame (the protocol's metric, float64)."""
         idx = state.start + np.minimum(state.t, state.length - 1) + 1  # 25 Hz index of the predicted frame
-        pred = self.stats.unnormalize(
-            join_nodes({t: action[obs_key("node", t)] for t in self.graph.node_type_names}, self.stats, self.graph)
-        )
+        B = state.seq.shape[0]
+        x = np.zeros((B, self.stats.size), dtype=np.float64)  # join_nodes, with the positions found once
+        for t, pos in self._positions.items():
+            x[:, pos] = action[obs_key("node", t)].reshape(B, -1)
+        pred = self.stats.unnormalize(x)
         gt = self.ground_truth[state.seq, idx]
-        err = step_euler_error(pred, gt, self._columns)
+        if self._groups is None:
+            self._groups = _column_groups(self._columns)
+        err = _euler_rows_error(_scored_euler(pred), self._gt_euler[state.seq, idx], self._groups)
         k = state.t - (self.seed_frames - 1)
         # a slot past its episode's end (the vector env's autoreset step: the action is ignored) scores nothing
         over = state.t >= state.length
