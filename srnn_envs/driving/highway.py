@@ -88,6 +88,7 @@ __all__ = [
     "generate_episodes",
     "write_dataset",
     "dataset_order",
+    "dataset_summary",
     "flatten_frames",
     "flat_feature_names",
     "make_env",
@@ -970,6 +971,17 @@ def dataset_order(episodes: Sequence[HighwayEpisode]) -> list[int]:
     return sorted(range(len(episodes)), key=lambda i: (episodes[i].label, i))
 
 
+def dataset_summary(episodes: Sequence[HighwayEpisode], config: HighwayConfig) -> dict[str, Any]:
+    """Class counts, flat feature counts (:func:`flat_feature_names`), steps and scene redraws of ``episodes``
+    generated with ``config``."""
+    names, n_outside = flat_feature_names(config.vehicles)
+    return {
+        "class_counts": {m: sum(ep.maneuver == m for ep in episodes) for m in MANEUVERS}, "features": len(names),
+        "outside_features": n_outside, "steps": config.steps, "step_seconds": config.step_seconds,
+        "retries": int(sum(ep.meta["retries"] for ep in episodes)),
+    }
+
+
 def generate_dataset(
     out: str, episodes: int, scenario: str = "highway", vehicles: int = 5, seed: int = 0, progress: bool = True,
     **kwargs: Any,
@@ -982,11 +994,8 @@ def generate_dataset(
     t0 = _time.perf_counter()
     eps = generate_episodes(cfg, episodes, seed, progress)
     paths = write_dataset(out, eps, vehicles, cfg.step_seconds)
-    names, n_outside = flat_feature_names(vehicles)
     return {
         "out": str(out), "scenario": scenario, "episodes": episodes, "vehicles": vehicles, "seed": seed,
-        "class_counts": {m: sum(ep.maneuver == m for ep in eps) for m in MANEUVERS}, "features": len(names),
-        "outside_features": n_outside, "steps": cfg.steps, "step_seconds": cfg.step_seconds,
-        "retries": int(sum(ep.meta["retries"] for ep in eps)), "seconds": round(_time.perf_counter() - t0, 3),
+        **dataset_summary(eps, cfg), "seconds": round(_time.perf_counter() - t0, 3),
         "files": [str(p) for p in paths], "config": cfg.to_dict(),
     }

@@ -283,6 +283,19 @@ def collect_probabilities(env: Any, predictor: Any) -> tuple[list[np.ndarray], n
 
 
 # ------------------------------------------------------------------------------------------ cross-validation
+def score_fold(
+    val_probs: Sequence[np.ndarray], val_labels: np.ndarray, test_probs: Sequence[np.ndarray], test_labels: np.ndarray,
+    maneuvers: Sequence[int], step_seconds: float,
+) -> tuple[Any, list]:
+    """One fold of the protocol: the threshold of the best F1 on the validation split, the test split scored at
+    it. Returns (test ManeuverScores, validation sweep)."""
+    from srnn_envs.driving.metrics import DEFAULT_THRESHOLDS, choose_threshold, evaluate_probabilities, threshold_sweep
+
+    vsweep = threshold_sweep(val_probs, val_labels, maneuvers, DEFAULT_THRESHOLDS, step_seconds)
+    th = choose_threshold(vsweep)
+    return evaluate_probabilities(test_probs, test_labels, th, maneuvers, step_seconds), vsweep
+
+
 def run_cross_validation(
     data_root: str | None = None, folds: str = "stratified", k: int = 5, fold_seed: int = 0,
     predictors: Sequence[str] = ("srnn", "srnn-noedge", "linear"), settings: Sequence[str] = SETTING_ORDER,
@@ -292,7 +305,7 @@ def run_cross_validation(
 ) -> dict[str, Any]:
     """The whole protocol; returns per (predictor, setting) fold scores, summaries and sweep curves."""
     from srnn_envs.driving.env import load_source, make_env
-    from srnn_envs.driving.metrics import DEFAULT_THRESHOLDS, choose_threshold, evaluate_probabilities, fold_summary, threshold_sweep
+    from srnn_envs.driving.metrics import DEFAULT_THRESHOLDS, fold_summary, threshold_sweep
 
     for p in predictors:
         get_builder(p)  # fail fast on an unknown / unavailable predictor
@@ -323,10 +336,9 @@ def run_cross_validation(
                 ts = time.perf_counter()
                 pred = get_builder(name)(ctx)
                 vp, vy = collect_probabilities(val_env, pred)
-                vsweep = threshold_sweep(vp, vy, maneuvers, DEFAULT_THRESHOLDS, dataset.step_seconds)
-                th = choose_threshold(vsweep)
                 tp, ty = collect_probabilities(test_env, pred)
-                sc = evaluate_probabilities(tp, ty, th, maneuvers, dataset.step_seconds)
+                sc, vsweep = score_fold(vp, vy, tp, ty, maneuvers, dataset.step_seconds)
+                th = sc.threshold
                 tsweep = threshold_sweep(tp, ty, maneuvers, DEFAULT_THRESHOLDS, dataset.step_seconds)
                 key = f"{name}/{setting}"
                 results["scores"].setdefault(key, []).append(sc)
@@ -493,7 +505,6 @@ def _run_train(args: argparse.Namespace) -> int:
 
     from srnn_envs.driving.brain4cars import ManeuverDataError
     from srnn_envs.driving.env import load_source, make_env
-    from srnn_envs.driving.metrics import DEFAULT_THRESHOLDS, choose_threshold, evaluate_probabilities, threshold_sweep
 
     from ..train import atomic_save
 
@@ -519,9 +530,9 @@ def _run_train(args: argparse.Namespace) -> int:
         print(f"srnn train: the data set holds no maneuver of setting {args.setting!r}", file=sys.stderr)
         return 2
     vp, vy = collect_probabilities(ctx.make_env("val"), pred)
-    th = choose_threshold(threshold_sweep(vp, vy, maneuvers, DEFAULT_THRESHOLDS, dataset.step_seconds))
     tp, ty = collect_probabilities(test_env, pred)
-    sc = evaluate_probabilities(tp, ty, th, maneuvers, dataset.step_seconds)
+    sc, _ = score_fold(vp, vy, tp, ty, maneuvers, dataset.step_seconds)
+    th = sc.threshold
     print(f"{args.predictor} fold {args.fold} ({args.folds}, {args.setting}): threshold {th:.2f} (validation part of the training folds)")
     print(f"test: precision {100 * sc.precision:.1f}%  recall {100 * sc.recall:.1f}%  time-to-maneuver {sc.time_to_maneuver:.2f} s  "
           f"FPR {100 * sc.false_positive_rate:.1f}%  ({sc.sequences} sequences)")

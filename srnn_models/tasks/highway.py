@@ -49,8 +49,7 @@ def generate_all(episodes: int, scenario: str, vehicles: int, horizon: float, tr
     """Episodes of one scenario (or both: a highway and an intersection run) in data-set order, and a summary."""
     import time
 
-    from srnn_envs.driving.brain4cars import MANEUVERS
-    from srnn_envs.driving.highway import HighwayConfig, dataset_order, flat_feature_names, generate_episodes
+    from srnn_envs.driving.highway import HighwayConfig, dataset_order, dataset_summary, generate_episodes
 
     t0 = time.perf_counter()
     scenarios = ("highway", "intersection") if scenario == "both" else (scenario,)
@@ -60,12 +59,9 @@ def generate_all(episodes: int, scenario: str, vehicles: int, horizon: float, tr
         cfg = HighwayConfig.from_kwargs(scenario=scen, vehicles=vehicles, horizon=horizon, traffic=traffic)
         eps += generate_episodes(cfg, episodes, seed + i, progress)
     eps = [eps[i] for i in dataset_order(eps)]
-    names, n_outside = flat_feature_names(vehicles)
     summary = {
         "scenario": scenario, "episodes": len(eps), "vehicles": vehicles, "seed": seed,
-        "class_counts": {m: sum(ep.maneuver == m for ep in eps) for m in MANEUVERS}, "features": len(names),
-        "outside_features": n_outside, "steps": cfg.steps, "step_seconds": cfg.step_seconds,
-        "retries": int(sum(ep.meta["retries"] for ep in eps)), "seconds": round(time.perf_counter() - t0, 3),
+        **dataset_summary(eps, cfg), "seconds": round(time.perf_counter() - t0, 3),
     }
     return eps, summary
 
@@ -160,18 +156,19 @@ def graph_probabilities(model: Any, eps: list, graph: Any) -> list:
 def evaluate_graph_srnn(eps: list, k: int, seed: int, settings: tuple, iterations: int, size: str,
                         log: Any = lambda s: None) -> dict[str, list]:
     """The Brain4Cars protocol for the S-RNN on the highway st-graph: per setting and fold, train on the fold's
-    fit split, choose the threshold on its validation split, score the test split. Returns key -> fold scores."""
+    fit split, choose the threshold on its validation split, score the test split (:func:`brain4cars.score_fold`).
+    Returns key -> fold scores."""
     import numpy as np
 
-    from srnn_envs.driving.brain4cars import MANEUVERS
+    from srnn_envs.driving.brain4cars import MANEUVERS, STEP_SECONDS
     from srnn_envs.driving.env import SETTINGS
     from srnn_envs.driving.folds import fold_splits, stratified_holdout
     from srnn_envs.driving.highway import highway_graph
-    from srnn_envs.driving.metrics import DEFAULT_THRESHOLDS, choose_threshold, evaluate_probabilities, threshold_sweep
+
+    from .brain4cars import score_fold
 
     graph = highway_graph(eps[0].frames[0]["node_mask:vehicle"].shape[0])
     labels = np.array([ep.label for ep in eps])
-    step = 0.8
     scores: dict[str, list] = {}
     for setting in settings:
         keep = np.isin(labels, [MANEUVERS.index(c) for c in SETTINGS[setting]])
@@ -181,11 +178,10 @@ def evaluate_graph_srnn(eps: list, k: int, seed: int, settings: tuple, iteration
             fit, val = stratified_holdout(train, labels, 0.2, seed)
             model = train_graph_srnn([eps[i] for i in fit], [eps[i] for i in val], graph, iterations, size, seed + fold)
             vp = graph_probabilities(model, [eps[i] for i in val], graph)
-            th = choose_threshold(threshold_sweep(vp, labels[val], maneuvers, DEFAULT_THRESHOLDS, step))
             tp = graph_probabilities(model, [eps[i] for i in test], graph)
-            sc = evaluate_probabilities(tp, labels[test], th, maneuvers, step)
+            sc, _ = score_fold(vp, labels[val], tp, labels[test], maneuvers, STEP_SECONDS)
             scores.setdefault(f"srnn-graph/{setting}", []).append(sc)
-            log(f"{setting:5s} fold {fold} srnn-graph   th={th:.2f} Pr={100 * sc.precision:5.1f} Re={100 * sc.recall:5.1f} "
+            log(f"{setting:5s} fold {fold} srnn-graph   th={sc.threshold:.2f} Pr={100 * sc.precision:5.1f} Re={100 * sc.recall:5.1f} "
                 f"TTM={sc.time_to_maneuver:.2f}s FPR={100 * sc.false_positive_rate:5.1f} ({len(test)} test seq)")
     return scores
 
@@ -199,10 +195,7 @@ def _run_generate(args: argparse.Namespace) -> int:
     try:
         s = generate(args.out, args.episodes, args.scenario, args.vehicles, args.horizon, args.traffic, args.seed,
                      not args.no_progress)
-    except (ManeuverGenerationError, ValueError, TypeError) as err:
-        print(f"srnn generate highway: {err}", file=sys.stderr)
-        return 2
-    except ImportError as err:
+    except (ManeuverGenerationError, ValueError, TypeError, ImportError) as err:
         print(f"srnn generate highway: {err}", file=sys.stderr)
         return 2
     print(f"wrote {s['episodes']} episodes to {s['out']}/features ({s['features']} features per step, "
