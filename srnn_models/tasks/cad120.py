@@ -61,6 +61,8 @@ __all__ = [
 VARIANTS = ("srnn", "multitask", "no-edge")
 TASKS = ("detection", "anticipation")
 LABELS = (("sub_activity", "human", SUB_ACTIVITIES), ("affordance", "object", AFFORDANCES))
+#: the result keys "<task>/<label>", in the column order of the paper's Table 2
+_COLUMNS = tuple(f"{t}/{lab}" for t in TASKS for lab, _, _ in LABELS)
 SIZES = ("paper", "small", "tiny")
 
 #: the paper's Table 2 (Jain et al. CVPR 2016): F1 (%) detection sub-activity, detection affordance,
@@ -181,6 +183,15 @@ def predict(model: StructuralRNN, mode: str, seqs: Sequence[STSequence], graph: 
     }
 
 
+def _confusions(out: Mapping[str, Mapping[str, Mapping[str, np.ndarray]]]) -> dict[str, np.ndarray]:
+    """:func:`predict`'s output -> ``{"<task>/<label>": confusion matrix}`` for every task it holds."""
+    return {
+        f"{task}/{label}": confusion_matrix(out["true"][task][t], out["pred"][task][t], len(names))
+        for task in out["pred"]
+        for label, t, names in LABELS
+    }
+
+
 # ---------------------------------------------------------------------------------------------------- evaluate
 def evaluate_folds(
     videos: Sequence,
@@ -199,25 +210,24 @@ def evaluate_folds(
         train_v = select_fold(videos, fold, "train")
         test_v = select_fold(videos, fold, "test")
         test_seqs = [video_to_sequence(v, graph, "multitask") for v in test_v]
+        train_seqs: dict[str, list[STSequence]] = {}  # by mode, shared by the variants of the fold
         for variant in variants:
             modes = ["multitask"] if variant == "multitask" else list(TASKS)
             fold_row: dict[str, Any] = {"subject": fold, "train_videos": len(train_v), "test_videos": len(test_v)}
             seconds = cpu = 0.0
             for mode in modes:
-                tr = [video_to_sequence(v, graph, mode) for v in train_v]
+                if mode not in train_seqs:
+                    train_seqs[mode] = [video_to_sequence(v, graph, mode) for v in train_v]
+                tr = train_seqs[mode]
                 log(f"fold {fold}: training {variant} ({mode}) on {len(train_v)} videos, {config.iterations} iterations")
                 t0, c0 = time.perf_counter(), time.process_time()
                 model, hist = train_model(variant, mode, tr, graph, config, size)
                 seconds += time.perf_counter() - t0
                 cpu += time.process_time() - c0
-                out = predict(model, mode, test_seqs, graph)
-                for task in out["pred"]:
-                    for label, t, names in LABELS:
-                        y, p = out["true"][task][t], out["pred"][task][t]
-                        cm = confusion_matrix(y, p, len(names))
-                        fold_row[f"{task}/{label}"] = macro_scores(cm)
-                        pooled = result[variant]["confusion"].setdefault(f"{task}/{label}", np.zeros_like(cm))
-                        pooled += cm
+                for key, cm in _confusions(predict(model, mode, test_seqs, graph)).items():
+                    fold_row[key] = macro_scores(cm)
+                    pooled = result[variant]["confusion"].setdefault(key, np.zeros_like(cm))
+                    pooled += cm
                 fold_row[f"final_train_loss/{mode}"] = float(np.mean([r["train_loss"] for r in hist[-10:]]))
             fold_row["train_seconds"] = round(seconds, 2)
             fold_row["train_cpu_seconds"] = round(cpu, 2)
@@ -228,12 +238,7 @@ def evaluate_folds(
             ) + f"; trained in {seconds:.1f} s")
             result[variant]["folds"].append(fold_row)
     for variant in variants:
-        summary = {}
-        for task in TASKS:
-            for label, _, _ in LABELS:
-                key = f"{task}/{label}"
-                summary[key] = average_folds([f[key] for f in result[variant]["folds"]])
-        result[variant]["mean"] = summary
+        result[variant]["mean"] = {key: average_folds([f[key] for f in result[variant]["folds"]]) for key in _COLUMNS}
         result[variant]["train_seconds"] = round(sum(f["train_seconds"] for f in result[variant]["folds"]), 2)
         result[variant]["train_cpu_seconds"] = round(sum(f["train_cpu_seconds"] for f in result[variant]["folds"]), 2)
     result["train_seconds"] = round(train_seconds, 2)
@@ -241,13 +246,12 @@ def evaluate_folds(
     return result
 
 
-def _cell(scores: Mapping[str, Any], key: str) -> str:
-    m, s = scores[key]["mean"], scores[key]["std"]
-    return f"{100 * m:5.1f}±{100 * s:4.1f}"
+def _cell(score: Mapping[str, float]) -> str:
+    """An :func:`average_folds` entry ``{"mean", "std"}`` as 'mean±std' in %."""
+    return f"{100 * score['mean']:5.1f}±{100 * score['std']:4.1f}"
 
 
 def format_table(result: Mapping[str, Any], variants: Sequence[str], way: str) -> str:
-    cols = [f"{t}/{lab}" for t in TASKS for lab, _, _ in LABELS]
     head = f"{'method':<34} {'det. sub-act':>12} {'det. afford':>12} {'ant. sub-act':>12} {'ant. afford':>12}"
     lines = [head, "-" * len(head)]
     lines.append(f"{'Koppula et al. (published)':<34} " + " ".join(f"{x:>12.1f}" for x in PUBLISHED["Koppula et al."]))
@@ -256,16 +260,15 @@ def format_table(result: Mapping[str, Any], variants: Sequence[str], way: str) -
             lines.append(f"{_OURS_NAME[v] + ' (published)':<34} " + " ".join(f"{x:>12.1f}" for x in PUBLISHED[_PUBLISHED_OF[v]]))
         if v in variants:
             mean = result[v]["mean"]
-            lines.append(f"{_OURS_NAME[v] + ' (ours)':<34} " + " ".join(f"{_cell({c: mean[c][way]}, c):>12}" for c in cols))
+            lines.append(f"{_OURS_NAME[v] + ' (ours)':<34} " + " ".join(f"{_cell(mean[c][way]):>12}" for c in _COLUMNS))
     return "\n".join(lines)
 
 
 def format_folds(result: Mapping[str, Any], variants: Sequence[str], way: str) -> str:
-    cols = [f"{t}/{lab}" for t in TASKS for lab, _, _ in LABELS]
     lines = [f"{'method':<22} {'fold':<8} {'det. sub-act':>12} {'det. afford':>12} {'ant. sub-act':>12} {'ant. afford':>12}"]
     for v in variants:
         for f in result[v]["folds"]:
-            lines.append(f"{_OURS_NAME[v]:<22} {f['subject']:<8} " + " ".join(f"{100 * f[c][way]:>12.1f}" for c in cols))
+            lines.append(f"{_OURS_NAME[v]:<22} {f['subject']:<8} " + " ".join(f"{100 * f[c][way]:>12.1f}" for c in _COLUMNS))
     return "\n".join(lines)
 
 
@@ -327,8 +330,8 @@ def _run_data_check(args: argparse.Namespace) -> int:
     root = resolve_root(args.data_root)
     try:
         if root is None:
-            data = CAD120Data("synthetic", generate_videos(seed=args.synthetic_seed), {}, ())
-            data.subjects = tuple(sorted({v.subject for v in data.videos}))
+            videos = generate_videos(seed=args.synthetic_seed)
+            data = CAD120Data("synthetic", videos, {}, tuple(sorted({v.subject for v in videos})))
         else:
             data = load_cad120(root, include_unlisted=args.include_unlisted, progress=not args.no_progress)
     except CAD120FormatError as err:
@@ -385,12 +388,11 @@ def _run_train(args: argparse.Namespace) -> int:
     print(f"trained {args.variant} ({mode}) on {len(train_v)} videos in {seconds:.1f} s; checkpoint {row['checkpoint']}")
     if test_v:
         pred = predict(model, mode, [video_to_sequence(v, graph, "multitask") for v in test_v], graph)
-        for task in pred["pred"]:
-            for label, t, names in LABELS:
-                sc = macro_scores(confusion_matrix(pred["true"][task][t], pred["pred"][task][t], len(names)))
-                row[f"{task}/{label}"] = sc
-                print(f"held-out {fold} {task} {label}: F1 (mean of per-class) {100 * sc['f1_mean']:.1f}, "
-                      f"F1 (of macro P, R) {100 * sc['f1_of_means']:.1f}, accuracy {100 * sc['accuracy']:.1f}")
+        for key, cm in _confusions(pred).items():
+            sc = row[key] = macro_scores(cm)
+            task, label = key.split("/")
+            print(f"held-out {fold} {task} {label}: F1 (mean of per-class) {100 * sc['f1_mean']:.1f}, "
+                  f"F1 (of macro P, R) {100 * sc['f1_of_means']:.1f}, accuracy {100 * sc['accuracy']:.1f}")
     if args.json:
         print(json.dumps(row))
     return 0
@@ -441,7 +443,7 @@ def _run_evaluate(args: argparse.Namespace) -> int:
         "batch_size": args.batch_size, "train_seconds": result["train_seconds"],
         "train_cpu_seconds": result["train_cpu_seconds"], "wall_seconds": round(wall, 2),
         "anticipation_last_segment": ANTICIPATION_LAST_SEGMENT,
-        "published": {k: dict(zip([f"{t}/{lab}" for t in TASKS for lab, _, _ in LABELS], v)) for k, v in PUBLISHED.items()},
+        "published": {k: dict(zip(_COLUMNS, v)) for k, v in PUBLISHED.items()},
         "results": {
             v: {
                 "mean": result[v]["mean"],
