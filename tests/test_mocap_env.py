@@ -432,6 +432,8 @@ def test_models_play_the_env_through_the_predictor_interface():
     a = evaluate_protocol(zv, env=venv)
     b = evaluate_protocol(zero_velocity, **kwargs)
     np.testing.assert_array_equal(a.errors["walking"], b.errors["walking"])
+    with pytest.raises(ValueError, match="has 3 slots; it needs one per window \\(8\\)"):
+        evaluate_protocol(zero_velocity, env=make_vector_env(3, protocol=True, **kwargs))
 
     torch.manual_seed(0)
     model = build_model("srnn", graph, size="tiny")

@@ -60,6 +60,7 @@ __all__ = [
     "make_vector_env",
     "ProtocolResult",
     "evaluate_protocol",
+    "play_protocol",
     "protocol_errors_from_episodes",
     "step_euler_error",
 ]
@@ -603,6 +604,39 @@ def _as_policy(predictor: Any) -> tuple[Callable[[int], None], Callable[[Any], A
     raise TypeError("predictor must have act(observation) (the Predictor interface) or be a callable obs -> action")
 
 
+def play_protocol(env: MocapForecastVectorEnv, predictor: Any) -> dict[str, Any]:
+    """Play every window of a protocol vector env (one slot per window) once, all in one batch.
+
+    ``predictor``: as for :func:`evaluate_protocol`. Returns ``errors`` (W, H) (the env's per-step Euler error),
+    ``forecasts`` (W, H, 99) (the env's raw-scale ``info["prediction"]``), ``truth`` (W, H, 99) and ``seed``
+    (W, S, 99) (ground truth as evaluated), and ``actions`` (per window its action), windows in protocol order
+    (action by action, 8 each).
+    """
+    task: MocapForecastTask = env.task
+    W, H, S = len(task.windows), task.horizon, task.seed_frames
+    if env.num_envs != W:
+        raise ValueError(f"play_protocol: the vector env has {env.num_envs} slots; it needs one per window ({W})")
+    reset, act = _as_policy(predictor)
+    obs, _ = env.reset(seed=0, options={"protocol": True})
+    reset(W)
+    errors = np.full((W, H), np.nan)
+    forecasts = np.zeros((W, H, N_COLUMNS))
+    truth = np.zeros((W, H, N_COLUMNS))
+    for _ in range(task.episode_length):
+        obs, _, _, _, info = env.step(act(obs))
+        k = np.asarray(info["forecast_step"])
+        rows = np.flatnonzero(k >= 0)
+        w = np.asarray(info["window"])[rows]
+        errors[w, k[rows]] = info["euler_error"][rows]
+        forecasts[w, k[rows]] = info["prediction"][rows]
+        truth[w, k[rows]] = info["frame"][rows]
+    if np.isnan(errors).any():
+        raise RuntimeError("play_protocol: some forecast frames were never scored")  # an env bug, not user input
+    seed = np.stack([task.ground_truth[ep.seq, ep.start : ep.start + S] for ep in task.windows])
+    return {"errors": errors, "forecasts": forecasts, "truth": truth, "seed": seed,
+            "actions": [ep.action for ep in task.windows]}
+
+
 def evaluate_protocol(predictor: Any, env: MocapForecastVectorEnv | None = None, **env_kwargs: Any) -> ProtocolResult:
     """Play every standard test window once, all in one batch, and collect the forecast errors.
 
@@ -618,22 +652,10 @@ def evaluate_protocol(predictor: Any, env: MocapForecastVectorEnv | None = None,
     elif env_kwargs:
         raise ValueError("give either env= or env kwargs, not both")
     task: MocapForecastTask = env.task
-    W = len(task.windows)
-    if env.num_envs != W:
-        raise ValueError(f"evaluate_protocol: the vector env has {env.num_envs} slots; it needs one per window ({W})")
-    reset, act = _as_policy(predictor)
-    obs, _ = env.reset(seed=0, options={"protocol": True})
-    reset(W)
-    errors = np.full((W, task.horizon), np.nan)
-    for _ in range(task.episode_length):
-        obs, _, _, _, info = env.step(act(obs))
-        k = info["forecast_step"]
-        rows = np.flatnonzero(k >= 0)
-        errors[info["window"][rows], k[rows]] = info["euler_error"][rows]
+    errors = play_protocol(env, predictor)["errors"]
     out = {}
     for i, a in enumerate(task.actions):
         out[a] = errors[i * N_WINDOWS : (i + 1) * N_WINDOWS]
-    assert not np.isnan(errors).any(), "every window's forecast must have been scored"
     return ProtocolResult(task.subject, out)
 
 

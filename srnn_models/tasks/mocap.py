@@ -519,33 +519,11 @@ def protocol_env(args: argparse.Namespace, stats):
     return make_vector_env(num_envs=N_WINDOWS * len(args.actions), **kwargs)
 
 
-def play_protocol(env, predictor) -> dict[str, np.ndarray]:
-    """Play every window of a protocol vector env once with a :class:`~srnn_models.predictor.Predictor`.
+def play_protocol(env, predictor) -> dict[str, Any]:
+    """:func:`srnn_envs.mocap.env.play_protocol`: every window of a protocol vector env played once."""
+    from srnn_envs.mocap.env import play_protocol as play
 
-    Returns ``errors`` (W, H) (the env's per-step Euler error), ``forecasts`` (W, H, 99) (the env's raw-scale
-    ``info["prediction"]``), ``truth`` (W, H, 99) and ``seed`` (W, S, 99) (ground truth as evaluated), with windows
-    in protocol order (action by action, 8 each).
-    """
-    task = env.task
-    W, H, S = len(task.windows), task.horizon, task.seed_frames
-    obs, _ = env.reset(seed=0, options={"protocol": True})
-    predictor.reset(W)
-    errors = np.full((W, H), np.nan)
-    forecasts = np.zeros((W, H, 99))
-    truth = np.zeros((W, H, 99))
-    for _ in range(task.episode_length):
-        obs, _, _, _, info = env.step(predictor.act(obs))
-        k = np.asarray(info["forecast_step"])
-        rows = np.flatnonzero(k >= 0)
-        w = np.asarray(info["window"])[rows]
-        errors[w, k[rows]] = info["euler_error"][rows]
-        forecasts[w, k[rows]] = info["prediction"][rows]
-        truth[w, k[rows]] = info["frame"][rows]
-    if np.isnan(errors).any():
-        raise RuntimeError("play_protocol: some forecast frames were never scored")  # an env bug, not user input
-    seed = np.stack([task.ground_truth[ep.seq, ep.start : ep.start + S] for ep in task.windows])
-    return {"errors": errors, "forecasts": forecasts, "truth": truth, "seed": seed,
-            "actions": [ep.action for ep in task.windows]}
+    return play(env, predictor)
 
 
 def evaluate_predictors(args: argparse.Namespace, pairs: Sequence[tuple[str, str | None]]) -> list[dict[str, Any]]:
