@@ -123,6 +123,7 @@ class LinearPredictor(Predictor):
         B = x.shape[0]
         if self.buffer is None or self.buffer.shape[0] != B:
             self.buffer = np.zeros((B, m.window, m.step_size), dtype=np.float32)
-        self.buffer = np.concatenate([self.buffer[:, 1:], x[:, None]], axis=1)
+        self.buffer[:, :-1] = self.buffer[:, 1:]  # shift the window in place (numpy copies overlapping slices safely)
+        self.buffer[:, -1] = x
         p = torch.softmax(m(torch.from_numpy(self.buffer.reshape(B, -1))), dim=-1).numpy().astype(np.float32)
         return p[0] if single else p
