@@ -391,9 +391,10 @@ def test_render_rgb_array():
     env = make_env(render_mode="rgb_array", **SMALL)
     obs, _ = env.reset(seed=0)
     img = env.render()
-    assert img.ndim == 3 and img.shape[2] == 3 and img.dtype == np.uint8
+    assert img.ndim == 3 and img.shape[2] == 3 and img.dtype == np.uint8 and img.std() > 0  # something is drawn
     env.step(zero_velocity(obs))
-    assert env.render().shape == img.shape
+    after = env.render()
+    assert after.shape == img.shape and not np.array_equal(after, img)  # the step's prediction and title are drawn
 
 
 # ------------------------------------------------------------------------------------------------ real data
