@@ -226,11 +226,18 @@ def test_sync_vector_env():
     obs, _ = venv.reset(seed=0)
     assert obs[obs_key("node", "vehicle")].shape == (2, 3, 7)
     steps = HighwayConfig(**FAST).steps
-    for _ in range(2 * steps + 2):
+    # both sub-envs play T-step episodes in lockstep: T steps, then one autoreset step (NEXT_STEP), twice over
+    for i in range(2 * (steps + 1)):
         obs, r, term, trunc, info = venv.step(venv.action_space.sample())
-        assert r.shape == (2,)
-        if "time_to_maneuver" in info:  # absent on an all-slots autoreset step
-            assert info["time_to_maneuver"].shape == (2,)
+        assert r.shape == (2,) and obs[obs_key("node", "vehicle")].shape == (2, 3, 7)
+        resetting = i % (steps + 1) == steps
+        assert not trunc.any()
+        np.testing.assert_array_equal(term, [i % (steps + 1) == steps - 1] * 2)
+        assert ("time_to_maneuver" in info) == (not resetting)  # an autoreset step carries the reset info
+        if resetting:
+            np.testing.assert_array_equal(r, 0.0)
+        else:
+            assert info["time_to_maneuver"].shape == (2,) and np.all(info["time_to_maneuver"] > 0)
     venv.close()
 
 

@@ -37,10 +37,17 @@ def test_ppo_predictor_trains_and_acts():
     assert stats["timesteps"] >= 200
     env = gym.make("srnn/HighwayManeuver-v0", **FAST)
     eps = rollout(env, predictor, episodes=2, seed=3)
-    for ep in eps:
-        for info in ep.infos:
-            p = info["probabilities"]
-            assert p.shape == (len(MANEUVERS),) and abs(p.sum() - 1) < 1e-5 and np.all(p >= 0)
+    assert len(eps) == 2 and all(len(ep.infos) == env.unwrapped.config.steps for ep in eps)
+    # the predictor's own output (not the env's normalisation of it) is a probability vector, and it is the action
+    obs, _ = env.reset(seed=3)
+    done = False
+    while not done:
+        p = predictor.act(obs)
+        assert p.shape == (len(MANEUVERS),) and abs(p.sum() - 1) < 1e-5 and np.all(p >= 0)
+        obs, r, term, trunc, info = env.step(p)
+        np.testing.assert_allclose(info["probabilities"], p, atol=1e-6)
+        assert r == float(np.argmax(p) == info["label"])
+        done = term or trunc
     # batched observations give one probability row per slot
     venv = gym.vector.SyncVectorEnv([lambda: gym.make("srnn/HighwayManeuver-v0", **FAST) for _ in range(2)])
     obs, _ = venv.reset(seed=1)
