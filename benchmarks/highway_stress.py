@@ -26,7 +26,6 @@ allocator pools). Prints a table, then one JSON line (last).
 
 from __future__ import annotations
 
-import argparse
 import gc
 import json
 import os
@@ -36,7 +35,7 @@ import sys
 import time
 import tracemalloc
 import warnings
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -44,6 +43,7 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
+from _args import parse_dataclass_args  # noqa: E402  (benchmarks/, the script's folder, is on sys.path)
 from srnn_envs.driving.highway import HighwayConfig, HighwayScene  # noqa: E402
 
 
@@ -70,14 +70,7 @@ class Args:
 
 
 def parse() -> Args:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    for f in fields(Args):
-        doc = Args.__dataclass_fields__[f.name].metadata.get("doc", "")
-        if f.type in ("bool", bool):
-            p.add_argument(f"--{f.name.replace('_', '-')}", action=argparse.BooleanOptionalAction, default=f.default, help=doc)
-        else:
-            p.add_argument(f"--{f.name.replace('_', '-')}", type=type(f.default), default=f.default, help=doc)
-    a = Args(**vars(p.parse_args()))
+    a, _ = parse_dataclass_args(Args, __doc__.split("\n\n")[0])
     if a.quick:  # only the settings left at their defaults
         quick = {"vehicles": "5,20", "steps": 30, "long_steps": 400}
         for name, value in quick.items():
