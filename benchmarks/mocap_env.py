@@ -21,8 +21,6 @@ import time
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-import numpy as np  # noqa: E402
-
 from srnn_envs.mocap.env import MocapForecastEnv, MocapForecastTask, MocapForecastVectorEnv  # noqa: E402
 
 

@@ -76,7 +76,7 @@ def _parse_actions(actions: str | Iterable[str] | None) -> tuple[str, ...]:
     if actions is None:
         return DEFAULT_ACTIONS
     if isinstance(actions, str):
-        actions = [a for a in actions.split(",")]
+        actions = actions.split(",")
     out = tuple(str(a).strip() for a in actions)
     if not out:
         raise ValueError("actions: give at least one action, e.g. actions=['walking']")
