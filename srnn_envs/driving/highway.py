@@ -892,7 +892,8 @@ class HighwayManeuverEnv(gym.Env):
         if a.shape != (len(MANEUVERS),):
             raise ValueError(f"action must hold {len(MANEUVERS)} maneuver scores, got shape {np.shape(action)}")
         a = np.clip(np.nan_to_num(a, nan=0.0), 0.0, None)
-        p = a / a.sum() if a.sum() > 0 else np.full(len(MANEUVERS), 1.0 / len(MANEUVERS))
+        total = a.sum()
+        p = a / total if total > 0 else np.full(len(MANEUVERS), 1.0 / len(MANEUVERS))
         ep = self.episode
         t = self._t
         correct = int(np.argmax(p)) == ep.label
