@@ -269,7 +269,9 @@ def test_render_writes_gif_and_plots(trained, tmp_path, capsys) -> None:
     gif = tmp_path / "forecast_rgru_S5_walking_0.gif"
     with Image.open(gif) as im:
         assert im.n_frames == 11  # 5 seed frames + 6 forecast frames
-    assert (tmp_path / "error_vs_horizon_S5.png").stat().st_size > 0
+    for plot in ("error_vs_horizon_S5.png", "error_vs_horizon_S5_walking.png"):
+        with Image.open(tmp_path / plot) as im:
+            assert im.format == "PNG" and im.size[0] > 100 and np.asarray(im.convert("L")).std() > 0, plot
     assert not (tmp_path / "forecast_zero-velocity_S5_walking_0.gif").exists()
     assert main(["render", "--task", "mocap", "--synthetic", "--actions", "walking", "--window", "9",
                  "--out", str(tmp_path)]) == 2
