@@ -242,7 +242,8 @@ PREDICTOR_BUILDERS: dict[str, Callable[[PredictorContext], Any] | str] = {
     "linear": build_linear,
     "ppo": "srnn_models.sb3_predictor:build_maneuver_ppo",
 }
-PREDICTOR_TITLES = {"srnn": "S-RNN (ours)", "srnn-noedge": "S-RNN w/o edgeRNNs (ours)", "linear": "Linear/SVM-style (ours)", "ppo": "SB3 PPO (ours)"}
+PREDICTOR_TITLES = {"srnn": "S-RNN (ours)", "srnn-noedge": "S-RNN w/o edgeRNNs (ours)", "linear": "Linear/SVM-style (ours)", "ppo": "SB3 PPO (ours)",
+                    "srnn-graph": "S-RNN, highway st-graph"}  # srnn-graph: srnn evaluate --task highway
 
 
 def register_predictor(name: str, builder: Callable[[PredictorContext], Any] | str) -> None:
@@ -316,9 +317,7 @@ def run_cross_validation(
     results: dict[str, Any] = {"source": dataset.source, "folds": folds, "k": len(fold_ids), "scores": {}, "sweeps": {}}
     t0 = time.perf_counter()
     for setting in settings:
-        counts = dataset.class_counts()
-        # maneuver classes of the setting that the data set holds (a generated highway set may lack turns)
-        maneuvers = [dataset.classes.index(c) for c in _setting_classes(setting) if c != dataset.classes[0] and counts.get(c, 0) > 0]
+        maneuvers = _setting_maneuvers(dataset, setting)
         if not maneuvers:
             log(f"setting {setting}: the data set holds no maneuver of {_setting_classes(setting)[1:]}; skipped")
             results.setdefault("skipped_settings", []).append(setting)
@@ -358,6 +357,13 @@ def _setting_classes(setting: str) -> tuple[str, ...]:
     from srnn_envs.driving.env import SETTINGS
 
     return SETTINGS[setting]
+
+
+def _setting_maneuvers(dataset: Any, setting: str) -> list[int]:
+    """Indices of the setting's maneuver classes (straight left out) that ``dataset`` holds (a generated highway
+    set may lack turns)."""
+    counts = dataset.class_counts()
+    return [dataset.classes.index(c) for c in _setting_classes(setting) if c != dataset.classes[0] and counts.get(c, 0) > 0]
 
 
 def format_table(results: Mapping[str, Any], predictors: Sequence[str], settings: Sequence[str] = SETTING_ORDER) -> str:
@@ -524,8 +530,7 @@ def _run_train(args: argparse.Namespace) -> int:
     except ValueError as err:
         print(f"srnn train: {err}", file=sys.stderr)
         return 2
-    counts = dataset.class_counts()
-    maneuvers = [dataset.classes.index(c) for c in _setting_classes(args.setting) if c != dataset.classes[0] and counts.get(c, 0) > 0]
+    maneuvers = _setting_maneuvers(dataset, args.setting)
     if not maneuvers:
         print(f"srnn train: the data set holds no maneuver of setting {args.setting!r}", file=sys.stderr)
         return 2

@@ -260,7 +260,6 @@ def _run_evaluate(args: argparse.Namespace) -> int:
         except (ManeuverDataError, ManeuverGenerationError, ValueError) as err:
             print(f"srnn evaluate --task highway: {err}", file=sys.stderr)
             return 2
-    brain4cars.PREDICTOR_TITLES.setdefault("srnn-graph", "S-RNN, highway st-graph")
     source = args.data_root or f"generated highway-env scenes ({args.scenario}, {gen['episodes']} episodes, K={args.vehicles})"
     print(f"Maneuver anticipation on {source} ({res['k']} stratified folds; thresholds chosen on the training folds)")
     print(brain4cars.format_table(res, predictors, settings))
