@@ -43,9 +43,11 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from srnn_envs.mocap.env import DEFAULT_ACTIONS
+from srnn_envs.mocap.protocol import N_WINDOWS
+
 __all__ = ["register", "CONFIGS", "TRAINABLE", "load_predictor", "evaluate_predictors"]
 
-DEFAULT_ACTIONS = ("walking", "eating", "smoking", "discussion")
 TRAINABLE = ("srnn", "srnn-noedge", "erd", "lstm3lr", "rgru")
 PREDICTORS = TRAINABLE + ("zero-velocity",)
 
@@ -510,7 +512,6 @@ def protocol_env(args: argparse.Namespace, stats):
     """The native vector env of ``srnn/MocapForecast-v0`` replaying the standard test windows, one slot each."""
     from srnn_envs.mocap.data import SYNTHETIC
     from srnn_envs.mocap.env import make_vector_env
-    from srnn_envs.mocap.protocol import N_WINDOWS
 
     kwargs = dict(
         actions=list(args.actions), data_root=SYNTHETIC if args.synthetic else args.data_root, subject=args.subject,
@@ -622,8 +623,9 @@ def run_render(args: argparse.Namespace) -> int:
     action = args.gif_action or args.actions[0]
     if action not in args.actions:
         raise MocapCLIError(f"--gif-action {action!r} is not among --actions {args.actions}")
-    if not 0 <= args.window < 8:
-        raise MocapCLIError(f"--window must be 0..7 (the 8 standard windows of an action), got {args.window}")
+    if not 0 <= args.window < N_WINDOWS:
+        raise MocapCLIError(f"--window must be 0..{N_WINDOWS - 1} (the {N_WINDOWS} standard windows of an action), "
+                            f"got {args.window}")
     results = evaluate_predictors(args, pairs)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
