@@ -88,8 +88,13 @@ def _parse_actions(actions: str | Iterable[str] | None) -> tuple[str, ...]:
     return out
 
 
+def _int_in(v: Any, low: int, high: float) -> bool:
+    """Whether ``v`` is an integer (not a bool) in [low, high]."""
+    return not isinstance(v, bool) and isinstance(v, (int, np.integer)) and low <= int(v) <= high
+
+
 def _positive_int(name: str, v: Any) -> int:
-    if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or int(v) < 1:
+    if not _int_in(v, 1, float("inf")):
         raise ValueError(f"{name} must be a positive integer, got {v!r}")
     return int(v)
 
@@ -350,7 +355,7 @@ class MocapForecastTask(STGraphTask):
         if "window" in opts:
             self._require_protocol()
             w = opts["window"]
-            if isinstance(w, bool) or not isinstance(w, (int, np.integer)) or not 0 <= int(w) < len(self.windows):
+            if not _int_in(w, 0, len(self.windows) - 1):
                 raise ValueError(f"reset option 'window'={w!r}: expected an integer in [0, {len(self.windows)})")
             self.protocol, self._cursor = True, int(w)
         explicit = "sequence" in opts or "start" in opts
@@ -376,7 +381,7 @@ class MocapForecastTask(STGraphTask):
         n = len(self.sequence_keys)
         if "sequence" in opts:
             seq = opts["sequence"]
-            if isinstance(seq, bool) or not isinstance(seq, (int, np.integer)) or not 0 <= int(seq) < n:
+            if not _int_in(seq, 0, n - 1):
                 raise ValueError(f"reset option 'sequence'={seq!r}: expected an integer in [0, {n}) (see sequence_keys)")
             seq = int(seq)
         else:
@@ -384,7 +389,7 @@ class MocapForecastTask(STGraphTask):
         last = self._frames25[seq] - (self.seed_frames + self.horizon)
         if "start" in opts:
             s = opts["start"]
-            if isinstance(s, bool) or not isinstance(s, (int, np.integer)) or not 0 <= int(s) <= last:
+            if not _int_in(s, 0, last):
                 raise ValueError(
                     f"reset option 'start'={s!r}: sequence {self.sequence_keys[seq]} has {self._frames25[seq]} frames, "
                     f"so a window of {self.seed_frames + self.horizon} frames starts in [0, {last}]"
