@@ -352,17 +352,23 @@ class HighwayScene:
         K = c.vehicles
         self._pair_i, self._pair_j = np.triu_indices(K, k=1)
         self.ego = None
-        self.time = 0.0
-        self.frames = 0
-        self._next_id = 0
         self.slot_ids = np.full(K, -1, dtype=np.int64)
-        self._slot_vehicle: list[Any] = [None] * K
-        self._prev_nodes: dict[str, np.ndarray] | None = None
-        self._prev_slot_ids = self.slot_ids.copy()
-        self._prev_speed: dict[int, float] = {}
         # (time, lane index) per frame, bounded so a long streaming run does not grow; it spans a whole episode
         steps_kept = c.warmup_steps + c.steps + 3 * int(math.ceil(c.lookahead / c.step_seconds)) + 16
         self.lane_history: deque[tuple[float, Any]] = deque(maxlen=steps_kept * c.frames_per_step)
+        self._clear_tracking()
+
+    def _clear_tracking(self) -> None:
+        """Clock, vehicle ids, slots and the previous step's features: empty (at construction and each reset)."""
+        self.time = 0.0
+        self.frames = 0
+        self._next_id = 0
+        self.slot_ids[:] = -1
+        self._slot_vehicle: list[Any] = [None] * self.config.vehicles
+        self._prev_nodes: dict[str, np.ndarray] | None = None
+        self._prev_slot_ids = self.slot_ids.copy()
+        self._prev_speed: dict[int, float] = {}
+        self.lane_history.clear()
 
     # -------------------------------------------------------------- scene set-up
     @property
@@ -395,16 +401,8 @@ class HighwayScene:
         self.road.vehicles[self.road.vehicles.index(old)] = ego
         self.env.controlled_vehicles = [ego]
         self.ego = ego
-        self.time = 0.0
-        self.frames = 0
-        self._next_id = 0
-        self.slot_ids[:] = -1
-        self._slot_vehicle = [None] * c.vehicles
-        self._prev_nodes = None
-        self._prev_slot_ids = self.slot_ids.copy()
-        self._prev_speed = {}
+        self._clear_tracking()
         self._ego_prev = (float(ego.speed), float(ego.heading))
-        self.lane_history.clear()
         self.lane_history.append((0.0, ego.lane_index))
 
     def _approach_length(self) -> float:
