@@ -38,6 +38,7 @@ import json
 import os
 import sys
 import time
+from collections import Counter
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
@@ -536,9 +537,7 @@ def evaluate_predictors(args: argparse.Namespace, pairs: Sequence[tuple[str, str
     from ..predictor import ModelPredictor
 
     cache: dict = {}
-    counts: dict[str, int] = {}
-    for name, _ in pairs:
-        counts[name] = counts.get(name, 0) + 1
+    counts = Counter(name for name, _ in pairs)
     results = []
     for name, ck in pairs:
         model, stats, _ = load_predictor(name, ck, args, cache)
@@ -546,8 +545,8 @@ def evaluate_predictors(args: argparse.Namespace, pairs: Sequence[tuple[str, str
         predictor = ModelPredictor(model, env.task.graph, env.single_action_space, name=name)
         play = play_protocol(env, predictor)
         env.close()
-        mean = {a: mean_over_windows(play["errors"][[i for i, b in enumerate(play["actions"]) if b == a]])
-                for a in args.actions}
+        actions = np.asarray(play["actions"])
+        mean = {a: mean_over_windows(play["errors"][actions == a]) for a in args.actions}
         label = name if counts[name] == 1 else f"{name}:{Path(ck).parent.name if ck else ''}"
         results.append({"predictor": name, "label": label, "checkpoint": ck, "mean": mean, "play": play})
     return results
