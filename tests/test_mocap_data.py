@@ -395,3 +395,19 @@ def test_synthetic_root_wins_over_the_environment_variable(tmp_path, monkeypatch
     assert resolve_root(SYNTHETIC) is None  # the variable is not even read
     with pytest.raises(FileNotFoundError, match=ENV_VAR):
         resolve_root(None)
+
+
+def test_default_training_subjects_leave_out_the_held_out_one_and_s5():
+    from srnn_envs.mocap.data import TEST_SUBJECT, default_train_subjects
+
+    assert default_train_subjects("S5") == ["S1", "S6", "S7", "S8", "S9", "S11"]
+    assert default_train_subjects(11) == ["S1", "S6", "S7", "S8", "S9"]
+    assert TEST_SUBJECT not in default_train_subjects("S1")
+
+
+def test_env_statistics_use_the_training_subjects_of_srnn_train():
+    from srnn_envs.mocap.env import make_env
+
+    env = make_env(actions=["walking"], subject="S11", synthetic_frames=400)
+    subjects = {f.split()[1] for f in env.unwrapped.task.stats_files}
+    assert subjects == {"S1", "S6", "S7", "S8", "S9"}, env.unwrapped.task.stats_files

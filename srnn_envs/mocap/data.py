@@ -65,6 +65,13 @@ FRAME_RATE = 50  # Hz, of the files; the evaluation runs at 25 Hz after downsamp
 #: The subjects the published protocol trains on (S5 is the test subject; the S-RNN code validates on S11).
 TRAIN_SUBJECTS = ("S1", "S6", "S7", "S8", "S9", "S11")
 TEST_SUBJECT = "S5"
+
+
+def default_train_subjects(held_out: str | int) -> list[str]:
+    """The training subjects when none are named: :data:`TRAIN_SUBJECTS` without the held-out one (S5, the
+    standard test subject, is never trained on by default). The env's statistics and ``srnn train`` both use it."""
+    held = subject_name(held_out)
+    return [s for s in TRAIN_SUBJECTS if s != held]
 #: The 15 actions of the distribution.
 ACTIONS = (
     "directions", "discussion", "eating", "greeting", "phoning", "posing", "purchases", "sitting",

@@ -37,6 +37,7 @@ from .data import (
     N_COLUMNS,
     NormStats,
     available_h36m,
+    default_train_subjects,
     downsample,
     frames_to_sequence,
     h36m_path,
@@ -281,12 +282,12 @@ class MocapForecastTask(STGraphTask):
                 raise ValueError(f"train_subjects: {subjects} includes the test subject {self.subject}")
             data = self._load(subjects, self.actions)  # every named file must exist
         elif self.root is None:
-            subjects = [s for s in ALL_SUBJECTS if s != self.subject]
+            subjects = default_train_subjects(self.subject)
             data = self._load(subjects, self.actions)
         else:
             # a copy of the distribution may lack some files: use every file present of the other subjects, and
             # say which (``stats_files`` and ``stats.meta``); name train_subjects= to require specific files
-            candidates = [s for s in ALL_SUBJECTS if s != self.subject]
+            candidates = default_train_subjects(self.subject)
             present, missing = available_h36m(self.root, candidates, self.actions)
             if not present:
                 raise FileNotFoundError(

@@ -143,9 +143,9 @@ def _root(args: argparse.Namespace) -> Path | None:
 
 
 def _train_subjects(args: argparse.Namespace) -> list[str]:
-    from srnn_envs.mocap.data import TRAIN_SUBJECTS
+    from srnn_envs.mocap.data import default_train_subjects
 
-    subjects = args.train_subjects if args.train_subjects is not None else [s for s in TRAIN_SUBJECTS if s != args.subject]
+    subjects = args.train_subjects if args.train_subjects is not None else default_train_subjects(args.subject)
     if args.subject in subjects:
         raise MocapCLIError(f"--subject {args.subject} is held out; it cannot also be in --train-subjects {','.join(subjects)}")
     if not subjects:
