@@ -11,25 +11,21 @@ its tasks from the choices.
 from __future__ import annotations
 
 import argparse
-import importlib
 import sys
 from typing import Callable
 
-from .tasks import TASK_MODULES
+from .evaluation import EvaluateCommand, run_evaluate_command
+from .tasks import load_task_modules
 
+#: (add_arguments(parser), run(args) -> exit status); ``evaluate`` handlers may instead be an
+#: :class:`~srnn_models.evaluation.EvaluateCommand` (the common ``--predictor`` road)
 Handler = tuple[Callable[[argparse.ArgumentParser], None], Callable[[argparse.Namespace], int]]
 TASK_COMMANDS = ("train", "evaluate", "render", "data check", "generate")
 
 
 def load_registry() -> dict[str, dict[str, Handler]]:
     registry: dict[str, dict[str, Handler]] = {c: {} for c in TASK_COMMANDS}
-    for name in TASK_MODULES:
-        try:
-            mod = importlib.import_module(f"srnn_models.tasks.{name}")
-        except ModuleNotFoundError as err:
-            if err.name == f"srnn_models.tasks.{name}":
-                continue
-            raise
+    for mod in load_task_modules():
         mod.register(registry)
     return registry
 
@@ -115,7 +111,10 @@ def main(argv: list[str] | None = None) -> int:
     pre = argparse.ArgumentParser(prog=f"srnn {cmd}", add_help=False)
     pre.add_argument("--task", choices=sorted(handlers), required=True)
     known, _ = pre.parse_known_args(rest)
-    add, run = handlers[known.task]
+    handler = handlers[known.task]
+    if cmd == "evaluate" and isinstance(handler, EvaluateCommand):
+        return run_evaluate_command(known.task, handler, rest)
+    add, run = handler
     p = argparse.ArgumentParser(prog=f"srnn {cmd} --task {known.task}")
     p.add_argument("--task", choices=sorted(handlers), required=True)
     add(p)
