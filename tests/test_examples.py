@@ -6,16 +6,9 @@ import json
 
 import pytest
 
-from srnn_envs.mocap.data import (
-    ACTIONS,
-    CONSTANT_COLUMNS,
-    NormStats,
-    TRAIN_SUBJECTS,
-    available_h36m,
-    h36m_path,
-    mocap_graph,
-    read_h36m_file,
-)
+from srnn_envs.mocap.data import ACTIONS, NormStats, available_h36m, h36m_path, read_h36m_file
+from srnn_envs.mocap.graph import CONSTANT_COLUMNS, mocap_graph
+from srnn_envs.mocap.protocol import TRAIN_SUBJECTS
 from srnn_envs.stgraph import STGraph
 from srnn_models.cli import main
 

@@ -95,7 +95,8 @@ def evaluate(*args: str) -> int:
 
 def direct_zero_velocity(actions: list[str]) -> dict[str, dict[str, float]]:
     """The zero-velocity row computed straight from metrics.py and protocol.py."""
-    from srnn_envs.mocap.data import NormStats, synthetic_h36m
+    from srnn_envs.mocap.data import NormStats
+    from srnn_envs.mocap.synthetic import synthetic_h36m
     from srnn_envs.mocap.metrics import at_horizons, euler_error, evaluation_ground_truth, mean_over_windows
     from srnn_envs.mocap.protocol import protocol_windows
 
@@ -205,7 +206,7 @@ def test_bad_train_arguments(tmp_path, capsys) -> None:
 # ---------------------------------------------------------------------------------------------- real file format
 def write_h36m_root(root: Path, subjects: list[str], actions: list[str]) -> None:
     """A root in the real layout (ROOT/dataset/S{n}/{action}_{k}.txt, 99 comma-separated values per line)."""
-    from srnn_envs.mocap.data import synthetic_h36m
+    from srnn_envs.mocap.synthetic import synthetic_h36m
 
     for (s, a, k), frames in synthetic_h36m(subjects, actions, frames=500).items():
         d = root / "dataset" / s
@@ -244,7 +245,7 @@ def test_env_rollout_equals_direct_forecast(trained) -> None:
     """The env (closed loop, its own edge features from the fed-back prediction) and motion.forecast agree."""
     import argparse
 
-    from srnn_envs.mocap.data import mocap_graph
+    from srnn_envs.mocap.graph import mocap_graph
     from srnn_envs.mocap.metrics import euler_error
     from srnn_models.tasks import mocap
 

@@ -11,6 +11,8 @@ import numpy as np
 import pytest
 
 from srnn_envs.mocap import data as mdata
+from srnn_envs.mocap import graph as mgraph
+from srnn_envs.mocap import synthetic as msynthetic
 from srnn_envs.mocap.data import H36MFormatError, NormStats
 from srnn_envs.mocap.protocol import protocol_windows
 
@@ -108,7 +110,7 @@ def test_roots_are_explicit(tmp_path, monkeypatch):
         mdata.resolve_root(tmp_path / "nope")
     # no root anywhere: the synthetic source; the environment variable switches to the real loader
     synth = mdata.load_source(None, ["S1"], ["walking"], subactions=[1], frames=400)
-    np.testing.assert_array_equal(synth[("S1", "walking", 1)], mdata.synthetic_h36m(["S1"], ["walking"], subactions=[1], frames=400)[("S1", "walking", 1)])
+    np.testing.assert_array_equal(synth[("S1", "walking", 1)], msynthetic.synthetic_h36m(["S1"], ["walking"], subactions=[1], frames=400)[("S1", "walking", 1)])
     x, lines = good_lines(4)
     write_h36m(tmp_path, "S1", "walking", 1, lines)
     monkeypatch.setenv(mdata.ENV_VAR, str(tmp_path))
@@ -208,8 +210,8 @@ def test_real_training_subjects_keep_54_dims(real_data_root):
     assert all(f.dtype == np.float64 and f.shape[1] == 99 for f in frames)
     stats = NormStats.fit(frames)
     assert stats.size == 54 and len(stats.dims_to_ignore) == 45
-    assert tuple(stats.dims_to_ignore.tolist()) == mdata.CONSTANT_COLUMNS
-    graph = mdata.mocap_graph(stats)
+    assert tuple(stats.dims_to_ignore.tolist()) == mgraph.CONSTANT_COLUMNS
+    graph = mgraph.mocap_graph(stats)
     assert {t.name: t.features for t in graph.node_types} == {"torso": 18, "arm": 10, "leg": 8}
     # the 25 Hz frames drop the same dimensions
     assert NormStats.fit([mdata.downsample(f) for f in frames]).dims_to_use.tolist() == stats.dims_to_use.tolist()
@@ -218,27 +220,27 @@ def test_real_training_subjects_keep_54_dims(real_data_root):
 # ------------------------------------------------------------------------------------------ body parts, st-graph
 def test_node_columns_are_the_issue_lists():
     r = lambda a, b: list(range(a, b + 1))  # noqa: E731  (inclusive ranges, as the issue writes them)
-    assert mdata.NODE_COLUMNS == {
+    assert mgraph.NODE_COLUMNS == {
         "torso": r(0, 5) + r(36, 47),
         "right_arm": r(75, 81) + r(84, 86),
         "left_arm": r(51, 57) + r(60, 62),
         "right_leg": r(6, 9) + r(12, 15),
         "left_leg": r(21, 24) + r(27, 30),
     }
-    used = [c for cols in mdata.NODE_COLUMNS.values() for c in cols]
+    used = [c for cols in mgraph.NODE_COLUMNS.values() for c in cols]
     assert len(used) == len(set(used)) == 54
-    assert sorted(set(range(99)) - set(used)) == list(mdata.CONSTANT_COLUMNS)
-    assert mdata.NODE_TYPES == {"torso": "torso", "right_arm": "arm", "left_arm": "arm", "right_leg": "leg", "left_leg": "leg"}
+    assert sorted(set(range(99)) - set(used)) == list(mgraph.CONSTANT_COLUMNS)
+    assert mgraph.NODE_TYPES == {"torso": "torso", "right_arm": "arm", "left_arm": "arm", "right_leg": "leg", "left_leg": "leg"}
 
 
 def synthetic_stats() -> NormStats:
-    return NormStats.fit(list(mdata.synthetic_h36m(["S1", "S6"], ["walking", "eating"], frames=600).values()))
+    return NormStats.fit(list(msynthetic.synthetic_h36m(["S1", "S6"], ["walking", "eating"], frames=600).values()))
 
 
 def test_mocap_graph_is_the_papers():
     stats = synthetic_stats()
-    g = mdata.mocap_graph(stats)
-    assert dict(g.nodes) == mdata.NODE_TYPES
+    g = mgraph.mocap_graph(stats)
+    assert dict(g.nodes) == mgraph.NODE_TYPES
     assert [(t.name, t.features, t.output) for t in g.node_types] == [("torso", 18, 18), ("arm", 10, 10), ("leg", 8, 8)]
     spatial = {frozenset(e) for e in g.spatial_edges}
     assert spatial == {
@@ -247,7 +249,7 @@ def test_mocap_graph_is_the_papers():
             ("right_arm", "left_arm"), ("right_leg", "left_leg"),
         ]
     }
-    assert sorted(g.temporal_edges) == sorted((n, n) for n in mdata.NODE_COLUMNS)
+    assert sorted(g.temporal_edges) == sorted((n, n) for n in mgraph.NODE_COLUMNS)
     kinds = {t.name: (t.kind, t.features) for t in g.edge_types}
     assert kinds == {
         "arm-torso": ("spatial", 28), "leg-torso": ("spatial", 26), "arm-arm": ("spatial", 20),
@@ -259,23 +261,23 @@ def test_mocap_graph_is_the_papers():
 
 def test_split_and_join_nodes_round_trip():
     stats = synthetic_stats()
-    g = mdata.mocap_graph(stats)
+    g = mgraph.mocap_graph(stats)
     x = np.random.default_rng(1).normal(size=(4, 5, stats.size))
-    parts = mdata.split_nodes(x, stats, g)
+    parts = mgraph.split_nodes(x, stats, g)
     assert {k: v.shape for k, v in parts.items()} == {"torso": (4, 5, 1, 18), "arm": (4, 5, 2, 10), "leg": (4, 5, 2, 8)}
-    np.testing.assert_array_equal(mdata.join_nodes(parts, stats, g), x)
+    np.testing.assert_array_equal(mgraph.join_nodes(parts, stats, g), x)
     # each node's slice holds exactly its own columns of the 99 (so the 99-column layout is the issue's)
     raw = np.zeros((1, 99))
     raw[0] = np.arange(99)
-    per = mdata.split_nodes((raw - stats.mean) / stats.std @ np.eye(99)[:, stats.dims_to_use], stats, g)
+    per = mgraph.split_nodes((raw - stats.mean) / stats.std @ np.eye(99)[:, stats.dims_to_use], stats, g)
     for t in g.node_type_names:
         for i, n in enumerate(g.nodes_of_type(t)):
-            cols = np.asarray(mdata.NODE_COLUMNS[n])
+            cols = np.asarray(mgraph.NODE_COLUMNS[n])
             np.testing.assert_allclose(per[t][0, i] * stats.std[cols] + stats.mean[cols], cols, atol=1e-9)
     with pytest.raises(ValueError, match="expected 54 normalised dimensions, got 53"):
-        mdata.split_nodes(x[..., :53], stats, g)
+        mgraph.split_nodes(x[..., :53], stats, g)
     with pytest.raises(ValueError, match=r"node type 'arm' expects \(\.\.\., 2, 10\)"):
-        mdata.join_nodes({**parts, "arm": parts["arm"][..., :9]}, stats, g)
+        mgraph.join_nodes({**parts, "arm": parts["arm"][..., :9]}, stats, g)
 
 
 def test_node_indices_reject_statistics_that_break_the_graph():
@@ -284,54 +286,54 @@ def test_node_indices_reject_statistics_that_break_the_graph():
     stats = synthetic_stats()
     lopsided = NormStats(stats.mean, stats.std, [c for c in stats.dims_to_use if c != 75])  # a right-arm column
     with pytest.raises(STGraphError, match="right_arm keeps 9 columns but left_arm keeps 10"):
-        mdata.mocap_graph(lopsided)
+        mgraph.mocap_graph(lopsided)
     orphan = NormStats(stats.mean, stats.std, sorted([*stats.dims_to_use, 48]))
     with pytest.raises(STGraphError, match=r"kept column\(s\) \[48\] belong to no node"):
-        mdata.node_indices(orphan)
+        mgraph.node_indices(orphan)
 
 
 def test_frames_to_sequence_is_next_frame_prediction():
     stats = synthetic_stats()
-    g = mdata.mocap_graph(stats)
-    frames = mdata.synthetic_h36m(["S7"], ["walking"], subactions=[1], frames=30)[("S7", "walking", 1)]
-    seq = mdata.frames_to_sequence(g, stats, frames, {"key": "S7"})
+    g = mgraph.mocap_graph(stats)
+    frames = msynthetic.synthetic_h36m(["S7"], ["walking"], subactions=[1], frames=30)[("S7", "walking", 1)]
+    seq = mgraph.frames_to_sequence(g, stats, frames, {"key": "S7"})
     assert seq.length == 29 and seq.meta == {"key": "S7"}
-    parts = mdata.split_nodes(stats.normalize(frames), stats, g)
+    parts = mgraph.split_nodes(stats.normalize(frames), stats, g)
     for t in g.node_type_names:
         assert seq.nodes[t].dtype == np.float32
         np.testing.assert_array_equal(seq.nodes[t], parts[t][:-1].astype(np.float32))
         np.testing.assert_array_equal(seq.targets[t], parts[t][1:].astype(np.float32))
-    same = mdata.frames_to_sequence(g, stats, stats.normalize(frames))
+    same = mgraph.frames_to_sequence(g, stats, stats.normalize(frames))
     np.testing.assert_array_equal(same.nodes["leg"], seq.nodes["leg"])
     with pytest.raises(ValueError, match="at least 2 frames"):
-        mdata.frames_to_sequence(g, stats, frames[:1])
+        mgraph.frames_to_sequence(g, stats, frames[:1])
     with pytest.raises(ValueError, match="expected 99 or 54 columns, got 60"):
-        mdata.frames_to_sequence(g, stats, frames[:, :60])
+        mgraph.frames_to_sequence(g, stats, frames[:, :60])
 
 
 # -------------------------------------------------------------------------------------------- synthetic source
 def test_synthetic_format_and_determinism():
-    a = mdata.synthetic_h36m(["S1", 6], ["walking", "eating"], seed=3, frames=500)
+    a = msynthetic.synthetic_h36m(["S1", 6], ["walking", "eating"], seed=3, frames=500)
     assert sorted(a) == sorted((s, act, sub) for s in ("S1", "S6") for act in ("walking", "eating") for sub in (1, 2))
     for x in a.values():
         assert x.shape == (500, 99) and x.dtype == np.float64 and np.isfinite(x).all()
-        assert (x[:, list(mdata.CONSTANT_COLUMNS)] == 0).all()
-        assert (x[:, [c for c in range(99) if c not in mdata.CONSTANT_COLUMNS]].std(axis=0) > 1e-3).all()
-    b = mdata.synthetic_h36m(["S1", "S6"], ["walking", "eating"], seed=3, frames=500)
+        assert (x[:, list(mgraph.CONSTANT_COLUMNS)] == 0).all()
+        assert (x[:, [c for c in range(99) if c not in mgraph.CONSTANT_COLUMNS]].std(axis=0) > 1e-3).all()
+    b = msynthetic.synthetic_h36m(["S1", "S6"], ["walking", "eating"], seed=3, frames=500)
     for k in a:
         np.testing.assert_array_equal(a[k], b[k])
-    c = mdata.synthetic_h36m(["S1"], ["walking"], seed=4, frames=500)
+    c = msynthetic.synthetic_h36m(["S1"], ["walking"], seed=4, frames=500)
     assert not np.allclose(c[("S1", "walking", 1)], a[("S1", "walking", 1)])
     assert not np.allclose(a[("S1", "walking", 1)], a[("S1", "walking", 2)])
     assert not np.allclose(a[("S1", "walking", 1)], a[("S6", "walking", 1)])
     # one sequence does not depend on which others were asked for
-    alone = mdata.synthetic_h36m(["S6"], ["eating"], seed=3, subactions=[2], frames=500)
+    alone = msynthetic.synthetic_h36m(["S6"], ["eating"], seed=3, subactions=[2], frames=500)
     np.testing.assert_array_equal(alone[("S6", "eating", 2)], a[("S6", "eating", 2)])
-    assert NormStats.fit(list(a.values())).dims_to_use.tolist() == sorted(c for v in mdata.NODE_COLUMNS.values() for c in v)
+    assert NormStats.fit(list(a.values())).dims_to_use.tolist() == sorted(c for v in mgraph.NODE_COLUMNS.values() for c in v)
 
 
 def test_synthetic_motion_is_periodic_with_aperiodic_parts():
-    x = mdata.synthetic_h36m(["S1"], ["walking", "eating"], seed=0, frames=1200)
+    x = msynthetic.synthetic_h36m(["S1"], ["walking", "eating"], seed=0, frames=1200)
     peaks = {}
     for action in ("walking", "eating"):
         hip = x[("S1", action, 1)][:, 6] - x[("S1", action, 1)][:, 6].mean()  # right hip, the gait's main angle
@@ -354,7 +356,7 @@ def test_synthetic_motion_is_periodic_with_aperiodic_parts():
 def _future_error(train: np.ndarray, test: np.ndarray, target: str, others: list[str], lags=(0, 2, 4), ahead=6) -> float:
     """Out-of-sample MSE of a least-squares predictor of the target part ``ahead`` frames on from the past of the
     target part (and of ``others``)."""
-    cols = mdata.NODE_COLUMNS
+    cols = mgraph.NODE_COLUMNS
 
     def design(x):
         t = np.arange(max(lags), x.shape[0] - ahead)
@@ -369,8 +371,8 @@ def _future_error(train: np.ndarray, test: np.ndarray, target: str, others: list
 
 
 def test_synthetic_body_parts_are_coupled():
-    train = mdata.synthetic_h36m(["S1"], ["walking", "eating"], seed=0, frames=1200)
-    test = mdata.synthetic_h36m(["S6"], ["walking", "eating"], seed=0, frames=1200)
+    train = msynthetic.synthetic_h36m(["S1"], ["walking", "eating"], seed=0, frames=1200)
+    test = msynthetic.synthetic_h36m(["S6"], ["walking", "eating"], seed=0, frames=1200)
 
     def ratio(action, target, others):
         tr, te = train[("S1", action, 1)], test[("S6", action, 1)]
@@ -386,7 +388,8 @@ def test_synthetic_body_parts_are_coupled():
 
 
 def test_synthetic_root_wins_over_the_environment_variable(tmp_path, monkeypatch):
-    from srnn_envs.mocap.data import ENV_VAR, SYNTHETIC, resolve_root
+    from srnn_envs.mocap.data import ENV_VAR, resolve_root
+    from srnn_envs.sources import SYNTHETIC
 
     monkeypatch.setenv(ENV_VAR, str(tmp_path))
     assert resolve_root(None) == tmp_path
@@ -398,7 +401,7 @@ def test_synthetic_root_wins_over_the_environment_variable(tmp_path, monkeypatch
 
 
 def test_default_training_subjects_leave_out_the_held_out_one_and_s5():
-    from srnn_envs.mocap.data import TEST_SUBJECT, default_train_subjects
+    from srnn_envs.mocap.protocol import TEST_SUBJECT, default_train_subjects
 
     assert default_train_subjects("S5") == ["S1", "S6", "S7", "S8", "S9", "S11"]
     assert default_train_subjects(11) == ["S1", "S6", "S7", "S8", "S9"]

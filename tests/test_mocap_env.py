@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import srnn_envs  # noqa: F401  (registers the ids)
-from srnn_envs.mocap import data as mdata
+import srnn_envs.mocap as mdata  # the package re-exports the data, graph and synthetic names these tests use
 from srnn_envs.mocap.env import (
     MocapForecastEnv,
     MocapForecastTask,

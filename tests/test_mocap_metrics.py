@@ -9,6 +9,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from srnn_envs.mocap import data as mdata
+from srnn_envs.mocap import synthetic as msynthetic
 from srnn_envs.mocap import metrics as mm
 from srnn_envs.mocap import protocol as mp
 
@@ -55,7 +56,7 @@ def test_too_short_lengths_raise_a_clear_error():
 
 
 def test_protocol_windows_slice_seed_and_targets():
-    data = mdata.synthetic_h36m(["S5"], ["walking", "eating"], frames=800)
+    data = msynthetic.synthetic_h36m(["S5"], ["walking", "eating"], frames=800)
     for action in ("walking", "eating"):
         even = {sub: data[("S5", action, sub)][::2] for sub in (1, 2)}
         draws = reference_windows(even[1].shape[0], even[2].shape[0])
@@ -218,7 +219,7 @@ def published_euler_error(pred: np.ndarray, gt: np.ndarray) -> np.ndarray:
 
 def test_euler_error_equals_the_published_loop():
     rng = np.random.default_rng(2)
-    gt = mdata.synthetic_h36m(["S5"], ["walking"], subactions=[1], frames=400)[("S5", "walking", 1)][::2][:25]
+    gt = msynthetic.synthetic_h36m(["S5"], ["walking"], subactions=[1], frames=400)[("S5", "walking", 1)][::2][:25]
     pred = gt + rng.normal(scale=0.05, size=gt.shape) * (np.abs(gt) > 0)
     got = mm.euler_error(pred, gt)
     assert got.dtype == np.float64 and got.shape == (25,)
@@ -278,8 +279,8 @@ def test_mean_horizons_and_ground_truth():
     assert list(mm.at_horizons(mean[:10])) == [80, 160, 320, 400]  # only the horizons a 10-frame forecast reaches
     assert mm.at_horizons(mean, ms=[400, 80]) == {400: float(mean[9]), 80: float(mean[1])}
     # ground truth as the published evaluation sees it: dropped dimensions hold the training mean
-    stats = mdata.NormStats.fit(list(mdata.synthetic_h36m(["S1"], ["walking"], frames=400).values()))
-    frames = mdata.synthetic_h36m(["S5"], ["walking"], subactions=[1], frames=100)[("S5", "walking", 1)]
+    stats = mdata.NormStats.fit(list(msynthetic.synthetic_h36m(["S1"], ["walking"], frames=400).values()))
+    frames = msynthetic.synthetic_h36m(["S5"], ["walking"], subactions=[1], frames=100)[("S5", "walking", 1)]
     frames[:, 40] = 7.0  # a dropped column with a value of its own
     gt = mm.evaluation_ground_truth(frames, stats)
     np.testing.assert_allclose(gt[:, stats.dims_to_use], frames[:, stats.dims_to_use], atol=1e-12)

@@ -8,7 +8,8 @@ import pytest
 from PIL import Image
 
 from srnn_envs.mocap import skeleton as sk
-from srnn_envs.mocap.data import downsample, synthetic_h36m
+from srnn_envs.mocap.data import downsample
+from srnn_envs.mocap.synthetic import synthetic_h36m
 from scipy.spatial.transform import Rotation
 
 from srnn_envs.mocap.metrics import expmap_to_rotmat

@@ -37,19 +37,16 @@ from .data import (
     N_COLUMNS,
     NormStats,
     available_h36m,
-    default_train_subjects,
     downsample,
-    frames_to_sequence,
     h36m_path,
     load_h36m,
-    mocap_graph,
-    node_indices,
     resolve_root,
     subject_name,
-    synthetic_h36m,
 )
+from .graph import frames_to_sequence, mocap_graph, node_indices
 from .metrics import MS_FRAMES, at_horizons, euler_columns, evaluation_ground_truth, expmap_to_euler, mean_over_windows
-from .protocol import N_WINDOWS, protocol_windows, window_frames
+from .protocol import N_WINDOWS, default_train_subjects, protocol_windows, window_frames
+from .synthetic import synthetic_h36m
 
 __all__ = [
     "DEFAULT_ACTIONS",

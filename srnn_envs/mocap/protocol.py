@@ -1,4 +1,5 @@
-"""The standard Human3.6M test windows (S-RNN's, as Martinez et al. 2017 re-implemented them).
+"""The Human3.6M protocol: the training and test subjects, and the standard test windows (S-RNN's, as Martinez et
+al. 2017 re-implemented them).
 
 Per action a fresh legacy ``numpy.random.RandomState(1234567890)``; with T1, T2 the downsampled (25 Hz) lengths of
 ``{action}_1`` and ``{action}_2`` of the test subject, the draws alternate ``randint(16, T1 - 150)``,
@@ -22,7 +23,29 @@ import numpy as np
 
 from .data import downsample, subject_name
 
-__all__ = ["SEED", "N_WINDOWS", "test_windows", "Window", "protocol_windows", "window_frames"]
+__all__ = [
+    "TRAIN_SUBJECTS",
+    "TEST_SUBJECT",
+    "default_train_subjects",
+    "SEED",
+    "N_WINDOWS",
+    "test_windows",
+    "Window",
+    "protocol_windows",
+    "window_frames",
+]
+
+#: The subjects the published protocol trains on (S5 is the test subject; the S-RNN code validates on S11).
+TRAIN_SUBJECTS = ("S1", "S6", "S7", "S8", "S9", "S11")
+TEST_SUBJECT = "S5"
+
+
+def default_train_subjects(held_out: str | int) -> list[str]:
+    """The training subjects when none are named: :data:`TRAIN_SUBJECTS` without the held-out one (S5, the
+    standard test subject, is never trained on by default). The env's statistics and ``srnn train`` both use it."""
+    held = subject_name(held_out)
+    return [s for s in TRAIN_SUBJECTS if s != held]
+
 
 SEED = 1234567890
 N_WINDOWS = 8

@@ -25,7 +25,8 @@ from typing import Mapping
 
 import numpy as np
 
-from .data import NODE_COLUMNS, N_COLUMNS
+from .data import N_COLUMNS
+from .graph import NODE_COLUMNS
 
 __all__ = [
     "N_JOINTS",

@@ -143,7 +143,7 @@ def _root(args: argparse.Namespace) -> Path | None:
 
 
 def _train_subjects(args: argparse.Namespace) -> list[str]:
-    from srnn_envs.mocap.data import default_train_subjects
+    from srnn_envs.mocap.protocol import default_train_subjects
 
     subjects = args.train_subjects if args.train_subjects is not None else default_train_subjects(args.subject)
     if args.subject in subjects:
@@ -155,7 +155,8 @@ def _train_subjects(args: argparse.Namespace) -> list[str]:
 
 def load_training_frames(args: argparse.Namespace, quiet: bool = False) -> tuple[dict[tuple[str, str, int], np.ndarray], dict[str, Any]]:
     """The training subjects' 50 Hz frames and a description of the source (for the checkpoint)."""
-    from srnn_envs.mocap.data import available_h36m, h36m_path, read_h36m_file, synthetic_h36m
+    from srnn_envs.mocap.data import available_h36m, h36m_path, read_h36m_file
+    from srnn_envs.mocap.synthetic import synthetic_h36m
 
     subjects = _train_subjects(args)
     root = _root(args)
@@ -187,7 +188,8 @@ def load_training_frames(args: argparse.Namespace, quiet: bool = False) -> tuple
 
 def load_test_frames(args: argparse.Namespace) -> dict[tuple[str, str, int], np.ndarray]:
     """The held-out subject's 50 Hz frames of every action (both subactions; a missing one is an error)."""
-    from srnn_envs.mocap.data import load_h36m, synthetic_h36m
+    from srnn_envs.mocap.data import load_h36m
+    from srnn_envs.mocap.synthetic import synthetic_h36m
 
     root = _root(args)
     if root is None:
@@ -197,7 +199,8 @@ def load_test_frames(args: argparse.Namespace) -> dict[tuple[str, str, int], np.
 
 def motion_sequences(data: Mapping[Any, np.ndarray], stats, graph, odd_phase: bool) -> list[dict[str, np.ndarray]]:
     """Normalised 25 Hz motion sequences ``{type: (T, N, F)}`` float32 (even frames, and odd ones when asked)."""
-    from srnn_envs.mocap.data import downsample, split_nodes
+    from srnn_envs.mocap.data import downsample
+    from srnn_envs.mocap.graph import split_nodes
 
     out = []
     for frames in data.values():
@@ -219,7 +222,7 @@ class ProtocolWindows:
                  seed_frames: int = 50, horizon: int = 100) -> None:
         import torch
 
-        from srnn_envs.mocap.data import split_nodes
+        from srnn_envs.mocap.graph import split_nodes
         from srnn_envs.mocap.metrics import euler_columns, evaluation_ground_truth, expmap_to_euler
         from srnn_envs.mocap.protocol import protocol_windows
 
@@ -238,7 +241,7 @@ def forecast_raw(model, windows: ProtocolWindows, steps: int) -> np.ndarray:
     """(W, steps, 99) raw-scale forecasts of ``model`` on the windows (seed teacher-forced, then closed loop)."""
     import torch
 
-    from srnn_envs.mocap.data import join_nodes
+    from srnn_envs.mocap.graph import join_nodes
 
     from ..motion import forecast
 
@@ -361,7 +364,8 @@ def _spec_summary(spec: Mapping[str, Any]) -> dict[str, Any]:
 def run_train(args: argparse.Namespace) -> int:
     import torch
 
-    from srnn_envs.mocap.data import NormStats, mocap_graph
+    from srnn_envs.mocap.data import NormStats
+    from srnn_envs.mocap.graph import mocap_graph
 
     from ..baselines import build_model, model_spec
     from ..motion import MotionWindows, closed_loop_loss
@@ -484,7 +488,8 @@ def _parse_predictors(args: argparse.Namespace) -> list[tuple[str, str | None]]:
 def load_predictor(name: str, checkpoint: str | None, args: argparse.Namespace, cache: dict) -> tuple[Any, Any, dict]:
     """(model, NormStats, checkpoint extra) for one predictor. Zero-velocity uses statistics fitted on the
     training subjects of the data source (cached)."""
-    from srnn_envs.mocap.data import NormStats, mocap_graph
+    from srnn_envs.mocap.data import NormStats
+    from srnn_envs.mocap.graph import mocap_graph
 
     from ..baselines import build_model, model_from_spec
     from ..train import load_checkpoint
@@ -511,7 +516,7 @@ def load_predictor(name: str, checkpoint: str | None, args: argparse.Namespace, 
 
 def protocol_env(args: argparse.Namespace, stats):
     """The native vector env of ``srnn/MocapForecast-v0`` replaying the standard test windows, one slot each."""
-    from srnn_envs.mocap.data import SYNTHETIC
+    from srnn_envs.sources import SYNTHETIC
     from srnn_envs.mocap.env import make_vector_env
 
     kwargs = dict(
