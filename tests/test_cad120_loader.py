@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from srnn_envs.activity.loader import (
+from srnn_envs.activity.data import (
     FEATURE_SIZES,
     CAD120FormatError,
     load_cad120,

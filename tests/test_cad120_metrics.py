@@ -11,11 +11,11 @@ from srnn_envs.activity.metrics import (
     ANTICIPATION_LAST_SEGMENT,
     average_folds,
     confusion_matrix,
-    loso_folds,
     macro_scores,
     per_class_scores,
     plot_confusion,
 )
+from srnn_envs.activity.protocol import loso_folds
 
 
 def test_confusion_matrix_ignores_unlabelled_entries():

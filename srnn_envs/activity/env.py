@@ -24,7 +24,7 @@ from ..core import ARRAY_ACTION_KEY, EpisodeState, STGraphEnv, STGraphTask
 from ..stgraph import STSequence, obs_key
 from ..vector import STGraphVectorEnv
 from .graph import MODES, NEXT_SUFFIX, activity_graph, video_to_sequence
-from .loader import AFFORDANCES, SUB_ACTIVITIES, Video, load_cad120, resolve_root
+from .data import AFFORDANCES, SUB_ACTIVITIES, Video, load_cad120, resolve_root
 from .synthetic import generate_videos
 
 __all__ = [

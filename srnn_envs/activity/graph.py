@@ -31,7 +31,7 @@ from typing import Sequence
 import numpy as np
 
 from ..stgraph import NodeType, STGraph, STSequence
-from .loader import AFFORDANCES, FEATURE_SIZES, SUB_ACTIVITIES, Video
+from .data import AFFORDANCES, FEATURE_SIZES, SUB_ACTIVITIES, Video
 
 __all__ = ["MODES", "NEXT_SUFFIX", "activity_graph", "video_to_sequence", "next_labels", "pad_batch"]
 

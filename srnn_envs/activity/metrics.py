@@ -1,5 +1,5 @@
 """CAD-120 metrics: macro F1 over classes (both ways of averaging), precision/recall, confusion matrices, plots,
-and the leave-one-subject-out folds. numpy only (matplotlib, with the Agg backend, for the plot).
+and the average over folds (the folds themselves: :mod:`srnn_envs.activity.protocol`). numpy only (matplotlib, with the Agg backend, for the plot).
 
 Macro averaging over classes, computed from the confusion matrix of one evaluation set:
 
@@ -27,15 +27,12 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from .loader import read_subjects
-
 __all__ = [
     "ANTICIPATION_LAST_SEGMENT",
     "confusion_matrix",
     "per_class_scores",
     "macro_scores",
     "average_folds",
-    "loso_folds",
     "plot_confusion",
 ]
 
@@ -115,32 +112,6 @@ def average_folds(folds: Sequence[Mapping[str, float]]) -> dict[str, dict[str, f
         raise ValueError("average_folds: no fold given")
     keys = [k for k in folds[0] if isinstance(folds[0][k], (int, float))]
     return {k: {"mean": float(np.mean([f[k] for f in folds])), "std": float(np.std([f[k] for f in folds]))} for k in keys}
-
-
-def loso_folds(subjects: str | os.PathLike | Mapping[str, str], video_ids: Sequence[str] | None = None
-               ) -> list[dict[str, Any]]:
-    """Leave-one-subject-out folds from ``subjects.tsv`` (a path) or a {video id: subject} mapping.
-
-    Returns one fold per subject, in sorted subject order: ``{"subject", "train": [video ids], "test": [...]}``.
-    With ``video_ids``, only those videos are used and every one of them must have a subject.
-    """
-    mapping = read_subjects(subjects) if isinstance(subjects, (str, os.PathLike)) else dict(subjects)
-    if video_ids is not None:
-        missing = [v for v in video_ids if v not in mapping]
-        if missing:
-            raise ValueError(f"loso_folds: no subject for video(s) {missing[:5]}")
-        mapping = {v: mapping[v] for v in video_ids}
-    subs = sorted(set(mapping.values()))
-    if len(subs) < 2:
-        raise ValueError(f"loso_folds: leave-one-subject-out needs at least 2 subjects, got {subs}")
-    return [
-        {
-            "subject": s,
-            "train": sorted(v for v, m in mapping.items() if m != s),
-            "test": sorted(v for v, m in mapping.items() if m == s),
-        }
-        for s in subs
-    ]
 
 
 def plot_confusion(cm: np.ndarray, class_names: Sequence[str], path: str | os.PathLike, title: str = "") -> str:

@@ -1,6 +1,6 @@
 """Synthetic CAD-120-shaped videos: the default source when no data root is given (no download needed).
 
-Same shapes and label sets as the release (:data:`~srnn_envs.activity.loader.FEATURE_SIZES`, 10 sub-activities,
+Same shapes and label sets as the release (:data:`~srnn_envs.activity.data.FEATURE_SIZES`, 10 sub-activities,
 12 affordances), 1 to 5 objects per video (drawn with the release's objects-per-video histogram), 3 to 25 segments
 (3 + Binomial(22, 0.3): mean about 9.6, as the release's 9.4), and several fake subjects (``S1`` .. ``S{k}``) so
 leave-one-subject-out works.
@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .loader import AFFORDANCES, FEATURE_SIZES, SUB_ACTIVITIES, Video
+from .data import AFFORDANCES, FEATURE_SIZES, SUB_ACTIVITIES, Video
 
 __all__ = ["TRANSITIONS", "ACTIVE_AFFORDANCE", "OBJECTS_HISTOGRAM", "generate_videos", "stationary_distribution"]
 

@@ -34,7 +34,7 @@ from torch import nn
 
 from srnn_envs.activity.env import load_videos, select_fold
 from srnn_envs.activity.graph import NEXT_SUFFIX, activity_graph, pad_batch, video_to_sequence
-from srnn_envs.activity.loader import AFFORDANCES, SUB_ACTIVITIES, CAD120Data, CAD120FormatError, load_cad120, resolve_root
+from srnn_envs.activity.data import AFFORDANCES, SUB_ACTIVITIES, CAD120Data, CAD120FormatError, load_cad120, resolve_root
 from srnn_envs.activity.metrics import (
     ANTICIPATION_LAST_SEGMENT,
     average_folds,

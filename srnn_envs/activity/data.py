@@ -1,6 +1,7 @@
 """CAD-120 loader: Koppula et al.'s released features with ground-truth segmentation (SVM-struct text format).
 
-Layout, as users download it (``ROOT`` from ``data_root=``, ``--data-root`` or ``SRNN_CAD120_ROOT``)::
+Layout, as users download it (``ROOT`` from ``data_root=``, ``--data-root`` or ``SRNN_CAD120_ROOT``, by the rule of
+:func:`srnn_envs.sources.resolve_data_root`)::
 
     ROOT/segments_svm_format/{video}.txt          line 1: "nSeg nTemp"; then nSeg segment file names, then nTemp
                                                   temporal file names (any directory prefix; only the base name counts)
@@ -52,6 +53,8 @@ from typing import Any, Iterable
 
 import numpy as np
 
+from ..sources import DATA_ROOT_VARIABLES, DataFormatError, read_text, resolve_data_root
+
 __all__ = [
     "SUB_ACTIVITIES",
     "AFFORDANCES",
@@ -85,10 +88,10 @@ FEATURE_SIZES: dict[str, int] = {
     "object/temporal": 40,
     "human/temporal": 160,
 }
-ENV_VAR = "SRNN_CAD120_ROOT"
+ENV_VAR = DATA_ROOT_VARIABLES["cad120"]  # SRNN_CAD120_ROOT
 
 
-class CAD120FormatError(ValueError):
+class CAD120FormatError(DataFormatError):
     """A CAD-120 file is missing or malformed; the message names the file, the line and what was expected."""
 
 
@@ -197,17 +200,8 @@ def _label(value: int, classes: int, path: str, lineno: int, what: str) -> int:
 
 
 def _read_lines(path: str) -> list[str]:
-    try:
-        with open(path, encoding="ascii") as fh:
-            text = fh.read()
-    except FileNotFoundError:
-        raise CAD120FormatError(f"{path}: no such file") from None
-    except UnicodeDecodeError as err:
-        raise CAD120FormatError(f"{path}: not an ASCII text file ({err})") from None
-    lines = text.split("\n")
-    if lines and lines[-1] == "":
-        lines.pop()
-    return lines
+    """The lines of an ASCII text file of the release (:func:`srnn_envs.sources.read_text`'s errors)."""
+    return list(read_text(path, error=CAD120FormatError, encoding="ascii").lines)
 
 
 def _read_header(path: str, layout: str) -> tuple[list[str], list[int]]:
@@ -366,11 +360,11 @@ def parse_temporal_file(path: str | os.PathLike, segments: tuple[int, int] | Non
 def read_subjects(path: str | os.PathLike) -> dict[str, str]:
     """``subjects.tsv`` -> {video id: subject}. Header line ``video_id<TAB>subject`` required."""
     path = os.fspath(path)
-    lines = _read_lines(path)
-    if not lines or lines[0].split("\t") != ["video_id", "subject"]:
+    text = read_text(path, error=CAD120FormatError, encoding="ascii")
+    if not text.lines or text.lines[0].split("\t") != ["video_id", "subject"]:
         raise CAD120FormatError(f"{path}: line 1: expected the header 'video_id<TAB>subject'")
     out: dict[str, str] = {}
-    for i, line in enumerate(lines[1:], start=2):
+    for i, line in text.numbered(start=2):
         if not line.strip():
             raise CAD120FormatError(f"{path}: line {i}: empty line, expected 'video_id<TAB>subject'")
         parts = line.split("\t")
@@ -453,11 +447,15 @@ def _build_video(vid: str, segs: list[Segment], links: list[TemporalLink], seg_f
 
 
 def resolve_root(data_root: str | os.PathLike | None) -> str | None:
-    """``data_root``, else the ``SRNN_CAD120_ROOT`` environment variable, else None (the synthetic source)."""
-    if data_root is not None:
-        return os.fspath(data_root)
-    env = os.environ.get(ENV_VAR)
-    return env if env else None
+    """``data_root``, else the ``SRNN_CAD120_ROOT`` environment variable, else None (the synthetic source); the rule
+    of :func:`srnn_envs.sources.resolve_data_root` (``"synthetic"`` selects the synthetic source; a named folder
+    that is missing or not a directory raises :class:`CAD120FormatError` naming it and where it came from).
+    The folder comes back as a string (it is also the source's name in reports)."""
+    root = resolve_data_root(
+        data_root, ENV_VAR, error=CAD120FormatError,
+        expected="a CAD-120 folder holding segments_svm_format/ and features_binary_svm_format/",
+    )
+    return None if root is None else os.fspath(root)
 
 
 def load_cad120(
