@@ -131,7 +131,7 @@ def test_predictor_hook_accepts_new_builders():
 
 def test_evaluate_reads_a_generated_lane_only_data_set(tmp_path, capsys):
     """A data set in the release layout with other sizes and no turns (what `srnn generate highway` writes)."""
-    from srnn_envs.driving.brain4cars import save_maneuver_dataset
+    from srnn_envs.driving.data import save_maneuver_dataset
 
     rng = np.random.default_rng(0)
     names = [f"ego{i}" for i in range(3)] + [f"road{i}" for i in range(5)]

@@ -7,7 +7,7 @@ import pickle
 import numpy as np
 import pytest
 
-from srnn_envs.driving.brain4cars import (
+from srnn_envs.driving.data import (
     MANEUVERS,
     ManeuverDataError,
     load_brain4cars,
@@ -16,7 +16,7 @@ from srnn_envs.driving.brain4cars import (
     released_split,
     save_maneuver_dataset,
 )
-from srnn_envs.driving.folds import check_partition, fold_splits, stratified_folds, stratified_holdout
+from srnn_envs.driving.protocol import check_partition, fold_splits, stratified_folds, stratified_holdout
 
 NAMES = [f"in{i}" for i in range(4)] + ["out0", "out1"]
 

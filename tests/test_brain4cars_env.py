@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 import srnn_envs  # noqa: F401  (registers the ids)
-from srnn_envs.driving.brain4cars import MANEUVERS
+from srnn_envs.driving.data import MANEUVERS
 from srnn_envs.driving.env import SETTINGS, make_env, make_vector_env, split_indices, synthetic_maneuver_dataset
-from srnn_envs.driving.folds import check_partition
+from srnn_envs.driving.protocol import check_partition
 from srnn_envs.driving.graph import maneuver_graph, maneuver_to_sequence
 
 ENV_ID = "srnn/ManeuverAnticipation-v0"

@@ -13,6 +13,7 @@ from srnn_envs.driving.metrics import (
     first_maneuver,
     fold_summary,
     maneuver_scores,
+    normalize_probabilities,
     plot_threshold_sweep,
     sequence_decisions,
     threshold_labels,
@@ -127,3 +128,30 @@ def test_sweep_choice_and_fold_summary(tmp_path):
         evaluate_probabilities(seqs, labels[:3], 0.5, (LL,))
     with pytest.raises(ValueError, match=r"\(T, C\)"):
         threshold_labels(np.zeros(5), 0.5)
+
+
+# ---------------------------------------------------------------------------------------- the one normalisation
+def test_normalize_probabilities_divides_by_the_sum_and_zeros_are_uniform():
+    p = normalize_probabilities(np.array([1, 3, 0, 0, 4], np.float32))
+    assert p.dtype == np.float64 and p.shape == (5,)
+    np.testing.assert_array_equal(p, [0.125, 0.375, 0.0, 0.0, 0.5])
+    np.testing.assert_array_equal(normalize_probabilities(np.zeros(5)), np.full(5, 0.2))  # no score: uniform
+    np.testing.assert_array_equal(normalize_probabilities([0.0, 0.0, 0.0]), np.full(3, 1 / 3))
+    # rows of a batch are normalised independently; a zero row next to a scored one stays uniform
+    batch = normalize_probabilities(np.array([[2.0, 2.0, 0.0, 0.0, 0.0], [0.0] * 5, [0.0, 0.0, 0.0, 0.0, 7.0]]))
+    np.testing.assert_array_equal(batch, [[0.5, 0.5, 0, 0, 0], [0.2] * 5, [0, 0, 0, 0, 1.0]])
+    # the rule is only "sum > 0": scores are not validated here (the envs do that), a non-positive or NaN sum is uniform
+    np.testing.assert_array_equal(normalize_probabilities([-1.0, 1.0]), [0.5, 0.5])
+    np.testing.assert_array_equal(normalize_probabilities([np.nan, 1.0]), [0.5, 0.5])
+    np.testing.assert_array_equal(normalize_probabilities([-1.0, 3.0]), [-0.5, 1.5])
+
+
+def test_the_maneuver_env_reports_the_normalised_probability():
+    from srnn_envs.driving.env import make_env
+
+    env = make_env(synthetic={"sequences": 20}, reward="probability")
+    _, info = env.reset(seed=0)
+    for action in (np.zeros(5, np.float32), np.array([0, 1, 2, 3, 4], np.float32)):
+        _, reward, _, _, step_info = env.step(action)
+        expected = normalize_probabilities(action)[info["label"]]
+        assert reward == step_info["probability"] == expected

@@ -12,7 +12,7 @@ pytest.importorskip("highway_env")
 import gymnasium as gym  # noqa: E402
 
 import srnn_envs  # noqa: E402,F401  (registers the ids)
-from srnn_envs.driving.brain4cars import MANEUVERS, load_maneuver_dataset  # noqa: E402
+from srnn_envs.driving.data import MANEUVERS, load_maneuver_dataset  # noqa: E402
 from srnn_envs.driving.highway import (  # noqa: E402
     HighwayConfig,
     HighwayScene,

@@ -8,7 +8,7 @@ import pytest
 
 pytest.importorskip("highway_env")
 
-from srnn_envs.driving.brain4cars import load_maneuver_dataset  # noqa: E402
+from srnn_envs.driving.data import load_maneuver_dataset  # noqa: E402
 from srnn_models.cli import main  # noqa: E402
 
 TINY = ["--vehicles", "2", "--horizon", "1.6", "--traffic", "5", "--seed", "2"]

@@ -11,7 +11,7 @@ pytest.importorskip("stable_baselines3")
 import gymnasium as gym  # noqa: E402
 
 import srnn_envs  # noqa: E402,F401
-from srnn_envs.driving.brain4cars import MANEUVERS  # noqa: E402
+from srnn_envs.driving.data import MANEUVERS  # noqa: E402
 from srnn_models.predictor import rollout  # noqa: E402
 from srnn_models.sb3_predictor import ManeuverChoice, PPOConfig, train_ppo_predictor  # noqa: E402
 

@@ -1,3 +1,3 @@
-"""Driver maneuver anticipation: Brain4Cars (``brain4cars``, ``folds``, ``graph``, ``env``, ``metrics``) and the
+"""Driver maneuver anticipation: Brain4Cars (``data``, ``protocol``, ``graph``, ``env``, ``metrics``) and the
 highway-env generator (``highway``). Import the submodules directly; nothing is imported here, so the package needs
 neither scipy nor highway-env until a submodule that uses them is imported."""

@@ -34,7 +34,7 @@ from gymnasium import spaces
 
 from ..core import ARRAY_ACTION_KEY, EpisodeState, STGraphEnv, STGraphTask
 from ..stgraph import STGraphError
-from .brain4cars import (
+from .data import (
     BRAIN4CARS_FEATURE_NAMES,
     MANEUVERS,
     STEP_SECONDS,
@@ -44,8 +44,9 @@ from .brain4cars import (
     released_split,
     resolve_root,
 )
-from .folds import fold_splits, stratified_holdout
+from .protocol import fold_splits, stratified_holdout
 from .graph import DRIVER, maneuver_graph, maneuver_to_sequence
+from .metrics import normalize_probabilities
 
 __all__ = [
     "SETTINGS",
@@ -226,8 +227,7 @@ class ManeuverTask(STGraphTask):
             raise ValueError(f"action has shape {a.shape[1:] if a.ndim else ()}, expected ({C},) maneuver probabilities")
         if not np.all(np.isfinite(a)) or np.any(a < 0):
             raise ValueError("action must hold finite, non-negative maneuver probabilities")
-        s = a.sum(axis=1, keepdims=True)
-        p = np.where(s > 0, a / np.where(s > 0, s, 1.0), 1.0 / C)
+        p = normalize_probabilities(a)
         y = targets[DRIVER][:, 0].astype(np.int64)
         p_y = p[np.arange(B), y]
         correct = p.argmax(axis=1) == y

@@ -72,7 +72,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from .brain4cars import MANEUVERS, STEP_SECONDS
+from .data import MANEUVERS, STEP_SECONDS
+from .metrics import normalize_probabilities
 from ..core import graph_observation_space
 from ..stgraph import NodeType, STGraph, obs_key
 
@@ -890,8 +891,7 @@ class HighwayManeuverEnv(gym.Env):
         if a.shape != (len(MANEUVERS),):
             raise ValueError(f"action must hold {len(MANEUVERS)} maneuver scores, got shape {np.shape(action)}")
         a = np.clip(np.nan_to_num(a, nan=0.0), 0.0, None)
-        total = a.sum()
-        p = a / total if total > 0 else np.full(len(MANEUVERS), 1.0 / len(MANEUVERS))
+        p = normalize_probabilities(a)
         ep = self.episode
         t = self._t
         correct = int(np.argmax(p)) == ep.label
@@ -956,7 +956,7 @@ def generate_episodes(
 def write_dataset(out: str, episodes: Sequence[HighwayEpisode], vehicles: int, step_seconds: float = STEP_SECONDS) -> list:
     """Write episodes in the Brain4Cars layout (per class, in the given order); returns the paths. The loaded data
     set lists the sequences by class (MANEUVERS order), each class in this order (see :func:`dataset_order`)."""
-    from .brain4cars import save_maneuver_dataset
+    from .data import save_maneuver_dataset
 
     by_class: dict[str, list[np.ndarray]] = {m: [] for m in MANEUVERS}
     for ep in episodes:

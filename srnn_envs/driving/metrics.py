@@ -2,6 +2,9 @@
 maneuver-anticipation`` of Jain et al.: ``OutputActionThresh``, ``predictManeuver``, ``confusionMat``,
 ``getResults``).
 
+An agent's action is a vector of C non-negative maneuver scores; :func:`normalize_probabilities` turns it into
+probabilities (the envs' rewards and info, and the evaluation, all use that one rule).
+
 For one sequence with per-step probabilities P (T, C):
 
 1. threshold rule (``OutputActionThresh``): at each step the label is the most likely class, except that a
@@ -38,12 +41,13 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from .brain4cars import MANEUVERS, STEP_SECONDS
+from .data import MANEUVERS, STEP_SECONDS
 
 __all__ = [
     "STRAIGHT",
     "SETTING_TITLES",
     "DEFAULT_THRESHOLDS",
+    "normalize_probabilities",
     "threshold_labels",
     "first_maneuver",
     "sequence_decisions",
@@ -62,6 +66,18 @@ STRAIGHT = 0
 SETTING_TITLES = {"lane": "Lane change", "turns": "Turns", "all": "All maneuvers"}
 #: thresholds swept when choosing one (below 1 / C the rule changes nothing for C classes)
 DEFAULT_THRESHOLDS = tuple(np.round(np.arange(0.20, 0.96, 0.01), 2).tolist())
+
+
+def normalize_probabilities(scores: Any) -> np.ndarray:
+    """Maneuver scores (..., C) -> probabilities (..., C), float64: each row divided by its sum; a row whose sum is
+    not positive (all zeros) counts as uniform, 1 / C each.
+
+    The scores are not checked here: the callers decide what a negative or non-finite score is (the Brain4Cars env
+    rejects them, the highway env clips them to 0 first). A row whose sum is NaN also comes out uniform.
+    """
+    a = np.asarray(scores, dtype=np.float64)
+    s = a.sum(axis=-1, keepdims=True)
+    return np.where(s > 0, a / np.where(s > 0, s, 1.0), 1.0 / a.shape[-1])
 
 
 def threshold_labels(probs: np.ndarray, threshold: float, straight: int = STRAIGHT) -> np.ndarray:

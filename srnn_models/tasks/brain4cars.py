@@ -266,6 +266,8 @@ def get_builder(name: str) -> Callable[[PredictorContext], Any]:
 
 def collect_probabilities(env: Any, predictor: Any) -> tuple[list[np.ndarray], np.ndarray]:
     """Play every sequence of ``env`` (in order) with ``predictor``; per-step probabilities (T_k, C) and labels."""
+    from srnn_envs.driving.metrics import normalize_probabilities
+
     probs, labels = [], []
     for i in range(len(env.unwrapped.dataset)):
         obs, info = env.reset(options={"sequence": i})
@@ -274,8 +276,7 @@ def collect_probabilities(env: Any, predictor: Any) -> tuple[list[np.ndarray], n
         done = False
         while not done:
             a = np.asarray(predictor.act(obs), dtype=np.float64)
-            s = a.sum()
-            rows.append(a / s if s > 0 else np.full_like(a, 1.0 / len(a)))
+            rows.append(normalize_probabilities(a))
             obs, _, term, trunc, _ = env.step(a.astype(np.float32))
             done = term or trunc
         probs.append(np.array(rows))
@@ -448,7 +449,7 @@ def _add_data_check(p: argparse.ArgumentParser) -> None:
 
 
 def _run_data_check(args: argparse.Namespace) -> int:
-    from srnn_envs.driving.brain4cars import ManeuverDataError, released_split
+    from srnn_envs.driving.data import ManeuverDataError, released_split
     from srnn_envs.driving.env import load_source
 
     try:
@@ -509,7 +510,7 @@ def _add_train(p: argparse.ArgumentParser) -> None:
 def _run_train(args: argparse.Namespace) -> int:
     import torch
 
-    from srnn_envs.driving.brain4cars import ManeuverDataError
+    from srnn_envs.driving.data import ManeuverDataError
     from srnn_envs.driving.env import load_source, make_env
 
     from ..train import atomic_save
@@ -576,7 +577,7 @@ def _add_evaluate(p: argparse.ArgumentParser) -> None:
 def _run_evaluate(args: argparse.Namespace) -> int:
     import torch
 
-    from srnn_envs.driving.brain4cars import ManeuverDataError
+    from srnn_envs.driving.data import ManeuverDataError
 
     torch.set_num_threads(1)
     predictors = [s.strip() for s in args.predictors.split(",") if s.strip()]

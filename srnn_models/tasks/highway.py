@@ -160,9 +160,9 @@ def evaluate_graph_srnn(eps: list, k: int, seed: int, settings: tuple, iteration
     Returns key -> fold scores."""
     import numpy as np
 
-    from srnn_envs.driving.brain4cars import MANEUVERS, STEP_SECONDS
+    from srnn_envs.driving.data import MANEUVERS, STEP_SECONDS
     from srnn_envs.driving.env import SETTINGS
-    from srnn_envs.driving.folds import fold_splits, stratified_holdout
+    from srnn_envs.driving.protocol import fold_splits, stratified_holdout
     from srnn_envs.driving.highway import highway_graph
 
     from .brain4cars import score_fold
@@ -224,7 +224,7 @@ def _add_evaluate(p: argparse.ArgumentParser) -> None:
 def _run_evaluate(args: argparse.Namespace) -> int:
     import torch
 
-    from srnn_envs.driving.brain4cars import ManeuverDataError
+    from srnn_envs.driving.data import ManeuverDataError
     from srnn_envs.driving.highway import ManeuverGenerationError, write_dataset
     from srnn_envs.driving.metrics import fold_summary
 

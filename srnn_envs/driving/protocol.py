@@ -1,7 +1,7 @@
 """Cross-validation folds for maneuver anticipation.
 
 The authors' released "five folds" share one test set (a bug in the original split, see
-:func:`srnn_envs.driving.brain4cars.released_split`); :func:`stratified_folds` builds a real stratified k-fold
+:func:`srnn_envs.driving.data.released_split`); :func:`stratified_folds` builds a real stratified k-fold
 split: every sequence is in exactly one test fold and every class is spread over the folds as evenly as possible.
 """
 

@@ -21,6 +21,9 @@ The authors' RNN-ready pickles (``rnn_splits/all/fold_1/{train,test}_data_<id>.p
 is one array (T, N, F) with augmented sub-sequences right-aligned behind zero padding, the test file lists (T, 1, F)
 arrays. :func:`load_rnn_pickle` reads both; :func:`released_split` maps them back onto the .mat sequences.
 
+``ROOT`` is the ``data_root`` argument, else ``$SRNN_BRAIN4CARS_ROOT``, by the rule of
+:func:`srnn_envs.sources.resolve_data_root` (``"synthetic"`` selects the synthetic source).
+
 Errors (:class:`ManeuverDataError`) name the file and the field and say what was expected.
 """
 
@@ -34,6 +37,8 @@ from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 import numpy as np
+
+from ..sources import DATA_ROOT_VARIABLES, DataFormatError, resolve_data_root
 
 __all__ = [
     "MANEUVERS",
@@ -65,7 +70,7 @@ MANEUVER_TITLES: dict[str, str] = {
 }
 #: seconds between two steps in the release (20 frames at 25 fps)
 STEP_SECONDS = 0.8
-ENV_VAR = "SRNN_BRAIN4CARS_ROOT"
+ENV_VAR = DATA_ROOT_VARIABLES["brain4cars"]  # SRNN_BRAIN4CARS_ROOT
 BRAIN4CARS_FEATURE_NAMES: tuple[str, ...] = tuple(f"face_{i}" for i in range(9)) + (
     "left_lane",
     "right_lane",
@@ -75,7 +80,7 @@ BRAIN4CARS_FEATURE_NAMES: tuple[str, ...] = tuple(f"face_{i}" for i in range(9))
 _RELEASE_SUFFIX = "_f_13_ww_20_df_20.mat"
 
 
-class ManeuverDataError(ValueError):
+class ManeuverDataError(DataFormatError):
     """A maneuver data file is missing or malformed; the message names the file and the field."""
 
 
@@ -168,11 +173,13 @@ class ManeuverDataset:
 
 
 def resolve_root(data_root: str | os.PathLike | None) -> Path | None:
-    """The data folder: ``data_root`` when given, else ``$SRNN_BRAIN4CARS_ROOT``, else None (synthetic)."""
-    if data_root is not None and str(data_root) != "":
-        return Path(data_root)
-    env = os.environ.get(ENV_VAR)
-    return Path(env) if env else None
+    """The data folder: ``data_root`` when given, else ``$SRNN_BRAIN4CARS_ROOT``, else None (synthetic); the rule of
+    :func:`srnn_envs.sources.resolve_data_root` (``"synthetic"`` selects the synthetic source; a named folder that is
+    missing or not a directory raises :class:`ManeuverDataError` naming it and where it came from)."""
+    return resolve_data_root(
+        data_root, ENV_VAR, error=ManeuverDataError,
+        expected=f"a Brain4Cars folder holding features/{{class}}{_RELEASE_SUFFIX}",
+    )
 
 
 def _features_dir(root: Path) -> Path:
