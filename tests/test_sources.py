@@ -133,38 +133,42 @@ def test_lines_are_numbered_and_line_endings_dropped(tmp_path):
     assert read_text(p).lines == ()
 
 
+def _names(path: Path, rest: str) -> str:
+    """A pattern for a message that starts with ``path: `` and goes on with the regex ``rest``."""
+    return rf"^{re.escape(str(path))}: {rest}"
+
+
 def test_missing_file_directory_and_bad_bytes_name_the_file(tmp_path):
     missing = tmp_path / "missing.txt"
-    with pytest.raises(DataFormatError, match=rf"^{re.escape(str(missing))}: no such file \(expected rows\)$"):
+    with pytest.raises(DataFormatError, match=_names(missing, r"no such file \(expected rows\)$")):
         read_text(missing, expected="rows")
-    with pytest.raises(DataFormatError, match=rf"^{re.escape(str(tmp_path))}: is a directory, not a file$"):
+    with pytest.raises(DataFormatError, match=_names(tmp_path, "is a directory, not a file$")):
         read_text(tmp_path)
     bad = tmp_path / "bad.txt"
     bad.write_bytes(b"fine\nalso fine\nbad \xff here\n")
-    with pytest.raises(DataFormatError, match=rf"^{re.escape(str(bad))}: not a text file \(expected utf-8 text; "
-                                              r"invalid start byte at byte 19, line 3\)$"):
+    pattern = r"not a text file \(expected utf-8 text; invalid start byte at byte 19, line 3\)$"
+    with pytest.raises(DataFormatError, match=_names(bad, pattern)):
         read_text(bad)
-    ascii_only = tmp_path / "accent.txt"
-    ascii_only.write_text("caf\u00e9\n", encoding="utf-8")
-    assert read_text(ascii_only).lines == ("caf\u00e9",)
-    with pytest.raises(ValueError, match=r"accent\.txt: not a text file \(expected ascii text; .* at byte 3, line 1"):
-        read_text(ascii_only, encoding="ascii", error=ValueError)
+    accent = tmp_path / "accent.txt"
+    accent.write_text("caf\u00e9\n", encoding="utf-8")
+    assert read_text(accent).lines == ("caf\u00e9",)
+    with pytest.raises(ValueError, match=_names(accent, r"not a text file \(expected ascii text; .* at byte 3, line 1")):
+        read_text(accent, encoding="ascii", error=ValueError)
 
 
 def test_the_loaders_raise_their_own_error_for_a_directory_or_bad_bytes(tmp_path):
     # an action file that is a directory: an H36MFormatError naming it, not a leaked IsADirectoryError
     action = tmp_path / "dataset" / "S1" / "walking_1.txt"
     action.mkdir(parents=True)
-    with pytest.raises(H36MFormatError, match=rf"^{re.escape(str(action))}: is a directory, not a file \(expected 99"):
+    with pytest.raises(H36MFormatError, match=_names(action, r"is a directory, not a file \(expected 99")):
         read_h36m_file(action)
     with pytest.raises(H36MFormatError, match=r"S1/walking_1\.txt: is a directory"):
         load_h36m(tmp_path, ["S1"], ["walking"], subactions=[1])
     seg = tmp_path / "1001_1.txt"
     seg.mkdir()
-    with pytest.raises(CAD120FormatError, match=rf"^{re.escape(str(seg))}: is a directory, not a file"):
+    with pytest.raises(CAD120FormatError, match=_names(seg, "is a directory, not a file")):
         parse_segment_file(seg)
     tsv = tmp_path / "subjects.tsv"
     tsv.write_bytes(b"video_id\tsubject\n1001\tS\xe91\n")
-    with pytest.raises(CAD120FormatError, match=rf"^{re.escape(str(tsv))}: not a text file \(expected ascii text; "
-                                                r".* at byte 23, line 2\)"):
+    with pytest.raises(CAD120FormatError, match=_names(tsv, r"not a text file \(expected ascii text; .* at byte 23, line 2\)")):
         read_subjects(tsv)
