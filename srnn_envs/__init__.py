@@ -20,6 +20,7 @@ _ENVS: dict[str, tuple[str, str | None, dict]] = {
     "srnn/MocapForecast-v0": ("srnn_envs.mocap.env:make_env", "srnn_envs.mocap.env:make_vector_env", {}),
     "srnn/ActivityAnticipation-v0": ("srnn_envs.activity.env:make_env", "srnn_envs.activity.env:make_vector_env", {}),
     "srnn/ManeuverAnticipation-v0": ("srnn_envs.driving.env:make_env", "srnn_envs.driving.env:make_vector_env", {}),
+    "srnn/GraphSequence-v0": ("srnn_envs.graph.env:make_env", "srnn_envs.graph.env:make_vector_env", {"data": None}),
     # a live simulation: no sequence bank to batch, so gymnasium's own vector envs wrap it
     "srnn/HighwayManeuver-v0": ("srnn_envs.driving.highway:make_env", None, {}),
 }

@@ -1,0 +1,288 @@
+"""``srnn/GraphSequence-v0``: a user's own st-graph and sequences (a graph-task folder, :mod:`.data`) as a
+closed-loop forecasting and labelling environment (no torch).
+
+One episode is one window of ``seed_frames + horizon`` frames of one sequence of the chosen split. At every step
+the agent predicts, for each regression node, the node's features at the next frame, and for each classification
+node the label of the current frame. During the seed frames the observation is the ground truth; from then on the
+env runs closed loop like ``srnn/MocapForecast-v0``: the regression nodes' features are the agent's previous action
+and the concatenation edge features are rebuilt from them (temporal edges join the previous observation to it).
+Classification and context nodes stay observed, and so do edges whose features the file gives (``edge:`` arrays):
+they are inputs of the problem, not things the agent predicts.
+
+Time line (S = seed_frames, H = horizon, x_k the window's k-th frame):
+
+======================  ===============================  ===================================  ================
+step t                  regression nodes observed        action = prediction of               forecast_step
+======================  ===============================  ===================================  ================
+0 .. S-2                ground truth x_t                 x_{t+1} (a seed frame), labels of t  -1
+S-1                     ground truth x_{S-1}             x_S (forecast step 1), labels of t   0
+S .. S+H-2              the action of step t-1           x_{t+1} (step t+2-S), labels of t    t+1-S
+======================  ===============================  ===================================  ================
+
+The episode has S + H - 1 steps. ``forecast_step`` k is 0-based (the metrics report steps 1..H).
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any, Mapping
+
+import numpy as np
+
+from ..core import EpisodeState, STGraphEnv, STGraphTask
+from ..stgraph import STSequence, obs_key
+from ..vector import STGraphVectorEnv
+from .data import GraphData, SequenceFile, load_folder
+from .graph import classification_types, concatenation_graph, regression_types
+from .protocol import Window, protocol_windows
+
+__all__ = ["DEFAULT_SEED_FRAMES", "DEFAULT_HORIZON", "GraphSequenceTask", "GraphSequenceEnv", "make_env",
+           "make_vector_env", "file_to_sequence"]
+
+#: defaults that fit sequences of a few dozen steps
+DEFAULT_SEED_FRAMES = 20
+DEFAULT_HORIZON = 10
+_RESET_OPTIONS = ("window", "sequence", "start")
+
+
+def _positive_int(name: str, v: Any) -> int:
+    if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+        raise ValueError(f"{name} must be a positive integer, got {v!r}")
+    return int(v)
+
+
+def file_to_sequence(f: SequenceFile, regression: tuple[str, ...]) -> STSequence:
+    """A sequence file of T frames -> an :class:`STSequence` of T - 1 steps: step t observes frame t; its targets are
+    frame t + 1's features (regression types) and frame t's labels (classification types)."""
+    nodes = {k: v[:-1] for k, v in f.nodes.items()}
+    targets = {k: f.nodes[k][1:] for k in regression}
+    targets.update({k: v[:-1] for k, v in f.labels.items()})
+    nm = {k: np.ones(v.shape[1], dtype=bool) for k, v in f.nodes.items()}
+    em = {k: np.ones(v.shape[1], dtype=bool) for k, v in f.edges.items()}
+    return STSequence(nodes, {k: v[:-1] for k, v in f.edges.items()}, nm, em, targets, {"name": f.name, "file": str(f.path)})
+
+
+class GraphSequenceTask(STGraphTask):
+    """Batched episode logic of ``srnn/GraphSequence-v0`` (module docstring; :class:`GraphSequenceEnv`).
+
+    Args:
+        data: a graph-task folder, an already loaded :class:`~srnn_envs.graph.data.GraphData`, or None for the
+            example folder shipped with the package.
+        split: ``"train"``, ``"val"``, ``"test"`` or ``"all"``.
+        seed_frames, horizon: S and H; every sequence of the split needs at least S + H frames.
+        split_seed: seed of the 80/10/10 split when the folder has no splits.json.
+
+    Attributes: ``data`` (the :class:`GraphData`), ``files`` (the split's sequence files, in bank order),
+    ``windows`` (the test protocol's :class:`~srnn_envs.graph.protocol.Window` list), ``regression`` /
+    ``classification`` (node-type names).
+    """
+
+    def __init__(self, data: str | os.PathLike | GraphData | None = None, split: str = "test",
+                 seed_frames: int = DEFAULT_SEED_FRAMES, horizon: int = DEFAULT_HORIZON, split_seed: int = 0) -> None:
+        self.data = data if isinstance(data, GraphData) else load_folder(data, split_seed)
+        self.split = split
+        self.seed_frames = _positive_int("seed_frames", seed_frames)
+        self.horizon = _positive_int("horizon", horizon)
+        self.files = self.data.split(split)
+        if not self.files:
+            raise ValueError(f"{self.data.root}: split {split!r} holds no sequence ({self.data.split_source})")
+        L = self.seed_frames + self.horizon
+        for f in self.files:
+            if f.length < L:
+                raise ValueError(f"{f.path}: {f.length} frames, but a window of seed_frames={self.seed_frames} + "
+                                 f"horizon={self.horizon} needs {L}; pass smaller seed_frames / horizon")
+        graph = self.data.graph
+        self.regression = regression_types(graph)
+        self.classification = classification_types(graph)
+        self._concat = concatenation_graph(graph)
+        seqs = [file_to_sequence(f, self.regression) for f in self.files]
+        super().__init__(graph, seqs, source=f"{self.data.root} split {split}")
+        self.windows: list[Window] = protocol_windows([f.length for f in self.files], [f.name for f in self.files], L)
+        # per bank sequence and edge type, the edges the file gives: they stay observed in the closed loop
+        self._given = {e.name: np.stack([f.given[e.name] for f in self.files]) for e in graph.edge_types}
+        self._action_shapes = {k: sp.shape for k, sp in self.action_space.spaces.items()}
+        self._batch = 0
+        self._alloc(1)
+
+    @property
+    def episode_length(self) -> int:
+        return self.seed_frames + self.horizon - 1
+
+    def _alloc(self, B: int) -> None:
+        if self._batch == B:
+            return
+        self._batch = B
+        g = self.graph
+        # _fed: the regression nodes' previous action (what the closed loop observes); _prev: the previous
+        # observation of every node (the first end of a temporal edge)
+        self._fed = {t: np.zeros((B, len(g.nodes_of_type(t)), g.node_type(t).features), np.float32) for t in self.regression}
+        self._prev = {t.name: np.zeros((B, len(g.nodes_of_type(t.name)), t.features), np.float32) for t in g.node_types}
+        self._window = np.full(B, -1, dtype=np.int64)
+
+    # ------------------------------------------------------------------ episodes
+    def reset_slots(self, state: EpisodeState, slots: np.ndarray, rng: np.random.Generator,
+                    options: Mapping[str, Any] | None) -> None:
+        """Start new episodes in ``slots`` (in order). Options: ``{"window": i}`` plays test window i (slot k of a
+        vector reset gets window i + k, modulo the number of windows); ``{"sequence": i or NAME, "start": s}`` the
+        window of the split's sequence i (or the one named NAME) whose first frame is s (each optional, else drawn).
+        Without options: a sequence and a start drawn uniformly."""
+        self._alloc(state.seq.shape[0])
+        opts = dict(options or {})
+        unknown = sorted(set(opts) - set(_RESET_OPTIONS))
+        if unknown:
+            raise ValueError(f"unknown reset option(s) {unknown}; GraphSequence accepts {list(_RESET_OPTIONS)}")
+        if "window" in opts and ("sequence" in opts or "start" in opts):
+            raise ValueError("reset options: give 'window' or 'sequence'/'start', not both")
+        for k, b in enumerate(np.asarray(slots)):
+            if "window" in opts:
+                w = opts["window"]
+                if isinstance(w, bool) or not isinstance(w, (int, np.integer)) or not 0 <= w < len(self.windows):
+                    raise ValueError(f"reset option 'window'={w!r}: expected an integer in [0, {len(self.windows)})")
+                window = (int(w) + k) % len(self.windows)
+                seq, start = self.windows[window].sequence, self.windows[window].start
+            else:
+                seq, start = self._draw(rng, opts)
+                window = -1
+            state.seq[b], state.start[b], state.length[b], state.t[b] = seq, start, self.episode_length, 0
+            self._window[b] = window
+        self.on_reset(state, np.asarray(slots))
+
+    def _draw(self, rng: np.random.Generator, opts: Mapping[str, Any]) -> tuple[int, int]:
+        names = [f.name for f in self.files]
+        if "sequence" in opts:
+            s = opts["sequence"]
+            if isinstance(s, str):
+                if s not in names:
+                    raise ValueError(f"reset option 'sequence'={s!r}: no such sequence in split {self.split!r}; "
+                                     f"sequences: {', '.join(names)}")
+                seq = names.index(s)
+            elif not isinstance(s, bool) and isinstance(s, (int, np.integer)) and 0 <= s < len(names):
+                seq = int(s)
+            else:
+                raise ValueError(f"reset option 'sequence'={s!r}: expected a name or an integer in [0, {len(names)})")
+        else:
+            seq = int(rng.integers(len(names)))
+        last = self.files[seq].length - (self.seed_frames + self.horizon)
+        if "start" in opts:
+            st = opts["start"]
+            if isinstance(st, bool) or not isinstance(st, (int, np.integer)) or not 0 <= st <= last:
+                raise ValueError(f"reset option 'start'={st!r}: sequence {names[seq]!r} has {self.files[seq].length} "
+                                 f"frames, so a window of {self.seed_frames + self.horizon} starts in [0, {last}]")
+            return seq, int(st)
+        return seq, int(rng.integers(last + 1))
+
+    def on_reset(self, state: EpisodeState, slots: np.ndarray) -> None:
+        for buf in (self._fed, self._prev):
+            for v in buf.values():
+                v[slots] = 0.0
+
+    def episode_meta(self, state: EpisodeState, b: int) -> dict[str, Any]:
+        meta = super().episode_meta(state, b)
+        meta.update(window=int(self._window[b]), seed_frames=self.seed_frames, horizon=self.horizon)
+        return meta
+
+    # ------------------------------------------------------------------ closed loop
+    def node_features(self, state: EpisodeState) -> dict[str, np.ndarray]:
+        nodes = super().node_features(state)
+        closed = (state.t >= self.seed_frames)[:, None, None]
+        for t in self.regression:
+            nodes[t] = np.where(closed, self._fed[t], nodes[t])
+        return nodes
+
+    def edge_features(self, state: EpisodeState, nodes: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+        edges = super().edge_features(state, nodes)  # the ground truth: the file's edges and the true nodes' default
+        closed = state.t >= self.seed_frames
+        if self._concat is None or not closed.any():
+            return edges
+        # closed loop (t >= S >= 1, so a previous observation exists): rebuild the concatenation edges from the
+        # observed (fed-back) nodes; the edges a file gives stay as given
+        rebuilt = self._concat.default_edge_features(nodes, self._prev)
+        for k, v in rebuilt.items():
+            use = closed[:, None] & ~self._given[k][state.seq]  # (B, E)
+            edges[k] = np.where(use[..., None], v, edges[k])
+        return edges
+
+    def on_step(self, state: EpisodeState, action: Mapping[str, np.ndarray]) -> None:
+        current = self.node_features(state)
+        for k in self._prev:
+            self._prev[k][...] = current[k]
+        for k in self._fed:
+            self._fed[k][...] = action[obs_key("node", k)]
+
+    def _check_action(self, action: Mapping[str, np.ndarray], B: int) -> dict[str, np.ndarray]:
+        if action.keys() != self._action_shapes.keys():
+            raise ValueError(f"action keys {sorted(action)} do not match the action space {sorted(self._action_shapes)} "
+                             "(per regression node type its next features, per classification node type its labels)")
+        out = {}
+        for k, shape in self._action_shapes.items():
+            t = self.graph.node_type(k.split(":", 1)[1])
+            a = np.asarray(action[k])
+            if a.shape != (B,) + shape:
+                raise ValueError(f"action[{k!r}] has shape {a.shape[1:]}, expected {shape} (per slot)")
+            if t.is_classification:
+                if a.dtype.kind not in "iu" or (a < 0).any() or (a >= t.classes).any():
+                    raise ValueError(f"action[{k!r}]: expected integer labels in [0, {t.classes})")
+            elif not np.isfinite(a).all():
+                raise ValueError(f"action[{k!r}] holds a non-finite value (NaN or inf)")
+            out[k] = a if t.is_classification else a.astype(np.float32)
+        return out
+
+    def step_batch(self, state: EpisodeState, action: Mapping[str, np.ndarray]):
+        return super().step_batch(state, self._check_action(action, state.seq.shape[0]))
+
+    def reward_and_info(self, state: EpisodeState, action: Mapping[str, np.ndarray],
+                        targets: Mapping[str, np.ndarray]) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """The default reward (minus the regression MSE, plus the number of correct labels; see
+        :meth:`STGraphTask.reward_and_info`) and info: ``target:<type>``, ``mse:<type>``, ``correct:<type>``,
+        ``forecast_step`` (k >= 0 when the action predicts forecast frame k + 1, -1 during the seed), ``window``."""
+        reward, info = super().reward_and_info(state, action, targets)
+        k = state.t - (self.seed_frames - 1)
+        # a slot past its episode's end (the vector env's autoreset step: the action is ignored) forecasts nothing
+        info["forecast_step"] = np.where((k >= 0) & (state.t < state.length), k, -1).astype(np.int64)
+        info["window"] = self._window.copy()
+        return reward, info
+
+
+class GraphSequenceEnv(STGraphEnv):
+    """A user's st-graph and sequences, closed loop after the seed frames.
+
+    ## Description
+    One episode is one window of ``seed_frames + horizon`` frames of one sequence of the folder's ``split`` (see
+    :mod:`srnn_envs.graph.env` for the time line). ``env.unwrapped.stgraph`` is the folder's graph.json.
+
+    ## Observation Space
+    ``Dict``: ``node:<type>`` (N, F), ``edge:<edge type>`` (E, F_edge), all-ones masks. Regression nodes are the
+    ground truth during the seed frames and the agent's previous action afterwards; concatenation edges follow them.
+
+    ## Action Space
+    ``Dict``: ``node:<type>`` -> Box (N, F) float32 for regression types (the next frame's features, in the data's
+    units) and MultiDiscrete (N,) for classification types (the current frame's labels).
+
+    ## Rewards
+    Minus the regression mean squared error, plus the number of correct labels. ``info``: ``target:<type>``,
+    ``mse:<type>``, ``correct:<type>``, ``forecast_step``, ``window``.
+
+    ## Episode End
+    Terminates after ``seed_frames + horizon - 1`` steps; never truncates.
+
+    ## Arguments
+    ``data`` (the folder, a loaded ``GraphData``, or None: the example shipped in ``srnn_envs/graph/examples``),
+    ``split`` ("test"), ``seed_frames`` (20), ``horizon`` (10), ``split_seed`` (0). Reset options ``window``,
+    ``sequence``, ``start`` (:meth:`GraphSequenceTask.reset_slots`).
+
+    ## Version History
+    * v0: initial version
+    """
+
+
+def make_env(render_mode: str | None = None, **kwargs: Any) -> GraphSequenceEnv:
+    """Entry point of ``srnn/GraphSequence-v0``; kwargs go to :class:`GraphSequenceTask`."""
+    return GraphSequenceEnv(GraphSequenceTask(**kwargs), render_mode=render_mode)
+
+
+def make_vector_env(num_envs: int = 1, **kwargs: Any) -> STGraphVectorEnv:
+    """Vector entry point: ``gymnasium.make_vec("srnn/GraphSequence-v0", num_envs=B,
+    vectorization_mode="vector_entry_point", data=DIR)``."""
+    if kwargs.pop("render_mode", None) is not None:
+        raise ValueError("srnn/GraphSequence-v0 does not render")
+    return STGraphVectorEnv(GraphSequenceTask(**kwargs), num_envs)
