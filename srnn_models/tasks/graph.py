@@ -511,8 +511,7 @@ def evaluate(data: GraphData, resolved: Resolved, seed_frames: int, horizon: int
         else:
             predictor = entry.builder()(ctx)
         metrics = _play(data, "test", predictor, seed_frames, horizon)
-        metrics["seconds"] = round(time.perf_counter() - t0, 2)
-        results.append({"predictor": request.label, "metrics": metrics})
+        results.append({"predictor": request.label, "metrics": metrics, "seconds": round(time.perf_counter() - t0, 2)})
     windows = results[0]["metrics"]["windows"] if results else 0
     table = (f"graph evaluate: {data.root}, test split ({len(data.splits['test'])} sequences, {windows} windows of "
              f"{seed_frames} seed + {horizon} forecast frames)\n" + format_table(results))
