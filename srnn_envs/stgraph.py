@@ -14,7 +14,7 @@ Default edge features (when a graph file gives no ``edge_features`` size): the c
 features. For a spatial edge the end in the alphabetically first type comes first (declaration order breaks ties);
 for a temporal edge (u at t-1) -> (v at t) it is ``[x_u(t-1), x_v(t)]``, with ``x(-1) = x(0)``.
 
-The data shape (one sequence, numpy; a batch adds B after T, see :func:`stack_sequences`):
+The data shape (one sequence, numpy; a batch adds B after T, see :func:`batch_sequences`):
 
 - ``nodes[node_type]``: (T, N_type, F_type) float32, nodes in declaration order;
 - ``edges[edge_type]``: (T, E_type, F_edge) float32, edges in declaration order;
@@ -40,7 +40,10 @@ __all__ = [
     "STSequence",
     "spatial_edge_type_name",
     "temporal_edge_type_name",
+    "EdgePlan",
+    "batch_sequences",
     "stack_sequences",
+    "BATCH_PARTS",
     "obs_key",
 ]
 
@@ -128,6 +131,81 @@ def _is_pos_int(x: Any) -> bool:
 
 
 @dataclass(frozen=True)
+class EdgePlan:
+    """The index arrays of an st-graph's edges, built once per graph (:attr:`STGraph.edge_plan`).
+
+    Everything that moves features between nodes and edges reads these arrays: the numpy observation code
+    (:meth:`STGraph.default_edge_features`, :meth:`STGraph.edge_mask_from_nodes`) gathers with ``ends``, and the
+    torch model (:class:`srnn_models.srnn.StructuralRNN`) sums incident edges with ``incident`` (a scatter-add,
+    the sparse form of the paper's s^T F). Memory and time are linear in the number of edges. The arrays are
+    read-only.
+
+    Attributes:
+        node_counts: ``{node type: N_type}``.
+        edge_counts: ``{edge type: E_type}``.
+        ends: ``{edge type: (first, second)}``, two (E_type,) int64 arrays: edge j of the type joins node
+            ``first[j]`` of node type ``node_types[0]`` and node ``second[j]`` of ``node_types[1]`` (indices into
+            :meth:`STGraph.nodes_of_type`), ends in feature-layout order, edges in declaration order.
+        incident: ``{(edge type, node type): (edge_index, node_index)}`` for every wired pair, two (P,) int64
+            arrays: one entry per (edge, end node) incidence, i.e. the non-zeros of s, sorted by node index
+            (stably, so a node's edges keep their order). A temporal self edge (v, v) appears once.
+    """
+
+    node_counts: Mapping[str, int]
+    edge_counts: Mapping[str, int]
+    ends: Mapping[str, tuple[np.ndarray, np.ndarray]]
+    incident: Mapping[tuple[str, str], tuple[np.ndarray, np.ndarray]]
+
+    @classmethod
+    def build(
+        cls,
+        node_counts: Mapping[str, int],
+        edge_types: Mapping[str, "EdgeType"],
+        ends: Mapping[str, tuple[np.ndarray, np.ndarray]],
+        wiring: Iterable[tuple[str, str]],
+    ) -> "EdgePlan":
+        incident = {}
+        for e, v in wiring:
+            first, second = ends[e]
+            ta, tb = edge_types[e].node_types
+            E = first.shape[0]
+            edge_idx, node_idx = [], []
+            if ta == v:
+                edge_idx.append(np.arange(E))
+                node_idx.append(first)
+            if tb == v:
+                # both ends of a same-type edge count, but a self edge (v, v) counts once
+                keep = np.flatnonzero(first != second) if ta == v else np.arange(E)
+                edge_idx.append(keep)
+                node_idx.append(second[keep])
+            ei, ni = np.concatenate(edge_idx), np.concatenate(node_idx)
+            order = np.argsort(ni, kind="stable")
+            incident[(e, v)] = (_frozen(ei[order]), _frozen(ni[order]))
+        return cls(
+            dict(node_counts),
+            {e: int(f.shape[0]) for e, (f, _) in ends.items()},
+            {e: (_frozen(f), _frozen(s)) for e, (f, s) in ends.items()},
+            incident,
+        )
+
+    def incidence(self, edge_type: str, node_type: str) -> np.ndarray:
+        """Dense (N_node_type, E_edge_type) 0/1 float32 s of a wired pair, built on demand (for display and tests;
+        N x E memory, so never on a hot path)."""
+        if (edge_type, node_type) not in self.incident:
+            return np.zeros((self.node_counts[node_type], self.edge_counts[edge_type]), dtype=np.float32)
+        ei, ni = self.incident[(edge_type, node_type)]
+        s = np.zeros((self.node_counts[node_type], self.edge_counts[edge_type]), dtype=np.float32)
+        s[ni, ei] = 1.0
+        return s
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a = np.ascontiguousarray(a, dtype=np.int64)
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True)
 class STGraph:
     """A validated st-graph. Build it with the constructor, :meth:`from_dict` or :meth:`from_json`.
 
@@ -137,6 +215,10 @@ class STGraph:
         spatial_edges: ``(a, b)`` node-name pairs, undirected.
         temporal_edges: ``(a, b)`` pairs: node a at t-1 to node b at t (``(v, v)`` for the usual self edge).
         edge_features: feature size per edge-type name; types not named get the concatenation default.
+
+    Validation and derivation work on integer index arrays, so they cost time and memory linear in the number of
+    edges (a 2000-node graph with 195k spatial edges builds in well under a second); the per-type index arrays are
+    kept in :attr:`edge_plan`.
     """
 
     node_types: tuple[NodeType, ...]
@@ -157,16 +239,24 @@ class STGraph:
         node_items = list(nodes.items()) if isinstance(nodes, Mapping) else [tuple(p) for p in nodes]
         object.__setattr__(self, "node_types", nt)
         object.__setattr__(self, "nodes", tuple((str(a), str(b)) for a, b in node_items))
-        object.__setattr__(self, "spatial_edges", tuple(_pair(e, "spatial_edges", i) for i, e in enumerate(spatial_edges)))
-        object.__setattr__(
-            self, "temporal_edges", tuple(_pair(e, "temporal_edges", i) for i, e in enumerate(temporal_edges))
-        )
         object.__setattr__(self, "edge_features", dict(edge_features or {}))
-        self._validate()
-        self._derive()
+        raw = {"spatial_edges": _edge_list(spatial_edges), "temporal_edges": _edge_list(temporal_edges)}
+        for field_name, edges in raw.items():
+            for i, e in enumerate(edges):
+                _check_pair(e, field_name, i)
+        self._validate_nodes()
+        index = {"spatial_edges": self._edge_index(raw["spatial_edges"], "spatial_edges"),
+                 "temporal_edges": self._edge_index(raw["temporal_edges"], "temporal_edges")}
+        # the stored pairs reuse the node-name strings, so the caller's (e.g. a parsed JSON file's) can be freed
+        names = [n for n, _ in self.nodes]
+        for field_name, idx in index.items():
+            pairs = tuple(zip([names[i] for i in idx[:, 0].tolist()], [names[i] for i in idx[:, 1].tolist()]))
+            object.__setattr__(self, field_name, pairs)
+        del raw
+        self._derive(index["spatial_edges"], index["temporal_edges"])
 
     # ------------------------------------------------------------------ validation and derived tables
-    def _validate(self) -> None:
+    def _validate_nodes(self) -> None:
         if not self.node_types:
             raise STGraphError("empty graph: 'node_types' declares no node type")
         if not self.nodes:
@@ -187,45 +277,68 @@ class STGraph:
                     f"node {name!r} has unknown node type {tname!r}; declared node types: {sorted(seen_types)}"
                 )
             seen_nodes.add(name)
-        for field_name, edges in (("spatial_edges", self.spatial_edges), ("temporal_edges", self.temporal_edges)):
-            seen_edges: set[tuple[str, str]] = set()
-            for i, (a, b) in enumerate(edges):
-                for end in (a, b):
-                    if end not in seen_nodes:
-                        raise STGraphError(f"{field_name}[{i}] = [{a!r}, {b!r}] refers to missing node {end!r}")
-                if field_name == "spatial_edges" and a == b:
-                    raise STGraphError(f"spatial_edges[{i}] = [{a!r}, {b!r}] is a self loop; use temporal_edges")
-                key = tuple(sorted((a, b))) if field_name == "spatial_edges" else (a, b)
-                if key in seen_edges:
-                    raise STGraphError(f"{field_name}[{i}] = [{a!r}, {b!r}] is a duplicate edge")
-                seen_edges.add(key)  # type: ignore[arg-type]
 
-    def _derive(self) -> None:
+    def _edge_index(self, edges: Sequence[Sequence[Any]], field_name: str) -> np.ndarray:
+        """(E, 2) int64 node indices (into ``self.nodes``) of validated edges; raises on the first bad edge."""
+        node_index = {name: i for i, (name, _) in enumerate(self.nodes)}
+        E = len(edges)
+        idx = np.empty((E, 2), dtype=np.int64)
+        for k in (0, 1):
+            idx[:, k] = np.fromiter((node_index.get(str(e[k]), -1) for e in edges), dtype=np.int64, count=E)
+        missing = (idx < 0).any(axis=1)
+        if field_name == "spatial_edges":
+            self_loop = idx[:, 0] == idx[:, 1]
+            key = np.sort(idx, axis=1)  # undirected: {a, b} == {b, a}
+        else:
+            self_loop = np.zeros(E, dtype=bool)
+            key = idx
+        duplicate = np.ones(E, dtype=bool)
+        duplicate[np.unique(key[:, 0] * len(self.nodes) + key[:, 1], return_index=True)[1]] = False
+        bad = np.flatnonzero(missing | self_loop | duplicate)
+        if bad.size:
+            i = int(bad[0])  # the first bad edge in declaration order, as a reader scanning the file finds it
+            a, b = (str(x) for x in edges[i])
+            if missing[i]:
+                end = a if idx[i, 0] < 0 else b
+                raise STGraphError(f"{field_name}[{i}] = [{a!r}, {b!r}] refers to missing node {end!r}")
+            if self_loop[i]:
+                raise STGraphError(f"{field_name}[{i}] = [{a!r}, {b!r}] is a self loop; use temporal_edges")
+            raise STGraphError(f"{field_name}[{i}] = [{a!r}, {b!r}] is a duplicate edge")
+        return idx
+
+    def _derive(self, spatial: np.ndarray, temporal: np.ndarray) -> None:
         types = {t.name: t for t in self.node_types}
+        names = [t.name for t in self.node_types]
         node_type = dict(self.nodes)
         nodes_of: dict[str, list[str]] = {t.name: [] for t in self.node_types}
         for name, tname in self.nodes:
             nodes_of[tname].append(name)
+        K = len(names)
+        type_id = np.array([names.index(t) for _, t in self.nodes], dtype=np.int64)  # (N,)
+        local = np.empty(len(self.nodes), dtype=np.int64)  # (N,) index of each node within its type
+        for k in range(K):
+            sel = type_id == k
+            local[sel] = np.arange(int(sel.sum()))
+        alpha = np.argsort(np.argsort(np.array(names, dtype=object)))  # rank of each type name, alphabetically
         edge_types: dict[str, EdgeType] = {}
-        edges_of: dict[str, list[tuple[str, str]]] = {}
-        for kind, edges in (("spatial", self.spatial_edges), ("temporal", self.temporal_edges)):
-            for a, b in edges:
-                ta, tb = node_type[a], node_type[b]
-                if kind == "spatial":
-                    name = spatial_edge_type_name(ta, tb)
-                    # store ends so that the alphabetically first type comes first (feature layout)
-                    if ta > tb:
-                        a, b, ta, tb = b, a, tb, ta
-                    pair = (ta, tb)
-                else:
-                    name = temporal_edge_type_name(ta, tb)
-                    pair = (ta, tb)
-                if name not in edge_types:
-                    default = types[ta].features + types[tb].features
-                    feats = self.edge_features.get(name, default)
-                    edge_types[name] = EdgeType(name, kind, pair, int(feats) if _is_pos_int(feats) else feats)
-                    edges_of[name] = []
-                edges_of[name].append((a, b))
+        ends: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        for kind, idx in (("spatial", spatial), ("temporal", temporal)):
+            a, b = idx[:, 0], idx[:, 1]
+            if kind == "spatial":
+                # store ends so that the alphabetically first type comes first (feature layout)
+                swap = alpha[type_id[a]] > alpha[type_id[b]]
+                a, b = np.where(swap, b, a), np.where(swap, a, b)
+            code = type_id[a] * K + type_id[b]
+            codes, first = np.unique(code, return_index=True)
+            order = np.argsort(code, kind="stable")  # stable: edges keep declaration order within a type
+            groups = np.split(order, np.searchsorted(code[order], codes)[1:])
+            for g in np.argsort(first):  # edge types in order of first appearance
+                ta, tb = names[int(codes[g]) // K], names[int(codes[g]) % K]
+                name = spatial_edge_type_name(ta, tb) if kind == "spatial" else temporal_edge_type_name(ta, tb)
+                default = types[ta].features + types[tb].features
+                feats = self.edge_features.get(name, default)
+                edge_types[name] = EdgeType(name, kind, (ta, tb), int(feats) if _is_pos_int(feats) else feats)
+                ends[name] = (local[a[groups[g]]], local[b[groups[g]]])
         for name, size in self.edge_features.items():
             if name not in edge_types:
                 raise STGraphError(
@@ -238,7 +351,10 @@ class STGraph:
         object.__setattr__(self, "_node_type", node_type)
         object.__setattr__(self, "_nodes_of", {k: tuple(v) for k, v in nodes_of.items()})
         object.__setattr__(self, "_edge_types", edge_types)
-        object.__setattr__(self, "_edges_of", {k: tuple(v) for k, v in edges_of.items()})
+        object.__setattr__(self, "_edges_of", {})  # edges_of_type's name pairs, built on first request
+        wiring = [(e.name, t) for e in edge_types.values() for t in names if t in e.node_types]
+        object.__setattr__(self, "_plan", EdgePlan.build(
+            {t: len(v) for t, v in nodes_of.items()}, edge_types, ends, wiring))
 
     # ------------------------------------------------------------------ queries
     @property
@@ -272,33 +388,42 @@ class STGraph:
         except KeyError:
             raise STGraphError(f"unknown edge type {name!r}; edge types: {list(self._edge_types)}") from None  # type: ignore[attr-defined]
 
+    @property
+    def edge_plan(self) -> EdgePlan:
+        """The graph's :class:`EdgePlan` (index arrays of every edge type and wired pair), built once."""
+        return self._plan  # type: ignore[attr-defined]
+
+    def num_edges(self, edge_type: str) -> int:
+        """E_type, the number of edges of one type (no per-edge structure is built)."""
+        self.edge_type(edge_type)  # raises on unknown names
+        return self.edge_plan.edge_counts[edge_type]
+
     def edges_of_type(self, edge_type: str) -> tuple[tuple[str, str], ...]:
-        """Edges of one type, as (first end, second end) in feature-layout order."""
-        return self._edges_of[edge_type]  # type: ignore[attr-defined]
+        """Edges of one type, as (first end, second end) node names in feature-layout order.
+
+        Built from :attr:`edge_plan` on the first request and cached; code that only needs indices or counts reads
+        :attr:`edge_plan` / :meth:`num_edges` instead.
+        """
+        cache = self._edges_of  # type: ignore[attr-defined]
+        if edge_type not in cache:
+            et = self.edge_type(edge_type)
+            first, second = self.edge_plan.ends[edge_type]
+            na, nb = self.nodes_of_type(et.node_types[0]), self.nodes_of_type(et.node_types[1])
+            cache[edge_type] = tuple(zip([na[i] for i in first.tolist()], [nb[i] for i in second.tolist()]))
+        return cache[edge_type]
 
     def incidence(self, edge_type: str, node_type: str) -> np.ndarray:
         """The paper's s: (N_node_type, E_edge_type) 0/1 matrix, 1 where the node is an end of the edge.
 
-        A temporal self edge (v, v) counts once for v.
+        A temporal self edge (v, v) counts once for v. A dense view built on demand from :attr:`edge_plan` (for
+        display and tests: it takes N x E memory; the model sums with the plan's index arrays instead).
         """
-        nodes = self.nodes_of_type(node_type)
-        index = {n: i for i, n in enumerate(nodes)}
-        edges = self.edges_of_type(edge_type)
-        s = np.zeros((len(nodes), len(edges)), dtype=np.float32)
-        for j, (a, b) in enumerate(edges):
-            for end in {a, b}:
-                if end in index:
-                    s[index[end], j] = 1.0
-        return s
+        self.edge_type(edge_type), self.node_type(node_type)  # raise on unknown names
+        return self.edge_plan.incidence(edge_type, node_type)
 
     def wiring(self) -> list[tuple[str, str]]:
         """(edge type, node type) pairs: edgeRNN E feeds nodeRNN V iff some node of type V touches an edge of E."""
-        pairs = []
-        for et in self.edge_types:
-            for t in self.node_types:
-                if t.name in et.node_types:
-                    pairs.append((et.name, t.name))
-        return pairs
+        return list(self.edge_plan.incident)
 
     def edge_types_of(self, node_type: str) -> tuple[str, ...]:
         """Edge types wired into node type ``node_type``'s nodeRNN, in edge-type order."""
@@ -306,57 +431,103 @@ class STGraph:
 
     def empty_masks(self) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
         """All-true node and edge masks."""
-        nm = {t: np.ones(len(self.nodes_of_type(t)), dtype=bool) for t in self.node_type_names}
-        em = {e.name: np.ones(len(self.edges_of_type(e.name)), dtype=bool) for e in self.edge_types}
+        plan = self.edge_plan
+        nm = {t: np.ones(plan.node_counts[t], dtype=bool) for t in self.node_type_names}
+        em = {e.name: np.ones(plan.edge_counts[e.name], dtype=bool) for e in self.edge_types}
         return nm, em
 
     def edge_mask_from_nodes(self, node_mask: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
-        """Edge masks implied by node masks: an edge is present iff both its ends are."""
-        present = {}
-        for t in self.node_type_names:
-            for n, m in zip(self.nodes_of_type(t), np.asarray(node_mask[t], dtype=bool)):
-                present[n] = bool(m)
-        return {
-            e.name: np.array([present[a] and present[b] for a, b in self.edges_of_type(e.name)], dtype=bool)
-            for e in self.edge_types
-        }
+        """Edge masks implied by node masks: an edge is present iff both its ends are.
 
-    def default_edge_features(
-        self, nodes: Mapping[str, np.ndarray], previous: Mapping[str, np.ndarray] | None = None
-    ) -> dict[str, np.ndarray]:
-        """Concatenation features for every edge type from node features.
-
-        ``nodes[type]`` is (..., N_type, F_type) (any leading shape, e.g. T or T, B). For temporal edges the previous
-        step's features are ``previous`` when given (the streaming case), else the array shifted by one along axis 0
-        with ``x(-1) = x(0)``. Raises when an edge type has a declared size other than the concatenation.
+        ``node_mask[type]`` is (..., N_type) (any leading shape, e.g. none or B); returns ``{edge type: (..., E)}``
+        bool, in one gather per edge type.
         """
-        index = {}
-        for t in self.node_type_names:
-            for i, n in enumerate(self.nodes_of_type(t)):
-                index[n] = (t, i)
+        masks = {t: np.asarray(node_mask[t], dtype=bool) for t in self.node_type_names}
+        for t, m in masks.items():
+            if m.ndim < 1 or m.shape[-1] != self.edge_plan.node_counts[t]:
+                raise STGraphError(
+                    f"edge_mask_from_nodes: node_mask[{t!r}] has shape {m.shape}; expected (..., "
+                    f"{self.edge_plan.node_counts[t]})"
+                )
         out = {}
         for et in self.edge_types:
-            default = sum(self.node_type(t).features for t in et.node_types)
+            first, second = self.edge_plan.ends[et.name]
+            ta, tb = et.node_types
+            out[et.name] = masks[ta][..., first] & masks[tb][..., second]
+        return out
+
+    def default_edge_features(
+        self,
+        nodes: Mapping[str, np.ndarray],
+        previous: Mapping[str, np.ndarray] | None = None,
+        out: Mapping[str, np.ndarray] | None = None,
+    ) -> dict[str, np.ndarray]:
+        """Concatenation features for every edge type from node features, one vectorised gather per edge end.
+
+        ``nodes[type]`` is (..., N_type, F_type) (any leading shape L, e.g. T or T, B, the same for every type).
+        For temporal edges the previous step's features are ``previous`` (shaped like ``nodes``) when given (the
+        streaming case), else the array shifted by one along axis 0 with ``x(-1) = x(0)``. Returns
+        ``{edge type: (*L, E, F_edge)}`` float32. With ``out`` (``{edge type: float32 array of that shape}``,
+        e.g. buffers preallocated once per env) the features are written into those arrays, which are returned;
+        no other array is allocated per edge type. Raises when an edge type has a declared size other than the
+        concatenation, or when a shape does not fit the graph.
+        """
+        plan = self.edge_plan
+        lead: tuple[int, ...] | None = None
+        for source, arrays in (("nodes", nodes), ("previous", previous)):
+            if arrays is None:
+                continue
+            for t in self.node_types:
+                shape = np.shape(arrays[t.name])
+                if len(shape) < 2 or shape[-2:] != (plan.node_counts[t.name], t.features):
+                    raise STGraphError(
+                        f"default_edge_features: {source}[{t.name!r}] has shape {shape}; expected "
+                        f"(..., {plan.node_counts[t.name]}, {t.features})"
+                    )
+                if lead is None:
+                    lead = shape[:-2]
+                elif shape[:-2] != lead:
+                    raise STGraphError(
+                        f"default_edge_features: {source}[{t.name!r}] has leading shape {shape[:-2]}, others {lead}"
+                    )
+        assert lead is not None
+        if previous is None and any(e.kind == "temporal" for e in self.edge_types) and not lead:
+            raise STGraphError("default_edge_features: temporal edges need a time axis (or `previous`)")
+        result: dict[str, np.ndarray] = {}
+        for et in self.edge_types:
+            ta, tb = et.node_types
+            fa = self.node_type(ta).features
+            default = fa + self.node_type(tb).features
             if et.features != default:
                 raise STGraphError(
                     f"edge type {et.name!r} declares {et.features} features, not the concatenation ({default}); "
                     "its features must come from the data source"
                 )
-            cols = []
-            for a, b in self.edges_of_type(et.name):
-                ta, ia = index[a]
-                tb, ib = index[b]
-                xb = nodes[tb][..., ib, :]
-                if et.kind == "spatial":
-                    xa = nodes[ta][..., ia, :]
-                elif previous is not None:
-                    xa = previous[ta][..., ia, :]
-                else:
-                    cur = nodes[ta][..., ia, :]
-                    xa = np.concatenate([cur[:1], cur[:-1]], axis=0)
-                cols.append(np.concatenate([xa, xb], axis=-1))
-            out[et.name] = np.stack(cols, axis=-2).astype(np.float32, copy=False)
-        return out
+            shape = lead + (plan.edge_counts[et.name], et.features)
+            if out is None:
+                dst = np.empty(shape, dtype=np.float32)
+            else:
+                if et.name not in out:
+                    raise STGraphError(f"default_edge_features: out has no array for edge type {et.name!r}")
+                dst = out[et.name]
+                if not isinstance(dst, np.ndarray) or dst.shape != shape or dst.dtype != np.float32:
+                    raise STGraphError(
+                        f"default_edge_features: out[{et.name!r}] must be a float32 array of shape {shape}, got "
+                        f"{getattr(dst, 'dtype', type(dst).__name__)} {np.shape(dst)}"
+                    )
+            first, second = plan.ends[et.name]
+            # indices are in range by construction (shapes checked above), so no bounds buffering ("clip")
+            np.take(nodes[tb], second, axis=-2, out=dst[..., fa:], mode="clip")
+            if et.kind == "spatial":
+                np.take(nodes[ta], first, axis=-2, out=dst[..., :fa], mode="clip")
+            elif previous is not None:
+                np.take(previous[ta], first, axis=-2, out=dst[..., :fa], mode="clip")
+            else:
+                src = np.asarray(nodes[ta])
+                np.take(src[:-1], first, axis=-2, out=dst[1:, ..., :fa], mode="clip")
+                np.take(src[:1], first, axis=-2, out=dst[:1, ..., :fa], mode="clip")
+            result[et.name] = dst
+        return result
 
     # ------------------------------------------------------------------ (de)serialisation
     def to_dict(self) -> dict[str, Any]:
@@ -451,10 +622,17 @@ class STGraph:
         return hash(json.dumps(self.to_dict(), sort_keys=True))
 
 
-def _pair(e: Sequence[str], field_name: str, i: int) -> tuple[str, str]:
-    if isinstance(e, (str, bytes)) or len(e) != 2:
+def _edge_list(edges: Iterable[Sequence[str]]) -> Sequence[Sequence[Any]]:
+    return edges if isinstance(edges, (list, tuple)) else list(edges)
+
+
+def _check_pair(e: Any, field_name: str, i: int) -> None:
+    try:
+        ok = not isinstance(e, (str, bytes)) and len(e) == 2
+    except TypeError:  # no len(): not a pair either
+        ok = False
+    if not ok:
         raise STGraphError(f"{field_name}[{i}]: expected a pair [A, B] of node names, got {e!r}")
-    return (str(e[0]), str(e[1]))
 
 
 @dataclass
@@ -486,7 +664,7 @@ class STSequence:
                 shape = (T, n) if t.is_classification else (T, n, t.output_size)
                 _expect(self.targets, t.name, shape, f"{source}: targets")
         for e in graph.edge_types:
-            m = len(graph.edges_of_type(e.name))
+            m = graph.num_edges(e.name)
             _expect(self.edges, e.name, (T, m, e.features), f"{source}: edges")
             _expect(self.edge_mask, e.name, (m,), f"{source}: edge_mask")
         return self
@@ -511,19 +689,83 @@ def _expect(d: Mapping[str, np.ndarray], key: str, shape: tuple[int, ...], where
         raise STGraphError(f"{where}[{key!r}]: expected shape {shape}, got {got}")
 
 
-def stack_sequences(seqs: Sequence[STSequence]) -> dict[str, dict[str, np.ndarray]]:
-    """Batch equal-length sequences: time-major arrays (T, B, ...) and masks (B, ...).
+BATCH_PARTS = ("nodes", "edges", "node_mask", "edge_mask", "targets", "time_mask")
 
-    Returns ``{"nodes", "edges", "node_mask", "edge_mask", "targets"}``, each a dict keyed by type name.
+
+def batch_sequences(seqs: Sequence[STSequence], pad: bool = True) -> dict[str, Any]:
+    """Batch st-graph sequences into the house batch layout, the one data shape every model and trainer reads.
+
+    The batch is time-major; B = ``len(seqs)``, T = the longest sequence's length, N_type / E_type the node and edge
+    counts of a type (padding slots included), F its feature size::
+
+        {
+          "nodes":     {node type: (T, B, N_type, F_type) float32},     zeros past a sequence's end
+          "edges":     {edge type: (T, B, E_type, F_edge) float32},     zeros past a sequence's end
+          "node_mask": {node type: (B, N_type) bool},                    False: a padded node slot
+          "edge_mask": {edge type: (B, E_type) bool},                    False: a padded edge (either end padded)
+          "targets":   {key: (T, B, N_type, out) float32 | (T, B, N_type) int64},
+          "time_mask": (T, B) bool,                                      True on a sequence's own steps
+        }
+
+    ``targets`` keys are those of the sequences (node-type names, plus task keys such as ``"human:next"``); past a
+    sequence's end integer targets (class labels) are -1, the house's "no label, never scored", and float targets
+    are 0. A slot is real at step t of sample b iff ``node_mask[type][b, n]`` and ``time_mask[t, b]``; masks are
+    per sample, not per step (a node absent at some steps carries zero features there). Losses
+    (:func:`srnn_models.train.masked_loss`) count exactly those entries; the models give padded nodes zero output
+    and no gradient. ``srnn_models.srnn.to_batch`` turns this dict into tensors, and an env observation is the
+    same layout without the T axis (``srnn_models.srnn.observation_to_batch``).
+
+    Args:
+        seqs: the sequences, all with the same node, edge and target keys and per-step shapes.
+        pad: False requires equal lengths (a ValueError otherwise) and gives an all-true ``time_mask``.
     """
     if not seqs:
-        raise ValueError("stack_sequences: no sequence given")
-    lengths = {s.length for s in seqs}
-    if len(lengths) != 1:
-        raise ValueError(f"stack_sequences: sequences have different lengths {sorted(lengths)}; slice them first")
-    out: dict[str, dict[str, np.ndarray]] = {}
-    for part in ("nodes", "edges", "targets"):
-        out[part] = {k: np.stack([getattr(s, part)[k] for s in seqs], axis=1) for k in getattr(seqs[0], part)}
-    for part in ("node_mask", "edge_mask"):
-        out[part] = {k: np.stack([getattr(s, part)[k] for s in seqs], axis=0) for k in getattr(seqs[0], part)}
-    return out
+        raise ValueError("batch_sequences: no sequence given")
+    lengths = np.array([s.length for s in seqs], dtype=np.int64)
+    if not pad and (lengths != lengths[0]).any():
+        raise ValueError(
+            f"batch_sequences(pad=False): sequences have different lengths {sorted(set(lengths.tolist()))}; "
+            "slice them first or pad"
+        )
+    T, B = int(lengths.max()), len(seqs)
+
+    def stack(part: str, key: str) -> np.ndarray:
+        arrays = []
+        for b, s in enumerate(seqs):
+            d = getattr(s, part)
+            if key not in d:
+                raise ValueError(f"batch_sequences: sequence {b} has no {part}[{key!r}] (sequence 0 has)")
+            arrays.append(np.asarray(d[key]))
+        first = arrays[0]
+        per_step = part in ("nodes", "edges", "targets")
+        dtype = np.float32 if part in ("nodes", "edges") else (bool if not per_step else first.dtype)
+        if per_step:
+            fill = -1 if np.issubdtype(dtype, np.integer) else 0
+            out = np.full((T, B) + first.shape[1:], fill, dtype=dtype)
+        else:
+            out = np.empty((B,) + first.shape, dtype=dtype)
+        for b, a in enumerate(arrays):
+            want = first.shape[1:] if per_step else first.shape
+            got = a.shape[1:] if per_step else a.shape
+            if got != want:
+                raise ValueError(
+                    f"batch_sequences: sequence {b} {part}[{key!r}] has {'per-step ' if per_step else ''}shape "
+                    f"{got}; sequence 0 has {want}"
+                )
+            if per_step:
+                out[: a.shape[0], b] = a
+            else:
+                out[b] = a
+        return out
+
+    batch: dict[str, Any] = {
+        part: {k: stack(part, k) for k in getattr(seqs[0], part)} for part in BATCH_PARTS if part != "time_mask"
+    }
+    batch["time_mask"] = np.arange(T)[:, None] < lengths[None, :]
+    return batch
+
+
+def stack_sequences(seqs: Sequence[STSequence]) -> dict[str, Any]:
+    """Batch equal-length sequences: :func:`batch_sequences` with ``pad=False`` (the same layout, all-true
+    ``time_mask``). Raises ValueError on different lengths."""
+    return batch_sequences(seqs, pad=False)

@@ -1,7 +1,8 @@
 """Baselines of the S-RNN paper's motion experiments, all behind the StructuralRNN interface.
 
-Every model here is a ``torch.nn.Module`` with ``forward(batch, state) -> (outputs, state)``, ``step(batch, state)``
-and ``reset_state(state, keep)`` like :class:`srnn_models.srnn.StructuralRNN`: it reads batches in the house data
+Every model here is a :class:`srnn_models.base.GraphModel` (``forward(batch, state) -> (outputs, state)``, and from
+the base ``step(batch, state)``, ``reset_state(state, keep)``, ``num_parameters()``), like
+:class:`srnn_models.srnn.StructuralRNN`: it reads batches in the house data
 shape (``{"nodes": {type: (T, B, N, F)}, "node_mask": {type: (B, N)}, ...}``) and emits per-node-type outputs
 ``{type: (T, B, N, out)}``, so :class:`srnn_models.predictor.ModelPredictor` plays any of them.
 
@@ -36,7 +37,8 @@ from torch import Tensor, nn
 
 from srnn_envs.stgraph import STGraph
 
-from .srnn import LayerStack, SRNNConfig, State, StructuralRNN, _parse_layers, _scale_state
+from .base import GraphModel, State
+from .srnn import LayerStack, SRNNConfig, StructuralRNN, _parse_layers
 
 __all__ = [
     "FrameRNNConfig",
@@ -95,16 +97,6 @@ def _split_frame(
     return out
 
 
-def _lift(batch: Mapping[str, Mapping[str, Tensor]]) -> dict[str, Any]:
-    """A step batch (B, N, F) -> a T = 1 sequence batch."""
-    return {
-        "nodes": {k: v[None] for k, v in batch["nodes"].items()},
-        "edges": {k: v[None] for k, v in batch.get("edges", {}).items()},
-        "node_mask": batch["node_mask"],
-        "edge_mask": batch.get("edge_mask", {}),
-    }
-
-
 # ---------------------------------------------------------------------------------------------------- FrameRNN
 @dataclass(frozen=True)
 class FrameRNNConfig:
@@ -159,7 +151,7 @@ class FrameRNNConfig:
         return cls(**kw)
 
 
-class FrameRNN(nn.Module):
+class FrameRNN(GraphModel):
     """A recurrent network over the whole frame (ERD, LSTM-3LR, residual GRU); see the module docstring.
 
     ``forward(batch, state=None) -> (outputs, state)``: outputs ``{type: (T, B, N, out)}``; ``state`` is one entry
@@ -184,9 +176,6 @@ class FrameRNN(nn.Module):
         self.dropout = nn.Dropout(self.config.dropout)
         self.head = nn.Linear(self.stack.output_size, self.output_size)
 
-    def num_parameters(self) -> int:
-        return sum(p.numel() for p in self.parameters())
-
     def forward(self, batch: Mapping[str, Mapping[str, Tensor]], state: State | None = None) -> tuple[dict[str, Tensor], State]:
         x = _concat_frame(batch, self.layout)  # [T, B, D_in]
         h, st = self.stack(x, None if state is None else state["frame"])  # [T, B, H]
@@ -195,25 +184,13 @@ class FrameRNN(nn.Module):
             y = y + x
         return _split_frame(y, batch, self.layout), {"frame": st}
 
-    def step(self, batch: Mapping[str, Mapping[str, Tensor]], state: State | None = None) -> tuple[dict[str, Tensor], State]:
-        """One time step: ``batch`` holds (B, N, F) node tensors (no T axis)."""
-        out, state = self.forward(_lift(batch), state)
-        return {k: v[0] for k, v in out.items()}, state
-
-    def reset_state(self, state: State | None, keep: Tensor) -> State | None:
-        """Zero the recurrent state of batch entries where ``keep`` (B,) is False."""
-        if state is None:
-            return None
-        m = keep.to(torch.float32)[None, :, None]
-        return {k: [_scale_state(s, m) for s in layers] for k, layers in state.items()}
-
 
 # ---------------------------------------------------------------------------------------------------- zero velocity
-class ZeroVelocity(nn.Module):
+class ZeroVelocity(GraphModel):
     """The zero-velocity baseline: the prediction of the next frame is the current (last seen) frame.
 
     No parameters are learnt. It keeps one zero-size parameter only so that code asking a model for its device
-    (``next(model.parameters()).device``) works; ``num_parameters()`` is 0.
+    (``next(model.parameters()).device``) works; ``num_parameters()`` is 0. Its state is always ``{}``.
     """
 
     def __init__(self, graph: STGraph) -> None:
@@ -225,9 +202,6 @@ class ZeroVelocity(nn.Module):
                 raise ValueError(f"zero-velocity needs output size == feature size for node type {name!r} ({o} != {f})")
         self._device_anchor = nn.Parameter(torch.zeros(0), requires_grad=False)
 
-    def num_parameters(self) -> int:
-        return 0
-
     def forward(self, batch: Mapping[str, Mapping[str, Tensor]], state: State | None = None) -> tuple[dict[str, Tensor], State]:
         out = {}
         for name, _, _, o in self.layout:
@@ -236,13 +210,6 @@ class ZeroVelocity(nn.Module):
             x = batch["nodes"][name]  # [T, B, N, F]
             out[name] = x * batch["node_mask"][name].to(x.dtype)[None, :, :, None]
         return out, {}
-
-    def step(self, batch: Mapping[str, Mapping[str, Tensor]], state: State | None = None) -> tuple[dict[str, Tensor], State]:
-        out, state = self.forward(_lift(batch), state)
-        return {k: v[0] for k, v in out.items()}, state
-
-    def reset_state(self, state: State | None, keep: Tensor) -> State | None:
-        return state
 
 
 # ---------------------------------------------------------------------------------------------------- registry

@@ -17,7 +17,7 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
-from srnn_envs.stgraph import STGraph, STGraphError
+from srnn_envs.stgraph import STGraph, STGraphError, STSequence, batch_sequences
 
 __all__ = ["EdgeFeatureBuilder", "MotionWindows", "closed_loop_loss", "forecast"]
 
@@ -26,17 +26,14 @@ class EdgeFeatureBuilder:
     """The torch counterpart of :meth:`STGraph.default_edge_features` (concatenation features), differentiable.
 
     ``builder(nodes, previous=None)``: ``nodes[type]`` is (T, B, N, F) (or any leading shape with the node axis
-    second to last); temporal edges use ``previous`` (the previous step's features, shaped like ``nodes``) when given, else ``nodes`` shifted by one step along axis 0 with x(-1) = x(0).
-    Returns ``{edge type: (T, B, E, F_edge)}``.
+    second to last); temporal edges use ``previous`` (the previous step's features, shaped like ``nodes``) when
+    given, else ``nodes`` shifted by one step along axis 0 with x(-1) = x(0). Returns
+    ``{edge type: (T, B, E, F_edge)}``, one gather per edge end from the graph's :class:`EdgePlan` index arrays.
     """
 
     def __init__(self, graph: STGraph) -> None:
         self.graph = graph
-        index: dict[str, tuple[str, int]] = {}
-        for t in graph.node_type_names:
-            for i, n in enumerate(graph.nodes_of_type(t)):
-                index[n] = (t, i)
-        self.plan: list[tuple[str, str, list[tuple[str, int, str, int]]]] = []
+        self.plan: list[tuple[str, str, str, str, Tensor, Tensor]] = []
         for et in graph.edge_types:
             default = sum(graph.node_type(t).features for t in et.node_types)
             if et.features != default:
@@ -44,26 +41,19 @@ class EdgeFeatureBuilder:
                     f"edge type {et.name!r} declares {et.features} features, not the concatenation ({default}); "
                     "edge features of predicted frames can only be built for concatenation edges"
                 )
-            ends = []
-            for a, b in graph.edges_of_type(et.name):
-                ends.append(index[a] + index[b])
-            self.plan.append((et.name, et.kind, ends))
+            first, second = graph.edge_plan.ends[et.name]
+            ta, tb = et.node_types
+            self.plan.append((et.name, et.kind, ta, tb, torch.from_numpy(first.copy()), torch.from_numpy(second.copy())))
 
     def __call__(self, nodes: Mapping[str, Tensor], previous: Mapping[str, Tensor] | None = None) -> dict[str, Tensor]:
         out: dict[str, Tensor] = {}
-        for name, kind, ends in self.plan:
-            cols = []
-            for ta, ia, tb, ib in ends:
-                xb = nodes[tb][..., ib, :]
-                if kind == "spatial":
-                    xa = nodes[ta][..., ia, :]
-                elif previous is not None:
-                    xa = previous[ta][..., ia, :]
-                else:
-                    cur = nodes[ta][..., ia, :]
-                    xa = torch.cat([cur[:1], cur[:-1]], dim=0)
-                cols.append(torch.cat([xa, xb], dim=-1))
-            out[name] = torch.stack(cols, dim=-2)
+        for name, kind, ta, tb, first, second in self.plan:
+            xb = nodes[tb].index_select(-2, second.to(nodes[tb].device))  # [..., E, F_b]
+            src = nodes[ta] if kind == "spatial" or previous is None else previous[ta]
+            xa = src.index_select(-2, first.to(src.device))  # [..., E, F_a]
+            if kind == "temporal" and previous is None:
+                xa = torch.cat([xa[:1], xa[:-1]], dim=0)
+            out[name] = torch.cat([xa, xb], dim=-1)
         return out
 
 
@@ -114,28 +104,26 @@ class MotionWindows:
         self.weights = counts / counts.sum()
         self._nm, self._em = graph.empty_masks()
 
-    def __call__(self, rng: np.random.Generator, noise_std: float = 0.0) -> dict[str, dict[str, np.ndarray]]:
+    def __call__(self, rng: np.random.Generator, noise_std: float = 0.0) -> dict[str, Any]:
+        """A batch in the house layout (:func:`srnn_envs.stgraph.batch_sequences`): T = ``length``, B = ``batch_size``."""
         L, B = self.length, self.batch_size
         seq_idx = rng.choice(len(self.sequences), size=B, p=self.weights)
-        windows = {t: np.empty((L + 1, B) + self.sequences[0][t].shape[1:], np.float32) for t in self.graph.node_type_names}
-        for b, i in enumerate(seq_idx):
+        windows = []
+        for i in seq_idx:
             s = self.sequences[i]
             T = next(iter(s.values())).shape[0]
             start = int(rng.integers(0, T - L))
-            for t in windows:
-                windows[t][:, b] = s[t][start : start + L + 1]
-        nodes = {t: w[:L].copy() for t, w in windows.items()}
+            # edges are built after batching, from the noisy inputs
+            windows.append(STSequence(
+                {t: x[start : start + L] for t, x in s.items()}, {}, self._nm, self._em,
+                {t: x[start + 1 : start + L + 1] for t, x in s.items() if self.graph.node_type(t).output_size},
+            ))
+        batch = batch_sequences(windows, pad=False)
         if noise_std > 0:
-            for t in nodes:
-                nodes[t] += rng.normal(0.0, noise_std, size=nodes[t].shape).astype(np.float32)
-        targets = {t: w[1:].copy() for t, w in windows.items() if self.graph.node_type(t).output_size}
-        return {
-            "nodes": nodes,
-            "edges": self.graph.default_edge_features(nodes),
-            "node_mask": {k: np.repeat(v[None], B, axis=0) for k, v in self._nm.items()},
-            "edge_mask": {k: np.repeat(v[None], B, axis=0) for k, v in self._em.items()},
-            "targets": targets,
-        }
+            for t, x in batch["nodes"].items():
+                x += rng.normal(0.0, noise_std, size=x.shape).astype(np.float32)
+        batch["edges"] = self.graph.default_edge_features(batch["nodes"])
+        return batch
 
 
 def _frame_loss(graph: STGraph, outputs: Mapping[str, Tensor], targets: Mapping[str, Tensor], node_mask: Mapping[str, Tensor]) -> tuple[Tensor, dict[str, float]]:
@@ -178,7 +166,9 @@ def forecast(
         raise ValueError(f"forecast: steps must be >= 1, got {steps}")
     g = model.graph
     builder = builder or EdgeFeatureBuilder(g)
-    edge_mask = {e.name: _edge_mask(g, node_mask, e.name) for e in g.edge_types}
+    dev = next(iter(node_mask.values())).device
+    edge_mask = {k: torch.as_tensor(v, device=dev)
+                 for k, v in g.edge_mask_from_nodes({t: m.detach().cpu().numpy() for t, m in node_mask.items()}).items()}
     seed_batch = {"nodes": dict(seed_nodes), "edges": builder(seed_nodes), "node_mask": node_mask, "edge_mask": edge_mask}
     seed_out, state = model(seed_batch, state)
     preds = [{t: v[-1] for t, v in seed_out.items()}]  # [B, N, F] each
@@ -192,20 +182,6 @@ def forecast(
         previous = cur
     predictions = {t: torch.stack([p[t] for p in preds], dim=0) for t in preds[0]}
     return seed_out, predictions, state
-
-
-def _edge_mask(graph: STGraph, node_mask: Mapping[str, Tensor], edge_type: str) -> Tensor:
-    # an edge is present iff both ends are: (B, E)
-    index = {}
-    for t in graph.node_type_names:
-        for i, n in enumerate(graph.nodes_of_type(t)):
-            index[n] = (t, i)
-    cols = []
-    for a, b in graph.edges_of_type(edge_type):
-        ta, ia = index[a]
-        tb, ib = index[b]
-        cols.append(node_mask[ta][:, ia].bool() & node_mask[tb][:, ib].bool())
-    return torch.stack(cols, dim=1)
 
 
 def closed_loop_loss(graph: STGraph, seed: int, seed_weight: float = 0.0):

@@ -2,12 +2,13 @@
 
 :class:`StructuralRNN` is built from an :class:`~srnn_models.architecture.Architecture`: one edgeRNN per semantic
 edge type, one nodeRNN per semantic node type, wired as a bipartite graph. For node v and edge type E the edgeRNN
-input is the sum of the features of v's incident edges of type E (the paper's s^T F, an incidence-matrix product);
-the nodeRNN reads the concatenation of v's features and the outputs of its edgeRNNs. All nodes of one type, over the
+input is the sum of the features of v's incident edges of type E (the paper's s^T F, computed as an index-based
+scatter-add over the graph's :class:`~srnn_envs.stgraph.EdgePlan`, so memory is linear in the edge count: no dense
+node-by-edge matrix); the nodeRNN reads the concatenation of v's features and the outputs of its edgeRNNs. All nodes of one type, over the
 whole batch, go through their nodeRNN in one call; all (node, edge type) pairs of one edgeRNN likewise. Padded
 nodes and edges (mask 0) contribute nothing and receive no gradient.
 
-Batches are dicts in the house data shape (time-major):
+Batches are dicts in the house batch layout (time-major, documented in :func:`srnn_envs.stgraph.batch_sequences`):
 ``{"nodes": {type: (T, B, N, F)}, "edges": {etype: (T, B, E, F)}, "node_mask": {type: (B, N)},
 "edge_mask": {etype: (B, E)}}``; outputs are ``{type: (T, B, N, out)}`` (logits for classification types).
 """
@@ -25,10 +26,9 @@ from torch import Tensor, nn
 from srnn_envs.stgraph import STGraph, obs_key
 
 from .architecture import Architecture
+from .base import GraphModel, State, _scale_state  # noqa: F401  (State, _scale_state: re-exported for old imports)
 
 __all__ = ["SRNNConfig", "LayerStack", "StructuralRNN", "to_batch", "observation_to_batch", "State"]
-
-State = dict[str, list]
 
 _LAYER = re.compile(r"^(fc|lstm|gru|rnn):(\d+)$")
 
@@ -165,19 +165,25 @@ class LayerStack(nn.Module):
         return h, new_state
 
 
-def _scale_state(state: Any, m: Tensor) -> Any:
-    if state is None:
-        return None
-    if isinstance(state, Tensor):
-        return state * m.to(state.dtype)
-    return type(state)(_scale_state(s, m) for s in state)
+def incident_sum(feat: Tensor, edge_index: Tensor, node_index: Tensor, num_nodes: int) -> Tensor:
+    """The paper's s^T F as a scatter-add: ``out[t, b, n] = sum of feat[t, b, j]`` over the (j, n) pairs of
+    ``edge_index`` / ``node_index`` (P,) (an :attr:`srnn_envs.stgraph.EdgePlan.incident` entry).
+
+    feat: [T, B, E, F] -> [T, B, num_nodes, F]. Memory is O(T B (E + P + N) F); a node with no incident edge gets 0.
+    """
+    T, B, E, F = feat.shape
+    # node-major rows make index_add_ add contiguous (T*B*F) slices, its fast path on CPU
+    rows = feat.permute(2, 0, 1, 3).reshape(E, T * B * F)
+    out = rows.new_zeros(num_nodes, T * B * F).index_add_(0, node_index, rows.index_select(0, edge_index))
+    return out.reshape(num_nodes, T, B, F).permute(1, 2, 0, 3)
 
 
-class StructuralRNN(nn.Module):
+class StructuralRNN(GraphModel):
     """S-RNN from an st-graph. Build with :meth:`from_stgraph`.
 
     ``forward(batch, state=None) -> (outputs, state)`` runs a whole (T, B, ...) sequence; ``step(obs_batch, state)``
-    runs one time step (T = 1) with explicit state, for env loops. Both give the same outputs on the same input.
+    (from :class:`~srnn_models.base.GraphModel`) runs one time step (T = 1) with explicit state, for env loops.
+    Both give the same outputs on the same input.
     """
 
     def __init__(self, architecture: Architecture, config: SRNNConfig | None = None) -> None:
@@ -193,10 +199,14 @@ class StructuralRNN(nn.Module):
         for name in cfg.node_overrides:
             if name not in node_names:
                 raise KeyError(f"node_overrides names unknown nodeRNN {name!r}; nodeRNNs: {sorted(node_names)}")
-        # incidence matrices s (N_V, E_E) for every wired pair, as buffers
+        # the non-zeros of s for every wired pair: (edge index, node index) pairs from the graph's edge plan, as
+        # buffers (they follow .to(device)); not persistent, so checkpoints hold only the parameters
         self._wired = list(architecture.wiring)
+        plan = g.edge_plan
         for e, v in self._wired:
-            self.register_buffer(self._inc_name(e, v), torch.from_numpy(g.incidence(e, v)), persistent=False)
+            edge_idx, node_idx = plan.incident[(e, v)]
+            self.register_buffer(self._inc_name(e, v, "edge"), torch.from_numpy(edge_idx.copy()), persistent=False)
+            self.register_buffer(self._inc_name(e, v, "node"), torch.from_numpy(node_idx.copy()), persistent=False)
         self.edge_rnns = nn.ModuleDict()
         edge_out: dict[str, int] = {}
         for spec in architecture.edge_rnns:
@@ -229,15 +239,12 @@ class StructuralRNN(nn.Module):
         return name.replace("/", "__").replace(".", "_").replace("-", "_to_")
 
     @staticmethod
-    def _inc_name(e: str, v: str) -> str:
-        return "inc__" + StructuralRNN._key(e) + "__" + StructuralRNN._key(v)
+    def _inc_name(e: str, v: str, part: str) -> str:
+        return f"inc_{part}__" + StructuralRNN._key(e) + "__" + StructuralRNN._key(v)
 
     @classmethod
     def from_stgraph(cls, graph: STGraph, sizes: SRNNConfig | None = None) -> "StructuralRNN":
         return cls(Architecture.from_stgraph(graph), sizes)
-
-    def num_parameters(self) -> int:
-        return sum(p.numel() for p in self.parameters())
 
     # ------------------------------------------------------------------ forward
     def forward(self, batch: Mapping[str, Mapping[str, Tensor]], state: State | None = None) -> tuple[dict[str, Tensor], State]:
@@ -247,11 +254,15 @@ class StructuralRNN(nn.Module):
         T, B = next(iter(nodes.values())).shape[:2]
         new_state: State = {}
         # 1) edgeRNN inputs: for each wired (E, V), the sum of v's incident edges of type E
+        masked: dict[str, Tensor] = {}
         summed: dict[tuple[str, str], Tensor] = {}
         for e, v in self._wired:
-            feat = batch["edges"][e] * batch["edge_mask"][e].to(nodes[v].dtype)[None, :, :, None]  # [T, B, E, F]
-            s = getattr(self, self._inc_name(e, v))  # [N, E]
-            summed[(e, v)] = torch.einsum("nj,tbjf->tbnf", s, feat)  # [T, B, N, F]
+            if e not in masked:  # padded edges contribute nothing and get no gradient
+                x = batch["edges"][e]
+                masked[e] = x * batch["edge_mask"][e].to(x.dtype)[None, :, :, None]  # [T, B, E, F]
+            edge_idx = getattr(self, self._inc_name(e, v, "edge"))  # [P]
+            node_idx = getattr(self, self._inc_name(e, v, "node"))  # [P]
+            summed[(e, v)] = incident_sum(masked[e], edge_idx, node_idx, nodes[v].shape[2])  # [T, B, N, F]
         # 2) every edgeRNN once, over all (node, batch) pairs of all node types it feeds
         edge_outputs: dict[tuple[str, str], Tensor] = {}
         for spec in self.architecture.edge_rnns:
@@ -286,37 +297,22 @@ class StructuralRNN(nn.Module):
             outputs[v] = out * node_mask[v][None, :, :, None]  # padded nodes: zero output, no gradient
         return outputs, new_state
 
-    def reset_state(self, state: State | None, keep: Tensor) -> State | None:
-        """Zero the recurrent state of batch entries where ``keep`` (B,) is False (a vector-env slot reset)."""
-        if state is None:
-            return None
-        keep = keep.to(torch.float32)
-        out: State = {}
-        for key, layers in state.items():
-            kind, name = key.split(":", 1)
-            fed = self.architecture.node_types_fed_by(name) if kind == "edge" else (name,)
-            # the M axis of a stack's state is [B*N_v for v in fed], batch-major within each node type
-            parts = [keep.repeat_interleave(len(self.graph.nodes_of_type(v))) for v in fed]
-            m = torch.cat(parts)[None, :, None]
-            out[key] = [_scale_state(s, m) for s in layers]
-        return out
-
-    def step(self, batch: Mapping[str, Mapping[str, Tensor]], state: State | None = None) -> tuple[dict[str, Tensor], State]:
-        """One time step: ``batch`` holds (B, N, F) node and (B, E, F) edge tensors (no T axis)."""
-        lifted = {
-            "nodes": {k: v[None] for k, v in batch["nodes"].items()},
-            "edges": {k: v[None] for k, v in batch["edges"].items()},
-            "node_mask": batch["node_mask"],
-            "edge_mask": batch["edge_mask"],
-        }
-        out, state = self.forward(lifted, state)
-        return {k: v[0] for k, v in out.items()}, state
+    def state_rows(self, key: str, keep: Tensor) -> Tensor:
+        # the M axis of a stack's state is [B*N_v for v in fed], batch-major within each node type
+        kind, name = key.split(":", 1)
+        fed = self.architecture.node_types_fed_by(name) if kind == "edge" else (name,)
+        return torch.cat([keep.repeat_interleave(len(self.graph.nodes_of_type(v))) for v in fed])
 
 
-def to_batch(arrays: Mapping[str, Mapping[str, Any]], device: torch.device | str | None = None) -> dict[str, dict[str, Tensor]]:
-    """numpy data-shape dicts (from :func:`srnn_envs.stgraph.stack_sequences`) -> tensors."""
-    out: dict[str, dict[str, Tensor]] = {}
+def to_batch(arrays: Mapping[str, Any], device: torch.device | str | None = None) -> dict[str, Any]:
+    """A numpy batch (from :func:`srnn_envs.stgraph.batch_sequences`) -> the same dict of tensors: masks and
+    ``time_mask`` bool, float arrays float32, integer targets as they are."""
+    out: dict[str, Any] = {}
     for part, d in arrays.items():
+        if part == "time_mask":
+            t = torch.as_tensor(d if isinstance(d, Tensor) else np.asarray(d)).bool()
+            out[part] = t.to(device) if device is not None else t
+            continue
         conv = {}
         for k, v in d.items():
             t = torch.as_tensor(np.asarray(v))

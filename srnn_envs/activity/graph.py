@@ -26,11 +26,11 @@ Padded object slots have targets -1 as well as mask 0.
 
 from __future__ import annotations
 
-from typing import Sequence
+from typing import Any, Sequence
 
 import numpy as np
 
-from ..stgraph import NodeType, STGraph, STSequence
+from ..stgraph import NodeType, STGraph, STSequence, batch_sequences
 from .loader import AFFORDANCES, FEATURE_SIZES, SUB_ACTIVITIES, Video
 
 __all__ = ["MODES", "NEXT_SUFFIX", "activity_graph", "video_to_sequence", "next_labels", "pad_batch"]
@@ -117,29 +117,7 @@ def video_to_sequence(video: Video, graph: STGraph, mode: str = "detection") -> 
     )
 
 
-def pad_batch(seqs: Sequence[STSequence]) -> dict[str, dict[str, np.ndarray] | np.ndarray]:
-    """Batch sequences of different lengths in the house data shape, padded to the longest.
-
-    Time-major (T_max, B, ...) node and edge arrays (zeros past a sequence's end), (B, ...) masks, targets padded
-    with -1 (never scored) and ``time_mask`` (T_max, B) true on the valid steps.
-    """
-    if not seqs:
-        raise ValueError("pad_batch: no sequence given")
-    T = max(s.length for s in seqs)
-    B = len(seqs)
-
-    def stack(arrays: list[np.ndarray], fill: float) -> np.ndarray:
-        out = np.full((T, B) + arrays[0].shape[1:], fill, dtype=arrays[0].dtype)
-        for b, a in enumerate(arrays):
-            out[: a.shape[0], b] = a
-        return out
-
-    batch: dict[str, dict[str, np.ndarray] | np.ndarray] = {
-        "nodes": {k: stack([s.nodes[k] for s in seqs], 0.0) for k in seqs[0].nodes},
-        "edges": {k: stack([s.edges[k] for s in seqs], 0.0) for k in seqs[0].edges},
-        "targets": {k: stack([s.targets[k] for s in seqs], -1) for k in seqs[0].targets},
-        "node_mask": {k: np.stack([s.node_mask[k] for s in seqs]) for k in seqs[0].node_mask},
-        "edge_mask": {k: np.stack([s.edge_mask[k] for s in seqs]) for k in seqs[0].edge_mask},
-    }
-    batch["time_mask"] = np.arange(T)[:, None] < np.array([s.length for s in seqs])[None, :]
-    return batch
+def pad_batch(seqs: Sequence[STSequence]) -> dict[str, Any]:
+    """Videos of different lengths padded to the longest: :func:`srnn_envs.stgraph.batch_sequences` (the house
+    batch layout, with ``time_mask``; label targets past a video's end are -1). Kept for callers of this name."""
+    return batch_sequences(seqs, pad=True)
