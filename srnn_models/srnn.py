@@ -4,9 +4,9 @@
 edge type, one nodeRNN per semantic node type, wired as a bipartite graph. For node v and edge type E the edgeRNN
 input is the sum of the features of v's incident edges of type E (the paper's s^T F, computed as an index-based
 scatter-add over the graph's :class:`~srnn_envs.stgraph.EdgePlan`, so memory is linear in the edge count: no dense
-node-by-edge matrix); the nodeRNN reads the concatenation of v's features and the outputs of its edgeRNNs. All nodes of one type, over the
-whole batch, go through their nodeRNN in one call; all (node, edge type) pairs of one edgeRNN likewise. Padded
-nodes and edges (mask 0) contribute nothing and receive no gradient.
+node-by-edge matrix); the nodeRNN reads the concatenation of v's features and the outputs of its edgeRNNs. All
+nodes of one type, over the whole batch, go through their nodeRNN in one call; all (node, edge type) pairs of one
+edgeRNN likewise. Padded nodes and edges (mask 0) contribute nothing and receive no gradient.
 
 Batches are dicts in the house batch layout (time-major, documented in :func:`srnn_envs.stgraph.batch_sequences`):
 ``{"nodes": {type: (T, B, N, F)}, "edges": {etype: (T, B, E, F)}, "node_mask": {type: (B, N)},

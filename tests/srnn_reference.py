@@ -3,8 +3,8 @@
 It reuses the parameter modules of a vectorised :class:`srnn_models.srnn.StructuralRNN` (its edgeRNN, nodeRNN and
 output-head modules), so with the same parameters the two must agree. Nothing here is vectorised over nodes: for
 every node v and every edge type E wired into v's nodeRNN, the edges of type E touching v are summed one by one
-(no incidence matrix), the edgeRNN runs on that node alone (over the batch), and the nodeRNN runs on that node
-alone. The test suite (``tests/test_srnn.py``) checks the vectorised model against it, and
+(no incidence matrix, no scatter over the edge plan), the edgeRNN runs on that node alone (over the batch), and the
+nodeRNN runs on that node alone. The test suite (``tests/test_srnn.py``) checks the vectorised model against it, and
 ``benchmarks/forward_throughput.py`` times it.
 """
 
@@ -117,13 +117,10 @@ def random_batch(
         n = len(graph.nodes_of_type(t.name))
         x = rng.normal(size=(T, B, n, t.features)).astype(np.float32)
         nodes[t.name] = x * node_mask[t.name][None, :, :, None]
-    edge_mask = {e.name: np.zeros((B, len(graph.edges_of_type(e.name))), dtype=bool) for e in graph.edge_types}
-    for b in range(B):
-        for k, m in graph.edge_mask_from_nodes({t: node_mask[t][b] for t in node_mask}).items():
-            edge_mask[k][b] = m
+    edge_mask = graph.edge_mask_from_nodes(node_mask)  # (B, E) per edge type
     edges = {}
     for e in graph.edge_types:
-        x = rng.normal(size=(T, B, len(graph.edges_of_type(e.name)), e.features)).astype(np.float32)
+        x = rng.normal(size=(T, B, graph.num_edges(e.name), e.features)).astype(np.float32)
         edges[e.name] = x * edge_mask[e.name][None, :, :, None]
     arrays = {"nodes": nodes, "edges": edges, "node_mask": node_mask, "edge_mask": edge_mask}
     return {part: {k: torch.as_tensor(v) for k, v in d.items()} for part, d in arrays.items()}

@@ -232,3 +232,25 @@ def test_bad_names_and_specs_raise() -> None:
 def test_windows_reject_short_sequences() -> None:
     with pytest.raises(ValueError, match="needs 11"):
         MotionWindows(GRAPH, smooth_sequences(1, 10, 0), length=10, batch_size=2)
+
+
+def test_every_predictor_shares_the_graph_model_base() -> None:
+    from srnn_models.base import GraphModel
+
+    batch = batch_from(smooth_sequences(2, 10, 3), 4)
+    for name in MODEL_NAMES:
+        torch.manual_seed(0)
+        model = build_model(name, GRAPH, size="tiny").eval()
+        assert isinstance(model, GraphModel), name
+        assert model.num_parameters() == sum(p.numel() for p in model.parameters())
+        assert model.reset_state(None, torch.tensor([True, False])) is None
+        with torch.no_grad():
+            _, state = model(batch)
+        cleared = model.reset_state(state, torch.tensor([True, False]))
+        assert set(cleared) == set(state), name
+        for key, layers in cleared.items():
+            for s in layers:
+                for x in (s if isinstance(s, tuple) else (s,)):
+                    if x is not None:
+                        rows = model.state_rows(key, torch.tensor([1.0, 0.0]))
+                        assert x.shape[1] == rows.shape[0] and torch.all(x[:, rows == 0] == 0), (name, key)
