@@ -146,15 +146,18 @@ class EdgePlan:
         ends: ``{edge type: (first, second)}``, two (E_type,) int64 arrays: edge j of the type joins node
             ``first[j]`` of node type ``node_types[0]`` and node ``second[j]`` of ``node_types[1]`` (indices into
             :meth:`STGraph.nodes_of_type`), ends in feature-layout order, edges in declaration order.
-        incident: ``{(edge type, node type): (edge_index, node_index)}`` for every wired pair, two (P,) int64
-            arrays: one entry per (edge, end node) incidence, i.e. the non-zeros of s, sorted by node index
-            (stably, so a node's edges keep their order). A temporal self edge (v, v) appears once.
+        incident: ``{(edge type, node type): blocks}`` for every wired pair: the non-zeros of s as one block
+            ``(edge_index, node_index)`` per end of the edge type that is of the node type (one block, or two for
+            an edge type within one node type): edge ``edge_index[k]`` touches node ``node_index[k]``. The first
+            end's block has ``edge_index`` None, meaning every edge in order (``node_index`` is then ``first``), so
+            a scatter needs no gather for it; the second end's block is None too unless some edges are temporal
+            self edges (v, v), which count once and are left out of it.
     """
 
     node_counts: Mapping[str, int]
     edge_counts: Mapping[str, int]
     ends: Mapping[str, tuple[np.ndarray, np.ndarray]]
-    incident: Mapping[tuple[str, str], tuple[np.ndarray, np.ndarray]]
+    incident: Mapping[tuple[str, str], tuple[tuple[np.ndarray | None, np.ndarray], ...]]
 
     @classmethod
     def build(
@@ -168,19 +171,17 @@ class EdgePlan:
         for e, v in wiring:
             first, second = ends[e]
             ta, tb = edge_types[e].node_types
-            E = first.shape[0]
-            edge_idx, node_idx = [], []
+            blocks: list[tuple[np.ndarray | None, np.ndarray]] = []
             if ta == v:
-                edge_idx.append(np.arange(E))
-                node_idx.append(first)
+                blocks.append((None, _frozen(first)))
             if tb == v:
                 # both ends of a same-type edge count, but a self edge (v, v) counts once
-                keep = np.flatnonzero(first != second) if ta == v else np.arange(E)
-                edge_idx.append(keep)
-                node_idx.append(second[keep])
-            ei, ni = np.concatenate(edge_idx), np.concatenate(node_idx)
-            order = np.argsort(ni, kind="stable")
-            incident[(e, v)] = (_frozen(ei[order]), _frozen(ni[order]))
+                own = first != second if ta == v else np.ones(first.shape, dtype=bool)
+                if own.all():
+                    blocks.append((None, _frozen(second)))
+                elif own.any():
+                    blocks.append((_frozen(np.flatnonzero(own)), _frozen(second[own])))
+            incident[(e, v)] = tuple(blocks)
         return cls(
             dict(node_counts),
             {e: int(f.shape[0]) for e, (f, _) in ends.items()},
@@ -191,11 +192,10 @@ class EdgePlan:
     def incidence(self, edge_type: str, node_type: str) -> np.ndarray:
         """Dense (N_node_type, E_edge_type) 0/1 float32 s of a wired pair, built on demand (for display and tests;
         N x E memory, so never on a hot path)."""
-        if (edge_type, node_type) not in self.incident:
-            return np.zeros((self.node_counts[node_type], self.edge_counts[edge_type]), dtype=np.float32)
-        ei, ni = self.incident[(edge_type, node_type)]
         s = np.zeros((self.node_counts[node_type], self.edge_counts[edge_type]), dtype=np.float32)
-        s[ni, ei] = 1.0
+        # an unwired pair (no node of the type touches the edges) has no blocks: all zeros
+        for ei, ni in self.incident.get((edge_type, node_type), ()):
+            s[ni, np.arange(s.shape[1]) if ei is None else ei] = 1.0
         return s
 
 
@@ -245,14 +245,13 @@ class STGraph:
             for i, e in enumerate(edges):
                 _check_pair(e, field_name, i)
         self._validate_nodes()
-        index = {"spatial_edges": self._edge_index(raw["spatial_edges"], "spatial_edges"),
-                 "temporal_edges": self._edge_index(raw["temporal_edges"], "temporal_edges")}
+        node_index = {name: i for i, (name, _) in enumerate(self.nodes)}
+        index = {k: self._edge_index(edges, k, node_index) for k, edges in raw.items()}
         # the stored pairs reuse the node-name strings, so the caller's (e.g. a parsed JSON file's) can be freed
         names = [n for n, _ in self.nodes]
         for field_name, idx in index.items():
             pairs = tuple(zip([names[i] for i in idx[:, 0].tolist()], [names[i] for i in idx[:, 1].tolist()]))
             object.__setattr__(self, field_name, pairs)
-        del raw
         self._derive(index["spatial_edges"], index["temporal_edges"])
 
     # ------------------------------------------------------------------ validation and derived tables
@@ -278,9 +277,8 @@ class STGraph:
                 )
             seen_nodes.add(name)
 
-    def _edge_index(self, edges: Sequence[Sequence[Any]], field_name: str) -> np.ndarray:
+    def _edge_index(self, edges: Sequence[Sequence[Any]], field_name: str, node_index: Mapping[str, int]) -> np.ndarray:
         """(E, 2) int64 node indices (into ``self.nodes``) of validated edges; raises on the first bad edge."""
-        node_index = {name: i for i, (name, _) in enumerate(self.nodes)}
         E = len(edges)
         idx = np.empty((E, 2), dtype=np.int64)
         for k in (0, 1):

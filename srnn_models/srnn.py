@@ -165,17 +165,31 @@ class LayerStack(nn.Module):
         return h, new_state
 
 
-def incident_sum(feat: Tensor, edge_index: Tensor, node_index: Tensor, num_nodes: int) -> Tensor:
-    """The paper's s^T F as a scatter-add: ``out[t, b, n] = sum of feat[t, b, j]`` over the (j, n) pairs of
-    ``edge_index`` / ``node_index`` (P,) (an :attr:`srnn_envs.stgraph.EdgePlan.incident` entry).
+def edge_rows(edges: Tensor, mask: Tensor) -> Tensor:
+    """Masked edge features, edge-major: edges [T, B, E, F], mask [B, E] -> rows [E, T, B, F] (one copy).
 
-    feat: [T, B, E, F] -> [T, B, num_nodes, F]. Memory is O(T B (E + P + N) F); a node with no incident edge gets 0.
+    Padded edges (mask 0) become zeros, so they add nothing to any sum and receive no gradient. Edge-major rows
+    let :func:`incident_sum` add whole contiguous (T*B*F) rows, index_add_'s fast path.
     """
-    T, B, E, F = feat.shape
-    # node-major rows make index_add_ add contiguous (T*B*F) slices, its fast path on CPU
-    rows = feat.permute(2, 0, 1, 3).reshape(E, T * B * F)
-    out = rows.new_zeros(num_nodes, T * B * F).index_add_(0, node_index, rows.index_select(0, edge_index))
-    return out.reshape(num_nodes, T, B, F).permute(1, 2, 0, 3)
+    m = mask.t().to(edges.dtype)[:, None, :, None]  # [E, 1, B, 1]
+    xp = edges.permute(2, 0, 1, 3)
+    rows = xp.contiguous()
+    # in place on the fresh copy; when the permuted view is already contiguous it is the caller's tensor: no in-place
+    return rows * m if rows is xp else rows.mul_(m)
+
+
+def incident_sum(rows: Tensor, blocks: Sequence[tuple[Tensor | None, Tensor]], num_nodes: int) -> Tensor:
+    """The paper's s^T F as a scatter-add: ``out[n] = sum of rows[j]`` over the (edge j, node n) incidences.
+
+    rows: [E, ...] (from :func:`edge_rows`) -> [num_nodes, ...]. ``blocks`` are an
+    :attr:`srnn_envs.stgraph.EdgePlan.incident` entry as tensors: ``(edge_index or None, node_index)``, None meaning
+    every edge in order (no gather). Memory is O((E + N) x row size); a node with no incident edge gets 0.
+    """
+    flat = rows.reshape(rows.shape[0], -1)
+    out = flat.new_zeros(num_nodes, flat.shape[1])
+    for edge_index, node_index in blocks:
+        out.index_add_(0, node_index, flat if edge_index is None else flat.index_select(0, edge_index))
+    return out.reshape((num_nodes,) + rows.shape[1:])
 
 
 class StructuralRNN(GraphModel):
@@ -199,14 +213,21 @@ class StructuralRNN(GraphModel):
         for name in cfg.node_overrides:
             if name not in node_names:
                 raise KeyError(f"node_overrides names unknown nodeRNN {name!r}; nodeRNNs: {sorted(node_names)}")
-        # the non-zeros of s for every wired pair: (edge index, node index) pairs from the graph's edge plan, as
-        # buffers (they follow .to(device)); not persistent, so checkpoints hold only the parameters
+        # the non-zeros of s for every wired pair: the edge plan's (edge index, node index) blocks, as buffers
+        # (they follow .to(device)); not persistent, so checkpoints hold only the parameters
         self._wired = list(architecture.wiring)
-        plan = g.edge_plan
+        self._blocks: dict[tuple[str, str], list[tuple[str | None, str]]] = {}
         for e, v in self._wired:
-            edge_idx, node_idx = plan.incident[(e, v)]
-            self.register_buffer(self._inc_name(e, v, "edge"), torch.from_numpy(edge_idx.copy()), persistent=False)
-            self.register_buffer(self._inc_name(e, v, "node"), torch.from_numpy(node_idx.copy()), persistent=False)
+            names = []
+            for k, (edge_idx, node_idx) in enumerate(g.edge_plan.incident[(e, v)]):
+                name = self._inc_name(e, v, f"node{k}")
+                self.register_buffer(name, torch.from_numpy(node_idx.copy()), persistent=False)
+                edge_name = None
+                if edge_idx is not None:
+                    edge_name = self._inc_name(e, v, f"edge{k}")
+                    self.register_buffer(edge_name, torch.from_numpy(edge_idx.copy()), persistent=False)
+                names.append((edge_name, name))
+            self._blocks[(e, v)] = names
         self.edge_rnns = nn.ModuleDict()
         edge_out: dict[str, int] = {}
         for spec in architecture.edge_rnns:
@@ -254,15 +275,14 @@ class StructuralRNN(GraphModel):
         T, B = next(iter(nodes.values())).shape[:2]
         new_state: State = {}
         # 1) edgeRNN inputs: for each wired (E, V), the sum of v's incident edges of type E
-        masked: dict[str, Tensor] = {}
+        rows: dict[str, Tensor] = {}
         summed: dict[tuple[str, str], Tensor] = {}
         for e, v in self._wired:
-            if e not in masked:  # padded edges contribute nothing and get no gradient
-                x = batch["edges"][e]
-                masked[e] = x * batch["edge_mask"][e].to(x.dtype)[None, :, :, None]  # [T, B, E, F]
-            edge_idx = getattr(self, self._inc_name(e, v, "edge"))  # [P]
-            node_idx = getattr(self, self._inc_name(e, v, "node"))  # [P]
-            summed[(e, v)] = incident_sum(masked[e], edge_idx, node_idx, nodes[v].shape[2])  # [T, B, N, F]
+            if e not in rows:
+                rows[e] = edge_rows(batch["edges"][e], batch["edge_mask"][e])  # [E, T, B, F], padded edges zero
+            blocks = [(None if edge_buf is None else getattr(self, edge_buf), getattr(self, node_buf))
+                      for edge_buf, node_buf in self._blocks[(e, v)]]
+            summed[(e, v)] = incident_sum(rows[e], blocks, nodes[v].shape[2]).permute(1, 2, 0, 3)  # [T, B, N, F]
         # 2) every edgeRNN once, over all (node, batch) pairs of all node types it feeds
         edge_outputs: dict[tuple[str, str], Tensor] = {}
         for spec in self.architecture.edge_rnns:

@@ -17,7 +17,7 @@ from srnn_envs.stgraph import (
     stack_sequences,
     temporal_edge_type_name,
 )
-from srnn_models.srnn import SRNNConfig, StructuralRNN, incident_sum, to_batch
+from srnn_models.srnn import SRNNConfig, StructuralRNN, edge_rows, incident_sum, to_batch
 from srnn_reference import random_batch, random_stgraph
 
 SEEDS = [0, 1, 2, 3]
@@ -103,9 +103,13 @@ def test_plan_incidence_pairs_are_the_nonzeros_of_s(seed):
     for e, v in g.wiring():
         s = reference_incidence(g, e, v)
         np.testing.assert_array_equal(g.incidence(e, v), s)
-        edge_idx, node_idx = g.edge_plan.incident[(e, v)]
-        assert sorted(zip(node_idx.tolist(), edge_idx.tolist())) == sorted(zip(*np.nonzero(s)))
-        assert (np.diff(node_idx) >= 0).all()  # sorted by node
+        pairs = []
+        for edge_idx, node_idx in g.edge_plan.incident[(e, v)]:
+            if edge_idx is None:  # every edge, in order
+                edge_idx = np.arange(s.shape[1])
+            assert edge_idx.shape == node_idx.shape
+            pairs += zip(node_idx.tolist(), edge_idx.tolist())
+        assert sorted(pairs) == sorted(zip(*np.nonzero(s)))  # each non-zero once
     assert not g.edge_plan.ends[g.edge_types[0].name][0].flags.writeable  # the cached plan is read-only
 
 
@@ -192,20 +196,37 @@ def test_scatter_sum_equals_the_dense_incidence_product_with_masks(seed):
     assert any((~m).any() for m in batch["edge_mask"].values())
     model = StructuralRNN.from_stgraph(g, SRNNConfig.tiny())
     for e, v in g.wiring():
-        feat = batch["edges"][e] * batch["edge_mask"][e].float()[None, :, :, None]
-        feat = feat.clone().requires_grad_(True)
+        feat = torch.randn(batch["edges"][e].shape, generator=torch.Generator().manual_seed(seed), requires_grad=True)
         s = torch.from_numpy(reference_incidence(g, e, v))
-        dense = torch.einsum("nj,tbjf->tbnf", s, feat)
-        idx = g.edge_plan.incident[(e, v)]
-        got = incident_sum(feat, torch.from_numpy(idx[0].copy()), torch.from_numpy(idx[1].copy()), s.shape[0])
+        dense = torch.einsum("nj,tbjf->tbnf", s, feat * batch["edge_mask"][e].float()[None, :, :, None])
+        blocks = [(None if ei is None else torch.from_numpy(ei.copy()), torch.from_numpy(ni.copy()))
+                  for ei, ni in g.edge_plan.incident[(e, v)]]
+        rows = edge_rows(feat, batch["edge_mask"][e])
+        got = incident_sum(rows, blocks, s.shape[0]).permute(1, 2, 0, 3)
         torch.testing.assert_close(got, dense, atol=1e-6, rtol=0)
         # the gradient (s applied backwards) matches too
         w = torch.randn(dense.shape, generator=torch.Generator().manual_seed(seed))
         (ga,) = torch.autograd.grad((dense * w).sum(), feat)
         (gb,) = torch.autograd.grad((got * w).sum(), feat)
         torch.testing.assert_close(gb, ga, atol=1e-6, rtol=0)
-        # the model's buffers are the plan's pairs
-        np.testing.assert_array_equal(getattr(model, model._inc_name(e, v, "edge")).numpy(), idx[0])
+        # the model's buffers are the plan's blocks
+        for k, (ei, ni) in enumerate(g.edge_plan.incident[(e, v)]):
+            np.testing.assert_array_equal(getattr(model, model._inc_name(e, v, f"node{k}")).numpy(), ni)
+            if ei is not None:
+                np.testing.assert_array_equal(getattr(model, model._inc_name(e, v, f"edge{k}")).numpy(), ei)
+
+
+@pytest.mark.parametrize("shape", [(1, 1, 4, 3), (2, 3, 4, 3)])
+def test_edge_rows_mask_without_touching_the_input(shape):
+    # (1, 1, E, F) permutes to a contiguous view of the input itself: the mask must not be applied in place there
+    x = torch.arange(float(np.prod(shape))).reshape(shape) + 1
+    mask = torch.ones(shape[1], shape[2], dtype=torch.bool)
+    mask[:, 1] = False
+    before = x.clone()
+    rows = edge_rows(x, mask)
+    assert torch.equal(x, before)
+    assert rows.shape == (shape[2], shape[0], shape[1], shape[3])
+    assert torch.all(rows[1] == 0) and torch.equal(rows[0], x[:, :, 0])
 
 
 def test_padded_nodes_get_no_gradient_through_the_scatter():
@@ -237,7 +258,8 @@ def test_model_memory_is_linear_in_the_edge_count():
     edges = len(g.spatial_edges) + len(g.temporal_edges)
     model = StructuralRNN.from_stgraph(g, SRNNConfig.tiny())
     assert sum(b.numel() for b in model.buffers()) <= 2 * 2 * edges
-    assert sum(a.size for pair in g.edge_plan.incident.values() for a in pair) <= 2 * 2 * edges
+    assert sum(a.size for blocks in g.edge_plan.incident.values() for b in blocks for a in b if a is not None) \
+        <= 2 * 2 * edges
 
 
 # ---------------------------------------------------------------------- the one batch builder
