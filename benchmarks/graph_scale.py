@@ -10,16 +10,18 @@ library (the *floor*: the interpreter, numpy and torch), reads the graph file wi
 ``StructuralRNN`` (the work ``srnn architecture GRAPH.json`` does) and reports its peak RSS (``ru_maxrss``) after
 each stage. A 3-node graph is the first size: its build peak is the baseline the others are compared with
 (``over_floor_mb`` = build peak - the 3-node build peak, measured in the same run). Then, on a random batch of
-``--batch`` sequences of ``--steps`` steps (all nodes present), it times ``forward`` (no gradient) and ``step``
-(one step, the env loop) and reports the peak after them. Times are the minimum over ``--repeats`` after one
+``--batch`` sequences of ``--steps`` steps (all nodes present; ``batch_mb`` is the peak once it exists), it times
+``forward`` (no gradient) and ``step`` (one step, the env loop) and reports the peak after them (``run_mb``). Times are the minimum over ``--repeats`` after one
 warm-up, on ``--threads`` intra-op threads; ``node_step_us`` is forward time per (node x sample x step).
 
-``--pythonpath DIR`` runs the children on another checkout's code (e.g. ``/work/main`` for the numbers before a
-change); the child uses only API that has existed since the first release (``STGraph.from_json``,
+``--pythonpath DIR`` runs the children on another checkout's code; ``--baseline DIR`` runs every size on a second
+checkout too (e.g. ``/work/main``, the code before a change), interleaved with the first size by size, and prints
+code / baseline ratios. The child uses only API that has existed since the first release (``STGraph.from_json``,
 ``StructuralRNN.from_stgraph``, ``forward``, ``step``).
 
     .venv/bin/python benchmarks/graph_scale.py                               # 3, 10, 100, 500, 2000 nodes
     .venv/bin/python benchmarks/graph_scale.py --nodes 3,100 --repeats 1     # a quick look
+    .venv/bin/python benchmarks/graph_scale.py --baseline ../main             # against the code before a change
 """
 
 from __future__ import annotations
@@ -63,6 +65,9 @@ class Args:
     """seed of the parameters and the random batch"""
     pythonpath: str = ""
     """run the children on the code in this folder (default: this checkout)"""
+    baseline: str = ""
+    """also run every size on the code in this folder (e.g. /work/main, the code before a change), alternating
+    with --pythonpath size by size, and print the ratios"""
     child: str = ""
     """(internal) measure one graph file and print a JSON line"""
 
@@ -118,14 +123,18 @@ def child(args: Args) -> int:
     rng = np.random.default_rng(args.seed)
     T, B = args.steps, args.batch
     counts = {t.name: len(graph.nodes_of_type(t.name)) for t in graph.node_types}
+    edge_counts = {e.name: len(graph.edges_of_type(e.name)) for e in graph.edge_types}
+
+    def normal(*shape: int) -> torch.Tensor:
+        return torch.from_numpy(rng.standard_normal(shape, dtype=np.float32))  # no float64 copy of the batch
+
     batch = {
-        "nodes": {t.name: torch.from_numpy(rng.normal(size=(T, B, counts[t.name], t.features)).astype(np.float32))
-                  for t in graph.node_types},
-        "edges": {e.name: torch.from_numpy(rng.normal(size=(T, B, len(graph.edges_of_type(e.name)), e.features))
-                                           .astype(np.float32)) for e in graph.edge_types},
+        "nodes": {t.name: normal(T, B, counts[t.name], t.features) for t in graph.node_types},
+        "edges": {e.name: normal(T, B, edge_counts[e.name], e.features) for e in graph.edge_types},
         "node_mask": {t: torch.ones(B, n, dtype=torch.bool) for t, n in counts.items()},
-        "edge_mask": {e.name: torch.ones(B, len(graph.edges_of_type(e.name)), dtype=torch.bool) for e in graph.edge_types},
+        "edge_mask": {e: torch.ones(B, n, dtype=torch.bool) for e, n in edge_counts.items()},
     }
+    batch_mb = _peak_mb()
 
     def forward() -> None:
         model(batch)
@@ -150,11 +159,37 @@ def child(args: Args) -> int:
         "nodes": len(graph.nodes), "spatial_edges": len(graph.spatial_edges), "temporal_edges": len(graph.temporal_edges),
         "edge_types": len(graph.edge_types), "parameters": model.num_parameters(),
         "floor_mb": round(floor, 1), "graph_mb": round(graph_mb, 1), "build_mb": round(build_mb, 1),
-        "run_mb": round(_peak_mb(), 1), "build_s": round(build_s, 3),
+        "batch_mb": round(batch_mb, 1), "run_mb": round(_peak_mb(), 1), "build_s": round(build_s, 3),
         "forward_ms": round(1e3 * fwd, 3), "step_ms": round(1e3 * stp, 3),
         "node_step_us": round(1e6 * fwd / (len(graph.nodes) * B * T), 4),
     }))
     return 0
+
+
+def run_child(path: Path, code: str, args: Args) -> dict:
+    """One size on the code in folder ``code``, in a fresh process."""
+    env = dict(os.environ, PYTHONPATH=code, OPENBLAS_NUM_THREADS=str(args.threads))
+    cmd = [sys.executable, str(Path(__file__).resolve()), "--child", str(path), "--size", args.size, "--batch",
+           str(args.batch), "--steps", str(args.steps), "--repeats", str(args.repeats), "--threads", str(args.threads),
+           "--seed", str(args.seed)]
+    proc = subprocess.run(cmd, env=env, capture_output=True, text=True)
+    if proc.returncode != 0:
+        print(proc.stderr, file=sys.stderr)
+        raise SystemExit(f"graph_scale: the child for {path.name} on {code} failed (exit {proc.returncode})")
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def print_table(title: str, rows: list[dict]) -> None:
+    print(title)
+    print(f"{'nodes':>6}{'spatial edges':>14}{'params':>10}{'import MB':>11}{'graph MB':>10}{'build MB':>10}"
+          f"{'over floor':>12}{'batch MB':>10}{'run MB':>9}{'build s':>9}{'forward ms':>12}{'step ms':>9}"
+          f"{'us/node-step':>14}")
+    for r in rows:
+        print(f"{r['nodes']:>6}{r['spatial_edges']:>14,}{r['parameters']:>10,}{r['floor_mb']:>11.0f}"
+              f"{r['graph_mb']:>10.0f}{r['build_mb']:>10.0f}{r['over_floor_mb']:>12.0f}{r['batch_mb']:>10.0f}"
+              f"{r['run_mb']:>9.0f}{r['build_s']:>9.2f}{r['forward_ms']:>12.1f}{r['step_ms']:>9.1f}"
+              f"{r['node_step_us']:>14.3f}")
+    print()
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -163,44 +198,47 @@ def main(argv: list[str] | None = None) -> int:
         return child(args)
     # -- derived values
     counts = [int(x) for x in args.nodes.split(",")]
-    code = args.pythonpath or str(REPO)
-    env = dict(os.environ, PYTHONPATH=code, OPENBLAS_NUM_THREADS=str(args.threads))
-    common = ["--size", args.size, "--batch", str(args.batch), "--steps", str(args.steps), "--repeats",
-              str(args.repeats), "--threads", str(args.threads), "--seed", str(args.seed)]
+    codes = {"code": args.pythonpath or str(REPO)}
+    if args.baseline:
+        codes["baseline"] = args.baseline
 
-    # -- one fresh process per graph
-    rows = []
+    # -- one fresh process per graph and code; the codes alternate size by size, so load changes hit both alike
+    rows: dict[str, list[dict]] = {k: [] for k in codes}
     with tempfile.TemporaryDirectory() as tmp:
         for n in counts:
             path = Path(tmp) / f"banded_{n}.json"
             path.write_text(json.dumps(banded_graph(n, args.band)))
-            proc = subprocess.run([sys.executable, str(Path(__file__).resolve()), "--child", str(path), *common],
-                                  env=env, capture_output=True, text=True)
-            if proc.returncode != 0:
-                print(proc.stderr, file=sys.stderr)
-                raise SystemExit(f"graph_scale: the child for {n} nodes failed (exit {proc.returncode})")
-            row = json.loads(proc.stdout.strip().splitlines()[-1])
-            rows.append(row)
-            print(f"{n} nodes: build peak {row['build_mb']:.0f} MB, forward {row['forward_ms']:.1f} ms", file=sys.stderr,
-                  flush=True)
-    floor = rows[0]["build_mb"]
-    for row in rows:
-        row["over_floor_mb"] = round(row["build_mb"] - floor, 1)
+            for key, code in codes.items():
+                row = run_child(path, code, args)
+                rows[key].append(row)
+                print(f"{key}: {n} nodes: build peak {row['build_mb']:.0f} MB, forward {row['forward_ms']:.1f} ms",
+                      file=sys.stderr, flush=True)
+    for key in rows:
+        floor = rows[key][0]["build_mb"]
+        for row in rows[key]:
+            row["over_floor_mb"] = round(row["build_mb"] - floor, 1)
 
-    print(f"S-RNN build memory and time, banded graphs (band {args.band}, 2 node types), size {args.size}; code "
-          f"{code}; batch {args.batch} x {args.steps} steps; {args.threads} thread(s); min of {args.repeats}; "
+    print(f"S-RNN build memory and time, banded graphs (band {args.band}, 2 node types), size {args.size}; batch "
+          f"{args.batch} x {args.steps} steps; {args.threads} thread(s); min of {args.repeats}; "
           f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPU(s), load average "
           f"{os.getloadavg()[0]:.1f}")
     print()
-    print(f"{'nodes':>6}{'spatial edges':>14}{'params':>10}{'import MB':>11}{'graph MB':>10}{'build MB':>10}"
-          f"{'over floor':>12}{'run MB':>9}{'build s':>9}{'forward ms':>12}{'step ms':>9}{'us/node-step':>14}")
-    for r in rows:
-        print(f"{r['nodes']:>6}{r['spatial_edges']:>14,}{r['parameters']:>10,}{r['floor_mb']:>11.0f}{r['graph_mb']:>10.0f}"
-              f"{r['build_mb']:>10.0f}{r['over_floor_mb']:>12.0f}{r['run_mb']:>9.0f}{r['build_s']:>9.2f}"
-              f"{r['forward_ms']:>12.1f}{r['step_ms']:>9.1f}{r['node_step_us']:>14.3f}")
+    for key, code in codes.items():
+        print_table(f"{key}: {code}", rows[key])
+    ratios = []
+    if args.baseline:
+        print(f"{'nodes':>6}{'build MB code/baseline':>24}{'forward code/baseline':>23}{'step code/baseline':>20}")
+        for c, b in zip(rows["code"], rows["baseline"]):
+            ratios.append({"nodes": c["nodes"], "build_mb": round(c["build_mb"] / b["build_mb"], 3),
+                           "forward": round(c["forward_ms"] / b["forward_ms"], 3),
+                           "step": round(c["step_ms"] / b["step_ms"], 3)})
+            r = ratios[-1]
+            print(f"{r['nodes']:>6}{r['build_mb']:>24.3f}{r['forward']:>23.3f}{r['step']:>20.3f}")
     print(json.dumps({
         "benchmark": "graph_scale", "band": args.band, "size": args.size, "batch": args.batch, "steps": args.steps,
-        "repeats": args.repeats, "threads": args.threads, "code": code, "floor_build_mb": floor, "rows": rows,
+        "repeats": args.repeats, "threads": args.threads, "code": codes["code"], "rows": rows["code"],
+        "floor_build_mb": rows["code"][0]["build_mb"], "baseline": codes.get("baseline"),
+        "baseline_rows": rows.get("baseline"), "ratios": ratios or None,
         "load_average": round(os.getloadavg()[0], 2), "python": platform.python_version(),
     }))
     return 0
