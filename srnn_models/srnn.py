@@ -26,9 +26,11 @@ from torch import Tensor, nn
 from srnn_envs.stgraph import STGraph, obs_key
 
 from .architecture import Architecture
-from .base import GraphModel, State, _scale_state  # noqa: F401  (State, _scale_state: re-exported for old imports)
+from .base import GraphModel, State
 
-__all__ = ["SRNNConfig", "LayerStack", "StructuralRNN", "to_batch", "observation_to_batch", "State"]
+__all__ = [
+    "SRNNConfig", "LayerStack", "StructuralRNN", "edge_rows", "incident_sum", "to_batch", "observation_to_batch", "State",
+]
 
 _LAYER = re.compile(r"^(fc|lstm|gru|rnn):(\d+)$")
 
