@@ -51,6 +51,8 @@ class EvaluateCommand:
     run: Callable[[argparse.Namespace, Resolved], Evaluation]
     default_predictors: tuple[str, ...]
     data_root_help: str = "the task's data folder (default: the task's environment variable, else the synthetic source)"
+    #: exceptions of ``run`` that are the user's input (a bad file, a bad option): printed as one error line, exit 2
+    errors: tuple[type[BaseException], ...] = (ValueError, FileNotFoundError, KeyError)
 
 
 def add_common_arguments(p: argparse.ArgumentParser, command: EvaluateCommand) -> None:
@@ -85,12 +87,112 @@ def run_evaluate_command(task: str, command: EvaluateCommand, argv: Sequence[str
     requests = args.predictor or [PredictorRequest(n) for n in command.default_predictors]
     try:
         resolved = registry.resolve(task, requests)
-    except RegistryError as err:
-        p.error(str(err))
-    evaluation = command.run(args, resolved)
+        evaluation = command.run(args, resolved)
+    except (RegistryError, *command.errors) as err:
+        msg = err.args[0] if isinstance(err, KeyError) and err.args else err
+        print(f"srnn evaluate --task {task}: error: {msg}", file=sys.stderr)
+        return 2
     if evaluation.table:
         print(evaluation.table)
     if args.json:
         print(json.dumps(evaluation.to_json()))
     sys.stdout.flush()
     return 0
+
+
+# ------------------------------------------------------------------------------------------------ shared options
+def _items(text: str) -> list[str]:
+    items = [s.strip() for s in text.split(",") if s.strip()]
+    if not items:
+        raise argparse.ArgumentTypeError(f"expected one or more comma-separated names, got {text!r}")
+    return items
+
+
+def add_folds_argument(p: argparse.ArgumentParser, what: str) -> None:
+    """``--folds F [F ...]`` (or comma-separated): which folds of the task's protocol to run; ``what`` says what a
+    fold is in this task (CAD-120 subjects, Brain4Cars fold indices, ...). Read it with :func:`folds_of`."""
+    p.add_argument("--folds", nargs="+", type=_items, default=None, metavar="FOLD",
+                   help=f"the folds to run: {what} (space- or comma-separated; default: every fold)")
+
+
+def folds_of(args: argparse.Namespace) -> list[str] | None:
+    """The ``--folds`` given, flattened, or None (every fold)."""
+    return None if args.folds is None else [f for group in args.folds for f in group]
+
+
+def add_training_arguments(p: argparse.ArgumentParser, task: str, size: str, iterations: int) -> None:
+    """``--size`` (a row of :mod:`srnn_models.sizes`), ``--iterations`` and ``--seed``: the budget of every
+    predictor trained by the command, the same three flags in every task."""
+    from .sizes import SIZES, SRNN_SIZES
+
+    rows = "; ".join(f"{s}: edgeRNNs {list(SRNN_SIZES[task][s]['edge_layers'])}, nodeRNNs "
+                     f"{list(SRNN_SIZES[task][s]['node_layers'])}" for s in SIZES) if task in SRNN_SIZES else ""
+    p.add_argument("--size", choices=SIZES, default=size, help=f"model size from srnn_models/sizes.py (default {size}; {rows})")
+    p.add_argument("--iterations", type=_positive_int, default=iterations,
+                   help=f"training iterations of every trained predictor (default {iterations})")
+    p.add_argument("--seed", type=int, default=0, help="seed of the initialisation and the batch order")
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
+    return v
+
+
+def stderr_log(args: argparse.Namespace) -> Callable[[str], None]:
+    """Progress lines go to stderr (so that stdout ends with the JSON line); none with ``--no-progress``."""
+    if getattr(args, "no_progress", False):
+        return lambda s: None
+    return lambda s: print(s, file=sys.stderr, flush=True)
+
+
+# ------------------------------------------------------------------------------------------------ the fold loop
+@dataclass
+class FoldResult:
+    """One predictor on one fold: the task's metrics, the seconds spent building (training) it and its
+    training history."""
+
+    fold: Any
+    metrics: dict[str, Any]
+    seconds: float = 0.0
+    cpu_seconds: float = 0.0
+    train_log: list[dict[str, Any]] = field(default_factory=list)
+
+
+def obtain(request: PredictorRequest, entry: PredictorEntry, ctx: Any) -> Any:
+    """The predictor of one request for one fold: loaded from its checkpoint, else built (a trainable one is
+    trained on ``ctx``'s training split, a training-free one is returned as it is)."""
+    if request.checkpoint is not None:
+        return entry.loader()(ctx, request.checkpoint)
+    return entry.builder()(ctx)
+
+
+def run_protocol(
+    resolved: Resolved,
+    folds: Sequence[Any],
+    make_context: Callable[[Any], Any],
+    score: Callable[[Any, Any, Any], dict[str, Any]],
+    log: Callable[[str], None] = lambda s: None,
+) -> dict[str, list[FoldResult]]:
+    """Every requested predictor on every fold of a task's protocol: obtain it (:func:`obtain`: train or load),
+    play the fold's test split and score it (``score(fold, ctx, predictor) -> metrics``, the task's metrics
+    module). ``make_context(fold)`` gives the fold's :class:`~srnn_models.registry.FitContext`. Returns label ->
+    one :class:`FoldResult` per fold, folds in order."""
+    import time
+
+    out: dict[str, list[FoldResult]] = {r.label: [] for r, _ in resolved}
+    for fold in folds:
+        for request, entry in resolved:
+            ctx = make_context(fold)
+            what = "loading" if request.checkpoint else ("training" if entry.trainable else "building")
+            log(f"fold {fold}: {what} {request.label}")
+            t0, c0 = time.perf_counter(), time.process_time()
+            predictor = obtain(request, entry, ctx)
+            seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
+            metrics = score(fold, ctx, predictor)
+            out[request.label].append(FoldResult(fold, metrics, round(seconds, 2), round(cpu, 2), list(ctx.train_log)))
+    return out

@@ -19,7 +19,7 @@ from srnn_envs.stgraph import STGraph, obs_key
 
 from .srnn import observation_to_batch
 
-__all__ = ["Predictor", "ModelPredictor", "MemorylessPredictor", "Episode", "rollout", "rollout_vector", "outputs_to_action"]
+__all__ = ["Predictor", "ModelPredictor", "MemorylessPredictor", "Episode", "rollout", "rollout_sequences", "rollout_vector", "outputs_to_action"]
 
 
 class Predictor:
@@ -112,11 +112,12 @@ class MemorylessPredictor(Predictor):
 
 @dataclass
 class Episode:
-    """One played episode: the reset info, each step's reward and info."""
+    """One played episode: the reset info, each step's action (as the predictor gave it), reward and info."""
 
     reset_info: dict[str, Any]
     rewards: list[float] = field(default_factory=list)
     infos: list[dict[str, Any]] = field(default_factory=list)
+    actions: list[Any] = field(default_factory=list)
 
     @property
     def total_reward(self) -> float:
@@ -137,12 +138,22 @@ def rollout(
         ep = Episode(dict(info))
         done = False
         while not done:
-            obs, reward, terminated, truncated, step_info = env.step(predictor.act(obs))
+            action = predictor.act(obs)
+            obs, reward, terminated, truncated, step_info = env.step(action)
+            ep.actions.append(action)
             ep.rewards.append(float(reward))
             ep.infos.append(step_info)
             done = terminated or truncated
         out.append(ep)
     return out
+
+
+def rollout_sequences(env: gym.Env, predictor: Predictor) -> list[Episode]:
+    """Play every sequence of a sequence-backed env (:class:`~srnn_envs.core.STGraphEnv`) once, in the bank's
+    order (``reset(options={"sequence": i})``): one :class:`Episode` per sequence, with the actions the task's
+    metrics score."""
+    n = len(env.unwrapped.task.bank)
+    return [rollout(env, predictor, 1, options={"sequence": i})[0] for i in range(n)]
 
 
 def rollout_vector(env: gym.vector.VectorEnv, predictor: Predictor, steps: int, seed: int | None = None) -> dict[str, np.ndarray]:

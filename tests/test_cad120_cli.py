@@ -35,9 +35,9 @@ def test_evaluate_tiny_synthetic(tmp_path: Path, capsys):
             "--folds", "S1", "--out", str(out), "--json", "--no-progress"]
     assert main(args) == 0
     d, text = _last_json(capsys)
-    assert d["folds"] == ["S1"] and d["source"] == "synthetic"
-    assert set(d["results"]) == {"srnn", "multitask", "no-edge"}
-    for v, r in d["results"].items():
+    assert d["task"] == "cad120" and d["folds"] == ["S1"] and d["source"] == "synthetic"
+    assert [r["predictor"] for r in d["results"]] == ["srnn-noedge", "srnn", "multitask"]
+    for r in (x["metrics"] for x in d["results"]):
         assert len(r["folds"]) == 1
         for key in ("detection/sub_activity", "detection/affordance", "anticipation/sub_activity", "anticipation/affordance"):
             for way in ("f1_mean", "f1_of_means"):
@@ -62,7 +62,7 @@ def test_evaluate_bad_fold_is_a_clear_error(capsys):
 
 
 def test_train_tiny_writes_a_checkpoint(tmp_path: Path, capsys):
-    args = ["train", "--task", "cad120", "--variant", "multitask", "--size", "tiny", "--iterations", "2",
+    args = ["train", "--task", "cad120", "--model", "multitask", "--size", "tiny", "--iterations", "2",
             "--fold", "S3", "--out", str(tmp_path / "run"), "--json", "--no-progress"]
     assert main(args) == 0
     d, _ = _last_json(capsys)
@@ -75,7 +75,7 @@ def test_multitask_model_has_two_softmaxes_per_node_rnn():
     g = activity_graph(3)
     single = build_model("srnn", g, "tiny")
     multi = build_model("multitask", g, "tiny")
-    noedge = build_model("no-edge", g, "tiny")
+    noedge = build_model("srnn-noedge", g, "tiny")
     assert len(noedge.edge_rnns) == 0 and len(single.edge_rnns) == 4
     assert multi.num_parameters() - single.num_parameters() == (32 + 1) * (10 + 12)  # one more linear head each
     seqs = [video_to_sequence(v, g, "multitask") for v in generate_videos(1, 8, seed=3) if v.num_objects <= 3]
@@ -85,8 +85,59 @@ def test_multitask_model_has_two_softmaxes_per_node_rnn():
     total = sum(s.length for s in seqs)
     assert out["pred"]["detection"]["object"].shape == (total, 3)
     assert (out["true"]["anticipation"]["human"] == -1).sum() == len(seqs)  # the last segments
-    with pytest.raises(ValueError, match="variant must be one of"):
+    with pytest.raises(ValueError, match="model must be one of"):
         build_model("erd", g)
+
+
+def test_evaluate_checkpoint_and_errors(tmp_path: Path, capsys):
+    """A trained model's checkpoint is tested on the fold's test videos (its own task's columns only); an unknown
+    predictor, a checkpoint of the wrong model and a missing one are clear errors."""
+    run = tmp_path / "run"
+    assert main(["train", "--task", "cad120", "--model", "srnn", "--mode", "anticipation", "--size", "tiny",
+                 "--iterations", "2", "--fold", "S3", "--out", str(run), "--no-progress"]) == 0
+    capsys.readouterr()
+    assert main(["evaluate", "--task", "cad120", "--predictor", f"srnn={run}", "--folds", "S3", "--json",
+                 "--no-progress", "--out", str(tmp_path / "e")]) == 0
+    d, _ = _last_json(capsys)
+    (r,) = d["results"]
+    assert r["predictor"] == f"srnn={run}"
+    assert set(r["metrics"]["mean"]) == {"anticipation/sub_activity", "anticipation/affordance"}
+    assert main(["evaluate", "--task", "cad120", "--predictor", f"multitask={run}", "--folds", "S3"]) == 2
+    assert "holds a 'srnn' model, not 'multitask'" in capsys.readouterr().err
+    assert main(["evaluate", "--task", "cad120", "--predictor", "erd", "--no-progress"]) == 2
+    assert "unknown predictor 'erd' for task 'cad120'" in capsys.readouterr().err
+
+
+def test_env_play_gives_the_confusions_of_the_direct_outputs():
+    """CAD-120 evaluation plays srnn/ActivityAnticipation-v0 through the Predictor interface; its confusion
+    matrices equal those of the model's batched forward on the same videos (a tiny model, both modes and the
+    multi-task model)."""
+    from srnn_envs.activity.env import make_env, select_fold
+    from srnn_envs.activity.metrics import confusion_matrix
+    from srnn_models.tasks.cad120 import LabelPredictor, play_confusions
+
+    videos = generate_videos(subjects=2, videos_per_subject=6, seed=1)
+    g = activity_graph(5)
+    test = select_fold(videos, "S2", "test")
+    seqs = [video_to_sequence(v, g, "multitask") for v in test]
+    torch.manual_seed(0)
+    det, ant, multi = build_model("srnn", g, "tiny"), build_model("srnn", g, "tiny"), build_model("multitask", g, "tiny")
+    cases = [({"detection": det, "anticipation": ant}, {"detection": det, "anticipation": ant}),
+             ({"multitask": multi}, {"multitask": multi}), ({"anticipation": ant}, {"anticipation": ant})]
+    for models, direct in cases:
+        pred = LabelPredictor(models, g)
+        env = make_env(mode=pred.env_mode, videos=videos, fold="S2", split="test")
+        played = play_confusions(env, pred)
+        want = {}
+        for mode, model in direct.items():
+            out = predict(model, mode, seqs, g)
+            for task in out["pred"]:
+                for label, t, names in (("sub_activity", "human", 10), ("affordance", "object", 12)):
+                    want[f"{task}/{label}"] = confusion_matrix(out["true"][task][t], out["pred"][task][t], names)
+        assert set(played) == set(want)
+        for key in want:
+            np.testing.assert_array_equal(played[key], want[key], err_msg=key)
+            assert want[key].sum() > 0
 
 
 def test_training_learns_the_synthetic_task():

@@ -1,27 +1,30 @@
 """`srnn data check|train|evaluate --task cad120`: CAD-120 activity detection and anticipation (the paper's Table 2).
 
-Variants (all on the human-object st-graph of :func:`srnn_envs.activity.graph.activity_graph`):
+Predictors (registered in :mod:`srnn_models.registry`; all on the human-object st-graph of
+:func:`srnn_envs.activity.graph.activity_graph`, sizes from :mod:`srnn_models.sizes`):
 
 - ``srnn``: S-RNN, one model per task (detection; anticipation), edgeRNNs LSTM(128), nodeRNNs LSTM(256) and a
-  softmax per nodeRNN (``--size paper``; ``SRNNConfig.paper_activity``);
+  softmax per nodeRNN (``--size paper``);
 - ``multitask``: one S-RNN for both tasks: each nodeRNN gets a second softmax. Built here, in the task glue, by
   giving every nodeRNN's output layer 2C outputs instead of C: the first C logits are the detection softmax, the
   last C the anticipation softmax (two independent linear maps of the same hidden state, i.e. two heads); the
   loss is the sum of the two masked cross-entropies;
-- ``no-edge``: S-RNN without edgeRNNs (``use_edge_rnns=False``), one model per task.
+- ``srnn-noedge``: S-RNN without edgeRNNs (``use_edge_rnns=False``), one model per task.
 
 Protocol: leave-one-subject-out over the subjects of the source (``subjects.tsv`` for the real data): train on
-the other subjects' videos, test on the held-out subject's; macro F1 over classes both ways
-(:mod:`srnn_envs.activity.metrics`), per fold and averaged over folds. Training: the house
-:class:`~srnn_models.train.Trainer` with :func:`~srnn_models.train.masked_loss` (targets < 0 ignored), Adam,
-mini-batches of whole videos padded to the longest (``time_mask``), no truncation of BPTT.
+the other subjects' videos, test on the held-out subject's by playing ``srnn/ActivityAnticipation-v0`` (mode
+multitask: both tasks' labels of every segment) through the :class:`~srnn_models.predictor.Predictor` interface,
+one video per episode; macro F1 over classes both ways (:mod:`srnn_envs.activity.metrics`), per fold and averaged
+over folds. Training: the house :class:`~srnn_models.train.Trainer` with :func:`~srnn_models.train.masked_loss`
+(targets < 0 ignored), Adam, mini-batches of whole videos padded to the longest (``time_mask``), no truncation of
+BPTT. ``srnn evaluate --task cad120 --predictor srnn=CHECKPOINT`` tests a model of ``srnn train --task cad120`` on
+every ``--folds`` subject's videos (its own task only).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import sys
 import time
@@ -32,8 +35,8 @@ import numpy as np
 import torch
 from torch import nn
 
-from srnn_envs.activity.env import load_videos, select_fold
-from srnn_envs.activity.graph import NEXT_SUFFIX, activity_graph, pad_batch, video_to_sequence
+from srnn_envs.activity.env import make_env, select_fold
+from srnn_envs.activity.graph import NEXT_SUFFIX, activity_graph, pad_batch
 from srnn_envs.activity.loader import AFFORDANCES, SUB_ACTIVITIES, CAD120Data, CAD120FormatError, load_cad120, resolve_root
 from srnn_envs.activity.metrics import (
     ANTICIPATION_LAST_SEGMENT,
@@ -43,27 +46,39 @@ from srnn_envs.activity.metrics import (
     plot_confusion,
 )
 from srnn_envs.activity.synthetic import generate_videos
-from srnn_envs.stgraph import STGraph, STSequence
-from srnn_models.srnn import SRNNConfig, StructuralRNN, to_batch
-from srnn_models.train import TrainConfig, Trainer, masked_loss
+from srnn_envs.stgraph import STGraph, STSequence, obs_key
+from srnn_models.evaluation import (
+    EvaluateCommand,
+    Evaluation,
+    Resolved,
+    add_folds_argument,
+    add_training_arguments,
+    folds_of,
+    run_protocol,
+    stderr_log,
+)
+from srnn_models.predictor import ModelPredictor, Predictor, rollout_sequences
+from srnn_models.registry import FitContext, PredictorEntry, register as register_predictor
+from srnn_models.sizes import srnn_config
+from srnn_models.srnn import StructuralRNN, to_batch
+from srnn_models.train import TrainConfig, Trainer, load_checkpoint, masked_loss
 
 __all__ = [
-    "VARIANTS",
-    "SIZES",
+    "MODELS",
     "PUBLISHED",
+    "LabelPredictor",
     "build_model",
     "train_model",
     "predict",
-    "evaluate_folds",
+    "play_confusions",
     "register",
 ]
 
-VARIANTS = ("srnn", "multitask", "no-edge")
+MODELS = ("srnn", "multitask", "srnn-noedge")
 TASKS = ("detection", "anticipation")
 LABELS = (("sub_activity", "human", SUB_ACTIVITIES), ("affordance", "object", AFFORDANCES))
 #: the result keys "<task>/<label>", in the column order of the paper's Table 2
 _COLUMNS = tuple(f"{t}/{lab}" for t in TASKS for lab, _, _ in LABELS)
-SIZES = ("paper", "small", "tiny")
 
 #: the paper's Table 2 (Jain et al. CVPR 2016): F1 (%) detection sub-activity, detection affordance,
 #: anticipation sub-activity, anticipation affordance
@@ -72,28 +87,18 @@ PUBLISHED: dict[str, tuple[float, float, float, float]] = {
     "S-RNN": (83.2, 88.7, 62.3, 80.7),
     "S-RNN multi-task": (82.4, 91.1, 65.6, 80.9),
 }
-_OURS_NAME = {"no-edge": "S-RNN w/o edgeRNNs", "srnn": "S-RNN", "multitask": "S-RNN multi-task"}
+_TITLES = {"srnn-noedge": "S-RNN w/o edgeRNNs", "srnn": "S-RNN", "multitask": "S-RNN multi-task"}
 _PUBLISHED_OF = {"srnn": "S-RNN", "multitask": "S-RNN multi-task"}
 
 
 # ---------------------------------------------------------------------------------------------------- models
-def size_config(size: str, use_edge_rnns: bool = True) -> SRNNConfig:
-    """``paper``: LSTM(128) edgeRNNs, LSTM(256) nodeRNNs; ``small``: 64 / 128; ``tiny``: 16 / 32."""
-    if size == "paper":
-        return SRNNConfig.paper_activity(use_edge_rnns=use_edge_rnns)
-    if size == "small":
-        return SRNNConfig(edge_layers=("lstm:64",), node_layers=("lstm:128",), use_edge_rnns=use_edge_rnns)
-    if size == "tiny":
-        return SRNNConfig.tiny(use_edge_rnns=use_edge_rnns)
-    raise ValueError(f"size must be one of {SIZES}, got {size!r}")
-
-
-def build_model(variant: str, graph: STGraph, size: str = "paper") -> StructuralRNN:
-    """The S-RNN of a variant (module docstring). The multi-task model's heads give 2C logits per node."""
-    if variant not in VARIANTS:
-        raise ValueError(f"variant must be one of {VARIANTS}, got {variant!r}")
-    model = StructuralRNN.from_stgraph(graph, size_config(size, use_edge_rnns=variant != "no-edge"))
-    if variant == "multitask":
+def build_model(name: str, graph: STGraph, size: str = "paper") -> StructuralRNN:
+    """The S-RNN of a predictor (module docstring) at a size of :mod:`srnn_models.sizes`. The multi-task model's
+    heads give 2C logits per node."""
+    if name not in MODELS:
+        raise ValueError(f"CAD-120 model must be one of {MODELS}, got {name!r}")
+    model = StructuralRNN.from_stgraph(graph, srnn_config("cad120", size, use_edge_rnns=name != "srnn-noedge"))
+    if name == "multitask":
         for key, head in list(model.heads.items()):
             model.heads[key] = nn.Linear(head.in_features, 2 * head.out_features)
     return model
@@ -127,31 +132,34 @@ def multitask_loss(graph: STGraph):
 
 
 def train_model(
-    variant: str,
+    name: str,
     mode: str,
     train_seqs: Sequence[STSequence],
     graph: STGraph,
     config: TrainConfig,
     size: str = "paper",
+    max_objects: int = 5,
 ) -> tuple[StructuralRNN, list[dict[str, Any]]]:
-    """Train one model on ``train_seqs`` (targets of ``mode``; ``multitask`` for the multi-task variant)."""
+    """Train one model on ``train_seqs`` (targets of ``mode``; ``multitask`` for the multi-task model)."""
     torch.manual_seed(config.seed)
-    model = build_model(variant, graph, size)
+    model = build_model(name, graph, size)
     bs = min(config.batch_size, len(train_seqs))
 
     def sample(rng: np.random.Generator, noise: float):
         idx = rng.choice(len(train_seqs), size=bs, replace=False)
         return pad_batch([train_seqs[i] for i in idx])
 
-    loss = multitask_loss(graph) if variant == "multitask" else masked_loss(graph)
-    history = Trainer(model, config, sample, loss_fn=loss, extra={"variant": variant, "mode": mode, "size": size}).fit()
+    loss = multitask_loss(graph) if name == "multitask" else masked_loss(graph)
+    extra = {"task": "cad120", "model": name, "mode": mode, "size": size, "max_objects": max_objects}
+    history = Trainer(model, config, sample, loss_fn=loss, extra=extra).fit()
     return model, history
 
 
 @torch.no_grad()
 def predict(model: StructuralRNN, mode: str, seqs: Sequence[STSequence], graph: STGraph, batch_size: int = 32
             ) -> dict[str, dict[str, dict[str, np.ndarray]]]:
-    """Labels of a model trained for ``mode`` on ``seqs`` (which carry the multitask targets).
+    """Labels of a model trained for ``mode`` on ``seqs`` (which carry the multitask targets), from its batched
+    forward pass: the reference that :func:`play_confusions` (the env road) is tested against.
 
     Returns ``{"pred": {task: {type: (S, N)}}, "true": {...}}`` over the S valid segments of ``seqs``, for
     task = ``mode`` (detection or anticipation) or both tasks for a multi-task model. Entries with true label -1
@@ -183,92 +191,165 @@ def predict(model: StructuralRNN, mode: str, seqs: Sequence[STSequence], graph: 
     }
 
 
-def _confusions(out: Mapping[str, Mapping[str, Mapping[str, np.ndarray]]]) -> dict[str, np.ndarray]:
-    """:func:`predict`'s output -> ``{"<task>/<label>": confusion matrix}`` for every task it holds."""
-    return {
-        f"{task}/{label}": confusion_matrix(out["true"][task][t], out["pred"][task][t], len(names))
-        for task in out["pred"]
-        for label, t, names in LABELS
-    }
+# ---------------------------------------------------------------------------------------------------- playing
+class LabelPredictor(Predictor):
+    """Plays ``srnn/ActivityAnticipation-v0`` with one model per task, or one multi-task model: each step's
+    labels are the argmax of the model's logits (S-RNN's softmax per nodeRNN).
+
+    ``models``: mode -> model (``detection``, ``anticipation`` or ``multitask``). :attr:`env_mode` is the env mode
+    whose action has exactly this predictor's outputs: the model's own mode for one single-task model, else
+    ``multitask`` (detection labels under ``node:<type>``, anticipation labels under ``node:<type>:next``).
+    """
+
+    def __init__(self, models: Mapping[str, nn.Module], graph: STGraph, name: str = "srnn") -> None:
+        self.models = dict(models)
+        bad = [m for m in self.models if m not in (*TASKS, "multitask")]
+        if bad or not self.models:
+            raise ValueError(f"LabelPredictor: modes must be among {TASKS + ('multitask',)}, got {list(self.models)}")
+        self.graph = graph
+        self.name = name
+        self.env_mode = next(iter(self.models)) if len(self.models) == 1 else "multitask"
+        # the models' raw outputs {type: (B, N, C)}; labels are taken below, per task
+        self._players = {m: ModelPredictor(model, graph, None, to_action=lambda out, single: out, name=name)
+                         for m, model in self.models.items()}
+
+    def reset(self, num_envs: int = 1) -> None:
+        for p in self._players.values():
+            p.reset(num_envs)
+
+    def reset_slots(self, done: np.ndarray) -> None:
+        for p in self._players.values():
+            p.reset_slots(done)
+
+    def act(self, observation: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+        single = np.asarray(observation[obs_key("node", "human")]).ndim == 2
+        action: dict[str, np.ndarray] = {}
+        for mode, player in self._players.items():
+            outputs = player.act(observation)
+            heads = dict(zip(TASKS, _split_outputs(self.graph, outputs))) if mode == "multitask" else {mode: outputs}
+            for task, outs in heads.items():
+                suffix = NEXT_SUFFIX if task == "anticipation" and self.env_mode == "multitask" else ""
+                for t in ("human", "object"):
+                    labels = outs[t].argmax(-1).cpu().numpy().astype(np.int64)  # [B, N]
+                    action[obs_key("node", t + suffix)] = labels[0] if single else labels
+        return action
 
 
-# ---------------------------------------------------------------------------------------------------- evaluate
-def evaluate_folds(
-    videos: Sequence,
-    folds: Sequence[str],
-    variants: Sequence[str],
-    config: TrainConfig,
-    size: str,
-    max_objects: int = 5,
-    log=print,
-) -> dict[str, Any]:
-    """Train and test every variant on every fold; confusion matrices pooled over folds and per-fold scores."""
-    graph = activity_graph(max_objects)
-    result: dict[str, Any] = {v: {"folds": [], "confusion": {}} for v in variants}
-    train_seconds = train_cpu = 0.0
-    for fold in folds:
-        train_v = select_fold(videos, fold, "train")
-        test_v = select_fold(videos, fold, "test")
-        test_seqs = [video_to_sequence(v, graph, "multitask") for v in test_v]
-        train_seqs: dict[str, list[STSequence]] = {}  # by mode, shared by the variants of the fold
-        for variant in variants:
-            modes = ["multitask"] if variant == "multitask" else list(TASKS)
-            fold_row: dict[str, Any] = {"subject": fold, "train_videos": len(train_v), "test_videos": len(test_v)}
-            seconds = cpu = 0.0
-            for mode in modes:
-                if mode not in train_seqs:
-                    train_seqs[mode] = [video_to_sequence(v, graph, mode) for v in train_v]
-                tr = train_seqs[mode]
-                log(f"fold {fold}: training {variant} ({mode}) on {len(train_v)} videos, {config.iterations} iterations")
-                t0, c0 = time.perf_counter(), time.process_time()
-                model, hist = train_model(variant, mode, tr, graph, config, size)
-                seconds += time.perf_counter() - t0
-                cpu += time.process_time() - c0
-                for key, cm in _confusions(predict(model, mode, test_seqs, graph)).items():
-                    fold_row[key] = macro_scores(cm)
-                    pooled = result[variant]["confusion"].setdefault(key, np.zeros_like(cm))
-                    pooled += cm
-                fold_row[f"final_train_loss/{mode}"] = float(np.mean([r["train_loss"] for r in hist[-10:]]))
-            fold_row["train_seconds"] = round(seconds, 2)
-            fold_row["train_cpu_seconds"] = round(cpu, 2)
-            train_seconds += seconds
-            train_cpu += cpu
-            log(f"fold {fold}: {variant} F1 (mean of per-class, %): " + ", ".join(
-                f"{k} {100 * fold_row[k]['f1_mean']:.1f}" for k in fold_row if "/" in k and isinstance(fold_row[k], dict)
-            ) + f"; trained in {seconds:.1f} s")
-            result[variant]["folds"].append(fold_row)
-    for variant in variants:
-        result[variant]["mean"] = {key: average_folds([f[key] for f in result[variant]["folds"]]) for key in _COLUMNS}
-        result[variant]["train_seconds"] = round(sum(f["train_seconds"] for f in result[variant]["folds"]), 2)
-        result[variant]["train_cpu_seconds"] = round(sum(f["train_cpu_seconds"] for f in result[variant]["folds"]), 2)
-    result["train_seconds"] = round(train_seconds, 2)
-    result["train_cpu_seconds"] = round(train_cpu, 2)
-    return result
+def play_confusions(env: Any, predictor: Predictor) -> dict[str, np.ndarray]:
+    """Play every video of an ``srnn/ActivityAnticipation-v0`` env once (one episode each) and score the labels
+    against each step's ``info["target:<key>"]``: ``{"<task>/<label>": (C, C) confusion matrix}`` for the tasks
+    of the env's mode (both for ``multitask``). Unlabelled entries (padded slots, the last segment in
+    anticipation) carry target -1 and are ignored by :func:`~srnn_envs.activity.metrics.confusion_matrix`."""
+    task = env.unwrapped.task
+
+    def task_of(tkey: str) -> str:
+        if task.mode != "multitask":
+            return task.mode
+        return "anticipation" if tkey.endswith(NEXT_SUFFIX) else "detection"
+
+    true: dict[str, list[np.ndarray]] = {}
+    pred: dict[str, list[np.ndarray]] = {}
+    for ep in rollout_sequences(env, predictor):
+        for action, info in zip(ep.actions, ep.infos):
+            for akey, tkey, t in task.outputs:
+                label = next(lab for lab, node, _ in LABELS if node == t)
+                key = f"{task_of(tkey)}/{label}"
+                true.setdefault(key, []).append(np.asarray(info[f"target:{tkey}"]).reshape(-1))
+                pred.setdefault(key, []).append(np.asarray(action[akey]).reshape(-1))
+    classes = {label: len(names) for label, _, names in LABELS}
+    return {key: confusion_matrix(np.concatenate(true[key]), np.concatenate(pred[key]), classes[key.split("/")[1]])
+            for key in _COLUMNS if key in true}
 
 
-def _cell(score: Mapping[str, float]) -> str:
+# ---------------------------------------------------------------------------------------------------- predictors
+def _train_config(ctx: FitContext) -> TrainConfig:
+    return TrainConfig(
+        iterations=ctx.iterations, batch_size=int(ctx.options.get("batch_size", 16)), optimizer="adam",
+        lr=float(ctx.options.get("lr", 1e-3)), bptt=0, seed=ctx.seed, progress=ctx.progress, out_dir=ctx.out_dir,
+    )
+
+
+def fit_predictor(name: str, ctx: FitContext) -> LabelPredictor:
+    """Train ``name`` on the fold's training videos (one model per task, or one multi-task model)."""
+    modes = ["multitask"] if name == "multitask" else list(TASKS)
+    cfg = _train_config(ctx)
+    models = {}
+    for mode in modes:
+        seqs = ctx.make_env("train", mode=mode).unwrapped.task.sequences
+        ctx.log(f"fold {ctx.fold}: training {name} ({mode}) on {len(seqs)} videos, {cfg.iterations} iterations")
+        models[mode], hist = train_model(name, mode, seqs, ctx.graph, cfg, ctx.size, len(ctx.graph.nodes_of_type("object")))
+        ctx.train_log.extend({"mode": mode, **r} for r in hist)
+    return LabelPredictor(models, ctx.graph, name)
+
+
+def load_predictor(name: str, ctx: FitContext, checkpoint: str) -> LabelPredictor:
+    """A model of ``srnn train --task cad120`` (a checkpoint file or its run folder), for its own task."""
+    path = Path(checkpoint)
+    if path.is_dir():
+        path = path / "checkpoint.pt"
+    ck = load_checkpoint(path)
+    extra = ck.get("extra") or {}
+    if extra.get("task") != "cad120" or "mode" not in extra:
+        raise ValueError(f"{path}: not a checkpoint of `srnn train --task cad120`")
+    if extra.get("model") != name:
+        raise ValueError(f"{path}: holds a {extra.get('model')!r} model, not {name!r}")
+    slots = len(ctx.graph.nodes_of_type("object"))
+    if int(extra.get("max_objects", slots)) != slots:
+        raise ValueError(f"{path}: trained with --max-objects {extra['max_objects']}, evaluated with {slots}")
+    model = build_model(name, ctx.graph, extra["size"])
+    model.load_state_dict(ck["model"])
+    return LabelPredictor({extra["mode"]: model.eval()}, ctx.graph, name)
+
+
+def _entry(name: str, description: str) -> PredictorEntry:
+    return PredictorEntry(
+        name, _TITLES[name], trainable=True, tasks=("cad120",), description=description,
+        build=lambda ctx: fit_predictor(name, ctx), load=lambda ctx, ck: load_predictor(name, ctx, ck),
+    )
+
+
+for _e in (
+    _entry("srnn-noedge", "S-RNN without edgeRNNs, one model per task"),
+    _entry("srnn", "one S-RNN per task (detection; anticipation)"),
+    _entry("multitask", "one S-RNN, two softmax heads per nodeRNN"),
+):
+    register_predictor(_e)
+
+
+# ---------------------------------------------------------------------------------------------------- tables
+def _cell(score: Mapping[str, float] | None) -> str:
     """An :func:`average_folds` entry ``{"mean", "std"}`` as 'mean±std' in %."""
-    return f"{100 * score['mean']:5.1f}±{100 * score['std']:4.1f}"
+    return "-" if score is None else f"{100 * score['mean']:5.1f}±{100 * score['std']:4.1f}"
 
 
-def format_table(result: Mapping[str, Any], variants: Sequence[str], way: str) -> str:
+def _row_title(request: Any) -> str:
+    title = _TITLES.get(request.name, request.name)
+    return f"{title} ({'ours' if request.checkpoint is None else Path(request.checkpoint).name})"
+
+
+def format_table(rows: Sequence[tuple[Any, Mapping[str, Any]]], way: str) -> str:
+    """Table 2: the published rows and ours (``rows``: (request, {column: average_folds entry})), mean±std over
+    folds of ``way`` (``f1_mean`` or ``f1_of_means``)."""
     head = f"{'method':<34} {'det. sub-act':>12} {'det. afford':>12} {'ant. sub-act':>12} {'ant. afford':>12}"
     lines = [head, "-" * len(head)]
     lines.append(f"{'Koppula et al. (published)':<34} " + " ".join(f"{x:>12.1f}" for x in PUBLISHED["Koppula et al."]))
-    for v in ("no-edge", "srnn", "multitask"):
-        if v in _PUBLISHED_OF:
-            lines.append(f"{_OURS_NAME[v] + ' (published)':<34} " + " ".join(f"{x:>12.1f}" for x in PUBLISHED[_PUBLISHED_OF[v]]))
-        if v in variants:
-            mean = result[v]["mean"]
-            lines.append(f"{_OURS_NAME[v] + ' (ours)':<34} " + " ".join(f"{_cell(mean[c][way]):>12}" for c in _COLUMNS))
+    shown: set[str] = set()
+    for request, mean in rows:
+        pub = _PUBLISHED_OF.get(request.name)
+        if pub and pub not in shown:
+            shown.add(pub)
+            lines.append(f"{_TITLES[request.name] + ' (published)':<34} " + " ".join(f"{x:>12.1f}" for x in PUBLISHED[pub]))
+        lines.append(f"{_row_title(request):<34} " + " ".join(
+            f"{_cell(mean[c][way] if c in mean else None):>12}" for c in _COLUMNS))
     return "\n".join(lines)
 
 
-def format_folds(result: Mapping[str, Any], variants: Sequence[str], way: str) -> str:
+def format_folds(rows: Sequence[tuple[Any, Sequence[Mapping[str, Any]]]], way: str) -> str:
     lines = [f"{'method':<22} {'fold':<8} {'det. sub-act':>12} {'det. afford':>12} {'ant. sub-act':>12} {'ant. afford':>12}"]
-    for v in variants:
-        for f in result[v]["folds"]:
-            lines.append(f"{_OURS_NAME[v]:<22} {f['subject']:<8} " + " ".join(f"{100 * f[c][way]:>12.1f}" for c in _COLUMNS))
+    for request, folds in rows:
+        for f in folds:
+            lines.append(f"{request.label:<22} {f['subject']:<8} " + " ".join(
+                f"{100 * f[c][way]:>12.1f}" if c in f else f"{'-':>12}" for c in _COLUMNS))
     return "\n".join(lines)
 
 
@@ -280,33 +361,26 @@ def _source(args: argparse.Namespace) -> tuple[str, list]:
     return root, load_cad120(root, include_unlisted=args.include_unlisted, progress=not args.no_progress).videos
 
 
-def _add_source(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--data-root", default=None,
-                   help="CAD-120 folder (segments_svm_format/, features_binary_svm_format/, subjects.tsv); "
-                        "default: $SRNN_CAD120_ROOT, else the synthetic source")
+def _add_source(p: argparse.ArgumentParser, common: bool = True) -> None:
+    """The source options; ``common``: also --data-root, --json and --no-progress (the evaluate front end adds
+    those itself)."""
+    if common:
+        p.add_argument("--data-root", default=None,
+                       help="CAD-120 folder (segments_svm_format/, features_binary_svm_format/, subjects.tsv); "
+                            "default: $SRNN_CAD120_ROOT, else the synthetic source")
+        p.add_argument("--json", action="store_true", help="print one JSON object on the last line")
+        p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.add_argument("--include-unlisted", action="store_true",
                    help="also use the release's segment files beyond each list's end (quirk unlisted_segments)")
     p.add_argument("--synthetic-seed", type=int, default=0, help="seed of the synthetic source")
-    p.add_argument("--json", action="store_true", help="print one JSON object on the last line")
-    p.add_argument("--no-progress", action="store_true", help="no progress bars")
 
 
 def _add_training(p: argparse.ArgumentParser, iterations: int) -> None:
-    p.add_argument("--size", choices=SIZES, default="paper",
-                   help="paper: edgeRNNs LSTM(128), nodeRNNs LSTM(256); small: 64/128; tiny: 16/32")
-    p.add_argument("--iterations", type=int, default=iterations, help="optimiser steps per model")
+    add_training_arguments(p, "cad120", "paper", iterations)
     p.add_argument("--batch-size", type=int, default=16, help="videos per mini-batch")
     p.add_argument("--lr", type=float, default=1e-3, help="Adam step size")
-    p.add_argument("--seed", type=int, default=0, help="seed of initialisation and batch order")
     p.add_argument("--max-objects", type=int, default=5, help="object slots of the st-graph")
     p.add_argument("--out", default=None, help="output folder (confusion plots, results.json, checkpoints)")
-
-
-def _train_config(args: argparse.Namespace, out_dir: str | None = None) -> TrainConfig:
-    return TrainConfig(
-        iterations=args.iterations, batch_size=args.batch_size, optimizer="adam", lr=args.lr, bptt=0,
-        seed=args.seed, progress=not args.no_progress, out_dir=out_dir,
-    )
 
 
 def _fold_list(videos: Sequence, wanted: Sequence[str] | None) -> list[str]:
@@ -324,6 +398,29 @@ def _fold_list(videos: Sequence, wanted: Sequence[str] | None) -> list[str]:
         else:
             raise ValueError(f"--folds: {f!r} is not a subject (or index) of the source; subjects: {subjects}")
     return out
+
+
+def _context(args: argparse.Namespace, videos: Sequence, fold: str | None, log: Any = lambda s: None,
+             out_dir: str | None = None) -> FitContext:
+    """The :class:`FitContext` of one fold (``fold`` None: every video is training data)."""
+    kw: dict[str, Any] = dict(videos=videos, fold=fold, max_objects=args.max_objects)
+
+    def env(split: str, mode: str = "multitask", **extra: Any):
+        return make_env(split="all" if fold is None else split, mode=mode, **kw, **extra)
+
+    return FitContext(
+        task="cad120", make_env=env, graph=activity_graph(args.max_objects), size=args.size,
+        iterations=args.iterations, seed=args.seed, fold=fold, progress=not args.no_progress, out_dir=out_dir,
+        options={"batch_size": args.batch_size, "lr": args.lr}, log=log,
+    )
+
+
+def _score(fold: str, ctx: FitContext, predictor: Predictor) -> dict[str, Any]:
+    """Play the fold's test videos (the env mode the predictor answers) and score them."""
+    env = ctx.make_env("test", mode=getattr(predictor, "env_mode", "multitask"))
+    confusion = play_confusions(env, predictor)
+    return {"subject": fold, "test_videos": len(env.unwrapped.task.sequences),
+            **{k: macro_scores(cm) for k, cm in confusion.items()}, "confusion": confusion}
 
 
 def _run_data_check(args: argparse.Namespace) -> int:
@@ -363,32 +460,27 @@ def _run_data_check(args: argparse.Namespace) -> int:
 def _run_train(args: argparse.Namespace) -> int:
     try:
         name, videos = _source(args)
-        graph = activity_graph(args.max_objects)
-        if args.fold is not None:
-            fold = _fold_list(videos, [args.fold])[0]
-            train_v, test_v = select_fold(videos, fold, "train"), select_fold(videos, fold, "test")
-        else:
-            fold, train_v, test_v = None, list(videos), []
-        mode = "multitask" if args.variant == "multitask" else args.mode
-        seqs = [video_to_sequence(v, graph, mode) for v in train_v]
+        fold = _fold_list(videos, [args.fold])[0] if args.fold is not None else None
     except (CAD120FormatError, ValueError) as err:
         print(f"srnn train: {err}", file=sys.stderr)
         return 2
-    out = args.out or os.path.join("runs", f"cad120-{args.variant}-{mode}")
-    cfg = _train_config(args, out)
+    mode = "multitask" if args.model == "multitask" else args.mode
+    out = args.out or os.path.join("runs", f"cad120-{args.model}-{mode}")
+    ctx = _context(args, videos, fold, out_dir=out)
+    train_v = ctx.make_env("train", mode=mode).unwrapped.task.sequences
     t0 = time.perf_counter()
-    model, hist = train_model(args.variant, mode, seqs, graph, cfg, args.size)
+    model, hist = train_model(args.model, mode, train_v, ctx.graph, _train_config(ctx), args.size, args.max_objects)
     seconds = time.perf_counter() - t0
     row: dict[str, Any] = {
-        "task": "cad120", "source": name, "variant": args.variant, "mode": mode, "fold": fold, "size": args.size,
+        "task": "cad120", "source": name, "model": args.model, "mode": mode, "fold": fold, "size": args.size,
         "iterations": args.iterations, "train_videos": len(train_v), "train_seconds": round(seconds, 2),
         "final_train_loss": float(np.mean([r["train_loss"] for r in hist[-10:]])),
         "checkpoint": os.path.join(out, "checkpoint.pt"), "parameters": model.num_parameters(),
     }
-    print(f"trained {args.variant} ({mode}) on {len(train_v)} videos in {seconds:.1f} s; checkpoint {row['checkpoint']}")
-    if test_v:
-        pred = predict(model, mode, [video_to_sequence(v, graph, "multitask") for v in test_v], graph)
-        for key, cm in _confusions(pred).items():
+    print(f"trained {args.model} ({mode}) on {len(train_v)} videos in {seconds:.1f} s; checkpoint {row['checkpoint']}")
+    if fold is not None:
+        predictor = LabelPredictor({mode: model.eval()}, ctx.graph, args.model)
+        for key, cm in play_confusions(ctx.make_env("test", mode=mode), predictor).items():
             sc = row[key] = macro_scores(cm)
             task, label = key.split("/")
             print(f"held-out {fold} {task} {label}: F1 (mean of per-class) {100 * sc['f1_mean']:.1f}, "
@@ -398,69 +490,81 @@ def _run_train(args: argparse.Namespace) -> int:
     return 0
 
 
-def _run_evaluate(args: argparse.Namespace) -> int:
+def _summarise(request: Any, folds: Sequence[Any], videos: Sequence) -> dict[str, Any]:
+    """One predictor's fold results -> its ``metrics``: mean±std over folds, per-fold rows, pooled confusions."""
+    rows, pooled = [], {}
+    for fr in folds:
+        row = {"subject": fr.fold, "train_videos": len(select_fold(videos, fr.fold, "train")),
+               "test_videos": fr.metrics["test_videos"]}
+        row.update({k: v for k, v in fr.metrics.items() if k in _COLUMNS})
+        for mode in sorted({r["mode"] for r in fr.train_log}):
+            losses = [r["train_loss"] for r in fr.train_log if r["mode"] == mode]
+            row[f"final_train_loss/{mode}"] = float(np.mean(losses[-10:]))
+        row["train_seconds"], row["train_cpu_seconds"] = fr.seconds, fr.cpu_seconds
+        rows.append(row)
+        for key, cm in fr.metrics["confusion"].items():
+            pooled[key] = pooled.get(key, 0) + cm
+    keys = [c for c in _COLUMNS if c in pooled]
+    return {
+        "mean": {key: average_folds([r[key] for r in rows]) for key in keys},
+        "train_seconds": round(sum(r["train_seconds"] for r in rows), 2),
+        "train_cpu_seconds": round(sum(r["train_cpu_seconds"] for r in rows), 2),
+        "folds": rows,
+        "confusion": {k: pooled[k] for k in keys},
+    }
+
+
+def _run_evaluate(args: argparse.Namespace, resolved: Resolved) -> Evaluation:
     torch.set_num_threads(args.threads)
-    try:
-        name, videos = _source(args)
-        folds = _fold_list(videos, args.folds)
-    except (CAD120FormatError, ValueError) as err:
-        print(f"srnn evaluate: {err}", file=sys.stderr)
-        return 2
-    variants = list(dict.fromkeys(args.variants))
+    name, videos = _source(args)
+    folds = _fold_list(videos, folds_of(args))
     out = Path(args.out or os.path.join("runs", "cad120-evaluate"))
     out.mkdir(parents=True, exist_ok=True)
-    cfg = _train_config(args)
-    def log(*a: Any) -> None:  # progress lines go to stderr, so that stdout ends with the JSON line
-        print(*a, file=sys.stderr, flush=True)
-
+    log = stderr_log(args)
     t0 = time.perf_counter()
-    result = evaluate_folds(videos, folds, variants, cfg, args.size, args.max_objects, log=log)
+    per = run_protocol(resolved, folds, lambda fold: _context(args, videos, fold, log), _score, log=log)
     wall = time.perf_counter() - t0
+    summaries = {r.label: _summarise(r, per[r.label], videos) for r, _ in resolved}
+    for r, _ in resolved:
+        s = summaries[r.label]
+        for fr in s["folds"]:
+            log(f"fold {fr['subject']}: {r.label} F1 (mean of per-class, %): " + ", ".join(
+                f"{k} {100 * fr[k]['f1_mean']:.1f}" for k in _COLUMNS if k in fr) + f"; trained in {fr['train_seconds']:.1f} s")
     plots = []
-    for v in variants:
-        for key, cm in result[v]["confusion"].items():
+    for r, _ in resolved:
+        for key, cm in summaries[r.label]["confusion"].items():
             task, label = key.split("/")
             names = SUB_ACTIVITIES if label == "sub_activity" else AFFORDANCES
             sc = macro_scores(cm)
-            path = out / f"confusion_{v}_{task}_{label}.png"
-            plot_confusion(cm, names, path, f"{_OURS_NAME[v]}: {task} {label.replace('_', '-')} (pooled over "
+            path = out / f"confusion_{r.label.replace('=', '_').replace('/', '_')}_{task}_{label}.png"
+            plot_confusion(cm, names, path, f"{_TITLES.get(r.name, r.name)}: {task} {label.replace('_', '-')} (pooled over "
                                             f"{len(folds)} fold{'s' if len(folds) > 1 else ''}), F1 {100 * sc['f1_mean']:.1f}")
             plots.append(str(path))
-    print(f"CAD-120 (source: {name}), leave-one-subject-out over {len(folds)} folds {folds}; "
-          f"size {args.size}, {args.iterations} iterations of batch {args.batch_size} per model")
-    print(ANTICIPATION_LAST_SEGMENT)
+    train_seconds = round(sum(s["train_seconds"] for s in summaries.values()), 2)
+    train_cpu = round(sum(s["train_cpu_seconds"] for s in summaries.values()), 2)
+    lines = [f"CAD-120 (source: {name}), leave-one-subject-out over {len(folds)} folds {folds}; "
+             f"size {args.size}, {args.iterations} iterations of batch {args.batch_size} per model", ANTICIPATION_LAST_SEGMENT]
     for way, title in (("f1_mean", "mean of per-class F1"), ("f1_of_means", "F1 of macro precision and recall")):
-        print(f"\nTable 2 layout: macro F1 (%) = {title}; ours: mean±std over folds")
-        print(format_table(result, variants, way))
-        print(f"\nper fold ({title}):")
-        print(format_folds(result, variants, way))
-    per = ", ".join(f"{_OURS_NAME[v]} {result[v]['train_seconds']:.1f} s" for v in variants)
-    print(f"\ntraining time (wall clock): {result['train_seconds']:.1f} s in all ({per}); CPU time of training "
-          f"{result['train_cpu_seconds']:.1f} s; whole command {wall:.1f} s wall, {args.threads} torch thread(s)")
-    print("confusion plots: " + ", ".join(plots))
-    summary = {
-        "task": "cad120", "source": name, "folds": folds, "size": args.size, "iterations": args.iterations,
-        "batch_size": args.batch_size, "train_seconds": result["train_seconds"],
-        "train_cpu_seconds": result["train_cpu_seconds"], "wall_seconds": round(wall, 2),
-        "anticipation_last_segment": ANTICIPATION_LAST_SEGMENT,
-        "published": {k: dict(zip(_COLUMNS, v)) for k, v in PUBLISHED.items()},
-        "results": {
-            v: {
-                "mean": result[v]["mean"],
-                "train_seconds": result[v]["train_seconds"],
-                "train_cpu_seconds": result[v]["train_cpu_seconds"],
-                "folds": result[v]["folds"],
-                "confusion": {k: cm.tolist() for k, cm in result[v]["confusion"].items()},
-            }
-            for v in variants
-        },
-        "plots": plots,
+        lines.append(f"\nTable 2 layout: macro F1 (%) = {title}; ours: mean±std over folds")
+        lines.append(format_table([(r, summaries[r.label]["mean"]) for r, _ in resolved], way))
+        lines.append(f"\nper fold ({title}):")
+        lines.append(format_folds([(r, summaries[r.label]["folds"]) for r, _ in resolved], way))
+    each = ", ".join(f"{r.label} {summaries[r.label]['train_seconds']:.1f} s" for r, _ in resolved)
+    lines.append(f"\ntraining time (wall clock): {train_seconds:.1f} s in all ({each}); CPU time of training "
+                 f"{train_cpu:.1f} s; whole command {wall:.1f} s wall, {args.threads} torch thread(s)")
+    lines.append("confusion plots: " + ", ".join(plots))
+    results = [{"predictor": r.label, "metrics": {**s, "confusion": {k: cm.tolist() for k, cm in s["confusion"].items()}}}
+               for r, s in ((r, summaries[r.label]) for r, _ in resolved)]
+    extra = {
+        "source": name, "folds": folds, "size": args.size, "iterations": args.iterations,
+        "batch_size": args.batch_size, "train_seconds": train_seconds, "train_cpu_seconds": train_cpu,
+        "wall_seconds": round(wall, 2), "anticipation_last_segment": ANTICIPATION_LAST_SEGMENT,
+        "published": {k: dict(zip(_COLUMNS, v)) for k, v in PUBLISHED.items()}, "plots": plots,
     }
+    evaluation = Evaluation("cad120", results, "\n".join(lines), extra)
     with open(out / "results.json", "w", encoding="utf-8") as fh:
-        json.dump(summary, fh, indent=1)
-    if args.json:
-        print(json.dumps(summary))
-    return 0
+        json.dump(evaluation.to_json(), fh, indent=1)
+    return evaluation
 
 
 def _add_data_check(p: argparse.ArgumentParser) -> None:
@@ -470,20 +574,26 @@ def _add_data_check(p: argparse.ArgumentParser) -> None:
 def _add_train(p: argparse.ArgumentParser) -> None:
     _add_source(p)
     _add_training(p, iterations=300)
-    p.add_argument("--variant", choices=VARIANTS, default="srnn")
-    p.add_argument("--mode", choices=TASKS, default="detection", help="the task (ignored by --variant multitask)")
+    p.add_argument("--model", choices=MODELS, default="srnn", help="the predictor to train (default srnn)")
+    p.add_argument("--mode", choices=TASKS, default="detection", help="the task (ignored by --model multitask)")
     p.add_argument("--fold", default=None, help="held-out subject (name or index); default: train on every video")
 
 
 def _add_evaluate(p: argparse.ArgumentParser) -> None:
-    _add_source(p)
+    _add_source(p, common=False)
     _add_training(p, iterations=300)
-    p.add_argument("--folds", nargs="+", default=None, help="held-out subjects (names or indices); default: all")
-    p.add_argument("--variants", nargs="+", choices=VARIANTS, default=list(VARIANTS))
+    add_folds_argument(p, "held-out subjects (names or indices)")
     p.add_argument("--threads", type=int, default=1, help="torch intra-op threads")
+
+
+EVALUATE = EvaluateCommand(
+    _add_evaluate, _run_evaluate, default_predictors=("srnn-noedge", "srnn", "multitask"),
+    data_root_help="CAD-120 folder (segments_svm_format/, features_binary_svm_format/, subjects.tsv); "
+                   "default: $SRNN_CAD120_ROOT, else the synthetic source",
+)
 
 
 def register(registry: dict[str, dict[str, Any]]) -> None:
     registry["data check"]["cad120"] = (_add_data_check, _run_data_check)
     registry["train"]["cad120"] = (_add_train, _run_train)
-    registry["evaluate"]["cad120"] = (_add_evaluate, _run_evaluate)
+    registry["evaluate"]["cad120"] = EVALUATE
