@@ -42,23 +42,28 @@ def test_data_check_synthetic_and_bad_root(tmp_path, capsys):
 
 def test_tiny_evaluate_on_synthetic_default(tmp_path, capsys):
     argv = ["evaluate", "--task", "brain4cars", "--synthetic-sequences", "100", "--iterations", "30", "--size", "small",
-            "--only-folds", "0", "--settings", "lane,all", "--predictors", "srnn,srnn-noedge,linear", "--no-progress",
-            "--out", str(tmp_path), "--json"]
+            "--folds", "0", "--settings", "lane,all", "--predictor", "srnn", "--predictor", "srnn-noedge",
+            "--predictor", "linear", "--no-progress", "--out", str(tmp_path), "--json"]
     assert main(argv) == 0
     js, text = _last_json(capsys)
     assert "S-RNN (published)" in text and "82.2" in text and "Lane change" in text
-    assert set(js["results"]) == {"srnn", "srnn-noedge", "linear"}
-    for p in js["results"].values():
+    results = {r["predictor"]: r["metrics"] for r in js["results"]}
+    assert js["task"] == "brain4cars" and list(results) == ["srnn", "srnn-noedge", "linear"]
+    for p in results.values():
         for s in ("lane", "all"):
             assert 0.0 <= p[s]["precision"] <= 1.0 and 0.0 <= p[s]["recall"] <= 1.0
             assert 0.2 <= p[s]["threshold"] <= 0.95
     # the linear baseline learns the synthetic signals
-    assert js["results"]["linear"]["all"]["recall"] > 0.4
+    assert results["linear"]["all"]["recall"] > 0.4
     assert (tmp_path / "threshold_sweep.png").stat().st_size > 1000
     full = json.loads((tmp_path / "results.json").read_text())
     assert len(full["per_fold"]["srnn/all"]) == 1 and len(full["per_fold"]["srnn/all"][0]["confusion"]) == 5
-    assert main(["evaluate", "--task", "brain4cars", "--predictors", "nope", "--no-progress"]) == 2
-    assert "unknown predictor" in capsys.readouterr().err
+    assert main(["evaluate", "--task", "brain4cars", "--predictor", "nope", "--no-progress"]) == 2
+    assert "unknown predictor 'nope'" in capsys.readouterr().err
+    assert main(["evaluate", "--task", "brain4cars", "--predictor", "linear=x.pt", "--no-progress"]) == 2
+    assert "'linear' takes no checkpoint" in capsys.readouterr().err
+    assert main(["evaluate", "--task", "brain4cars", "--folds", "7", "--no-progress"]) == 2
+    assert "--folds [7]" in capsys.readouterr().err
 
 
 def test_train_writes_checkpoint(tmp_path, capsys):
@@ -66,12 +71,21 @@ def test_train_writes_checkpoint(tmp_path, capsys):
             "--no-progress", "--out", str(tmp_path), "--json"]
     assert main(argv) == 0
     js, _ = _last_json(capsys)
-    assert js["predictor"] == "srnn" and 0.2 <= js["threshold"] <= 0.95
+    assert js["model"] == "srnn" and 0.2 <= js["threshold"] <= 0.95
     import torch
 
     ck = torch.load(tmp_path / "checkpoint.pt", weights_only=False)
     assert ck["model_config"]["node_layers"] == ["rnn:16"] and "driver" in ck["graph"]["node_types"]
     assert len((tmp_path / "metrics.jsonl").read_text().splitlines()) == 20
+    # the checkpoint plays the test folds of `srnn evaluate` as it is (no training)
+    argv = ["evaluate", "--task", "brain4cars", "--synthetic-sequences", "60", "--folds", "0", "--settings", "all",
+            "--predictor", f"srnn={tmp_path}", "--no-progress", "--json"]
+    assert main(argv) == 0
+    js, _ = _last_json(capsys)
+    (r,) = js["results"]
+    assert r["predictor"] == f"srnn={tmp_path}" and 0.0 <= r["metrics"]["all"]["precision"] <= 1.0
+    assert main(argv[:-4] + ["--predictor", f"srnn-noedge={tmp_path}", "--no-progress"]) == 2
+    assert "not a 'srnn-noedge'" in capsys.readouterr().err
 
 
 def test_linear_classifier_and_predictor():
@@ -114,19 +128,21 @@ def test_predictor_hook_accepts_new_builders():
             return np.full(5, 0.2, np.float32)
 
     def build(ctx):
-        calls.append((ctx.setting, ctx.fold, ctx.make_env("fit").unwrapped.dataset.source))
+        calls.append((ctx.options["setting"], ctx.fold, ctx.make_env("fit").unwrapped.dataset.source))
         return Uniform()
 
-    b4c.register_predictor("uniform-test", build)
+    from srnn_models import registry
+
+    entry = registry.register(registry.PredictorEntry("uniform-test", "uniform", False, build, tasks=("brain4cars",)))
     try:
-        res = b4c.run_cross_validation(predictors=["uniform-test"], settings=["all"], only_folds=[1], synthetic={"sequences": 50})
+        res = b4c.run_cross_validation(predictors=["uniform-test"], settings=["all"], folds=[1], synthetic={"sequences": 50})
     finally:
-        b4c.PREDICTOR_BUILDERS.pop("uniform-test")
+        registry._ENTRIES.pop(("brain4cars", entry.name))
     assert calls and calls[0][:2] == ("all", 1)
     sm = res["summary"]["uniform-test/all"]
     assert sm["recall"] == 0.0 and sm["false_positive_rate"] == 0.0  # uniform never fires: everything "straight"
-    with pytest.raises(ValueError, match="unknown predictor"):
-        b4c.get_builder("nope")
+    with pytest.raises(registry.RegistryError, match="unknown predictor 'nope'"):
+        registry.get("brain4cars", "nope")
 
 
 def test_evaluate_reads_a_generated_lane_only_data_set(tmp_path, capsys):
@@ -140,11 +156,12 @@ def test_evaluate_reads_a_generated_lane_only_data_set(tmp_path, capsys):
         by_class[c] = [rng.normal(size=(6, 8)) + shift * np.linspace(0, 2, 6)[:, None] for _ in range(15)]
     save_maneuver_dataset(tmp_path, by_class, names, 5)
     argv = ["evaluate", "--task", "brain4cars", "--data-root", str(tmp_path), "--iterations", "10", "--size", "small",
-            "--k", "3", "--only-folds", "0", "--predictors", "linear,srnn", "--no-progress", "--json"]
+            "--k", "3", "--folds", "0", "--predictor", "linear", "--predictor", "srnn", "--no-progress", "--json"]
     assert main(argv) == 0
     js, _ = _last_json(capsys)
-    assert set(js["results"]["linear"]) == {"lane", "all"}  # turns: no turn in the data set, skipped
-    assert js["results"]["linear"]["lane"]["recall"] > 0.5
+    linear = js["results"][0]["metrics"]
+    assert set(linear) == {"lane", "all"}  # turns: no turn in the data set, skipped
+    assert linear["lane"]["recall"] > 0.5
 
 
 def test_training_batches_and_the_authors_augmentation():

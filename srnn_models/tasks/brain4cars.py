@@ -2,46 +2,56 @@
 
 ``srnn data check --task brain4cars --data-root R [--json]``
     sequences per class, steps, feature ranges (and the released split when R has ``rnn_splits``).
-``srnn train --task brain4cars [--data-root R] [--predictor srnn] [--fold F] --out DIR``
+``srnn train --task brain4cars [--data-root R] [--model srnn] [--fold F] --out DIR``
     trains one predictor on a fold's training split, picks its threshold on the validation part, writes
     ``DIR/checkpoint.pt`` (S-RNN weights + config + threshold) and ``DIR/metrics.jsonl``, reports the test fold.
-``srnn evaluate --task brain4cars [--data-root R] [--folds stratified|released] [--predictors srnn,srnn-noedge,linear]``
+``srnn evaluate --task brain4cars [--data-root R] [--split stratified|released] [--folds 0 1 ...] --predictor srnn ...``
     cross-validation: for every setting (Lane change, Turns, All) and fold, each predictor is trained on the
-    fold's training split less a stratified validation part, its threshold is chosen on that validation part
-    (training folds only), and it plays the test fold through ``srnn/ManeuverAnticipation-v0``; the table gives
-    precision, recall and time-to-maneuver (mean over folds, std in parentheses) beside the published rows, and
-    the last line is one JSON object. ``--out DIR`` also writes the threshold sweep plot and results.json.
+    fold's training split less a stratified validation part (or loaded from ``NAME=CHECKPOINT``), its threshold is
+    chosen on that validation part (training folds only), and it plays the test fold through
+    ``srnn/ManeuverAnticipation-v0``; the table gives precision, recall and time-to-maneuver (mean over folds, std
+    in parentheses) beside the published rows, and the last line is one JSON object. ``--out DIR`` also writes the
+    threshold sweep plot and results.json.
 
-Adding a predictor (the hook the highway / SB3 helper uses for "ppo"): :data:`PREDICTOR_BUILDERS` maps a name to
-``builder(ctx: PredictorContext) -> Predictor`` or to a lazy ``"module:function"`` string (imported on first
-use, so optional dependencies stay optional). ``ctx.make_env(split)`` builds the fold's env (``split`` in fit,
-val, train, test; extra kwargs go to the env, e.g. ``reward="probability"``), ``ctx.iterations`` /
-``ctx.seed`` / ``ctx.progress`` / ``ctx.size`` are the budget. The returned predictor's ``act(obs)`` must give the
-Box action of maneuver probabilities, (5,) for a single env; it is played one sequence at a time with
-``reset(1)`` before each. Register with :func:`register_predictor` or by editing the dict.
+Adding a predictor: register a :class:`~srnn_models.registry.PredictorEntry` for tasks ``("brain4cars",
+"highway")`` whose ``build(ctx)`` takes a :class:`~srnn_models.registry.FitContext`: ``ctx.make_env(split)`` builds
+the fold's env (``split`` in fit, val, train, test; extra kwargs go to the env, e.g. ``reward="probability"``),
+``ctx.iterations`` / ``ctx.seed`` / ``ctx.progress`` / ``ctx.size`` are the budget, ``ctx.options["setting"]`` and
+``ctx.options["augment"]`` the setting and the S-RNN's augmentation. The returned predictor's ``act(obs)`` must
+give the Box action of maneuver probabilities, (5,) for a single env; it is played one sequence at a time with
+``reset(1)`` before each.
 """
 
 from __future__ import annotations
 
 import argparse
 import copy
-import importlib
 import json
 import math
 import sys
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
+from ..evaluation import (
+    EvaluateCommand,
+    Evaluation,
+    Resolved,
+    add_folds_argument,
+    add_training_arguments,
+    folds_of,
+    run_protocol,
+    stderr_log,
+)
+from ..registry import FitContext, PredictorEntry, PredictorRequest
+from ..registry import register as register_predictor
+from ..registry import resolve
+
 __all__ = [
     "PUBLISHED",
-    "PredictorContext",
-    "PREDICTOR_BUILDERS",
-    "register_predictor",
-    "get_builder",
+    "TITLES",
     "collect_probabilities",
     "run_cross_validation",
     "register",
@@ -58,22 +68,6 @@ SETTING_ORDER = ("lane", "turns", "all")
 
 
 # ------------------------------------------------------------------------------------------ predictors
-@dataclass
-class PredictorContext:
-    """What a predictor builder gets for one (setting, fold): env factory and budget."""
-
-    make_env: Callable[..., Any]
-    iterations: int = 600
-    seed: int = 0
-    progress: bool = False
-    size: str = "paper"
-    setting: str = "all"
-    fold: int = 0
-    log: Callable[[str], None] = field(default=lambda s: None)
-    augment: float = 0.8
-    train_log: list[dict[str, Any]] = field(default_factory=list)
-
-
 def _bank_batch(
     task: Any, idx: np.ndarray, rng: np.random.Generator | None = None, augment: float = 0.0, min_length: int = 4
 ) -> dict[str, Any]:
@@ -160,11 +154,26 @@ def _val_nll(model: Any, task: Any) -> float:
     return float(-np.mean([np.log(max(float(p[-1, int(c)]), 1e-9)) for p, c in zip(probs, y)]))
 
 
-def _build_srnn(ctx: PredictorContext, use_edge_rnns: bool = True):
+def _srnn_predictor(model: Any, graph: Any, space: Any, name: str) -> Any:
+    """A :class:`~srnn_models.predictor.ModelPredictor` whose action is the driver nodeRNN's softmax (5,)."""
     import torch
 
     from ..predictor import ModelPredictor
-    from ..srnn import SRNNConfig, StructuralRNN
+
+    def to_action(outputs: Mapping[str, Any], single: bool) -> np.ndarray:
+        p = torch.softmax(outputs["driver"][:, 0, :], dim=-1).numpy().astype(np.float32)
+        return p[0] if single else p
+
+    pred = ModelPredictor(model, graph, space, to_action=to_action, name=name)
+    pred.model_config = model.config  # type: ignore[attr-defined]
+    return pred
+
+
+def _build_srnn(ctx: FitContext, use_edge_rnns: bool = True):
+    import torch
+
+    from ..sizes import srnn_config
+    from ..srnn import StructuralRNN
     from ..train import TrainConfig, Trainer
 
     torch.manual_seed(ctx.seed)
@@ -172,16 +181,12 @@ def _build_srnn(ctx: PredictorContext, use_edge_rnns: bool = True):
     val_env = ctx.make_env("val")
     graph = fit_env.unwrapped.stgraph
     task = fit_env.unwrapped.task
-    if ctx.size == "paper":
-        cfg = SRNNConfig.paper_driving(use_edge_rnns=use_edge_rnns)
-    else:
-        cfg = SRNNConfig(edge_layers=("lstm:16",), node_layers=("rnn:16",), use_edge_rnns=use_edge_rnns)
-    model = StructuralRNN.from_stgraph(graph, cfg)
+    model = StructuralRNN.from_stgraph(graph, srnn_config("brain4cars", ctx.size, use_edge_rnns=use_edge_rnns))
     n = len(task.bank)
     batch_size = min(64, n)
 
     def sample(rng: np.random.Generator, noise: float) -> dict[str, Any]:
-        return _bank_batch(task, rng.choice(n, size=batch_size, replace=n < batch_size), rng, ctx.augment)
+        return _bank_batch(task, rng.choice(n, size=batch_size, replace=n < batch_size), rng, float(ctx.options.get("augment", 0.8)))
 
     best = {"val": math.inf, "state": copy.deepcopy(model.state_dict()), "iteration": 0}
 
@@ -198,29 +203,43 @@ def _build_srnn(ctx: PredictorContext, use_edge_rnns: bool = True):
     hist = Trainer(model, tc, sample, loss_fn=decay_loss(), validate=validate).fit()
     model.load_state_dict(best["state"])  # early stopping on the validation part of the training folds
     ctx.train_log.extend(hist)
-    space = fit_env.action_space
-
-    def to_action(outputs: Mapping[str, Any], single: bool) -> np.ndarray:
-        p = torch.softmax(outputs["driver"][:, 0, :], dim=-1).numpy().astype(np.float32)
-        return p[0] if single else p
-
-    name = "srnn" if use_edge_rnns else "srnn-noedge"
-    pred = ModelPredictor(model, graph, space, to_action=to_action, name=name)
-    pred.model_config = cfg  # type: ignore[attr-defined]
-    return pred
+    return _srnn_predictor(model, graph, fit_env.action_space, "srnn" if use_edge_rnns else "srnn-noedge")
 
 
-def build_srnn(ctx: PredictorContext):
+def load_srnn(name: str, ctx: FitContext, checkpoint: str):
+    """An S-RNN of ``srnn train --task brain4cars`` (a checkpoint file or its run folder)."""
+    from srnn_envs.stgraph import STGraph
+
+    from ..srnn import SRNNConfig, StructuralRNN
+    from ..train import load_checkpoint
+
+    path = Path(checkpoint)
+    if path.is_dir():
+        path = path / "checkpoint.pt"
+    ck = load_checkpoint(path)
+    if ck.get("predictor") != name or not ck.get("model_config"):
+        raise ValueError(f"{path}: holds {ck.get('predictor')!r}, not a {name!r} of `srnn train --task brain4cars`")
+    env = ctx.make_env("test")
+    graph = env.unwrapped.stgraph
+    saved = STGraph.from_dict(ck["graph"], source=str(path))
+    if saved.to_dict() != graph.to_dict():
+        raise ValueError(f"{path}: trained on another st-graph (feature sizes differ from this data set's)")
+    model = StructuralRNN.from_stgraph(graph, SRNNConfig.from_dict(ck["model_config"]))
+    model.load_state_dict(ck["model"])
+    return _srnn_predictor(model.eval(), graph, env.action_space, name)
+
+
+def build_srnn(ctx: FitContext):
     """S-RNN on the driver/inside/outside graph: LSTM(64) edgeRNNs, RNN(64) driver nodeRNN, softmax(5)."""
     return _build_srnn(ctx, True)
 
 
-def build_srnn_noedge(ctx: PredictorContext):
+def build_srnn_noedge(ctx: FitContext):
     """S-RNN without edgeRNNs: the summed edge features go straight into the RNN(64) nodeRNN."""
     return _build_srnn(ctx, False)
 
 
-def build_linear(ctx: PredictorContext):
+def build_linear(ctx: FitContext):
     """The SVM-style linear classifier on the concatenated inside + outside features of the last 7 steps."""
     from ..linear import LinearClassifier, LinearPredictor
 
@@ -235,51 +254,37 @@ def build_linear(ctx: PredictorContext):
     return LinearPredictor(model)
 
 
-#: name -> builder(ctx) or "module:function" (imported lazily)
-PREDICTOR_BUILDERS: dict[str, Callable[[PredictorContext], Any] | str] = {
-    "srnn": build_srnn,
-    "srnn-noedge": build_srnn_noedge,
-    "linear": build_linear,
-    "ppo": "srnn_models.sb3_predictor:build_maneuver_ppo",
-}
-PREDICTOR_TITLES = {"srnn": "S-RNN (ours)", "srnn-noedge": "S-RNN w/o edgeRNNs (ours)", "linear": "Linear/SVM-style (ours)", "ppo": "SB3 PPO (ours)",
-                    "srnn-graph": "S-RNN, highway st-graph"}  # srnn-graph: srnn evaluate --task highway
-
-
-def register_predictor(name: str, builder: Callable[[PredictorContext], Any] | str) -> None:
-    PREDICTOR_BUILDERS[name] = builder
-
-
-def get_builder(name: str) -> Callable[[PredictorContext], Any]:
-    if name not in PREDICTOR_BUILDERS:
-        raise ValueError(f"unknown predictor {name!r}; known: {sorted(PREDICTOR_BUILDERS)}")
-    b = PREDICTOR_BUILDERS[name]
-    if isinstance(b, str):
-        mod, fn = b.split(":")
-        try:
-            b = getattr(importlib.import_module(mod), fn)
-        except (ImportError, AttributeError) as err:
-            raise ValueError(f"predictor {name!r} needs {b} ({type(err).__name__}: {err})") from None
-        PREDICTOR_BUILDERS[name] = b
-    return b  # type: ignore[return-value]
+#: the table title of every maneuver predictor
+TITLES = {"srnn": "S-RNN (ours)", "srnn-noedge": "S-RNN w/o edgeRNNs (ours)", "linear": "Linear/SVM-style (ours)",
+          "ppo": "SB3 PPO (ours)", "srnn-graph": "S-RNN, highway st-graph"}
+_MANEUVER_TASKS = ("brain4cars", "highway")
+for _e in (
+    PredictorEntry("srnn", TITLES["srnn"], True, build_srnn, lambda ctx, ck: load_srnn("srnn", ctx, ck),
+                   tasks=_MANEUVER_TASKS, description="driver/inside/outside st-graph, the authors' decay loss"),
+    PredictorEntry("srnn-noedge", TITLES["srnn-noedge"], True, build_srnn_noedge,
+                   lambda ctx, ck: load_srnn("srnn-noedge", ctx, ck), tasks=_MANEUVER_TASKS),
+    PredictorEntry("linear", TITLES["linear"], True, build_linear, tasks=_MANEUVER_TASKS,
+                   description="softmax regression on the last 7 steps' features"),
+    PredictorEntry("ppo", TITLES["ppo"], True, "srnn_models.sb3_predictor:build_maneuver_ppo", tasks=_MANEUVER_TASKS,
+                   description="stable-baselines3 PPO (the sb3 extra)"),
+):
+    register_predictor(_e)
 
 
 def collect_probabilities(env: Any, predictor: Any) -> tuple[list[np.ndarray], np.ndarray]:
-    """Play every sequence of ``env`` (in order) with ``predictor``; per-step probabilities (T_k, C) and labels."""
+    """Play every sequence of ``env`` (in order) with ``predictor``; per-step probabilities (T_k, C) (each action
+    normalised to sum 1; an all-zero action counts as uniform) and the sequences' labels."""
+    from ..predictor import rollout_sequences
+
     probs, labels = [], []
-    for i in range(len(env.unwrapped.dataset)):
-        obs, info = env.reset(options={"sequence": i})
-        predictor.reset(1)
+    for ep in rollout_sequences(env, predictor):
         rows = []
-        done = False
-        while not done:
-            a = np.asarray(predictor.act(obs), dtype=np.float64)
+        for action in ep.actions:
+            a = np.asarray(action, dtype=np.float64)
             s = a.sum()
             rows.append(a / s if s > 0 else np.full_like(a, 1.0 / len(a)))
-            obs, _, term, trunc, _ = env.step(a.astype(np.float32))
-            done = term or trunc
         probs.append(np.array(rows))
-        labels.append(int(info["label"]))
+        labels.append(int(ep.reset_info["label"]))
     return probs, np.array(labels, dtype=np.int64)
 
 
@@ -298,55 +303,66 @@ def score_fold(
 
 
 def run_cross_validation(
-    data_root: str | None = None, folds: str = "stratified", k: int = 5, fold_seed: int = 0,
-    predictors: Sequence[str] = ("srnn", "srnn-noedge", "linear"), settings: Sequence[str] = SETTING_ORDER,
-    iterations: int = 600, size: str = "paper", seed: int = 0, only_folds: Sequence[int] | None = None,
-    synthetic: Mapping[str, Any] | None = None, progress: bool = False, log: Callable[[str], None] = lambda s: None,
-    augment: float = 0.8,
+    data_root: str | None = None, split: str = "stratified", k: int = 5, fold_seed: int = 0,
+    predictors: Sequence[str | PredictorRequest] = ("srnn", "srnn-noedge", "linear"),
+    settings: Sequence[str] = SETTING_ORDER, iterations: int = 600, size: str = "paper", seed: int = 0,
+    folds: Sequence[int] | None = None, synthetic: Mapping[str, Any] | None = None, progress: bool = False,
+    log: Callable[[str], None] = lambda s: None, augment: float = 0.8, task: str = "brain4cars",
 ) -> dict[str, Any]:
-    """The whole protocol; returns per (predictor, setting) fold scores, summaries and sweep curves."""
+    """The whole protocol (every setting, then every fold of ``split``; ``folds`` picks fold indices) through
+    :func:`~srnn_models.evaluation.run_protocol`; ``predictors`` are registry names (of ``task``) or requests.
+    Returns per (predictor label, setting) fold scores, summaries and sweep curves."""
     from srnn_envs.driving.env import load_source, make_env
     from srnn_envs.driving.metrics import DEFAULT_THRESHOLDS, fold_summary, threshold_sweep
 
-    for p in predictors:
-        get_builder(p)  # fail fast on an unknown / unavailable predictor
+    resolved = resolve(task, [p if isinstance(p, PredictorRequest) else PredictorRequest(p) for p in predictors])
+    for _, entry in resolved:
+        entry.builder()  # fail fast on an unavailable optional dependency
     dataset = load_source(data_root, synthetic)
-    fold_ids = list(range(k)) if folds == "stratified" else [0]
-    if only_folds is not None:
-        fold_ids = [f for f in fold_ids if f in set(only_folds)]
-    results: dict[str, Any] = {"source": dataset.source, "folds": folds, "k": len(fold_ids), "scores": {}, "sweeps": {}}
+    fold_ids = list(range(k)) if split == "stratified" else [0]
+    if folds is not None:
+        bad = [f for f in folds if f not in fold_ids]
+        if bad:
+            raise ValueError(f"--folds {bad}: the {split} split has folds {fold_ids}")
+        fold_ids = [f for f in fold_ids if f in set(folds)]
+    results: dict[str, Any] = {"source": dataset.source, "folds": split, "k": len(fold_ids), "scores": {}, "sweeps": {}}
     t0 = time.perf_counter()
+    runs = []
     for setting in settings:
-        maneuvers = _setting_maneuvers(dataset, setting)
-        if not maneuvers:
+        if not _setting_maneuvers(dataset, setting):
             log(f"setting {setting}: the data set holds no maneuver of {_setting_classes(setting)[1:]}; skipped")
             results.setdefault("skipped_settings", []).append(setting)
             continue
-        for fold in fold_ids:
-            env_kw = dict(dataset=dataset, data_root=data_root, fold=fold, folds=folds, k=k, seed=fold_seed, setting=setting)
+        runs += [(setting, fold) for fold in fold_ids]
 
-            def mk(split: str, **extra: Any) -> Any:
-                return make_env(split=split, **{**env_kw, **extra})
+    def context(run: tuple[str, int]) -> FitContext:
+        setting, fold = run
+        env_kw = dict(dataset=dataset, data_root=data_root, fold=fold, folds=split, k=k, seed=fold_seed, setting=setting)
+        return FitContext(task=task, make_env=lambda sp, **extra: make_env(split=sp, **{**env_kw, **extra}),
+                          size=size, iterations=iterations, seed=seed + fold, fold=fold, progress=progress, log=log,
+                          options={"setting": setting, "augment": augment})
 
-            test_env = mk("test")
-            val_env = mk("val")
-            for name in predictors:
-                ctx = PredictorContext(mk, iterations, seed + fold, progress, size, setting, fold, log, augment)
-                ts = time.perf_counter()
-                pred = get_builder(name)(ctx)
-                vp, vy = collect_probabilities(val_env, pred)
-                tp, ty = collect_probabilities(test_env, pred)
-                sc, vsweep = score_fold(vp, vy, tp, ty, maneuvers, dataset.step_seconds)
-                th = sc.threshold
-                tsweep = threshold_sweep(tp, ty, maneuvers, DEFAULT_THRESHOLDS, dataset.step_seconds)
-                key = f"{name}/{setting}"
-                results["scores"].setdefault(key, []).append(sc)
-                results["sweeps"].setdefault(key, []).append((vsweep, tsweep))
-                log(
-                    f"[{time.perf_counter() - t0:7.1f}s] {setting:5s} fold {fold} {name:12s} th={th:.2f} "
-                    f"Pr={100 * sc.precision:5.1f} Re={100 * sc.recall:5.1f} TTM={sc.time_to_maneuver:.2f}s "
-                    f"FPR={100 * sc.false_positive_rate:5.1f} ({time.perf_counter() - ts:.1f}s, {len(ty)} test seq)"
-                )
+    def score(run: tuple[str, int], ctx: FitContext, pred: Any) -> dict[str, Any]:
+        setting, fold = run
+        ts = time.perf_counter()
+        maneuvers = _setting_maneuvers(dataset, setting)
+        vp, vy = collect_probabilities(ctx.make_env("val"), pred)
+        tp, ty = collect_probabilities(ctx.make_env("test"), pred)
+        sc, vsweep = score_fold(vp, vy, tp, ty, maneuvers, dataset.step_seconds)
+        tsweep = threshold_sweep(tp, ty, maneuvers, DEFAULT_THRESHOLDS, dataset.step_seconds)
+        log(
+            f"[{time.perf_counter() - t0:7.1f}s] {setting:5s} fold {fold} {getattr(pred, 'name', ''):12s} th={sc.threshold:.2f} "
+            f"Pr={100 * sc.precision:5.1f} Re={100 * sc.recall:5.1f} TTM={sc.time_to_maneuver:.2f}s "
+            f"FPR={100 * sc.false_positive_rate:5.1f} ({time.perf_counter() - ts:.1f}s, {len(ty)} test seq)"
+        )
+        return {"scores": sc, "sweeps": (vsweep, tsweep)}
+
+    per = run_protocol(resolved, runs, context, score)
+    for label, frs in per.items():
+        for fr in frs:
+            key = f"{label}/{fr.fold[0]}"
+            results["scores"].setdefault(key, []).append(fr.metrics["scores"])
+            results["sweeps"].setdefault(key, []).append(fr.metrics["sweeps"])
     results["summary"] = {key: fold_summary(v) for key, v in results["scores"].items()}
     results["thresholds"] = list(DEFAULT_THRESHOLDS)
     results["seconds"] = round(time.perf_counter() - t0, 1)
@@ -366,7 +382,14 @@ def _setting_maneuvers(dataset: Any, setting: str) -> list[int]:
     return [dataset.classes.index(c) for c in _setting_classes(setting) if c != dataset.classes[0] and counts.get(c, 0) > 0]
 
 
+def _title(label: str) -> str:
+    """The table title of a predictor label (``NAME`` or ``NAME=CHECKPOINT``)."""
+    name, _, ckpt = label.partition("=")
+    return TITLES.get(name, name) if not ckpt else f"{name} ({Path(ckpt).name})"
+
+
 def format_table(results: Mapping[str, Any], predictors: Sequence[str], settings: Sequence[str] = SETTING_ORDER) -> str:
+    """The maneuver-anticipation table; ``predictors`` are labels (``NAME`` or ``NAME=CHECKPOINT``)."""
     from srnn_envs.driving.metrics import SETTING_TITLES
 
     head = f"{'Method':28s}" + "".join(f"| {SETTING_TITLES[s]:^27s}" for s in settings)
@@ -385,7 +408,7 @@ def format_table(results: Mapping[str, Any], predictors: Sequence[str], settings
                 continue
             t = sm["time_to_maneuver"]
             cells.append(f"| {100 * sm['precision']:8.1f} {100 * sm['recall']:8.1f} {t if t is not None else float('nan'):8.2f} ")
-        lines.append(f"{PREDICTOR_TITLES.get(p, p):28s}" + "".join(cells))
+        lines.append(f"{_title(p):28s}" + "".join(cells))
     lines.append("")
     lines.append("std over folds (Pr, Re, t) and false positive rate on straight sequences:")
     for p in predictors:
@@ -402,18 +425,20 @@ def format_table(results: Mapping[str, Any], predictors: Sequence[str], settings
     return "\n".join(lines)
 
 
-def _json_summary(results: Mapping[str, Any], predictors: Sequence[str], settings: Sequence[str], extra: Mapping[str, Any]) -> dict[str, Any]:
-    table: dict[str, Any] = {}
+def _json_summary(results: Mapping[str, Any], predictors: Sequence[str], settings: Sequence[str],
+                  extra: Mapping[str, Any], task: str = "brain4cars") -> dict[str, Any]:
+    """The ``srnn evaluate`` JSON object: ``results`` is ``[{"predictor": label, "metrics": {setting: summary}}]``."""
+    rows = []
     for p in predictors:
+        metrics = {}
         for s in settings:
             sm = results["summary"].get(f"{p}/{s}")
             if sm is not None:
-                table.setdefault(p, {})[s] = {
-                    k: (None if v is None else round(float(v), 4)) for k, v in sm.items() if k != "folds"
-                }
+                metrics[s] = {k: (None if v is None else round(float(v), 4)) for k, v in sm.items() if k != "folds"}
+        rows.append({"predictor": p, "metrics": metrics})
     return {
-        "task": "brain4cars", "source": results["source"], "folds": results["folds"], "k": results["k"],
-        "predictors": list(predictors), "settings": list(settings), "results": table,
+        "task": task, "results": rows, "source": results["source"], "folds": results["folds"], "k": results["k"],
+        "predictors": list(predictors), "settings": list(settings),
         "published": {k: {s: dict(zip(("precision", "recall", "time_to_maneuver"), v[s])) for s in settings if s in v} for k, v in PUBLISHED.items()},
         "seconds": results["seconds"], **extra,
     }
@@ -437,10 +462,11 @@ def _plot(results: Mapping[str, Any], path: Path) -> str:
 
 
 # ------------------------------------------------------------------------------------------ commands
-def _add_common(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--data-root", default=None, help="Brain4Cars folder (features/*.mat); default $SRNN_BRAIN4CARS_ROOT, else synthetic")
+def _add_common(p: argparse.ArgumentParser, common: bool = True) -> None:
+    if common:
+        p.add_argument("--data-root", default=None, help="Brain4Cars folder (features/*.mat); default $SRNN_BRAIN4CARS_ROOT, else synthetic")
+        p.add_argument("--json", action="store_true", help="print one JSON object on the last line")
     p.add_argument("--synthetic-sequences", type=int, default=200, help="size of the synthetic source (no data root)")
-    p.add_argument("--json", action="store_true", help="print one JSON object on the last line")
 
 
 def _add_data_check(p: argparse.ArgumentParser) -> None:
@@ -484,23 +510,22 @@ def _run_data_check(args: argparse.Namespace) -> int:
     return 0
 
 
-def _add_cv_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--folds", choices=("stratified", "released"), default="stratified",
+def _add_cv_args(p: argparse.ArgumentParser, common: bool = True) -> None:
+    p.add_argument("--split", choices=("stratified", "released"), default="stratified",
                    help="stratified k-fold split (seeded) or the authors' released split (one shared test set)")
     p.add_argument("--k", type=int, default=5, help="number of stratified folds")
     p.add_argument("--fold-seed", type=int, default=0, help="seed of the stratified folds")
-    p.add_argument("--iterations", type=int, default=600, help="training iterations per S-RNN (batch 64)")
-    p.add_argument("--size", choices=("paper", "small"), default="paper", help="paper sizes (LSTM 64 / RNN 64) or small (16)")
-    p.add_argument("--seed", type=int, default=0)
+    add_training_arguments(p, "brain4cars", "paper", 600)
     p.add_argument("--augment", type=float, default=0.8,
                    help="probability of replacing an S-RNN training sequence by an augmented sub-sequence (0.8: the authors' 4 extra samples per sequence; 0 disables)")
-    p.add_argument("--no-progress", action="store_true", help="no progress lines on stderr")
+    if common:
+        p.add_argument("--no-progress", action="store_true", help="no progress lines on stderr")
 
 
 def _add_train(p: argparse.ArgumentParser) -> None:
     _add_common(p)
     _add_cv_args(p)
-    p.add_argument("--predictor", default="srnn", help=f"one of {sorted(PREDICTOR_BUILDERS)}")
+    p.add_argument("--model", default="srnn", help="a trainable predictor of the registry (srnn evaluate --task brain4cars --list-predictors)")
     p.add_argument("--fold", type=int, default=0, help="0-based fold")
     p.add_argument("--setting", choices=SETTING_ORDER, default="all")
     p.add_argument("--out", default=None, help="folder for checkpoint.pt, metrics.jsonl, results.json")
@@ -512,22 +537,23 @@ def _run_train(args: argparse.Namespace) -> int:
     from srnn_envs.driving.brain4cars import ManeuverDataError
     from srnn_envs.driving.env import load_source, make_env
 
+    from ..registry import RegistryError, get
     from ..train import atomic_save
 
     torch.set_num_threads(1)
     try:
+        entry = get("brain4cars", args.model)
+        if not entry.trainable:
+            raise RegistryError(f"predictor {args.model!r} is training-free; nothing to train")
         dataset = load_source(args.data_root, {"sequences": args.synthetic_sequences})
-        env_kw = dict(dataset=dataset, data_root=args.data_root, fold=args.fold, folds=args.folds, k=args.k, seed=args.fold_seed, setting=args.setting)
+        env_kw = dict(dataset=dataset, data_root=args.data_root, fold=args.fold, folds=args.split, k=args.k, seed=args.fold_seed, setting=args.setting)
         test_env = make_env(split="test", **env_kw)
+        log = stderr_log(args)
+        ctx = FitContext(task="brain4cars", make_env=lambda split, **kw: make_env(split=split, **{**env_kw, **kw}),
+                         size=args.size, iterations=args.iterations, seed=args.seed, fold=args.fold,
+                         progress=not args.no_progress, log=log, options={"setting": args.setting, "augment": args.augment})
+        pred = entry.builder()(ctx)
     except (ManeuverDataError, ValueError) as err:
-        print(f"srnn train: {err}", file=sys.stderr)
-        return 2
-    log = (lambda s: None) if args.no_progress else (lambda s: print(s, file=sys.stderr))
-    ctx = PredictorContext(lambda split, **kw: make_env(split=split, **{**env_kw, **kw}), args.iterations, args.seed,
-                           not args.no_progress, args.size, args.setting, args.fold, log, args.augment)
-    try:
-        pred = get_builder(args.predictor)(ctx)
-    except ValueError as err:
         print(f"srnn train: {err}", file=sys.stderr)
         return 2
     maneuvers = _setting_maneuvers(dataset, args.setting)
@@ -538,10 +564,10 @@ def _run_train(args: argparse.Namespace) -> int:
     tp, ty = collect_probabilities(test_env, pred)
     sc, _ = score_fold(vp, vy, tp, ty, maneuvers, dataset.step_seconds)
     th = sc.threshold
-    print(f"{args.predictor} fold {args.fold} ({args.folds}, {args.setting}): threshold {th:.2f} (validation part of the training folds)")
+    print(f"{args.model} fold {args.fold} ({args.split}, {args.setting}): threshold {th:.2f} (validation part of the training folds)")
     print(f"test: precision {100 * sc.precision:.1f}%  recall {100 * sc.recall:.1f}%  time-to-maneuver {sc.time_to_maneuver:.2f} s  "
           f"FPR {100 * sc.false_positive_rate:.1f}%  ({sc.sequences} sequences)")
-    row = {"task": "brain4cars", "predictor": args.predictor, "fold": args.fold, "folds": args.folds, "setting": args.setting,
+    row = {"task": "brain4cars", "model": args.model, "fold": args.fold, "split": args.split, "setting": args.setting,
            "source": dataset.source, **sc.to_dict()}
     if args.out:
         out = Path(args.out)
@@ -549,7 +575,7 @@ def _run_train(args: argparse.Namespace) -> int:
         model = getattr(pred, "model", None)
         if model is not None:
             cfg = getattr(pred, "model_config", None)
-            atomic_save({"model": model.state_dict(), "predictor": args.predictor, "threshold": th,
+            atomic_save({"model": model.state_dict(), "predictor": args.model, "threshold": th,
                          "model_config": cfg.to_dict() if cfg is not None else None,
                          "graph": test_env.unwrapped.stgraph.to_dict(), "stats": [s.tolist() for s in test_env.unwrapped.task.stats or ()]},
                         out / "checkpoint.pt")
@@ -564,56 +590,66 @@ def _run_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def _settings(text: str) -> list[str]:
+    settings = [s.strip() for s in text.split(",") if s.strip()]
+    bad = [s for s in settings if s not in SETTING_ORDER]
+    if bad or not settings:
+        raise argparse.ArgumentTypeError(f"unknown setting(s) {bad or text!r}; choose from {list(SETTING_ORDER)}")
+    return settings
+
+
+def _fold_indices(args: argparse.Namespace) -> list[int] | None:
+    folds = folds_of(args)
+    if folds is None:
+        return None
+    try:
+        return [int(f) for f in folds]
+    except ValueError:
+        raise ValueError(f"--folds: expected 0-based fold indices, got {folds}") from None
+
+
 def _add_evaluate(p: argparse.ArgumentParser) -> None:
-    _add_common(p)
-    _add_cv_args(p)
-    p.add_argument("--predictors", default="srnn,srnn-noedge,linear", help=f"comma-separated, from {sorted(PREDICTOR_BUILDERS)}")
-    p.add_argument("--settings", default=",".join(SETTING_ORDER), help="comma-separated from lane, turns, all")
-    p.add_argument("--only-folds", default=None, help="comma-separated 0-based folds to run (default: all)")
+    _add_common(p, common=False)
+    _add_cv_args(p, common=False)
+    add_folds_argument(p, "0-based fold indices of --split")
+    p.add_argument("--settings", type=_settings, default=list(SETTING_ORDER), help="comma-separated from lane, turns, all")
     p.add_argument("--out", default=None, help="folder for threshold_sweep.png and results.json")
 
 
-def _run_evaluate(args: argparse.Namespace) -> int:
+def _run_evaluate(args: argparse.Namespace, resolved: Resolved) -> Evaluation:
     import torch
 
-    from srnn_envs.driving.brain4cars import ManeuverDataError
-
     torch.set_num_threads(1)
-    predictors = [s.strip() for s in args.predictors.split(",") if s.strip()]
-    settings = [s.strip() for s in args.settings.split(",") if s.strip()]
-    bad = [s for s in settings if s not in SETTING_ORDER]
-    if bad:
-        print(f"srnn evaluate: unknown setting(s) {bad}; choose from {list(SETTING_ORDER)}", file=sys.stderr)
-        return 2
-    only = [int(x) for x in args.only_folds.split(",")] if args.only_folds else None
-    log = (lambda s: None) if args.no_progress else (lambda s: print(s, file=sys.stderr, flush=True))
-    try:
-        res = run_cross_validation(
-            args.data_root, args.folds, args.k, args.fold_seed, predictors, settings, args.iterations, args.size,
-            args.seed, only, {"sequences": args.synthetic_sequences}, progress=False, log=log, augment=args.augment,
-        )
-    except (ManeuverDataError, ValueError) as err:
-        print(f"srnn evaluate: {err}", file=sys.stderr)
-        return 2
-    print(f"Maneuver anticipation on {res['source']} ({res['folds']} folds: {res['k']}; thresholds chosen on the training folds)")
-    print(format_table(res, predictors, settings))
+    requests = [r for r, _ in resolved]
+    labels = [r.label for r in requests]
+    res = run_cross_validation(
+        args.data_root, args.split, args.k, args.fold_seed, requests, args.settings, args.iterations, args.size,
+        args.seed, _fold_indices(args), {"sequences": args.synthetic_sequences}, progress=False,
+        log=stderr_log(args), augment=args.augment,
+    )
+    lines = [f"Maneuver anticipation on {res['source']} ({res['folds']} folds: {res['k']}; thresholds chosen on the training folds)",
+             format_table(res, labels, args.settings)]
     extra: dict[str, Any] = {"iterations": args.iterations, "size": args.size, "augment": args.augment}
     if args.out:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
         extra["plot"] = _plot(res, out / "threshold_sweep.png")
-        full = _json_summary(res, predictors, settings, extra)
+        full = _json_summary(res, labels, args.settings, extra)
         full["per_fold"] = {k: [s.to_dict() for s in v] for k, v in res["scores"].items()}
         with open(out / "results.json", "w", encoding="utf-8") as fh:
             json.dump(full, fh, indent=1)
-        print(f"wrote {out / 'results.json'} and {extra['plot']}")
-    summary = _json_summary(res, predictors, settings, extra)
-    if args.json:
-        print(json.dumps(summary))
-    return 0
+        lines.append(f"wrote {out / 'results.json'} and {extra['plot']}")
+    summary = _json_summary(res, labels, args.settings, extra)
+    return Evaluation("brain4cars", summary.pop("results"), "\n".join(lines), {k: v for k, v in summary.items() if k != "task"})
+
+
+EVALUATE = EvaluateCommand(
+    _add_evaluate, _run_evaluate, default_predictors=("srnn", "srnn-noedge", "linear"),
+    data_root_help="Brain4Cars folder (features/*.mat); default $SRNN_BRAIN4CARS_ROOT, else synthetic",
+)
 
 
 def register(registry: dict[str, dict[str, Any]]) -> None:
     registry["data check"]["brain4cars"] = (_add_data_check, _run_data_check)
     registry["train"]["brain4cars"] = (_add_train, _run_train)
-    registry["evaluate"]["brain4cars"] = (_add_evaluate, _run_evaluate)
+    registry["evaluate"]["brain4cars"] = EVALUATE
