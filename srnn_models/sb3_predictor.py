@@ -117,7 +117,7 @@ def train_ppo_predictor(
 
 
 def build_maneuver_ppo(ctx: Any) -> PPOPredictor:
-    """The ``"ppo"`` entry of ``srnn_models.tasks.brain4cars.PREDICTOR_BUILDERS``: PPO trained on the fold's
+    """The ``"ppo"`` predictor of the registry (tasks brain4cars, highway): PPO trained on the fold's
     training env (``ctx.make_env("fit")``) for ``16 * ctx.iterations`` steps (at least 1024)."""
     steps = max(1024, 16 * int(ctx.iterations))
     cfg = PPOConfig(total_timesteps=steps, seed=int(ctx.seed))

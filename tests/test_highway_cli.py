@@ -36,21 +36,22 @@ def test_generate_highway_rejects_bad_arguments(tmp_path, capsys):
 
 def test_evaluate_highway_prints_the_table_and_json(capsys):
     pytest.importorskip("torch")
-    code = main(["evaluate", "--task", "highway", "--episodes", "12", "--predictors", "srnn-graph,linear", "--k", "2",
-                 "--iterations", "20", "--no-progress", "--json", *TINY])
+    code = main(["evaluate", "--task", "highway", "--episodes", "12", "--predictor", "srnn-graph", "--predictor",
+                 "linear", "--k", "2", "--iterations", "30", "--no-progress", "--json", *TINY])
     assert code == 0
     lines = capsys.readouterr().out.strip().splitlines()
     summary = json.loads(lines[-1])
-    assert summary["settings"] == ["lane"] and {"linear", "srnn-graph"} <= set(summary["results"])
+    results = {r["predictor"]: r["metrics"] for r in summary["results"]}
+    assert summary["task"] == "highway" and summary["settings"] == ["lane"] and list(results) == ["srnn-graph", "linear"]
     for p in ("linear", "srnn-graph"):
-        r = summary["results"][p]["lane"]
+        r = results[p]["lane"]
         assert 0 <= r["precision"] <= 1 and 0 <= r["recall"] <= 1
     assert summary["generated"]["class_counts"]["rchange"] == 4
     assert any("Lane" in l or "lane" in l for l in lines[:-1])
 
 
 def test_evaluate_highway_graph_srnn_needs_the_scenes(tmp_path, capsys):
-    assert main(["evaluate", "--task", "highway", "--data-root", str(tmp_path), "--predictors", "srnn-graph"]) == 2
+    assert main(["evaluate", "--task", "highway", "--data-root", str(tmp_path), "--predictor", "srnn-graph"]) == 2
     assert "srnn-graph needs the scenes" in capsys.readouterr().err
 
 

@@ -5,15 +5,16 @@
     (``DIR/features/{class}_f_{F}_ww_20_df_20.mat``, the flattening of :mod:`srnn_envs.driving.highway`), which
     ``srnn data check --task brain4cars --data-root DIR`` and ``srnn evaluate --task brain4cars --data-root DIR``
     read. ``both`` writes N highway and N intersection episodes into one data set (all five classes).
-``srnn evaluate --task highway [--episodes N] [--scenario ...] [--predictors srnn-graph,srnn,linear,ppo] [--data-root DIR]``
+``srnn evaluate --task highway [--episodes N] [--scenario ...] [--predictor srnn-graph --predictor srnn ...] [--data-root DIR]``
     generates such a data set (or reads DIR) and runs the Brain4Cars protocol on it: stratified folds, threshold
     chosen on the training folds, precision / recall / time-to-maneuver per setting (highway: Lane change,
     intersection: Turns, both: all three), the table, then one JSON line. ``srnn``, ``srnn-noedge``, ``linear``
     and ``ppo`` are the Brain4Cars predictors on the flattened features (the driver / inside / outside st-graph);
     ``srnn-graph`` is the S-RNN on the highway st-graph itself (ego, K vehicle slots, road; ego-vehicle,
-    vehicle-vehicle, ego-road and temporal edges), trained here on the same folds (the same
-    :func:`~srnn_envs.driving.folds.fold_splits` of the same sequence order, the same validation holdout and
-    threshold rule), so the rows compare.
+    vehicle-vehicle, ego-road and temporal edges), trained by the house :class:`~srnn_models.train.Trainer` on the
+    same folds (the same :func:`~srnn_envs.driving.folds.fold_splits` of the same sequence order, the same
+    validation holdout and threshold rule), so the rows compare. ``--folds`` picks fold indices, ``--size`` /
+    ``--iterations`` / ``--seed`` the budget, as in every task.
 """
 
 from __future__ import annotations
@@ -24,16 +25,21 @@ import sys
 import tempfile
 from typing import Any
 
+from ..evaluation import EvaluateCommand, Evaluation, Resolved, add_folds_argument, add_training_arguments, folds_of, stderr_log
+from ..registry import PredictorEntry
+from ..registry import register as register_predictor
+
 SCENARIO_SETTINGS = {"highway": ("lane",), "intersection": ("turns",), "both": ("lane", "turns", "all")}
 
 
-def _add_scene_args(p: argparse.ArgumentParser) -> None:
+def _add_scene_args(p: argparse.ArgumentParser, seed: bool = True) -> None:
     p.add_argument("--episodes", type=int, default=60, help="episodes per scenario (classes in turn)")
     p.add_argument("--scenario", choices=("highway", "intersection", "both"), default="highway")
     p.add_argument("--vehicles", type=int, default=5, help="K, the nearest vehicles observed")
     p.add_argument("--horizon", type=float, default=5.6, help="seconds observed before the maneuver (7 steps of 0.8 s)")
     p.add_argument("--traffic", type=int, default=None, help="other vehicles in the scene (default: highway-env's)")
-    p.add_argument("--seed", type=int, default=0)
+    if seed:  # evaluate's --seed (add_training_arguments) seeds the scenes, the folds and the training alike
+        p.add_argument("--seed", type=int, default=0)
 
 
 def _add_generate(p: argparse.ArgumentParser) -> None:
@@ -97,67 +103,95 @@ def episodes_batch(eps: list, graph: Any) -> dict[str, dict[str, Any]]:
     return out
 
 
-def train_graph_srnn(fit: list, val: list, graph: Any, iterations: int, size: str, seed: int) -> Any:
-    """S-RNN (Brain4Cars sizes, or 16-wide for ``size="small"``) on the ego label, the authors' decay-weighted
-    cross-entropy (step t of T weighs exp(-(T - 1 - t))), Adam, gradient-norm clipping; the weights of the best
-    validation NLL (last step) are kept."""
+class GraphSRNN:
+    """The S-RNN of the highway st-graph, trained on recorded scenes: :meth:`probabilities` gives the ego's
+    per-step maneuver probabilities of episodes (the scenes' node and edge features, which the flattened
+    Brain4Cars-layout env does not carry, so it is scored on the episodes' batch, not through an env)."""
+
+    def __init__(self, model: Any, graph: Any) -> None:
+        self.model, self.graph, self.name = model, graph, "srnn-graph"
+
+    def probabilities(self, eps: list) -> list:
+        """Per-episode (T, 5) maneuver probabilities of the ego."""
+        import torch
+
+        from ..srnn import to_batch
+
+        self.model.eval()
+        with torch.no_grad():
+            p = torch.softmax(self.model(to_batch(episodes_batch(eps, self.graph)))[0]["ego"][:, :, 0, :], dim=-1).numpy()
+        return [p[:, i] for i in range(len(eps))]
+
+
+def train_graph_srnn(fit: list, val: list, graph: Any, iterations: int, size: str, seed: int,
+                     progress: bool = False, train_log: list | None = None) -> Any:
+    """S-RNN (sizes of :mod:`srnn_models.sizes`, task highway) on the ego label with the house
+    :class:`~srnn_models.train.Trainer`: the authors' decay-weighted cross-entropy
+    (:func:`~srnn_models.tasks.brain4cars.decay_loss`: step t of T weighs exp(-(T - 1 - t))), Adam, gradient-norm
+    clipping; the weights of the best validation NLL (last step) are kept."""
     import copy
 
     import numpy as np
     import torch
 
-    from ..srnn import SRNNConfig, StructuralRNN, to_batch
+    from ..sizes import srnn_config
+    from ..srnn import StructuralRNN
+    from ..train import TrainConfig, Trainer
+    from .brain4cars import decay_loss
 
     torch.manual_seed(seed)
-    cfg = SRNNConfig.paper_driving() if size == "paper" else SRNNConfig(edge_layers=("lstm:16",), node_layers=("rnn:16",))
-    model = StructuralRNN.from_stgraph(graph, cfg)
-    data = to_batch(episodes_batch(fit, graph))
-    y = torch.as_tensor([ep.label for ep in fit], dtype=torch.long)
-    vdata = to_batch(episodes_batch(val, graph)) if val else None
-    vy = torch.as_tensor([ep.label for ep in val], dtype=torch.long)
+    model = StructuralRNN.from_stgraph(graph, srnn_config("highway", size))
+    data = episodes_batch(fit, graph)
+    labels = np.array([ep.label for ep in fit], dtype=np.int64)
     T = next(iter(data["nodes"].values())).shape[0]
-    w = torch.exp(-torch.arange(T - 1, -1, -1, dtype=torch.float32))[:, None]  # [T, 1]
-    opt = torch.optim.Adam(model.parameters(), lr=3e-3)
-    rng = np.random.default_rng(seed)
+    weight = np.exp(-np.arange(T - 1, -1, -1, dtype=np.float32))[:, None]  # [T, 1]
     n = len(fit)
-    best = (float("inf"), copy.deepcopy(model.state_dict()))
-    for it in range(iterations):
-        idx = torch.as_tensor(rng.choice(n, size=min(32, n), replace=False))
+    batch_size = min(32, n)
+
+    def sample(rng: np.random.Generator, noise: float) -> dict[str, Any]:
+        idx = rng.choice(n, size=batch_size, replace=False)
         batch = {part: {k: (v[:, idx] if part in ("nodes", "edges") else v[idx]) for k, v in d.items()}
                  for part, d in data.items()}
-        logits = model(batch)[0]["ego"][:, :, 0, :]  # [T, B, C]
-        ce = torch.nn.functional.cross_entropy(logits.reshape(-1, logits.shape[-1]), y[idx].repeat(T), reduction="none")
-        loss = (ce.reshape(T, -1) * w).sum(0).mean()
-        opt.zero_grad()
-        loss.backward()
-        torch.nn.utils.clip_grad_norm_(model.parameters(), 5.0)
-        opt.step()
-        if vdata is not None and ((it + 1) % 25 == 0 or it + 1 == iterations):
-            with torch.no_grad():
-                vl = torch.nn.functional.cross_entropy(model(vdata)[0]["ego"][-1, :, 0, :], vy).item()
-            if vl < best[0]:
-                best = (vl, copy.deepcopy(model.state_dict()))
-    if vdata is not None:
-        model.load_state_dict(best[1])
+        batch["targets"] = {"ego": np.broadcast_to(labels[idx][None, :, None], (T, batch_size, 1)).copy()}
+        batch["step_weight"] = torch.as_tensor(np.broadcast_to(weight, (T, batch_size)).copy())
+        return batch
+
+    best = {"val": float("inf"), "state": copy.deepcopy(model.state_dict())}
+    vy = torch.as_tensor([ep.label for ep in val], dtype=torch.long)
+    scorer = GraphSRNN(model, graph)
+
+    def validate(m: Any) -> float:
+        p = np.stack([q[-1] for q in scorer.probabilities(val)])  # [V, 5]
+        v = float(torch.nn.functional.nll_loss(torch.log(torch.as_tensor(p).clamp_min(1e-12)), vy))
+        if v < best["val"]:
+            best.update(val=v, state=copy.deepcopy(m.state_dict()))
+        return v
+
+    cfg = TrainConfig(iterations=iterations, batch_size=batch_size, optimizer="adam", lr=3e-3, clip_norm=5.0,
+                      clip_value=0.0, bptt=0, validate_every=25 if val else 0, seed=seed, progress=progress)
+    hist = Trainer(model, cfg, sample, loss_fn=decay_loss("ego"), validate=validate if val else None).fit()
+    if train_log is not None:
+        train_log.extend(hist)
+    if val:
+        model.load_state_dict(best["state"])
     return model.eval()
 
 
-def graph_probabilities(model: Any, eps: list, graph: Any) -> list:
-    """Per-episode (T, 5) maneuver probabilities of the ego."""
-    import torch
-
-    from ..srnn import to_batch
-
-    with torch.no_grad():
-        p = torch.softmax(model(to_batch(episodes_batch(eps, graph)))[0]["ego"][:, :, 0, :], dim=-1).numpy()
-    return [p[:, i] for i in range(len(eps))]
+def build_graph_srnn(ctx: Any) -> GraphSRNN:
+    """The ``srnn-graph`` predictor of one (setting, fold): trained on the fold's fit scenes
+    (``ctx.options["episodes"]`` and the fold's ``"fit"`` / ``"val"`` index lists)."""
+    eps = ctx.options["episodes"]
+    model = train_graph_srnn([eps[i] for i in ctx.options["fit"]], [eps[i] for i in ctx.options["val"]], ctx.graph,
+                             ctx.iterations, ctx.size, ctx.seed, ctx.progress, ctx.train_log)
+    return GraphSRNN(model, ctx.graph)
 
 
-def evaluate_graph_srnn(eps: list, k: int, seed: int, settings: tuple, iterations: int, size: str,
-                        log: Any = lambda s: None) -> dict[str, list]:
-    """The Brain4Cars protocol for the S-RNN on the highway st-graph: per setting and fold, train on the fold's
-    fit split, choose the threshold on its validation split, score the test split (:func:`brain4cars.score_fold`).
-    Returns key -> fold scores."""
+def evaluate_graph_srnn(eps: list, resolved: Any, k: int, seed: int, settings: tuple, iterations: int, size: str,
+                        folds: Any = None, log: Any = lambda s: None) -> dict[str, list]:
+    """The Brain4Cars protocol for the S-RNN on the highway st-graph, through
+    :func:`~srnn_models.evaluation.run_protocol`: per setting and fold, train on the fold's fit split, choose the
+    threshold on its validation split, score the test split (:func:`brain4cars.score_fold`). Returns
+    "<label>/<setting>" -> fold scores."""
     import numpy as np
 
     from srnn_envs.driving.brain4cars import MANEUVERS, STEP_SECONDS
@@ -165,25 +199,53 @@ def evaluate_graph_srnn(eps: list, k: int, seed: int, settings: tuple, iteration
     from srnn_envs.driving.folds import fold_splits, stratified_holdout
     from srnn_envs.driving.highway import highway_graph
 
+    from ..evaluation import run_protocol
+    from ..registry import FitContext
     from .brain4cars import score_fold
 
     graph = highway_graph(eps[0].frames[0]["node_mask:vehicle"].shape[0])
     labels = np.array([ep.label for ep in eps])
-    scores: dict[str, list] = {}
+    splits = list(enumerate(fold_splits(labels, k, seed)))
+    if folds is not None:
+        bad = [f for f in folds if not 0 <= f < k]
+        if bad:
+            raise ValueError(f"--folds {bad}: the stratified split has folds {list(range(k))}")
+        splits = [sp for sp in splits if sp[0] in set(folds)]
+    runs, parts = [], {}
     for setting in settings:
         keep = np.isin(labels, [MANEUVERS.index(c) for c in SETTINGS[setting]])
-        maneuvers = [MANEUVERS.index(c) for c in SETTINGS[setting] if c != MANEUVERS[0]]
-        for fold, (train, test) in enumerate(fold_splits(labels, k, seed)):
+        for fold, (train, test) in splits:
             train, test = train[keep[train]], test[keep[test]]
             fit, val = stratified_holdout(train, labels, 0.2, seed)
-            model = train_graph_srnn([eps[i] for i in fit], [eps[i] for i in val], graph, iterations, size, seed + fold)
-            vp = graph_probabilities(model, [eps[i] for i in val], graph)
-            tp = graph_probabilities(model, [eps[i] for i in test], graph)
-            sc, _ = score_fold(vp, labels[val], tp, labels[test], maneuvers, STEP_SECONDS)
-            scores.setdefault(f"srnn-graph/{setting}", []).append(sc)
-            log(f"{setting:5s} fold {fold} srnn-graph   th={sc.threshold:.2f} Pr={100 * sc.precision:5.1f} Re={100 * sc.recall:5.1f} "
-                f"TTM={sc.time_to_maneuver:.2f}s FPR={100 * sc.false_positive_rate:5.1f} ({len(test)} test seq)")
+            runs.append((setting, fold))
+            parts[(setting, fold)] = {"fit": fit, "val": val, "test": test}
+
+    def context(run: tuple) -> FitContext:
+        return FitContext(task="highway", make_env=None, graph=graph, size=size, iterations=iterations,
+                          seed=seed + run[1], fold=run[1], options={"episodes": eps, **parts[run]})
+
+    def score(run: tuple, ctx: FitContext, pred: Any) -> dict[str, Any]:
+        setting, fold = run
+        maneuvers = [MANEUVERS.index(c) for c in SETTINGS[setting] if c != MANEUVERS[0]]
+        val, test = ctx.options["val"], ctx.options["test"]
+        vp = pred.probabilities([eps[i] for i in val])
+        tp = pred.probabilities([eps[i] for i in test])
+        sc, _ = score_fold(vp, labels[val], tp, labels[test], maneuvers, STEP_SECONDS)
+        log(f"{setting:5s} fold {fold} srnn-graph   th={sc.threshold:.2f} Pr={100 * sc.precision:5.1f} Re={100 * sc.recall:5.1f} "
+            f"TTM={sc.time_to_maneuver:.2f}s FPR={100 * sc.false_positive_rate:5.1f} ({len(test)} test seq)")
+        return {"scores": sc}
+
+    scores: dict[str, list] = {}
+    for label, frs in run_protocol(resolved, runs, context, score).items():
+        for fr in frs:
+            scores.setdefault(f"{label}/{fr.fold[0]}", []).append(fr.metrics["scores"])
     return scores
+
+
+register_predictor(PredictorEntry(
+    "srnn-graph", "S-RNN, highway st-graph", True, build_graph_srnn, tasks=("highway",),
+    description="S-RNN on the scene's own st-graph (ego, vehicle slots, road); needs generated scenes",
+))
 
 
 def _run_generate(args: argparse.Namespace) -> int:
@@ -208,70 +270,69 @@ def _run_generate(args: argparse.Namespace) -> int:
 
 
 def _add_evaluate(p: argparse.ArgumentParser) -> None:
-    from . import brain4cars
-
-    _add_scene_args(p)
-    p.add_argument("--data-root", default=None, help="a folder written by `srnn generate highway` (default: generate now)")
-    p.add_argument("--predictors", default="srnn-graph,srnn,linear,ppo",
-                   help=f"comma-separated, from srnn-graph (the S-RNN on the highway st-graph) and {sorted(brain4cars.PREDICTOR_BUILDERS)}")
+    _add_scene_args(p, seed=False)
     p.add_argument("--k", type=int, default=3, help="stratified folds")
-    p.add_argument("--iterations", type=int, default=300, help="training iterations per S-RNN (PPO: 16x as many steps)")
-    p.add_argument("--size", choices=("paper", "small"), default="small")
-    p.add_argument("--no-progress", action="store_true")
-    p.add_argument("--json", action="store_true", help="print one JSON object on the last line")
+    add_folds_argument(p, "0-based fold indices of the stratified split")
+    add_training_arguments(p, "highway", "small", 300)
 
 
-def _run_evaluate(args: argparse.Namespace) -> int:
+def _run_evaluate(args: argparse.Namespace, resolved: Resolved) -> Evaluation:
     import torch
 
-    from srnn_envs.driving.brain4cars import ManeuverDataError
-    from srnn_envs.driving.highway import ManeuverGenerationError, write_dataset
+    from srnn_envs.driving.highway import write_dataset
     from srnn_envs.driving.metrics import fold_summary
 
     from . import brain4cars
 
     torch.set_num_threads(1)
-    predictors = [s.strip() for s in args.predictors.split(",") if s.strip()]
+    labels = [r.label for r, _ in resolved]
     settings = SCENARIO_SETTINGS[args.scenario]
-    log = (lambda s: None) if args.no_progress else (lambda s: print(s, file=sys.stderr, flush=True))
-    if "srnn-graph" in predictors and args.data_root is not None:
-        print("srnn evaluate --task highway: srnn-graph needs the scenes (the flattened files hold no st-graph); "
-              "leave out --data-root or the predictor", file=sys.stderr)
-        return 2
-    flat = [p for p in predictors if p != "srnn-graph"]
+    log = stderr_log(args)
+    folds = folds_of(args)
+    folds = None if folds is None else [int(f) for f in folds]
+    scene = [(r, e) for r, e in resolved if r.name == "srnn-graph"]
+    flat = [(r, e) for r, e in resolved if r.name != "srnn-graph"]
+    if scene and args.data_root is not None:
+        raise ValueError("srnn-graph needs the scenes (the flattened files hold no st-graph); leave out --data-root "
+                         "or the predictor")
     gen = None
     with tempfile.TemporaryDirectory() as tmp:
         root = args.data_root
-        try:
-            if root is None:
-                root = tmp
-                eps, gen = generate_all(args.episodes, args.scenario, args.vehicles, args.horizon, args.traffic,
-                                        args.seed, not args.no_progress)
-                write_dataset(tmp, eps, args.vehicles, gen["step_seconds"])
-            res: dict[str, Any] = {"scores": {}, "summary": {}, "k": args.k}
-            if flat:
-                res = brain4cars.run_cross_validation(
-                    root, "stratified", args.k, args.seed, flat, settings, args.iterations, args.size, args.seed, log=log,
-                )
-            if "srnn-graph" in predictors:
-                graph_scores = evaluate_graph_srnn(eps, args.k, args.seed, settings, args.iterations, args.size, log)
-                res["scores"].update(graph_scores)
-                res["summary"].update({key: fold_summary(v) for key, v in graph_scores.items()})
-        except (ManeuverDataError, ManeuverGenerationError, ValueError) as err:
-            print(f"srnn evaluate --task highway: {err}", file=sys.stderr)
-            return 2
+        if root is None:
+            root = tmp
+            eps, gen = generate_all(args.episodes, args.scenario, args.vehicles, args.horizon, args.traffic,
+                                    args.seed, not args.no_progress)
+            write_dataset(tmp, eps, args.vehicles, gen["step_seconds"])
+        res: dict[str, Any] = {"scores": {}, "summary": {}, "k": args.k, "source": root, "folds": "stratified", "seconds": 0.0}
+        if flat:
+            res = brain4cars.run_cross_validation(
+                root, "stratified", args.k, args.seed, [r for r, _ in flat], settings, args.iterations, args.size,
+                args.seed, folds, log=log, task="highway",
+            )
+        if scene:
+            graph_scores = evaluate_graph_srnn(eps, scene, args.k, args.seed, settings, args.iterations, args.size,
+                                               folds, log)
+            res["scores"].update(graph_scores)
+            res["summary"].update({key: fold_summary(v) for key, v in graph_scores.items()})
     source = args.data_root or f"generated highway-env scenes ({args.scenario}, {gen['episodes']} episodes, K={args.vehicles})"
-    print(f"Maneuver anticipation on {source} ({res['k']} stratified folds; thresholds chosen on the training folds)")
-    print(brain4cars.format_table(res, predictors, settings))
-    summary = brain4cars._json_summary(res, predictors, settings, {"iterations": args.iterations, "size": args.size})
+    table = (f"Maneuver anticipation on {source} ({res['k']} stratified folds; thresholds chosen on the training folds)\n"
+             + brain4cars.format_table(res, labels, settings))
+    summary = brain4cars._json_summary(res, labels, settings, {"iterations": args.iterations, "size": args.size}, task="highway")
     summary["source"] = source
     if gen is not None:
         summary["generated"] = gen
-    if args.json:
-        print(json.dumps(summary))
-    return 0
+    results = summary.pop("results")
+    summary.pop("task")
+    return Evaluation("highway", results, table, summary)
+
+
+EVALUATE = EvaluateCommand(
+    _add_evaluate, _run_evaluate, default_predictors=("srnn-graph", "srnn", "linear", "ppo"),
+    data_root_help="a folder written by `srnn generate highway` (default: generate now)",
+    errors=(ValueError, FileNotFoundError, KeyError, RuntimeError, ImportError),
+)
 
 
 def register(registry: dict[str, dict[str, Any]]) -> None:
     registry["generate"]["highway"] = (_add_generate, _run_generate)
-    registry["evaluate"]["highway"] = (_add_evaluate, _run_evaluate)
+    registry["evaluate"]["highway"] = EVALUATE
