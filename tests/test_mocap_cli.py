@@ -115,53 +115,61 @@ def test_zero_velocity_json_equals_direct_computation(capsys) -> None:
     assert evaluate("--predictor", "zero-velocity", "--json") == 0
     out = capsys.readouterr().out
     obj = last_json(out)
-    assert set(obj) == {"predictor", "subject", "errors"}
-    assert obj["predictor"] == "zero-velocity" and obj["subject"] == "S5"
-    assert list(obj["errors"]) == ["walking", "eating"]
+    assert obj["task"] == "mocap" and obj["subject"] == "S5"
+    (r,) = obj["results"]
+    assert set(r) == {"predictor", "metrics"} and r["predictor"] == "zero-velocity"
+    errors = r["metrics"]["errors"]
+    assert list(errors) == ["walking", "eating"]
     ref = direct_zero_velocity(["walking", "eating"])
     for a, row in ref.items():
-        assert list(obj["errors"][a]) == HORIZONS
+        assert list(errors[a]) == HORIZONS
         for ms, v in row.items():
             # the env plays float32 observations; the metric itself is float64
-            assert obj["errors"][a][ms] == pytest.approx(v, abs=1e-5), (a, ms)
+            assert errors[a][ms] == pytest.approx(v, abs=1e-5), (a, ms)
     assert "walking" in out and "1000" in out  # the table is printed above the JSON line
 
 
 def test_every_predictor_evaluates(trained, capsys) -> None:
     args = ["--predictor", "zero-velocity"]
     for name, ck in trained.items():
-        args += ["--predictor", name, "--checkpoint", str(ck)]
+        args += ["--predictor", f"{name}={ck}"]
     assert evaluate(*args, "--json") == 0
     obj = last_json(capsys.readouterr().out)
     assert obj["subject"] == "S5"
-    assert [r["predictor"] for r in obj["results"]] == ["zero-velocity", *trained]
+    assert [r["predictor"] for r in obj["results"]] == ["zero-velocity", *(f"{n}={ck}" for n, ck in trained.items())]
     for r in obj["results"]:
-        assert set(r) == {"predictor", "subject", "errors"}
+        assert set(r) == {"predictor", "metrics"}
         for a in ("walking", "eating"):
-            assert list(r["errors"][a]) == HORIZONS
-            assert all(np.isfinite(v) and v >= 0 for v in r["errors"][a].values())
+            assert list(r["metrics"]["errors"][a]) == HORIZONS
+            assert all(np.isfinite(v) and v >= 0 for v in r["metrics"]["errors"][a].values())
     # trained models predict something other than the last frame
-    zv = obj["results"][0]["errors"]["walking"]
-    assert any(r["errors"]["walking"] != zv for r in obj["results"][1:])
+    zv = obj["results"][0]["metrics"]["errors"]["walking"]
+    assert any(r["metrics"]["errors"]["walking"] != zv for r in obj["results"][1:])
 
 
-def test_inline_checkpoint_and_duplicate_labels(trained, capsys) -> None:
-    ck = str(trained["erd"])
-    assert evaluate("--predictor", f"erd={ck}", "--predictor", "erd", "--checkpoint", ck, "--json") == 0
-    obj = last_json(capsys.readouterr().out)
-    a, b = obj["results"]
-    assert a["predictor"] == b["predictor"] == "erd:erd"
-    assert a["errors"] == b["errors"]
+def test_checkpoint_folder_and_two_checkpoints_of_one_name(trained, capsys) -> None:
+    ck = trained["erd"]
+    assert evaluate("--predictor", f"erd={ck}", "--predictor", f"erd={ck.parent}", "--json") == 0
+    out = capsys.readouterr().out
+    a, b = last_json(out)["results"]
+    assert a["predictor"] == f"erd={ck}" and b["predictor"] == f"erd={ck.parent}"
+    assert a["metrics"] == b["metrics"]
+    assert f"erd={ck.parent}" in out  # a name given twice is titled by its checkpoint in the table
+
+
+def test_trainable_predictor_without_checkpoint_is_trained_first(capsys) -> None:
+    assert evaluate("--predictor", "erd", "--config", "tiny", "--size", "tiny", "--iterations", "2", "--json",
+                    "--no-progress") == 0
+    (r,) = last_json(capsys.readouterr().out)["results"]
+    assert r["predictor"] == "erd" and all(np.isfinite(v) for v in r["metrics"]["errors"]["walking"].values())
 
 
 @pytest.mark.parametrize(
     "args, message",
     [
-        (["--predictor", "gpt"], "unknown predictor"),
-        (["--predictor", "srnn"], "needs a trained model"),
-        (["--predictor", "zero-velocity", "--checkpoint", "x.pt"], "left without a predictor"),
-        (["--predictor", "zero-velocity=x.pt"], "takes no checkpoint"),
-        (["--predictor", "srnn", "--checkpoint", "/nonexistent/checkpoint.pt"], "no such checkpoint"),
+        (["--predictor", "gpt"], "unknown predictor 'gpt' for task 'mocap'"),
+        (["--predictor", "zero-velocity=x.pt"], "'zero-velocity' takes no checkpoint"),
+        (["--predictor", "srnn=/nonexistent/checkpoint.pt"], "no such checkpoint"),
     ],
 )
 def test_bad_evaluate_arguments(args, message, capsys) -> None:
@@ -171,11 +179,11 @@ def test_bad_evaluate_arguments(args, message, capsys) -> None:
 
 
 def test_checkpoint_of_another_model_is_refused(trained, capsys, tmp_path) -> None:
-    assert evaluate("--predictor", "srnn", "--checkpoint", str(trained["erd"])) == 2
+    assert evaluate("--predictor", f"srnn={trained['erd']}") == 2
     assert "holds a 'erd' model, not 'srnn'" in capsys.readouterr().err
     junk = tmp_path / "junk.pt"
     junk.write_text("not a checkpoint")
-    assert evaluate("--predictor", "srnn", "--checkpoint", str(junk)) == 2
+    assert evaluate("--predictor", f"srnn={junk}") == 2
     assert "not a readable checkpoint" in capsys.readouterr().err
 
 
@@ -227,8 +235,8 @@ def test_real_layout_missing_files_need_skip_missing(tmp_path, capsys) -> None:
     ck = torch.load(tmp_path / "b" / "checkpoint.pt", weights_only=False)
     assert ck["extra"]["source"] == "h36m" and ck["extra"]["missing"] == [["S6", "eating", 1], ["S6", "eating", 2]]
     rc = main(["evaluate", "--task", "mocap", "--data-root", str(root), "--train-subjects", "S1", "--actions",
-               "walking,eating", "--predictor", "srnn", "--checkpoint", str(tmp_path / "b" / "checkpoint.pt"), "--json"])
-    assert rc == 0 and set(last_json(capsys.readouterr().out)["errors"]) == {"walking", "eating"}
+               "walking,eating", "--predictor", f"srnn={tmp_path / 'b' / 'checkpoint.pt'}", "--json"])
+    assert rc == 0 and set(last_json(capsys.readouterr().out)["results"][0]["metrics"]["errors"]) == {"walking", "eating"}
     rc = main(["evaluate", "--task", "mocap", "--data-root", str(root), "--subject", "S11", "--predictor", "zero-velocity",
                "--train-subjects", "S1", "--actions", "walking"])
     assert rc == 2 and "S11/walking_1.txt: no such file" in capsys.readouterr().err
@@ -238,26 +246,6 @@ def test_existing_checkpoint_needs_resume(tmp_path, capsys) -> None:
     assert train(tmp_path / "run", "--iterations", "2", "--validate-every", "0") == 0
     assert train(tmp_path / "run", "--iterations", "2", "--validate-every", "0") == 2
     assert "pass --resume" in capsys.readouterr().err
-
-
-def test_env_rollout_equals_direct_forecast(trained) -> None:
-    """The env (closed loop, its own edge features from the fed-back prediction) and motion.forecast agree."""
-    import argparse
-
-    from srnn_envs.mocap.data import mocap_graph
-    from srnn_envs.mocap.metrics import euler_error
-    from srnn_models.tasks import mocap
-
-    args = argparse.Namespace(synthetic=True, data_root=None, data_seed=0, subject="S5", actions=["walking"],
-                              seed_frames=50, horizon=100, train_subjects=None, skip_missing=False)
-    (r,) = mocap.evaluate_predictors(args, [("srnn", str(trained["srnn"]))])
-    model, stats, _ = mocap.load_predictor("srnn", str(trained["srnn"]), args, {})
-    windows = mocap.ProtocolWindows(mocap.load_test_frames(args), "S5", ["walking"], stats, mocap_graph(stats))
-    raw = mocap.forecast_raw(model, windows, 100)
-    np.testing.assert_allclose(r["play"]["forecasts"], raw, rtol=1e-4, atol=1e-5)
-    np.testing.assert_allclose(r["play"]["truth"], windows.truth, rtol=1e-12, atol=1e-12)
-    direct = np.mean([euler_error(raw[i], windows.truth[i], windows.columns[i]) for i in range(8)], axis=0)
-    np.testing.assert_allclose(r["mean"]["walking"], direct, rtol=1e-4, atol=1e-5)
 
 
 def test_render_writes_gif_and_plots(trained, tmp_path, capsys) -> None:

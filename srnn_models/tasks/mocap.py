@@ -11,20 +11,21 @@ train
     Gaussian noise curriculum (0.01 .. 0.7 from iteration 250 .. 3300). ``--config tiny`` runs in seconds.
     ``--own-predictions`` trains closed loop (Martinez et al.): ``--seed-frames`` teacher-forced frames, then
     ``--train-horizon`` frames each fed back from the model's own prediction; the residual GRU trains so by default.
-    Validation (every ``--validate-every`` iterations) is the mean Euler-angle error over the first
-    ``--val-horizon`` forecast frames of the held-out subject's standard test windows; it drives the plateau decay.
+    Validation (every ``--validate-every`` iterations) is the mean Euler-angle error of the model playing the
+    held-out subject's standard test windows in ``srnn/MocapForecast-v0`` for ``--val-horizon`` forecast frames
+    (the env's per-step error); it drives the plateau decay.
     ``OUT/metrics.jsonl`` has one line per iteration, ``OUT/checkpoint.pt`` (written atomically) holds the weights,
     the optimiser, the model spec and the normalisation statistics, so ``evaluate`` rebuilds the model from it and
     ``--resume`` continues an interrupted run. Under ``torchrun --nproc_per_node=N`` training is data parallel.
 
 evaluate
-    Every predictor (``zero-velocity`` needs no checkpoint; a trained one needs ``--checkpoint`` or
-    ``--predictor NAME=CHECKPOINT``) plays ``srnn/MocapForecast-v0`` through :class:`~srnn_models.predictor.
-    ModelPredictor` on the standard test windows, closed loop after the seed frames, and the paper-style table
-    (Euler-angle error at 80, 160, 320, 400, 560, 1000 ms) is printed. ``--json``: the last line is one JSON
-    object, ``{"predictor": P, "subject": S, "errors": {action: {"80": x, ...}}}`` for one predictor and
-    ``{"subject": S, "results": [<that object for each predictor>, ...]}`` for several (so
-    ``obj.get("results", [obj])`` reads both).
+    Every predictor (``--predictor NAME[=CHECKPOINT]``, repeatable: ``zero-velocity`` is training-free; a trainable
+    one is loaded from its checkpoint, or without one trained here first by the ``train`` recipe with ``--config``,
+    ``--size``, ``--iterations``, ``--seed``) plays ``srnn/MocapForecast-v0`` (its native vector env, protocol
+    replay: one slot per standard test window) through :class:`~srnn_models.predictor.ModelPredictor`, closed
+    loop after the seed frames, and the paper-style table (Euler-angle error at 80, 160, 320, 400, 560, 1000 ms)
+    is printed. ``--json``: the last line is ``{"task": "mocap", "results": [{"predictor": P, "metrics":
+    {"errors": {action: {"80": x, ...}}}}, ...], "subject": S}``.
 
 render
     A GIF of one window's forecast beside the ground truth (for every trained predictor given) and a plot of the
@@ -47,10 +48,16 @@ import numpy as np
 from srnn_envs.mocap.env import DEFAULT_ACTIONS
 from srnn_envs.mocap.protocol import N_WINDOWS
 
-__all__ = ["register", "CONFIGS", "TRAINABLE", "load_predictor", "evaluate_predictors"]
+from ..evaluation import EvaluateCommand, Evaluation, Resolved, add_training_arguments, run_protocol, stderr_log
+from ..registry import FitContext, PredictorEntry, PredictorRequest, parse_request, resolve
+from ..registry import register as register_predictor
 
-TRAINABLE = ("srnn", "srnn-noedge", "erd", "lstm3lr", "rgru")
-PREDICTORS = TRAINABLE + ("zero-velocity",)
+__all__ = ["register", "CONFIGS", "MODELS", "load_predictor", "evaluate_predictors"]
+
+#: the trainable predictors of the task (registry names; the zero-velocity baseline is training-free)
+MODELS = ("srnn", "srnn-noedge", "erd", "lstm3lr", "rgru")
+_TITLES = {"srnn": "S-RNN", "srnn-noedge": "S-RNN w/o edgeRNNs", "erd": "ERD (Fragkiadaki et al. 2015)",
+           "lstm3lr": "LSTM-3LR", "rgru": "residual GRU (Martinez et al. 2017)", "zero-velocity": "zero-velocity"}
 
 #: Named training configurations; any explicit option overrides the config's value.
 CONFIGS: dict[str, dict[str, Any]] = {
@@ -116,11 +123,12 @@ def _number(kind: type, zero_ok: bool = False):
     return parse
 
 
-def _add_data_arguments(p: argparse.ArgumentParser) -> None:
+def _add_data_arguments(p: argparse.ArgumentParser, data_root: bool = True) -> None:
     g = p.add_argument_group("data")
-    g.add_argument("--data-root", default=None,
-                   help="Human3.6M exp-map root (holding dataset/S*/ACTION_N.txt); default $SRNN_H36M_ROOT, "
-                        "else the synthetic source")
+    if data_root:
+        g.add_argument("--data-root", default=None,
+                       help="Human3.6M exp-map root (holding dataset/S*/ACTION_N.txt); default $SRNN_H36M_ROOT, "
+                            "else the synthetic source")
     g.add_argument("--synthetic", action="store_true", help="use the synthetic source even when a root is set")
     g.add_argument("--data-seed", type=int, default=0, help="seed of the synthetic source")
     g.add_argument("--subject", type=_subject, default="S5",
@@ -185,16 +193,6 @@ def load_training_frames(args: argparse.Namespace, quiet: bool = False) -> tuple
                   "missing": [list(k) for k in missing]}
 
 
-def load_test_frames(args: argparse.Namespace) -> dict[tuple[str, str, int], np.ndarray]:
-    """The held-out subject's 50 Hz frames of every action (both subactions; a missing one is an error)."""
-    from srnn_envs.mocap.data import load_h36m, synthetic_h36m
-
-    root = _root(args)
-    if root is None:
-        return synthetic_h36m([args.subject], args.actions, seed=args.data_seed)
-    return load_h36m(root, [args.subject], args.actions)
-
-
 def motion_sequences(data: Mapping[Any, np.ndarray], stats, graph, odd_phase: bool) -> list[dict[str, np.ndarray]]:
     """Normalised 25 Hz motion sequences ``{type: (T, N, F)}`` float32 (even frames, and odd ones when asked)."""
     from srnn_envs.mocap.data import downsample, split_nodes
@@ -207,58 +205,16 @@ def motion_sequences(data: Mapping[Any, np.ndarray], stats, graph, odd_phase: bo
     return out
 
 
-class ProtocolWindows:
-    """The standard test windows of one subject as model inputs: normalised seed frames and evaluation ground truth.
-
-    ``seed_nodes``: ``{type: (S, W, N, F)}`` float32 tensors; ``truth``: (W, H, 99) float64 (normalised then
-    unnormalised with the training statistics, as the published evaluation sees it); ``columns``: per window the
-    Euler columns scored (ground-truth std over the window's targets > 1e-4); ``actions``: per window its action.
-    """
-
-    def __init__(self, data: Mapping[Any, np.ndarray], subject: str, actions: Sequence[str], stats, graph,
-                 seed_frames: int = 50, horizon: int = 100) -> None:
-        import torch
-
-        from srnn_envs.mocap.data import split_nodes
-        from srnn_envs.mocap.metrics import euler_columns, evaluation_ground_truth, expmap_to_euler
-        from srnn_envs.mocap.protocol import protocol_windows
-
-        self.windows = [w for a in actions for w in protocol_windows(data, subject, a, seed_frames, horizon)]
-        self.actions = [w.action for w in self.windows]
-        seed = np.stack([stats.normalize(w.seed) for w in self.windows], axis=1)  # [S, W, D]
-        self.seed_nodes = {t: torch.from_numpy(v.astype(np.float32)) for t, v in split_nodes(seed, stats, graph).items()}
-        self.truth = np.stack([evaluation_ground_truth(w.target, stats) for w in self.windows])  # [W, H, 99]
-        self.columns = [euler_columns(expmap_to_euler(t)) for t in self.truth]
-        self.node_mask = {t: torch.ones(len(self.windows), len(graph.nodes_of_type(t)), dtype=torch.bool)
-                          for t in graph.node_type_names}
-        self.stats, self.graph, self.horizon = stats, graph, horizon
-
-
-def forecast_raw(model, windows: ProtocolWindows, steps: int) -> np.ndarray:
-    """(W, steps, 99) raw-scale forecasts of ``model`` on the windows (seed teacher-forced, then closed loop)."""
-    import torch
-
-    from srnn_envs.mocap.data import join_nodes
-
-    from ..motion import forecast
-
-    with torch.no_grad():
-        _, preds, _ = forecast(model, windows.seed_nodes, windows.node_mask, steps)
-    x = join_nodes({t: v.permute(1, 0, 2, 3).double().numpy() for t, v in preds.items()}, windows.stats, windows.graph)
-    return windows.stats.unnormalize(x)
-
-
-def make_validator(windows: ProtocolWindows, horizon: int):
-    """``validate(model) -> float``: the mean Euler error over the first ``horizon`` forecast frames of every window."""
-    from srnn_envs.mocap.metrics import euler_error
+def make_validator(env, horizon: int):
+    """``validate(model) -> float``: the mean Euler error of ``model`` playing every window of a protocol vector
+    env (:func:`protocol_env`) over its first ``horizon`` forecast frames."""
+    from ..predictor import ModelPredictor
 
     def validate(model) -> float:
         was = model.training
-        model.eval()
-        raw = forecast_raw(model, windows, horizon)
+        errors = play_protocol(env, ModelPredictor(model, env.task.graph, env.single_action_space))["errors"]
         model.train(was)
-        errs = [euler_error(raw[i], windows.truth[i, :horizon], windows.columns[i]) for i in range(raw.shape[0])]
-        return float(np.mean(errs))
+        return float(errors[:, :horizon].mean())
 
     return validate
 
@@ -268,7 +224,7 @@ def _add_train_arguments(p: argparse.ArgumentParser) -> None:
     p.description = "Train a motion forecaster on Human3.6M exp-map data (or the synthetic source)."
     p.add_argument("--config", choices=sorted(CONFIGS), default="paper",
                    help="named defaults: paper (the S-RNN supplementary, default) or tiny (seconds)")
-    p.add_argument("--model", choices=TRAINABLE, default="srnn", help="predictor to train (default srnn)")
+    p.add_argument("--model", choices=MODELS, default="srnn", help="predictor to train (default srnn)")
     p.add_argument("--size", choices=("paper", "small", "tiny"), default=None, help="model size (default: the config's)")
     p.add_argument("--residual", action=argparse.BooleanOptionalAction, default=None,
                    help="velocity (residual) output; default on for rgru, off otherwise")
@@ -279,6 +235,7 @@ def _add_train_arguments(p: argparse.ArgumentParser) -> None:
                    help="residual models: initialise the output layer to zero, so training starts from the "
                         "zero-velocity baseline (default on with --residual)")
     p.add_argument("--out", required=True, help="output folder: metrics.jsonl, checkpoint.pt")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.pt when it exists")
     _add_data_arguments(p)
     p.add_argument("--odd-phase", action=argparse.BooleanOptionalAction, default=True,
@@ -306,7 +263,6 @@ def _add_train_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--checkpoint-every", type=_number(int, zero_ok=True), default=None, help="iterations between checkpoints")
     g.add_argument("--max-seconds", type=_number(float, zero_ok=True), default=0.0, help="stop after this wall time (0: no limit)")
     g.add_argument("--seed", type=int, default=0, help="seed of the initialisation and the window sampler")
-    g.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def _noise_schedule(spec: str) -> tuple[tuple[int, float], ...]:
@@ -358,7 +314,9 @@ def _spec_summary(spec: Mapping[str, Any]) -> dict[str, Any]:
     return {"class": spec["class"], "config": spec["config"]}
 
 
-def run_train(args: argparse.Namespace) -> int:
+def fit(args: argparse.Namespace) -> dict[str, Any]:
+    """Train ``args.model`` by the ``train`` recipe (the options of ``srnn train --task mocap``): returns the
+    trained model, its statistics and graph, the trainer and its history, and what the summary prints."""
     import torch
 
     from srnn_envs.mocap.data import NormStats, mocap_graph
@@ -367,7 +325,6 @@ def run_train(args: argparse.Namespace) -> int:
     from ..motion import MotionWindows, closed_loop_loss
     from ..train import TrainConfig, Trainer, load_checkpoint
 
-    torch.set_num_threads(int(os.environ.get("SRNN_THREADS", "1")))
     s = _settings(args)
     rank0 = int(os.environ.get("RANK", "0")) == 0
     out = Path(args.out)
@@ -406,19 +363,18 @@ def run_train(args: argparse.Namespace) -> int:
     sampler = MotionWindows(graph, seqs, length, s["batch_size"], source=source["source"])
     validate = None
     if s["validate_every"]:
-        val = ProtocolWindows(load_test_frames(args), args.subject, args.actions, stats, graph)
-        validate = make_validator(val, min(s["val_horizon"], val.horizon))
+        val = protocol_env(args, stats, seed_frames=50, horizon=s["val_horizon"])
+        validate = make_validator(val, s["val_horizon"])
         if rank0:
             zv = validate(build_model("zero-velocity", graph))
-            print(f"mocap train: validation = mean Euler error over the first {min(s['val_horizon'], val.horizon)} "
-                  f"forecast frames of {args.subject}'s {len(val.windows)} test windows; zero-velocity gives {zv:.4f}",
-                  file=sys.stderr)
+            print(f"mocap train: validation = mean Euler error over the first {s['val_horizon']} forecast frames of "
+                  f"{args.subject}'s {val.num_envs} test windows; zero-velocity gives {zv:.4f}", file=sys.stderr)
     cfg = TrainConfig(
         iterations=s["iterations"], batch_size=s["batch_size"], optimizer=s["optimizer"], lr=s["lr"],
         momentum=s["momentum"], clip_norm=s["clip_norm"], clip_value=s["clip_value"], lr_decay=s["lr_decay"],
         decay_at=tuple(s["decay_at"]), plateau_patience=s["plateau_patience"], noise_schedule=s["noise_schedule"],
         bptt=bptt, validate_every=s["validate_every"], checkpoint_every=s["checkpoint_every"], out_dir=str(out),
-        seed=args.seed, progress=not args.no_progress, resume=bool(args.resume), max_seconds=args.max_seconds,
+        seed=args.seed, progress=not args.no_progress and rank0, resume=bool(args.resume), max_seconds=args.max_seconds,
     )
     settings = {k: (list(v) if isinstance(v, tuple) else v) for k, v in s.items()}
     settings["noise_schedule"] = [list(p) for p in s["noise_schedule"]]
@@ -438,7 +394,18 @@ def run_train(args: argparse.Namespace) -> int:
     t0, c0 = time.perf_counter(), time.process_time()
     history = trainer.fit()
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
-    if rank0:
+    return {"model": model, "stats": stats, "graph": graph, "trainer": trainer, "history": history, "extra": extra,
+            "start_it": start_it, "wall": wall, "cpu": cpu, "ck_path": ck_path, "out": out, "rank0": rank0}
+
+
+def run_train(args: argparse.Namespace) -> int:
+    import torch
+
+    torch.set_num_threads(int(os.environ.get("SRNN_THREADS", "1")))
+    r = fit(args)
+    trainer, history, start_it, wall, cpu = r["trainer"], r["history"], r["start_it"], r["wall"], r["cpu"]
+    ck_path, out = r["ck_path"], r["out"]
+    if r["rank0"]:
         vals = [r["val_loss"] for r in history if "val_loss" in r]
         last = history[-1] if history else {}
         summary = {
@@ -454,47 +421,29 @@ def run_train(args: argparse.Namespace) -> int:
 
 
 # ----------------------------------------------------------------------------------------------------- predictors
-def _parse_predictors(args: argparse.Namespace) -> list[tuple[str, str | None]]:
-    """(name, checkpoint) pairs: ``NAME=CHECKPOINT`` inline, else the ``--checkpoint``s in order, for the
-    predictors that need one."""
-    names = args.predictor or ["zero-velocity"]
-    ckpts = list(args.checkpoint or [])
-    pairs: list[tuple[str, str | None]] = []
-    for item in names:
-        name, _, inline = item.partition("=")
-        name = name.strip()
-        if name not in PREDICTORS:
-            raise MocapCLIError(f"--predictor {name!r}: unknown predictor; choose from {list(PREDICTORS)}")
-        if name == "zero-velocity":
-            if inline:
-                raise MocapCLIError("--predictor zero-velocity takes no checkpoint")
-            pairs.append((name, None))
-            continue
-        if inline:
-            pairs.append((name, inline))
-        elif ckpts:
-            pairs.append((name, ckpts.pop(0)))
-        else:
-            raise MocapCLIError(f"--predictor {name} needs a trained model: add --checkpoint PATH (or {name}=PATH)")
-    if ckpts:
-        raise MocapCLIError(f"{len(ckpts)} --checkpoint(s) left without a predictor: {ckpts}")
-    return pairs
+def _training_stats(args: argparse.Namespace, cache: dict):
+    """Normalisation statistics fitted on the training subjects of the data source (cached)."""
+    from srnn_envs.mocap.data import NormStats
+
+    if "stats" not in cache:
+        data, _ = load_training_frames(args, quiet=True)
+        cache["stats"] = NormStats.fit(list(data.values()))
+    return cache["stats"]
 
 
 def load_predictor(name: str, checkpoint: str | None, args: argparse.Namespace, cache: dict) -> tuple[Any, Any, dict]:
-    """(model, NormStats, checkpoint extra) for one predictor. Zero-velocity uses statistics fitted on the
-    training subjects of the data source (cached)."""
+    """(model, NormStats, checkpoint extra) for one predictor: from its checkpoint (a file or a run folder), or
+    (zero-velocity) with statistics fitted on the training subjects of the data source."""
     from srnn_envs.mocap.data import NormStats, mocap_graph
 
     from ..baselines import build_model, model_from_spec
     from ..train import load_checkpoint
 
     if checkpoint is None:
-        if "stats" not in cache:
-            data, _ = load_training_frames(args, quiet=True)
-            cache["stats"] = NormStats.fit(list(data.values()))
-        stats = cache["stats"]
+        stats = _training_stats(args, cache)
         return build_model(name, mocap_graph(stats)).eval(), stats, {}
+    if Path(checkpoint).is_dir():
+        checkpoint = str(Path(checkpoint) / "checkpoint.pt")
     ck = load_checkpoint(checkpoint)
     extra = ck.get("extra") or {}
     if extra.get("task") != "mocap" or "spec" not in extra or "stats" not in extra:
@@ -509,14 +458,16 @@ def load_predictor(name: str, checkpoint: str | None, args: argparse.Namespace, 
     return model.eval(), stats, extra
 
 
-def protocol_env(args: argparse.Namespace, stats):
-    """The native vector env of ``srnn/MocapForecast-v0`` replaying the standard test windows, one slot each."""
+def protocol_env(args: argparse.Namespace, stats, seed_frames: int | None = None, horizon: int | None = None):
+    """The native vector env of ``srnn/MocapForecast-v0`` replaying the standard test windows, one slot each
+    (``seed_frames`` / ``horizon``: default ``args``')."""
     from srnn_envs.mocap.data import SYNTHETIC
     from srnn_envs.mocap.env import make_vector_env
 
     kwargs = dict(
         actions=list(args.actions), data_root=SYNTHETIC if args.synthetic else args.data_root, subject=args.subject,
-        seed_frames=args.seed_frames, horizon=args.horizon, protocol=True, stats=stats, source_seed=args.data_seed,
+        seed_frames=seed_frames or args.seed_frames, horizon=horizon or args.horizon, protocol=True, stats=stats,
+        source_seed=args.data_seed,
     )
     return make_vector_env(num_envs=N_WINDOWS * len(args.actions), **kwargs)
 
@@ -528,47 +479,97 @@ def play_protocol(env, predictor) -> dict[str, Any]:
     return play(env, predictor)
 
 
-def evaluate_predictors(args: argparse.Namespace, pairs: Sequence[tuple[str, str | None]]) -> list[dict[str, Any]]:
-    """Every predictor plays ``srnn/MocapForecast-v0`` (protocol replay, closed loop) through
-    :class:`~srnn_models.predictor.ModelPredictor`: ``[{"predictor", "label", "checkpoint", "mean": {action: (H,)},
-    "play": play_protocol's dict}]``."""
-    from srnn_envs.mocap.metrics import mean_over_windows
-
+def _playing(name: str, model, stats, ctx) -> Any:
+    """A :class:`ModelPredictor` of ``model`` on the protocol env of its own statistics (``predictor.env``)."""
     from ..predictor import ModelPredictor
 
-    cache: dict = {}
-    counts = Counter(name for name, _ in pairs)
-    results = []
-    for name, ck in pairs:
-        model, stats, _ = load_predictor(name, ck, args, cache)
-        env = protocol_env(args, stats)
-        predictor = ModelPredictor(model, env.task.graph, env.single_action_space, name=name)
-        play = play_protocol(env, predictor)
-        env.close()
+    env = ctx.make_vector_env("test", stats=stats)
+    predictor = ModelPredictor(model, env.task.graph, env.single_action_space, name=name)
+    predictor.env = env  # type: ignore[attr-defined]
+    return predictor
+
+
+def _load_entry(name: str):
+    def load(ctx, checkpoint: str):
+        model, stats, _ = load_predictor(name, checkpoint, ctx.options["args"], ctx.options["cache"])
+        return _playing(name, model, stats, ctx)
+
+    return load
+
+
+def _fit_entry(name: str):
+    def build(ctx):
+        """Train by the ``train`` recipe (``--config`` with ``--size``, ``--iterations``, ``--seed``) on the
+        training subjects, in a temporary run folder, without validation."""
+        import tempfile
+
+        if name == "zero-velocity":
+            model, stats, _ = load_predictor(name, None, ctx.options["args"], ctx.options["cache"])
+            return _playing(name, model, stats, ctx)
+        ev = ctx.options["args"]
+        p = argparse.ArgumentParser()
+        _add_train_arguments(p)
+        with tempfile.TemporaryDirectory() as tmp:
+            targs = p.parse_args(["--model", name, "--out", tmp, "--config", ev.config, "--validate-every", "0"])
+            for key in ("data_root", "synthetic", "data_seed", "subject", "train_subjects", "actions", "skip_missing"):
+                setattr(targs, key, getattr(ev, key))
+            targs.size, targs.iterations, targs.seed, targs.no_progress = ctx.size, ctx.iterations, ctx.seed, not ctx.progress
+            ctx.log(f"mocap evaluate: training {name} ({ev.config} recipe, size {ctx.size}, {ctx.iterations} iterations)")
+            r = fit(targs)
+        ctx.train_log.extend(r["history"])
+        return _playing(name, r["model"].eval(), r["stats"], ctx)
+
+    return build
+
+
+for _name in (*MODELS, "zero-velocity"):
+    register_predictor(PredictorEntry(
+        _name, _TITLES[_name], trainable=_name != "zero-velocity", tasks=("mocap",), build=_fit_entry(_name),
+        load=_load_entry(_name) if _name != "zero-velocity" else None,
+        description="predicts the last seen frame" if _name == "zero-velocity" else "",
+    ))
+
+
+def _context(args: argparse.Namespace, progress: bool = False, log=lambda s: None) -> FitContext:
+    return FitContext(
+        task="mocap", make_env=None, make_vector_env=lambda split, stats: protocol_env(args, stats),
+        size=args.size, iterations=args.iterations, seed=args.seed, fold=args.subject, progress=progress, log=log,
+        options={"args": args, "cache": {}},
+    )
+
+
+def evaluate_predictors(args: argparse.Namespace, resolved: Resolved, log=lambda s: None) -> list[dict[str, Any]]:
+    """Every predictor plays ``srnn/MocapForecast-v0`` (protocol replay, closed loop) through
+    :class:`~srnn_models.predictor.ModelPredictor`, obtained and played by
+    :func:`~srnn_models.evaluation.run_protocol` (one fold: the held-out subject): ``[{"predictor", "label",
+    "checkpoint", "mean": {action: (H,)}, "play": play_protocol's dict}]``."""
+    from srnn_envs.mocap.metrics import mean_over_windows
+
+    def score(fold, ctx, predictor):
+        play = play_protocol(predictor.env, predictor)
+        predictor.env.close()
         actions = np.asarray(play["actions"])
-        mean = {a: mean_over_windows(play["errors"][actions == a]) for a in args.actions}
-        label = name if counts[name] == 1 else f"{name}:{Path(ck).parent.name if ck else ''}"
-        results.append({"predictor": name, "label": label, "checkpoint": ck, "mean": mean, "play": play})
-    return results
+        return {"mean": {a: mean_over_windows(play["errors"][actions == a]) for a in args.actions}, "play": play}
+
+    per = run_protocol(resolved, [args.subject], lambda fold: _context(args, log=log), score)
+    return [{"predictor": r.name, "label": r.label, "checkpoint": r.checkpoint, **per[r.label][0].metrics}
+            for r, _ in resolved]
 
 
 # ----------------------------------------------------------------------------------------------------- evaluate
-def _add_eval_common(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--predictor", action="append", default=None, metavar="NAME[=CHECKPOINT]",
-                   help=f"a predictor, repeatable: {', '.join(PREDICTORS)}; trained ones need a checkpoint "
-                        "(inline NAME=PATH or the next --checkpoint); default zero-velocity")
-    p.add_argument("--checkpoint", action="append", default=None,
-                   help="checkpoint of `srnn train --task mocap`, paired in order with the --predictor(s) that "
-                        "need one")
-    _add_data_arguments(p)
+def _add_eval_common(p: argparse.ArgumentParser, data_root: bool = True) -> None:
+    """The options of evaluate and render (``data_root``: also --data-root, which evaluate's front end adds)."""
+    _add_data_arguments(p, data_root=data_root)
     p.add_argument("--seed-frames", type=_number(int), default=50, help="seed frames per window (default 50)")
     p.add_argument("--horizon", type=_number(int), default=100, help="forecast frames per window (default 100)")
+    g = p.add_argument_group("a trainable predictor given without a checkpoint is trained first, by the train recipe")
+    g.add_argument("--config", choices=sorted(CONFIGS), default="paper", help="the train --config (default paper)")
+    add_training_arguments(g, "mocap", "small", 200)
 
 
 def _add_evaluate_arguments(p: argparse.ArgumentParser) -> None:
     p.description = "Evaluate motion forecasters on the standard Human3.6M test windows (Euler-angle error)."
-    _add_eval_common(p)
-    p.add_argument("--json", action="store_true", help="print one JSON object on the last line")
+    _add_eval_common(p, data_root=False)
 
 
 def _errors_json(mean: Mapping[str, np.ndarray]) -> dict[str, dict[str, float]]:
@@ -577,38 +578,43 @@ def _errors_json(mean: Mapping[str, np.ndarray]) -> dict[str, dict[str, float]]:
     return {a: {str(ms): round(v, 6) for ms, v in at_horizons(e).items()} for a, e in mean.items()}
 
 
-def run_evaluate(args: argparse.Namespace) -> int:
+def _titles(results: Sequence[Mapping[str, Any]]) -> list[str]:
+    """Table titles: the predictor's name, or NAME=CHECKPOINT where a name is given twice."""
+    counts = Counter(r["predictor"] for r in results)
+    return [r["predictor"] if counts[r["predictor"]] == 1 else r["label"] for r in results]
+
+
+def run_evaluate(args: argparse.Namespace, resolved: Resolved) -> Evaluation:
     import torch
 
     from srnn_envs.mocap.metrics import at_horizons, format_table
 
     torch.set_num_threads(int(os.environ.get("SRNN_THREADS", "1")))
-    pairs = _parse_predictors(args)
     t0 = time.perf_counter()
-    results = evaluate_predictors(args, pairs)
+    results = evaluate_predictors(args, resolved, log=stderr_log(args))
     source = "synthetic" if _root(args) is None else str(_root(args))
-    print(f"mocap evaluate: subject {args.subject}, {source}, {len(results[0]['play']['actions'])} windows "
-          f"({args.seed_frames} seed frames, {args.horizon} forecast), {time.perf_counter() - t0:.1f} s")
+    lines = [f"mocap evaluate: subject {args.subject}, {source}, {len(results[0]['play']['actions'])} windows "
+             f"({args.seed_frames} seed frames, {args.horizon} forecast), {time.perf_counter() - t0:.1f} s"]
+    titles = _titles(results)
     if len(results) == 1:
-        r = results[0]
-        print(format_table({a: at_horizons(e) for a, e in r["mean"].items()}, title=r["label"]))
+        lines.append(format_table({a: at_horizons(e) for a, e in results[0]["mean"].items()}, title=titles[0]))
     else:
         for a in args.actions:
-            print()
-            print(format_table({r["label"]: at_horizons(r["mean"][a]) for r in results}, title=a))
-    if args.json:
-        objs = [{"predictor": r["label"], "subject": args.subject, "errors": _errors_json(r["mean"])} for r in results]
-        print(json.dumps(objs[0] if len(objs) == 1 else {"subject": args.subject, "results": objs}))
-    return 0
+            lines += ["", format_table({t: at_horizons(r["mean"][a]) for t, r in zip(titles, results)}, title=a)]
+    rows = [{"predictor": r["label"], "metrics": {"errors": _errors_json(r["mean"])}} for r in results]
+    return Evaluation("mocap", rows, "\n".join(lines), {"subject": args.subject, "source": source})
 
 
 # ------------------------------------------------------------------------------------------------------- render
 def _add_render_arguments(p: argparse.ArgumentParser) -> None:
     p.description = "A forecast GIF beside the ground truth and an error-vs-horizon plot."
+    p.add_argument("--predictor", action="append", type=parse_request, default=None, metavar="NAME[=CHECKPOINT]",
+                   help="a predictor, repeatable (as in srnn evaluate --task mocap); default zero-velocity")
     _add_eval_common(p)
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--gif-action", default=None, help="action of the GIF window (default: the first of --actions)")
     p.add_argument("--window", type=int, default=0, help="index (0-7) of the GIF's test window within the action")
+    p.add_argument("--no-progress", action="store_true", help="no progress lines")
 
 
 def run_render(args: argparse.Namespace) -> int:
@@ -618,34 +624,35 @@ def run_render(args: argparse.Namespace) -> int:
     from srnn_envs.mocap.metrics import at_horizons
 
     torch.set_num_threads(int(os.environ.get("SRNN_THREADS", "1")))
-    pairs = _parse_predictors(args)
+    resolved = resolve("mocap", args.predictor or [PredictorRequest("zero-velocity")])
     action = args.gif_action or args.actions[0]
     if action not in args.actions:
         raise MocapCLIError(f"--gif-action {action!r} is not among --actions {args.actions}")
     if not 0 <= args.window < N_WINDOWS:
         raise MocapCLIError(f"--window must be 0..{N_WINDOWS - 1} (the {N_WINDOWS} standard windows of an action), "
                             f"got {args.window}")
-    results = evaluate_predictors(args, pairs)
+    results = evaluate_predictors(args, resolved, log=stderr_log(args))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     plot = out / f"error_vs_horizon_{args.subject}.png"
-    curves = {r["label"]: {ms: float(np.mean([at_horizons(r["mean"][a])[ms] for a in args.actions]))
-                           for ms in at_horizons(r["mean"][args.actions[0]])} for r in results}
+    titles = _titles(results)
+    curves = {t: {ms: float(np.mean([at_horizons(r["mean"][a])[ms] for a in args.actions]))
+                           for ms in at_horizons(r["mean"][args.actions[0]])} for t, r in zip(titles, results)}
     skeleton.plot_error_vs_horizon(curves, plot, title=f"{args.subject}, mean over {', '.join(args.actions)}")
     print(f"wrote {plot}")
     for a in args.actions:
         p = out / f"error_vs_horizon_{args.subject}_{a}.png"
-        skeleton.plot_error_vs_horizon({r["label"]: at_horizons(r["mean"][a]) for r in results}, p,
+        skeleton.plot_error_vs_horizon({t: at_horizons(r["mean"][a]) for t, r in zip(titles, results)}, p,
                                        title=f"{args.subject} {a}")
         print(f"wrote {p}")
-    for r in results:
-        if r["checkpoint"] is None and len(results) > 1:
+    for t, r in zip(titles, results):
+        if r["predictor"] == "zero-velocity" and len(results) > 1:
             continue  # zero-velocity's GIF is a frozen pose; draw it only when it is the only predictor
         play = r["play"]
         idx = [i for i, a in enumerate(play["actions"]) if a == action][args.window]
-        path = out / f"forecast_{r['label'].replace(':', '_')}_{args.subject}_{action}_{args.window}.gif"
+        path = out / f"forecast_{t.replace('=', '_').replace('/', '_')}_{args.subject}_{action}_{args.window}.gif"
         skeleton.render_gif(play["forecasts"][idx], play["truth"][idx], path, seed_frames=play["seed"][idx],
-                            title=f"{r['label']} {args.subject} {action} #{args.window}")
+                            title=f"{t} {args.subject} {action} #{args.window}")
         print(f"wrote {path}")
     return 0
 
@@ -666,7 +673,14 @@ def _guard(command: str, fn):
     return run
 
 
+EVALUATE = EvaluateCommand(
+    _add_evaluate_arguments, run_evaluate, default_predictors=("zero-velocity",),
+    data_root_help="Human3.6M exp-map root (holding dataset/S*/ACTION_N.txt); default $SRNN_H36M_ROOT, else the "
+                   "synthetic source",
+)
+
+
 def register(registry: dict) -> None:
     registry["train"]["mocap"] = (_add_train_arguments, _guard("train", run_train))
-    registry["evaluate"]["mocap"] = (_add_evaluate_arguments, _guard("evaluate", run_evaluate))
+    registry["evaluate"]["mocap"] = EVALUATE
     registry["render"]["mocap"] = (_add_render_arguments, _guard("render", run_render))
