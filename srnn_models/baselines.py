@@ -251,25 +251,16 @@ SIZES = ("paper", "small", "tiny")
 
 
 def _frame_config(name: str, size: str) -> FrameRNNConfig:
-    if name == "erd":
-        cfg = FrameRNNConfig.erd()
-        layers = {"paper": cfg.layers, "small": ("fc:128", "fc:128", "lstm:256", "lstm:256", "fc:128", "fc:64"),
-                  "tiny": ("fc:16", "lstm:32", "fc:16")}[size]
-    elif name == "lstm3lr":
-        cfg = FrameRNNConfig.lstm3lr()
-        layers = {"paper": cfg.layers, "small": ("lstm:256",) * 3, "tiny": ("lstm:24",) * 3}[size]
-    else:
-        cfg = FrameRNNConfig.rgru()
-        layers = {"paper": cfg.layers, "small": ("gru:256",), "tiny": ("gru:32",)}[size]
-    return replace(cfg, layers=layers)
+    from .sizes import frame_layers
+
+    cfg = {"erd": FrameRNNConfig.erd, "lstm3lr": FrameRNNConfig.lstm3lr}.get(name, FrameRNNConfig.rgru)()
+    return replace(cfg, layers=frame_layers(name, size))
 
 
 def _srnn_config(size: str, **kw: Any) -> SRNNConfig:
-    if size == "paper":
-        return SRNNConfig.paper_motion(**kw)
-    if size == "small":
-        return SRNNConfig(edge_layers=("fc:64", "lstm:64"), node_layers=("lstm:128", "fc:64"), skip=True, **kw)
-    return SRNNConfig(edge_layers=("fc:16", "lstm:16"), node_layers=("lstm:32", "fc:16"), skip=True, **kw)
+    from .sizes import srnn_config
+
+    return srnn_config("mocap", size, **kw)
 
 
 def build_model(name: str, graph: STGraph, size: str = "paper", residual: bool | None = None, dropout: float = 0.0) -> nn.Module:
