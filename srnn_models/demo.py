@@ -16,7 +16,8 @@ import torch
 from srnn_envs.stgraph import NodeType, STGraph, STSequence, stack_sequences
 
 from .architecture import Architecture
-from .srnn import SRNNConfig, StructuralRNN
+from .sizes import srnn_config
+from .srnn import StructuralRNN
 from .train import TrainConfig, Trainer
 
 ACTIVITIES = 3
@@ -69,7 +70,7 @@ def main(argv: list[str] | None = None) -> int:
     graph = human_object_graph()
     arch = Architecture.from_stgraph(graph)
     print(arch.describe())
-    model = StructuralRNN(arch, SRNNConfig.tiny())
+    model = StructuralRNN(arch, srnn_config("synthetic", "tiny"))
     print(f"\nS-RNN parameters: {model.num_parameters()}")
     for t in graph.node_type_names:
         for e in graph.edge_types_of(t):

@@ -35,16 +35,8 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from ..evaluation import (
-    EvaluateCommand,
-    Evaluation,
-    Resolved,
-    add_folds_argument,
-    add_training_arguments,
-    folds_of,
-    run_protocol,
-    stderr_log,
-)
+from ..evaluation import EvaluateCommand, Evaluation, Resolved, add_folds_argument, add_training_arguments
+from ..evaluation import folds_of, run_protocol, stderr_log
 from ..registry import FitContext, PredictorEntry, PredictorRequest
 from ..registry import register as register_predictor
 from ..registry import resolve

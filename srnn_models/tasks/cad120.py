@@ -47,16 +47,8 @@ from srnn_envs.activity.metrics import (
 )
 from srnn_envs.activity.synthetic import generate_videos
 from srnn_envs.stgraph import STGraph, STSequence, obs_key
-from srnn_models.evaluation import (
-    EvaluateCommand,
-    Evaluation,
-    Resolved,
-    add_folds_argument,
-    add_training_arguments,
-    folds_of,
-    run_protocol,
-    stderr_log,
-)
+from srnn_models.evaluation import EvaluateCommand, Evaluation, Resolved, add_folds_argument, add_training_arguments
+from srnn_models.evaluation import folds_of, run_protocol, stderr_log
 from srnn_models.predictor import ModelPredictor, Predictor, rollout_sequences
 from srnn_models.registry import FitContext, PredictorEntry, register as register_predictor
 from srnn_models.sizes import srnn_config
