@@ -67,7 +67,8 @@ commands:
   architecture GRAPH.json [--json]   the S-RNN that Algorithm 1 derives from a graph file
   demo                               synthetic human-object demo (architecture, a few seconds of training)
   train --task T ...                 train a predictor on a task
-  evaluate --task T ...              evaluate predictors and print the paper's table
+  evaluate --task T --predictor NAME[=CHECKPOINT] ... [--json]
+                                     compare predictors on a task (--list-predictors lists them)
   render --task T ...                pictures (forecast GIFs, plots)
   data check --task T ...            read a data set and report what it holds
   generate NAME ...                  write a synthetic data set (e.g. highway)

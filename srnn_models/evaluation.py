@@ -11,6 +11,12 @@ protocol; a training-free one just plays) and returns an :class:`Evaluation`. Th
 with ``--json``, one JSON object on the last line::
 
     {"task": T, "results": [{"predictor": NAME, "metrics": {...}}, ...], ...task extras...}
+
+The flags every task shares mean the same everywhere: :func:`add_folds_argument` (``--folds``: which folds of the
+task's protocol) and :func:`add_training_arguments` (``--size`` from :mod:`srnn_models.sizes`, ``--iterations``,
+``--seed``: the budget of every trained predictor). :func:`run_protocol` is the one fold loop: per fold and
+predictor, obtain it (load its checkpoint, or build it: train a trainable one on the fold's training split), play
+the fold's test split and score it with the task's metrics.
 """
 
 from __future__ import annotations
@@ -24,7 +30,10 @@ from typing import Any, Callable, Sequence
 from . import registry
 from .registry import PredictorEntry, PredictorRequest, RegistryError
 
-__all__ = ["Evaluation", "EvaluateCommand", "Resolved", "add_common_arguments", "run_evaluate_command"]
+__all__ = [
+    "Evaluation", "EvaluateCommand", "FoldResult", "Resolved", "add_common_arguments", "add_folds_argument",
+    "add_training_arguments", "folds_of", "obtain", "run_evaluate_command", "run_protocol", "stderr_log",
+]
 
 Resolved = list[tuple[PredictorRequest, PredictorEntry]]
 
