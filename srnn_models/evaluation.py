@@ -96,6 +96,9 @@ def run_evaluate_command(task: str, command: EvaluateCommand, argv: Sequence[str
     requests = args.predictor or [PredictorRequest(n) for n in command.default_predictors]
     try:
         resolved = registry.resolve(task, requests)
+    except RegistryError as err:  # a bad --predictor is a usage error, like a bad option: argparse's exit 2
+        p.error(str(err))
+    try:
         evaluation = command.run(args, resolved)
     except (RegistryError, *command.errors) as err:
         msg = err.args[0] if isinstance(err, KeyError) and err.args else err

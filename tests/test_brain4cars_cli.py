@@ -58,10 +58,10 @@ def test_tiny_evaluate_on_synthetic_default(tmp_path, capsys):
     assert (tmp_path / "threshold_sweep.png").stat().st_size > 1000
     full = json.loads((tmp_path / "results.json").read_text())
     assert len(full["per_fold"]["srnn/all"]) == 1 and len(full["per_fold"]["srnn/all"][0]["confusion"]) == 5
-    assert main(["evaluate", "--task", "brain4cars", "--predictor", "nope", "--no-progress"]) == 2
-    assert "unknown predictor 'nope'" in capsys.readouterr().err
-    assert main(["evaluate", "--task", "brain4cars", "--predictor", "linear=x.pt", "--no-progress"]) == 2
-    assert "'linear' takes no checkpoint" in capsys.readouterr().err
+    for bad, message in (("nope", "unknown predictor 'nope'"), ("linear=x.pt", "'linear' takes no checkpoint")):
+        with pytest.raises(SystemExit) as exit_:  # a bad --predictor is a usage error
+            main(["evaluate", "--task", "brain4cars", "--predictor", bad, "--no-progress"])
+        assert exit_.value.code == 2 and message in capsys.readouterr().err
     assert main(["evaluate", "--task", "brain4cars", "--folds", "7", "--no-progress"]) == 2
     assert "--folds [7]" in capsys.readouterr().err
 

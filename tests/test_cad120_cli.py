@@ -104,7 +104,9 @@ def test_evaluate_checkpoint_and_errors(tmp_path: Path, capsys):
     assert set(r["metrics"]["mean"]) == {"anticipation/sub_activity", "anticipation/affordance"}
     assert main(["evaluate", "--task", "cad120", "--predictor", f"multitask={run}", "--folds", "S3"]) == 2
     assert "holds a 'srnn' model, not 'multitask'" in capsys.readouterr().err
-    assert main(["evaluate", "--task", "cad120", "--predictor", "erd", "--no-progress"]) == 2
+    with pytest.raises(SystemExit) as exit_:  # a bad --predictor is a usage error
+        main(["evaluate", "--task", "cad120", "--predictor", "erd", "--no-progress"])
+    assert exit_.value.code == 2
     assert "unknown predictor 'erd' for task 'cad120'" in capsys.readouterr().err
 
 

@@ -35,6 +35,14 @@ def _no_data_env(monkeypatch):
         monkeypatch.delenv(var, raising=False)
 
 
+def status(argv: list[str]) -> int:
+    """The exit status of `srnn ARGV` (usage errors, a bad --predictor included, exit through argparse)."""
+    try:
+        return main(argv)
+    except SystemExit as exit_:
+        return int(exit_.code)
+
+
 @pytest.mark.parametrize("task", TASKS)
 def test_list_predictors_lists_the_tasks_predictors(task, capsys):
     assert main(["evaluate", "--task", task, "--list-predictors"]) == 0
@@ -60,7 +68,7 @@ def test_json_last_line_has_the_common_shape(task, tmp_path, capsys):
 
 @pytest.mark.parametrize("task", TASKS)
 def test_unknown_predictor_is_a_clear_error(task, capsys):
-    assert main(["evaluate", "--task", task, "--predictor", "nope"]) == 2
+    assert status(["evaluate", "--task", task, "--predictor", "nope"]) == 2
     err = capsys.readouterr().err
     assert f"srnn evaluate --task {task}: error: unknown predictor 'nope' for task '{task}'" in err
     assert CASES[task][0][0] in err  # the message lists the known ones
@@ -68,7 +76,7 @@ def test_unknown_predictor_is_a_clear_error(task, capsys):
 
 @pytest.mark.parametrize("task, name", [("mocap", "zero-velocity"), ("brain4cars", "linear"), ("highway", "srnn-graph")])
 def test_checkpoint_for_a_predictor_that_takes_none_is_a_clear_error(task, name, capsys):
-    assert main(["evaluate", "--task", task, "--predictor", f"{name}=model.pt"]) == 2
+    assert status(["evaluate", "--task", task, "--predictor", f"{name}=model.pt"]) == 2
     assert f"predictor {name!r} takes no checkpoint" in capsys.readouterr().err
 
 
@@ -76,7 +84,7 @@ def test_bad_predictor_requests(capsys):
     with pytest.raises(SystemExit):
         main(["evaluate", "--task", "mocap", "--predictor", "srnn="])
     assert "expected NAME or NAME=CHECKPOINT" in capsys.readouterr().err
-    assert main(["evaluate", "--task", "mocap", "--predictor", "zero-velocity", "--predictor", "zero-velocity"]) == 2
+    assert status(["evaluate", "--task", "mocap", "--predictor", "zero-velocity", "--predictor", "zero-velocity"]) == 2
     assert "'zero-velocity' is given twice" in capsys.readouterr().err
 
 

@@ -173,7 +173,11 @@ def test_trainable_predictor_without_checkpoint_is_trained_first(capsys) -> None
     ],
 )
 def test_bad_evaluate_arguments(args, message, capsys) -> None:
-    assert evaluate(*args) == 2
+    try:
+        code = evaluate(*args)
+    except SystemExit as exit_:  # a bad --predictor is a usage error (argparse)
+        code = exit_.code
+    assert code == 2
     err = capsys.readouterr().err
     assert "srnn evaluate --task mocap: error:" in err and message in err
 
