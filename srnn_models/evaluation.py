@@ -32,7 +32,7 @@ from .registry import PredictorEntry, PredictorRequest, RegistryError
 
 __all__ = [
     "Evaluation", "EvaluateCommand", "FoldResult", "Resolved", "add_common_arguments", "add_folds_argument",
-    "add_training_arguments", "folds_of", "obtain", "run_evaluate_command", "run_protocol", "stderr_log",
+    "add_training_arguments", "folds_of", "number", "obtain", "run_evaluate_command", "run_protocol", "stderr_log",
 ]
 
 Resolved = list[tuple[PredictorRequest, PredictorEntry]]
@@ -140,19 +140,24 @@ def add_training_arguments(p: argparse.ArgumentParser, task: str, size: str, ite
     rows = "; ".join(f"{s}: edgeRNNs {list(SRNN_SIZES[task][s]['edge_layers'])}, nodeRNNs "
                      f"{list(SRNN_SIZES[task][s]['node_layers'])}" for s in SIZES) if task in SRNN_SIZES else ""
     p.add_argument("--size", choices=SIZES, default=size, help=f"model size from srnn_models/sizes.py (default {size}; {rows})")
-    p.add_argument("--iterations", type=_positive_int, default=iterations,
+    p.add_argument("--iterations", type=number(int), default=iterations,
                    help=f"training iterations of every trained predictor (default {iterations})")
     p.add_argument("--seed", type=int, default=0, help="seed of the initialisation and the batch order")
 
 
-def _positive_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
-    return v
+def number(kind: type, zero_ok: bool = False) -> Callable[[str], Any]:
+    """argparse type: a ``kind`` number > 0 (>= 0 with ``zero_ok``), with a message naming the bad value."""
+
+    def parse(value: str):
+        try:
+            x = kind(value)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a {kind.__name__}, got {value!r}") from None
+        if x < 0 or (x == 0 and not zero_ok):
+            raise argparse.ArgumentTypeError(f"expected a value {'>=' if zero_ok else '>'} 0, got {value!r}")
+        return x
+
+    return parse
 
 
 def stderr_log(args: argparse.Namespace) -> Callable[[str], None]:

@@ -49,6 +49,7 @@ from srnn_envs.mocap.env import DEFAULT_ACTIONS
 from srnn_envs.mocap.protocol import N_WINDOWS
 
 from ..evaluation import EvaluateCommand, Evaluation, Resolved, add_training_arguments, run_protocol, stderr_log
+from ..evaluation import number as _number
 from ..registry import FitContext, PredictorEntry, PredictorRequest, parse_request, resolve
 from ..registry import register as register_predictor
 
@@ -106,21 +107,6 @@ def _ints(value: str) -> tuple[int, ...]:
         return tuple(int(v) for v in _csv(value))
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected comma-separated iteration numbers, got {value!r}") from None
-
-
-def _number(kind: type, zero_ok: bool = False):
-    """argparse type: a ``kind`` number > 0 (>= 0 with ``zero_ok``)."""
-
-    def parse(value: str):
-        try:
-            x = kind(value)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected a {kind.__name__}, got {value!r}") from None
-        if x < 0 or (x == 0 and not zero_ok):
-            raise argparse.ArgumentTypeError(f"expected a value {'>=' if zero_ok else '>'} 0, got {value!r}")
-        return x
-
-    return parse
 
 
 def _add_data_arguments(p: argparse.ArgumentParser, data_root: bool = True) -> None:
