@@ -13,6 +13,16 @@ hooks it needs (episode sampling, action space, reward, closed-loop observations
 Observation keys (a ``spaces.Dict`` of fixed-shape spaces, which vector envs and stable-baselines3 accept):
 ``"node:<type>"`` (N_type, F_type), ``"edge:<edge type>"`` (E_type, F_edge), ``"node_mask:<type>"`` (N_type,) and
 ``"edge_mask:<edge type>"`` (E_type,), masks as ``MultiBinary``. Padded nodes and edges are zeros with mask 0.
+
+Actions: ``action_format="dict"`` (the default of the Dict-action tasks) takes one entry per output key;
+``action_format="flat"`` takes the same values as one flat ``Box`` (regression outputs) or one ``MultiDiscrete``
+(label outputs), the keys' values raveled one after the other in the task's output order (:meth:`STGraphTask.
+action_parts`), which is what stable-baselines3's algorithms accept.
+
+Speed: what depends only on the sequences (masked features, masks, targets, per-sequence mask counts) is laid out
+once at construction in tables with one row per (sequence, step), so a step gathers one row per key. Every call
+returns fresh arrays (Gymnasium's ``check_env`` rejects observations that share memory between calls); the copy
+of a row costs about as much as a view would (``benchmarks/env_step.py``).
 """
 
 from __future__ import annotations
@@ -26,7 +36,13 @@ from gymnasium import spaces
 
 from .stgraph import STGraph, STGraphError, STSequence, obs_key
 
-__all__ = ["graph_observation_space", "SequenceBank", "EpisodeState", "STGraphTask", "STGraphEnv", "obs_key", "batch_action", "ARRAY_ACTION_KEY"]
+__all__ = [
+    "graph_observation_space", "flat_action_space", "SequenceBank", "EpisodeState", "STGraphTask", "STGraphEnv",
+    "obs_key", "batch_action", "ARRAY_ACTION_KEY", "ACTION_FORMATS", "concat_feature_index",
+]
+
+#: ``"dict"``: one action entry per output key; ``"flat"``: one flat Box / MultiDiscrete (see the module docstring)
+ACTION_FORMATS = ("dict", "flat")
 
 
 def graph_observation_space(graph: STGraph) -> spaces.Dict:
@@ -42,6 +58,68 @@ def graph_observation_space(graph: STGraph) -> spaces.Dict:
         d[obs_key("edge", e.name)] = spaces.Box(-np.inf, np.inf, (m, e.features), np.float32)
         d[obs_key("edge_mask", e.name)] = spaces.MultiBinary(m)
     return spaces.Dict(d)
+
+
+def flat_action_space(
+    parts: Sequence[tuple[str, spaces.Space]]
+) -> tuple[spaces.Space, list[tuple[str, tuple[int, ...], int, int]]]:
+    """One flat space for ordered per-key action spaces, and its layout ``(key, shape, start, stop)`` per key.
+
+    Every part a ``Box``: a ``Box`` of the raveled bounds (regression outputs); every part a ``MultiDiscrete``: a
+    ``MultiDiscrete`` of the raveled class counts (labels). Mixed parts have no flat form and raise.
+    """
+    if not parts:
+        raise STGraphError("action_format='flat': the task has no output to act on")
+    layout, start = [], 0
+    for key, sp in parts:
+        size = int(np.prod(sp.shape))
+        layout.append((key, tuple(sp.shape), start, start + size))
+        start += size
+    if all(isinstance(sp, spaces.Box) for _, sp in parts):
+        low = np.concatenate([np.ravel(sp.low) for _, sp in parts])
+        high = np.concatenate([np.ravel(sp.high) for _, sp in parts])
+        return spaces.Box(low, high, (start,), np.result_type(*[sp.dtype for _, sp in parts])), layout
+    if all(isinstance(sp, spaces.MultiDiscrete) for _, sp in parts):
+        return spaces.MultiDiscrete(np.concatenate([np.ravel(sp.nvec) for _, sp in parts])), layout
+    kinds = {key: type(sp).__name__ for key, sp in parts}
+    raise STGraphError(
+        f"action_format='flat' needs every output to be a Box (regression) or every output a MultiDiscrete (labels); "
+        f"got {kinds}: use action_format='dict'"
+    )
+
+
+def concat_feature_index(graph: STGraph) -> tuple[int, dict[str, np.ndarray]]:
+    """Index arrays that build one step's node and edge features with one gather per observation key.
+
+    The node features of one step flattened in graph order (node types in order, their nodes in order, then the
+    features) are a vector of D values; ``src = [previous step | current step]`` is (2D,) (or (B, 2D)). Returns D
+    and, per ``node:<type>`` and ``edge:<type>`` key, an int array of the key's shape ((N, F) or (E, F_edge)) with
+    ``src[..., index]`` equal to the key's features: the current step's node features, and the concatenation edge
+    features of :meth:`STGraph.default_edge_features` (a temporal edge's first end from the previous step).
+    Raises as that method does for an edge type whose declared size is not the concatenation.
+    """
+    offset, where, D = {}, {}, 0
+    for t in graph.node_types:
+        offset[t.name] = D
+        for i, n in enumerate(graph.nodes_of_type(t.name)):
+            where[n] = D + i * t.features + np.arange(t.features)
+        D += len(graph.nodes_of_type(t.name)) * t.features
+    index: dict[str, np.ndarray] = {}
+    for t in graph.node_types:
+        n = len(graph.nodes_of_type(t.name))
+        index[obs_key("node", t.name)] = D + offset[t.name] + np.arange(n * t.features).reshape(n, t.features)
+    for et in graph.edge_types:
+        default = sum(graph.node_type(t).features for t in et.node_types)
+        if et.features != default:
+            raise STGraphError(
+                f"edge type {et.name!r} declares {et.features} features, not the concatenation ({default}); "
+                "its features must come from the data source"
+            )
+        first = 0 if et.kind == "temporal" else D  # a temporal edge joins (u at t-1) to (v at t)
+        index[obs_key("edge", et.name)] = np.stack(
+            [np.concatenate([first + where[a], D + where[b]]) for a, b in graph.edges_of_type(et.name)]
+        ).reshape(len(graph.edges_of_type(et.name)), et.features)
+    return D, index
 
 
 class SequenceBank:
@@ -98,35 +176,126 @@ class EpisodeState:
 class STGraphTask:
     """Batched episode logic over a :class:`SequenceBank`. Subclass it for a task.
 
-    Hooks a task may override: :meth:`sample_episode`, :meth:`build_action_space`, :meth:`reward_and_info`,
-    :meth:`node_features` (closed-loop tasks), :meth:`on_reset`, :meth:`on_step`.
+    Hooks a task may override: :meth:`sample_episode`, :meth:`action_parts` / :meth:`build_action_space`,
+    :meth:`check_action`, :meth:`reward_and_info`, :meth:`node_features` / :meth:`edge_features` (closed-loop tasks;
+    a task that overrides neither has its observations gathered from precomputed tables), :meth:`observe`,
+    :meth:`on_reset`, :meth:`on_step`.
+
+    ``action_format``: one of :data:`ACTION_FORMATS`.
     """
 
     #: gymnasium metadata of the envs built on this task
     metadata: dict[str, Any] = {"render_modes": []}
 
-    def __init__(self, graph: STGraph, sequences: Sequence[STSequence], source: str = "source") -> None:
+    def __init__(
+        self, graph: STGraph, sequences: Sequence[STSequence], source: str = "source", action_format: str = "dict"
+    ) -> None:
+        if action_format not in ACTION_FORMATS:
+            raise ValueError(f"action_format must be one of {ACTION_FORMATS}, got {action_format!r}")
         self.graph = graph
+        self.action_format = action_format
         self.bank = SequenceBank(graph, sequences, source=source)
+        self._flat_layout: list[tuple[str, tuple[int, ...], int, int]] | None = None
         self.observation_space = self.build_observation_space()
         self.action_space = self.build_action_space()
+        self._prepare_tables()
+
+    def _prepare_tables(self) -> None:
+        """Lay out what depends only on the sequences, once: per observation key a table with one row per
+        (sequence, step) (features, masked) or per sequence (masks, int8), targets by row, and per scored node type
+        its mask and its count of unmasked nodes."""
+        bank, g = self.bank, self.graph
+        S = len(bank)
+        T = int(next(iter(bank.nodes.values())).shape[1])
+        self._steps_per_row = T
+        base = STGraphTask
+        self._reads_bank = type(self).node_features is base.node_features and type(self).edge_features is base.edge_features
+
+        def rows(a: np.ndarray) -> np.ndarray:
+            return a.reshape((S * T,) + a.shape[2:])
+
+        def masked(x: np.ndarray, m: np.ndarray) -> np.ndarray:
+            # x * mask as observe() computed it per step; an all-present mask changes nothing, so the bank is shared
+            return rows(x) if m.all() else rows((x * m[:, None, :, None]).astype(np.float32))
+
+        layout: list[tuple[str, np.ndarray | None, bool]] = []
+        for t in g.node_type_names:
+            m = bank.node_mask[t]
+            layout.append((obs_key("node", t), masked(bank.nodes[t], m) if self._reads_bank else None, True))
+            layout.append((obs_key("node_mask", t), m.astype(np.int8), False))
+        for e in g.edge_types:
+            m = bank.edge_mask[e.name]
+            layout.append((obs_key("edge", e.name), masked(bank.edges[e.name], m) if self._reads_bank else None, True))
+            layout.append((obs_key("edge_mask", e.name), m.astype(np.int8), False))
+        #: (observation key, table, indexed by row (else by sequence)); a None table comes from the hooks
+        self._layout = layout
+        self._mask_layout = [entry for entry in layout if not entry[2]]
+        self._target_rows = {k: rows(v) for k, v in bank.targets.items()}
+        # per scored node type: its mask (None when every node of every sequence is present) and the unmasked
+        # nodes per sequence (at least 1; a 0-d array when constant, which divides as the per-sequence array does)
+        self._scored = []
+        for t in g.node_types:
+            if not t.output_size:
+                continue
+            m = bank.node_mask[t.name]
+            count = np.maximum(m.sum(axis=1), 1)
+            full = bool(m.all())
+            self._scored.append((obs_key("node", t.name), t.name, t.is_classification, t.output_size,
+                                 None if full else m, np.array(count[0]) if full else count))
+
+    def rows(self, state: EpisodeState) -> np.ndarray:
+        """(B,) row of every slot's current step in the tables (sequence * T_max + time index)."""
+        return state.seq * self._steps_per_row + state.start + np.minimum(state.t, state.length - 1)
+
+    def row(self, state: EpisodeState, b: int) -> int:
+        """:meth:`rows` of slot ``b`` alone, as a Python int."""
+        t, n = int(state.t[b]), int(state.length[b])
+        return int(state.seq[b]) * self._steps_per_row + int(state.start[b]) + (t if t < n else n - 1)
 
     # ------------------------------------------------------------------ spaces
     def build_observation_space(self) -> spaces.Dict:
         return graph_observation_space(self.graph)
 
-    def build_action_space(self) -> spaces.Space:
-        """Default: for each node type with an output, ``"node:<type>"`` -> Box (N, output) for regression,
-        MultiDiscrete of N labels for classification."""
+    def action_parts(self) -> list[tuple[str, spaces.Space]]:
+        """The action's entries in output order (the flat layout's order). Default: for each node type with an
+        output, in graph order, ``"node:<type>"`` -> Box (N, output) for regression, MultiDiscrete of N labels for
+        classification."""
         g = self.graph
-        d: dict[str, spaces.Space] = {}
+        parts: list[tuple[str, spaces.Space]] = []
         for t in g.node_types:
             n = len(g.nodes_of_type(t.name))
             if t.is_classification:
-                d[obs_key("node", t.name)] = spaces.MultiDiscrete(np.full(n, t.classes, dtype=np.int64))
+                parts.append((obs_key("node", t.name), spaces.MultiDiscrete(np.full(n, t.classes, dtype=np.int64))))
             elif t.output_size:
-                d[obs_key("node", t.name)] = spaces.Box(-np.inf, np.inf, (n, t.output_size), np.float32)
-        return spaces.Dict(d)
+                parts.append((obs_key("node", t.name), spaces.Box(-np.inf, np.inf, (n, t.output_size), np.float32)))
+        return parts
+
+    def build_action_space(self) -> spaces.Space:
+        """A ``Dict`` of :meth:`action_parts` (``action_format="dict"``), or their :func:`flat_action_space`."""
+        parts = self.action_parts()
+        if self.action_format == "flat":
+            space, self._flat_layout = flat_action_space(parts)
+            return space
+        return spaces.Dict(dict(parts))
+
+    def unflatten_action(self, action: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """A flat (B, K) action (under :data:`ARRAY_ACTION_KEY`) -> the dict form, views keyed like
+        :meth:`action_parts`. Only for ``action_format="flat"`` on a task whose parts are a Dict."""
+        assert self._flat_layout is not None
+        what = "labels" if isinstance(self.action_space, spaces.MultiDiscrete) else "values"
+        if ARRAY_ACTION_KEY not in action:
+            raise ValueError(f"action_format='flat': expected one flat array of {what}, got keys {sorted(action)}")
+        flat = np.asarray(action[ARRAY_ACTION_KEY])
+        size = self._flat_layout[-1][3]
+        if flat.ndim != 2 or flat.shape[1] != size:
+            raise ValueError(f"flat action: expected {size} {what} per env, got shape {flat.shape[1:]}")
+        B = flat.shape[0]
+        return {k: flat[:, a:b].reshape((B,) + shape) for k, shape, a, b in self._flat_layout}
+
+    def check_action(self, action: Mapping[str, np.ndarray], batch: int) -> Mapping[str, np.ndarray]:
+        """Validate (and convert) a batched action before it is scored; returns what the hooks read. Default: as
+        given (reward_and_info reads what it needs)."""
+        return action
 
     # ------------------------------------------------------------------ hooks
     def sample_episode(self, rng: np.random.Generator, options: Mapping[str, Any] | None) -> tuple[int, int, int]:
@@ -159,8 +328,9 @@ class STGraphTask:
         return {k: v[state.seq, idx] for k, v in self.bank.edges.items()}
 
     def targets(self, state: EpisodeState) -> dict[str, np.ndarray]:
-        idx = state.start + np.minimum(state.t, state.length - 1)
-        return {k: v[state.seq, idx] for k, v in self.bank.targets.items()}
+        """Targets of the current step, (B, ...) per target key (fresh arrays)."""
+        rows = self.rows(state)
+        return {k: v[rows] for k, v in self._target_rows.items()}
 
     def reward_and_info(
         self, state: EpisodeState, action: Mapping[str, np.ndarray], targets: Mapping[str, np.ndarray]
@@ -171,23 +341,25 @@ class STGraphTask:
         B = state.seq.shape[0]
         reward = np.zeros(B, dtype=np.float64)
         info: dict[str, np.ndarray] = {}
-        for t in self.graph.node_types:
-            if not t.output_size:
-                continue
-            key = obs_key("node", t.name)
-            mask = self.bank.node_mask[t.name][state.seq]  # (B, N)
+        seq = state.seq
+        for key, name, classification, width, node_mask, count in self._scored:
             a = np.asarray(action[key])
-            y = targets[t.name]
-            if t.is_classification:
-                correct = ((a == y) & mask).sum(axis=1)
+            y = targets[name]
+            if classification:
+                hit = a == y
+                correct = (hit if node_mask is None else hit & node_mask[seq]).sum(axis=1)
                 reward += correct
-                info[f"correct:{t.name}"] = correct
+                info[f"correct:{name}"] = correct
             else:
-                se = ((a - y) ** 2).mean(axis=-1) * mask
-                mse = se.sum(axis=1) / np.maximum(mask.sum(axis=1), 1)
+                # the mean over features (add.reduce / width is what ndarray.mean computes), masked, then the mean
+                # over unmasked nodes; a mask of all nodes multiplies by one, so it is skipped
+                se = np.add.reduce(np.square(a - y), axis=-1) / width
+                if node_mask is not None:
+                    se = se * node_mask[seq]
+                mse = np.add.reduce(se, axis=1) / (count if count.ndim == 0 else count[seq])
                 reward -= mse
-                info[f"mse:{t.name}"] = mse
-            info[f"target:{t.name}"] = y
+                info[f"mse:{name}"] = mse
+            info[f"target:{name}"] = y
         return reward, info
 
     # ------------------------------------------------------------------ batched core
@@ -201,7 +373,30 @@ class STGraphTask:
             state.seq[b], state.start[b], state.length[b], state.t[b] = seq, start, length, 0
         self.on_reset(state, np.asarray(slots))
 
-    def observe(self, state: EpisodeState) -> dict[str, np.ndarray]:
+    def observe(self, state: EpisodeState, slot: int | None = None) -> dict[str, np.ndarray]:
+        """The observation of every slot, (B, ...) per key, or with ``slot`` that slot's alone (no batch axis).
+
+        Fresh arrays on every call. A task that overrides neither :meth:`node_features` nor :meth:`edge_features`
+        gathers one row per key from the tables; otherwise the hooks' features are masked here.
+        """
+        if self._reads_bank:
+            return self.gather(self._layout, state, slot)
+        obs = self.observe_hooks(state)
+        return obs if slot is None else {k: v[slot] for k, v in obs.items()}
+
+    def gather(
+        self, layout: Sequence[tuple[str, np.ndarray, bool]], state: EpisodeState, slot: int | None = None
+    ) -> dict[str, np.ndarray]:
+        """Fresh rows of the tables of ``layout`` ``(key, table, by_row)``: the current step's row when ``by_row``,
+        else the sequence's; (B, ...) per key, or slot ``slot``'s alone."""
+        if slot is None:
+            rows, seq = self.rows(state), state.seq
+            return {k: table[rows if by_row else seq] for k, table, by_row in layout}
+        r, s = self.row(state, slot), int(state.seq[slot])
+        return {k: table[r if by_row else s].copy() for k, table, by_row in layout}
+
+    def observe_hooks(self, state: EpisodeState) -> dict[str, np.ndarray]:
+        """The batched observation from :meth:`node_features` and :meth:`edge_features`, masked."""
         nodes = self.node_features(state)
         edges = self.edge_features(state, nodes)
         obs: dict[str, np.ndarray] = {}
@@ -220,8 +415,12 @@ class STGraphTask:
     ) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
         """Score ``action`` against the current targets and advance every slot one step.
 
-        Returns reward (B,), terminated (B,) and info arrays; the caller observes afterwards.
+        Returns reward (B,), terminated (B,) and info arrays (fresh, the env hands them out as they are); the caller
+        observes afterwards.
         """
+        if self._flat_layout is not None:
+            action = self.unflatten_action(action)
+        action = self.check_action(action, state.seq.shape[0])
         targets = self.targets(state)
         reward, info = self.reward_and_info(state, action, targets)
         info["t"] = state.t.copy()
@@ -236,7 +435,8 @@ class STGraphTask:
 
 
 def _unbatch(tree: Mapping[str, np.ndarray]) -> dict[str, Any]:
-    return {k: (v[0].copy() if isinstance(v, np.ndarray) and v.ndim > 0 else v) for k, v in tree.items()}
+    # the task's info arrays are fresh every step, so slot 0's entries are handed out without a copy
+    return {k: (v[0] if isinstance(v, np.ndarray) and v.ndim > 0 else v) for k, v in tree.items()}
 
 
 #: key under which a task's hooks receive an action that is a plain array (a Box action space, not a Dict)
@@ -254,6 +454,9 @@ def batch_action(action: Any, batched: bool = False) -> dict[str, np.ndarray]:
     raise TypeError(f"action must be a dict keyed like the action space or an array, got {type(action).__name__}")
 
 
+_SLOT0 = np.zeros(1, dtype=np.int64)
+
+
 class STGraphEnv(gym.Env):
     """A sequence-backed st-graph environment: one episode is one sequence of a task.
 
@@ -265,7 +468,8 @@ class STGraphEnv(gym.Env):
     ``spaces.Dict`` of node features, edge features and masks per type (see the module docstring).
 
     ## Action Space
-    The task's: by default ``"node:<type>"`` -> Box (N, output) or MultiDiscrete labels per node type with an output.
+    The task's: by default ``"node:<type>"`` -> Box (N, output) or MultiDiscrete labels per node type with an output;
+    with ``action_format="flat"`` the same values as one flat Box or MultiDiscrete (see the module docstring).
 
     ## Rewards
     The negative task loss of the step (the task's :meth:`STGraphTask.reward_and_info`).
@@ -297,10 +501,9 @@ class STGraphEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
-        self.task.reset_slots(self._state, np.array([0]), self.np_random, options)
+        self.task.reset_slots(self._state, _SLOT0, self.np_random, options)
         self._needs_reset = False
-        obs = _unbatch(self.task.observe(self._state))
-        return obs, self.task.episode_meta(self._state, 0)
+        return self.task.observe(self._state, 0), self.task.episode_meta(self._state, 0)
 
     def step(self, action: Any):
         if self._needs_reset:
@@ -308,7 +511,7 @@ class STGraphEnv(gym.Env):
         reward, terminated, info = self.task.step_batch(self._state, batch_action(action))
         done = bool(terminated[0])
         self._needs_reset = done
-        obs = _unbatch(self.task.observe(self._state))
+        obs = self.task.observe(self._state, 0)
         info_out = _unbatch(info)
         info_out["t"] = int(info["t"][0])
         return obs, float(reward[0]), done, False, info_out

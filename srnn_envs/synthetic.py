@@ -70,11 +70,17 @@ def generate_coupled_sequences(
 
 
 class SyntheticCoupledTask(STGraphTask):
-    """One-step forecasting of the coupled oscillators; reward = negative MSE of the prediction."""
+    """One-step forecasting of the coupled oscillators; reward = negative MSE of the prediction.
 
-    def __init__(self, leaves: int = 3, sequences: int = 64, length: int = 40, seed: int = 0) -> None:
+    ``action_format``: "dict" (``node:hub``, ``node:leaf`` Boxes) or "flat" (one Box, hub then leaves).
+    """
+
+    def __init__(
+        self, leaves: int = 3, sequences: int = 64, length: int = 40, seed: int = 0, action_format: str = "dict"
+    ) -> None:
         graph = synthetic_graph(leaves)
-        super().__init__(graph, generate_coupled_sequences(graph, sequences, length, seed), source="synthetic-coupled")
+        super().__init__(graph, generate_coupled_sequences(graph, sequences, length, seed), source="synthetic-coupled",
+                         action_format=action_format)
 
 
 def make_synthetic_env(render_mode: str | None = None, **kwargs: Any) -> STGraphEnv:

@@ -20,7 +20,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 from gymnasium import spaces
 
-from ..core import ARRAY_ACTION_KEY, EpisodeState, STGraphEnv, STGraphTask
+from ..core import EpisodeState, STGraphEnv, STGraphTask
 from ..stgraph import STSequence, obs_key
 from ..vector import STGraphVectorEnv
 from .graph import MODES, NEXT_SUFFIX, activity_graph, video_to_sequence
@@ -39,7 +39,8 @@ __all__ = [
     "make_vector_env",
 ]
 
-ACTION_FORMATS = ("dict", "multidiscrete")
+#: "flat" is one MultiDiscrete of every label (see :mod:`srnn_envs.core`); "multidiscrete" is its older name
+ACTION_FORMATS = ("dict", "flat", "multidiscrete")
 SPLITS = ("all", "train", "test")
 _SYNTHETIC_KEYS = {"subjects", "videos_per_subject", "seed", "signal", "informative", "world_seed"}
 
@@ -108,7 +109,6 @@ class ActivityTask(STGraphTask):
         if action_format not in ACTION_FORMATS:
             raise ValueError(f"action_format must be one of {ACTION_FORMATS}, got {action_format!r}")
         self.mode = mode
-        self.action_format = action_format
         self.max_objects = int(max_objects)
         graph = activity_graph(max_objects)
         seqs = [video_to_sequence(v, graph, mode) for v in videos]
@@ -120,9 +120,16 @@ class ActivityTask(STGraphTask):
             for t in ("human", "object"):
                 self.outputs.append((obs_key("node", t + suffix), t + suffix, t))
         self._slots = {t: len(graph.nodes_of_type(t)) for t in ("human", "object")}
-        super().__init__(graph, seqs, source=source)
+        flat = action_format in ("flat", "multidiscrete")
+        super().__init__(graph, seqs, source=source, action_format="flat" if flat else "dict")
         # (S, M) file object id per slot of every sequence, read by each step's info
         self._object_ids = np.stack([m["object_ids"] for m in self.bank.meta])
+        # (S*T, N) per output: the labels that count (unmasked node, target >= 0), and their number per row
+        self._valid_rows = {}
+        for _, tkey, t in self.outputs:
+            y = self._target_rows[tkey]
+            valid = np.repeat(self.bank.node_mask[t], self._steps_per_row, axis=0) & (y >= 0)
+            self._valid_rows[tkey] = (valid, valid.sum(axis=1))
 
     # ------------------------------------------------------------------ spaces
     def build_observation_space(self) -> spaces.Dict:
@@ -137,28 +144,11 @@ class ActivityTask(STGraphTask):
             d[k] = spaces.Box(0.0, 1.0, sp.shape, np.float32) if isinstance(sp, spaces.Box) else sp
         return spaces.Dict(d)
 
-    def build_action_space(self) -> spaces.Space:
+    def action_parts(self) -> list[tuple[str, spaces.Space]]:
+        """One MultiDiscrete of labels per output, in output order (human, object, then the ``:next`` ones)."""
         n = self._slots
         classes = {"human": len(SUB_ACTIVITIES), "object": len(AFFORDANCES)}
-        if self.action_format == "dict":
-            return spaces.Dict(
-                {k: spaces.MultiDiscrete(np.full(n[t], classes[t], dtype=np.int64)) for k, _, t in self.outputs}
-            )
-        nvec = np.concatenate([np.full(n[t], classes[t], dtype=np.int64) for _, _, t in self.outputs])
-        return spaces.MultiDiscrete(nvec)
-
-    def split_flat_action(self, flat: np.ndarray) -> dict[str, np.ndarray]:
-        """A (B, K) flat MultiDiscrete action -> the dict form keyed like the outputs."""
-        flat = np.asarray(flat)
-        want = int(self.action_space.shape[0])  # type: ignore[index]
-        if flat.ndim != 2 or flat.shape[1] != want:
-            raise ValueError(f"flat action: expected {want} labels per env, got shape {flat.shape[1:]}")
-        out, i = {}, 0
-        for k, _, t in self.outputs:
-            n = self._slots[t]
-            out[k] = flat[:, i : i + n]
-            i += n
-        return out
+        return [(k, spaces.MultiDiscrete(np.full(n[t], classes[t], dtype=np.int64))) for k, _, t in self.outputs]
 
     # ------------------------------------------------------------------ reward
     def reward_and_info(
@@ -168,16 +158,10 @@ class ActivityTask(STGraphTask):
 
         Info per output ``<key>`` in {human, object, human:next, object:next}: ``target:<key>`` (B, N) labels,
         ``correct:<key>`` and ``scored:<key>`` counts; ``object_ids`` (B, M) the file object id in each slot
-        (-1 for padding), stable over the episode. A ``multidiscrete`` action arrives as one flat (B, K) array
-        under :data:`~srnn_envs.core.ARRAY_ACTION_KEY` (see :func:`~srnn_envs.core.batch_action`) and is split here.
+        (-1 for padding), stable over the episode. A flat action has been split into the dict form by the core.
         """
-        if self.action_format == "multidiscrete":
-            if ARRAY_ACTION_KEY not in action:
-                raise ValueError(
-                    f"action_format='multidiscrete': expected one flat array of labels, got keys {sorted(action)}"
-                )
-            action = self.split_flat_action(action[ARRAY_ACTION_KEY])
         B = state.seq.shape[0]
+        rows = self.rows(state)
         reward = np.zeros(B, dtype=np.float64)
         info: dict[str, np.ndarray] = {}
         for akey, tkey, t in self.outputs:
@@ -187,12 +171,12 @@ class ActivityTask(STGraphTask):
             y = targets[tkey]
             if a.shape != y.shape:
                 raise ValueError(f"action[{akey!r}]: expected shape {y.shape[1:]} per env, got {a.shape[1:]}")
-            valid = self.bank.node_mask[t][state.seq] & (y >= 0)
-            correct = ((a == y) & valid).sum(axis=1)
+            valid, scored = self._valid_rows[tkey]
+            correct = ((a == y) & valid[rows]).sum(axis=1)
             reward += correct
             info[f"target:{tkey}"] = y  # the bank's rows taken by fancy indexing: already a fresh array
             info[f"correct:{tkey}"] = correct
-            info[f"scored:{tkey}"] = valid.sum(axis=1)
+            info[f"scored:{tkey}"] = scored[rows]
         info["object_ids"] = self._object_ids[state.seq]
         return reward, info
 
@@ -221,8 +205,8 @@ class ActivityEnv(STGraphEnv):
     ## Action Space
     ``action_format="dict"``: ``node:human`` MultiDiscrete([10]), ``node:object`` MultiDiscrete([12] * M);
     multitask adds ``node:human:next`` and ``node:object:next`` (the next segment's labels).
-    ``action_format="multidiscrete"``: the same labels flattened in that order into one MultiDiscrete (what
-    stable-baselines3's algorithms accept). Labels of padded slots are ignored.
+    ``action_format="flat"`` (or its older name ``"multidiscrete"``): the same labels flattened in that order into
+    one MultiDiscrete (what stable-baselines3's algorithms accept). Labels of padded slots are ignored.
 
     ## Rewards
     The number of correct labels of the step over every scored node (unmasked, target >= 0).

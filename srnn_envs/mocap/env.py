@@ -29,7 +29,7 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from ..core import EpisodeState, STGraphEnv, STGraphTask
+from ..core import EpisodeState, STGraphEnv, STGraphTask, concat_feature_index
 from ..stgraph import obs_key
 from ..vector import STGraphVectorEnv
 from .data import (
@@ -177,6 +177,7 @@ class MocapForecastTask(STGraphTask):
         train_subjects: Iterable[str | int] | None = None,
         source_seed: int = 0,
         synthetic_frames: int = 1200,
+        action_format: str = "dict",
     ) -> None:
         self.actions = _parse_actions(actions)
         self.seed_frames = _positive_int("seed_frames", seed_frames)
@@ -219,11 +220,24 @@ class MocapForecastTask(STGraphTask):
         for i, g in enumerate(gts):
             self.ground_truth[i, : g.shape[0]] = g
         self._gt_euler = _scored_euler(self.ground_truth)  # what every step's reward compares against
-        super().__init__(graph, seqs, source=f"mocap {self.source} {self.subject}")
-        # per node type, the positions of its (N, F) features in the normalised vector (join_nodes, flattened)
+        super().__init__(graph, seqs, source=f"mocap {self.source} {self.subject}", action_format=action_format)
+        # the action in the graph's node layout (node types in order, their nodes, their features: D values) ->
+        # the raw columns it fills: pred[cols] = a * std[cols] + mean[cols], the other columns 0 * std + mean, which
+        # is what stats.unnormalize computes column by column
         idx = node_indices(self.stats)
-        self._positions = {t: np.concatenate([idx[n] for n in graph.nodes_of_type(t)]) for t in graph.node_type_names}
-        self._action_shapes = {k: sp.shape for k, sp in self.action_space.spaces.items()}
+        pos = np.concatenate([idx[n] for t in graph.node_type_names for n in graph.nodes_of_type(t)])
+        self._pred_cols = self.stats.dims_to_use[pos]
+        self._pred_scale = self.stats.std[self._pred_cols]
+        self._pred_shift = self.stats.mean[self._pred_cols]
+        self._pred_rest = np.zeros(N_COLUMNS) * self.stats.std + self.stats.mean
+        self._action_shapes = {k: sp.shape for k, sp in self.action_parts()}  # in the node layout's order
+        # closed loop: per slot [previous | current] node features (D each), every observed feature is one gather
+        # from it; the bank's node features of every (sequence, step) in the same layout feed the seed frames
+        self._D, self._feature_index = concat_feature_index(graph)
+        S, T = len(self.bank), self._steps_per_row
+        self._node_rows = np.concatenate(
+            [self.bank.nodes[t].reshape(S * T, -1) for t in graph.node_type_names], axis=1
+        )
 
         # ---- the standard test windows, in protocol order (8 per action)
         # (a source too short for them still plays random windows; asking for the protocol then raises)
@@ -314,9 +328,8 @@ class MocapForecastTask(STGraphTask):
         if self._batch == B:
             return
         self._batch = B
-        g = self.graph
-        self._fed = {t.name: np.zeros((B, len(g.nodes_of_type(t.name)), t.features), np.float32) for t in g.node_types}
-        self._prev = {k: v.copy() for k, v in self._fed.items()}
+        self._src = np.zeros((B, 2 * self._D), np.float32)  # [previous | current] node features per slot
+        self._action_flat = np.zeros((B, self._D), np.float32)  # this step's checked action (check_action)
         self._columns = np.zeros((B, N_COLUMNS), dtype=bool)
         self._groups: list | None = None  # _column_groups(self._columns), rebuilt after a reset
         self._window = np.full(B, -1, dtype=np.int64)
@@ -399,9 +412,9 @@ class MocapForecastTask(STGraphTask):
         return seq, int(rng.integers(last + 1))
 
     def on_reset(self, state: EpisodeState, slots: np.ndarray) -> None:
-        for k in self._fed:
-            self._fed[k][slots] = 0.0
-            self._prev[k][slots] = 0.0
+        first = self._node_rows[self.rows(state)[slots]]
+        self._src[slots, self._D :] = first
+        self._src[slots, : self._D] = first  # x(-1) = x(0), as in training
 
     def episode_meta(self, state: EpisodeState, b: int) -> dict[str, Any]:
         meta = super().episode_meta(state, b)
@@ -417,40 +430,51 @@ class MocapForecastTask(STGraphTask):
 
     # ------------------------------------------------------------------ closed loop
     def node_features(self, state: EpisodeState) -> dict[str, np.ndarray]:
-        idx = state.start + np.minimum(state.t, state.length - 1)
-        closed = (state.t >= self.seed_frames)[:, None, None]
-        return {k: np.where(closed, self._fed[k], v[state.seq, idx]) for k, v in self.bank.nodes.items()}
+        """The current step's node features: the ground truth during the seed frames, then the last action."""
+        return {t: self._src[:, self._feature_index[obs_key("node", t)]] for t in self.graph.node_type_names}
 
     def edge_features(self, state: EpisodeState, nodes: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
-        first = (state.t == 0)[:, None, None]
-        previous = {k: np.where(first, nodes[k], self._prev[k]) for k in nodes}  # x(-1) = x(0), as in training
-        return self.graph.default_edge_features(nodes, previous)
+        """The concatenation edge features; temporal edges join the previous step's nodes to the current ones."""
+        return {e.name: self._src[:, self._feature_index[obs_key("edge", e.name)]] for e in self.graph.edge_types}
+
+    def observe(self, state: EpisodeState, slot: int | None = None) -> dict[str, np.ndarray]:
+        src = self._src if slot is None else self._src[slot]
+        obs = {k: src[..., index] for k, index in self._feature_index.items()}  # fresh: a gather per key
+        obs.update(self.gather(self._mask_layout, state, slot))
+        return obs
 
     def on_step(self, state: EpisodeState, action: Mapping[str, np.ndarray]) -> None:
-        current = self.node_features(state)
-        for k in self._fed:
-            self._prev[k][...] = current[k]
-            self._fed[k][...] = action[obs_key("node", k)]
+        # the current step becomes the previous one; the next one shows the action once past the seed frames
+        D, src = self._D, self._src
+        src[:, :D] = src[:, D:]
+        closed = state.t + 1 >= self.seed_frames
+        if closed.all():
+            src[:, D:] = self._action_flat
+            return
+        nxt = state.seq * self._steps_per_row + state.start + np.minimum(state.t + 1, self.seed_frames - 1)
+        src[:, D:] = np.where(closed[:, None], self._action_flat, self._node_rows[nxt])
 
-    def _check_action(self, action: Mapping[str, np.ndarray], B: int) -> dict[str, np.ndarray]:
+    def check_action(self, action: Mapping[str, np.ndarray], batch: int) -> Mapping[str, np.ndarray]:
+        """Keys and shapes against the action space, then one finiteness check; keeps the action as float32 in
+        the node layout for the reward and the closed loop."""
         expected = self._action_shapes
         if action.keys() != expected.keys():
             raise ValueError(
                 f"action keys {sorted(action)} do not match the action space {sorted(expected)} "
                 "(the predicted next frame per node type, normalised)"
             )
-        out = {}
+        parts = []
         for k, shape in expected.items():
             a = np.asarray(action[k], dtype=np.float32)
-            if a.shape != (B,) + shape:
+            if a.shape != (batch,) + shape:
                 raise ValueError(f"action[{k!r}] has shape {a.shape[1:]}, expected {shape} (per slot)")
-            if not np.isfinite(a).all():
-                raise ValueError(f"action[{k!r}] holds a non-finite value (NaN or inf)")
-            out[k] = a
-        return out
-
-    def step_batch(self, state: EpisodeState, action: Mapping[str, np.ndarray]):
-        return super().step_batch(state, self._check_action(action, state.seq.shape[0]))
+            parts.append(a.reshape(batch, -1))
+        flat = np.concatenate(parts, axis=1)
+        if not np.isfinite(flat).all():
+            bad = next(k for k, a in zip(expected, parts) if not np.isfinite(a).all())
+            raise ValueError(f"action[{bad!r}] holds a non-finite value (NaN or inf)")
+        self._action_flat = flat
+        return action
 
     def reward_and_info(
         self, state: EpisodeState, action: Mapping[str, np.ndarray], targets: Mapping[str, np.ndarray]
@@ -458,10 +482,8 @@ class MocapForecastTask(STGraphTask):
         """Reward = minus the Euler-angle error of the predicted frame (the protocol's metric, float64)."""
         idx = state.start + np.minimum(state.t, state.length - 1) + 1  # 25 Hz index of the predicted frame
         B = state.seq.shape[0]
-        x = np.zeros((B, self.stats.size), dtype=np.float64)  # join_nodes, with the positions found once
-        for t, pos in self._positions.items():
-            x[:, pos] = action[obs_key("node", t)].reshape(B, -1)
-        pred = self.stats.unnormalize(x)
+        pred = self._pred_rest[None].repeat(B, axis=0)  # stats.unnormalize of the action (see __init__)
+        pred[:, self._pred_cols] = self._action_flat.astype(np.float64) * self._pred_scale + self._pred_shift
         gt = self.ground_truth[state.seq, idx]
         if self._groups is None:
             self._groups = _column_groups(self._columns)
@@ -499,7 +521,8 @@ class MocapForecastEnv(STGraphEnv):
 
     ## Action Space
     ``Dict`` of ``node:<type>`` -> Box (N, F) float32: the predicted next frame per node type, normalised with
-    ``env.unwrapped.task.stats`` (a trained model's statistics when ``stats=`` was given).
+    ``env.unwrapped.task.stats`` (a trained model's statistics when ``stats=`` was given). ``action_format="flat"``:
+    the same values as one Box (torso, arms, legs; each node's features in turn).
 
     ## Rewards
     Minus the Euler-angle error of the predicted frame against the ground truth (the protocol's metric, float64: the
@@ -519,7 +542,8 @@ class MocapForecastEnv(STGraphEnv):
     ``seed_frames`` (50), ``horizon`` (100), ``protocol`` (replay the standard test windows in order),
     ``stats`` (NormStats, its dict or an .npz; default: fitted on the other subjects' frames of these actions),
     ``train_subjects`` (fit on exactly these; every file must exist), ``source_seed`` and ``synthetic_frames`` (the
-    synthetic source), ``render_mode`` ("rgb_array": the current pose beside the ground truth).
+    synthetic source), ``action_format`` ("dict" or "flat"), ``render_mode`` ("rgb_array": the current pose beside
+    the ground truth).
 
     Reset: ``reset(seed=...)`` draws random windows reproducibly and restarts the protocol replay at its first
     window; options ``protocol``, ``window``, ``sequence``, ``start`` (:meth:`MocapForecastTask.reset_slots`).
