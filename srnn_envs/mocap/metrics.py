@@ -35,6 +35,14 @@ MS_FRAMES: dict[int, int] = {80: 1, 160: 3, 320: 7, 400: 9, 560: 13, 1000: 24}
 _EPS = float(np.finfo(np.float32).eps)  # the published Rodrigues divides by (theta + float32 eps)
 
 
+#: the cross-product matrix K of u, flattened: K[0,1] = -u2, K[0,2] = u1, K[1,0] = u2, K[1,2] = -u0, K[2,0] = -u1,
+#: K[2,1] = u0 (one gather and one product instead of six assignments; a sign flip is exact)
+_K_SLOTS = np.array([1, 2, 3, 5, 6, 7])
+_K_FROM = np.array([2, 1, 2, 0, 1, 0])
+_K_SIGN = np.array([-1.0, 1.0, 1.0, -1.0, -1.0, 1.0])
+_EYE3 = np.eye(3)
+
+
 def expmap_to_rotmat(r: np.ndarray) -> np.ndarray:
     """Rodrigues' formula: exp-maps (..., 3) -> rotation matrices (..., 3, 3), float64.
 
@@ -44,14 +52,18 @@ def expmap_to_rotmat(r: np.ndarray) -> np.ndarray:
     r = np.asarray(r, dtype=np.float64)
     if r.shape[-1] != 3:
         raise ValueError(f"expmap_to_rotmat: expected (..., 3) exp-maps, got shape {r.shape}")
-    theta = np.linalg.norm(r, axis=-1)
+    return _rotmat(r)
+
+
+def _rotmat(r: np.ndarray) -> np.ndarray:
+    theta = np.sqrt(np.add.reduce(r * r, axis=-1))  # np.linalg.norm(r, axis=-1), the same operations
     u = r / (theta + _EPS)[..., None]
-    K = np.zeros(r.shape[:-1] + (3, 3))
-    K[..., 0, 1], K[..., 0, 2], K[..., 1, 2] = -u[..., 2], u[..., 1], -u[..., 0]
-    K[..., 1, 0], K[..., 2, 0], K[..., 2, 1] = u[..., 2], -u[..., 1], u[..., 0]
+    K = np.zeros(r.shape[:-1] + (9,))
+    K[..., _K_SLOTS] = u[..., _K_FROM] * _K_SIGN
+    K = K.reshape(r.shape[:-1] + (3, 3))
     s = np.sin(theta)[..., None, None]
     c = (1.0 - np.cos(theta))[..., None, None]
-    return np.eye(3) + s * K + c * (K @ K)
+    return _EYE3 + s * K + c * (K @ K)
 
 
 def rotmat_to_euler(R: np.ndarray) -> np.ndarray:
@@ -64,19 +76,28 @@ def rotmat_to_euler(R: np.ndarray) -> np.ndarray:
     R = np.asarray(R, dtype=np.float64)
     if R.shape[-2:] != (3, 3):
         raise ValueError(f"rotmat_to_euler: expected (..., 3, 3) matrices, got shape {R.shape}")
-    r02 = R[..., 0, 2]
-    lock = (r02 == 1.0) | (r02 == -1.0)
+    out = np.empty(R.shape[:-2] + (3,))
+    _euler_into(R, out)
+    return out
+
+
+def _euler_into(R: np.ndarray, out: np.ndarray) -> None:
+    """:func:`rotmat_to_euler` of (..., 3, 3) written into ``out`` (..., 3): E1 and E3 come from one ``arctan2``
+    of the stacked pairs (element by element the same operations as one call each)."""
+    R9 = R.reshape(R.shape[:-2] + (9,))
+    r02 = R9[..., 2]
     with np.errstate(divide="ignore", invalid="ignore"):
         e2 = -np.arcsin(np.clip(r02, -1.0, 1.0))
-        c2 = np.cos(e2)
-        e1 = np.arctan2(R[..., 1, 2] / c2, R[..., 2, 2] / c2)
-        e3 = np.arctan2(R[..., 0, 1] / c2, R[..., 0, 0] / c2)
-    if np.any(lock):
-        d = np.arctan2(R[..., 0, 1], r02)
-        e3 = np.where(lock, 0.0, e3)
+        c2 = np.cos(e2)[..., None]
+        e13 = np.arctan2(R9[..., [5, 1]] / c2, R9[..., [8, 0]] / c2)  # (E1, E3)
+    lock = np.abs(r02) == 1.0
+    if lock.any():
+        d = np.arctan2(R9[..., 1], r02)
+        e13[..., 1] = np.where(lock, 0.0, e13[..., 1])
         e2 = np.where(lock, np.where(r02 == -1.0, np.pi / 2, -np.pi / 2), e2)
-        e1 = np.where(lock, d, e1)
-    return np.stack([e1, e2, e3], axis=-1)
+        e13[..., 0] = np.where(lock, d, e13[..., 0])
+    out[..., 0::2] = e13
+    out[..., 1] = e2
 
 
 def expmap_to_euler(frames: np.ndarray) -> np.ndarray:
@@ -86,8 +107,8 @@ def expmap_to_euler(frames: np.ndarray) -> np.ndarray:
     if D < 6 or D % 3 != 0:
         raise ValueError(f"expmap_to_euler: expected a multiple of 3 columns (99), got {D}")
     out = frames.copy()
-    trip = frames[..., 3:].reshape(frames.shape[:-1] + ((D - 3) // 3, 3))
-    out[..., 3:] = rotmat_to_euler(expmap_to_rotmat(trip)).reshape(frames.shape[:-1] + (D - 3,))
+    lead = frames.shape[:-1] + ((D - 3) // 3, 3)
+    _euler_into(_rotmat(frames[..., 3:].reshape(lead)), out[..., 3:].reshape(lead))
     return out
 
 
