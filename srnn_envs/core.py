@@ -259,7 +259,8 @@ class STGraphTask:
     def action_parts(self) -> list[tuple[str, spaces.Space]]:
         """The action's entries in output order (the flat layout's order). Default: for each node type with an
         output, in graph order, ``"node:<type>"`` -> Box (N, output) for regression, MultiDiscrete of N labels for
-        classification."""
+        classification. A regression Box is unbounded; with ``action_format="flat"`` its bounds are the range of the
+        type's targets over the sequences (:meth:`target_range`: stable-baselines3 needs finite bounds)."""
         g = self.graph
         parts: list[tuple[str, spaces.Space]] = []
         for t in g.node_types:
@@ -267,8 +268,15 @@ class STGraphTask:
             if t.is_classification:
                 parts.append((obs_key("node", t.name), spaces.MultiDiscrete(np.full(n, t.classes, dtype=np.int64))))
             elif t.output_size:
-                parts.append((obs_key("node", t.name), spaces.Box(-np.inf, np.inf, (n, t.output_size), np.float32)))
+                low, high = self.target_range(t.name) if self.action_format == "flat" else (-np.inf, np.inf)
+                parts.append((obs_key("node", t.name), spaces.Box(low, high, (n, t.output_size), np.float32)))
         return parts
+
+    def target_range(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """Per entry the (min, max) of target ``name`` over every step of every sequence (padding excluded)."""
+        y = self.bank.targets[name]
+        steps = np.arange(y.shape[1])[None, :] < self.bank.lengths[:, None]  # (S, T) real steps
+        return y[steps].min(axis=0).astype(np.float32), y[steps].max(axis=0).astype(np.float32)
 
     def build_action_space(self) -> spaces.Space:
         """A ``Dict`` of :meth:`action_parts` (``action_format="dict"``), or their :func:`flat_action_space`."""

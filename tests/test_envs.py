@@ -309,6 +309,87 @@ def test_vector_slot_zero_matches_the_single_env_on_the_synthetic_task():
         assert vreward[0] == pytest.approx(reward)
 
 
+# ------------------------------------------------------------------------------------------- action_format="flat"
+#: highway-env scenes small enough for a few PPO rollouts (each reset simulates an episode)
+PPO_KWARGS: dict[str, dict[str, Any]] = {
+    "srnn/HighwayManeuver-v0": dict(vehicles=2, horizon=4.0, traffic=3, warmup_steps=1, lookahead=3.0),
+}
+DICT_ACTION_IDS = ["srnn/SyntheticCoupled-v0", "srnn/MocapForecast-v0", "srnn/ActivityAnticipation-v0"]
+
+
+def flatten_action(task, action: dict) -> np.ndarray:
+    """A dict action -> the flat layout: the task's action parts in order, each raveled."""
+    return np.concatenate([np.ravel(action[k]) for k, _ in task.action_parts()], axis=-1)
+
+
+def unflatten_action(task, flat: np.ndarray) -> dict:
+    out, i = {}, 0
+    for k, sp in task.action_parts():
+        n = int(np.prod(sp.shape))
+        out[k] = flat[..., i : i + n].reshape(flat.shape[:-1] + sp.shape)
+        i += n
+    assert i == flat.shape[-1]
+    return out
+
+
+def test_every_registered_id_is_covered_by_the_flat_action_tests():
+    native_flat = {i for i in srnn_envs.ENV_IDS if not isinstance(make(i).action_space, spaces.Dict)}
+    assert set(DICT_ACTION_IDS) | native_flat == set(srnn_envs.ENV_IDS)
+
+
+@pytest.mark.parametrize("env_id", DICT_ACTION_IDS)
+def test_flat_actions_score_like_dict_actions(env_id):
+    """Same seed, the same values as a dict and as the flat array: identical traces, single and vector."""
+    kwargs = SMALL_KWARGS.get(env_id, {})
+    require_landed(env_id)
+    dict_env = gymnasium.make(env_id, **kwargs)
+    flat_env = gymnasium.make(env_id, action_format="flat", **kwargs)
+    assert isinstance(dict_env.action_space, spaces.Dict)
+    assert isinstance(flat_env.action_space, (spaces.Box, spaces.MultiDiscrete)) and len(flat_env.action_space.shape) == 1
+    task = flat_env.unwrapped.task
+    flat_env.action_space.seed(0)
+    first, second = dict_env.reset(seed=2), flat_env.reset(seed=2)
+    assert_same(first, second, "reset")
+    for i in range(25):
+        flat = flat_env.action_space.sample()
+        action = unflatten_action(task, flat)
+        assert np.array_equal(flatten_action(task, action), flat) and dict_env.action_space.contains(action)
+        a, b = dict_env.step(action), flat_env.step(flat)
+        assert_same(a, b, f"step {i}")
+        if a[2] or a[3]:
+            assert_same(dict_env.reset(), flat_env.reset(), f"reset after step {i}")
+    with pytest.raises(ValueError, match="flat action: expected"):
+        flat_env.step(flat[:-1])
+    with pytest.raises(ValueError, match="expected one flat array"):
+        flat_env.step(action)
+    venv = make_vec(env_id, 3)
+    fvenv = gymnasium.make_vec(env_id, num_envs=3, vectorization_mode="vector_entry_point", action_format="flat", **kwargs)
+    assert_same(venv.reset(seed=1), fvenv.reset(seed=1), "vector reset")
+    fvenv.action_space.seed(0)
+    for i in range(10):
+        flat = fvenv.action_space.sample()  # (3, K)
+        assert_same(venv.step(unflatten_action(task, flat)), fvenv.step(flat), f"vector step {i}")
+
+
+@pytest.mark.parametrize("env_id", srnn_envs.ENV_IDS)
+def test_ppo_multi_input_policy_trains_on_the_flat_action_format(env_id):
+    """stable-baselines3's PPO with MultiInputPolicy on every registered id, no adapter: two rollouts, two updates."""
+    sb3 = pytest.importorskip("stable_baselines3", reason="needs the sb3 extra")
+    torch = pytest.importorskip("torch")
+    require_landed(env_id)
+    env = gymnasium.make(env_id, action_format="flat", **PPO_KWARGS.get(env_id, SMALL_KWARGS.get(env_id, {})))
+    torch.manual_seed(0)
+    model = sb3.PPO("MultiInputPolicy", env, n_steps=16, batch_size=16, n_epochs=1, seed=0, device="cpu",
+                    policy_kwargs={"net_arch": [16]})
+    before = [p.detach().clone() for p in model.policy.parameters()]
+    model.learn(total_timesteps=32)
+    assert model.num_timesteps == 32 and model._n_updates == 2
+    assert any(not torch.equal(a, b) for a, b in zip(before, model.policy.parameters())), "PPO changed no parameter"
+    obs, _ = env.reset(seed=0)
+    action, _ = model.predict(obs, deterministic=True)
+    assert env.action_space.contains(np.asarray(action, dtype=env.action_space.dtype))
+
+
 # ------------------------------------------------------------------------------------------- recurrent state matters
 def test_recurrent_state_carries_information_on_the_synthetic_task():
     """A briefly trained tiny S-RNN with its state beats the same model with its state cleared at every step."""

@@ -50,6 +50,7 @@ from .graph import DRIVER, maneuver_graph, maneuver_to_sequence
 __all__ = [
     "SETTINGS",
     "SPLITS",
+    "check_flat_action_format",
     "REWARDS",
     "RELEASE_CLASS_COUNTS",
     "synthetic_maneuver_dataset",
@@ -177,6 +178,15 @@ def split_indices(
 
 
 # ------------------------------------------------------------------------------------------ the task
+def check_flat_action_format(action_format: str) -> None:
+    """The maneuver action is one Box of probabilities, flat already: ``action_format`` can only be "flat"."""
+    if action_format != "flat":
+        raise ValueError(
+            f"action_format={action_format!r}: the maneuver action is one Box of {len(MANEUVERS)} probabilities, "
+            "already flat; use action_format='flat' (the default)"
+        )
+
+
 class ManeuverTask(STGraphTask):
     """Batched episode logic: one episode is one sequence of ``dataset.subset(indices)``.
 
@@ -191,10 +201,11 @@ class ManeuverTask(STGraphTask):
 
     def __init__(
         self, dataset: ManeuverDataset, indices: Sequence[int] | np.ndarray | None = None,
-        stats: tuple[np.ndarray, np.ndarray] | None = None, reward: str = "correct",
+        stats: tuple[np.ndarray, np.ndarray] | None = None, reward: str = "correct", action_format: str = "flat",
     ) -> None:
         if reward not in REWARDS:
             raise ValueError(f"reward must be one of {REWARDS}, got {reward!r}")
+        check_flat_action_format(action_format)
         idx = np.arange(len(dataset)) if indices is None else np.asarray(indices, dtype=np.int64)
         if len(idx) == 0:
             raise STGraphError(f"{dataset.source}: the chosen split holds no sequence")
@@ -210,7 +221,7 @@ class ManeuverTask(STGraphTask):
             maneuver_to_sequence(graph, x, int(y), {"id": sid, "label": int(y)}, mean, std)
             for x, y, sid in zip(self.dataset.features, self.dataset.labels, self.dataset.ids)
         ]
-        super().__init__(graph, seqs, source=dataset.source)
+        super().__init__(graph, seqs, source=dataset.source, action_format="flat")
 
     def build_action_space(self) -> spaces.Space:
         return spaces.Box(0.0, 1.0, (len(self.classes),), np.float32)
@@ -268,7 +279,7 @@ class ManeuverEnv(STGraphEnv):
 
     ## Action Space
     ``Box(0, 1, (5,), float32)``: the probability of straight, left lane change, right lane change, left turn,
-    right turn (normalised by the env).
+    right turn (normalised by the env). Flat already: ``action_format`` accepts "flat" only (as every env does).
 
     ## Rewards
     ``reward="correct"``: 1 when the most likely maneuver is the sequence's, else 0 (``"probability"``,
@@ -282,7 +293,8 @@ class ManeuverEnv(STGraphEnv):
     (train, test, fit, val, all), ``folds`` ("stratified" k-fold with ``k`` and ``seed``, or "released": the
     authors' split), ``setting`` (all, lane, turns: which classes' sequences), ``reward``, ``normalize``,
     ``val_fraction`` (the validation share of the training split for fit / val), ``synthetic`` (kwargs of
-    :func:`synthetic_maneuver_dataset`), ``dataset`` (a :class:`ManeuverDataset` to use instead of loading).
+    :func:`synthetic_maneuver_dataset`), ``dataset`` (a :class:`ManeuverDataset` to use instead of loading),
+    ``action_format`` ("flat").
 
     ## Version History
     * v0: initial version
@@ -296,8 +308,9 @@ class ManeuverEnv(STGraphEnv):
 def _build_task(
     data_root: str | None = None, fold: int = 0, split: str = "train", folds: str = "stratified", k: int = 5,
     seed: int = 0, setting: str = "all", reward: str = "correct", normalize: bool = True, val_fraction: float = 0.2,
-    synthetic: Mapping[str, Any] | None = None, dataset: ManeuverDataset | None = None,
+    synthetic: Mapping[str, Any] | None = None, dataset: ManeuverDataset | None = None, action_format: str = "flat",
 ) -> ManeuverTask:
+    check_flat_action_format(action_format)
     data = dataset if dataset is not None else load_source(data_root, synthetic)
     kw = dict(fold=fold, folds=folds, k=k, seed=seed, setting=setting, data_root=data_root, val_fraction=val_fraction)
     idx = split_indices(data, split, **kw)
@@ -310,7 +323,7 @@ def _build_task(
         mean = allx.mean(axis=0)
         std = allx.std(axis=0)
         stats = (mean.astype(np.float32), np.where(std > 1e-8, std, 1.0).astype(np.float32))
-    return ManeuverTask(data, idx, stats, reward)
+    return ManeuverTask(data, idx, stats, reward, action_format)
 
 
 def make_env(render_mode: str | None = None, **kwargs: Any) -> ManeuverEnv:

@@ -74,6 +74,7 @@ from gymnasium import spaces
 
 from .brain4cars import MANEUVERS, STEP_SECONDS
 from ..core import graph_observation_space
+from .env import check_flat_action_format
 from ..stgraph import NodeType, STGraph, obs_key
 
 __all__ = [
@@ -833,7 +834,8 @@ class HighwayManeuverEnv(gym.Env):
 
     ## Arguments
     The fields of :class:`HighwayConfig` (``scenario``, ``vehicles``, ``horizon``, ``traffic``, ...), and
-    ``maneuvers``: the classes to draw from (default: all classes of the scenario, uniformly).
+    ``maneuvers``: the classes to draw from (default: all classes of the scenario, uniformly); ``action_format``:
+    "flat" only (the action is one Box already, as ``srnn/ManeuverAnticipation-v0``'s).
     ``reset(options={"maneuver": NAME})`` forces one.
 
     ## Info
@@ -846,7 +848,9 @@ class HighwayManeuverEnv(gym.Env):
 
     metadata = {"render_modes": []}
 
-    def __init__(self, maneuvers: Sequence[str] | None = None, render_mode: str | None = None, **kwargs: Any) -> None:
+    def __init__(self, maneuvers: Sequence[str] | None = None, render_mode: str | None = None,
+                 action_format: str = "flat", **kwargs: Any) -> None:
+        check_flat_action_format(action_format)
         if render_mode is not None:
             raise ValueError(f"render_mode {render_mode!r} is not supported (no rendering; use highway-env directly)")
         self.render_mode = None
