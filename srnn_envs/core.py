@@ -38,7 +38,7 @@ from .stgraph import STGraph, STGraphError, STSequence, obs_key
 
 __all__ = [
     "graph_observation_space", "flat_action_space", "SequenceBank", "EpisodeState", "STGraphTask", "STGraphEnv",
-    "obs_key", "batch_action", "ARRAY_ACTION_KEY", "ACTION_FORMATS", "concat_feature_index",
+    "obs_key", "batch_action", "ARRAY_ACTION_KEY", "ACTION_FORMATS", "concat_feature_index", "fresh",
 ]
 
 #: ``"dict"``: one action entry per output key; ``"flat"``: one flat Box / MultiDiscrete (see the module docstring)
@@ -86,6 +86,12 @@ def flat_action_space(
         f"action_format='flat' needs every output to be a Box (regression) or every output a MultiDiscrete (labels); "
         f"got {kinds}: use action_format='dict'"
     )
+
+
+def fresh(table: np.ndarray, index: slice | np.ndarray) -> np.ndarray:
+    """``table[index]`` as a new array (fancy indexing copies already; a slice is a view, copied here)."""
+    out = table[index]
+    return out.copy() if isinstance(index, slice) else out
 
 
 def concat_feature_index(graph: STGraph) -> tuple[int, dict[str, np.ndarray]]:
@@ -247,6 +253,14 @@ class STGraphTask:
         """(B,) row of every slot's current step in the tables (sequence * T_max + time index)."""
         return state.seq * self._steps_per_row + state.start + np.minimum(state.t, state.length - 1)
 
+    def step_rows(self, state: EpisodeState) -> slice | np.ndarray:
+        """Every slot's current row as an index into the tables: for one slot a slice (basic indexing, cheaper than
+        fancy indexing for one row, but a view: copy what is handed out), else :meth:`rows`."""
+        if state.seq.shape[0] == 1:
+            r = self.row(state, 0)
+            return slice(r, r + 1)
+        return self.rows(state)
+
     def row(self, state: EpisodeState, b: int) -> int:
         """:meth:`rows` of slot ``b`` alone, as a Python int."""
         t, n = int(state.t[b]), int(state.length[b])
@@ -337,8 +351,8 @@ class STGraphTask:
 
     def targets(self, state: EpisodeState) -> dict[str, np.ndarray]:
         """Targets of the current step, (B, ...) per target key (fresh arrays)."""
-        rows = self.rows(state)
-        return {k: v[rows] for k, v in self._target_rows.items()}
+        rows = self.step_rows(state)
+        return {k: fresh(v, rows) for k, v in self._target_rows.items()}
 
     def reward_and_info(
         self, state: EpisodeState, action: Mapping[str, np.ndarray], targets: Mapping[str, np.ndarray]

@@ -20,7 +20,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 from gymnasium import spaces
 
-from ..core import EpisodeState, STGraphEnv, STGraphTask
+from ..core import EpisodeState, STGraphEnv, STGraphTask, fresh
 from ..stgraph import STSequence, obs_key
 from ..vector import STGraphVectorEnv
 from .graph import MODES, NEXT_SUFFIX, activity_graph, video_to_sequence
@@ -161,7 +161,7 @@ class ActivityTask(STGraphTask):
         (-1 for padding), stable over the episode. A flat action has been split into the dict form by the core.
         """
         B = state.seq.shape[0]
-        rows = self.rows(state)
+        rows = self.step_rows(state)
         reward = np.zeros(B, dtype=np.float64)
         info: dict[str, np.ndarray] = {}
         for akey, tkey, t in self.outputs:
@@ -176,7 +176,7 @@ class ActivityTask(STGraphTask):
             reward += correct
             info[f"target:{tkey}"] = y  # the bank's rows taken by fancy indexing: already a fresh array
             info[f"correct:{tkey}"] = correct
-            info[f"scored:{tkey}"] = scored[rows]
+            info[f"scored:{tkey}"] = fresh(scored, rows)
         info["object_ids"] = self._object_ids[state.seq]
         return reward, info
 

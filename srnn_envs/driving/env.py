@@ -222,6 +222,10 @@ class ManeuverTask(STGraphTask):
             for x, y, sid in zip(self.dataset.features, self.dataset.labels, self.dataset.ids)
         ]
         super().__init__(graph, seqs, source=dataset.source, action_format="flat")
+        # per sequence its maneuver (every step carries it); seconds to the maneuver by steps left + 1 (an autoreset
+        # step of the vector env has t = length: -1 steps left)
+        self._labels = self.bank.targets[DRIVER][:, 0, 0].astype(np.int64)
+        self._ttm = np.round(np.arange(-1, int(self.bank.lengths.max())).astype(np.float64) * self.step_seconds, 9)
 
     def build_action_space(self) -> spaces.Space:
         return spaces.Box(0.0, 1.0, (len(self.classes),), np.float32)
@@ -235,11 +239,12 @@ class ManeuverTask(STGraphTask):
         a = np.asarray(action[ARRAY_ACTION_KEY], dtype=np.float64)
         if a.shape != (B, C):
             raise ValueError(f"action has shape {a.shape[1:] if a.ndim else ()}, expected ({C},) maneuver probabilities")
-        if not np.all(np.isfinite(a)) or np.any(a < 0):
+        if not np.isfinite(a).all() or (a < 0).any():
             raise ValueError("action must hold finite, non-negative maneuver probabilities")
         s = a.sum(axis=1, keepdims=True)
-        p = np.where(s > 0, a / np.where(s > 0, s, 1.0), 1.0 / C)
-        y = targets[DRIVER][:, 0].astype(np.int64)
+        some = s > 0
+        p = np.where(some, a / np.where(some, s, 1.0), 1.0 / C)
+        y = self._labels[state.seq]
         p_y = p[np.arange(B), y]
         correct = p.argmax(axis=1) == y
         if self.reward_kind == "correct":
@@ -248,7 +253,7 @@ class ManeuverTask(STGraphTask):
             reward = p_y.copy()
         else:
             reward = np.log(np.maximum(p_y, 1e-6))
-        ttm = np.round((state.length - 1 - state.t).astype(np.float64) * self.step_seconds, 9)
+        ttm = self._ttm[state.length - state.t]  # round((length - 1 - t) * step_seconds, 9), t <= length
         info = {
             "label": y, "time_to_maneuver": ttm, "correct": correct, "probability": p_y,
             f"target:{DRIVER}": targets[DRIVER],

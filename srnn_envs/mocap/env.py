@@ -136,6 +136,7 @@ def _column_groups(columns: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, np
 def _euler_rows_error(pe: np.ndarray, ge: np.ndarray, groups) -> np.ndarray:
     out = np.zeros(pe.shape[0], dtype=np.float64)
     for rows, block, idx in groups:
+        # two indexing steps on purpose: the result's memory order (and so numpy's summation order) is today's
         err = np.sqrt(np.sum((ge[block][:, idx] - pe[block][:, idx]) ** 2, axis=1))
         out[rows] = err[: rows.size]
     return out
@@ -220,6 +221,8 @@ class MocapForecastTask(STGraphTask):
         for i, g in enumerate(gts):
             self.ground_truth[i, : g.shape[0]] = g
         self._gt_euler = _scored_euler(self.ground_truth)  # what every step's reward compares against
+        self._gt_rows = self.ground_truth.reshape(-1, N_COLUMNS)  # views, one row per (sequence, frame)
+        self._gt_euler_rows = self._gt_euler.reshape(-1, N_COLUMNS)
         super().__init__(graph, seqs, source=f"mocap {self.source} {self.subject}", action_format=action_format)
         # the action in the graph's node layout (node types in order, their nodes, their features: D values) ->
         # the raw columns it fills: pred[cols] = a * std[cols] + mean[cols], the other columns 0 * std + mean, which
@@ -484,23 +487,22 @@ class MocapForecastTask(STGraphTask):
         B = state.seq.shape[0]
         pred = self._pred_rest[None].repeat(B, axis=0)  # stats.unnormalize of the action (see __init__)
         pred[:, self._pred_cols] = self._action_flat.astype(np.float64) * self._pred_scale + self._pred_shift
-        gt = self.ground_truth[state.seq, idx]
+        frame = state.seq * self.ground_truth.shape[1] + idx  # rows of the (sequences * frames, 99) tables
         if self._groups is None:
             self._groups = _column_groups(self._columns)
-        err = _euler_rows_error(_scored_euler(pred), self._gt_euler[state.seq, idx], self._groups)
-        k = state.t - (self.seed_frames - 1)
+        # columns 0-5 are never scored (euler_columns), so the prediction's need not be zeroed as the truth's are
+        err = _euler_rows_error(expmap_to_euler(pred), self._gt_euler_rows[frame], self._groups)
         # a slot past its episode's end (the vector env's autoreset step: the action is ignored) scores nothing
         over = state.t >= state.length
         err[over] = 0.0
-        k[over] = -1
         info: dict[str, np.ndarray] = {f"target:{t}": targets[t] for t in self.graph.node_type_names}
         info.update(
             euler_error=err,
-            frame=gt,
+            frame=self._gt_rows[frame],
             prediction=pred,
-            forecast_step=np.where(k >= 0, k, -1).astype(np.int64),
+            forecast_step=np.where(over, -1, np.maximum(state.t - (self.seed_frames - 1), -1)),
             window=self._window.copy(),
-            frame_index=idx.astype(np.int64),
+            frame_index=idx,
         )
         return -err, info
 
