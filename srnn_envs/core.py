@@ -17,7 +17,8 @@ Observation keys (a ``spaces.Dict`` of fixed-shape spaces, which vector envs and
 Actions: ``action_format="dict"`` (the default of the Dict-action tasks) takes one entry per output key;
 ``action_format="flat"`` takes the same values as one flat ``Box`` (regression outputs) or one ``MultiDiscrete``
 (label outputs), the keys' values raveled one after the other in the task's output order (:meth:`STGraphTask.
-action_parts`), which is what stable-baselines3's algorithms accept.
+action_parts`), which is what stable-baselines3's algorithms accept; a task with both kinds takes one ``Box`` with
+a score per class for each label (:func:`flat_action_space`).
 
 Speed: what depends only on the sequences (masked features, masks, targets, per-sequence mask counts) is laid out
 once at construction in tables with one row per (sequence, step), so a step gathers one row per key. Every call
@@ -62,30 +63,39 @@ def graph_observation_space(graph: STGraph) -> spaces.Dict:
 
 def flat_action_space(
     parts: Sequence[tuple[str, spaces.Space]]
-) -> tuple[spaces.Space, list[tuple[str, tuple[int, ...], int, int]]]:
-    """One flat space for ordered per-key action spaces, and its layout ``(key, shape, start, stop)`` per key.
+) -> tuple[spaces.Space, list[tuple[str, tuple[int, ...], int, int, int | None]]]:
+    """One flat space for ordered per-key action spaces, and its layout ``(key, shape, start, stop, classes)``.
 
     Every part a ``Box``: a ``Box`` of the raveled bounds (regression outputs); every part a ``MultiDiscrete``: a
-    ``MultiDiscrete`` of the raveled class counts (labels). Mixed parts have no flat form and raise.
+    ``MultiDiscrete`` of the raveled class counts (labels). Mixed parts (a graph with regression and labelled node
+    types): one ``Box``, where each label of a ``MultiDiscrete`` part is given as one score in [0, 1] per class
+    (``classes`` in the layout; the label is the argmax, the first on ties).
     """
     if not parts:
         raise STGraphError("action_format='flat': the task has no output to act on")
-    layout, start = [], 0
+    labels = all(isinstance(sp, spaces.MultiDiscrete) for _, sp in parts)
+    if not all(isinstance(sp, (spaces.Box, spaces.MultiDiscrete)) for _, sp in parts):
+        raise STGraphError(f"action_format='flat': parts must be Box or MultiDiscrete, got {[type(sp).__name__ for _, sp in parts]}")
+    layout, low, high, start = [], [], [], 0
     for key, sp in parts:
+        classes = None
         size = int(np.prod(sp.shape))
-        layout.append((key, tuple(sp.shape), start, start + size))
+        if isinstance(sp, spaces.MultiDiscrete) and not labels:
+            classes = int(sp.nvec.flat[0])
+            if not (sp.nvec == classes).all():
+                raise STGraphError(f"action_format='flat': {key!r} mixes class counts {sorted(set(sp.nvec.flat))}")
+            size *= classes
+            low.append(np.zeros(size, np.float32))
+            high.append(np.ones(size, np.float32))
+        elif isinstance(sp, spaces.Box):
+            low.append(np.ravel(sp.low))
+            high.append(np.ravel(sp.high))
+        layout.append((key, tuple(sp.shape), start, start + size, classes))
         start += size
-    if all(isinstance(sp, spaces.Box) for _, sp in parts):
-        low = np.concatenate([np.ravel(sp.low) for _, sp in parts])
-        high = np.concatenate([np.ravel(sp.high) for _, sp in parts])
-        return spaces.Box(low, high, (start,), np.result_type(*[sp.dtype for _, sp in parts])), layout
-    if all(isinstance(sp, spaces.MultiDiscrete) for _, sp in parts):
+    if labels:
         return spaces.MultiDiscrete(np.concatenate([np.ravel(sp.nvec) for _, sp in parts])), layout
-    kinds = {key: type(sp).__name__ for key, sp in parts}
-    raise STGraphError(
-        f"action_format='flat' needs every output to be a Box (regression) or every output a MultiDiscrete (labels); "
-        f"got {kinds}: use action_format='dict'"
-    )
+    dtype = np.result_type(*[sp.dtype for _, sp in parts if isinstance(sp, spaces.Box)])  # at least one Box here
+    return spaces.Box(np.concatenate(low), np.concatenate(high), (start,), dtype), layout
 
 
 def fresh(table: np.ndarray, index: slice | np.ndarray) -> np.ndarray:
@@ -201,7 +211,7 @@ class STGraphTask:
         self.graph = graph
         self.action_format = action_format
         self.bank = SequenceBank(graph, sequences, source=source)
-        self._flat_layout: list[tuple[str, tuple[int, ...], int, int]] | None = None
+        self._flat_layout: list[tuple[str, tuple[int, ...], int, int, int | None]] | None = None
         self.observation_space = self.build_observation_space()
         self.action_space = self.build_action_space()
         self._prepare_tables()
@@ -312,7 +322,11 @@ class STGraphTask:
         if flat.ndim != 2 or flat.shape[1] != size:
             raise ValueError(f"flat action: expected {size} {what} per env, got shape {flat.shape[1:]}")
         B = flat.shape[0]
-        return {k: flat[:, a:b].reshape((B,) + shape) for k, shape, a, b in self._flat_layout}
+        return {
+            k: flat[:, a:b].reshape((B,) + shape) if classes is None
+            else flat[:, a:b].reshape((B,) + shape + (classes,)).argmax(axis=-1)
+            for k, shape, a, b, classes in self._flat_layout
+        }
 
     def check_action(self, action: Mapping[str, np.ndarray], batch: int) -> Mapping[str, np.ndarray]:
         """Validate (and convert) a batched action before it is scored; returns what the hooks read. Default: as

@@ -78,7 +78,8 @@ class GraphSequenceTask(STGraphTask):
     """
 
     def __init__(self, data: str | os.PathLike | GraphData | None = None, split: str = "test",
-                 seed_frames: int = DEFAULT_SEED_FRAMES, horizon: int = DEFAULT_HORIZON, split_seed: int = 0) -> None:
+                 seed_frames: int = DEFAULT_SEED_FRAMES, horizon: int = DEFAULT_HORIZON, split_seed: int = 0,
+                 action_format: str = "dict") -> None:
         self.data = data if isinstance(data, GraphData) else load_folder(data, split_seed)
         self.split = split
         self.seed_frames = _positive_int("seed_frames", seed_frames)
@@ -96,11 +97,11 @@ class GraphSequenceTask(STGraphTask):
         self.classification = classification_types(graph)
         self._concat = concatenation_graph(graph)
         seqs = [file_to_sequence(f, self.regression) for f in self.files]
-        super().__init__(graph, seqs, source=f"{self.data.root} split {split}")
+        super().__init__(graph, seqs, source=f"{self.data.root} split {split}", action_format=action_format)
         self.windows: list[Window] = protocol_windows([f.length for f in self.files], [f.name for f in self.files], L)
         # per bank sequence and edge type, the edges the file gives: they stay observed in the closed loop
         self._given = {e.name: np.stack([f.given[e.name] for f in self.files]) for e in graph.edge_types}
-        self._action_shapes = {k: sp.shape for k, sp in self.action_space.spaces.items()}
+        self._action_shapes = {k: sp.shape for k, sp in self.action_parts()}
         self._batch = 0
         self._alloc(1)
 
@@ -209,7 +210,7 @@ class GraphSequenceTask(STGraphTask):
         for k in self._fed:
             self._fed[k][...] = action[obs_key("node", k)]
 
-    def _check_action(self, action: Mapping[str, np.ndarray], B: int) -> dict[str, np.ndarray]:
+    def check_action(self, action: Mapping[str, np.ndarray], B: int) -> dict[str, np.ndarray]:
         if action.keys() != self._action_shapes.keys():
             raise ValueError(f"action keys {sorted(action)} do not match the action space {sorted(self._action_shapes)} "
                              "(per regression node type its next features, per classification node type its labels)")
@@ -226,9 +227,6 @@ class GraphSequenceTask(STGraphTask):
                 raise ValueError(f"action[{k!r}] holds a non-finite value (NaN or inf)")
             out[k] = a if t.is_classification else a.astype(np.float32)
         return out
-
-    def step_batch(self, state: EpisodeState, action: Mapping[str, np.ndarray]):
-        return super().step_batch(state, self._check_action(action, state.seq.shape[0]))
 
     def reward_and_info(self, state: EpisodeState, action: Mapping[str, np.ndarray],
                         targets: Mapping[str, np.ndarray]) -> tuple[np.ndarray, dict[str, np.ndarray]]:
@@ -267,7 +265,8 @@ class GraphSequenceEnv(STGraphEnv):
 
     ## Arguments
     ``data`` (the folder, a loaded ``GraphData``, or None: the example shipped in ``srnn_envs/graph/examples``),
-    ``split`` ("test"), ``seed_frames`` (20), ``horizon`` (10), ``split_seed`` (0). Reset options ``window``,
+    ``split`` ("test"), ``seed_frames`` (20), ``horizon`` (10), ``split_seed`` (0), ``action_format`` ("dict"; "flat":
+    one Box, see :func:`srnn_envs.core.flat_action_space`). Reset options ``window``,
     ``sequence``, ``start`` (:meth:`GraphSequenceTask.reset_slots`).
 
     ## Version History
