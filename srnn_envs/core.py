@@ -110,31 +110,22 @@ def concat_feature_index(graph: STGraph) -> tuple[int, dict[str, np.ndarray]]:
     The node features of one step flattened in graph order (node types in order, their nodes in order, then the
     features) are a vector of D values; ``src = [previous step | current step]`` is (2D,) (or (B, 2D)). Returns D
     and, per ``node:<type>`` and ``edge:<type>`` key, an int array of the key's shape ((N, F) or (E, F_edge)) with
-    ``src[..., index]`` equal to the key's features: the current step's node features, and the concatenation edge
-    features of :meth:`STGraph.default_edge_features` (a temporal edge's first end from the previous step).
-    Raises as that method does for an edge type whose declared size is not the concatenation.
+    ``src[..., index]`` equal to the key's features: the current step's node features, and
+    :meth:`STGraph.default_edge_features` (a temporal edge's first end from the previous step), which builds the
+    index itself from the positions (and raises as it does for an edge type that is not a concatenation).
     """
-    offset, where, D = {}, {}, 0
-    for t in graph.node_types:
-        offset[t.name] = D
-        for i, n in enumerate(graph.nodes_of_type(t.name)):
-            where[n] = D + i * t.features + np.arange(t.features)
-        D += len(graph.nodes_of_type(t.name)) * t.features
-    index: dict[str, np.ndarray] = {}
-    for t in graph.node_types:
-        n = len(graph.nodes_of_type(t.name))
-        index[obs_key("node", t.name)] = D + offset[t.name] + np.arange(n * t.features).reshape(n, t.features)
-    for et in graph.edge_types:
-        default = sum(graph.node_type(t).features for t in et.node_types)
-        if et.features != default:
-            raise STGraphError(
-                f"edge type {et.name!r} declares {et.features} features, not the concatenation ({default}); "
-                "its features must come from the data source"
-            )
-        first = 0 if et.kind == "temporal" else D  # a temporal edge joins (u at t-1) to (v at t)
-        index[obs_key("edge", et.name)] = np.stack(
-            [np.concatenate([first + where[a], D + where[b]]) for a, b in graph.edges_of_type(et.name)]
-        ).reshape(len(graph.edges_of_type(et.name)), et.features)
+    sizes = [len(graph.nodes_of_type(t.name)) * t.features for t in graph.node_types]
+    D = int(sum(sizes))
+    if 2 * D > 2**24:  # positions travel as float32 through default_edge_features
+        raise STGraphError(f"concat_feature_index: {D} node features per step is more than float32 indexes exactly")
+    current, start = {}, D
+    for t, size in zip(graph.node_types, sizes):
+        current[t.name] = np.arange(start, start + size, dtype=np.float32).reshape(size // t.features, t.features)
+        start += size
+    previous = {k: v - D for k, v in current.items()}
+    index = {obs_key("node", k): v.astype(np.int64) for k, v in current.items()}
+    for e, v in graph.default_edge_features(current, previous).items():
+        index[obs_key("edge", e)] = v.astype(np.int64)
     return D, index
 
 
