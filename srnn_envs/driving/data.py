@@ -44,6 +44,7 @@ __all__ = [
     "MANEUVERS",
     "MANEUVER_TITLES",
     "STEP_SECONDS",
+    "RELEASE_CLASS_COUNTS",
     "BRAIN4CARS_FEATURE_NAMES",
     "ENV_VAR",
     "ManeuverDataError",
@@ -70,6 +71,8 @@ MANEUVER_TITLES: dict[str, str] = {
 }
 #: seconds between two steps in the release (20 frames at 25 fps)
 STEP_SECONDS = 0.8
+#: sequences per class in the release (the synthetic source keeps these proportions)
+RELEASE_CLASS_COUNTS: dict[str, int] = {"end_action": 235, "lchange": 124, "rchange": 123, "lturn": 58, "rturn": 55}
 ENV_VAR = DATA_ROOT_VARIABLES["brain4cars"]  # SRNN_BRAIN4CARS_ROOT
 BRAIN4CARS_FEATURE_NAMES: tuple[str, ...] = tuple(f"face_{i}" for i in range(9)) + (
     "left_lane",
