@@ -4,7 +4,7 @@ Built on :class:`~srnn_envs.core.STGraphTask` (one video = one episode, one segm
 (:class:`ActivityEnv`) and the native batched vector env (:class:`ActivityVectorEnv`) share one episode logic.
 No torch here.
 
-Sources: the real release read by :func:`~srnn_envs.activity.loader.load_cad120` when ``data_root`` (or the
+Sources: the real release read by :func:`~srnn_envs.activity.data.load_cad120` when ``data_root`` (or the
 ``SRNN_CAD120_ROOT`` environment variable) names a folder, else the synthetic videos of
 :func:`~srnn_envs.activity.synthetic.generate_videos` (the default: no download needed).
 

@@ -86,7 +86,7 @@ def split_indices(
 ) -> np.ndarray:
     """Indices into ``dataset`` of one split of one fold (see :data:`SPLITS`), restricted to ``setting``'s classes.
 
-    ``folds="stratified"``: :func:`~srnn_envs.driving.folds.fold_splits` (k folds, ``seed``); ``"released"``: the
+    ``folds="stratified"``: :func:`~srnn_envs.driving.protocol.fold_splits` (k folds, ``seed``); ``"released"``: the
     authors' split read from ``data_root/rnn_splits/all/fold_<fold + 1>`` (needs the real data).
     """
     if split not in SPLITS:

@@ -435,7 +435,7 @@ def _run_data_check(args: argparse.Namespace) -> int:
     print("sub-activity segments: " + ", ".join(f"{k} {v}" for k, v in s["sub_activity_counts"].items()))
     print("affordance labels (object x segment): " + ", ".join(f"{k} {v}" for k, v in s["affordance_counts"].items()))
     if data.quirks:
-        print("quirks of the release met (handled, see srnn_envs.activity.loader):")
+        print("quirks of the release met (handled, see srnn_envs.activity.data):")
         for k, items in data.quirks.items():
             shown = ", ".join(items[:6]) + (", ..." if len(items) > 6 else "")
             print(f"  {k}: {len(items)}" + (f"  ({shown})" if items else ""))

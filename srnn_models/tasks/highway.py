@@ -12,7 +12,7 @@
     and ``ppo`` are the Brain4Cars predictors on the flattened features (the driver / inside / outside st-graph);
     ``srnn-graph`` is the S-RNN on the highway st-graph itself (ego, K vehicle slots, road; ego-vehicle,
     vehicle-vehicle, ego-road and temporal edges), trained by the house :class:`~srnn_models.train.Trainer` on the
-    same folds (the same :func:`~srnn_envs.driving.folds.fold_splits` of the same sequence order, the same
+    same folds (the same :func:`~srnn_envs.driving.protocol.fold_splits` of the same sequence order, the same
     validation holdout and threshold rule), so the rows compare. ``--folds`` picks fold indices, ``--size`` /
     ``--iterations`` / ``--seed`` the budget, as in every task.
 """
