@@ -323,3 +323,6 @@ def test_cli_data_check_on_hand_written_files(tmp_path: Path, capsys):
     assert main(["data", "check", "--task", "cad120", "--data-root", str(tmp_path), "--no-progress"]) == 2
     err = capsys.readouterr().err
     assert f"{p}: line 1: header has 5 fields" in err
+    # a data root that does not exist: exit 2 and the error names it and where it came from
+    assert main(["data", "check", "--task", "cad120", "--data-root", str(tmp_path / "absent"), "--no-progress"]) == 2
+    assert f"data_root='{tmp_path / 'absent'}': no such folder" in capsys.readouterr().err

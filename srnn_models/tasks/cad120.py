@@ -416,8 +416,8 @@ def _score(fold: str, ctx: FitContext, predictor: Predictor) -> dict[str, Any]:
 
 
 def _run_data_check(args: argparse.Namespace) -> int:
-    root = resolve_root(args.data_root)
     try:
+        root = resolve_root(args.data_root)  # a named folder that is missing is a CAD120FormatError too
         if root is None:
             videos = generate_videos(seed=args.synthetic_seed)
             data = CAD120Data("synthetic", videos, {}, tuple(sorted({v.subject for v in videos})))
