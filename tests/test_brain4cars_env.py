@@ -10,7 +10,8 @@ import pytest
 
 import srnn_envs  # noqa: F401  (registers the ids)
 from srnn_envs.driving.data import MANEUVERS
-from srnn_envs.driving.env import SETTINGS, make_env, make_vector_env, split_indices
+from srnn_envs.driving.env import make_env, make_vector_env
+from srnn_envs.driving.protocol import SETTINGS, split_indices
 from srnn_envs.driving.synthetic import synthetic_maneuver_dataset
 from srnn_envs.driving.protocol import check_partition
 from srnn_envs.driving.graph import maneuver_graph, maneuver_to_sequence

@@ -114,7 +114,8 @@ def test_env_play_gives_the_confusions_of_the_direct_outputs():
     """CAD-120 evaluation plays srnn/ActivityAnticipation-v0 through the Predictor interface; its confusion
     matrices equal those of the model's batched forward on the same videos (a tiny model, both modes and the
     multi-task model)."""
-    from srnn_envs.activity.env import make_env, select_fold
+    from srnn_envs.activity.env import make_env
+    from srnn_envs.activity.protocol import select_fold
     from srnn_envs.activity.metrics import confusion_matrix
     from srnn_models.tasks.cad120 import LabelPredictor, play_confusions
 
@@ -144,7 +145,7 @@ def test_env_play_gives_the_confusions_of_the_direct_outputs():
 
 def test_training_learns_the_synthetic_task():
     """A few hundred tiny-model steps beat chance on a held-out synthetic subject (the labels are learnable)."""
-    from srnn_envs.activity.env import select_fold
+    from srnn_envs.activity.protocol import select_fold
     from srnn_envs.activity.metrics import confusion_matrix, macro_scores
     from srnn_models.tasks.cad120 import train_model
 

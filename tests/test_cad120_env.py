@@ -10,7 +10,8 @@ import pytest
 import torch
 
 import srnn_envs  # noqa: F401  (registers the ids)
-from srnn_envs.activity.env import ActivityTask, make_env, make_vector_env, select_fold
+from srnn_envs.activity.env import ActivityTask, make_env, make_vector_env
+from srnn_envs.activity.protocol import select_fold
 from srnn_envs.activity.graph import NEXT_SUFFIX, activity_graph, pad_batch, video_to_sequence
 from srnn_envs.activity.synthetic import generate_videos
 from srnn_models.srnn import SRNNConfig, StructuralRNN, to_batch

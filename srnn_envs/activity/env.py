@@ -24,71 +24,20 @@ from ..core import EpisodeState, STGraphEnv, STGraphTask, fresh
 from ..stgraph import STSequence, obs_key
 from ..vector import STGraphVectorEnv
 from .graph import MODES, NEXT_SUFFIX, activity_graph, video_to_sequence
-from .data import AFFORDANCES, SUB_ACTIVITIES, Video, load_cad120, resolve_root
-from .synthetic import generate_videos
+from .data import AFFORDANCES, SUB_ACTIVITIES, Video, load_videos, resolve_root
+from .protocol import select_fold
 
 __all__ = [
     "ACTION_FORMATS",
-    "SPLITS",
     "ActivityTask",
     "ActivityEnv",
     "ActivityVectorEnv",
-    "select_fold",
-    "load_videos",
     "make_env",
     "make_vector_env",
 ]
 
 #: "flat" is one MultiDiscrete of every label (see :mod:`srnn_envs.core`); "multidiscrete" is its older name
 ACTION_FORMATS = ("dict", "flat", "multidiscrete")
-SPLITS = ("all", "train", "test")
-_SYNTHETIC_KEYS = {"subjects", "videos_per_subject", "seed", "signal", "informative", "world_seed"}
-
-
-def load_videos(data_root: str | None = None, synthetic: Mapping[str, Any] | None = None,
-                include_unlisted: bool = False) -> list[Video]:
-    """The real videos under ``data_root`` (or ``SRNN_CAD120_ROOT``), else the synthetic ones (``synthetic`` are
-    keyword arguments of :func:`generate_videos`)."""
-    root = resolve_root(data_root)
-    if root is not None:
-        if synthetic:
-            raise ValueError("synthetic= options apply to the synthetic source only; a data_root was given")
-        return load_cad120(root, include_unlisted=include_unlisted).videos
-    syn = dict(synthetic or {})
-    unknown = set(syn) - _SYNTHETIC_KEYS
-    if unknown:
-        raise ValueError(f"synthetic: unknown option(s) {sorted(unknown)}; known {sorted(_SYNTHETIC_KEYS)}")
-    return generate_videos(**syn)
-
-
-def select_fold(videos: Sequence[Video], fold: str | int | None, split: str) -> list[Video]:
-    """The videos of one leave-one-subject-out split (see the module docstring)."""
-    if split not in SPLITS:
-        raise ValueError(f"split must be one of {SPLITS}, got {split!r}")
-    if fold is None:
-        if split != "all":
-            raise ValueError(f"split={split!r} needs a fold (the held-out subject); use split='all' without a fold")
-        return list(videos)
-    if split == "all":
-        raise ValueError("a fold was given: choose split='train' (other subjects) or split='test' (the held-out one)")
-    subjects = sorted({v.subject for v in videos if v.subject is not None})
-    missing = [v.video_id for v in videos if v.subject is None]
-    if missing:
-        raise ValueError(f"folds need a subject for every video; no subject for {missing[:5]} (subjects.tsv?)")
-    if isinstance(fold, (int, np.integer)) and not isinstance(fold, bool):
-        if not 0 <= fold < len(subjects):
-            raise ValueError(f"fold index {fold} out of range: {len(subjects)} subjects {subjects}")
-        subject = subjects[int(fold)]
-    else:
-        subject = str(fold)
-        if subject not in subjects:
-            raise ValueError(f"fold {subject!r} is not a subject of this source; subjects: {subjects}")
-    out = [v for v in videos if (v.subject == subject) == (split == "test")]
-    if not out:
-        raise ValueError(f"fold {subject!r}, split {split!r} holds no video")
-    return out
-
-
 class ActivityTask(STGraphTask):
     """Detection / anticipation / multitask labelling of CAD-120 videos over the human-object st-graph.
 

@@ -1,13 +1,19 @@
-"""The CAD-120 protocol: leave-one-subject-out folds (the subjects from ``subjects.tsv`` for the real data)."""
+"""The CAD-120 protocol: leave-one-subject-out folds (the subjects from ``subjects.tsv`` for the real data) and
+the videos of one split of a fold (:func:`select_fold`)."""
 
 from __future__ import annotations
 
 import os
 from typing import Any, Mapping, Sequence
 
-from .data import read_subjects
+import numpy as np
 
-__all__ = ["loso_folds"]
+from .data import Video, read_subjects
+
+__all__ = ["SPLITS", "loso_folds", "select_fold"]
+
+#: "train": every subject but the fold's; "test": the fold's subject; "all": every video (no fold)
+SPLITS = ("all", "train", "test")
 
 
 def loso_folds(subjects: str | os.PathLike | Mapping[str, str], video_ids: Sequence[str] | None = None
@@ -34,3 +40,33 @@ def loso_folds(subjects: str | os.PathLike | Mapping[str, str], video_ids: Seque
         }
         for s in subs
     ]
+
+
+def select_fold(videos: Sequence[Video], fold: str | int | None, split: str) -> list[Video]:
+    """The videos of one leave-one-subject-out split: ``fold`` names the held-out subject (its name, e.g. ``"S3"``,
+    or its index in the sorted subject list); ``split="test"`` gives that subject's videos, ``split="train"`` every
+    other subject's; with ``fold=None`` the split must be ``"all"`` (every video)."""
+    if split not in SPLITS:
+        raise ValueError(f"split must be one of {SPLITS}, got {split!r}")
+    if fold is None:
+        if split != "all":
+            raise ValueError(f"split={split!r} needs a fold (the held-out subject); use split='all' without a fold")
+        return list(videos)
+    if split == "all":
+        raise ValueError("a fold was given: choose split='train' (other subjects) or split='test' (the held-out one)")
+    subjects = sorted({v.subject for v in videos if v.subject is not None})
+    missing = [v.video_id for v in videos if v.subject is None]
+    if missing:
+        raise ValueError(f"folds need a subject for every video; no subject for {missing[:5]} (subjects.tsv?)")
+    if isinstance(fold, (int, np.integer)) and not isinstance(fold, bool):
+        if not 0 <= fold < len(subjects):
+            raise ValueError(f"fold index {fold} out of range: {len(subjects)} subjects {subjects}")
+        subject = subjects[int(fold)]
+    else:
+        subject = str(fold)
+        if subject not in subjects:
+            raise ValueError(f"fold {subject!r} is not a subject of this source; subjects: {subjects}")
+    out = [v for v in videos if (v.subject == subject) == (split == "test")]
+    if not out:
+        raise ValueError(f"fold {subject!r}, split {split!r} holds no video")
+    return out

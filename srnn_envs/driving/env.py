@@ -34,92 +34,21 @@ from gymnasium import spaces
 
 from ..core import ARRAY_ACTION_KEY, EpisodeState, STGraphEnv, STGraphTask
 from ..stgraph import STGraphError
-from .data import (
-    MANEUVERS,
-    ManeuverDataError,
-    ManeuverDataset,
-    load_maneuver_dataset,
-    released_split,
-    resolve_root,
-)
-from .protocol import fold_splits, stratified_holdout
+from .data import MANEUVERS, ManeuverDataset, load_source
 from .graph import DRIVER, maneuver_graph, maneuver_to_sequence
 from .metrics import normalize_probabilities
-from .synthetic import synthetic_maneuver_dataset
+from .protocol import split_indices
 
 __all__ = [
-    "SETTINGS",
-    "SPLITS",
     "check_flat_action_format",
     "REWARDS",
-    "load_source",
-    "split_indices",
     "ManeuverTask",
     "ManeuverEnv",
     "make_env",
     "make_vector_env",
 ]
 
-#: the paper's three settings: the classes whose sequences are used (straight is always in)
-SETTINGS: dict[str, tuple[str, ...]] = {
-    "lane": ("end_action", "lchange", "rchange"),
-    "turns": ("end_action", "lturn", "rturn"),
-    "all": MANEUVERS,
-}
-#: "train"/"test": the fold's split; "fit"/"val": the training split cut into a fitting part and a stratified
-#: validation part (thresholds and early stopping are chosen on "val", never on "test"); "all": every sequence
-SPLITS = ("train", "test", "fit", "val", "all")
 REWARDS = ("correct", "probability", "log_probability")
-
-
-def load_source(data_root: str | None = None, synthetic: Mapping[str, Any] | None = None) -> ManeuverDataset:
-    """The real data set under ``data_root`` (or ``$SRNN_BRAIN4CARS_ROOT``), else the synthetic one."""
-    root = resolve_root(data_root)
-    if root is None:
-        return synthetic_maneuver_dataset(**dict(synthetic or {}))
-    return load_maneuver_dataset(root)
-
-
-def split_indices(
-    dataset: ManeuverDataset, split: str = "train", fold: int = 0, folds: str = "stratified", k: int = 5,
-    seed: int = 0, setting: str = "all", data_root: str | None = None, val_fraction: float = 0.2,
-) -> np.ndarray:
-    """Indices into ``dataset`` of one split of one fold (see :data:`SPLITS`), restricted to ``setting``'s classes.
-
-    ``folds="stratified"``: :func:`~srnn_envs.driving.protocol.fold_splits` (k folds, ``seed``); ``"released"``: the
-    authors' split read from ``data_root/rnn_splits/all/fold_<fold + 1>`` (needs the real data).
-    """
-    if split not in SPLITS:
-        raise ValueError(f"split must be one of {SPLITS}, got {split!r}")
-    if setting not in SETTINGS:
-        raise ValueError(f"setting must be one of {sorted(SETTINGS)}, got {setting!r}")
-    missing = [c for c in SETTINGS[setting] if c not in dataset.classes]
-    if missing:
-        raise ValueError(f"setting {setting!r} needs classes {missing}, which the data set {dataset.source} lacks")
-    keep = np.isin(dataset.labels, [dataset.classes.index(c) for c in SETTINGS[setting]])
-    if split == "all":
-        return np.flatnonzero(keep)
-    if folds == "stratified":
-        splits = fold_splits(dataset.labels, k, seed)
-        if not 0 <= fold < k:
-            raise ValueError(f"fold must be in [0, {k}), got {fold}")
-        train, test = splits[fold]
-    elif folds == "released":
-        root = resolve_root(data_root)
-        if root is None:
-            raise ManeuverDataError("folds='released' reads the authors' split: give data_root (the Brain4Cars folder)")
-        rs = released_split(dataset, root, fold=f"fold_{fold + 1}")
-        train, test = rs.train, rs.test
-    else:
-        raise ValueError(f"folds must be 'stratified' or 'released', got {folds!r}")
-    train = train[keep[train]]
-    test = test[keep[test]]
-    if split == "train":
-        return train
-    if split == "test":
-        return test
-    fit, val = stratified_holdout(train, dataset.labels, val_fraction, seed)
-    return fit if split == "fit" else val
 
 
 # ------------------------------------------------------------------------------------------ the task

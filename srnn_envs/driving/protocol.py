@@ -1,4 +1,5 @@
-"""Cross-validation folds for maneuver anticipation.
+"""The maneuver-anticipation protocol: the paper's settings, the splits of one fold (:func:`split_indices`) and
+the cross-validation folds.
 
 The authors' released "five folds" share one test set (a bug in the original split, see
 :func:`srnn_envs.driving.data.released_split`); :func:`stratified_folds` builds a real stratified k-fold
@@ -11,7 +12,19 @@ from typing import Sequence
 
 import numpy as np
 
-__all__ = ["stratified_folds", "fold_splits", "stratified_holdout", "check_partition"]
+from .data import MANEUVERS, ManeuverDataError, ManeuverDataset, released_split, resolve_root
+
+__all__ = ["SETTINGS", "SPLITS", "split_indices", "stratified_folds", "fold_splits", "stratified_holdout", "check_partition"]
+
+#: the paper's three settings: the classes whose sequences are used (straight is always in)
+SETTINGS: dict[str, tuple[str, ...]] = {
+    "lane": ("end_action", "lchange", "rchange"),
+    "turns": ("end_action", "lturn", "rturn"),
+    "all": MANEUVERS,
+}
+#: "train"/"test": the fold's split; "fit"/"val": the training split cut into a fitting part and a stratified
+#: validation part (thresholds and early stopping are chosen on "val", never on "test"); "all": every sequence
+SPLITS = ("train", "test", "fit", "val", "all")
 
 
 def stratified_folds(labels: Sequence[int] | np.ndarray, k: int = 5, seed: int = 0) -> list[np.ndarray]:
@@ -83,3 +96,45 @@ def check_partition(test_folds: Sequence[np.ndarray], n: int) -> None:
         raise ValueError(f"check_partition: {int((seen > 1).sum())} sequences are in more than one test fold")
     if np.any(seen == 0):
         raise ValueError(f"check_partition: {int((seen == 0).sum())} sequences are in no test fold")
+
+
+def split_indices(
+    dataset: ManeuverDataset, split: str = "train", fold: int = 0, folds: str = "stratified", k: int = 5,
+    seed: int = 0, setting: str = "all", data_root: str | None = None, val_fraction: float = 0.2,
+) -> np.ndarray:
+    """Indices into ``dataset`` of one split of one fold (see :data:`SPLITS`), restricted to ``setting``'s classes.
+
+    ``folds="stratified"``: :func:`~srnn_envs.driving.protocol.fold_splits` (k folds, ``seed``); ``"released"``: the
+    authors' split read from ``data_root/rnn_splits/all/fold_<fold + 1>`` (needs the real data).
+    """
+    if split not in SPLITS:
+        raise ValueError(f"split must be one of {SPLITS}, got {split!r}")
+    if setting not in SETTINGS:
+        raise ValueError(f"setting must be one of {sorted(SETTINGS)}, got {setting!r}")
+    missing = [c for c in SETTINGS[setting] if c not in dataset.classes]
+    if missing:
+        raise ValueError(f"setting {setting!r} needs classes {missing}, which the data set {dataset.source} lacks")
+    keep = np.isin(dataset.labels, [dataset.classes.index(c) for c in SETTINGS[setting]])
+    if split == "all":
+        return np.flatnonzero(keep)
+    if folds == "stratified":
+        splits = fold_splits(dataset.labels, k, seed)
+        if not 0 <= fold < k:
+            raise ValueError(f"fold must be in [0, {k}), got {fold}")
+        train, test = splits[fold]
+    elif folds == "released":
+        root = resolve_root(data_root)
+        if root is None:
+            raise ManeuverDataError("folds='released' reads the authors' split: give data_root (the Brain4Cars folder)")
+        rs = released_split(dataset, root, fold=f"fold_{fold + 1}")
+        train, test = rs.train, rs.test
+    else:
+        raise ValueError(f"folds must be 'stratified' or 'released', got {folds!r}")
+    train = train[keep[train]]
+    test = test[keep[test]]
+    if split == "train":
+        return train
+    if split == "test":
+        return test
+    fit, val = stratified_holdout(train, dataset.labels, val_fraction, seed)
+    return fit if split == "fit" else val

@@ -305,7 +305,8 @@ def run_cross_validation(
     """The whole protocol (every setting, then every fold of ``split``; ``folds`` picks fold indices) through
     :func:`~srnn_models.evaluation.run_protocol`; ``predictors`` are registry names (of ``task``) or requests.
     Returns per (predictor label, setting) fold scores, summaries and sweep curves."""
-    from srnn_envs.driving.env import load_source, make_env
+    from srnn_envs.driving.data import load_source
+    from srnn_envs.driving.env import make_env
     from srnn_envs.driving.metrics import DEFAULT_THRESHOLDS, fold_summary, threshold_sweep
 
     resolved = resolve(task, [p if isinstance(p, PredictorRequest) else PredictorRequest(p) for p in predictors])
@@ -363,7 +364,7 @@ def run_cross_validation(
 
 
 def _setting_classes(setting: str) -> tuple[str, ...]:
-    from srnn_envs.driving.env import SETTINGS
+    from srnn_envs.driving.protocol import SETTINGS
 
     return SETTINGS[setting]
 
@@ -468,7 +469,7 @@ def _add_data_check(p: argparse.ArgumentParser) -> None:
 
 def _run_data_check(args: argparse.Namespace) -> int:
     from srnn_envs.driving.data import ManeuverDataError, released_split
-    from srnn_envs.driving.env import load_source
+    from srnn_envs.driving.data import load_source
 
     try:
         ds = load_source(args.data_root, {"sequences": args.synthetic_sequences})
@@ -528,7 +529,8 @@ def _run_train(args: argparse.Namespace) -> int:
     import torch
 
     from srnn_envs.driving.data import ManeuverDataError
-    from srnn_envs.driving.env import load_source, make_env
+    from srnn_envs.driving.data import load_source
+    from srnn_envs.driving.env import make_env
 
     from ..registry import RegistryError, get
     from ..train import atomic_save

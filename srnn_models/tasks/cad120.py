@@ -35,9 +35,10 @@ import numpy as np
 import torch
 from torch import nn
 
-from srnn_envs.activity.env import make_env, select_fold
+from srnn_envs.activity.env import make_env
 from srnn_envs.activity.graph import NEXT_SUFFIX, activity_graph, pad_batch
 from srnn_envs.activity.data import AFFORDANCES, SUB_ACTIVITIES, CAD120Data, CAD120FormatError, load_cad120, resolve_root
+from srnn_envs.activity.protocol import select_fold
 from srnn_envs.activity.metrics import (
     ANTICIPATION_LAST_SEGMENT,
     average_folds,

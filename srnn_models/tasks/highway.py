@@ -195,7 +195,7 @@ def evaluate_graph_srnn(eps: list, resolved: Any, k: int, seed: int, settings: t
     import numpy as np
 
     from srnn_envs.driving.data import MANEUVERS, STEP_SECONDS
-    from srnn_envs.driving.env import SETTINGS
+    from srnn_envs.driving.protocol import SETTINGS
     from srnn_envs.driving.protocol import fold_splits, stratified_holdout
     from srnn_envs.driving.highway import highway_graph
 
