@@ -19,9 +19,8 @@ from srnn_envs.mocap.env import (
     make_env,
     make_vector_env,
     protocol_errors_from_episodes,
-    step_euler_error,
 )
-from srnn_envs.mocap.metrics import at_horizons, euler_error, evaluation_ground_truth, mean_over_windows
+from srnn_envs.mocap.metrics import at_horizons, euler_error, evaluation_ground_truth, mean_over_windows, step_euler_error
 from srnn_envs.mocap import protocol as mprotocol
 from srnn_envs.mocap.protocol import protocol_windows
 from srnn_envs.stgraph import obs_key

@@ -44,7 +44,17 @@ from .data import (
     subject_name,
 )
 from .graph import frames_to_sequence, mocap_graph, node_indices
-from .metrics import MS_FRAMES, at_horizons, euler_columns, evaluation_ground_truth, expmap_to_euler, mean_over_windows
+from .metrics import (
+    MS_FRAMES,
+    at_horizons,
+    column_groups,
+    euler_columns,
+    euler_rows_error,
+    evaluation_ground_truth,
+    expmap_to_euler,
+    mean_over_windows,
+    scored_euler,
+)
 from .protocol import N_WINDOWS, default_train_subjects, protocol_windows, window_frames
 from .synthetic import synthetic_h36m
 
@@ -60,7 +70,6 @@ __all__ = [
     "evaluate_protocol",
     "play_protocol",
     "protocol_errors_from_episodes",
-    "step_euler_error",
 ]
 
 #: The four actions of the S-RNN paper's table.
@@ -95,48 +104,6 @@ def _positive_int(name: str, v: Any) -> int:
     if not _int_in(v, 1, float("inf")):
         raise ValueError(f"{name} must be a positive integer, got {v!r}")
     return int(v)
-
-
-def step_euler_error(pred: np.ndarray, gt: np.ndarray, columns: np.ndarray) -> np.ndarray:
-    """Euler-angle error of one frame per slot, batched: (B,) float64.
-
-    ``pred``, ``gt``: (B, 99) exp-map frames; ``columns``: (B, 99) bool, the window's scored columns
-    (:func:`~srnn_envs.mocap.metrics.euler_columns` of the window's ground truth). The same operations as
-    :func:`~srnn_envs.mocap.metrics.euler_error` on a whole window (slots sharing a column set are reduced together),
-    so a rollout reproduces the directly computed numbers (bit for bit on numpy 2: a lone slot is reduced as one
-    row of a 2-row block, because numpy sums a one-row block in another order than the rows of a window).
-    """
-    columns = np.asarray(columns, dtype=bool)
-    return _euler_rows_error(_scored_euler(pred), _scored_euler(gt), _column_groups(columns))
-
-
-def _scored_euler(frames: np.ndarray) -> np.ndarray:
-    """Exp-map frames -> Euler angles with columns 0-5 zeroed (as the metric scores them)."""
-    e = expmap_to_euler(frames)
-    e[..., 0:6] = 0.0
-    return e
-
-
-def _column_groups(columns: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
-    """Slots sharing a column set: ``(rows, block, idx)`` per set, ``block`` the rows reduced together (a lone slot
-    twice, see :func:`step_euler_error`), ``idx`` the scored columns."""
-    if (columns == columns[:1]).all():
-        sets = [np.arange(columns.shape[0])]
-    else:
-        by_mask: dict[bytes, list[int]] = {}
-        for b, key in enumerate(np.packbits(columns, axis=1)):
-            by_mask.setdefault(key.tobytes(), []).append(b)
-        sets = [np.asarray(v) for v in by_mask.values()]
-    return [(rows, rows if rows.size > 1 else np.repeat(rows, 2), np.flatnonzero(columns[rows[0]])) for rows in sets]
-
-
-def _euler_rows_error(pe: np.ndarray, ge: np.ndarray, groups) -> np.ndarray:
-    out = np.zeros(pe.shape[0], dtype=np.float64)
-    for rows, block, idx in groups:
-        # two indexing steps on purpose: the result's memory order (and so numpy's summation order) is today's
-        err = np.sqrt(np.sum((ge[block][:, idx] - pe[block][:, idx]) ** 2, axis=1))
-        out[rows] = err[: rows.size]
-    return out
 
 
 @dataclass(frozen=True)
@@ -217,7 +184,7 @@ class MocapForecastTask(STGraphTask):
         self.ground_truth = np.zeros((len(gts), T, N_COLUMNS), dtype=np.float64)
         for i, g in enumerate(gts):
             self.ground_truth[i, : g.shape[0]] = g
-        self._gt_euler = _scored_euler(self.ground_truth)  # what every step's reward compares against
+        self._gt_euler = scored_euler(self.ground_truth)  # what every step's reward compares against
         self._gt_rows = self.ground_truth.reshape(-1, N_COLUMNS)  # views, one row per (sequence, frame)
         self._gt_euler_rows = self._gt_euler.reshape(-1, N_COLUMNS)
         super().__init__(graph, seqs, source=f"mocap {self.source} {self.subject}", action_format=action_format)
@@ -331,7 +298,7 @@ class MocapForecastTask(STGraphTask):
         self._src = np.zeros((B, 2 * self._D), np.float32)  # [previous | current] node features per slot
         self._action_flat = np.zeros((B, self._D), np.float32)  # this step's checked action (check_action)
         self._columns = np.zeros((B, N_COLUMNS), dtype=bool)
-        self._groups: list | None = None  # _column_groups(self._columns), rebuilt after a reset
+        self._groups: list | None = None  # column_groups(self._columns), rebuilt after a reset
         self._window = np.full(B, -1, dtype=np.int64)
 
     @property
@@ -486,9 +453,9 @@ class MocapForecastTask(STGraphTask):
         pred[:, self._pred_cols] = self._action_flat.astype(np.float64) * self._pred_scale + self._pred_shift
         frame = state.seq * self.ground_truth.shape[1] + idx  # rows of the (sequences * frames, 99) tables
         if self._groups is None:
-            self._groups = _column_groups(self._columns)
+            self._groups = column_groups(self._columns)
         # columns 0-5 are never scored (euler_columns), so the prediction's need not be zeroed as the truth's are
-        err = _euler_rows_error(expmap_to_euler(pred), self._gt_euler_rows[frame], self._groups)
+        err = euler_rows_error(expmap_to_euler(pred), self._gt_euler_rows[frame], self._groups)
         # a slot past its episode's end (the vector env's autoreset step: the action is ignored) scores nothing
         over = state.t >= state.length
         err[over] = 0.0

@@ -23,6 +23,10 @@ __all__ = [
     "expmap_to_euler",
     "euler_columns",
     "euler_error",
+    "step_euler_error",
+    "scored_euler",
+    "column_groups",
+    "euler_rows_error",
     "mean_over_windows",
     "at_horizons",
     "evaluation_ground_truth",
@@ -138,6 +142,49 @@ def euler_error(pred: np.ndarray, gt: np.ndarray, columns: np.ndarray | None = N
     ge[:, 0:6] = 0.0
     idx = euler_columns(ge) if columns is None else np.asarray(columns, dtype=np.int64)
     return np.sqrt(np.sum((ge[:, idx] - pe[:, idx]) ** 2, axis=1))
+
+
+def step_euler_error(pred: np.ndarray, gt: np.ndarray, columns: np.ndarray) -> np.ndarray:
+    """Euler-angle error of one frame per slot, batched: (B,) float64.
+
+    ``pred``, ``gt``: (B, 99) exp-map frames; ``columns``: (B, 99) bool, the window's scored columns
+    (:func:`euler_columns` of the window's ground truth). The same operations as
+    :func:`euler_error` on a whole window (slots sharing a column set are reduced together),
+    so a rollout reproduces the directly computed numbers (bit for bit on numpy 2: a lone slot is reduced as one
+    row of a 2-row block, because numpy sums a one-row block in another order than the rows of a window).
+    """
+    columns = np.asarray(columns, dtype=bool)
+    return euler_rows_error(scored_euler(pred), scored_euler(gt), column_groups(columns))
+
+
+def scored_euler(frames: np.ndarray) -> np.ndarray:
+    """Exp-map frames -> Euler angles with columns 0-5 zeroed (as the metric scores them)."""
+    e = expmap_to_euler(frames)
+    e[..., 0:6] = 0.0
+    return e
+
+
+def column_groups(columns: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Slots sharing a column set: ``(rows, block, idx)`` per set, ``block`` the rows reduced together (a lone slot
+    twice, see :func:`step_euler_error`), ``idx`` the scored columns."""
+    if (columns == columns[:1]).all():
+        sets = [np.arange(columns.shape[0])]
+    else:
+        by_mask: dict[bytes, list[int]] = {}
+        for b, key in enumerate(np.packbits(columns, axis=1)):
+            by_mask.setdefault(key.tobytes(), []).append(b)
+        sets = [np.asarray(v) for v in by_mask.values()]
+    return [(rows, rows if rows.size > 1 else np.repeat(rows, 2), np.flatnonzero(columns[rows[0]])) for rows in sets]
+
+
+def euler_rows_error(pe: np.ndarray, ge: np.ndarray, groups) -> np.ndarray:
+    """Per-row Euler error (B,) of :func:`scored_euler` angles ``pe`` / ``ge`` (B, 99) over each group's columns."""
+    out = np.zeros(pe.shape[0], dtype=np.float64)
+    for rows, block, idx in groups:
+        # two indexing steps on purpose: the result's memory order (and so numpy's summation order) is today's
+        err = np.sqrt(np.sum((ge[block][:, idx] - pe[block][:, idx]) ** 2, axis=1))
+        out[rows] = err[: rows.size]
+    return out
 
 
 def mean_over_windows(errors: Sequence[np.ndarray] | np.ndarray) -> np.ndarray:
