@@ -7,7 +7,8 @@ shape (``{"nodes": {type: (T, B, N, F)}, "node_mask": {type: (B, N)}, ...}``) an
 ``{type: (T, B, N, out)}``, so :class:`srnn_models.predictor.ModelPredictor` plays any of them.
 
 - :class:`FrameRNN`: a recurrent network on the whole frame (the concatenation of every node's features, in the
-  graph's node-type then node order). Its presets are
+  graph's node-type then node order). Its presets (:meth:`FrameRNNConfig.preset`; the layer stacks at the
+  ``paper``, ``small`` and ``tiny`` sizes are rows of :data:`srnn_models.sizes.FRAME_SIZES`) are
 
   * ``erd``: Fragkiadaki et al., ICCV 2015, as configured in the S-RNN paper's supplementary: encoder FC(500)-FC(500),
     LSTM(1000)-LSTM(1000), decoder FC(500)-FC(100)-FC(out);
@@ -29,7 +30,7 @@ predict their own next features.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Any, Mapping, Sequence
 
 import torch
@@ -38,6 +39,7 @@ from torch import Tensor, nn
 from srnn_envs.stgraph import STGraph
 
 from .base import GraphModel, State
+from .sizes import FRAME_SIZES, check_size, frame_layers, srnn_config
 from .srnn import LayerStack, SRNNConfig, StructuralRNN, _parse_layers
 
 __all__ = [
@@ -45,7 +47,6 @@ __all__ = [
     "FrameRNN",
     "ZeroVelocity",
     "MODEL_NAMES",
-    "SIZES",
     "build_model",
     "model_spec",
     "model_from_spec",
@@ -110,7 +111,7 @@ class FrameRNNConfig:
         kind: a label saved with checkpoints (``erd``, ``lstm3lr``, ``rgru`` or ``frame``).
     """
 
-    layers: tuple[str, ...] = ("lstm:1000", "lstm:1000", "lstm:1000")
+    layers: tuple[str, ...] = FRAME_SIZES["lstm3lr"]["paper"]
     residual: bool = False
     dropout: float = 0.0
     kind: str = "frame"
@@ -121,20 +122,27 @@ class FrameRNNConfig:
             raise ValueError(f"FrameRNNConfig: dropout must be in [0, 1), got {self.dropout}")
 
     @classmethod
-    def erd(cls, **kw: Any) -> "FrameRNNConfig":
-        """Fragkiadaki's ERD at the S-RNN paper's sizes: FC(500)-FC(500)-LSTM(1000)-LSTM(1000)-FC(500)-FC(100)."""
-        return cls(layers=("fc:500", "fc:500", "lstm:1000", "lstm:1000", "fc:500", "fc:100"), kind="erd", **kw)
+    def preset(cls, kind: str, size: str = "paper", **kw: Any) -> "FrameRNNConfig":
+        """The ``erd``, ``lstm3lr`` or ``rgru`` stack at ``size`` (:data:`srnn_models.sizes.FRAME_SIZES`); ``kw``
+        sets the other fields. The residual GRU defaults to a velocity output (``residual=True``)."""
+        if kind == "rgru":
+            kw.setdefault("residual", True)
+        return cls(layers=frame_layers(kind, size), kind=kind, **kw)
 
     @classmethod
-    def lstm3lr(cls, **kw: Any) -> "FrameRNNConfig":
-        """LSTM-3LR: three LSTM(1000) layers."""
-        return cls(layers=("lstm:1000",) * 3, kind="lstm3lr", **kw)
+    def erd(cls, size: str = "paper", **kw: Any) -> "FrameRNNConfig":
+        """Fragkiadaki's ERD (FC-FC-LSTM-LSTM-FC-FC), by default at the S-RNN paper's sizes."""
+        return cls.preset("erd", size, **kw)
 
     @classmethod
-    def rgru(cls, **kw: Any) -> "FrameRNNConfig":
-        """Martinez et al.'s residual GRU: GRU(1024), velocity output."""
-        kw.setdefault("residual", True)
-        return cls(layers=("gru:1024",), kind="rgru", **kw)
+    def lstm3lr(cls, size: str = "paper", **kw: Any) -> "FrameRNNConfig":
+        """LSTM-3LR: three LSTM layers."""
+        return cls.preset("lstm3lr", size, **kw)
+
+    @classmethod
+    def rgru(cls, size: str = "paper", **kw: Any) -> "FrameRNNConfig":
+        """Martinez et al.'s residual GRU: one GRU, velocity output."""
+        return cls.preset("rgru", size, **kw)
 
     def to_dict(self) -> dict[str, Any]:
         return {"layers": list(self.layers), "residual": self.residual, "dropout": self.dropout, "kind": self.kind}
@@ -214,46 +222,28 @@ class ZeroVelocity(GraphModel):
 
 # ---------------------------------------------------------------------------------------------------- registry
 MODEL_NAMES = ("srnn", "srnn-noedge", "erd", "lstm3lr", "rgru", "zero-velocity")
-SIZES = ("paper", "small", "tiny")
-
-
-def _frame_config(name: str, size: str) -> FrameRNNConfig:
-    from .sizes import frame_layers
-
-    cfg = {"erd": FrameRNNConfig.erd, "lstm3lr": FrameRNNConfig.lstm3lr}.get(name, FrameRNNConfig.rgru)()
-    return replace(cfg, layers=frame_layers(name, size))
-
-
-def _srnn_config(size: str, **kw: Any) -> SRNNConfig:
-    from .sizes import srnn_config
-
-    return srnn_config("mocap", size, **kw)
 
 
 def build_model(name: str, graph: STGraph, size: str = "paper", residual: bool | None = None, dropout: float = 0.0) -> nn.Module:
-    """A predictor by name for ``graph`` at one of :data:`SIZES`.
+    """A predictor by name for ``graph`` at one of :data:`srnn_models.sizes.SIZES` (task ``mocap``'s rows).
 
     Args:
         name: one of :data:`MODEL_NAMES`.
         size: ``paper`` (the published sizes), ``small`` (about a tenth of the parameters, for CPU runs) or
-            ``tiny`` (seconds, for tests). ``small``: S-RNN edgeRNNs FC(64)-LSTM(64), nodeRNNs LSTM(128)-FC(64)
-            with skip connections; ERD FC(128)-FC(128)-LSTM(256)x2-FC(128)-FC(64); LSTM-3LR LSTM(256)x3; residual
-            GRU GRU(256).
+            ``tiny`` (seconds, for tests); the layer stacks are those of :mod:`srnn_models.sizes`.
         residual: velocity output; default False for S-RNN, ERD and LSTM-3LR, True for the residual GRU.
         dropout: dropout before the output layer.
     """
     if name not in MODEL_NAMES:
         raise ValueError(f"unknown model {name!r}; choose from {list(MODEL_NAMES)}")
-    if size not in SIZES:
-        raise ValueError(f"unknown size {size!r}; choose from {list(SIZES)}")
+    check_size(size)
     if name == "zero-velocity":
         return ZeroVelocity(graph)
     if name in ("srnn", "srnn-noedge"):
-        cfg = _srnn_config(size, use_edge_rnns=(name == "srnn"), residual=bool(residual), dropout=dropout)
+        cfg = srnn_config("mocap", size, use_edge_rnns=(name == "srnn"), residual=bool(residual), dropout=dropout)
         return StructuralRNN.from_stgraph(graph, cfg)
-    cfg = _frame_config(name, size)
-    cfg = replace(cfg, dropout=dropout, residual=cfg.residual if residual is None else bool(residual))
-    return FrameRNN(graph, cfg)
+    kw = {} if residual is None else {"residual": bool(residual)}
+    return FrameRNN(graph, FrameRNNConfig.preset(name, size, dropout=dropout, **kw))
 
 
 def model_spec(model: nn.Module) -> dict[str, Any]:

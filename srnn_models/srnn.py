@@ -27,10 +27,14 @@ from srnn_envs.stgraph import STGraph, obs_key
 
 from .architecture import Architecture
 from .base import GraphModel, State
+from .sizes import SRNN_SIZES, srnn_config
 
 __all__ = [
     "SRNNConfig", "LayerStack", "StructuralRNN", "edge_rows", "incident_sum", "to_batch", "observation_to_batch", "State",
 ]
+
+#: the defaults of SRNNConfig: the generic graph's paper size (what `srnn architecture` builds)
+_DEFAULT = SRNN_SIZES["graph"]["paper"]
 
 _LAYER = re.compile(r"^(fc|lstm|gru|rnn):(\d+)$")
 
@@ -52,7 +56,8 @@ class SRNNConfig:
     """Layer stacks and options of an S-RNN. Layers are strings ``fc:N``, ``lstm:N``, ``gru:N``, ``rnn:N``.
 
     Args:
-        edge_layers: default stack of every edgeRNN.
+        edge_layers: default stack of every edgeRNN (default: the generic graph's paper size in
+            :mod:`srnn_models.sizes`, as ``node_layers``).
         node_layers: default stack of every nodeRNN (an output layer is added after it).
         edge_overrides: per edgeRNN name, a stack that replaces the default.
         node_overrides: per nodeRNN name, a stack that replaces the default.
@@ -64,8 +69,8 @@ class SRNNConfig:
         dropout: dropout before the output layer.
     """
 
-    edge_layers: tuple[str, ...] = ("lstm:128",)
-    node_layers: tuple[str, ...] = ("lstm:256",)
+    edge_layers: tuple[str, ...] = _DEFAULT["edge_layers"]
+    node_layers: tuple[str, ...] = _DEFAULT["node_layers"]
     edge_overrides: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
     node_overrides: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
     skip: bool = False
@@ -73,26 +78,27 @@ class SRNNConfig:
     residual: bool = False
     dropout: float = 0.0
 
+    # conveniences over the one size table (srnn_models/sizes.py); ``kw`` sets the other fields
     @classmethod
     def paper_motion(cls, **kw: Any) -> "SRNNConfig":
-        """The paper's motion sizes: FC(256)-FC(256)-LSTM(512) edgeRNNs, LSTM(512)-FC(256)-FC(100)-FC(out)
+        """The paper's motion sizes (``SRNN_SIZES["mocap"]["paper"]``): FC-FC-LSTM edgeRNNs, LSTM-FC-FC-FC(out)
         nodeRNNs with skip connections."""
-        return cls(edge_layers=("fc:256", "fc:256", "lstm:512"), node_layers=("lstm:512", "fc:256", "fc:100"), skip=True, **kw)
+        return srnn_config("mocap", "paper", **kw)
 
     @classmethod
     def paper_activity(cls, **kw: Any) -> "SRNNConfig":
-        """CAD-120: LSTM(128) edgeRNNs, LSTM(256) nodeRNNs, softmax outputs."""
-        return cls(edge_layers=("lstm:128",), node_layers=("lstm:256",), **kw)
+        """CAD-120 (``SRNN_SIZES["cad120"]["paper"]``): LSTM edgeRNNs and nodeRNNs, softmax outputs."""
+        return srnn_config("cad120", "paper", **kw)
 
     @classmethod
     def paper_driving(cls, **kw: Any) -> "SRNNConfig":
-        """Brain4Cars: LSTM(64) edgeRNNs, RNN(64) nodeRNN, softmax(5)."""
-        return cls(edge_layers=("lstm:64",), node_layers=("rnn:64",), **kw)
+        """Brain4Cars (``SRNN_SIZES["brain4cars"]["paper"]``): LSTM edgeRNNs, RNN nodeRNN, softmax(5)."""
+        return srnn_config("brain4cars", "paper", **kw)
 
     @classmethod
     def tiny(cls, **kw: Any) -> "SRNNConfig":
-        """A few-second config for tests."""
-        return cls(edge_layers=("lstm:16",), node_layers=("lstm:32",), **kw)
+        """A few-second config for tests: the generic graph's tiny size (``SRNN_SIZES["graph"]["tiny"]``)."""
+        return srnn_config("graph", "tiny", **kw)
 
     def with_(self, **kw: Any) -> "SRNNConfig":
         return replace(self, **kw)

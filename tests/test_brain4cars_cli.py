@@ -187,3 +187,117 @@ def test_training_batches_and_the_authors_augmentation():
         w = aug["step_weight"][:, j].numpy()
         assert w[L - 1] == 1.0 and (w[L:] == 0).all()
         assert (aug["targets"]["driver"][:L, j, 0] == bank.targets["driver"][i, 0, 0]).all()
+
+
+def _bank_batch_gather(task, idx, rng=None, augment=0.0, min_length=4):
+    """The reference: ``_bank_batch`` as it was before it built through ``batch_sequences`` (commit e2fc070), one
+    fancy-index gather of the bank with the last picked step repeated past a sequence's end."""
+    import torch
+
+    bank = task.bank
+    rows = []
+    for i in idx:
+        L = int(bank.lengths[i])
+        r = np.arange(L)
+        if rng is not None and augment > 0 and L > min_length and rng.random() < augment:
+            e = int(rng.integers(min_length, L + 1))
+            a = int(rng.integers(1, e - min_length + 2))
+            r = np.concatenate([[0], np.arange(a, e)])
+        rows.append(r)
+    lengths = np.array([len(r) for r in rows], dtype=np.int64)
+    T = int(lengths.max())
+    take = np.zeros((len(idx), T), dtype=np.int64)
+    for j, r in enumerate(rows):
+        take[j, : len(r)] = r
+        take[j, len(r):] = r[-1]
+    src = np.asarray(idx)[:, None]
+
+    def gather(v):
+        return np.ascontiguousarray(v[src, take].swapaxes(0, 1))
+
+    batch = {
+        "nodes": {k: gather(v) for k, v in bank.nodes.items()},
+        "edges": {k: gather(v) for k, v in bank.edges.items()},
+        "node_mask": {k: v[idx] for k, v in bank.node_mask.items()},
+        "edge_mask": {k: v[idx] for k, v in bank.edge_mask.items()},
+        "targets": {k: gather(v) for k, v in bank.targets.items()},
+    }
+    t = np.arange(T)[:, None]
+    valid = t < lengths[None, :]
+    batch["time_mask"] = valid
+    batch["step_weight"] = torch.as_tensor(np.where(valid, np.exp(-(lengths[None, :] - 1 - t).clip(min=0)), 0.0), dtype=torch.float32)
+    return batch
+
+
+def _mixed_length_task():
+    """A small synthetic Brain4Cars bank whose sequences have 5, 6 and 7 steps (the source's are all 7)."""
+    from types import SimpleNamespace
+
+    from srnn_envs.core import SequenceBank
+    from srnn_envs.driving.env import make_env
+    from srnn_envs.stgraph import STSequence
+
+    env = make_env(synthetic={"sequences": 40}, split="train")
+    bank, graph = env.unwrapped.task.bank, env.unwrapped.stgraph
+    seqs = [
+        STSequence(*({k: v[i] for k, v in d.items()} for d in (bank.nodes, bank.edges, bank.node_mask, bank.edge_mask,
+                                                                 bank.targets))).slice(0, 7 - i % 3)
+        for i in range(12)
+    ]
+    return SimpleNamespace(bank=SequenceBank(graph, seqs)), graph
+
+
+@pytest.mark.parametrize("augment", [0.0, 0.8])
+def test_bank_batches_through_batch_sequences_equal_the_old_gather(augment):
+    """The batches built through srnn_envs.stgraph.batch_sequences are today's batches: the same draws, the same
+    steps, masks and decay weights; past a sequence's end they hold the house padding (zeros, label -1)."""
+    import torch
+
+    from srnn_models.tasks.brain4cars import _bank_batch
+
+    task, _ = _mixed_length_task()
+    idx = np.random.default_rng(1).choice(len(task.bank), size=16)
+    r_old, r_new = np.random.default_rng(3), np.random.default_rng(3)
+    old = _bank_batch_gather(task, idx, r_old, augment)
+    new = _bank_batch(task, idx, r_new, augment)
+    assert r_old.random() == r_new.random()  # the augmentation drew the same numbers
+    valid = old["time_mask"]
+    assert len(set(valid.sum(axis=0).tolist())) > 1  # sequences of several lengths: padding is exercised
+    np.testing.assert_array_equal(new["time_mask"], valid)
+    torch.testing.assert_close(new["step_weight"], old["step_weight"], rtol=0, atol=0)
+    for part in ("node_mask", "edge_mask"):
+        for k, v in old[part].items():
+            np.testing.assert_array_equal(new[part][k], v)
+    for part in ("nodes", "edges", "targets"):
+        assert set(new[part]) == set(old[part])
+        for k, v in old[part].items():
+            assert new[part][k].dtype == v.dtype and new[part][k].shape == v.shape
+            np.testing.assert_array_equal(new[part][k][valid], v[valid])
+            assert (new[part][k][~valid] == (-1 if part == "targets" else 0)).all()
+
+
+def test_brain4cars_training_on_the_built_batches_equals_training_on_the_old_gather():
+    """The padding differs (zeros instead of a repeated step) only where the decay weight is 0, so training with
+    the same seed gives the same parameters, to the bit."""
+    import torch
+
+    from srnn_models.sizes import srnn_config
+    from srnn_models.srnn import StructuralRNN
+    from srnn_models.tasks.brain4cars import _bank_batch, decay_loss
+    from srnn_models.train import TrainConfig, Trainer
+
+    task, graph = _mixed_length_task()
+    params = []
+    for build in (_bank_batch_gather, _bank_batch):
+        torch.manual_seed(0)
+        model = StructuralRNN.from_stgraph(graph, srnn_config("brain4cars", "tiny"))
+
+        def sample(rng, noise, build=build):
+            return build(task, rng.choice(len(task.bank), size=8), rng, 0.8)
+
+        cfg = TrainConfig(iterations=6, batch_size=8, optimizer="adam", lr=3e-3, clip_norm=5.0, clip_value=0.0, bptt=0,
+                          seed=0, progress=False)
+        Trainer(model, cfg, sample, loss_fn=decay_loss()).fit()
+        params.append(model.state_dict())
+    for k, v in params[0].items():
+        torch.testing.assert_close(params[1][k], v, rtol=0, atol=0)

@@ -11,8 +11,9 @@ import torch
 
 import srnn_envs  # noqa: F401  (registers the ids)
 from srnn_envs.activity.env import ActivityTask, make_env, make_vector_env, select_fold
-from srnn_envs.activity.graph import NEXT_SUFFIX, activity_graph, pad_batch, video_to_sequence
+from srnn_envs.activity.graph import NEXT_SUFFIX, activity_graph, video_to_sequence
 from srnn_envs.activity.synthetic import generate_videos
+from srnn_envs.stgraph import batch_sequences
 from srnn_models.srnn import SRNNConfig, StructuralRNN, to_batch
 from srnn_models.train import masked_loss
 
@@ -71,7 +72,7 @@ def test_padded_objects_change_nothing_and_get_no_gradient(n: int):
     g = activity_graph(5)
     model = StructuralRNN.from_stgraph(g, SRNNConfig.tiny())
     seqs = [video_to_sequence(_video(n), g, "detection"), video_to_sequence(_video(3), g, "detection")]
-    b = pad_batch(seqs)
+    b = batch_sequences(seqs)
     batch = to_batch({k: v for k, v in b.items() if k != "time_mask"})
     batch["time_mask"] = torch.as_tensor(b["time_mask"])
     # garbage in the padded slots (features of masked nodes and edges) changes no output of a real node
@@ -97,10 +98,10 @@ def test_padded_objects_change_nothing_and_get_no_gradient(n: int):
         assert edges[e].grad[:, 0, ~m[0]].abs().sum() == 0
 
 
-def test_pad_batch_time_mask_and_targets():
+def test_videos_batch_with_time_mask_and_no_label_past_their_end():
     g = activity_graph(5)
     seqs = [video_to_sequence(v, g, "anticipation") for v in VIDEOS[:3]]
-    b = pad_batch(seqs)
+    b = batch_sequences(seqs)
     T = max(s.length for s in seqs)
     assert b["nodes"]["human"].shape == (T, 3, 1, 630)
     assert b["time_mask"].sum(axis=0).tolist() == [s.length for s in seqs]

@@ -12,7 +12,7 @@ from srnn_models import registry
 from srnn_models.cli import main
 
 HAS_HIGHWAY = importlib.util.find_spec("highway_env") is not None
-TASKS = ["mocap", "cad120", "brain4cars", "highway"]
+TASKS = ["mocap", "cad120", "brain4cars", "highway", "graph"]
 
 #: per task: predictors its list must show, and the cheapest run of one predictor (tiny budgets, synthetic data)
 CASES = {
@@ -26,6 +26,8 @@ CASES = {
     "highway": (["srnn-graph", "srnn", "srnn-noedge", "linear", "ppo"],
                 ["--episodes", "12", "--k", "2", "--vehicles", "2", "--horizon", "1.6", "--traffic", "5", "--seed", "2",
                  "--iterations", "5", "--predictor", "linear"]),
+    # a user's own st-graph: the example folder that ships with the package (the default --data)
+    "graph": (["last-value", "srnn", "srnn-noedge", "rgru"], ["--predictor", "last-value"]),
 }
 
 
@@ -50,7 +52,7 @@ def test_list_predictors_lists_the_tasks_predictors(task, capsys):
     listed = [line.split()[0] for line in out.splitlines()[1:]]
     assert listed == registry.names(task)
     assert set(CASES[task][0]) <= set(listed)
-    assert "training-free" in out if task == "mocap" else "trained" in out
+    assert "training-free" in out if task in ("mocap", "graph") else "trained" in out
 
 
 @pytest.mark.parametrize("task", TASKS)
@@ -74,7 +76,9 @@ def test_unknown_predictor_is_a_clear_error(task, capsys):
     assert CASES[task][0][0] in err  # the message lists the known ones
 
 
-@pytest.mark.parametrize("task, name", [("mocap", "zero-velocity"), ("brain4cars", "linear"), ("highway", "srnn-graph")])
+@pytest.mark.parametrize(
+    "task, name", [("mocap", "zero-velocity"), ("brain4cars", "linear"), ("highway", "srnn-graph"), ("graph", "last-value")]
+)
 def test_checkpoint_for_a_predictor_that_takes_none_is_a_clear_error(task, name, capsys):
     assert status(["evaluate", "--task", task, "--predictor", f"{name}=model.pt"]) == 2
     assert f"predictor {name!r} takes no checkpoint" in capsys.readouterr().err
@@ -90,7 +94,7 @@ def test_bad_predictor_requests(capsys):
 
 def test_one_name_per_predictor_across_tasks():
     """The S-RNN without edgeRNNs has one name everywhere; a task's own entry is what get() returns for it."""
-    for task in ("mocap", "cad120", "brain4cars", "highway"):
+    for task in TASKS:
         e = registry.get(task, "srnn-noedge")
         assert e.trainable and task in e.tasks
     assert "no-edge" not in registry.names("cad120")

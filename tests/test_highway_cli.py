@@ -70,6 +70,10 @@ def test_graph_srnn_batches_match_the_streaming_env():
     graph = highway_graph(3)
     batch = episodes_batch(eps, graph)
     assert batch["nodes"]["vehicle"].shape == (cfg.steps, 2, 3, 7)
+    assert batch["time_mask"].shape == (cfg.steps, 2) and batch["time_mask"].all()
+    np.testing.assert_array_equal(batch["targets"]["ego"][:, :, 0], np.broadcast_to([ep.label for ep in eps], (cfg.steps, 2)))
+    for t, f in enumerate(eps[1].frames):  # the batch holds the env's observations
+        np.testing.assert_array_equal(batch["nodes"]["ego"][t, 1], f["node:ego"])
     torch.manual_seed(0)
     model = StructuralRNN.from_stgraph(graph, SRNNConfig.tiny()).eval()
     with torch.no_grad():

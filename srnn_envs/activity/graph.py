@@ -26,14 +26,12 @@ Padded object slots have targets -1 as well as mask 0.
 
 from __future__ import annotations
 
-from typing import Any, Sequence
-
 import numpy as np
 
-from ..stgraph import NodeType, STGraph, STSequence, batch_sequences
+from ..stgraph import NodeType, STGraph, STSequence
 from .loader import AFFORDANCES, FEATURE_SIZES, SUB_ACTIVITIES, Video
 
-__all__ = ["MODES", "NEXT_SUFFIX", "activity_graph", "video_to_sequence", "next_labels", "pad_batch"]
+__all__ = ["MODES", "NEXT_SUFFIX", "activity_graph", "video_to_sequence", "next_labels"]
 
 MODES = ("detection", "anticipation", "multitask")
 NEXT_SUFFIX = ":next"
@@ -115,9 +113,3 @@ def video_to_sequence(video: Video, graph: STGraph, mode: str = "detection") -> 
     return STSequence({"human": human, "object": objects}, edges, node_mask, edge_mask, targets, meta).check(
         graph, source=f"video {video.video_id}"
     )
-
-
-def pad_batch(seqs: Sequence[STSequence]) -> dict[str, Any]:
-    """Videos of different lengths padded to the longest: :func:`srnn_envs.stgraph.batch_sequences` (the house
-    batch layout, with ``time_mask``; label targets past a video's end are -1). Kept for callers of this name."""
-    return batch_sequences(seqs, pad=True)

@@ -63,48 +63,46 @@ SETTING_ORDER = ("lane", "turns", "all")
 def _bank_batch(
     task: Any, idx: np.ndarray, rng: np.random.Generator | None = None, augment: float = 0.0, min_length: int = 4
 ) -> dict[str, Any]:
-    """A time-major training batch (house data shape + time_mask + step_weight) from a ManeuverTask's bank.
+    """A time-major training batch from a ManeuverTask's bank: the house batch layout of
+    :func:`srnn_envs.stgraph.batch_sequences` (zeros and label -1 past a sequence's end, ``time_mask`` (T, B)) plus
+    ``step_weight`` (T, B), the decay weights of :func:`decay_weights`.
 
     ``augment`` > 0: each sequence is, with that probability, replaced by one of the authors' augmented
     sub-sequences (their ``use_data_augmentation`` / ``copy_start_state``): step 0 followed by a contiguous block
     of later steps, at least ``min_length`` steps in all, labelled with the maneuver and weighted from its own end.
     """
-    import torch
+    from srnn_envs.stgraph import STSequence, batch_sequences
 
     bank = task.bank
-    rows = []
+    seqs = []
     for i in idx:
         L = int(bank.lengths[i])
-        r = np.arange(L)
+        steps: slice | np.ndarray = slice(0, L)  # a view of the bank's padded arrays
         if rng is not None and augment > 0 and L > min_length and rng.random() < augment:
             e = int(rng.integers(min_length, L + 1))  # block end (exclusive)
             a = int(rng.integers(1, e - min_length + 2))  # block start >= 1, so len = 1 + e - a >= min_length
-            r = np.concatenate([[0], np.arange(a, e)])
-        rows.append(r)
-    lengths = np.array([len(r) for r in rows], dtype=np.int64)
-    T = int(lengths.max())
-    take = np.zeros((len(idx), T), dtype=np.int64)
-    for j, r in enumerate(rows):
-        take[j, : len(r)] = r
-        take[j, len(r):] = r[-1]
-    src = np.asarray(idx)[:, None]
-
-    def gather(v: np.ndarray) -> np.ndarray:
-        return np.ascontiguousarray(v[src, take].swapaxes(0, 1))  # [T, B, ...]
-
-    batch: dict[str, Any] = {
-        "nodes": {k: gather(v) for k, v in bank.nodes.items()},
-        "edges": {k: gather(v) for k, v in bank.edges.items()},
-        "node_mask": {k: v[idx] for k, v in bank.node_mask.items()},
-        "edge_mask": {k: v[idx] for k, v in bank.edge_mask.items()},
-        "targets": {k: gather(v) for k, v in bank.targets.items()},
-    }
-    t = np.arange(T)[:, None]
-    valid = t < lengths[None, :]
-    batch["time_mask"] = valid
-    # the authors' softmax_decay_loss: step t of a T-step sequence weighs exp(-(T - 1 - t)), the last step 1
-    batch["step_weight"] = torch.as_tensor(np.where(valid, np.exp(-(lengths[None, :] - 1 - t).clip(min=0)), 0.0), dtype=torch.float32)
+            steps = np.concatenate([[0], np.arange(a, e)])
+        seqs.append(STSequence(
+            {k: v[i, steps] for k, v in bank.nodes.items()},
+            {k: v[i, steps] for k, v in bank.edges.items()},
+            {k: v[i] for k, v in bank.node_mask.items()},
+            {k: v[i] for k, v in bank.edge_mask.items()},
+            {k: v[i, steps] for k, v in bank.targets.items()},
+        ))
+    batch = batch_sequences(seqs)
+    batch["step_weight"] = decay_weights(batch["time_mask"])
     return batch
+
+
+def decay_weights(time_mask: np.ndarray) -> Any:
+    """The step weights of the authors' ``softmax_decay_loss`` from a batch's ``time_mask`` (T, B): step t of an
+    L-step sequence weighs exp(-(L - 1 - t)), its last step 1, padded steps 0. A (T, B) float32 tensor."""
+    import torch
+
+    valid = np.asarray(time_mask, dtype=bool)
+    lengths = valid.sum(axis=0)
+    t = np.arange(valid.shape[0])[:, None]
+    return torch.as_tensor(np.where(valid, np.exp(-(lengths[None, :] - 1 - t).clip(min=0)), 0.0), dtype=torch.float32)
 
 
 def decay_loss(label_type: str = "driver") -> Callable:

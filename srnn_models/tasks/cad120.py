@@ -36,7 +36,7 @@ import torch
 from torch import nn
 
 from srnn_envs.activity.env import make_env, select_fold
-from srnn_envs.activity.graph import NEXT_SUFFIX, activity_graph, pad_batch
+from srnn_envs.activity.graph import NEXT_SUFFIX, activity_graph
 from srnn_envs.activity.loader import AFFORDANCES, SUB_ACTIVITIES, CAD120Data, CAD120FormatError, load_cad120, resolve_root
 from srnn_envs.activity.metrics import (
     ANTICIPATION_LAST_SEGMENT,
@@ -46,7 +46,7 @@ from srnn_envs.activity.metrics import (
     plot_confusion,
 )
 from srnn_envs.activity.synthetic import generate_videos
-from srnn_envs.stgraph import STGraph, STSequence, obs_key
+from srnn_envs.stgraph import STGraph, STSequence, batch_sequences, obs_key
 from srnn_models.evaluation import EvaluateCommand, Evaluation, Resolved, add_folds_argument, add_training_arguments
 from srnn_models.evaluation import folds_of, run_protocol, stderr_log
 from srnn_models.predictor import ModelPredictor, Predictor, rollout_sequences
@@ -139,7 +139,7 @@ def train_model(
 
     def sample(rng: np.random.Generator, noise: float):
         idx = rng.choice(len(train_seqs), size=bs, replace=False)
-        return pad_batch([train_seqs[i] for i in idx])
+        return batch_sequences([train_seqs[i] for i in idx])
 
     loss = multitask_loss(graph) if name == "multitask" else masked_loss(graph)
     extra = {"task": "cad120", "model": name, "mode": mode, "size": size, "max_objects": max_objects}
@@ -162,7 +162,7 @@ def predict(model: StructuralRNN, mode: str, seqs: Sequence[STSequence], graph: 
     trues: dict[str, dict[str, list]] = {}
     for a in range(0, len(seqs), batch_size):
         chunk = list(seqs[a : a + batch_size])
-        b = pad_batch(chunk)
+        b = batch_sequences(chunk)
         tm = np.asarray(b["time_mask"])
         outputs, _ = model(to_batch({k: v for k, v in b.items() if k != "time_mask" and k != "targets"}))
         if mode == "multitask":

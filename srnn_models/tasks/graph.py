@@ -52,10 +52,10 @@ from srnn_envs.stgraph import STGraph, STGraphError, obs_key, stack_sequences
 
 from .. import registry
 from ..baselines import FrameRNN, FrameRNNConfig, model_from_spec, model_spec
-from ..evaluation import EvaluateCommand, Evaluation, Resolved
+from ..evaluation import EvaluateCommand, Evaluation, Resolved, obtain
 from ..predictor import ModelPredictor, Predictor
 from ..registry import FitContext, PredictorEntry
-from ..sizes import SIZES, frame_layers, srnn_config
+from ..sizes import SIZES, srnn_config
 from ..srnn import StructuralRNN
 from ..train import TrainConfig, Trainer, load_checkpoint
 
@@ -216,7 +216,7 @@ def build_model(name: str, graph: STGraph, size: str = "small", residual: bool =
     if name in ("srnn", "srnn-noedge"):
         return StructuralRNN.from_stgraph(graph, srnn_config(TASK, size, use_edge_rnns=(name == "srnn"), residual=residual))
     if name == "rgru":
-        return FrameRNN(regression_graph(graph), FrameRNNConfig(layers=frame_layers("rgru", size), residual=residual, kind="rgru"))
+        return FrameRNN(regression_graph(graph), FrameRNNConfig.rgru(size, residual=residual))
     raise GraphCLIError(f"unknown model {name!r}; choose from {list(TRAINABLE)}")
 
 
@@ -503,20 +503,17 @@ def evaluate(data: GraphData, resolved: Resolved, seed_frames: int, horizon: int
                                                                        seed_frames=seed_frames, horizon=horizon, **kw),
         **fit,
     )
-    results = []
+    results, seconds = [], {}
     for request, entry in resolved:
         t0 = time.perf_counter()
-        if request.checkpoint is not None:
-            predictor = entry.loader()(ctx, request.checkpoint)
-        else:
-            predictor = entry.builder()(ctx)
-        metrics = _play(data, "test", predictor, seed_frames, horizon)
-        results.append({"predictor": request.label, "metrics": metrics, "seconds": round(time.perf_counter() - t0, 2)})
+        predictor = obtain(request, entry, ctx)
+        results.append({"predictor": request.label, "metrics": _play(data, "test", predictor, seed_frames, horizon)})
+        seconds[request.label] = round(time.perf_counter() - t0, 2)
     windows = results[0]["metrics"]["windows"] if results else 0
     table = (f"graph evaluate: {data.root}, test split ({len(data.splits['test'])} sequences, {windows} windows of "
              f"{seed_frames} seed + {horizon} forecast frames)\n" + format_table(results))
     extra = {"data": str(data.root), "split": "test", "seed_frames": seed_frames, "horizon": horizon,
-             "split_source": data.split_source}
+             "split_source": data.split_source, "seconds": seconds}
     return Evaluation(TASK, results, table, extra)
 
 

@@ -83,24 +83,37 @@ def generate(out: str, episodes: int, scenario: str, vehicles: int, horizon: flo
 
 
 # ------------------------------------------------------------------------------------------ S-RNN on the highway st-graph
-def episodes_batch(eps: list, graph: Any) -> dict[str, dict[str, Any]]:
-    """Equal-length episodes -> the house data shape (numpy): nodes / edges (T, B, N, F), masks (B, N).
+def episode_sequences(eps: list, graph: Any) -> list:
+    """Episodes -> :class:`~srnn_envs.stgraph.STSequence` s of the highway st-graph: nodes / edges (T, N, F) from the
+    frames, ``targets["ego"]`` (T, 1) the episode's maneuver label at every step.
 
     A vehicle slot's mask is "present at some step": absent steps already carry zero features and zero edges, and
     the ego's prediction does not read the vehicles' nodeRNN outputs, so for the ego this equals the env's
     per-step masks (what streaming ``StructuralRNN.step`` sees)."""
     import numpy as np
 
-    from srnn_envs.stgraph import obs_key
+    from srnn_envs.stgraph import STSequence, obs_key
 
-    out: dict[str, dict[str, Any]] = {"nodes": {}, "edges": {}, "node_mask": {}, "edge_mask": {}}
-    for part, names in (("node", graph.node_type_names), ("edge", [e.name for e in graph.edge_types])):
-        for n in names:
-            x = np.stack([np.stack([f[obs_key(part, n)] for f in ep.frames]) for ep in eps], axis=1)  # [T, B, N, F]
-            m = np.stack([np.stack([f[obs_key(part + "_mask", n)] for f in ep.frames]).any(axis=0) for ep in eps])
-            out[part + "s"][n] = x
-            out[part + "_mask"][n] = m
-    return out
+    def part(ep: Any, kind: str, names: list) -> tuple[dict, dict]:
+        x = {n: np.stack([f[obs_key(kind, n)] for f in ep.frames]) for n in names}  # [T, N, F]
+        m = {n: np.stack([f[obs_key(kind + "_mask", n)] for f in ep.frames]).any(axis=0) for n in names}
+        return x, m
+
+    seqs = []
+    for ep in eps:
+        nodes, node_mask = part(ep, "node", list(graph.node_type_names))
+        edges, edge_mask = part(ep, "edge", [e.name for e in graph.edge_types])
+        label = np.full((len(ep.frames), 1), ep.label, dtype=np.int64)
+        seqs.append(STSequence(nodes, edges, node_mask, edge_mask, {"ego": label}))
+    return seqs
+
+
+def episodes_batch(eps: list, graph: Any) -> dict[str, Any]:
+    """Equal-length episodes -> the house batch layout (:func:`srnn_envs.stgraph.batch_sequences`, numpy): nodes /
+    edges (T, B, N, F), masks (B, N), ``targets["ego"]`` (T, B, 1), an all-true ``time_mask``."""
+    from srnn_envs.stgraph import batch_sequences
+
+    return batch_sequences(episode_sequences(eps, graph), pad=False)
 
 
 class GraphSRNN:
@@ -134,26 +147,22 @@ def train_graph_srnn(fit: list, val: list, graph: Any, iterations: int, size: st
     import numpy as np
     import torch
 
+    from srnn_envs.stgraph import batch_sequences
+
     from ..sizes import srnn_config
     from ..srnn import StructuralRNN
     from ..train import TrainConfig, Trainer
-    from .brain4cars import decay_loss
+    from .brain4cars import decay_loss, decay_weights
 
     torch.manual_seed(seed)
     model = StructuralRNN.from_stgraph(graph, srnn_config("highway", size))
-    data = episodes_batch(fit, graph)
-    labels = np.array([ep.label for ep in fit], dtype=np.int64)
-    T = next(iter(data["nodes"].values())).shape[0]
-    weight = np.exp(-np.arange(T - 1, -1, -1, dtype=np.float32))[:, None]  # [T, 1]
+    seqs = episode_sequences(fit, graph)
     n = len(fit)
     batch_size = min(32, n)
 
     def sample(rng: np.random.Generator, noise: float) -> dict[str, Any]:
-        idx = rng.choice(n, size=batch_size, replace=False)
-        batch = {part: {k: (v[:, idx] if part in ("nodes", "edges") else v[idx]) for k, v in d.items()}
-                 for part, d in data.items()}
-        batch["targets"] = {"ego": np.broadcast_to(labels[idx][None, :, None], (T, batch_size, 1)).copy()}
-        batch["step_weight"] = torch.as_tensor(np.broadcast_to(weight, (T, batch_size)).copy())
+        batch = batch_sequences([seqs[i] for i in rng.choice(n, size=batch_size, replace=False)], pad=False)
+        batch["step_weight"] = decay_weights(batch["time_mask"])
         return batch
 
     best = {"val": float("inf"), "state": copy.deepcopy(model.state_dict())}
