@@ -30,10 +30,11 @@ def field_docs(cls: type) -> dict[str, str]:
 
 def parse_dataclass_args(
     cls: Callable[..., T], description: str, argv: list[str] | None = None,
-    choices: dict[str, list[Any]] | None = None,
+    choices: dict[str, list[Any]] | None = None, positive: tuple[str, ...] = (),
 ) -> tuple[T, argparse.ArgumentParser]:
-    """Parse ``argv`` into ``cls`` (flags ``--field-name``; booleans get ``--x/--no-x``). Returns the parsed instance
-    and the parser (for ``parser.error`` on values the caller validates)."""
+    """Parse ``argv`` into ``cls`` (flags ``--field-name``; booleans get ``--x/--no-x``). The fields named in
+    ``positive`` must be >= 1 (a usage error otherwise). Returns the parsed instance and the parser (for
+    ``parser.error`` on values the caller validates)."""
     p = argparse.ArgumentParser(description=description)
     docs = field_docs(cls)  # type: ignore[arg-type]
     for f in fields(cls):  # type: ignore[arg-type]
@@ -46,4 +47,8 @@ def parse_dataclass_args(
         else:
             p.add_argument(flag, dest=f.name, type=type(f.default), default=f.default, help=help_text,
                            choices=(choices or {}).get(f.name))
-    return cls(**vars(p.parse_args(argv))), p
+    args = p.parse_args(argv)
+    for name in positive:
+        if getattr(args, name) < 1:
+            p.error(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
+    return cls(**vars(args)), p

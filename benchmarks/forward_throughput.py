@@ -6,7 +6,7 @@ real statistics). Both implementations share one set of parameters:
 
 * ``vectorised``: :class:`srnn_models.srnn.StructuralRNN` itself: every edgeRNN runs once over all (sample, node)
   pairs of all node types it feeds, every nodeRNN once over all nodes of its type, incident-edge sums by an
-  incidence-matrix product;
+  index-based scatter-add over the graph's edge plan (``srnn_envs.stgraph.EdgePlan``, no dense incidence matrix);
 * ``per-node``: ``tests/srnn_reference.py:per_node_forward``, the loop the original code ran: for each node and
   each edge type wired into it, the incident edges are summed one by one and the edgeRNN runs on that node alone,
   then the nodeRNN on that node alone.
@@ -43,14 +43,8 @@ from srnn_reference import per_node_forward, random_batch  # noqa: E402
 from _args import parse_dataclass_args  # noqa: E402
 
 from srnn_envs.stgraph import STGraph  # noqa: E402
-from srnn_models.srnn import SRNNConfig, StructuralRNN  # noqa: E402
-
-SIZES = {
-    # FC(256)-FC(256)-LSTM(512) edgeRNNs; LSTM(512)-FC(256)-FC(100)-FC(out) nodeRNNs with skip connections
-    "paper": SRNNConfig.paper_motion(),
-    # the same shape at a quarter of the widths, for a quick run
-    "small": SRNNConfig(edge_layers=("fc:64", "fc:64", "lstm:128"), node_layers=("lstm:128", "fc:64", "fc:25"), skip=True),
-}
+from srnn_models.sizes import SIZES, srnn_config  # noqa: E402
+from srnn_models.srnn import StructuralRNN  # noqa: E402
 
 
 @dataclass
@@ -58,7 +52,7 @@ class Args:
     graph: str = str(REPO / "examples" / "graphs" / "h36m.json")
     """the st-graph file (default: the motion graph)"""
     size: str = "paper"
-    """layer sizes: paper (the paper's motion S-RNN) or small (quarter widths)"""
+    """layer sizes: the motion rows of srnn_models/sizes.py (paper: the paper's motion S-RNN; small; tiny)"""
     batch: int = 100
     """sequences per batch"""
     steps: int = 100
@@ -72,10 +66,8 @@ class Args:
 
 
 def parse_args(argv: list[str] | None = None) -> Args:
-    args, p = parse_dataclass_args(Args, __doc__.splitlines()[0], argv, choices={"size": sorted(SIZES)})
-    for name in ("batch", "steps", "repeats", "threads"):
-        if getattr(args, name) < 1:
-            p.error(f"--{name} must be >= 1, got {getattr(args, name)}")
+    args, _ = parse_dataclass_args(Args, __doc__.splitlines()[0], argv, choices={"size": list(SIZES)},
+                                   positive=("batch", "steps", "repeats", "threads"))
     return args
 
 
@@ -99,7 +91,7 @@ def main(argv: list[str] | None = None) -> int:
     torch.set_num_threads(args.threads)
     torch.manual_seed(args.seed)
     graph = STGraph.from_json(args.graph)
-    model = StructuralRNN.from_stgraph(graph, SIZES[args.size])
+    model = StructuralRNN.from_stgraph(graph, srnn_config("mocap", args.size))
     rng = np.random.default_rng(args.seed)
     batch = random_batch(graph, args.steps, args.batch, rng)
     warm = random_batch(graph, 2, args.batch, rng)

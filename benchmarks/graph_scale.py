@@ -73,10 +73,8 @@ class Args:
 
 
 def parse_args(argv: list[str] | None = None) -> Args:
-    args, p = parse_dataclass_args(Args, __doc__.splitlines()[0], argv, choices={"size": list(SIZES)})
-    for name in ("band", "batch", "steps", "repeats", "threads"):
-        if getattr(args, name) < 1:
-            p.error(f"--{name} must be >= 1, got {getattr(args, name)}")
+    args, p = parse_dataclass_args(Args, __doc__.splitlines()[0], argv, choices={"size": list(SIZES)},
+                                   positive=("band", "batch", "steps", "repeats", "threads"))
     try:
         counts = [int(x) for x in args.nodes.split(",")]
     except ValueError:

@@ -13,7 +13,7 @@ import argparse
 import numpy as np
 import torch
 
-from srnn_envs.stgraph import NodeType, STGraph, STSequence, stack_sequences
+from srnn_envs.stgraph import NodeType, STGraph, STSequence, batch_sequences
 
 from .architecture import Architecture
 from .sizes import srnn_config
@@ -76,10 +76,10 @@ def main(argv: list[str] | None = None) -> int:
         for e in graph.edge_types_of(t):
             print(f"incidence s[{e} -> {t}] = {graph.incidence(e, t).tolist()}")
     rng = np.random.default_rng(args.seed)
-    val = stack_sequences(synthetic_sequences(graph, 64, 20, rng))
+    val = batch_sequences(synthetic_sequences(graph, 64, 20, rng), pad=False)
 
     def sample(r: np.random.Generator, noise: float):
-        return stack_sequences(synthetic_sequences(graph, 32, 20, r))
+        return batch_sequences(synthetic_sequences(graph, 32, 20, r), pad=False)
 
     def accuracy(m: torch.nn.Module) -> dict[str, float]:
         from .srnn import to_batch

@@ -5,9 +5,11 @@ The recipe follows the S-RNN paper's supplementary material: SGD with momentum, 
 plateau or at given iterations, the gradient clipped element-wise and in L2 norm, truncated back-propagation
 through time, and a Gaussian noise curriculum on the inputs. Everything is in :class:`TrainConfig`.
 
-Data comes from ``sample_batch(rng, noise_std)``: it returns a batch in the house data shape (numpy or torch,
-time-major; see :func:`srnn_envs.stgraph.stack_sequences`) with ``targets`` and, optionally, ``time_mask`` (T, B)
-marking the valid steps of padded sequences. Classification targets below 0 are ignored.
+Data comes from ``sample_batch(rng, noise_std)``: it returns a batch in the house batch layout, numpy or torch,
+time-major, as :func:`srnn_envs.stgraph.batch_sequences` builds it (the layout is documented there): ``nodes`` /
+``edges`` (T, B, N, F), ``node_mask`` / ``edge_mask`` (B, N), ``targets`` and, optionally, ``time_mask`` (T, B)
+marking the valid steps of padded sequences. Classification targets below 0 are ignored. Other top-level entries
+(e.g. Brain4Cars' ``step_weight``) reach the loss function as they are.
 
 Data parallel: started under ``torchrun --nproc_per_node=N``, every process builds the same model, parameters are
 broadcast from rank 0, each rank samples its own batches (seed + rank) and gradients are averaged with an
@@ -32,7 +34,9 @@ from srnn_envs.stgraph import STGraph
 
 from .srnn import to_batch
 
-__all__ = ["TrainConfig", "Trainer", "masked_loss", "PAPER_NOISE_SCHEDULE", "atomic_save", "load_checkpoint"]
+__all__ = [
+    "TrainConfig", "Trainer", "masked_loss", "PAPER_NOISE_SCHEDULE", "atomic_save", "checkpoint_file", "load_checkpoint",
+]
 
 #: the paper's Gaussian noise curriculum for motion: (iteration, std) -- std applies from that iteration on
 PAPER_NOISE_SCHEDULE: tuple[tuple[int, float], ...] = (
@@ -196,8 +200,16 @@ def atomic_save(obj: Any, path: str | os.PathLike) -> None:
     os.replace(tmp, path)
 
 
-def load_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
+def checkpoint_file(path: str | os.PathLike) -> Path:
+    """The checkpoint a user names: ``path`` itself, or ``path/checkpoint.pt`` when it is a run folder (the
+    ``--out`` of ``srnn train``)."""
     path = Path(path)
+    return path / "checkpoint.pt" if path.is_dir() else path
+
+
+def load_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
+    """The checkpoint dictionary of a file or a run folder (:func:`checkpoint_file`), on the CPU."""
+    path = checkpoint_file(path)
     if not path.exists():
         raise FileNotFoundError(f"{path}: no such checkpoint")
     try:

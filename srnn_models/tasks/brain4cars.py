@@ -201,11 +201,9 @@ def load_srnn(name: str, ctx: FitContext, checkpoint: str):
     from srnn_envs.stgraph import STGraph
 
     from ..srnn import SRNNConfig, StructuralRNN
-    from ..train import load_checkpoint
+    from ..train import checkpoint_file, load_checkpoint
 
-    path = Path(checkpoint)
-    if path.is_dir():
-        path = path / "checkpoint.pt"
+    path = checkpoint_file(checkpoint)
     ck = load_checkpoint(path)
     if ck.get("predictor") != name or not ck.get("model_config"):
         raise ValueError(f"{path}: holds {ck.get('predictor')!r}, not a {name!r} of `srnn train --task brain4cars`")

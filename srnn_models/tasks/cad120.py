@@ -53,7 +53,7 @@ from srnn_models.predictor import ModelPredictor, Predictor, rollout_sequences
 from srnn_models.registry import FitContext, PredictorEntry, register as register_predictor
 from srnn_models.sizes import srnn_config
 from srnn_models.srnn import StructuralRNN, to_batch
-from srnn_models.train import TrainConfig, Trainer, load_checkpoint, masked_loss
+from srnn_models.train import TrainConfig, Trainer, checkpoint_file, load_checkpoint, masked_loss
 
 __all__ = [
     "MODELS",
@@ -276,9 +276,7 @@ def fit_predictor(name: str, ctx: FitContext) -> LabelPredictor:
 
 def load_predictor(name: str, ctx: FitContext, checkpoint: str) -> LabelPredictor:
     """A model of ``srnn train --task cad120`` (a checkpoint file or its run folder), for its own task."""
-    path = Path(checkpoint)
-    if path.is_dir():
-        path = path / "checkpoint.pt"
+    path = checkpoint_file(checkpoint)
     ck = load_checkpoint(path)
     extra = ck.get("extra") or {}
     if extra.get("task") != "cad120" or "mode" not in extra:

@@ -48,7 +48,7 @@ from srnn_envs.graph.env import DEFAULT_HORIZON, DEFAULT_SEED_FRAMES, GraphSeque
 from srnn_envs.graph.graph import classification_types, regression_types
 from srnn_envs.graph.metrics import format_table, score_rollout
 from srnn_envs.graph.protocol import play_windows, protocol_windows
-from srnn_envs.stgraph import STGraph, STGraphError, obs_key, stack_sequences
+from srnn_envs.stgraph import STGraph, STGraphError, batch_sequences, obs_key
 
 from .. import registry
 from ..baselines import FrameRNN, FrameRNNConfig, model_from_spec, model_spec
@@ -57,7 +57,7 @@ from ..predictor import ModelPredictor, Predictor
 from ..registry import FitContext, PredictorEntry
 from ..sizes import SIZES, srnn_config
 from ..srnn import StructuralRNN
-from ..train import TrainConfig, Trainer, load_checkpoint
+from ..train import TrainConfig, Trainer, checkpoint_file, load_checkpoint
 
 __all__ = ["TRAINABLE", "Normalizer", "GraphModelPredictor", "LastValuePredictor", "build_model", "train_predictor",
            "load_predictor", "evaluate", "register"]
@@ -241,7 +241,7 @@ class WindowSampler:
             s = self.sequences[i]
             start = int(rng.integers(s.length - self.steps + 1))
             windows.append(s.slice(start, start + self.steps))
-        return self.norm.batch(stack_sequences(windows), self.regression)
+        return self.norm.batch(batch_sequences(windows, pad=False), self.regression)
 
 
 def _play(data: GraphData, split: str, predictor: Predictor, seed_frames: int, horizon: int) -> dict[str, Any]:
@@ -305,9 +305,7 @@ def train_predictor(
 def load_predictor(name: str, checkpoint: str | os.PathLike, data: GraphData) -> GraphModelPredictor:
     """The trained ``name`` from a checkpoint of ``srnn train --task graph`` (a file, or a run folder holding
     checkpoint.pt); its st-graph must be ``data``'s."""
-    path = Path(checkpoint)
-    if path.is_dir():
-        path = path / "checkpoint.pt"
+    path = checkpoint_file(checkpoint)
     ck = load_checkpoint(path)
     extra = ck.get("extra") or {}
     if extra.get("task") != TASK or "spec" not in extra or "norm" not in extra:

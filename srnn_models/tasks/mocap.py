@@ -423,13 +423,12 @@ def load_predictor(name: str, checkpoint: str | None, args: argparse.Namespace, 
     from srnn_envs.mocap.data import NormStats, mocap_graph
 
     from ..baselines import build_model, model_from_spec
-    from ..train import load_checkpoint
+    from ..train import checkpoint_file, load_checkpoint
 
     if checkpoint is None:
         stats = _training_stats(args, cache)
         return build_model(name, mocap_graph(stats)).eval(), stats, {}
-    if Path(checkpoint).is_dir():
-        checkpoint = str(Path(checkpoint) / "checkpoint.pt")
+    checkpoint = str(checkpoint_file(checkpoint))
     ck = load_checkpoint(checkpoint)
     extra = ck.get("extra") or {}
     if extra.get("task") != "mocap" or "spec" not in extra or "stats" not in extra:
