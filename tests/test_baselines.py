@@ -110,6 +110,30 @@ def test_paper_sizes() -> None:
     assert not noedge.config.use_edge_rnns and len(noedge.edge_rnns) == 0
 
 
+def test_presets_and_defaults_read_the_one_size_table() -> None:
+    from srnn_models.sizes import FRAME_SIZES, SIZES, SRNN_SIZES, srnn_config
+    from srnn_models.srnn import SRNNConfig
+
+    for kind in ("erd", "lstm3lr", "rgru"):
+        for size in SIZES:
+            cfg = FrameRNNConfig.preset(kind, size)
+            assert cfg.layers == FRAME_SIZES[kind][size] and cfg.kind == kind and cfg.residual == (kind == "rgru")
+            assert build_model(kind, GRAPH, size=size).config == cfg
+        assert getattr(FrameRNNConfig, kind)() == FrameRNNConfig.preset(kind)
+    assert FrameRNNConfig().layers == FRAME_SIZES["lstm3lr"]["paper"]
+    for size in SIZES:
+        assert build_model("srnn", GRAPH, size=size).config == srnn_config("mocap", size)
+    assert SRNNConfig.paper_motion(residual=True) == srnn_config("mocap", "paper", residual=True)
+    assert SRNNConfig.paper_activity() == srnn_config("cad120", "paper")
+    assert SRNNConfig.paper_driving() == srnn_config("brain4cars", "paper")
+    assert SRNNConfig.tiny(use_edge_rnns=False) == srnn_config("graph", "tiny", use_edge_rnns=False)
+    default = SRNNConfig()
+    assert (default.edge_layers, default.node_layers) == (SRNN_SIZES["graph"]["paper"]["edge_layers"],
+                                                          SRNN_SIZES["graph"]["paper"]["node_layers"])
+    with pytest.raises(ValueError, match="unknown size 'huge'"):
+        build_model("erd", GRAPH, size="huge")
+
+
 def test_residual_output_adds_the_input() -> None:
     torch.manual_seed(0)
     model = FrameRNN(GRAPH, FrameRNNConfig(layers=("gru:8",), residual=True))
