@@ -8,8 +8,9 @@ through time, and a Gaussian noise curriculum on the inputs. Everything is in :c
 Data comes from ``sample_batch(rng, noise_std)``: it returns a batch in the house batch layout, numpy or torch,
 time-major, as :func:`srnn_envs.stgraph.batch_sequences` builds it (the layout is documented there): ``nodes`` /
 ``edges`` (T, B, N, F), ``node_mask`` / ``edge_mask`` (B, N), ``targets`` and, optionally, ``time_mask`` (T, B)
-marking the valid steps of padded sequences. Classification targets below 0 are ignored. Other top-level entries
-(e.g. Brain4Cars' ``step_weight``) reach the loss function as they are.
+marking the valid steps of padded sequences. Classification targets below 0 are ignored. The other (T, B) entries
+named in :data:`TIME_MAJOR_PARTS` (Brain4Cars' ``step_weight``) are cut with each truncated-BPTT window like the
+features; any other top-level entry reaches the loss function as it is.
 
 Data parallel: started under ``torchrun --nproc_per_node=N``, every process builds the same model, parameters are
 broadcast from rank 0, each rank samples its own batches (seed + rank) and gradients are averaged with an
@@ -165,12 +166,16 @@ def masked_loss(graph: STGraph) -> LossFn:
     return loss_fn
 
 
+#: batch parts that are plain (T, B) arrays rather than per-type dicts: cut with the BPTT window like the features
+TIME_MAJOR_PARTS = ("time_mask", "step_weight")
+
+
 def _time_slice(batch: Mapping[str, Any], a: int, b: int) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for part, d in batch.items():
         if part in ("node_mask", "edge_mask"):
             out[part] = d
-        elif part == "time_mask":
+        elif part in TIME_MAJOR_PARTS:
             out[part] = d[a:b]
         elif isinstance(d, Mapping):
             out[part] = {k: v[a:b] for k, v in d.items()}
