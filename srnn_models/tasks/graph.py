@@ -48,16 +48,16 @@ from srnn_envs.graph.env import DEFAULT_HORIZON, DEFAULT_SEED_FRAMES, GraphSeque
 from srnn_envs.graph.graph import classification_types, regression_types
 from srnn_envs.graph.metrics import format_table, score_rollout
 from srnn_envs.graph.protocol import play_windows, protocol_windows
-from srnn_envs.stgraph import STGraph, STGraphError, obs_key, stack_sequences
+from srnn_envs.stgraph import STGraph, STGraphError, batch_sequences, obs_key
 
 from .. import registry
 from ..baselines import FrameRNN, FrameRNNConfig, model_from_spec, model_spec
-from ..evaluation import EvaluateCommand, Evaluation, Resolved
+from ..evaluation import EvaluateCommand, Evaluation, Resolved, obtain
 from ..predictor import ModelPredictor, Predictor
 from ..registry import FitContext, PredictorEntry
-from ..sizes import SIZES, frame_layers, srnn_config
+from ..sizes import SIZES, srnn_config
 from ..srnn import StructuralRNN
-from ..train import TrainConfig, Trainer, load_checkpoint
+from ..train import TrainConfig, Trainer, checkpoint_file, load_checkpoint
 
 __all__ = ["TRAINABLE", "Normalizer", "GraphModelPredictor", "LastValuePredictor", "build_model", "train_predictor",
            "load_predictor", "evaluate", "register"]
@@ -216,7 +216,7 @@ def build_model(name: str, graph: STGraph, size: str = "small", residual: bool =
     if name in ("srnn", "srnn-noedge"):
         return StructuralRNN.from_stgraph(graph, srnn_config(TASK, size, use_edge_rnns=(name == "srnn"), residual=residual))
     if name == "rgru":
-        return FrameRNN(regression_graph(graph), FrameRNNConfig(layers=frame_layers("rgru", size), residual=residual, kind="rgru"))
+        return FrameRNN(regression_graph(graph), FrameRNNConfig.rgru(size, residual=residual))
     raise GraphCLIError(f"unknown model {name!r}; choose from {list(TRAINABLE)}")
 
 
@@ -241,7 +241,7 @@ class WindowSampler:
             s = self.sequences[i]
             start = int(rng.integers(s.length - self.steps + 1))
             windows.append(s.slice(start, start + self.steps))
-        return self.norm.batch(stack_sequences(windows), self.regression)
+        return self.norm.batch(batch_sequences(windows, pad=False), self.regression)
 
 
 def _play(data: GraphData, split: str, predictor: Predictor, seed_frames: int, horizon: int) -> dict[str, Any]:
@@ -305,9 +305,7 @@ def train_predictor(
 def load_predictor(name: str, checkpoint: str | os.PathLike, data: GraphData) -> GraphModelPredictor:
     """The trained ``name`` from a checkpoint of ``srnn train --task graph`` (a file, or a run folder holding
     checkpoint.pt); its st-graph must be ``data``'s."""
-    path = Path(checkpoint)
-    if path.is_dir():
-        path = path / "checkpoint.pt"
+    path = checkpoint_file(checkpoint)
     ck = load_checkpoint(path)
     extra = ck.get("extra") or {}
     if extra.get("task") != TASK or "spec" not in extra or "norm" not in extra:
@@ -503,20 +501,17 @@ def evaluate(data: GraphData, resolved: Resolved, seed_frames: int, horizon: int
                                                                        seed_frames=seed_frames, horizon=horizon, **kw),
         **fit,
     )
-    results = []
+    results, seconds = [], {}
     for request, entry in resolved:
         t0 = time.perf_counter()
-        if request.checkpoint is not None:
-            predictor = entry.loader()(ctx, request.checkpoint)
-        else:
-            predictor = entry.builder()(ctx)
-        metrics = _play(data, "test", predictor, seed_frames, horizon)
-        results.append({"predictor": request.label, "metrics": metrics, "seconds": round(time.perf_counter() - t0, 2)})
+        predictor = obtain(request, entry, ctx)
+        results.append({"predictor": request.label, "metrics": _play(data, "test", predictor, seed_frames, horizon)})
+        seconds[request.label] = round(time.perf_counter() - t0, 2)
     windows = results[0]["metrics"]["windows"] if results else 0
     table = (f"graph evaluate: {data.root}, test split ({len(data.splits['test'])} sequences, {windows} windows of "
              f"{seed_frames} seed + {horizon} forecast frames)\n" + format_table(results))
     extra = {"data": str(data.root), "split": "test", "seed_frames": seed_frames, "horizon": horizon,
-             "split_source": data.split_source}
+             "split_source": data.split_source, "seconds": seconds}
     return Evaluation(TASK, results, table, extra)
 
 
