@@ -464,8 +464,7 @@ def _add_data_check(p: argparse.ArgumentParser) -> None:
 
 
 def _run_data_check(args: argparse.Namespace) -> int:
-    from srnn_envs.driving.data import ManeuverDataError, released_split
-    from srnn_envs.driving.data import load_source
+    from srnn_envs.driving.data import ManeuverDataError, load_source, released_split, resolve_root
 
     try:
         ds = load_source(args.data_root, {"sequences": args.synthetic_sequences})
@@ -484,7 +483,7 @@ def _run_data_check(args: argparse.Namespace) -> int:
         print(f"  {name:14s} [{lo:9.4f}, {hi:9.4f}]")
     out = {k: v for k, v in s.items() if k != "class_counts"}
     out["steps"] = {**s["steps"], "histogram": {str(k): v for k, v in s["steps"]["histogram"].items()}}
-    root = Path(args.data_root) if args.data_root else None
+    root = resolve_root(args.data_root)  # the folder load_source read (argument or $SRNN_BRAIN4CARS_ROOT)
     if root is not None and (root / "rnn_splits").is_dir():
         try:
             rs = released_split(ds, root).summary()
