@@ -1,7 +1,7 @@
 """Forward+backward throughput: the vectorised StructuralRNN against a per-node loop, on the motion st-graph.
 
 The graph is ``examples/graphs/h36m.json`` (5 nodes, 3 node types, 7 edge types, the feature sizes of the 54-dim
-normalised Human3.6M data; ``tests/test_examples.py`` checks it equals ``srnn_envs.mocap.data.mocap_graph`` of the
+normalised Human3.6M data; ``tests/test_examples.py`` checks it equals ``srnn_envs.mocap.graph.mocap_graph`` of the
 real statistics). Both implementations share one set of parameters:
 
 * ``vectorised``: :class:`srnn_models.srnn.StructuralRNN` itself: every edgeRNN runs once over all (sample, node)

@@ -262,6 +262,8 @@ for _e in (
 def collect_probabilities(env: Any, predictor: Any) -> tuple[list[np.ndarray], np.ndarray]:
     """Play every sequence of ``env`` (in order) with ``predictor``; per-step probabilities (T_k, C) (each action
     normalised to sum 1; an all-zero action counts as uniform) and the sequences' labels."""
+    from srnn_envs.driving.metrics import normalize_probabilities
+
     from ..predictor import rollout_sequences
 
     probs, labels = [], []
@@ -269,8 +271,7 @@ def collect_probabilities(env: Any, predictor: Any) -> tuple[list[np.ndarray], n
         rows = []
         for action in ep.actions:
             a = np.asarray(action, dtype=np.float64)
-            s = a.sum()
-            rows.append(a / s if s > 0 else np.full_like(a, 1.0 / len(a)))
+            rows.append(normalize_probabilities(a))
         probs.append(np.array(rows))
         labels.append(int(ep.reset_info["label"]))
     return probs, np.array(labels, dtype=np.int64)
@@ -300,7 +301,8 @@ def run_cross_validation(
     """The whole protocol (every setting, then every fold of ``split``; ``folds`` picks fold indices) through
     :func:`~srnn_models.evaluation.run_protocol`; ``predictors`` are registry names (of ``task``) or requests.
     Returns per (predictor label, setting) fold scores, summaries and sweep curves."""
-    from srnn_envs.driving.env import load_source, make_env
+    from srnn_envs.driving.data import load_source
+    from srnn_envs.driving.env import make_env
     from srnn_envs.driving.metrics import DEFAULT_THRESHOLDS, fold_summary, threshold_sweep
 
     resolved = resolve(task, [p if isinstance(p, PredictorRequest) else PredictorRequest(p) for p in predictors])
@@ -358,7 +360,7 @@ def run_cross_validation(
 
 
 def _setting_classes(setting: str) -> tuple[str, ...]:
-    from srnn_envs.driving.env import SETTINGS
+    from srnn_envs.driving.protocol import SETTINGS
 
     return SETTINGS[setting]
 
@@ -462,8 +464,7 @@ def _add_data_check(p: argparse.ArgumentParser) -> None:
 
 
 def _run_data_check(args: argparse.Namespace) -> int:
-    from srnn_envs.driving.brain4cars import ManeuverDataError, released_split
-    from srnn_envs.driving.env import load_source
+    from srnn_envs.driving.data import ManeuverDataError, load_source, released_split, resolve_root
 
     try:
         ds = load_source(args.data_root, {"sequences": args.synthetic_sequences})
@@ -482,7 +483,7 @@ def _run_data_check(args: argparse.Namespace) -> int:
         print(f"  {name:14s} [{lo:9.4f}, {hi:9.4f}]")
     out = {k: v for k, v in s.items() if k != "class_counts"}
     out["steps"] = {**s["steps"], "histogram": {str(k): v for k, v in s["steps"]["histogram"].items()}}
-    root = Path(args.data_root) if args.data_root else None
+    root = resolve_root(args.data_root)  # the folder load_source read (argument or $SRNN_BRAIN4CARS_ROOT)
     if root is not None and (root / "rnn_splits").is_dir():
         try:
             rs = released_split(ds, root).summary()
@@ -522,8 +523,9 @@ def _add_train(p: argparse.ArgumentParser) -> None:
 def _run_train(args: argparse.Namespace) -> int:
     import torch
 
-    from srnn_envs.driving.brain4cars import ManeuverDataError
-    from srnn_envs.driving.env import load_source, make_env
+    from srnn_envs.driving.data import ManeuverDataError
+    from srnn_envs.driving.data import load_source
+    from srnn_envs.driving.env import make_env
 
     from ..registry import RegistryError, get
     from ..train import atomic_save

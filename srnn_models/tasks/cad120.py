@@ -35,9 +35,10 @@ import numpy as np
 import torch
 from torch import nn
 
-from srnn_envs.activity.env import make_env, select_fold
+from srnn_envs.activity.env import make_env
 from srnn_envs.activity.graph import NEXT_SUFFIX, activity_graph
-from srnn_envs.activity.loader import AFFORDANCES, SUB_ACTIVITIES, CAD120Data, CAD120FormatError, load_cad120, resolve_root
+from srnn_envs.activity.data import AFFORDANCES, SUB_ACTIVITIES, CAD120Data, CAD120FormatError, load_cad120, resolve_root
+from srnn_envs.activity.protocol import select_fold
 from srnn_envs.activity.metrics import (
     ANTICIPATION_LAST_SEGMENT,
     average_folds,
@@ -414,8 +415,8 @@ def _score(fold: str, ctx: FitContext, predictor: Predictor) -> dict[str, Any]:
 
 
 def _run_data_check(args: argparse.Namespace) -> int:
-    root = resolve_root(args.data_root)
     try:
+        root = resolve_root(args.data_root)  # a named folder that is missing is a CAD120FormatError too
         if root is None:
             videos = generate_videos(seed=args.synthetic_seed)
             data = CAD120Data("synthetic", videos, {}, tuple(sorted({v.subject for v in videos})))
@@ -433,7 +434,7 @@ def _run_data_check(args: argparse.Namespace) -> int:
     print("sub-activity segments: " + ", ".join(f"{k} {v}" for k, v in s["sub_activity_counts"].items()))
     print("affordance labels (object x segment): " + ", ".join(f"{k} {v}" for k, v in s["affordance_counts"].items()))
     if data.quirks:
-        print("quirks of the release met (handled, see srnn_envs.activity.loader):")
+        print("quirks of the release met (handled, see srnn_envs.activity.data):")
         for k, items in data.quirks.items():
             shown = ", ".join(items[:6]) + (", ..." if len(items) > 6 else "")
             print(f"  {k}: {len(items)}" + (f"  ({shown})" if items else ""))

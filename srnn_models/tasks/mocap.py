@@ -137,7 +137,7 @@ def _root(args: argparse.Namespace) -> Path | None:
 
 
 def _train_subjects(args: argparse.Namespace) -> list[str]:
-    from srnn_envs.mocap.data import default_train_subjects
+    from srnn_envs.mocap.protocol import default_train_subjects
 
     subjects = args.train_subjects if args.train_subjects is not None else default_train_subjects(args.subject)
     if args.subject in subjects:
@@ -149,7 +149,8 @@ def _train_subjects(args: argparse.Namespace) -> list[str]:
 
 def load_training_frames(args: argparse.Namespace, quiet: bool = False) -> tuple[dict[tuple[str, str, int], np.ndarray], dict[str, Any]]:
     """The training subjects' 50 Hz frames and a description of the source (for the checkpoint)."""
-    from srnn_envs.mocap.data import available_h36m, h36m_path, read_h36m_file, synthetic_h36m
+    from srnn_envs.mocap.data import available_h36m, h36m_path, read_h36m_file
+    from srnn_envs.mocap.synthetic import synthetic_h36m
 
     subjects = _train_subjects(args)
     root = _root(args)
@@ -181,7 +182,8 @@ def load_training_frames(args: argparse.Namespace, quiet: bool = False) -> tuple
 
 def motion_sequences(data: Mapping[Any, np.ndarray], stats, graph, odd_phase: bool) -> list[dict[str, np.ndarray]]:
     """Normalised 25 Hz motion sequences ``{type: (T, N, F)}`` float32 (even frames, and odd ones when asked)."""
-    from srnn_envs.mocap.data import downsample, split_nodes
+    from srnn_envs.mocap.data import downsample
+    from srnn_envs.mocap.graph import split_nodes
 
     out = []
     for frames in data.values():
@@ -305,7 +307,8 @@ def fit(args: argparse.Namespace) -> dict[str, Any]:
     trained model, its statistics and graph, the trainer and its history, and what the summary prints."""
     import torch
 
-    from srnn_envs.mocap.data import NormStats, mocap_graph
+    from srnn_envs.mocap.data import NormStats
+    from srnn_envs.mocap.graph import mocap_graph
 
     from ..baselines import build_model, model_spec
     from ..motion import MotionWindows, closed_loop_loss
@@ -420,7 +423,8 @@ def _training_stats(args: argparse.Namespace, cache: dict):
 def load_predictor(name: str, checkpoint: str | None, args: argparse.Namespace, cache: dict) -> tuple[Any, Any, dict]:
     """(model, NormStats, checkpoint extra) for one predictor: from its checkpoint (a file or a run folder), or
     (zero-velocity) with statistics fitted on the training subjects of the data source."""
-    from srnn_envs.mocap.data import NormStats, mocap_graph
+    from srnn_envs.mocap.data import NormStats
+    from srnn_envs.mocap.graph import mocap_graph
 
     from ..baselines import build_model, model_from_spec
     from ..train import checkpoint_file, load_checkpoint
@@ -446,7 +450,7 @@ def load_predictor(name: str, checkpoint: str | None, args: argparse.Namespace, 
 def protocol_env(args: argparse.Namespace, stats, seed_frames: int | None = None, horizon: int | None = None):
     """The native vector env of ``srnn/MocapForecast-v0`` replaying the standard test windows, one slot each
     (``seed_frames`` / ``horizon``: default ``args``')."""
-    from srnn_envs.mocap.data import SYNTHETIC
+    from srnn_envs.sources import SYNTHETIC
     from srnn_envs.mocap.env import make_vector_env
 
     kwargs = dict(
