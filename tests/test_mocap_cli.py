@@ -234,17 +234,18 @@ def test_real_layout_missing_files_need_skip_missing(tmp_path, capsys) -> None:
             "--train-subjects", "S1,S6", "--actions", "walking,eating", "--iterations", "2"]
     assert main([*base, "--out", str(tmp_path / "a")]) == 2
     err = capsys.readouterr().err
-    assert "2 training file(s) missing" in err and "S6/eating_1.txt" in err and "--skip-missing" in err
+    # the subactions are whatever files exist: a (subject, action) with no file at all is what is missing
+    assert "1 training file(s) missing" in err and "dataset/S6/eating_*.txt" in err and "--skip-missing" in err
     assert main([*base, "--skip-missing", "--out", str(tmp_path / "b")]) == 0
-    assert "training without them: S6/eating_1, S6/eating_2" in capsys.readouterr().err
+    assert "training without them: dataset/S6/eating_*.txt" in capsys.readouterr().err
     ck = torch.load(tmp_path / "b" / "checkpoint.pt", weights_only=False)
-    assert ck["extra"]["source"] == "h36m" and ck["extra"]["missing"] == [["S6", "eating", 1], ["S6", "eating", 2]]
+    assert ck["extra"]["source"] == "h36m" and ck["extra"]["missing"] == [["S6", "eating", None]]
     rc = main(["evaluate", "--task", "mocap", "--data-root", str(root), "--train-subjects", "S1", "--actions",
                "walking,eating", "--predictor", f"srnn={tmp_path / 'b' / 'checkpoint.pt'}", "--json"])
     assert rc == 0 and set(last_json(capsys.readouterr().out)["results"][0]["metrics"]["errors"]) == {"walking", "eating"}
     rc = main(["evaluate", "--task", "mocap", "--data-root", str(root), "--subject", "S11", "--predictor", "zero-velocity",
                "--train-subjects", "S1", "--actions", "walking"])
-    assert rc == 2 and "S11/walking_1.txt: no such file" in capsys.readouterr().err
+    assert rc == 2 and "S11/walking_*.txt (expected at least one subaction)" in capsys.readouterr().err
 
 
 def test_existing_checkpoint_needs_resume(tmp_path, capsys) -> None:

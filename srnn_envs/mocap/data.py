@@ -3,6 +3,10 @@
 The real data is the exp-map distribution of Human3.6M that S-RNN, ERD and Martinez et al. use:
 ``ROOT/dataset/S{n}/{action}_{subaction}.txt``, one frame per line at 50 Hz, 99 comma-separated numbers
 (columns 0-2 root translation, 3-5 root rotation, then one exp-map triplet per joint of the 32-joint skeleton).
+These facts are data: the skeleton file ``srnn_envs/mocap/skeletons/h36m.json``
+(:mod:`srnn_envs.mocap.skeleton_file`); every function here takes ``skeleton=`` (a file, a shipped name or a
+:class:`~srnn_envs.mocap.skeleton_file.Skeleton`; None is Human3.6M's) for another data set's columns, layout and
+rates.
 ``ROOT`` is the ``root`` argument or, when that is None, the environment variable ``SRNN_H36M_ROOT`` (the rule of
 :func:`srnn_envs.sources.resolve_data_root`: ``"synthetic"`` selects the synthetic source).
 
@@ -33,6 +37,7 @@ from typing import Any, Iterable, Mapping, Sequence
 import numpy as np
 
 from ..sources import DATA_ROOT_VARIABLES, SYNTHETIC, DataFormatError, read_text, resolve_data_root
+from .skeleton_file import Skeleton, load_skeleton
 
 __all__ = [
     "ENV_VAR",
@@ -47,19 +52,18 @@ __all__ = [
     "read_h36m_file",
     "load_h36m",
     "available_h36m",
+    "missing_path",
     "load_source",
     "downsample",
     "NormStats",
 ]
 
 ENV_VAR = DATA_ROOT_VARIABLES["mocap"]  # SRNN_H36M_ROOT
-N_COLUMNS = 99
-FRAME_RATE = 50  # Hz, of the files; the evaluation runs at 25 Hz after downsample()
+_H36M = load_skeleton()  # the default skeleton file: the facts below are read from it
+N_COLUMNS = _H36M.columns  # 99
+FRAME_RATE = int(_H36M.frame_rate)  # 50 Hz, of the files; the evaluation runs at 25 Hz after downsample()
 #: The 15 actions of the distribution.
-ACTIONS = (
-    "directions", "discussion", "eating", "greeting", "phoning", "posing", "purchases", "sitting",
-    "sittingdown", "smoking", "takingphoto", "waiting", "walking", "walkingdog", "walkingtogether",
-)
+ACTIONS = _H36M.actions
 
 
 class H36MFormatError(DataFormatError):
@@ -88,13 +92,18 @@ def resolve_root(root: str | os.PathLike | None) -> Path | None:
     return resolve_data_root(root, ENV_VAR, expected="a Human3.6M exp-map folder holding dataset/S*/ACTION_N.txt")
 
 
-def h36m_path(root: str | os.PathLike, subject: str | int, action: str, subaction: int) -> Path:
-    """``ROOT/dataset/S{n}/{action}_{subaction}.txt``."""
-    return Path(root) / "dataset" / subject_name(subject) / f"{action}_{int(subaction)}.txt"
+def h36m_path(
+    root: str | os.PathLike, subject: str | int, action: str, subaction: int, skeleton: Skeleton | str | None = None
+) -> Path:
+    """``ROOT/dataset/S{n}/{action}_{subaction}.txt`` (the skeleton's ``layout``)."""
+    if skeleton is None:
+        subject = subject_name(subject)
+    return load_skeleton(skeleton).path(root, subject, action, subaction)
 
 
-def read_h36m_file(path: str | os.PathLike) -> np.ndarray:
-    """Read one exp-map file: (T, 99) float64 at 50 Hz.
+def read_h36m_file(path: str | os.PathLike, columns: int | None = None) -> np.ndarray:
+    """Read one exp-map file: (T, 99) float64 at 50 Hz (``columns``: values per line, default 99, a skeleton's
+    ``columns``).
 
     Raises :class:`H36MFormatError` naming the file and line for a missing, unreadable (a directory, bytes that are
     not UTF-8 text) or empty file, a line whose column count
@@ -102,6 +111,7 @@ def read_h36m_file(path: str | os.PathLike) -> np.ndarray:
     the file are accepted (a final newline is common); nothing else is skipped.
     """
     path = Path(path)
+    N_COLUMNS = _H36M.columns if columns is None else int(columns)  # noqa: N806 (the messages below name it)
     lines = list(read_text(path, error=H36MFormatError, expected=f"{N_COLUMNS} comma-separated values per line").lines)
     while lines and not lines[-1].strip():
         lines.pop()
@@ -136,67 +146,101 @@ def load_h36m(
     root: str | os.PathLike | None,
     subjects: Iterable[str | int],
     actions: Iterable[str],
-    subactions: Iterable[int] = (1, 2),
+    subactions: Iterable[int] | None = (1, 2),
+    skeleton: Skeleton | str | None = None,
 ) -> dict[tuple[str, str, int], np.ndarray]:
     """Load real exp-map sequences: ``{(subject "S11", action, subaction): (T, 99) float64}`` at 50 Hz.
 
     ``root`` is the folder holding ``dataset/``; None reads ``$SRNN_H36M_ROOT`` (an error when neither is set: use
     :func:`load_source` for the synthetic fallback). Every requested file must exist: a missing one raises
     :class:`H36MFormatError` naming it (see :func:`available_h36m` to list what a copy holds).
+    ``subactions=None``: whatever subactions exist per (subject, action); none at all is the error.
+    ``skeleton``: the data set's layout and column count (default Human3.6M's).
     """
     path = resolve_root(root)
     if path is None:
         raise FileNotFoundError(f"no Human3.6M root: pass root= or set ${ENV_VAR} (the folder holding dataset/S*/)")
-    out: dict[tuple[str, str, int], np.ndarray] = {}
-    for s in subjects:
-        for a in actions:
-            for sub in subactions:
-                out[(subject_name(s), str(a), int(sub))] = read_h36m_file(h36m_path(path, s, a, sub))
-    return out
+    sk = load_skeleton(skeleton)
+    if subactions is None:
+        keys, missing = available_h36m(path, subjects, actions, None, skeleton)
+        if missing:
+            raise H36MFormatError(f"no file {missing_path(path, missing[0], skeleton)} (expected at least one subaction)")
+    else:
+        canon = subject_name if skeleton is None else sk.subject
+        keys = [(canon(s), str(a), int(sub)) for s in subjects for a in actions for sub in subactions]
+    return {key: read_h36m_file(h36m_path(path, *key, skeleton=skeleton), sk.columns) for key in keys}
 
 
 def available_h36m(
     root: str | os.PathLike | None,
     subjects: Iterable[str | int],
     actions: Iterable[str],
-    subactions: Iterable[int] = (1, 2),
+    subactions: Iterable[int] | None = (1, 2),
+    skeleton: Skeleton | str | None = None,
 ) -> tuple[list[tuple[str, str, int]], list[tuple[str, str, int]]]:
-    """(present, missing) keys of the requested files under the root (no file is read)."""
+    """(present, missing) keys of the requested files under the root (no file is read).
+
+    ``subactions=None``: present are the files that exist (every subaction), missing the (subject, action, None)
+    pairs with no file at all (:func:`missing_path` names them)."""
     path = resolve_root(root)
     if path is None:
         raise FileNotFoundError(f"no Human3.6M root: pass root= or set ${ENV_VAR}")
+    sk = load_skeleton(skeleton)
+    canon = subject_name if skeleton is None else sk.subject
     present, missing = [], []
     for s in subjects:
         for a in actions:
+            if subactions is None:
+                found = sk.subactions(path, canon(s), a)
+                present += [(canon(s), str(a), sub) for sub in found]
+                if not found:
+                    missing.append((canon(s), str(a), None))
+                continue
             for sub in subactions:
-                key = (subject_name(s), str(a), int(sub))
-                (present if h36m_path(path, s, a, sub).is_file() else missing).append(key)
+                key = (canon(s), str(a), int(sub))
+                (present if h36m_path(path, *key, skeleton=skeleton).is_file() else missing).append(key)
     return present, missing
+
+
+def missing_path(root: str | os.PathLike, key: tuple, skeleton: Skeleton | str | None = None) -> Path:
+    """The file of a missing key of :func:`available_h36m` (``*`` for the subaction of a (subject, action, None))."""
+    s, a, sub = key
+    if sub is not None:
+        return h36m_path(root, s, a, sub, skeleton=skeleton)
+    sk = load_skeleton(skeleton)
+    return Path(root) / sk.layout.format(subject=s, action=a, subaction="*")
 
 
 def load_source(
     data_root: str | os.PathLike | None,
     subjects: Iterable[str | int],
     actions: Iterable[str],
-    subactions: Iterable[int] = (1, 2),
+    subactions: Iterable[int] | None = (1, 2),
     seed: int = 0,
+    skeleton: Skeleton | str | None = None,
     **synthetic_kwargs: Any,
 ) -> dict[tuple[str, str, int], np.ndarray]:
     """The real loader when a root is given (argument or ``$SRNN_H36M_ROOT``), else
-    :func:`~srnn_envs.mocap.synthetic.synthetic_h36m`."""
+    :func:`~srnn_envs.mocap.synthetic.synthetic_h36m` (subactions 1 and 2 for ``subactions=None``)."""
     if resolve_root(data_root) is not None:
-        return load_h36m(data_root, subjects, actions, subactions)
+        return load_h36m(data_root, subjects, actions, subactions, skeleton)
     from .synthetic import synthetic_h36m  # here, not at the top: the synthetic source builds on this module
 
-    return synthetic_h36m(subjects, actions, seed=seed, subactions=subactions, **synthetic_kwargs)
+    return synthetic_h36m(subjects, actions, seed=seed, subactions=subactions or (1, 2), skeleton=skeleton,
+                          **synthetic_kwargs)
 
 
-def downsample(frames: np.ndarray, phase: int = 0) -> np.ndarray:
-    """Every second frame: ``phase=0`` the even frames (the 25 Hz sequence of the evaluation), ``phase=1`` the odd
-    frames (the extra training sequence of the S-RNN code). (T, D) -> (ceil((T - phase) / 2), D), a copy."""
-    if phase not in (0, 1):
-        raise ValueError(f"downsample: phase must be 0 (even frames) or 1 (odd frames), got {phase!r}")
-    return np.array(frames[phase::2], copy=True)
+def downsample(frames: np.ndarray, phase: int = 0, step: int = 2) -> np.ndarray:
+    """Every ``step``-th frame (a skeleton's ``frame_rate / target_rate``; 2 for Human3.6M): ``phase=0`` the even
+    frames (the 25 Hz sequence of the evaluation), ``phase=1`` the odd frames (the extra training sequence of the
+    S-RNN code), any phase in [0, step). (T, D) -> (ceil((T - phase) / step), D), a copy."""
+    if not isinstance(step, (int, np.integer)) or step < 1:
+        raise ValueError(f"downsample: step must be a positive integer, got {step!r}")
+    if phase not in range(step):
+        if step == 2:
+            raise ValueError(f"downsample: phase must be 0 (even frames) or 1 (odd frames), got {phase!r}")
+        raise ValueError(f"downsample: phase must be in [0, {step}), got {phase!r}")
+    return np.array(frames[phase::step], copy=True)
 
 
 # ---------------------------------------------------------------------------------------------------- normalisation

@@ -33,15 +33,12 @@ from ..core import EpisodeState, STGraphEnv, STGraphTask, concat_feature_index
 from ..stgraph import obs_key
 from ..vector import STGraphVectorEnv
 from .data import (
-    ACTIONS,
-    N_COLUMNS,
     NormStats,
     available_h36m,
     downsample,
     h36m_path,
     load_h36m,
     resolve_root,
-    subject_name,
 )
 from .graph import frames_to_sequence, mocap_graph, node_indices
 from .metrics import (
@@ -56,6 +53,7 @@ from .metrics import (
     scored_euler,
 )
 from .protocol import N_WINDOWS, default_train_subjects, protocol_windows, window_frames
+from .skeleton_file import Skeleton, load_skeleton
 from .synthetic import synthetic_h36m
 
 __all__ = [
@@ -79,9 +77,10 @@ ALL_SUBJECTS = ("S1", "S5", "S6", "S7", "S8", "S9", "S11")
 _RESET_OPTIONS = ("protocol", "window", "sequence", "start")
 
 
-def _parse_actions(actions: str | Iterable[str] | None) -> tuple[str, ...]:
+def _parse_actions(actions: str | Iterable[str] | None, skeleton: Skeleton | None = None) -> tuple[str, ...]:
+    ACTIONS = load_skeleton(skeleton).actions  # noqa: N806 (a skeleton file's actions; Human3.6M's by default)
     if actions is None:
-        return DEFAULT_ACTIONS
+        return DEFAULT_ACTIONS if set(DEFAULT_ACTIONS) <= set(ACTIONS) else ACTIONS
     if isinstance(actions, str):
         actions = actions.split(",")
     out = tuple(str(a).strip() for a in actions)
@@ -89,7 +88,7 @@ def _parse_actions(actions: str | Iterable[str] | None) -> tuple[str, ...]:
         raise ValueError("actions: give at least one action, e.g. actions=['walking']")
     for a in out:
         if a not in ACTIONS:
-            raise ValueError(f"actions: unknown action {a!r}; the Human3.6M actions are {', '.join(ACTIONS)}")
+            raise ValueError(f"actions: unknown action {a!r}; the {load_skeleton(skeleton).name} actions are {', '.join(ACTIONS)}")
     if len(set(out)) != len(out):
         raise ValueError(f"actions: {list(out)} names an action twice")
     return out
@@ -134,7 +133,7 @@ class MocapForecastTask(STGraphTask):
         self,
         actions: str | Iterable[str] | None = None,
         data_root: str | os.PathLike | None = None,
-        subject: str | int = "S5",
+        subject: str | int | None = None,
         seed_frames: int = 50,
         horizon: int = 100,
         protocol: bool = False,
@@ -143,13 +142,15 @@ class MocapForecastTask(STGraphTask):
         source_seed: int = 0,
         synthetic_frames: int = 1200,
         action_format: str = "dict",
+        skeleton: Skeleton | Mapping[str, Any] | str | os.PathLike | None = None,
     ) -> None:
-        self.actions = _parse_actions(actions)
+        self.skeleton = load_skeleton(skeleton)
+        self.actions = _parse_actions(actions, self.skeleton)
         self.seed_frames = _positive_int("seed_frames", seed_frames)
         self.horizon = _positive_int("horizon", horizon)
         if not isinstance(protocol, (bool, np.bool_)):
             raise ValueError(f"protocol must be True or False, got {protocol!r}")
-        self.subject = subject_name(subject)
+        self.subject = self.skeleton.subject(self.skeleton.test_subject if subject is None else subject)
         self.root = resolve_root(data_root)
         self.source = "synthetic" if self.root is None else str(self.root)
         self.source_seed = int(source_seed)
@@ -159,28 +160,29 @@ class MocapForecastTask(STGraphTask):
         data = self._load([self.subject], self.actions)
         L = self.seed_frames + self.horizon
         for key, raw in data.items():
-            n = downsample(raw).shape[0]
+            n = downsample(raw, step=self.skeleton.step).shape[0]
             if n < L:
                 raise ValueError(
                     f"{self._where(key)}: {n} frames at 25 Hz ({raw.shape[0]} at 50 Hz), but a window of "
                     f"seed_frames={self.seed_frames} + horizon={self.horizon} needs {L}"
                 )
         self.stats, self.stats_files = self._resolve_stats(stats, train_subjects)
-        graph = mocap_graph(self.stats)
+        graph = mocap_graph(self.stats, self.skeleton)
 
         # ---- one bank sequence per (action, subaction), 25 Hz (even frames)
         keys, seqs, gts = [], [], []
         for a in self.actions:
-            for sub in (1, 2):
+            for sub in sorted(k[2] for k in data if k[1] == a):  # whatever subactions the test subject has
                 key = (self.subject, a, sub)
-                x = downsample(data[key])
+                x = downsample(data[key], step=self.skeleton.step)
                 meta = {"subject": self.subject, "action": a, "subaction": sub, "file": self._where(key)}
                 keys.append(key)
-                seqs.append(frames_to_sequence(graph, self.stats, x, meta))
+                seqs.append(frames_to_sequence(graph, self.stats, x, meta, self.skeleton))
                 gts.append(evaluation_ground_truth(x, self.stats))
         self.sequence_keys: tuple[tuple[str, str, int], ...] = tuple(keys)
         self._frames25 = [len(g) for g in gts]
         T = max(self._frames25)
+        N_COLUMNS = self.skeleton.columns  # noqa: N806 (the skeleton's columns; 99 for Human3.6M)
         self.ground_truth = np.zeros((len(gts), T, N_COLUMNS), dtype=np.float64)
         for i, g in enumerate(gts):
             self.ground_truth[i, : g.shape[0]] = g
@@ -191,7 +193,7 @@ class MocapForecastTask(STGraphTask):
         # the action in the graph's node layout (node types in order, their nodes, their features: D values) ->
         # the raw columns it fills: pred[cols] = a * std[cols] + mean[cols], the other columns 0 * std + mean, which
         # is what stats.unnormalize computes column by column
-        idx = node_indices(self.stats)
+        idx = node_indices(self.stats, self.skeleton)
         pos = np.concatenate([idx[n] for t in graph.node_type_names for n in graph.nodes_of_type(t)])
         self._pred_cols = self.stats.dims_to_use[pos]
         self._pred_scale = self.stats.std[self._pred_cols]
@@ -212,7 +214,7 @@ class MocapForecastTask(STGraphTask):
         self._protocol_error: str | None = None
         try:
             for a in self.actions:
-                for w in protocol_windows(data, self.subject, a, self.seed_frames, self.horizon):
+                for w in protocol_windows(data, self.subject, a, self.seed_frames, self.horizon, skeleton=self.skeleton):
                     seed_sl, _ = window_frames(w.start, self.seed_frames, self.horizon)
                     seq = keys.index((self.subject, a, w.subaction))
                     self.windows.append(_Episode(seq, seed_sl.start, w.index, a, w.subaction, w.start))
@@ -237,12 +239,13 @@ class MocapForecastTask(STGraphTask):
     def _where(self, key: tuple[str, str, int]) -> str:
         if self.root is None:
             return f"synthetic {key[0]} {key[1]}_{key[2]}"
-        return os.fspath(h36m_path(self.root, *key))
+        return os.fspath(h36m_path(self.root, *key, skeleton=self.skeleton))
 
     def _load(self, subjects: Sequence[str], actions: Sequence[str]) -> dict[tuple[str, str, int], np.ndarray]:
         if self.root is None:
-            return synthetic_h36m(subjects, actions, seed=self.source_seed, frames=self.synthetic_frames)
-        return load_h36m(self.root, subjects, actions)
+            return synthetic_h36m(subjects, actions, seed=self.source_seed, frames=self.synthetic_frames,
+                                  skeleton=self.skeleton)
+        return load_h36m(self.root, subjects, actions, None, self.skeleton)  # every subaction that exists
 
     def _resolve_stats(
         self, stats: Any, train_subjects: Iterable[str | int] | None
@@ -256,20 +259,20 @@ class MocapForecastTask(STGraphTask):
                 return NormStats.load(stats), ()
             raise TypeError(f"stats must be a NormStats, its to_dict() or an .npz path, got {type(stats).__name__}")
         if train_subjects is not None:
-            subjects = [subject_name(s) for s in train_subjects]
+            subjects = [self.skeleton.subject(s) for s in train_subjects]
             if not subjects:
                 raise ValueError("train_subjects: give at least one subject")
             if self.subject in subjects:
                 raise ValueError(f"train_subjects: {subjects} includes the test subject {self.subject}")
             data = self._load(subjects, self.actions)  # every named file must exist
         elif self.root is None:
-            subjects = default_train_subjects(self.subject)
+            subjects = default_train_subjects(self.subject, self.skeleton)
             data = self._load(subjects, self.actions)
         else:
             # a copy of the distribution may lack some files: use every file present of the other subjects, and
             # say which (``stats_files`` and ``stats.meta``); name train_subjects= to require specific files
-            candidates = default_train_subjects(self.subject)
-            present, missing = available_h36m(self.root, candidates, self.actions)
+            candidates = default_train_subjects(self.subject, self.skeleton)
+            present, missing = available_h36m(self.root, candidates, self.actions, None, self.skeleton)
             if not present:
                 raise FileNotFoundError(
                     f"{self.root}: no training file for the normalisation statistics (looked for subjects "
@@ -277,7 +280,8 @@ class MocapForecastTask(STGraphTask):
                 )
             data = {}
             for key in present:
-                data[key] = load_h36m(self.root, [key[0]], [key[1]], [key[2]])[key]
+                data[key] = load_h36m(self.root, [key[0]], [key[1]], [key[2]], self.skeleton)[key]
+        self.skeleton.check_constant_columns(data)
         files = tuple(self._where(k) for k in data)
         st = NormStats.fit(list(data.values()))
         st.meta.update({"source": self.source, "files": list(files), "test_subject": self.subject})
@@ -286,7 +290,7 @@ class MocapForecastTask(STGraphTask):
     def _window_columns(self, seq: int, start: int) -> np.ndarray:
         """(99,) bool: the columns scored in the window starting at ``start`` (std of its target frames)."""
         first = start + self.seed_frames
-        mask = np.zeros(N_COLUMNS, dtype=bool)
+        mask = np.zeros(self.skeleton.columns, dtype=bool)
         mask[euler_columns(self._gt_euler[seq, first : first + self.horizon])] = True
         return mask
 
@@ -297,7 +301,7 @@ class MocapForecastTask(STGraphTask):
         self._batch = B
         self._src = np.zeros((B, 2 * self._D), np.float32)  # [previous | current] node features per slot
         self._action_flat = np.zeros((B, self._D), np.float32)  # this step's checked action (check_action)
-        self._columns = np.zeros((B, N_COLUMNS), dtype=bool)
+        self._columns = np.zeros((B, self.skeleton.columns), dtype=bool)
         self._groups: list | None = None  # column_groups(self._columns), rebuilt after a reset
         self._window = np.full(B, -1, dtype=np.int64)
 
@@ -508,7 +512,9 @@ class MocapForecastEnv(STGraphEnv):
     ``seed_frames`` (50), ``horizon`` (100), ``protocol`` (replay the standard test windows in order),
     ``stats`` (NormStats, its dict or an .npz; default: fitted on the other subjects' frames of these actions),
     ``train_subjects`` (fit on exactly these; every file must exist), ``source_seed`` and ``synthetic_frames`` (the
-    synthetic source), ``action_format`` ("dict" or "flat"), ``render_mode`` ("rgb_array": the current pose beside
+    synthetic source), ``action_format`` ("dict" or "flat"), ``skeleton`` (a skeleton file, a shipped name such
+    as "h36m_legs", or a dict: another data set's columns, nodes, layout and subjects; default Human3.6M's),
+    ``render_mode`` ("rgb_array": the current pose beside
     the ground truth).
 
     Reset: ``reset(seed=...)`` draws random windows reproducibly and restarts the protocol replay at its first
@@ -542,11 +548,11 @@ class MocapForecastEnv(STGraphEnv):
         st = self._state
         if self._last_info is None:  # just reset: the first seed frame
             frame = task.ground_truth[st.seq[0], st.start[0]]
-            return render_pose_rgb(frame, frame, title="seed frame 0")
+            return render_pose_rgb(frame, frame, title="seed frame 0", skeleton=task.skeleton)
         info = self._last_info
         k = int(info["forecast_step"])
         title = f"forecast frame {k}" if k >= 0 else f"seed frame {int(info['t']) + 1}"
-        return render_pose_rgb(info["prediction"], info["frame"], title=title)
+        return render_pose_rgb(info["prediction"], info["frame"], title=title, skeleton=task.skeleton)
 
 
 class MocapForecastVectorEnv(STGraphVectorEnv):
@@ -616,8 +622,8 @@ def play_protocol(env: MocapForecastVectorEnv, predictor: Any) -> dict[str, Any]
     obs, _ = env.reset(seed=0, options={"protocol": True})
     reset(W)
     errors = np.full((W, H), np.nan)
-    forecasts = np.zeros((W, H, N_COLUMNS))
-    truth = np.zeros((W, H, N_COLUMNS))
+    forecasts = np.zeros((W, H, task.skeleton.columns))
+    truth = np.zeros((W, H, task.skeleton.columns))
     for _ in range(task.episode_length):
         obs, _, _, _, info = env.step(act(obs))
         k = np.asarray(info["forecast_step"])

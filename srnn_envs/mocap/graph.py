@@ -6,6 +6,10 @@ gives their node types (the arms share a nodeRNN, the legs share one); the colum
 builds the st-graph for the dimensions a :class:`~srnn_envs.mocap.data.NormStats` keeps, :func:`split_nodes` /
 :func:`join_nodes` convert between normalised vectors and per-node-type arrays, and :func:`frames_to_sequence`
 turns frames into a next-frame-prediction sequence of the graph.
+
+The nodes, their columns and types and the spatial edges are read from a skeleton file
+(:mod:`srnn_envs.mocap.skeleton_file`); every function takes ``skeleton=`` (None: Human3.6M's, whose facts the
+constants here hold).
 """
 
 from __future__ import annotations
@@ -15,7 +19,8 @@ from typing import Any, Mapping
 import numpy as np
 
 from ..stgraph import NodeType, STGraph, STGraphError, STSequence
-from .data import N_COLUMNS, NormStats
+from .data import NormStats
+from .skeleton_file import Skeleton, load_skeleton
 
 __all__ = [
     "NODE_COLUMNS",
@@ -29,43 +34,37 @@ __all__ = [
 ]
 
 
-def _cols(*ranges: tuple[int, int]) -> list[int]:
-    return [c for a, b in ranges for c in range(a, b + 1)]
-
-
-#: node -> its columns of the 99 (the paper's body-part split; inclusive ranges of the issue).
-NODE_COLUMNS: dict[str, list[int]] = {
-    "torso": _cols((0, 5), (36, 47)),
-    "right_arm": _cols((75, 81), (84, 86)),
-    "left_arm": _cols((51, 57), (60, 62)),
-    "right_leg": _cols((6, 9), (12, 15)),
-    "left_leg": _cols((21, 24), (27, 30)),
-}
+_H36M = load_skeleton()
+#: node -> its columns of the 99 (the paper's body-part split; the inclusive ranges of skeletons/h36m.json).
+NODE_COLUMNS: dict[str, list[int]] = {n: list(cols) for n, cols in _H36M.nodes.items()}
 #: node -> node type: arms share a nodeRNN, legs share one.
-NODE_TYPES: dict[str, str] = {
-    "torso": "torso", "right_arm": "arm", "left_arm": "arm", "right_leg": "leg", "left_leg": "leg",
-}
-_NODE_COLUMN_SET = sorted(c for cols in NODE_COLUMNS.values() for c in cols)
+NODE_TYPES: dict[str, str] = dict(_H36M.node_types)
 #: The 45 columns that are constant (exactly 0) in the real distribution: everything outside the five nodes.
-CONSTANT_COLUMNS: tuple[int, ...] = tuple(c for c in range(N_COLUMNS) if c not in set(_NODE_COLUMN_SET))
+CONSTANT_COLUMNS: tuple[int, ...] = _H36M.constant_columns
 
 
-def node_indices(stats: NormStats) -> dict[str, np.ndarray]:
+def node_indices(stats: NormStats, skeleton: Skeleton | str | None = None) -> dict[str, np.ndarray]:
     """node -> positions in the normalised vector of the node's KEPT columns (in column order).
 
-    Raises :class:`STGraphError` when a kept column belongs to no node, or when the two arms (or legs) keep a
-    different number of columns (they share one nodeRNN, so their feature sizes must agree).
+    Raises :class:`STGraphError` when a kept column belongs to no node, or when two nodes of one type (the two arms,
+    the two legs) keep a different number of columns (they share one nodeRNN, so their feature sizes must agree).
     """
+    sk = load_skeleton(skeleton)
+    if stats.mean.shape[0] != sk.columns:
+        raise STGraphError(f"mocap graph: the statistics have {stats.mean.shape[0]} columns, skeleton {sk.name} "
+                           f"({sk.source}) has {sk.columns}")
     pos = {int(c): i for i, c in enumerate(stats.dims_to_use)}
-    out = {n: np.array([pos[c] for c in cols if c in pos], dtype=np.int64) for n, cols in NODE_COLUMNS.items()}
+    out = {n: np.array([pos[c] for c in cols if c in pos], dtype=np.int64) for n, cols in sk.nodes.items()}
     covered = sorted(int(i) for v in out.values() for i in v)
     if covered != list(range(stats.size)):
         orphan = sorted(int(stats.dims_to_use[i]) for i in set(range(stats.size)) - set(covered))
-        raise STGraphError(f"mocap graph: kept column(s) {orphan} belong to no node of NODE_COLUMNS")
-    for a, b in (("right_arm", "left_arm"), ("right_leg", "left_leg")):
-        if len(out[a]) != len(out[b]):
+        raise STGraphError(f"mocap graph: kept column(s) {orphan} belong to no node of skeleton {sk.name} ({sk.source})")
+    first: dict[str, str] = {}
+    for n, t in sk.node_types.items():
+        a = first.setdefault(t, n)
+        if len(out[a]) != len(out[n]):
             raise STGraphError(
-                f"mocap graph: {a} keeps {len(out[a])} columns but {b} keeps {len(out[b])}; nodes of one type must "
+                f"mocap graph: {a} keeps {len(out[a])} columns but {n} keeps {len(out[n])}; nodes of one type must "
                 "have equal feature sizes (check the normalisation statistics)"
             )
     for n, v in out.items():
@@ -74,41 +73,45 @@ def node_indices(stats: NormStats) -> dict[str, np.ndarray]:
     return out
 
 
-def mocap_graph(stats: NormStats) -> STGraph:
-    """The paper's human-motion st-graph (Figure 5 of Jain et al.) for the kept dimensions of ``stats``.
+def mocap_graph(stats: NormStats, skeleton: Skeleton | str | None = None) -> STGraph:
+    """The human-motion st-graph of a skeleton file for the kept dimensions of ``stats`` (default: the paper's,
+    Figure 5 of Jain et al.).
 
-    Nodes torso, right_arm, left_arm, right_leg, left_leg of types torso / arm / leg; spatial edges torso-arm (x2),
-    torso-leg (x2), arm-arm, leg-leg; a temporal self edge on every node. Node features are the node's kept
-    normalised dimensions (torso 18, arm 10, leg 8 on the real data); the output (next-frame prediction) has the same
-    size; edge features are the default concatenation of the two ends.
+    Human3.6M: nodes torso, right_arm, left_arm, right_leg, left_leg of types torso / arm / leg; spatial edges
+    torso-arm (x2), torso-leg (x2), arm-arm, leg-leg; a temporal self edge on every node. Node features are the
+    node's kept normalised dimensions (torso 18, arm 10, leg 8 on the real data); the output (next-frame prediction)
+    has the same size; edge features are the default concatenation of the two ends. Node types come in the order
+    of their first node, spatial edges in the file's order.
     """
-    idx = node_indices(stats)
-    sizes = {NODE_TYPES[n]: len(v) for n, v in idx.items()}
-    types = [NodeType(t, sizes[t], output=sizes[t]) for t in ("torso", "arm", "leg")]
-    spatial = [
-        ("torso", "right_arm"), ("torso", "left_arm"), ("torso", "right_leg"), ("torso", "left_leg"),
-        ("right_arm", "left_arm"), ("right_leg", "left_leg"),
-    ]
-    temporal = [(n, n) for n in NODE_COLUMNS]
-    return STGraph(types, dict(NODE_TYPES), spatial, temporal)
+    sk = load_skeleton(skeleton)
+    idx = node_indices(stats, sk)
+    sizes = {sk.node_types[n]: len(v) for n, v in idx.items()}
+    types = [NodeType(t, sizes[t], output=sizes[t]) for t in sk.type_names]
+    temporal = [(n, n) for n in sk.nodes]
+    return STGraph(types, dict(sk.node_types), list(sk.spatial_edges), temporal)
 
 
-def split_nodes(x: np.ndarray, stats: NormStats, graph: STGraph | None = None) -> dict[str, np.ndarray]:
+def split_nodes(
+    x: np.ndarray, stats: NormStats, graph: STGraph | None = None, skeleton: Skeleton | str | None = None
+) -> dict[str, np.ndarray]:
     """(..., size) normalised vectors -> ``{node type: (..., N_type, F_type)}`` in the graph's node order."""
-    graph = graph or mocap_graph(stats)
+    graph = graph or mocap_graph(stats, skeleton)
     x = np.asarray(x)
     if x.shape[-1] != stats.size:
         raise ValueError(f"split_nodes: expected {stats.size} normalised dimensions, got {x.shape[-1]}")
-    idx = node_indices(stats)
+    idx = node_indices(stats, skeleton)
     return {
         t: np.stack([x[..., idx[n]] for n in graph.nodes_of_type(t)], axis=-2) for t in graph.node_type_names
     }
 
 
-def join_nodes(nodes: Mapping[str, np.ndarray], stats: NormStats, graph: STGraph | None = None) -> np.ndarray:
+def join_nodes(
+    nodes: Mapping[str, np.ndarray], stats: NormStats, graph: STGraph | None = None,
+    skeleton: Skeleton | str | None = None,
+) -> np.ndarray:
     """Inverse of :func:`split_nodes`: ``{node type: (..., N, F)}`` -> (..., size), float64."""
-    graph = graph or mocap_graph(stats)
-    idx = node_indices(stats)
+    graph = graph or mocap_graph(stats, skeleton)
+    idx = node_indices(stats, skeleton)
     first = np.asarray(nodes[graph.node_type_names[0]])
     out = np.zeros(first.shape[:-2] + (stats.size,), dtype=np.float64)
     for t in graph.node_type_names:
@@ -124,7 +127,8 @@ def join_nodes(nodes: Mapping[str, np.ndarray], stats: NormStats, graph: STGraph
 
 
 def frames_to_sequence(
-    graph: STGraph, stats: NormStats, frames: np.ndarray, meta: Mapping[str, Any] | None = None
+    graph: STGraph, stats: NormStats, frames: np.ndarray, meta: Mapping[str, Any] | None = None,
+    skeleton: Skeleton | str | None = None,
 ) -> STSequence:
     """An st-graph sequence for next-frame prediction from (T, 99) raw or (T, size) normalised frames.
 
@@ -142,7 +146,7 @@ def frames_to_sequence(
         raise ValueError(f"frames_to_sequence: expected {stats.mean.shape[0]} or {stats.size} columns, got {frames.shape[1]}")
     if x.shape[0] < 2:
         raise ValueError(f"frames_to_sequence: need at least 2 frames for next-frame targets, got {x.shape[0]}")
-    per_type = {k: v.astype(np.float32) for k, v in split_nodes(x, stats, graph).items()}
+    per_type = {k: v.astype(np.float32) for k, v in split_nodes(x, stats, graph, skeleton).items()}
     nodes = {k: v[:-1] for k, v in per_type.items()}
     targets = {k: v[1:] for k, v in per_type.items()}
     nm, em = graph.empty_masks()

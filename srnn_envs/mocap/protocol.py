@@ -12,6 +12,11 @@ decoder starts from frame ``idx - 1`` and the targets are ``data[idx : idx + tar
 50 seed frames and 100 targets: seed frames s..s+49 (the last one, s+49, is the decoder's first input), targets
 s+50..s+149. For other lengths the first target stays at s+50 (the offset is fixed in that code), so the seed frames
 are s+50-seed_frames..s+49 and the targets s+50..s+49+horizon.
+
+Another skeleton file (:mod:`srnn_envs.mocap.skeleton_file`) names its own subjects; its test windows follow the
+same algorithm on whatever test files exist: with subactions n_1 < ... < n_k of an action, window i uses
+subaction n_(i mod k) and the draws cycle over their lengths (k = 2 is the published order above; with one
+subaction every window comes from it). Frames are at the skeleton's ``target_rate``.
 """
 
 from __future__ import annotations
@@ -22,6 +27,7 @@ from typing import Mapping
 import numpy as np
 
 from .data import downsample, subject_name
+from .skeleton_file import Skeleton, load_skeleton
 
 __all__ = [
     "TRAIN_SUBJECTS",
@@ -36,15 +42,17 @@ __all__ = [
 ]
 
 #: The subjects the published protocol trains on (S5 is the test subject; the S-RNN code validates on S11).
-TRAIN_SUBJECTS = ("S1", "S6", "S7", "S8", "S9", "S11")
-TEST_SUBJECT = "S5"
+TRAIN_SUBJECTS = load_skeleton().train_subjects
+TEST_SUBJECT = load_skeleton().test_subject
 
 
-def default_train_subjects(held_out: str | int) -> list[str]:
-    """The training subjects when none are named: :data:`TRAIN_SUBJECTS` without the held-out one (S5, the
-    standard test subject, is never trained on by default). The env's statistics and ``srnn train`` both use it."""
-    held = subject_name(held_out)
-    return [s for s in TRAIN_SUBJECTS if s != held]
+def default_train_subjects(held_out: str | int, skeleton: Skeleton | str | None = None) -> list[str]:
+    """The training subjects when none are named: :data:`TRAIN_SUBJECTS` (a skeleton's ``train_subjects``)
+    without the held-out one (S5, the standard test subject, is never trained on by default). The env's statistics
+    and ``srnn train`` both use it."""
+    sk = load_skeleton(skeleton)
+    held = subject_name(held_out) if skeleton is None else sk.subject(held_out)
+    return [s for s in sk.train_subjects if s != held]
 
 
 SEED = 1234567890
@@ -54,13 +62,16 @@ _SPAN = 150  # prefix 50 + suffix 100, fixed in the published code whatever the 
 _FIRST_TARGET = 50  # offset of the first target from the draw
 
 
-def test_windows(T1: int, T2: int) -> list[tuple[int, int]]:
+def test_windows(*lengths: int) -> list[tuple[int, int]]:
     """The 8 standard windows for one action: ``[(subaction, s), ...]``, s the first seed frame (25 Hz index).
 
-    ``T1``, ``T2``: downsampled lengths of subactions 1 and 2. Raises ValueError when a sequence is too short for the
+    ``lengths``: downsampled lengths T1, T2 of subactions 1 and 2 (the published protocol; any number k >= 1 of
+    sequences: window i uses sequence (i mod k) + 1). Raises ValueError when a sequence is too short for the
     draw (``randint(16, T - 150)`` needs T - 150 > 16, i.e. T >= 167 frames at 25 Hz).
     """
-    for name, T in (("T1", T1), ("T2", T2)):
+    if not lengths:
+        raise ValueError("test_windows: give the length of at least one test sequence")
+    for name, T in ((f"T{k + 1}", T) for k, T in enumerate(lengths)):
         if int(T) - _SPAN <= _LOW:
             raise ValueError(
                 f"test_windows: {name}={int(T)} downsampled frames is too short for the standard windows "
@@ -69,8 +80,8 @@ def test_windows(T1: int, T2: int) -> list[tuple[int, int]]:
     rng = np.random.RandomState(SEED)
     out = []
     for i in range(N_WINDOWS):
-        T = T1 if i % 2 == 0 else T2
-        out.append((i % 2 + 1, int(rng.randint(_LOW, int(T) - _SPAN))))
+        T = lengths[i % len(lengths)]
+        out.append((i % len(lengths) + 1, int(rng.randint(_LOW, int(T) - _SPAN))))
     return out
 
 
@@ -111,21 +122,27 @@ def protocol_windows(
     seed_frames: int = 50,
     horizon: int = 100,
     downsampled: bool = False,
+    skeleton: Skeleton | str | None = None,
 ) -> list[Window]:
     """The 8 standard windows of ``action`` for ``subject`` from a :func:`~srnn_envs.mocap.data.load_h36m`-shaped
     dict (50 Hz frames; ``downsampled=True`` when the arrays are already at 25 Hz).
 
     Raises KeyError naming the missing sequence, ValueError when a sequence is too short for a window.
+    ``skeleton=None`` (Human3.6M) needs subactions 1 and 2; another skeleton uses every subaction in ``data``
+    (module docstring) and downsamples by its ``frame_rate / target_rate``.
     """
     subject = subject_name(subject) if str(subject).strip().lstrip("Ss").isdigit() else subject
+    subs = (1, 2) if skeleton is None else sorted(k[2] for k in data if k[:2] == (subject, action))
+    step = load_skeleton(skeleton).step
     seqs = {}
-    for sub in (1, 2):
+    for sub in subs or (1,):
         key = (subject, action, sub)
         if key not in data:
             raise KeyError(f"protocol_windows: no sequence {key}; have {sorted(k for k in data if k[1] == action)}")
-        seqs[sub] = data[key] if downsampled else downsample(data[key])
+        seqs[sub] = data[key] if downsampled else downsample(data[key], step=step)
     out = []
-    for i, (sub, s) in enumerate(test_windows(seqs[1].shape[0], seqs[2].shape[0])):
+    draws = test_windows(*(seqs[k].shape[0] for k in subs))
+    for i, (sub, s) in enumerate((subs[k - 1], s) for k, s in draws):
         seed_sl, tgt_sl = window_frames(s, seed_frames, horizon)
         T = seqs[sub].shape[0]
         if tgt_sl.stop > T:

@@ -15,6 +15,10 @@ also adds exp-map values as per-joint translations, a leftover of the Euler-chan
 Pictures use matplotlib's Agg backend and pillow: :func:`render_gif` (a forecast beside the ground truth),
 :func:`render_pose_rgb` (one frame as an RGB array, the env's ``rgb_array`` render) and
 :func:`plot_error_vs_horizon` (error against horizon for several predictors).
+
+The tree is data: the ``joints`` of a skeleton file (:mod:`srnn_envs.mocap.skeleton_file`; the constants here are
+``skeletons/h36m.json``'s). :func:`forward_kinematics`, :func:`render_gif` and :func:`render_pose_rgb` take
+``skeleton=`` for another data set; a skeleton without ``joints`` cannot be drawn (:class:`SkeletonError` says so).
 """
 
 from __future__ import annotations
@@ -25,11 +29,12 @@ from typing import Mapping
 
 import numpy as np
 
-from .data import N_COLUMNS
-from .graph import NODE_COLUMNS
+from .skeleton_file import Joints, Skeleton, SkeletonError, load_skeleton
 
 __all__ = [
     "N_JOINTS",
+    "skeleton_joints",
+    "relative_rotations",
     "PARENTS",
     "OFFSETS",
     "BONES",
@@ -43,51 +48,58 @@ __all__ = [
     "plot_error_vs_horizon",
 ]
 
-N_JOINTS = 32
+def skeleton_joints(skeleton: Skeleton | str | None = None) -> tuple[Skeleton, Joints]:
+    """(the skeleton, its forward-kinematics tree); :class:`SkeletonError` when the file has no ``joints``."""
+    sk = load_skeleton(skeleton)
+    if sk.joints is None:
+        raise SkeletonError(f"{sk.source}: joints: skeleton {sk.name} has no forward-kinematics tree, so it cannot be "
+                            "drawn (add joints {parents, offsets, rotation_columns}); everything else works without")
+    return sk, sk.joints
+
+
+_H36M, _H36M_JOINTS = skeleton_joints()
+N_JOINTS = _H36M_JOINTS.count  # 32
 #: joint -> parent joint (-1: the root, the hips).
-PARENTS = np.array(
-    [-1, 0, 1, 2, 3, 4, 0, 6, 7, 8, 9, 0, 11, 12, 13, 14, 12, 16, 17, 18, 19, 20, 19, 22, 12, 24, 25, 26, 27, 28, 27, 30],
-    dtype=np.int64,
-)
+PARENTS = _H36M_JOINTS.parents
 #: (32, 3) bone offsets in the parent's frame, millimetres.
-OFFSETS = np.array(
-    [
-        [0.0, 0.0, 0.0], [-132.948591, 0.0, 0.0], [0.0, -442.894612, 0.0], [0.0, -454.206447, 0.0],
-        [0.0, 0.0, 162.767078], [0.0, 0.0, 74.999437], [132.948826, 0.0, 0.0], [0.0, -442.894413, 0.0],
-        [0.0, -454.20659, 0.0], [0.0, 0.0, 162.767426], [0.0, 0.0, 74.999948], [0.0, 0.1, 0.0],
-        [0.0, 233.383263, 0.0], [0.0, 257.077681, 0.0], [0.0, 121.134938, 0.0], [0.0, 115.002227, 0.0],
-        [0.0, 257.077681, 0.0], [0.0, 151.034226, 0.0], [0.0, 278.882773, 0.0], [0.0, 251.733451, 0.0],
-        [0.0, 0.0, 0.0], [0.0, 0.0, 99.999627], [0.0, 100.000188, 0.0], [0.0, 0.0, 0.0],
-        [0.0, 257.077681, 0.0], [0.0, 151.031437, 0.0], [0.0, 278.892924, 0.0], [0.0, 251.72868, 0.0],
-        [0.0, 0.0, 0.0], [0.0, 0.0, 99.999888], [0.0, 137.499922, 0.0], [0.0, 0.0, 0.0],
-    ],
-    dtype=np.float64,
-)
+OFFSETS = _H36M_JOINTS.offsets
+
+
+def _bones(joints: Joints) -> tuple[tuple[int, int], ...]:
+    return tuple((j, int(joints.parents[j])) for j in range(1, joints.count) if np.linalg.norm(joints.offsets[j]) > 1.0)
+
+
 #: (child, parent) pairs of the bones with a length (zero-length offsets join coincident joints and are not drawn).
-BONES: tuple[tuple[int, int], ...] = tuple(
-    (j, int(PARENTS[j])) for j in range(1, N_JOINTS) if np.linalg.norm(OFFSETS[j]) > 1.0
-)
+BONES: tuple[tuple[int, int], ...] = _bones(_H36M_JOINTS)
 
 
-def _joint_node() -> dict[int, str]:
+def _joint_node(sk: Skeleton, joints: Joints) -> dict[int, str]:
     # a joint belongs to the st-graph node that owns its exp-map columns; joints with no kept column follow a parent
     out: dict[int, str] = {}
-    for node, cols in NODE_COLUMNS.items():
-        for c in cols:
-            if c >= 3:
-                out.setdefault((c - 3) // 3, node)
-    for j in range(N_JOINTS):
+    owner = {c: n for n, cols in sk.nodes.items() for c in cols}
+    for j, c in enumerate(joints.rotation_columns):
+        for k in range(3):
+            if int(c) + k in owner and int(c) + k >= 3:
+                out.setdefault(j, owner[int(c) + k])
+    first = next(iter(sk.nodes))
+    for j in range(joints.count):
         if j not in out:
-            p = int(PARENTS[j])
-            out[j] = out.get(p, "torso")
+            p = int(joints.parents[j])
+            out[j] = out.get(p, first)
     return out
 
 
 #: joint -> the st-graph node (torso, right_arm, left_arm, right_leg, left_leg) it belongs to, for colouring.
-JOINT_NODE: dict[int, str] = _joint_node()
+JOINT_NODE: dict[int, str] = _joint_node(_H36M, _H36M_JOINTS)
 _NODE_COLOURS = {
     "torso": "#34495e", "right_arm": "#e74c3c", "left_arm": "#3498db", "right_leg": "#c0392b", "left_leg": "#2980b9",
 }
+_PALETTE = ("#34495e", "#e74c3c", "#3498db", "#27ae60", "#8e44ad", "#d35400", "#16a085", "#c0392b", "#2980b9")
+
+
+def _colours(sk: Skeleton) -> dict[str, str]:
+    # Human3.6M's node names keep their colours; any other node gets the next colour of the palette
+    return {n: _NODE_COLOURS.get(n, _PALETTE[i % len(_PALETTE)]) for i, n in enumerate(sk.nodes)}
 
 
 def rotation_matrices(r: np.ndarray) -> np.ndarray:
@@ -104,44 +116,62 @@ def rotation_matrices(r: np.ndarray) -> np.ndarray:
     return np.eye(3) + a * K + b * (K @ K)
 
 
-def forward_kinematics(frames: np.ndarray, zero_root: bool = False) -> np.ndarray:
+def _checked(frames: np.ndarray, sk: Skeleton, where: str) -> np.ndarray:
+    frames = np.asarray(frames, dtype=np.float64)
+    if frames.shape[-1] != sk.columns:
+        raise ValueError(f"{where}: expected (..., {sk.columns}) exp-map frames, got shape {frames.shape}")
+    if not np.isfinite(frames).all():
+        raise ValueError(f"{where}: the frames hold a non-finite value")
+    return frames
+
+
+def relative_rotations(frames: np.ndarray, skeleton: Skeleton | str | None = None) -> np.ndarray:
+    """Every joint's rotation relative to its parent: (..., columns) -> (..., J, 3, 3) float64 (Rodrigues of the
+    joint's ``rotation_columns``)."""
+    sk, joints = skeleton_joints(skeleton)
+    frames = _checked(frames, sk, "relative_rotations")
+    cols = joints.rotation_columns[:, None] + np.arange(3)
+    return rotation_matrices(frames[..., cols])
+
+
+def forward_kinematics(frames: np.ndarray, zero_root: bool = False, skeleton: Skeleton | str | None = None) -> np.ndarray:
     """Joint positions of exp-map frames: (..., 99) -> (..., 32, 3) float64, millimetres, the dataset's axes (y up).
 
     ``zero_root=True`` drops the global translation and rotation (columns 0-5), so poses are compared in the body
-    frame (as the error metric does).
+    frame (as the error metric does). ``skeleton``: another skeleton file's tree ((..., columns) -> (..., J, 3)).
     """
-    frames = np.asarray(frames, dtype=np.float64)
-    if frames.shape[-1] != N_COLUMNS:
-        raise ValueError(f"forward_kinematics: expected (..., {N_COLUMNS}) exp-map frames, got shape {frames.shape}")
-    if not np.isfinite(frames).all():
-        raise ValueError("forward_kinematics: the frames hold a non-finite value")
+    sk, joints = skeleton_joints(skeleton)
+    frames = _checked(frames, sk, "forward_kinematics")
     lead = frames.shape[:-1]
     root = frames[..., 0:3]
     if zero_root:
         frames = frames.copy()
         frames[..., 0:6] = 0.0
         root = frames[..., 0:3]
-    E = rotation_matrices(frames[..., 3:].reshape(lead + (N_JOINTS, 3)))  # (..., 32, 3, 3)
-    pos = np.zeros(lead + (N_JOINTS, 3))
-    rot = np.zeros(lead + (N_JOINTS, 3, 3))
-    pos[..., 0, :] = OFFSETS[0] + root
+    E = relative_rotations(frames, sk)  # (..., J, 3, 3)
+    J, offsets, parents = joints.count, joints.offsets, joints.parents
+    pos = np.zeros(lead + (J, 3))
+    rot = np.zeros(lead + (J, 3, 3))
+    pos[..., 0, :] = offsets[0] + root
     rot[..., 0, :, :] = E[..., 0, :, :]
-    for j in range(1, N_JOINTS):
-        p = PARENTS[j]
-        pos[..., j, :] = np.einsum("k,...kl->...l", OFFSETS[j], rot[..., p, :, :]) + pos[..., p, :]
+    for j in range(1, J):
+        p = parents[j]
+        pos[..., j, :] = np.einsum("k,...kl->...l", offsets[j], rot[..., p, :, :]) + pos[..., p, :]
         rot[..., j, :, :] = E[..., j, :, :] @ rot[..., p, :, :]
     return pos
 
 
-def rest_pose() -> np.ndarray:
+def rest_pose(skeleton: Skeleton | str | None = None) -> np.ndarray:
     """(32, 3): the skeleton with every rotation and the root position zero (offsets summed along the chains)."""
-    return forward_kinematics(np.zeros(N_COLUMNS))
+    sk = load_skeleton(skeleton)
+    return forward_kinematics(np.zeros(sk.columns), skeleton=sk)
 
 
-def bone_lengths(positions: np.ndarray) -> np.ndarray:
+def bone_lengths(positions: np.ndarray, skeleton: Skeleton | str | None = None) -> np.ndarray:
     """(..., 32, 3) joint positions -> (..., 31) distance of every joint 1..31 to its parent."""
+    parents = skeleton_joints(skeleton)[1].parents
     positions = np.asarray(positions)
-    return np.linalg.norm(positions[..., 1:, :] - positions[..., PARENTS[1:], :], axis=-1)
+    return np.linalg.norm(positions[..., 1:, :] - positions[..., parents[1:], :], axis=-1)
 
 
 # ---------------------------------------------------------------------------------------------------- pictures
@@ -162,11 +192,15 @@ def _limits(points: np.ndarray) -> tuple[np.ndarray, float]:
     return centre, radius
 
 
-def _draw_pose(ax, pos: np.ndarray, centre: np.ndarray, radius: float, title: str, faded: bool = False) -> None:
+def _draw_pose(
+    ax, pos: np.ndarray, centre: np.ndarray, radius: float, title: str, faded: bool = False, skeleton=None
+) -> None:
     # dataset axes (x, y up, z) drawn as matplotlib's (x, z, y) so the figure stands upright
-    for child, parent in BONES:
+    sk, joints = skeleton_joints(skeleton)
+    node, colours = _joint_node(sk, joints), _colours(sk)
+    for child, parent in _bones(joints):
         a, b = pos[parent], pos[child]
-        colour = "#95a5a6" if faded else _NODE_COLOURS[JOINT_NODE[child]]
+        colour = "#95a5a6" if faded else colours[node[child]]
         ax.plot([a[0], b[0]], [a[2], b[2]], [a[1], b[1]], color=colour, lw=2)
     ax.set_xlim(centre[0] - radius, centre[0] + radius)
     ax.set_ylim(centre[2] - radius, centre[2] + radius)
@@ -184,15 +218,18 @@ def _canvas_rgb(fig) -> np.ndarray:
     return np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
 
 
-def render_pose_rgb(pred_frame: np.ndarray, gt_frame: np.ndarray, title: str = "", size: tuple[float, float] = (6.0, 3.2), dpi: int = 80) -> np.ndarray:
+def render_pose_rgb(
+    pred_frame: np.ndarray, gt_frame: np.ndarray, title: str = "", size: tuple[float, float] = (6.0, 3.2), dpi: int = 80,
+    skeleton: Skeleton | str | None = None,
+) -> np.ndarray:
     """One predicted pose beside its ground truth: (H, W, 3) uint8. Frames are (99,) exp-map vectors."""
-    pts = forward_kinematics(np.stack([np.asarray(pred_frame), np.asarray(gt_frame)]), zero_root=True)
+    pts = forward_kinematics(np.stack([np.asarray(pred_frame), np.asarray(gt_frame)]), zero_root=True, skeleton=skeleton)
     centre, radius = _limits(pts)
     fig = _figure(*size)
     fig.set_dpi(dpi)
     for i, (p, name) in enumerate(zip(pts, ("prediction", "ground truth"))):
         ax = fig.add_subplot(1, 2, i + 1, projection="3d")
-        _draw_pose(ax, p, centre, radius, name)
+        _draw_pose(ax, p, centre, radius, name, skeleton=skeleton)
     if title:
         fig.suptitle(title, fontsize=10)
     return _canvas_rgb(fig)
@@ -206,30 +243,32 @@ def render_gif(
     title: str | None = None,
     seed_frames: np.ndarray | None = None,
     dpi: int = 60,
+    skeleton: Skeleton | str | None = None,
 ) -> Path:
     """Write a GIF of a forecast beside the ground truth and return its path.
 
     ``pred_frames``, ``gt_frames``: (T, 99) exp-map frames (raw scale, e.g. the env's ``info["prediction"]`` and
     ``info["frame"]``); ``seed_frames``: optional (S, 99) frames shown first in both panels (greyed, "seed").
     The GIF has S + T frames at ``fps`` frames per second; the body is drawn in its own frame (columns 0-5 zeroed)
-    on axes fixed over the whole clip.
+    on axes fixed over the whole clip. ``skeleton``: another skeleton file's columns and tree.
     """
     from PIL import Image
 
+    n_cols = skeleton_joints(skeleton)[0].columns
     pred = np.asarray(pred_frames, dtype=np.float64)
     gt = np.asarray(gt_frames, dtype=np.float64)
-    if pred.ndim != 2 or pred.shape != gt.shape or pred.shape[1] != N_COLUMNS:
-        raise ValueError(f"render_gif: pred {pred.shape} and gt {gt.shape} must both be (T, {N_COLUMNS})")
+    if pred.ndim != 2 or pred.shape != gt.shape or pred.shape[1] != n_cols:
+        raise ValueError(f"render_gif: pred {pred.shape} and gt {gt.shape} must both be (T, {n_cols})")
     if pred.shape[0] == 0:
         raise ValueError("render_gif: no frame to draw")
     if int(fps) < 1:
         raise ValueError(f"render_gif: fps must be >= 1, got {fps!r}")
-    seed = np.zeros((0, N_COLUMNS)) if seed_frames is None else np.asarray(seed_frames, dtype=np.float64)
-    if seed.ndim != 2 or seed.shape[1] != N_COLUMNS:
-        raise ValueError(f"render_gif: seed_frames must be (S, {N_COLUMNS}), got {seed.shape}")
-    p_pred = forward_kinematics(pred, zero_root=True)
-    p_gt = forward_kinematics(gt, zero_root=True)
-    p_seed = forward_kinematics(seed, zero_root=True)
+    seed = np.zeros((0, n_cols)) if seed_frames is None else np.asarray(seed_frames, dtype=np.float64)
+    if seed.ndim != 2 or seed.shape[1] != n_cols:
+        raise ValueError(f"render_gif: seed_frames must be (S, {n_cols}), got {seed.shape}")
+    p_pred = forward_kinematics(pred, zero_root=True, skeleton=skeleton)
+    p_gt = forward_kinematics(gt, zero_root=True, skeleton=skeleton)
+    p_seed = forward_kinematics(seed, zero_root=True, skeleton=skeleton)
     centre, radius = _limits(np.concatenate([p_pred, p_gt, p_seed], axis=0))
     S, T = seed.shape[0], pred.shape[0]
     images = []
@@ -247,7 +286,7 @@ def render_gif(
             labels = (f"prediction +{ms} ms", f"ground truth +{ms} ms")
         for j in range(2):
             ax = fig.add_subplot(1, 2, j + 1, projection="3d")
-            _draw_pose(ax, poses[j], centre, radius, labels[j], faded=i < S)
+            _draw_pose(ax, poses[j], centre, radius, labels[j], faded=i < S, skeleton=skeleton)
         fig.suptitle(f"{title + '  ' if title else ''}frame {i + 1}/{S + T}", fontsize=10)
         images.append(Image.fromarray(_canvas_rgb(fig)))
     path = Path(path)

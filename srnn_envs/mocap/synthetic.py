@@ -1,5 +1,6 @@
 """The embedded synthetic Human3.6M source: exp-map motion in the real file format, with real coupling between
-the body parts (the default when no data folder is given; see :func:`synthetic_h36m`)."""
+the body parts (the default when no data folder is given; see :func:`synthetic_h36m`). Another skeleton file gets
+coupled motion in its own columns (:func:`synthetic_h36m` with ``skeleton=``)."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ import numpy as np
 
 from .data import FRAME_RATE, N_COLUMNS, subject_name
 from .graph import CONSTANT_COLUMNS, NODE_COLUMNS
+from .skeleton_file import Skeleton, load_skeleton
 
 __all__ = ["synthetic_h36m"]
 
@@ -71,6 +73,7 @@ def synthetic_h36m(
     subactions: Iterable[int] = (1, 2),
     frames: int = 1200,
     noise: float = 2e-3,
+    skeleton: Skeleton | str | None = None,
 ) -> dict[tuple[str, str, int], np.ndarray]:
     """Synthetic exp-map motion in the real format: ``{(subject, action, subaction): (frames, 99) float64}``, 50 Hz.
 
@@ -89,7 +92,12 @@ def synthetic_h36m(
     The 45 columns that are constant in the real data (:data:`CONSTANT_COLUMNS`) are exactly 0 here, all 54 others
     vary, so normalisation keeps the same 54 dimensions and the st-graph has the real sizes. Deterministic given
     ``seed``, the subject name, the action and the subaction; any subject name works.
+
+    ``skeleton``: a skeleton whose nodes are Human3.6M's (``h36m``, ``h36m_legs``) gets exactly this motion; any
+    other gets :func:`_skeleton_sequence`'s (frames at its ``frame_rate``, its columns, constant outside the nodes).
     """
+    sk = load_skeleton(skeleton)
+    h36m = sk.columns == N_COLUMNS and {n: list(c) for n, c in sk.nodes.items()} == NODE_COLUMNS
     subs = [int(s) for s in subactions]
     out: dict[tuple[str, str, int], np.ndarray] = {}
     for s in subjects:
@@ -98,8 +106,35 @@ def synthetic_h36m(
             for sub in subs:
                 key_seed = [int(seed), sum(ord(c) * (i + 1) for i, c in enumerate(f"{sname}|{a}")), sub]
                 rng = np.random.default_rng(key_seed)
-                out[(sname, str(a), sub)] = _synthetic_sequence(rng, str(a), int(frames), float(noise))
+                if h36m:
+                    out[(sname, str(a), sub)] = _synthetic_sequence(rng, str(a), int(frames), float(noise))
+                else:
+                    out[(sname, str(a), sub)] = _skeleton_sequence(rng, sk, str(a), int(frames), float(noise))
     return out
+
+
+def _skeleton_sequence(rng: np.random.Generator, sk: Skeleton, action: str, n: int, noise: float) -> np.ndarray:
+    """Coupled motion for any skeleton: a drifting gait phase drives every node (each node its own phase offset,
+    each column its own lag and gain), and every node also follows its spatial neighbours' signal delayed by
+    ~100 ms, so the spatial edges carry information; columns in no node are 0."""
+    freq, amp0, *_ = _style(action)
+    dt = 1.0 / sk.frame_rate
+    f = freq * np.exp(_ar1(rng, n, 0.998, 0.15))
+    phi = rng.uniform(0, 2 * np.pi) + np.cumsum(2 * np.pi * f * dt)
+    amp = amp0 * np.exp(_ar1(rng, n, 0.995, 0.25))
+    X = np.zeros((n, sk.columns))
+    own = {}
+    for k, node in enumerate(sk.nodes):
+        own[node] = amp * np.sin(phi + np.pi * k / max(len(sk.nodes), 1)) + 0.3 * _ar1(rng, n, 0.97, amp0 + 0.02)
+    delay = max(int(round(0.1 * sk.frame_rate)), 1)
+    for node, cols in sk.nodes.items():
+        neighbours = [b if a == node else a for a, b in sk.spatial_edges if node in (a, b)]
+        drive = own[node] + sum(0.5 * _delay(own[m], delay) for m in neighbours)
+        for j, c in enumerate(cols):
+            X[:, c] = 0.1 * ((j % 3) - 1) + (0.3 + 0.7 / (1 + j)) * _delay(drive, j % 4)
+    cols = list(sk.node_columns)
+    X[:, cols] += noise * rng.normal(size=(n, len(cols)))
+    return X
 
 
 def _synthetic_sequence(rng: np.random.Generator, action: str, n: int, noise: float) -> np.ndarray:

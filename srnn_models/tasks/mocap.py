@@ -3,6 +3,9 @@
 The data is the real distribution under ``--data-root`` (or ``$SRNN_H36M_ROOT``), else the synthetic source in
 the same 99-column format (``--synthetic`` forces it). ``--subject`` is the held-out validation / test subject;
 the training subjects default to the standard ones (S1, S6, S7, S8, S9, S11) minus that subject.
+``--skeleton FILE`` (or a shipped name such as ``h36m_legs``) reads another data set described by a skeleton file
+(:mod:`srnn_envs.mocap.skeleton_file`: columns, nodes, layout, subjects, actions); without it, Human3.6M's.
+A checkpoint keeps its skeleton, and evaluating it on another one is an error.
 
 train
     The S-RNN paper's supplementary recipe is the default (``--config paper``): SGD with momentum 0.9, step size
@@ -90,10 +93,10 @@ def _csv(value: str) -> list[str]:
 
 
 def _subject(value: str) -> str:
-    from srnn_envs.mocap.data import subject_name
+    from srnn_envs.mocap.skeleton_file import canonical_subject
 
     try:
-        return subject_name(value)
+        return canonical_subject(value)  # a skeleton's own subject rule is applied by _skeleton(args)
     except ValueError as err:
         raise argparse.ArgumentTypeError(str(err)) from None
 
@@ -116,20 +119,49 @@ def _add_data_arguments(p: argparse.ArgumentParser, data_root: bool = True) -> N
                        help="Human3.6M exp-map root (holding dataset/S*/ACTION_N.txt); default $SRNN_H36M_ROOT, "
                             "else the synthetic source")
     g.add_argument("--synthetic", action="store_true", help="use the synthetic source even when a root is set")
+    g.add_argument("--skeleton", default=None, metavar="FILE",
+                   help="skeleton file of the data set (columns, body-part nodes, layout, subjects; see "
+                        "examples/skeletons/), or a shipped name: h36m (default), h36m_legs")
     g.add_argument("--data-seed", type=int, default=0, help="seed of the synthetic source")
-    g.add_argument("--subject", type=_subject, default="S5",
-                   help="held-out validation / test subject (default S5, the standard test subject)")
+    g.add_argument("--subject", type=_subject, default=None,
+                   help="held-out validation / test subject (default: the skeleton's test_subject, S5)")
     g.add_argument("--train-subjects", type=_subjects, default=None,
                    help="comma-separated training subjects (default S1,S6,S7,S8,S9,S11 minus --subject); they "
                         "also give the normalisation statistics")
-    g.add_argument("--actions", type=_csv, default=list(DEFAULT_ACTIONS),
-                   help="comma-separated actions (default walking,eating,smoking,discussion)")
+    g.add_argument("--actions", type=_csv, default=None,
+                   help="comma-separated actions (default walking,eating,smoking,discussion; another skeleton: "
+                        "all of its actions)")
     g.add_argument("--skip-missing", action="store_true",
                    help="train on the training files present and list the missing ones (default: a missing "
                         "training file is an error)")
 
 
 # ---------------------------------------------------------------------------------------------------------- data
+def _skeleton(args: argparse.Namespace):
+    """The :class:`~srnn_envs.mocap.skeleton_file.Skeleton` of ``--skeleton`` (Human3.6M's without it); the first
+    call fills in ``--subject`` (its test subject) and ``--actions`` (the paper's four, or all of the skeleton's)
+    when they were not given, and checks them against it."""
+    from srnn_envs.mocap.skeleton_file import load_skeleton
+
+    sk = getattr(args, "_skeleton", None)
+    if sk is not None:
+        return sk
+    sk = load_skeleton(getattr(args, "skeleton", None))
+    try:
+        args.subject = sk.test_subject if args.subject is None else sk.subject(args.subject)
+        if args.train_subjects is not None:
+            args.train_subjects = [sk.subject(x) for x in args.train_subjects]
+    except ValueError as err:
+        raise MocapCLIError(str(err)) from None
+    if args.actions is None:
+        args.actions = list(DEFAULT_ACTIONS) if set(DEFAULT_ACTIONS) <= set(sk.actions) else list(sk.actions)
+    unknown = [a for a in args.actions if a not in sk.actions]
+    if unknown:
+        raise MocapCLIError(f"--actions: unknown action(s) {unknown}; skeleton {sk.name} has {', '.join(sk.actions)}")
+    args._skeleton = sk
+    return sk
+
+
 def _root(args: argparse.Namespace) -> Path | None:
     from srnn_envs.mocap.data import resolve_root
 
@@ -139,7 +171,8 @@ def _root(args: argparse.Namespace) -> Path | None:
 def _train_subjects(args: argparse.Namespace) -> list[str]:
     from srnn_envs.mocap.protocol import default_train_subjects
 
-    subjects = args.train_subjects if args.train_subjects is not None else default_train_subjects(args.subject)
+    sk = _skeleton(args)
+    subjects = args.train_subjects if args.train_subjects is not None else default_train_subjects(args.subject, sk)
     if args.subject in subjects:
         raise MocapCLIError(f"--subject {args.subject} is held out; it cannot also be in --train-subjects {','.join(subjects)}")
     if not subjects:
@@ -149,17 +182,18 @@ def _train_subjects(args: argparse.Namespace) -> list[str]:
 
 def load_training_frames(args: argparse.Namespace, quiet: bool = False) -> tuple[dict[tuple[str, str, int], np.ndarray], dict[str, Any]]:
     """The training subjects' 50 Hz frames and a description of the source (for the checkpoint)."""
-    from srnn_envs.mocap.data import available_h36m, h36m_path, read_h36m_file
+    from srnn_envs.mocap.data import available_h36m, h36m_path, missing_path, read_h36m_file
     from srnn_envs.mocap.synthetic import synthetic_h36m
 
+    sk = _skeleton(args)
     subjects = _train_subjects(args)
     root = _root(args)
     if root is None:
-        data = synthetic_h36m(subjects, args.actions, seed=args.data_seed)
+        data = synthetic_h36m(subjects, args.actions, seed=args.data_seed, skeleton=sk)
         return data, {"source": "synthetic", "data_seed": args.data_seed, "train_subjects": subjects, "missing": []}
-    present, missing = available_h36m(root, subjects, args.actions)
+    present, missing = available_h36m(root, subjects, args.actions, None, sk)  # every subaction that exists
     if missing and not args.skip_missing:
-        names = ", ".join(str(h36m_path(root, *k)) for k in missing)
+        names = ", ".join(str(missing_path(root, k, sk)) for k in missing)
         raise MocapCLIError(
             f"{len(missing)} training file(s) missing under {root}: {names}; pass --skip-missing to use the "
             f"{len(present)} present, or name --train-subjects / --actions that the copy holds"
@@ -168,10 +202,12 @@ def load_training_frames(args: argparse.Namespace, quiet: bool = False) -> tuple
         raise MocapCLIError(f"no training file of subjects {subjects} and actions {args.actions} under {root}")
     if missing and not quiet:
         print(f"note: {len(missing)} training file(s) missing, training without them: "
-              + ", ".join(f"{s}/{a}_{n}" for s, a, n in missing), file=sys.stderr)
+              + ", ".join(str(missing_path(root, k, sk).relative_to(root)) for k in missing), file=sys.stderr)
     from tqdm.auto import tqdm
 
-    data = {k: read_h36m_file(h36m_path(root, *k)) for k in tqdm(present, desc="h36m", unit="file", disable=quiet)}
+    data = {k: read_h36m_file(h36m_path(root, *k, skeleton=sk), sk.columns)
+            for k in tqdm(present, desc=sk.name, unit="file", disable=quiet)}
+    sk.check_constant_columns(data)
     covered = {a for _, a, _ in present}
     lacking = [a for a in args.actions if a not in covered]
     if lacking:
@@ -180,16 +216,19 @@ def load_training_frames(args: argparse.Namespace, quiet: bool = False) -> tuple
                   "missing": [list(k) for k in missing]}
 
 
-def motion_sequences(data: Mapping[Any, np.ndarray], stats, graph, odd_phase: bool) -> list[dict[str, np.ndarray]]:
-    """Normalised 25 Hz motion sequences ``{type: (T, N, F)}`` float32 (even frames, and odd ones when asked)."""
+def motion_sequences(data: Mapping[Any, np.ndarray], stats, graph, odd_phase: bool, skeleton=None) -> list[dict[str, np.ndarray]]:
+    """Normalised 25 Hz motion sequences ``{type: (T, N, F)}`` float32 (even frames, and odd ones when asked; a
+    skeleton that downsamples by n: phase 0, and every phase 0..n-1 when asked)."""
     from srnn_envs.mocap.data import downsample
     from srnn_envs.mocap.graph import split_nodes
+    from srnn_envs.mocap.skeleton_file import load_skeleton
 
+    step = load_skeleton(skeleton).step
     out = []
     for frames in data.values():
-        for phase in (0, 1) if odd_phase else (0,):
-            x = stats.normalize(downsample(frames, phase))
-            out.append({k: v.astype(np.float32) for k, v in split_nodes(x, stats, graph).items()})
+        for phase in range(step) if odd_phase else (0,):
+            x = stats.normalize(downsample(frames, phase, step))
+            out.append({k: v.astype(np.float32) for k, v in split_nodes(x, stats, graph, skeleton).items()})
     return out
 
 
@@ -315,6 +354,7 @@ def fit(args: argparse.Namespace) -> dict[str, Any]:
     from ..train import TrainConfig, Trainer, load_checkpoint
 
     s = _settings(args)
+    sk = _skeleton(args)
     rank0 = int(os.environ.get("RANK", "0")) == 0
     out = Path(args.out)
     ck_path = out / "checkpoint.pt"
@@ -328,10 +368,11 @@ def fit(args: argparse.Namespace) -> dict[str, Any]:
         extra = previous.get("extra", {})
         if extra.get("task") != "mocap":
             raise MocapCLIError(f"{ck_path}: not a mocap checkpoint (task {extra.get('task')!r})")
+        _same_skeleton(ck_path, extra, sk)
         stats = NormStats.load(extra["stats"])
     else:
         stats = NormStats.fit(list(data.values()))
-    graph = mocap_graph(stats)
+    graph = mocap_graph(stats, sk)
     torch.manual_seed(args.seed)
     model = build_model(args.model, graph, s["size"], residual=s["residual"], dropout=args.dropout)
     if s["zero_init"]:
@@ -342,7 +383,7 @@ def fit(args: argparse.Namespace) -> dict[str, Any]:
             f"{ck_path} holds a {extra.get('model')} {_spec_summary(extra['spec'])}, but the options ask for "
             f"{args.model} {_spec_summary(spec)}; resume with the options of the first run"
         )
-    seqs = motion_sequences(data, stats, graph, args.odd_phase)
+    seqs = motion_sequences(data, stats, graph, args.odd_phase, sk)
     if s["own_predictions"]:
         length = s["seed_frames"] + s["train_horizon"] - 1
         loss_fn = closed_loop_loss(graph, s["seed_frames"])
@@ -370,6 +411,7 @@ def fit(args: argparse.Namespace) -> dict[str, Any]:
     extra = {
         "task": "mocap", "model": args.model, "spec": spec, "stats": stats.to_dict(), "actions": list(args.actions),
         "subject": args.subject, "odd_phase": bool(args.odd_phase), "settings": settings, **source,
+        "skeleton": sk.to_dict(),
     }
     if rank0:
         n_params = sum(p.numel() for p in model.parameters())
@@ -429,9 +471,10 @@ def load_predictor(name: str, checkpoint: str | None, args: argparse.Namespace, 
     from ..baselines import build_model, model_from_spec
     from ..train import checkpoint_file, load_checkpoint
 
+    sk = _skeleton(args)
     if checkpoint is None:
         stats = _training_stats(args, cache)
-        return build_model(name, mocap_graph(stats)).eval(), stats, {}
+        return build_model(name, mocap_graph(stats, sk)).eval(), stats, {}
     checkpoint = str(checkpoint_file(checkpoint))
     ck = load_checkpoint(checkpoint)
     extra = ck.get("extra") or {}
@@ -439,12 +482,23 @@ def load_predictor(name: str, checkpoint: str | None, args: argparse.Namespace, 
         raise MocapCLIError(f"{checkpoint}: not a checkpoint of `srnn train --task mocap` (no mocap model spec)")
     if extra.get("model") != name:
         raise MocapCLIError(f"{checkpoint}: holds a {extra.get('model')!r} model, not {name!r}")
+    _same_skeleton(checkpoint, extra, sk)
     stats = NormStats.load(extra["stats"])
     model = model_from_spec(extra["spec"])
     model.load_state_dict(ck["model"])
     if extra.get("source") == "synthetic" and _root(args) is not None:
         print(f"note: {checkpoint} was trained on the synthetic source; evaluating on real data", file=sys.stderr)
     return model.eval(), stats, extra
+
+
+def _same_skeleton(checkpoint, extra: Mapping[str, Any], sk) -> None:
+    """A checkpoint is used on the skeleton it was trained on (one from before skeleton files: Human3.6M's)."""
+    from srnn_envs.mocap.skeleton_file import load_skeleton
+
+    theirs = load_skeleton(extra.get("skeleton"))
+    if not theirs.same_as(sk):
+        raise MocapCLIError(f"{checkpoint}: trained on skeleton {theirs.name!r}, but the data is read with skeleton "
+                            f"{sk.name!r} ({sk.source}); pass the --skeleton it was trained with")
 
 
 def protocol_env(args: argparse.Namespace, stats, seed_frames: int | None = None, horizon: int | None = None):
@@ -456,7 +510,7 @@ def protocol_env(args: argparse.Namespace, stats, seed_frames: int | None = None
     kwargs = dict(
         actions=list(args.actions), data_root=SYNTHETIC if args.synthetic else args.data_root, subject=args.subject,
         seed_frames=seed_frames or args.seed_frames, horizon=horizon or args.horizon, protocol=True, stats=stats,
-        source_seed=args.data_seed,
+        source_seed=args.data_seed, skeleton=_skeleton(args),
     )
     return make_vector_env(num_envs=N_WINDOWS * len(args.actions), **kwargs)
 
@@ -500,8 +554,9 @@ def _fit_entry(name: str):
         _add_train_arguments(p)
         with tempfile.TemporaryDirectory() as tmp:
             targs = p.parse_args(["--model", name, "--out", tmp, "--config", ev.config, "--validate-every", "0"])
-            for key in ("data_root", "synthetic", "data_seed", "subject", "train_subjects", "actions", "skip_missing"):
-                setattr(targs, key, getattr(ev, key))
+            for key in ("data_root", "synthetic", "data_seed", "subject", "train_subjects", "actions", "skip_missing",
+                        "skeleton", "_skeleton"):
+                setattr(targs, key, getattr(ev, key, None))
             targs.size, targs.iterations, targs.seed, targs.no_progress = ctx.size, ctx.iterations, ctx.seed, not ctx.progress
             ctx.log(f"mocap evaluate: training {name} ({ev.config} recipe, size {ctx.size}, {ctx.iterations} iterations)")
             r = fit(targs)
@@ -579,6 +634,7 @@ def run_evaluate(args: argparse.Namespace, resolved: Resolved) -> Evaluation:
     from srnn_envs.mocap.metrics import at_horizons, format_table
 
     torch.set_num_threads(int(os.environ.get("SRNN_THREADS", "1")))
+    _skeleton(args)
     t0 = time.perf_counter()
     results = evaluate_predictors(args, resolved, log=stderr_log(args))
     source = "synthetic" if _root(args) is None else str(_root(args))
@@ -614,6 +670,7 @@ def run_render(args: argparse.Namespace) -> int:
 
     torch.set_num_threads(int(os.environ.get("SRNN_THREADS", "1")))
     resolved = resolve("mocap", args.predictor or [PredictorRequest("zero-velocity")])
+    sk = _skeleton(args)
     action = args.gif_action or args.actions[0]
     if action not in args.actions:
         raise MocapCLIError(f"--gif-action {action!r} is not among --actions {args.actions}")
@@ -634,6 +691,10 @@ def run_render(args: argparse.Namespace) -> int:
         skeleton.plot_error_vs_horizon({t: at_horizons(r["mean"][a]) for t, r in zip(titles, results)}, p,
                                        title=f"{args.subject} {a}")
         print(f"wrote {p}")
+    if sk.joints is None:
+        print(f"note: skeleton {sk.name} ({sk.source}) has no joints (forward-kinematics tree): no forecast GIF",
+              file=sys.stderr)
+        return 0
     for t, r in zip(titles, results):
         if r["predictor"] == "zero-velocity" and len(results) > 1:
             continue  # zero-velocity's GIF is a frozen pose; draw it only when it is the only predictor
@@ -641,7 +702,7 @@ def run_render(args: argparse.Namespace) -> int:
         idx = [i for i, a in enumerate(play["actions"]) if a == action][args.window]
         path = out / f"forecast_{t.replace('=', '_').replace('/', '_')}_{args.subject}_{action}_{args.window}.gif"
         skeleton.render_gif(play["forecasts"][idx], play["truth"][idx], path, seed_frames=play["seed"][idx],
-                            title=f"{t} {args.subject} {action} #{args.window}")
+                            title=f"{t} {args.subject} {action} #{args.window}", skeleton=sk, fps=round(sk.target_rate))
         print(f"wrote {path}")
     return 0
 
