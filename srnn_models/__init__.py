@@ -2,6 +2,7 @@
 
 from .architecture import Architecture, EdgeRNNSpec, NodeRNNSpec
 from .base import GraphModel
+from .hybrid import swap_node_rnn
 from .srnn import LayerStack, SRNNConfig, StructuralRNN, observation_to_batch, to_batch
 
 __all__ = [
@@ -13,5 +14,6 @@ __all__ = [
     "SRNNConfig",
     "StructuralRNN",
     "observation_to_batch",
+    "swap_node_rnn",
     "to_batch",
 ]

@@ -20,7 +20,7 @@ from .tasks import load_task_modules
 #: (add_arguments(parser), run(args) -> exit status); ``evaluate`` handlers may instead be an
 #: :class:`~srnn_models.evaluation.EvaluateCommand` (the common ``--predictor`` road)
 Handler = tuple[Callable[[argparse.ArgumentParser], None], Callable[[argparse.Namespace], int]]
-TASK_COMMANDS = ("train", "evaluate", "render", "data check", "generate")
+TASK_COMMANDS = ("train", "evaluate", "render", "data check", "generate", "hybrid", "cells")
 
 
 def load_registry() -> dict[str, dict[str, Handler]]:
@@ -72,6 +72,8 @@ commands:
   render --task T ...                pictures (forecast GIFs, plots)
   data check --task T ...            read a data set and report what it holds
   generate NAME ...                  write a synthetic data set (e.g. highway)
+  hybrid --task mocap ...            forecast with one model's nodeRNN put into another (hybrid motion)
+  cells --task mocap ...             rank a nodeRNN's memory cells by a quantity of the motion (Figure 7)
 
 `srnn COMMAND --task T --help` lists a task's options; tasks: {tasks}
 """

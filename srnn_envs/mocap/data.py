@@ -53,6 +53,7 @@ __all__ = [
     "load_h36m",
     "available_h36m",
     "missing_path",
+    "check_h36m",
     "load_source",
     "downsample",
     "NormStats",
@@ -209,6 +210,43 @@ def missing_path(root: str | os.PathLike, key: tuple, skeleton: Skeleton | str |
         return h36m_path(root, s, a, sub, skeleton=skeleton)
     sk = load_skeleton(skeleton)
     return Path(root) / sk.layout.format(subject=s, action=a, subaction="*")
+
+
+def check_h36m(
+    root: str | os.PathLike | None, skeleton: Skeleton | str | None = None, progress: bool = False
+) -> dict[str, Any]:
+    """Read every file of a data set's layout under ``root`` (each is checked: column count, numbers) and say what
+    it holds: ``{"skeleton": name, "subjects": {subject: {action: [subactions]}}, "frames": total frames read,
+    "columns": values per line, "constant_columns": columns with std < 1e-4 over the training subjects' frames,
+    "missing": layout paths (``*`` for the subaction) of the skeleton's subjects x actions with no file}``.
+
+    Raises :class:`H36MFormatError` for a malformed file, a :class:`~srnn_envs.mocap.skeleton_file.SkeletonError`
+    when a column in no node varies in the training data, FileNotFoundError when there is no root or no file."""
+    path = resolve_root(root)
+    if path is None:
+        raise FileNotFoundError(f"no data root: pass --data-root or set ${ENV_VAR}")
+    sk = load_skeleton(skeleton)
+    found = sk.find(path)
+    if not found:
+        raise FileNotFoundError(f"{path}: no file of the layout {sk.layout!r} (skeleton {sk.name}, {sk.source})")
+    subjects: dict[str, dict[str, list[int]]] = {}
+    for s, a, n in found:
+        subjects.setdefault(s, {}).setdefault(a, []).append(n)
+    from tqdm.auto import tqdm
+
+    frames, train = 0, {}
+    for key, p in tqdm(found.items(), desc=sk.name, unit="file", disable=not progress):
+        x = read_h36m_file(p, sk.columns)
+        frames += x.shape[0]
+        if key[0] in sk.train_subjects:
+            train[key] = x
+    sk.check_constant_columns(train)
+    pooled = np.concatenate(list(train.values())) if train else np.zeros((0, sk.columns))
+    constant = np.flatnonzero(pooled.std(axis=0) < 1e-4).tolist() if train else []
+    missing = [os.fspath(Path(sk.layout.format(subject=s, action=a, subaction="*")))
+               for s in sk.subjects for a in sk.actions if a not in subjects.get(s, {})]
+    return {"skeleton": sk.name, "subjects": subjects, "frames": int(frames), "columns": sk.columns,
+            "constant_columns": constant, "missing": missing}
 
 
 def load_source(

@@ -35,6 +35,10 @@ __all__ = [
     "N_JOINTS",
     "skeleton_joints",
     "relative_rotations",
+    "rotation_logs",
+    "joint_angular_velocity",
+    "joint_distance",
+    "joint_nodes",
     "PARENTS",
     "OFFSETS",
     "BONES",
@@ -159,6 +163,45 @@ def forward_kinematics(frames: np.ndarray, zero_root: bool = False, skeleton: Sk
         pos[..., j, :] = np.einsum("k,...kl->...l", offsets[j], rot[..., p, :, :]) + pos[..., p, :]
         rot[..., j, :, :] = E[..., j, :, :] @ rot[..., p, :, :]
     return pos
+
+
+def rotation_logs(R: np.ndarray) -> np.ndarray:
+    """The inverse of :func:`rotation_matrices`: rotation matrices (..., 3, 3) -> exp-maps (..., 3) with angle in
+    [0, pi] (float64; exact up to rounding away from angle pi)."""
+    R = np.asarray(R, dtype=np.float64)
+    cos = np.clip((np.trace(R, axis1=-2, axis2=-1) - 1.0) / 2.0, -1.0, 1.0)
+    theta = np.arccos(cos)
+    w = np.stack([R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]], axis=-1)
+    s = np.sin(theta)
+    small = s < 1e-8
+    scale = np.where(small, 0.5, theta / (2.0 * np.where(small, 1.0, s)))  # theta / (2 sin theta) -> 1/2 at 0
+    return w * scale[..., None]
+
+
+def joint_angular_velocity(frames: np.ndarray, joint: str | int, skeleton: Skeleton | str | None = None) -> np.ndarray:
+    """The angular velocity of ``joint`` relative to its parent, (T, columns) frames -> (T, 3) rad/s in the
+    skeleton's ``target_rate`` (frames as the evaluation sees them): ``log(E_t E_{t-1}^-1)`` times the rate, with
+    E the joint's rotation; the first frame repeats the second's."""
+    sk, joints = skeleton_joints(skeleton)
+    j = joints.index(joint)
+    E = relative_rotations(frames, sk)[:, j]
+    if E.shape[0] < 2:
+        raise ValueError("joint_angular_velocity: need at least 2 frames")
+    w = rotation_logs(E[1:] @ np.swapaxes(E[:-1], -1, -2)) * sk.target_rate
+    return np.concatenate([w[:1], w], axis=0)
+
+
+def joint_distance(frames: np.ndarray, a: str | int, b: str | int, skeleton: Skeleton | str | None = None) -> np.ndarray:
+    """The distance between joints ``a`` and ``b`` by forward kinematics (body frame): (T, columns) -> (T,)."""
+    sk, joints = skeleton_joints(skeleton)
+    pos = forward_kinematics(frames, zero_root=True, skeleton=sk)
+    return np.linalg.norm(pos[..., joints.index(a), :] - pos[..., joints.index(b), :], axis=-1)
+
+
+def joint_nodes(skeleton: Skeleton | str | None = None) -> dict[int, str]:
+    """joint -> the st-graph node that owns its exp-map columns (a joint with none follows its parent)."""
+    sk, joints = skeleton_joints(skeleton)
+    return _joint_node(sk, joints)
 
 
 def rest_pose(skeleton: Skeleton | str | None = None) -> np.ndarray:

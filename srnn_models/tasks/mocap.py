@@ -734,3 +734,6 @@ def register(registry: dict) -> None:
     registry["train"]["mocap"] = (_add_train_arguments, _guard("train", run_train))
     registry["evaluate"]["mocap"] = EVALUATE
     registry["render"]["mocap"] = (_add_render_arguments, _guard("render", run_render))
+    from .mocap_skeleton import register as register_skeleton_commands  # data check, hybrid, cells
+
+    register_skeleton_commands(registry)
