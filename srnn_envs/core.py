@@ -193,6 +193,8 @@ class STGraphTask:
 
     #: gymnasium metadata of the envs built on this task
     metadata: dict[str, Any] = {"render_modes": []}
+    #: per-slot list options of a vector reset (:meth:`slot_options`): list name -> the option each slot receives
+    slot_option_lists: dict[str, str] = {"sequences": "sequence"}
 
     def __init__(
         self, graph: STGraph, sequences: Sequence[STSequence], source: str = "source", action_format: str = "dict"
@@ -325,10 +327,28 @@ class STGraphTask:
         return action
 
     # ------------------------------------------------------------------ hooks
+    def slot_options(self, options: Mapping[str, Any] | None, n: int) -> list[Mapping[str, Any] | None]:
+        """The reset options of each of ``n`` slots reset together (in order): ``options`` as given for every slot,
+        except that a per-slot list (a key of :attr:`slot_option_lists`, e.g. ``{"sequences": [i_0, ..., i_{n-1}]}``)
+        gives slot k its k-th entry under the single option's name (``{"sequence": i_k}``). A list must hold one
+        entry per slot and cannot be combined with its single option."""
+        if not options or not any(k in options for k in self.slot_option_lists):
+            return [options] * n
+        lists = {k: single for k, single in self.slot_option_lists.items() if k in options}
+        per_slot = {k: v for k, v in options.items() if k not in lists}
+        for k, single in lists.items():
+            v = options[k]
+            if isinstance(v, (str, bytes, Mapping)) or not hasattr(v, "__len__") or len(v) != n:
+                raise ValueError(f"reset option {k!r}: expected a list of one entry per slot ({n}), got {v!r}")
+            if single in options:
+                raise ValueError(f"reset options: give {single!r} (every slot) or {k!r} (one per slot), not both")
+        return [{**per_slot, **{single: options[k][i] for k, single in lists.items()}} for i in range(n)]
+
+
     def sample_episode(self, rng: np.random.Generator, options: Mapping[str, Any] | None) -> tuple[int, int, int]:
         """(sequence index, start, length) of a new episode. Default: a uniformly drawn whole sequence.
 
-        ``options={"sequence": i}`` picks sequence i.
+        ``options={"sequence": i}`` picks sequence i (a vector reset: ``{"sequences": [...]}``, one per slot).
         """
         if options and "sequence" in options:
             i = int(options["sequence"])
@@ -393,8 +413,8 @@ class STGraphTask:
     def reset_slots(
         self, state: EpisodeState, slots: np.ndarray, rng: np.random.Generator, options: Mapping[str, Any] | None
     ) -> None:
-        for b in slots:
-            seq, start, length = self.sample_episode(rng, options)
+        for b, opts in zip(slots, self.slot_options(options, len(slots))):
+            seq, start, length = self.sample_episode(rng, opts)
             if length < 1:
                 raise STGraphError(f"episode of sequence {seq} has no step")
             state.seq[b], state.start[b], state.length[b], state.t[b] = seq, start, length, 0
@@ -542,6 +562,15 @@ class STGraphEnv(gym.Env):
         info_out = _unbatch(info)
         info_out["t"] = int(info["t"][0])
         return obs, float(reward[0]), done, False, info_out
+
+    def vector_env(self, num_envs: int) -> Any:
+        """A native vector env (:class:`~srnn_envs.vector.STGraphVectorEnv`) of ``num_envs`` slots over this env's
+        task: the same sequences, tables and settings, shared, not rebuilt. A task's per-slot buffers follow the
+        env that reset last, so this env must be reset before its next step (it is marked so here)."""
+        from .vector import STGraphVectorEnv
+
+        self._needs_reset = True
+        return STGraphVectorEnv(self.task, num_envs)
 
     def render(self):
         return None

@@ -7,6 +7,13 @@ Autoreset follows Gymnasium's default ``NEXT_STEP`` mode: the step after a slot'
 (B, ...) and ``info["_" + k]`` (B,) marks the slots where it holds a value; on a resetting slot the step's metric
 terms are masked out and ``info["sequence"]`` / ``info["start"]`` give the new episode, as :meth:`reset` does.
 
+Reset options are the single env's, for every slot; a per-slot list gives slot k its own
+(:meth:`~srnn_envs.core.STGraphTask.slot_options`): ``reset(options={"sequences": [i_0, ..., i_{B-1}]})`` plays
+sequence i_k in slot k (what the single env's ``{"sequence": i}`` plays), so an evaluation plays a list of
+sequences in one batch (:func:`srnn_models.predictor.rollout_sequences_vector`). Options apply to that reset only:
+autoresets draw episodes as a reset without options does. :meth:`episode_info` gives a slot's episode as the
+single env's reset info.
+
 Use it through the registry: ``gymnasium.make_vec("srnn/SyntheticCoupled-v0", num_envs=8,
 vectorization_mode="vector_entry_point")``.
 """
@@ -82,6 +89,15 @@ class STGraphVectorEnv(VectorEnv):
         info["start"], info["_start"] = self._state.start.copy(), resetting.copy()
         info["_reset"] = resetting
         return obs, reward, terminated, truncated, info
+
+    def episode_info(self, slot: int) -> dict[str, Any]:
+        """The episode slot ``slot`` plays now, as the single env's reset info describes it (sequence, start, length
+        and the task's metadata)."""
+        if not self._started:
+            raise RuntimeError("episode_info() called before reset(); call reset() first")
+        if not 0 <= slot < self.num_envs:
+            raise ValueError(f"slot {slot} out of range [0, {self.num_envs})")
+        return self.task.episode_meta(self._state, int(slot))
 
     def render(self):
         return None

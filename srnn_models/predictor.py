@@ -19,7 +19,8 @@ from srnn_envs.stgraph import STGraph, obs_key
 
 from .srnn import observation_to_batch
 
-__all__ = ["Predictor", "ModelPredictor", "MemorylessPredictor", "Episode", "rollout", "rollout_sequences", "rollout_vector", "outputs_to_action"]
+__all__ = ["Predictor", "ModelPredictor", "MemorylessPredictor", "Episode", "rollout", "rollout_sequences",
+           "rollout_sequences_vector", "rollout_vector", "outputs_to_action"]
 
 
 class Predictor:
@@ -154,6 +155,63 @@ def rollout_sequences(env: gym.Env, predictor: Predictor) -> list[Episode]:
     metrics score."""
     n = len(env.unwrapped.task.bank)
     return [rollout(env, predictor, 1, options={"sequence": i})[0] for i in range(n)]
+
+
+def rollout_sequences_vector(
+    env: gym.Env | gym.vector.VectorEnv | Callable[[int], gym.vector.VectorEnv], predictor: Predictor,
+    batch: int | None = None,
+) -> list[Episode]:
+    """:func:`rollout_sequences` in the native vector env: every sequence of the task once, in the bank's order,
+    ``batch`` at a time. Returns the same :class:`Episode` list as :func:`rollout_sequences` on the single env
+    (reset info, and per step the slot's row of the batched action, its reward and its info as the single env
+    gives them), as long as the predictor answers a batch row by row as it answers one observation.
+
+    ``env``: a native vector env (:class:`~srnn_envs.vector.STGraphVectorEnv`; waves of its ``num_envs``), a
+    function ``num_envs -> vector env``, or a single sequence-backed env (then a vector env over its task,
+    :meth:`~srnn_envs.core.STGraphEnv.vector_env`). ``batch``: slots per wave (default: every sequence in one wave;
+    a given vector env: its ``num_envs``). Each wave resets with ``options={"sequences": [...]}`` (the last wave's
+    spare slots replay its first sequences) and steps until each of its episodes has ended; a slot whose episode
+    ended autoresets and is ignored from then on (its predictor state is cleared).
+    """
+    if isinstance(env, gym.vector.VectorEnv):
+        venv, owned = env, False
+    else:
+        single = env.unwrapped if isinstance(env, gym.Env) else None
+        n = len(single.task.bank) if single is not None else None
+        if batch is None and n is None:
+            raise ValueError("rollout_sequences_vector: give batch= with a vector env factory")
+        B = int(batch or n)
+        venv, owned = (single.vector_env(B) if single is not None else env(B)), True
+    task = venv.unwrapped.task
+    n, B = len(task.bank), venv.num_envs
+    episodes: list[Episode] = []
+    for first in range(0, n, B):
+        ids = [first + k for k in range(min(B, n - first))]
+        live = len(ids)
+        ids += [ids[k % live] for k in range(B - live)]
+        obs, _ = venv.reset(options={"sequences": ids})
+        predictor.reset(B)
+        wave = [Episode(venv.unwrapped.episode_info(b)) for b in range(live)]
+        playing = np.ones(live, dtype=bool)
+        while playing.any():
+            action = predictor.act(obs)
+            obs, reward, terminated, truncated, info = venv.step(action)
+            if hasattr(predictor, "reset_slots"):  # ended slots are ignored; clearing them is hygiene only
+                predictor.reset_slots(np.asarray(info["_reset"], dtype=bool))
+            for b in np.flatnonzero(playing):
+                ep = wave[b]
+                ep.actions.append({k: np.asarray(v)[b] for k, v in action.items()} if isinstance(action, Mapping)
+                                  else np.asarray(action)[b])
+                ep.rewards.append(float(reward[b]))
+                # Gymnasium's vector info: key k holds slot b's value where info["_" + k][b]
+                step_info = {k: v[b] for k, v in info.items() if not k.startswith("_") and info[f"_{k}"][b]}
+                step_info["t"] = int(step_info["t"])
+                ep.infos.append(step_info)
+            playing[: live] &= ~(np.asarray(terminated) | np.asarray(truncated))[:live]
+        episodes += wave
+    if owned:
+        venv.close()
+    return episodes
 
 
 def rollout_vector(env: gym.vector.VectorEnv, predictor: Predictor, steps: int, seed: int | None = None) -> dict[str, np.ndarray]:

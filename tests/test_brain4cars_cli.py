@@ -124,8 +124,8 @@ def test_predictor_hook_accepts_new_builders():
         def reset(self, num_envs=1):
             pass
 
-        def act(self, obs):
-            return np.full(5, 0.2, np.float32)
+        def act(self, obs):  # one observation or a batch (the evaluation plays the native vector env)
+            return np.full(np.shape(obs["node:driver"])[:-2] + (5,), 0.2, np.float32)
 
     def build(ctx):
         calls.append((ctx.options["setting"], ctx.fold, ctx.make_env("fit").unwrapped.dataset.source))

@@ -89,15 +89,15 @@ def require_landed(env_id: str, vector: bool = False) -> None:
         pytest.skip(f"env module not landed: {module} has no {attr} yet")
 
 
-def make(env_id: str) -> gymnasium.Env:
+def make(env_id: str, **kwargs: Any) -> gymnasium.Env:
     require_landed(env_id)
-    return gymnasium.make(env_id, **SMALL_KWARGS.get(env_id, {}))
+    return gymnasium.make(env_id, **{**SMALL_KWARGS.get(env_id, {}), **kwargs})
 
 
-def make_vec(env_id: str, num_envs: int) -> gymnasium.vector.VectorEnv:
+def make_vec(env_id: str, num_envs: int, **kwargs: Any) -> gymnasium.vector.VectorEnv:
     require_landed(env_id, vector=True)
     return gymnasium.make_vec(
-        env_id, num_envs=num_envs, vectorization_mode="vector_entry_point", **SMALL_KWARGS.get(env_id, {})
+        env_id, num_envs=num_envs, vectorization_mode="vector_entry_point", **{**SMALL_KWARGS.get(env_id, {}), **kwargs}
     )
 
 
@@ -307,6 +307,98 @@ def test_vector_slot_zero_matches_the_single_env_on_the_synthetic_task():
         obs, reward, *_ = env.step(action)
         vobs, vreward, *_ = venv.step({k: np.stack([v] * 4) for k, v in action.items()})
         assert vreward[0] == pytest.approx(reward)
+
+
+# ------------------------------------------------------------------------------------------- per-slot episodes
+class ObservationPolicy:
+    """A deterministic predictor that answers a batch row by row exactly as it answers one observation
+    (elementwise numpy only: no reduction whose order could depend on the batch): regression Boxes from the
+    observed features of the same key, labels from a node's first feature, maneuver probabilities from the
+    inside features."""
+
+    def __init__(self, action_space: spaces.Space) -> None:
+        self.action_space = action_space
+
+    def reset(self, num_envs: int = 1) -> None:
+        pass
+
+    def act(self, obs: dict[str, np.ndarray]) -> Any:
+        if isinstance(self.action_space, spaces.MultiDiscrete):  # flat labels: from the human node's first feature
+            x = np.abs(obs["node:human"][..., 0, :1] * 1000).astype(np.int64)
+            return (x + np.arange(self.action_space.nvec.size)) % self.action_space.nvec
+        if not isinstance(self.action_space, spaces.Dict):
+            return (np.abs(obs["node:inside"][..., 0, :5]) + 0.01).astype(np.float32)
+        action = {}
+        for key, sp in self.action_space.spaces.items():
+            x = obs[key] if key in obs else obs[key.rsplit(":", 1)[0]]  # a ":next" label reads its node's features
+            if isinstance(sp, spaces.MultiDiscrete):
+                action[key] = np.abs(x[..., 0] * 1000).astype(np.int64) % int(sp.nvec.flat[0])
+            else:
+                action[key] = (0.5 * x + 0.25).astype(np.float32)
+        return action
+
+
+def assert_same_tree(a: Any, b: Any, where: str) -> None:
+    if isinstance(a, dict):
+        assert a.keys() == b.keys(), f"{where}: keys {sorted(a)} != {sorted(b)}"
+        for k in a:
+            assert_same_tree(a[k], b[k], f"{where}/{k}")
+        return
+    assert type(a) is type(b), f"{where}: {type(a).__name__} != {type(b).__name__}"
+    if isinstance(a, (np.ndarray, np.generic)):
+        assert a.dtype == b.dtype, f"{where}: {a.dtype} != {b.dtype}"
+    np.testing.assert_array_equal(a, b, err_msg=where)
+
+
+@pytest.mark.parametrize("env_id, kwargs, batch", [
+    ("srnn/ActivityAnticipation-v0", {"mode": "multitask"}, 7),  # videos of different lengths, 3 waves
+    ("srnn/ActivityAnticipation-v0", {"mode": "anticipation", "action_format": "flat"}, None),
+    ("srnn/ManeuverAnticipation-v0", {"split": "test"}, None),
+    ("srnn/GraphSequence-v0", {"seed_frames": 4, "horizon": 3}, 5),  # closed loop
+])
+def test_vector_play_of_the_sequences_equals_single_play(env_id, kwargs, batch):
+    """rollout_sequences_vector (the native vector env, reset(options={"sequences": [...]})) gives episode by
+    episode what the single env gives for the same episode: reset info, actions, rewards, infos (types too)."""
+    from srnn_models.predictor import rollout, rollout_sequences, rollout_sequences_vector
+
+    env = make(env_id, **kwargs)
+    policy = ObservationPolicy(env.action_space)
+    played = rollout_sequences_vector(env, policy, batch=batch)
+    task = env.unwrapped.task
+    assert [ep.reset_info["sequence"] for ep in played] == list(range(len(task.bank)))
+    if "start" in task.slot_option_lists.values():  # a window task draws the start: replay the vector env's
+        single = [rollout(env, policy, 1, options={"sequence": ep.reset_info["sequence"],
+                                                   "start": ep.reset_info["start"]})[0] for ep in played]
+    else:
+        single = rollout_sequences(env, policy)
+    for i, (a, b) in enumerate(zip(single, played)):
+        assert_same_tree(a.reset_info, b.reset_info, f"episode {i} reset info")
+        assert len(a.infos) == len(b.infos) == a.reset_info["length"]
+        assert a.rewards == b.rewards, f"episode {i}"
+        for t, (x, y) in enumerate(zip(a.infos, b.infos)):
+            assert_same_tree(x, y, f"episode {i} step {t} info")
+        for t, (x, y) in enumerate(zip(a.actions, b.actions)):
+            assert_same_tree({"a": x}, {"a": y}, f"episode {i} step {t} action")
+
+
+def test_per_slot_reset_options():
+    venv = make_vec("srnn/SyntheticCoupled-v0", 3)
+    obs, info = venv.reset(seed=0, options={"sequences": [5, 2, 5]})
+    assert info["sequence"].tolist() == [5, 2, 5]
+    assert venv.unwrapped.episode_info(1)["sequence"] == 2
+    env = make("srnn/SyntheticCoupled-v0")
+    single, _ = env.reset(options={"sequence": 2})
+    for k in single:
+        np.testing.assert_array_equal(obs[k][1], single[k])
+    with pytest.raises(ValueError, match="one entry per slot"):
+        venv.reset(options={"sequences": [1, 2]})
+    with pytest.raises(ValueError, match="not both"):
+        venv.reset(options={"sequences": [1, 2, 3], "sequence": 1})
+    with pytest.raises(ValueError, match="out of range"):
+        venv.reset(options={"sequences": [1, 2, 99]})
+    gvenv = make_vec("srnn/GraphSequence-v0", 2, seed_frames=3, horizon=2)
+    _, ginfo = gvenv.reset(options={"sequences": [1, 0], "starts": [2, 0]})
+    assert ginfo["sequence"].tolist() == [1, 0] and ginfo["start"].tolist() == [2, 0]
 
 
 # ------------------------------------------------------------------------------------------- action_format="flat"

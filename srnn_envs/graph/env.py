@@ -77,6 +77,8 @@ class GraphSequenceTask(STGraphTask):
     ``classification`` (node-type names).
     """
 
+    slot_option_lists = {"sequences": "sequence", "starts": "start"}
+
     def __init__(self, data: str | os.PathLike | GraphData | None = None, split: str = "test",
                  seed_frames: int = DEFAULT_SEED_FRAMES, horizon: int = DEFAULT_HORIZON, split_seed: int = 0,
                  action_format: str = "dict") -> None:
@@ -125,16 +127,18 @@ class GraphSequenceTask(STGraphTask):
                     options: Mapping[str, Any] | None) -> None:
         """Start new episodes in ``slots`` (in order). Options: ``{"window": i}`` plays test window i (slot k of a
         vector reset gets window i + k, modulo the number of windows); ``{"sequence": i or NAME, "start": s}`` the
-        window of the split's sequence i (or the one named NAME) whose first frame is s (each optional, else drawn).
+        window of the split's sequence i (or the one named NAME) whose first frame is s (each optional, else drawn);
+        a vector reset takes them per slot as lists ``{"sequences": [...], "starts": [...]}``.
         Without options: a sequence and a start drawn uniformly."""
         self._alloc(state.seq.shape[0])
         opts = dict(options or {})
-        unknown = sorted(set(opts) - set(_RESET_OPTIONS))
+        unknown = sorted(set(opts) - set(_RESET_OPTIONS) - set(self.slot_option_lists))
         if unknown:
-            raise ValueError(f"unknown reset option(s) {unknown}; GraphSequence accepts {list(_RESET_OPTIONS)}")
-        if "window" in opts and ("sequence" in opts or "start" in opts):
+            raise ValueError(f"unknown reset option(s) {unknown}; GraphSequence accepts "
+                             f"{list(_RESET_OPTIONS) + list(self.slot_option_lists)}")
+        if "window" in opts and set(opts) - {"window"}:
             raise ValueError("reset options: give 'window' or 'sequence'/'start', not both")
-        for k, b in enumerate(np.asarray(slots)):
+        for k, (b, opts) in enumerate(zip(np.asarray(slots), self.slot_options(opts, len(slots)))):
             if "window" in opts:
                 w = opts["window"]
                 if isinstance(w, bool) or not isinstance(w, (int, np.integer)) or not 0 <= w < len(self.windows):

@@ -165,6 +165,7 @@ class MocapForecastTask(STGraphTask):
     """
 
     metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 25}
+    slot_option_lists = {"sequences": "sequence", "starts": "start"}
 
     def __init__(
         self,
@@ -354,14 +355,16 @@ class MocapForecastTask(STGraphTask):
         Reset options: ``{"protocol": True}`` replays the standard windows from here on (from the first one when the
         replay was off), ``{"protocol": False}`` goes back to random windows; ``{"window": i}`` continues the replay
         at window i (slot k of a vector reset gets window i + k); ``{"sequence": i, "start": s}`` plays the window
-        of bank sequence i (see ``sequence_keys``) whose first seed frame is s (each optional, else drawn).
+        of bank sequence i (see ``sequence_keys``) whose first seed frame is s (each optional, else drawn; a vector
+        reset takes them per slot as lists ``{"sequences": [...], "starts": [...]}``).
         The replay mode persists over later resets (vector autoresets included).
         """
         self._alloc(state.seq.shape[0])
         opts = dict(options or {})
-        unknown = sorted(set(opts) - set(_RESET_OPTIONS))
+        unknown = sorted(set(opts) - set(_RESET_OPTIONS) - set(self.slot_option_lists))
         if unknown:
-            raise ValueError(f"unknown reset option(s) {unknown}; MocapForecast accepts {list(_RESET_OPTIONS)}")
+            raise ValueError(f"unknown reset option(s) {unknown}; MocapForecast accepts "
+                             f"{list(_RESET_OPTIONS) + list(self.slot_option_lists)}")
         if "protocol" in opts:
             on = bool(opts["protocol"])
             if on:
@@ -375,11 +378,11 @@ class MocapForecastTask(STGraphTask):
             if not _int_in(w, 0, len(self.windows) - 1):
                 raise ValueError(f"reset option 'window'={w!r}: expected an integer in [0, {len(self.windows)})")
             self.protocol, self._cursor = True, int(w)
-        explicit = "sequence" in opts or "start" in opts
+        explicit = any(k in opts for k in ("sequence", "start", *self.slot_option_lists))
         if explicit and self.protocol and ("protocol" in opts or "window" in opts):
             raise ValueError("reset options: 'sequence'/'start' pick a random-mode window; do not combine them with 'protocol'/'window'")
         L = self.episode_length
-        for b in np.asarray(slots):
+        for b, opts in zip(np.asarray(slots), self.slot_options(opts, len(slots))):
             if self.protocol and not explicit:
                 window = self._cursor % len(self.windows)
                 self._cursor += 1
@@ -568,6 +571,10 @@ class MocapForecastEnv(STGraphEnv):
         out = super().step(action)
         self._last_info = out[4]
         return out
+
+    def vector_env(self, num_envs: int) -> "MocapForecastVectorEnv":
+        self._needs_reset = True
+        return MocapForecastVectorEnv(self.task, num_envs)
 
     def render(self):
         if self.render_mode != "rgb_array":

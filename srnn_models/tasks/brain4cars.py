@@ -266,10 +266,10 @@ for _e in (
 def collect_probabilities(env: Any, predictor: Any) -> tuple[list[np.ndarray], np.ndarray]:
     """Play every sequence of ``env`` (in order) with ``predictor``; per-step probabilities (T_k, C) (each action
     normalised to sum 1; an all-zero action counts as uniform) and the sequences' labels."""
-    from ..predictor import rollout_sequences
+    from ..predictor import rollout_sequences_vector
 
     probs, labels = [], []
-    for ep in rollout_sequences(env, predictor):
+    for ep in rollout_sequences_vector(env, predictor):
         rows = []
         for action in ep.actions:
             a = np.asarray(action, dtype=np.float64)

@@ -49,7 +49,7 @@ from srnn_envs.activity.synthetic import generate_videos
 from srnn_envs.stgraph import STGraph, STSequence, obs_key
 from srnn_models.evaluation import EvaluateCommand, Evaluation, Resolved, add_folds_argument, add_training_arguments
 from srnn_models.evaluation import folds_of, run_protocol, stderr_log
-from srnn_models.predictor import ModelPredictor, Predictor, rollout_sequences
+from srnn_models.predictor import ModelPredictor, Predictor, rollout_sequences_vector
 from srnn_models.registry import FitContext, PredictorEntry, register as register_predictor
 from srnn_models.sizes import srnn_config
 from srnn_models.srnn import StructuralRNN, to_batch
@@ -241,7 +241,7 @@ def play_confusions(env: Any, predictor: Predictor) -> dict[str, np.ndarray]:
 
     true: dict[str, list[np.ndarray]] = {}
     pred: dict[str, list[np.ndarray]] = {}
-    for ep in rollout_sequences(env, predictor):
+    for ep in rollout_sequences_vector(env, predictor):
         for action, info in zip(ep.actions, ep.infos):
             for akey, tkey, t in task.outputs:
                 label = next(lab for lab, node, _ in LABELS if node == t)
