@@ -104,7 +104,7 @@ def fresh(table: np.ndarray, index: slice | np.ndarray) -> np.ndarray:
     return out.copy() if isinstance(index, slice) else out
 
 
-def concat_feature_index(graph: STGraph) -> tuple[int, dict[str, np.ndarray]]:
+def concat_feature_index(graph: STGraph, edges: bool = True) -> tuple[int, dict[str, np.ndarray]]:
     """Index arrays that build one step's node and edge features with one gather per observation key.
 
     The node features of one step flattened in graph order (node types in order, their nodes in order, then the
@@ -113,6 +113,7 @@ def concat_feature_index(graph: STGraph) -> tuple[int, dict[str, np.ndarray]]:
     ``src[..., index]`` equal to the key's features: the current step's node features, and
     :meth:`STGraph.default_edge_features` (a temporal edge's first end from the previous step), which builds the
     index itself from the positions (and raises as it does for an edge type that is not a concatenation).
+    ``edges=False``: the node keys only.
     """
     sizes = [len(graph.nodes_of_type(t.name)) * t.features for t in graph.node_types]
     D = int(sum(sizes))
@@ -124,7 +125,7 @@ def concat_feature_index(graph: STGraph) -> tuple[int, dict[str, np.ndarray]]:
         start += size
     previous = {k: v - D for k, v in current.items()}
     index = {obs_key("node", k): v.astype(np.int64) for k, v in current.items()}
-    for e, v in graph.default_edge_features(current, previous).items():
+    for e, v in (graph.default_edge_features(current, previous) if edges else {}).items():
         index[obs_key("edge", e)] = v.astype(np.int64)
     return D, index
 
@@ -173,6 +174,8 @@ class EpisodeState:
     start: np.ndarray  # first time index of the episode in its sequence
     length: np.ndarray  # number of steps of the episode
     t: np.ndarray  # steps taken so far
+    #: a closed-loop task's (B, 2D) float32 [previous | current] node features (:meth:`STGraphTask.closed_loop`)
+    loop: np.ndarray | None = None
 
     @classmethod
     def empty(cls, batch: int) -> "EpisodeState":
@@ -184,9 +187,9 @@ class STGraphTask:
     """Batched episode logic over a :class:`SequenceBank`. Subclass it for a task.
 
     Hooks a task may override: :meth:`sample_episode`, :meth:`action_parts` / :meth:`build_action_space`,
-    :meth:`check_action`, :meth:`reward_and_info`, :meth:`node_features` / :meth:`edge_features` (closed-loop tasks;
-    a task that overrides neither has its observations gathered from precomputed tables), :meth:`observe`,
-    :meth:`on_reset`, :meth:`on_step`.
+    :meth:`check_action`, :meth:`reward_and_info`, :meth:`observe`, :meth:`on_reset`, :meth:`on_step`. A
+    closed-loop task (the observation shows the agent's own predictions after some seed frames) declares it with
+    :meth:`closed_loop` and overrides nothing of the observation.
 
     ``action_format``: one of :data:`ACTION_FORMATS`.
     """
@@ -217,8 +220,6 @@ class STGraphTask:
         S = len(bank)
         T = int(next(iter(bank.nodes.values())).shape[1])
         self._steps_per_row = T
-        base = STGraphTask
-        self._reads_bank = type(self).node_features is base.node_features and type(self).edge_features is base.edge_features
 
         def rows(a: np.ndarray) -> np.ndarray:
             return a.reshape((S * T,) + a.shape[2:])
@@ -230,14 +231,17 @@ class STGraphTask:
         layout: list[tuple[str, np.ndarray | None, bool]] = []
         for t in g.node_type_names:
             m = bank.node_mask[t]
-            layout.append((obs_key("node", t), masked(bank.nodes[t], m) if self._reads_bank else None, True))
+            layout.append((obs_key("node", t), masked(bank.nodes[t], m), True))
             layout.append((obs_key("node_mask", t), m.astype(np.int8), False))
         for e in g.edge_types:
             m = bank.edge_mask[e.name]
-            layout.append((obs_key("edge", e.name), masked(bank.edges[e.name], m) if self._reads_bank else None, True))
+            table = masked(bank.edges[e.name], m) if e.name in bank.edges else None
+            layout.append((obs_key("edge", e.name), table, True))
             layout.append((obs_key("edge_mask", e.name), m.astype(np.int8), False))
-        #: (observation key, table, indexed by row (else by sequence)); a None table comes from the hooks
+        #: (observation key, table, indexed by row (else by sequence)); a None table: edges the sequences do not
+        #: carry, which only a closed-loop task can observe (it rebuilds them)
         self._layout = layout
+        self._loop: _ClosedLoop | None = None
         self._mask_layout = [entry for entry in layout if not entry[2]]
         self._target_rows = {k: rows(v) for k, v in bank.targets.items()}
         # per scored node type: its mask (None when every node of every sequence is present) and the unmasked
@@ -359,20 +363,43 @@ class STGraphTask:
         return i, 0, int(self.bank.lengths[i])
 
     def on_reset(self, state: EpisodeState, slots: np.ndarray) -> None:
-        """Called after ``slots`` start new episodes (closed-loop tasks reset their buffers here)."""
+        """Called after ``slots`` start new episodes; the default starts a closed-loop task's buffer (an override
+        calls it)."""
+        if self._loop is not None:
+            self._loop.reset(self, state, slots)
 
     def on_step(self, state: EpisodeState, action: Mapping[str, np.ndarray]) -> None:
-        """Called with the (batched) action before the clock advances."""
+        """Called with the (batched, checked) action before the clock advances (after the closed loop took it)."""
 
-    def node_features(self, state: EpisodeState) -> dict[str, np.ndarray]:
-        """Node features at the current step, (B, N, F) per node type. Default: read from the bank."""
-        idx = state.start + np.minimum(state.t, state.length - 1)
-        return {k: v[state.seq, idx] for k, v in self.bank.nodes.items()}
+    # ------------------------------------------------------------------ closed loop
+    def closed_loop(self, fed: Sequence[str], seed_frames: int, rebuilt: STGraph | bool = True,
+                    given: Mapping[str, np.ndarray] | None = None, first_previous: str = "repeat") -> None:
+        """Declare the task closed loop (call it at the end of ``__init__``); the observation is then built here.
 
-    def edge_features(self, state: EpisodeState, nodes: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
-        """Edge features at the current step, (B, E, F) per edge type: from the bank when it has them."""
-        idx = state.start + np.minimum(state.t, state.length - 1)
-        return {k: v[state.seq, idx] for k, v in self.bank.edges.items()}
+        For the first ``seed_frames`` steps of an episode the observation is the sequence's. From then on the node
+        types ``fed`` show the previous step's action ``node:<type>`` (their predicted next features, (N, F)) in
+        place of the sequence's; the other node types stay the sequence's. The edge types of ``rebuilt`` (True:
+        the task's graph, every edge type a concatenation; an st-graph with the task's node types and nodes whose
+        edge types are concatenations; False: none) always show the concatenation of the observed nodes (so, past
+        the seed frames, of the fed-back ones), a temporal edge joining the previous step's observation to the
+        current one, except the edges ``given[edge type]`` ((S, E) bool per bank sequence) marks, which stay the
+        sequence's, as do edge types not in ``rebuilt``.
+
+        ``first_previous``: the previous frame of an episode's first step: ``"repeat"`` (x(-1) = x(0), as models
+        are trained) or ``"sequence"`` (the sequence's step before the episode's start, and x(-1) = x(0) at the
+        sequence's own start: what recorded concatenation edges hold).
+
+        Per slot one [previous | current] float32 buffer of the D node features of a step (node types in graph
+        order, their nodes, their features: :func:`concat_feature_index`) lives on the :class:`EpisodeState`; every
+        observed feature key is one gather from it. Every node and rebuilt edge must be present (all-ones masks).
+        """
+        self._loop = _ClosedLoop(self, fed, seed_frames, rebuilt, given, first_previous)
+
+    def fed_action(self, action: Mapping[str, np.ndarray], batch: int) -> np.ndarray:
+        """(B, D_fed) float32: the fed node types' action values in the loop's layout. A task that already holds
+        them (its check_action built them) returns those."""
+        return np.concatenate([np.asarray(action[obs_key("node", t)], dtype=np.float32).reshape(batch, -1)
+                               for t in self._loop.fed], axis=1)
 
     def targets(self, state: EpisodeState) -> dict[str, np.ndarray]:
         """Targets of the current step, (B, ...) per target key (fresh arrays)."""
@@ -423,13 +450,12 @@ class STGraphTask:
     def observe(self, state: EpisodeState, slot: int | None = None) -> dict[str, np.ndarray]:
         """The observation of every slot, (B, ...) per key, or with ``slot`` that slot's alone (no batch axis).
 
-        Fresh arrays on every call. A task that overrides neither :meth:`node_features` nor :meth:`edge_features`
-        gathers one row per key from the tables; otherwise the hooks' features are masked here.
+        Fresh arrays on every call: one row per key gathered from the tables, a closed-loop task's features
+        gathered from its buffer (:meth:`closed_loop`).
         """
-        if self._reads_bank:
-            return self.gather(self._layout, state, slot)
-        obs = self.observe_hooks(state)
-        return obs if slot is None else {k: v[slot] for k, v in obs.items()}
+        if self._loop is not None:
+            return self._loop.observe(self, state, slot)
+        return self.gather(self._layout, state, slot)
 
     def gather(
         self, layout: Sequence[tuple[str, np.ndarray, bool]], state: EpisodeState, slot: int | None = None
@@ -441,21 +467,6 @@ class STGraphTask:
             return {k: table[rows if by_row else seq] for k, table, by_row in layout}
         r, s = self.row(state, slot), int(state.seq[slot])
         return {k: table[r if by_row else s].copy() for k, table, by_row in layout}
-
-    def observe_hooks(self, state: EpisodeState) -> dict[str, np.ndarray]:
-        """The batched observation from :meth:`node_features` and :meth:`edge_features`, masked."""
-        nodes = self.node_features(state)
-        edges = self.edge_features(state, nodes)
-        obs: dict[str, np.ndarray] = {}
-        for t in self.graph.node_type_names:
-            m = self.bank.node_mask[t][state.seq]
-            obs[obs_key("node", t)] = (nodes[t] * m[..., None]).astype(np.float32)
-            obs[obs_key("node_mask", t)] = m.astype(np.int8)
-        for e in self.graph.edge_types:
-            m = self.bank.edge_mask[e.name][state.seq]
-            obs[obs_key("edge", e.name)] = (edges[e.name] * m[..., None]).astype(np.float32)
-            obs[obs_key("edge_mask", e.name)] = m.astype(np.int8)
-        return obs
 
     def step_batch(
         self, state: EpisodeState, action: Mapping[str, np.ndarray]
@@ -471,6 +482,8 @@ class STGraphTask:
         targets = self.targets(state)
         reward, info = self.reward_and_info(state, action, targets)
         info["t"] = state.t.copy()
+        if self._loop is not None:
+            self._loop.advance(self, state, action)
         self.on_step(state, action)
         state.t += 1
         terminated = state.t >= state.length
@@ -479,6 +492,87 @@ class STGraphTask:
     def episode_meta(self, state: EpisodeState, b: int) -> dict[str, Any]:
         i = int(state.seq[b])
         return {"sequence": i, "start": int(state.start[b]), "length": int(state.length[b]), **self.bank.meta[i]}
+
+
+class _ClosedLoop:
+    """The closed-loop plan of :meth:`STGraphTask.closed_loop`: index arrays and tables, built once."""
+
+    def __init__(self, task: STGraphTask, fed: Sequence[str], seed_frames: int, rebuilt: STGraph | bool,
+                 given: Mapping[str, np.ndarray] | None, first_previous: str) -> None:
+        g, bank = task.graph, task.bank
+        if first_previous not in ("repeat", "sequence"):
+            raise ValueError(f"first_previous must be 'repeat' or 'sequence', got {first_previous!r}")
+        unknown = [t for t in fed if t not in g.node_type_names]
+        if unknown:
+            raise STGraphError(f"closed loop: fed node types {unknown} are not in the graph ({g.node_type_names})")
+        absent = [k for k, m in [*bank.node_mask.items(), *bank.edge_mask.items()] if not m.all()]
+        if absent:
+            raise STGraphError(f"closed loop: every node and edge must be present; masked entries in {absent}")
+        self.fed, self.seed_frames, self.first_previous = tuple(fed), int(seed_frames), first_previous
+        self.D, index = concat_feature_index(g if isinstance(rebuilt, bool) else rebuilt, edges=rebuilt is not False)
+        S, T = len(bank), task._steps_per_row
+        #: (S*T, D) the sequence's node features of every (sequence, step) in the loop's layout
+        self.rows = np.concatenate([bank.nodes[t].reshape(S * T, -1) for t in g.node_type_names], axis=1)
+        fed_index = [index[obs_key("node", t)].reshape(-1) for t in self.fed]
+        fed_pos = np.concatenate(fed_index) - self.D if fed_index else np.zeros(0, np.int64)
+        self.fed_pos = None if np.array_equal(fed_pos, np.arange(self.D)) else fed_pos  # None: every feature
+        # per observation key, in the space's order: (key, loop index or None, table, by row, given (S, E) or None)
+        self.layout = []
+        for key, table, by_row in task._layout:
+            if key not in index:
+                if table is None:
+                    raise STGraphError(f"closed loop: {key!r} is neither in the sequences nor rebuilt")
+                self.layout.append((key, None, table, by_row, None))
+                continue
+            mask = None if given is None or key.split(":", 1)[0] != "edge" else given.get(key.split(":", 1)[1])
+            mask = None if mask is None or not mask.any() else np.asarray(mask, dtype=bool)[:, :, None]
+            if mask is not None and table is None:
+                raise STGraphError(f"closed loop: {key!r} has given edges but the sequences carry no features")
+            self.layout.append((key, index[key], table, by_row, mask))
+
+    def reset(self, task: STGraphTask, state: EpisodeState, slots: np.ndarray) -> None:
+        B = state.seq.shape[0]
+        if state.loop is None or state.loop.shape[0] != B:
+            state.loop = np.zeros((B, 2 * self.D), np.float32)
+        first = task.rows(state)[slots]
+        state.loop[slots, self.D :] = self.rows[first]
+        if self.first_previous == "sequence":
+            first = first - (state.start[slots] > 0)
+        state.loop[slots, : self.D] = self.rows[first]
+
+    def advance(self, task: STGraphTask, state: EpisodeState, action: Mapping[str, np.ndarray]) -> None:
+        """The current step becomes the previous one; the next one is the sequence's, with the fed node types
+        showing ``action`` once past the seed frames."""
+        D, src = self.D, state.loop
+        src[:, :D] = src[:, D:]
+        closed = state.t + 1 >= self.seed_frames
+        if closed.all() and self.fed_pos is None:
+            src[:, D:] = task.fed_action(action, src.shape[0])
+            return
+        nxt = state.seq * task._steps_per_row + state.start + np.minimum(state.t + 1, state.length - 1)
+        src[:, D:] = self.rows[nxt]
+        if closed.any():
+            fed = task.fed_action(action, src.shape[0])
+            if self.fed_pos is None:
+                src[closed, D:] = fed[closed]
+            else:
+                src[np.ix_(closed, D + self.fed_pos)] = fed[closed]
+
+    def observe(self, task: STGraphTask, state: EpisodeState, slot: int | None) -> dict[str, np.ndarray]:
+        if slot is None:
+            src, rows, seq = state.loop, task.rows(state), state.seq
+        else:
+            src, rows, seq = state.loop[slot], task.row(state, slot), int(state.seq[slot])
+        obs = {}
+        for key, index, table, by_row, given in self.layout:
+            if index is None:
+                v = table[rows if by_row else seq]
+                obs[key] = v if slot is None else v.copy()
+            elif given is None:
+                obs[key] = src[..., index]  # fresh: a gather
+            else:
+                obs[key] = np.where(given[seq], table[rows], src[..., index])
+        return obs
 
 
 def _unbatch(tree: Mapping[str, np.ndarray]) -> dict[str, Any]:

@@ -30,7 +30,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from ..core import EpisodeState, STGraphEnv, STGraphTask
-from ..stgraph import STSequence, obs_key
+from ..stgraph import STSequence
 from ..vector import STGraphVectorEnv
 from .data import GraphData, SequenceFile, load_folder
 from .graph import classification_types, concatenation_graph, regression_types
@@ -101,8 +101,12 @@ class GraphSequenceTask(STGraphTask):
         seqs = [file_to_sequence(f, self.regression) for f in self.files]
         super().__init__(graph, seqs, source=f"{self.data.root} split {split}", action_format=action_format)
         self.windows: list[Window] = protocol_windows([f.length for f in self.files], [f.name for f in self.files], L)
-        # per bank sequence and edge type, the edges the file gives: they stay observed in the closed loop
-        self._given = {e.name: np.stack([f.given[e.name] for f in self.files]) for e in graph.edge_types}
+        # closed loop: the regression nodes are fed back; the concatenation edges are rebuilt from the observed
+        # nodes, except the edges a file gives (per bank sequence and edge type): they stay observed. The window's
+        # first temporal edges join the sequence's previous frame, as the file's ground-truth edges do.
+        given = {e.name: np.stack([f.given[e.name] for f in self.files]) for e in graph.edge_types}
+        self.closed_loop(self.regression, self.seed_frames, self._concat if self._concat is not None else False,
+                         given, first_previous="sequence")
         self._action_shapes = {k: sp.shape for k, sp in self.action_parts()}
         self._batch = 0
         self._alloc(1)
@@ -115,11 +119,6 @@ class GraphSequenceTask(STGraphTask):
         if self._batch == B:
             return
         self._batch = B
-        g = self.graph
-        # _fed: the regression nodes' previous action (what the closed loop observes); _prev: the previous
-        # observation of every node (the first end of a temporal edge)
-        self._fed = {t: np.zeros((B, len(g.nodes_of_type(t)), g.node_type(t).features), np.float32) for t in self.regression}
-        self._prev = {t.name: np.zeros((B, len(g.nodes_of_type(t.name)), t.features), np.float32) for t in g.node_types}
         self._window = np.full(B, -1, dtype=np.int64)
 
     # ------------------------------------------------------------------ episodes
@@ -176,44 +175,12 @@ class GraphSequenceTask(STGraphTask):
             return seq, int(st)
         return seq, int(rng.integers(last + 1))
 
-    def on_reset(self, state: EpisodeState, slots: np.ndarray) -> None:
-        for buf in (self._fed, self._prev):
-            for v in buf.values():
-                v[slots] = 0.0
-
     def episode_meta(self, state: EpisodeState, b: int) -> dict[str, Any]:
         meta = super().episode_meta(state, b)
         meta.update(window=int(self._window[b]), seed_frames=self.seed_frames, horizon=self.horizon)
         return meta
 
-    # ------------------------------------------------------------------ closed loop
-    def node_features(self, state: EpisodeState) -> dict[str, np.ndarray]:
-        nodes = super().node_features(state)
-        closed = (state.t >= self.seed_frames)[:, None, None]
-        for t in self.regression:
-            nodes[t] = np.where(closed, self._fed[t], nodes[t])
-        return nodes
-
-    def edge_features(self, state: EpisodeState, nodes: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
-        edges = super().edge_features(state, nodes)  # the ground truth: the file's edges and the true nodes' default
-        closed = state.t >= self.seed_frames
-        if self._concat is None or not closed.any():
-            return edges
-        # closed loop (t >= S >= 1, so a previous observation exists): rebuild the concatenation edges from the
-        # observed (fed-back) nodes; the edges a file gives stay as given
-        rebuilt = self._concat.default_edge_features(nodes, self._prev)
-        for k, v in rebuilt.items():
-            use = closed[:, None] & ~self._given[k][state.seq]  # (B, E)
-            edges[k] = np.where(use[..., None], v, edges[k])
-        return edges
-
-    def on_step(self, state: EpisodeState, action: Mapping[str, np.ndarray]) -> None:
-        current = self.node_features(state)
-        for k in self._prev:
-            self._prev[k][...] = current[k]
-        for k in self._fed:
-            self._fed[k][...] = action[obs_key("node", k)]
-
+    # ------------------------------------------------------------------ action and reward
     def check_action(self, action: Mapping[str, np.ndarray], B: int) -> dict[str, np.ndarray]:
         if action.keys() != self._action_shapes.keys():
             raise ValueError(f"action keys {sorted(action)} do not match the action space {sorted(self._action_shapes)} "

@@ -29,8 +29,7 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from ..core import EpisodeState, STGraphEnv, STGraphTask, concat_feature_index
-from ..stgraph import obs_key
+from ..core import EpisodeState, STGraphEnv, STGraphTask
 from ..vector import STGraphVectorEnv
 from .data import (
     ACTIONS,
@@ -235,13 +234,8 @@ class MocapForecastTask(STGraphTask):
         self._pred_shift = self.stats.mean[self._pred_cols]
         self._pred_rest = np.zeros(N_COLUMNS) * self.stats.std + self.stats.mean
         self._action_shapes = {k: sp.shape for k, sp in self.action_parts()}  # in the node layout's order
-        # closed loop: per slot [previous | current] node features (D each), every observed feature is one gather
-        # from it; the bank's node features of every (sequence, step) in the same layout feed the seed frames
-        self._D, self._feature_index = concat_feature_index(graph)
-        S, T = len(self.bank), self._steps_per_row
-        self._node_rows = np.concatenate(
-            [self.bank.nodes[t].reshape(S * T, -1) for t in graph.node_type_names], axis=1
-        )
+        # closed loop: every node type is fed back; x(-1) = x(0) at a window's first step, as in training
+        self.closed_loop(graph.node_type_names, self.seed_frames)
 
         # ---- the standard test windows, in protocol order (8 per action)
         # (a source too short for them still plays random windows; asking for the protocol then raises)
@@ -332,8 +326,7 @@ class MocapForecastTask(STGraphTask):
         if self._batch == B:
             return
         self._batch = B
-        self._src = np.zeros((B, 2 * self._D), np.float32)  # [previous | current] node features per slot
-        self._action_flat = np.zeros((B, self._D), np.float32)  # this step's checked action (check_action)
+        self._action_flat = np.zeros((B, self._loop.D), np.float32)  # this step's checked action (check_action)
         self._columns = np.zeros((B, N_COLUMNS), dtype=bool)
         self._groups: list | None = None  # _column_groups(self._columns), rebuilt after a reset
         self._window = np.full(B, -1, dtype=np.int64)
@@ -417,11 +410,6 @@ class MocapForecastTask(STGraphTask):
             return seq, int(s)
         return seq, int(rng.integers(last + 1))
 
-    def on_reset(self, state: EpisodeState, slots: np.ndarray) -> None:
-        first = self._node_rows[self.rows(state)[slots]]
-        self._src[slots, self._D :] = first
-        self._src[slots, : self._D] = first  # x(-1) = x(0), as in training
-
     def episode_meta(self, state: EpisodeState, b: int) -> dict[str, Any]:
         meta = super().episode_meta(state, b)
         w = int(self._window[b])
@@ -435,30 +423,8 @@ class MocapForecastTask(STGraphTask):
         return meta
 
     # ------------------------------------------------------------------ closed loop
-    def node_features(self, state: EpisodeState) -> dict[str, np.ndarray]:
-        """The current step's node features: the ground truth during the seed frames, then the last action."""
-        return {t: self._src[:, self._feature_index[obs_key("node", t)]] for t in self.graph.node_type_names}
-
-    def edge_features(self, state: EpisodeState, nodes: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
-        """The concatenation edge features; temporal edges join the previous step's nodes to the current ones."""
-        return {e.name: self._src[:, self._feature_index[obs_key("edge", e.name)]] for e in self.graph.edge_types}
-
-    def observe(self, state: EpisodeState, slot: int | None = None) -> dict[str, np.ndarray]:
-        src = self._src if slot is None else self._src[slot]
-        obs = {k: src[..., index] for k, index in self._feature_index.items()}  # fresh: a gather per key
-        obs.update(self.gather(self._mask_layout, state, slot))
-        return obs
-
-    def on_step(self, state: EpisodeState, action: Mapping[str, np.ndarray]) -> None:
-        # the current step becomes the previous one; the next one shows the action once past the seed frames
-        D, src = self._D, self._src
-        src[:, :D] = src[:, D:]
-        closed = state.t + 1 >= self.seed_frames
-        if closed.all():
-            src[:, D:] = self._action_flat
-            return
-        nxt = state.seq * self._steps_per_row + state.start + np.minimum(state.t + 1, self.seed_frames - 1)
-        src[:, D:] = np.where(closed[:, None], self._action_flat, self._node_rows[nxt])
+    def fed_action(self, action: Mapping[str, np.ndarray], batch: int) -> np.ndarray:
+        return self._action_flat  # check_action laid the action out in the loop's node layout already
 
     def check_action(self, action: Mapping[str, np.ndarray], batch: int) -> Mapping[str, np.ndarray]:
         """Keys and shapes against the action space, then one finiteness check; keeps the action as float32 in
