@@ -238,11 +238,23 @@ class STGraphTask:
             table = masked(bank.edges[e.name], m) if e.name in bank.edges else None
             layout.append((obs_key("edge", e.name), table, True))
             layout.append((obs_key("edge_mask", e.name), m.astype(np.int8), False))
+        # every by-row feature table side by side in one (S*T, W) float32 table, the layout's tables views of it:
+        # a batched step gathers its rows in one np.take (one pass over the bytes; per-key gathers cost about 40 %
+        # more at B = 128) and hands out views of that fresh block
+        parts = [(k, table) for k, table, by_row in layout if by_row and table is not None]
+        widths = np.cumsum([0] + [int(np.prod(table.shape[1:])) for _, table in parts])
+        self._feature_rows = np.empty((S * T, int(widths[-1])), np.float32)
+        views, spans = {}, {}
+        for (k, table), a, b in zip(parts, widths[:-1], widths[1:]):
+            self._feature_rows[:, a:b] = table.reshape(S * T, -1)
+            views[k] = self._feature_rows[:, a:b].reshape(table.shape)  # a view: the last axis stays contiguous
+            spans[k] = (int(a), int(b), table.shape[1:])
         #: (observation key, table, indexed by row (else by sequence)); a None table: edges the sequences do not
         #: carry, which only a closed-loop task can observe (it rebuilds them)
-        self._layout = layout
+        self._layout = [(k, views.get(k, table), by_row) for k, table, by_row in layout]
+        #: the layout with each feature key's (start, stop, per-slot shape) in _feature_rows (None for the others)
+        self._spans = [(k, spans.get(k), table, by_row) for k, table, by_row in self._layout]
         self._loop: _ClosedLoop | None = None
-        self._mask_layout = [entry for entry in layout if not entry[2]]
         self._target_rows = {k: rows(v) for k, v in bank.targets.items()}
         # per scored node type: its mask (None when every node of every sequence is present) and the unmasked
         # nodes per sequence (at least 1; a 0-d array when constant, which divides as the per-sequence array does)
@@ -455,6 +467,12 @@ class STGraphTask:
         """
         if self._loop is not None:
             return self._loop.observe(self, state, slot)
+        if slot is None and state.seq.shape[0] > 1:
+            # one gather of every feature row; the keys are views of that fresh block
+            rows, seq = self.rows(state), state.seq
+            block, B = np.take(self._feature_rows, rows, axis=0), rows.shape[0]
+            return {k: block[:, span[0]:span[1]].reshape((B,) + span[2]) if span is not None
+                    else table[rows if by_row else seq] for k, span, table, by_row in self._spans}
         return self.gather(self._layout, state, slot)
 
     def gather(
