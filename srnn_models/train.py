@@ -5,9 +5,12 @@ The recipe follows the S-RNN paper's supplementary material: SGD with momentum, 
 plateau or at given iterations, the gradient clipped element-wise and in L2 norm, truncated back-propagation
 through time, and a Gaussian noise curriculum on the inputs. Everything is in :class:`TrainConfig`.
 
-Data comes from ``sample_batch(rng, noise_std)``: it returns a batch in the house data shape (numpy or torch,
-time-major; see :func:`srnn_envs.stgraph.stack_sequences`) with ``targets`` and, optionally, ``time_mask`` (T, B)
-marking the valid steps of padded sequences. Classification targets below 0 are ignored.
+Data comes from ``sample_batch(rng, noise_std)``: it returns a batch in the house batch layout, numpy or torch,
+time-major, as :func:`srnn_envs.stgraph.batch_sequences` builds it (the layout is documented there): ``nodes`` /
+``edges`` (T, B, N, F), ``node_mask`` / ``edge_mask`` (B, N), ``targets`` and, optionally, ``time_mask`` (T, B)
+marking the valid steps of padded sequences. Classification targets below 0 are ignored. The other (T, B) entries
+named in :data:`TIME_MAJOR_PARTS` (Brain4Cars' ``step_weight``) are cut with each truncated-BPTT window like the
+features; any other top-level entry reaches the loss function as it is.
 
 Data parallel: started under ``torchrun --nproc_per_node=N``, every process builds the same model, parameters are
 broadcast from rank 0, each rank samples its own batches (seed + rank) and gradients are averaged with an
@@ -32,7 +35,9 @@ from srnn_envs.stgraph import STGraph
 
 from .srnn import to_batch
 
-__all__ = ["TrainConfig", "Trainer", "masked_loss", "PAPER_NOISE_SCHEDULE", "atomic_save", "load_checkpoint"]
+__all__ = [
+    "TrainConfig", "Trainer", "masked_loss", "PAPER_NOISE_SCHEDULE", "atomic_save", "checkpoint_file", "load_checkpoint",
+]
 
 #: the paper's Gaussian noise curriculum for motion: (iteration, std) -- std applies from that iteration on
 PAPER_NOISE_SCHEDULE: tuple[tuple[int, float], ...] = (
@@ -161,12 +166,16 @@ def masked_loss(graph: STGraph) -> LossFn:
     return loss_fn
 
 
+#: batch parts that are plain (T, B) arrays rather than per-type dicts: cut with the BPTT window like the features
+TIME_MAJOR_PARTS = ("time_mask", "step_weight")
+
+
 def _time_slice(batch: Mapping[str, Any], a: int, b: int) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for part, d in batch.items():
         if part in ("node_mask", "edge_mask"):
             out[part] = d
-        elif part == "time_mask":
+        elif part in TIME_MAJOR_PARTS:
             out[part] = d[a:b]
         elif isinstance(d, Mapping):
             out[part] = {k: v[a:b] for k, v in d.items()}
@@ -196,8 +205,16 @@ def atomic_save(obj: Any, path: str | os.PathLike) -> None:
     os.replace(tmp, path)
 
 
-def load_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
+def checkpoint_file(path: str | os.PathLike) -> Path:
+    """The checkpoint a user names: ``path`` itself, or ``path/checkpoint.pt`` when it is a run folder (the
+    ``--out`` of ``srnn train``)."""
     path = Path(path)
+    return path / "checkpoint.pt" if path.is_dir() else path
+
+
+def load_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
+    """The checkpoint dictionary of a file or a run folder (:func:`checkpoint_file`), on the CPU."""
+    path = checkpoint_file(path)
     if not path.exists():
         raise FileNotFoundError(f"{path}: no such checkpoint")
     try:

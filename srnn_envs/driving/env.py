@@ -34,147 +34,21 @@ from gymnasium import spaces
 
 from ..core import ARRAY_ACTION_KEY, EpisodeState, STGraphEnv, STGraphTask
 from ..stgraph import STGraphError
-from .brain4cars import (
-    BRAIN4CARS_FEATURE_NAMES,
-    MANEUVERS,
-    STEP_SECONDS,
-    ManeuverDataError,
-    ManeuverDataset,
-    load_maneuver_dataset,
-    released_split,
-    resolve_root,
-)
-from .folds import fold_splits, stratified_holdout
+from .data import MANEUVERS, ManeuverDataset, load_source
 from .graph import DRIVER, maneuver_graph, maneuver_to_sequence
+from .metrics import normalize_probabilities
+from .protocol import split_indices
 
 __all__ = [
-    "SETTINGS",
-    "SPLITS",
     "check_flat_action_format",
     "REWARDS",
-    "RELEASE_CLASS_COUNTS",
-    "synthetic_maneuver_dataset",
-    "load_source",
-    "split_indices",
     "ManeuverTask",
     "ManeuverEnv",
     "make_env",
     "make_vector_env",
 ]
 
-#: the paper's three settings: the classes whose sequences are used (straight is always in)
-SETTINGS: dict[str, tuple[str, ...]] = {
-    "lane": ("end_action", "lchange", "rchange"),
-    "turns": ("end_action", "lturn", "rturn"),
-    "all": MANEUVERS,
-}
-#: "train"/"test": the fold's split; "fit"/"val": the training split cut into a fitting part and a stratified
-#: validation part (thresholds and early stopping are chosen on "val", never on "test"); "all": every sequence
-SPLITS = ("train", "test", "fit", "val", "all")
 REWARDS = ("correct", "probability", "log_probability")
-RELEASE_CLASS_COUNTS: dict[str, int] = {"end_action": 235, "lchange": 124, "rchange": 123, "lturn": 58, "rturn": 55}
-
-
-# ------------------------------------------------------------------------------------------ synthetic source
-def synthetic_maneuver_dataset(
-    sequences: int = 200, steps: int = 7, seed: int = 0, noise: float = 0.15
-) -> ManeuverDataset:
-    """A synthetic data set with the release's shapes (13 features: 9 inside, 4 outside; ``steps`` steps of
-    0.8 s) and class proportions, whose signals depend on the class and grow as the maneuver approaches.
-
-    Inside (face) features: bins 0-1 rise for left maneuvers, 2-3 for right ones (the driver looks to that side),
-    bins 4-7 are noise, feature 8 (a head-yaw-like angle) drifts negative / positive. Outside features: the lane on
-    the side of a lane change is present, turns happen at intersections and slow down; straight driving has
-    random lanes, few intersections and now and then a distracting glance. A signal's strength ramps as
-    ``((t + 1) / T) ** 1.5`` times a per-sequence gain, so late steps are easier than early ones.
-    """
-    if sequences < len(MANEUVERS):
-        raise ValueError(f"synthetic_maneuver_dataset: sequences must be >= {len(MANEUVERS)}, got {sequences}")
-    if steps < 1:
-        raise ValueError(f"synthetic_maneuver_dataset: steps must be >= 1, got {steps}")
-    rng = np.random.default_rng(seed)
-    total = sum(RELEASE_CLASS_COUNTS.values())
-    counts = [max(1, int(round(sequences * RELEASE_CLASS_COUNTS[c] / total))) for c in MANEUVERS]
-    counts[0] += sequences - sum(counts)
-    feats: list[np.ndarray] = []
-    labels: list[int] = []
-    ramp = ((np.arange(steps) + 1.0) / steps) ** 1.5  # (T,)
-    for ci, (cls, n) in enumerate(zip(MANEUVERS, counts)):
-        for _ in range(n):
-            gain = rng.uniform(0.5, 1.5)
-            side = {"lchange": -1, "lturn": -1, "rchange": 1, "rturn": 1}.get(cls, 0)
-            if side == 0 and rng.random() < 0.25:  # a straight sequence with a glance to one side
-                side, gain = int(rng.choice([-1, 1])), rng.uniform(0.2, 0.6)
-            x = np.zeros((steps, 13))
-            face = np.clip(0.25 + noise * rng.normal(size=(steps, 8)), 0.0, 1.0)
-            if side < 0:
-                face[:, 0:2] += 0.6 * gain * ramp[:, None]
-            elif side > 0:
-                face[:, 2:4] += 0.6 * gain * ramp[:, None]
-            x[:, :8] = np.clip(face, 0.0, 1.0)
-            x[:, 8] = 4.0 * side * gain * ramp + 1.5 * rng.normal(size=steps)
-            turn = cls in ("lturn", "rturn")
-            left_lane = 1.0 if cls == "lchange" or rng.random() < 0.5 else 0.0
-            right_lane = 1.0 if cls == "rchange" or rng.random() < 0.5 else 0.0
-            inter = 1.0 if (turn and rng.random() < 0.9) or (not turn and rng.random() < 0.15) else 0.0
-            speed0 = rng.uniform(0.5, 1.0) if not turn else rng.uniform(0.3, 0.6)
-            speed = speed0 - (0.25 * gain * ramp if turn else 0.0) + 0.03 * rng.normal(size=steps)
-            x[:, 9], x[:, 10], x[:, 11] = left_lane, right_lane, inter
-            x[:, 12] = np.clip(speed, 0.0, None)
-            feats.append(x.astype(np.float32))
-            labels.append(ci)
-    return ManeuverDataset(feats, np.array(labels), 9, MANEUVERS, BRAIN4CARS_FEATURE_NAMES, [], STEP_SECONDS,
-                           f"synthetic(sequences={sequences}, steps={steps}, seed={seed})")
-
-
-def load_source(data_root: str | None = None, synthetic: Mapping[str, Any] | None = None) -> ManeuverDataset:
-    """The real data set under ``data_root`` (or ``$SRNN_BRAIN4CARS_ROOT``), else the synthetic one."""
-    root = resolve_root(data_root)
-    if root is None:
-        return synthetic_maneuver_dataset(**dict(synthetic or {}))
-    return load_maneuver_dataset(root)
-
-
-def split_indices(
-    dataset: ManeuverDataset, split: str = "train", fold: int = 0, folds: str = "stratified", k: int = 5,
-    seed: int = 0, setting: str = "all", data_root: str | None = None, val_fraction: float = 0.2,
-) -> np.ndarray:
-    """Indices into ``dataset`` of one split of one fold (see :data:`SPLITS`), restricted to ``setting``'s classes.
-
-    ``folds="stratified"``: :func:`~srnn_envs.driving.folds.fold_splits` (k folds, ``seed``); ``"released"``: the
-    authors' split read from ``data_root/rnn_splits/all/fold_<fold + 1>`` (needs the real data).
-    """
-    if split not in SPLITS:
-        raise ValueError(f"split must be one of {SPLITS}, got {split!r}")
-    if setting not in SETTINGS:
-        raise ValueError(f"setting must be one of {sorted(SETTINGS)}, got {setting!r}")
-    missing = [c for c in SETTINGS[setting] if c not in dataset.classes]
-    if missing:
-        raise ValueError(f"setting {setting!r} needs classes {missing}, which the data set {dataset.source} lacks")
-    keep = np.isin(dataset.labels, [dataset.classes.index(c) for c in SETTINGS[setting]])
-    if split == "all":
-        return np.flatnonzero(keep)
-    if folds == "stratified":
-        splits = fold_splits(dataset.labels, k, seed)
-        if not 0 <= fold < k:
-            raise ValueError(f"fold must be in [0, {k}), got {fold}")
-        train, test = splits[fold]
-    elif folds == "released":
-        root = resolve_root(data_root)
-        if root is None:
-            raise ManeuverDataError("folds='released' reads the authors' split: give data_root (the Brain4Cars folder)")
-        rs = released_split(dataset, root, fold=f"fold_{fold + 1}")
-        train, test = rs.train, rs.test
-    else:
-        raise ValueError(f"folds must be 'stratified' or 'released', got {folds!r}")
-    train = train[keep[train]]
-    test = test[keep[test]]
-    if split == "train":
-        return train
-    if split == "test":
-        return test
-    fit, val = stratified_holdout(train, dataset.labels, val_fraction, seed)
-    return fit if split == "fit" else val
 
 
 # ------------------------------------------------------------------------------------------ the task
@@ -241,9 +115,7 @@ class ManeuverTask(STGraphTask):
             raise ValueError(f"action has shape {a.shape[1:] if a.ndim else ()}, expected ({C},) maneuver probabilities")
         if not np.isfinite(a).all() or (a < 0).any():
             raise ValueError("action must hold finite, non-negative maneuver probabilities")
-        s = a.sum(axis=1, keepdims=True)
-        some = s > 0
-        p = np.where(some, a / np.where(some, s, 1.0), 1.0 / C)
+        p = normalize_probabilities(a)
         y = self._labels[state.seq]
         p_y = p[np.arange(B), y]
         correct = p.argmax(axis=1) == y
@@ -298,7 +170,7 @@ class ManeuverEnv(STGraphEnv):
     (train, test, fit, val, all), ``folds`` ("stratified" k-fold with ``k`` and ``seed``, or "released": the
     authors' split), ``setting`` (all, lane, turns: which classes' sequences), ``reward``, ``normalize``,
     ``val_fraction`` (the validation share of the training split for fit / val), ``synthetic`` (kwargs of
-    :func:`synthetic_maneuver_dataset`), ``dataset`` (a :class:`ManeuverDataset` to use instead of loading),
+    :func:`~srnn_envs.driving.synthetic.synthetic_maneuver_dataset`), ``dataset`` (a :class:`ManeuverDataset` to use instead of loading),
     ``action_format`` ("flat").
 
     ## Version History

@@ -63,48 +63,46 @@ SETTING_ORDER = ("lane", "turns", "all")
 def _bank_batch(
     task: Any, idx: np.ndarray, rng: np.random.Generator | None = None, augment: float = 0.0, min_length: int = 4
 ) -> dict[str, Any]:
-    """A time-major training batch (house data shape + time_mask + step_weight) from a ManeuverTask's bank.
+    """A time-major training batch from a ManeuverTask's bank: the house batch layout of
+    :func:`srnn_envs.stgraph.batch_sequences` (zeros and label -1 past a sequence's end, ``time_mask`` (T, B)) plus
+    ``step_weight`` (T, B), the decay weights of :func:`decay_weights`.
 
     ``augment`` > 0: each sequence is, with that probability, replaced by one of the authors' augmented
     sub-sequences (their ``use_data_augmentation`` / ``copy_start_state``): step 0 followed by a contiguous block
     of later steps, at least ``min_length`` steps in all, labelled with the maneuver and weighted from its own end.
     """
-    import torch
+    from srnn_envs.stgraph import STSequence, batch_sequences
 
     bank = task.bank
-    rows = []
+    seqs = []
     for i in idx:
         L = int(bank.lengths[i])
-        r = np.arange(L)
+        steps: slice | np.ndarray = slice(0, L)  # a view of the bank's padded arrays
         if rng is not None and augment > 0 and L > min_length and rng.random() < augment:
             e = int(rng.integers(min_length, L + 1))  # block end (exclusive)
             a = int(rng.integers(1, e - min_length + 2))  # block start >= 1, so len = 1 + e - a >= min_length
-            r = np.concatenate([[0], np.arange(a, e)])
-        rows.append(r)
-    lengths = np.array([len(r) for r in rows], dtype=np.int64)
-    T = int(lengths.max())
-    take = np.zeros((len(idx), T), dtype=np.int64)
-    for j, r in enumerate(rows):
-        take[j, : len(r)] = r
-        take[j, len(r):] = r[-1]
-    src = np.asarray(idx)[:, None]
-
-    def gather(v: np.ndarray) -> np.ndarray:
-        return np.ascontiguousarray(v[src, take].swapaxes(0, 1))  # [T, B, ...]
-
-    batch: dict[str, Any] = {
-        "nodes": {k: gather(v) for k, v in bank.nodes.items()},
-        "edges": {k: gather(v) for k, v in bank.edges.items()},
-        "node_mask": {k: v[idx] for k, v in bank.node_mask.items()},
-        "edge_mask": {k: v[idx] for k, v in bank.edge_mask.items()},
-        "targets": {k: gather(v) for k, v in bank.targets.items()},
-    }
-    t = np.arange(T)[:, None]
-    valid = t < lengths[None, :]
-    batch["time_mask"] = valid
-    # the authors' softmax_decay_loss: step t of a T-step sequence weighs exp(-(T - 1 - t)), the last step 1
-    batch["step_weight"] = torch.as_tensor(np.where(valid, np.exp(-(lengths[None, :] - 1 - t).clip(min=0)), 0.0), dtype=torch.float32)
+            steps = np.concatenate([[0], np.arange(a, e)])
+        seqs.append(STSequence(
+            {k: v[i, steps] for k, v in bank.nodes.items()},
+            {k: v[i, steps] for k, v in bank.edges.items()},
+            {k: v[i] for k, v in bank.node_mask.items()},
+            {k: v[i] for k, v in bank.edge_mask.items()},
+            {k: v[i, steps] for k, v in bank.targets.items()},
+        ))
+    batch = batch_sequences(seqs)
+    batch["step_weight"] = decay_weights(batch["time_mask"])
     return batch
+
+
+def decay_weights(time_mask: np.ndarray) -> Any:
+    """The step weights of the authors' ``softmax_decay_loss`` from a batch's ``time_mask`` (T, B): step t of an
+    L-step sequence weighs exp(-(L - 1 - t)), its last step 1, padded steps 0. A (T, B) float32 tensor."""
+    import torch
+
+    valid = np.asarray(time_mask, dtype=bool)
+    lengths = valid.sum(axis=0)
+    t = np.arange(valid.shape[0])[:, None]
+    return torch.as_tensor(np.where(valid, np.exp(-(lengths[None, :] - 1 - t).clip(min=0)), 0.0), dtype=torch.float32)
 
 
 def decay_loss(label_type: str = "driver") -> Callable:
@@ -203,11 +201,9 @@ def load_srnn(name: str, ctx: FitContext, checkpoint: str):
     from srnn_envs.stgraph import STGraph
 
     from ..srnn import SRNNConfig, StructuralRNN
-    from ..train import load_checkpoint
+    from ..train import checkpoint_file, load_checkpoint
 
-    path = Path(checkpoint)
-    if path.is_dir():
-        path = path / "checkpoint.pt"
+    path = checkpoint_file(checkpoint)
     ck = load_checkpoint(path)
     if ck.get("predictor") != name or not ck.get("model_config"):
         raise ValueError(f"{path}: holds {ck.get('predictor')!r}, not a {name!r} of `srnn train --task brain4cars`")
@@ -266,6 +262,8 @@ for _e in (
 def collect_probabilities(env: Any, predictor: Any) -> tuple[list[np.ndarray], np.ndarray]:
     """Play every sequence of ``env`` (in order) with ``predictor``; per-step probabilities (T_k, C) (each action
     normalised to sum 1; an all-zero action counts as uniform) and the sequences' labels."""
+    from srnn_envs.driving.metrics import normalize_probabilities
+
     from ..predictor import rollout_sequences_vector
 
     probs, labels = [], []
@@ -273,8 +271,7 @@ def collect_probabilities(env: Any, predictor: Any) -> tuple[list[np.ndarray], n
         rows = []
         for action in ep.actions:
             a = np.asarray(action, dtype=np.float64)
-            s = a.sum()
-            rows.append(a / s if s > 0 else np.full_like(a, 1.0 / len(a)))
+            rows.append(normalize_probabilities(a))
         probs.append(np.array(rows))
         labels.append(int(ep.reset_info["label"]))
     return probs, np.array(labels, dtype=np.int64)
@@ -304,7 +301,8 @@ def run_cross_validation(
     """The whole protocol (every setting, then every fold of ``split``; ``folds`` picks fold indices) through
     :func:`~srnn_models.evaluation.run_protocol`; ``predictors`` are registry names (of ``task``) or requests.
     Returns per (predictor label, setting) fold scores, summaries and sweep curves."""
-    from srnn_envs.driving.env import load_source, make_env
+    from srnn_envs.driving.data import load_source
+    from srnn_envs.driving.env import make_env
     from srnn_envs.driving.metrics import DEFAULT_THRESHOLDS, fold_summary, threshold_sweep
 
     resolved = resolve(task, [p if isinstance(p, PredictorRequest) else PredictorRequest(p) for p in predictors])
@@ -362,7 +360,7 @@ def run_cross_validation(
 
 
 def _setting_classes(setting: str) -> tuple[str, ...]:
-    from srnn_envs.driving.env import SETTINGS
+    from srnn_envs.driving.protocol import SETTINGS
 
     return SETTINGS[setting]
 
@@ -466,8 +464,7 @@ def _add_data_check(p: argparse.ArgumentParser) -> None:
 
 
 def _run_data_check(args: argparse.Namespace) -> int:
-    from srnn_envs.driving.brain4cars import ManeuverDataError, released_split
-    from srnn_envs.driving.env import load_source
+    from srnn_envs.driving.data import ManeuverDataError, load_source, released_split, resolve_root
 
     try:
         ds = load_source(args.data_root, {"sequences": args.synthetic_sequences})
@@ -486,7 +483,7 @@ def _run_data_check(args: argparse.Namespace) -> int:
         print(f"  {name:14s} [{lo:9.4f}, {hi:9.4f}]")
     out = {k: v for k, v in s.items() if k != "class_counts"}
     out["steps"] = {**s["steps"], "histogram": {str(k): v for k, v in s["steps"]["histogram"].items()}}
-    root = Path(args.data_root) if args.data_root else None
+    root = resolve_root(args.data_root)  # the folder load_source read (argument or $SRNN_BRAIN4CARS_ROOT)
     if root is not None and (root / "rnn_splits").is_dir():
         try:
             rs = released_split(ds, root).summary()
@@ -526,8 +523,9 @@ def _add_train(p: argparse.ArgumentParser) -> None:
 def _run_train(args: argparse.Namespace) -> int:
     import torch
 
-    from srnn_envs.driving.brain4cars import ManeuverDataError
-    from srnn_envs.driving.env import load_source, make_env
+    from srnn_envs.driving.data import ManeuverDataError
+    from srnn_envs.driving.data import load_source
+    from srnn_envs.driving.env import make_env
 
     from ..registry import RegistryError, get
     from ..train import atomic_save

@@ -21,6 +21,9 @@ The authors' RNN-ready pickles (``rnn_splits/all/fold_1/{train,test}_data_<id>.p
 is one array (T, N, F) with augmented sub-sequences right-aligned behind zero padding, the test file lists (T, 1, F)
 arrays. :func:`load_rnn_pickle` reads both; :func:`released_split` maps them back onto the .mat sequences.
 
+``ROOT`` is the ``data_root`` argument, else ``$SRNN_BRAIN4CARS_ROOT``, by the rule of
+:func:`srnn_envs.sources.resolve_data_root` (``"synthetic"`` selects the synthetic source).
+
 Errors (:class:`ManeuverDataError`) name the file and the field and say what was expected.
 """
 
@@ -35,10 +38,13 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from ..sources import DATA_ROOT_VARIABLES, DataFormatError, resolve_data_root
+
 __all__ = [
     "MANEUVERS",
     "MANEUVER_TITLES",
     "STEP_SECONDS",
+    "RELEASE_CLASS_COUNTS",
     "BRAIN4CARS_FEATURE_NAMES",
     "ENV_VAR",
     "ManeuverDataError",
@@ -47,6 +53,7 @@ __all__ = [
     "class_file",
     "load_maneuver_dataset",
     "load_brain4cars",
+    "load_source",
     "save_maneuver_dataset",
     "RNNPickle",
     "load_rnn_pickle",
@@ -65,7 +72,9 @@ MANEUVER_TITLES: dict[str, str] = {
 }
 #: seconds between two steps in the release (20 frames at 25 fps)
 STEP_SECONDS = 0.8
-ENV_VAR = "SRNN_BRAIN4CARS_ROOT"
+#: sequences per class in the release (the synthetic source keeps these proportions)
+RELEASE_CLASS_COUNTS: dict[str, int] = {"end_action": 235, "lchange": 124, "rchange": 123, "lturn": 58, "rturn": 55}
+ENV_VAR = DATA_ROOT_VARIABLES["brain4cars"]  # SRNN_BRAIN4CARS_ROOT
 BRAIN4CARS_FEATURE_NAMES: tuple[str, ...] = tuple(f"face_{i}" for i in range(9)) + (
     "left_lane",
     "right_lane",
@@ -75,7 +84,7 @@ BRAIN4CARS_FEATURE_NAMES: tuple[str, ...] = tuple(f"face_{i}" for i in range(9))
 _RELEASE_SUFFIX = "_f_13_ww_20_df_20.mat"
 
 
-class ManeuverDataError(ValueError):
+class ManeuverDataError(DataFormatError):
     """A maneuver data file is missing or malformed; the message names the file and the field."""
 
 
@@ -168,11 +177,13 @@ class ManeuverDataset:
 
 
 def resolve_root(data_root: str | os.PathLike | None) -> Path | None:
-    """The data folder: ``data_root`` when given, else ``$SRNN_BRAIN4CARS_ROOT``, else None (synthetic)."""
-    if data_root is not None and str(data_root) != "":
-        return Path(data_root)
-    env = os.environ.get(ENV_VAR)
-    return Path(env) if env else None
+    """The data folder: ``data_root`` when given, else ``$SRNN_BRAIN4CARS_ROOT``, else None (synthetic); the rule of
+    :func:`srnn_envs.sources.resolve_data_root` (``"synthetic"`` selects the synthetic source; a named folder that is
+    missing or not a directory raises :class:`ManeuverDataError` naming it and where it came from)."""
+    return resolve_data_root(
+        data_root, ENV_VAR, error=ManeuverDataError,
+        expected=f"a Brain4Cars folder holding features/{{class}}{_RELEASE_SUFFIX}",
+    )
 
 
 def _features_dir(root: Path) -> Path:
@@ -325,6 +336,16 @@ def load_brain4cars(data_root: str | os.PathLike | None = None) -> ManeuverDatas
     root = resolve_root(data_root)
     if root is None:
         raise ManeuverDataError(f"no Brain4Cars folder given: pass data_root= / --data-root or set {ENV_VAR}")
+    return load_maneuver_dataset(root)
+
+
+def load_source(data_root: str | None = None, synthetic: Mapping[str, Any] | None = None) -> ManeuverDataset:
+    """The real data set under ``data_root`` (or ``$SRNN_BRAIN4CARS_ROOT``), else the synthetic one."""
+    root = resolve_root(data_root)
+    if root is None:
+        from .synthetic import synthetic_maneuver_dataset  # here, not at the top: the synthetic source builds on this module
+
+        return synthetic_maneuver_dataset(**dict(synthetic or {}))
     return load_maneuver_dataset(root)
 
 
