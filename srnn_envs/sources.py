@@ -28,6 +28,11 @@ variable               task                       layout of the folder
 and segment lists, ``subjects.tsv``): a missing file, a path that is a directory, an unreadable file or bytes that
 are not text in the expected encoding raise the loader's own error naming the file; the lines come back numbered
 so that every parse error can name ``file:line``.
+
+Values: every loader rejects a value outside the plausible range documented for its data (its module docstring
+and the README's Data section give the ranges), naming the file, the line (or array, cell, step) and the column:
+:func:`outside_range` finds the first one. Where a loader casts to float32, :func:`float32_checked` does the cast
+and raises when a finite value does not fit float32 (it would become inf there, and surface much later).
 """
 
 from __future__ import annotations
@@ -37,6 +42,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator
 
+import numpy as np
+
 __all__ = [
     "SYNTHETIC",
     "DATA_ROOT_VARIABLES",
@@ -45,6 +52,8 @@ __all__ = [
     "resolve_data_root",
     "TextFile",
     "read_text",
+    "outside_range",
+    "float32_checked",
 ]
 
 #: ``data_root`` value (or variable value) that selects the synthetic source whatever the variable says
@@ -159,3 +168,27 @@ def read_text(
     if lines[-1] == "":
         lines.pop()  # the final line ending closes the last line; it does not open an empty one
     return TextFile(name, tuple(lines))
+
+
+def outside_range(values: np.ndarray, low: float | np.ndarray, high: float | np.ndarray) -> tuple[int, ...] | None:
+    """The index of the first value of ``values`` outside ``[low, high]`` (NaN counts as outside; ``low`` and
+    ``high`` broadcast against ``values``, e.g. per column), or None when every value is inside."""
+    a = np.asarray(values)
+    bad = ~((a >= low) & (a <= high))
+    if not bad.any():
+        return None
+    return tuple(int(i) for i in np.argwhere(bad)[0])
+
+
+def float32_checked(values: np.ndarray, where: str, error: type[Exception] = DataFormatError) -> np.ndarray:
+    """``values`` as float32; raises ``error`` naming ``where`` and the first position when a finite value is too
+    large for float32 (``|x| > 3.4e38`` becomes inf in the cast)."""
+    a = np.asarray(values)
+    with np.errstate(over="ignore"):
+        out = a.astype(np.float32)
+    bad = np.isfinite(a) & ~np.isfinite(out)
+    if bad.any():
+        i = tuple(int(k) for k in np.argwhere(bad)[0])
+        raise error(f"{where}: value {a[i]!r} at index {list(i)} does not fit float32 (|x| <= "
+                    f"{float(np.finfo(np.float32).max):.3g}); expected a value in the data's plausible range")
+    return out

@@ -597,12 +597,14 @@ class STGraph:
     @classmethod
     def from_json(cls, path: str | os.PathLike) -> "STGraph":
         """Read a graph file (see the module docstring and README for the format)."""
+        from .sources import read_text  # a directory, an unreadable file or non-UTF-8 bytes: one line naming the file
+
         path = os.fspath(path)
+        if not os.path.exists(path):
+            raise STGraphError(f"{path}: no such graph file")
+        text = "\n".join(read_text(path, error=STGraphError, expected="a graph JSON file").lines)
         try:
-            with open(path, encoding="utf-8") as fh:
-                spec = json.load(fh)
-        except FileNotFoundError:
-            raise STGraphError(f"{path}: no such graph file") from None
+            spec = json.loads(text)
         except json.JSONDecodeError as err:
             raise STGraphError(f"{path}: line {err.lineno} column {err.colno}: invalid JSON: {err.msg}") from None
         return cls.from_dict(spec, source=path)

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from dataclasses import dataclass, field
 from typing import Any, Callable, Sequence
@@ -98,12 +99,19 @@ def run_evaluate_command(task: str, command: EvaluateCommand, argv: Sequence[str
         resolved = registry.resolve(task, requests)
     except RegistryError as err:  # a bad --predictor is a usage error, like a bad option: argparse's exit 2
         p.error(str(err))
-    try:
-        evaluation = command.run(args, resolved)
-    except (RegistryError, *command.errors) as err:
-        msg = err.args[0] if isinstance(err, KeyError) and err.args else err
-        print(f"srnn evaluate --task {task}: error: {msg}", file=sys.stderr)
-        return 2
+    from .cli import run_task_command  # the output checks every task command shares
+
+    def run(args: argparse.Namespace) -> Evaluation | int:
+        try:
+            return command.run(args, resolved)
+        except (RegistryError, *command.errors) as err:
+            msg = err.args[0] if isinstance(err, KeyError) and err.args else err
+            print(f"srnn evaluate --task {task}: error: {msg}", file=sys.stderr)
+            return 2
+
+    evaluation = run_task_command(f"srnn evaluate --task {task}", run, args)
+    if isinstance(evaluation, int):
+        return evaluation
     if evaluation.table:
         print(evaluation.table)
     if args.json:
@@ -153,6 +161,8 @@ def number(kind: type, zero_ok: bool = False) -> Callable[[str], Any]:
             x = kind(value)
         except ValueError:
             raise argparse.ArgumentTypeError(f"expected a {kind.__name__}, got {value!r}") from None
+        if not math.isfinite(x):
+            raise argparse.ArgumentTypeError(f"expected a finite number, got {value!r}")
         if x < 0 or (x == 0 and not zero_ok):
             raise argparse.ArgumentTypeError(f"expected a value {'>=' if zero_ok else '>'} 0, got {value!r}")
         return x

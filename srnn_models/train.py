@@ -33,10 +33,12 @@ from torch import Tensor, nn
 
 from srnn_envs.stgraph import STGraph
 
+from .outputs import atomic_write, write_failure
 from .srnn import to_batch
 
 __all__ = [
     "TrainConfig", "Trainer", "masked_loss", "PAPER_NOISE_SCHEDULE", "atomic_save", "checkpoint_file", "load_checkpoint",
+    "read_metrics_log", "TornLogWarning",
 ]
 
 #: the paper's Gaussian noise curriculum for motion: (iteration, std) -- std applies from that iteration on
@@ -197,12 +199,10 @@ def _detach(state: Any) -> Any:
 
 
 def atomic_save(obj: Any, path: str | os.PathLike) -> None:
-    """torch.save to a temporary file in the same folder, then rename: a crash never leaves a half checkpoint."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    torch.save(obj, tmp)
-    os.replace(tmp, path)
+    """torch.save to a temporary file in the same folder, then rename: a crash never leaves a half checkpoint.
+    A failed write (a full disk) removes the temporary file and raises :class:`~srnn_models.outputs.OutputError`
+    naming ``path`` (:func:`~srnn_models.outputs.atomic_write`)."""
+    atomic_write(path, lambda tmp: torch.save(obj, tmp), "the checkpoint")
 
 
 def checkpoint_file(path: str | os.PathLike) -> Path:
@@ -221,6 +221,43 @@ def load_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
         return torch.load(path, map_location="cpu", weights_only=False)
     except Exception as err:  # torch raises several kinds on a corrupt file
         raise ValueError(f"{path}: not a readable checkpoint ({err})") from None
+
+
+class TornLogWarning(UserWarning):
+    """A resume met a half-written last line in ``metrics.jsonl`` (a run stopped mid-write) and dropped it."""
+
+
+def read_metrics_log(path: str | os.PathLike) -> list[dict[str, Any]]:
+    """The rows of a ``metrics.jsonl`` (one JSON object per line, each with ``iteration``).
+
+    A last line that is not a whole JSON object is what a run stopped mid-write leaves: it is dropped with a
+    :class:`TornLogWarning` naming the file. Any other bad line raises :class:`ValueError` naming ``file:line``.
+    """
+    import warnings
+
+    path = Path(path)
+    try:
+        lines = path.read_text(encoding="utf-8").splitlines()
+    except (OSError, UnicodeDecodeError) as err:
+        raise ValueError(f"{path}: cannot be read as the metrics log ({getattr(err, 'strerror', None) or err})") from None
+    rows: list[dict[str, Any]] = []
+    for n, line in enumerate(lines, start=1):
+        if not line.strip():
+            continue
+        try:
+            row = json.loads(line)
+            ok = isinstance(row, dict) and isinstance(row.get("iteration"), int)
+        except json.JSONDecodeError:
+            row, ok = None, False
+        if ok:
+            rows.append(row)
+        elif n == len(lines):
+            warnings.warn(f"{path}:{n}: the last line is not a whole JSON log row (a run stopped while writing it); "
+                          "dropped it", TornLogWarning, stacklevel=2)
+        else:
+            raise ValueError(f"{path}:{n}: not a JSON object with an integer 'iteration'; expected one JSON row per "
+                             "line (only a torn last line is dropped on --resume)")
+    return rows
 
 
 class Trainer:
@@ -280,6 +317,8 @@ class Trainer:
         self.best = math.inf
         self.bad_validations = 0
         self.history: list[dict[str, Any]] = []
+        #: seconds of the run before a resume (the last kept log row's elapsed_s): elapsed_s continues from it
+        self.elapsed_offset = 0.0
         self.out_dir = Path(config.out_dir) if config.out_dir else None
         if config.resume:
             if self.out_dir is None:
@@ -329,9 +368,10 @@ class Trainer:
         log = path.parent / "metrics.jsonl"
         if log.exists():
             # drop log lines written after the checkpoint, so the log and the weights agree
-            kept = [ln for ln in log.read_text().splitlines() if ln.strip() and json.loads(ln)["iteration"] <= self.iteration]
-            log.write_text("".join(ln + "\n" for ln in kept))
-            self.history = [json.loads(ln) for ln in kept]
+            rows = [r for r in read_metrics_log(log) if r["iteration"] <= self.iteration]
+            atomic_write(log, lambda tmp: tmp.write_text("".join(json.dumps(r) + "\n" for r in rows)), "the metrics log")
+            self.history = rows
+            self.elapsed_offset = float(rows[-1].get("elapsed_s", 0.0)) if rows else 0.0
 
     # ------------------------------------------------------------------ one step
     def _to_device(self, batch: Mapping[str, Any]) -> dict[str, Any]:
@@ -389,9 +429,13 @@ class Trainer:
 
         cfg = self.config
         log = None
-        if self.is_main and self.out_dir is not None:
-            self.out_dir.mkdir(parents=True, exist_ok=True)
-            log = open(self.out_dir / "metrics.jsonl", "a", encoding="utf-8")
+        log_path = None if self.out_dir is None else self.out_dir / "metrics.jsonl"
+        if self.is_main and log_path is not None:
+            try:
+                self.out_dir.mkdir(parents=True, exist_ok=True)
+                log = open(log_path, "a", encoding="utf-8")
+            except OSError as err:
+                raise write_failure(log_path, "the metrics log", err) from None
         start = time.perf_counter()
         bar = tqdm(
             total=cfg.iterations, initial=self.iteration, disable=not (cfg.progress and self.is_main),
@@ -419,11 +463,14 @@ class Trainer:
                         if cfg.plateau_patience and self.bad_validations >= cfg.plateau_patience:
                             self._decay()
                             self.bad_validations = 0
-                row["elapsed_s"] = round(time.perf_counter() - start, 3)
+                row["elapsed_s"] = round(self.elapsed_offset + time.perf_counter() - start, 3)
                 self.history.append(row)
                 if log is not None:
-                    log.write(json.dumps(row) + "\n")
-                    log.flush()
+                    try:
+                        log.write(json.dumps(row) + "\n")
+                        log.flush()
+                    except OSError as err:
+                        raise write_failure(log_path, "the metrics log", err) from None
                 bar.update(1)
                 bar.set_postfix(loss=f"{row['train_loss']:.4g}", lr=f"{self.lr:.2g}", noise=noise)
                 if self.is_main and self.out_dir is not None and cfg.checkpoint_every and it % cfg.checkpoint_every == 0:
@@ -433,7 +480,10 @@ class Trainer:
         finally:
             bar.close()
             if log is not None:
-                log.close()
+                try:
+                    log.close()
+                except OSError:
+                    pass  # the write error above is the one to report
         if self.is_main and self.out_dir is not None:
             self.save()
         return self.history

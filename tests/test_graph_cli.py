@@ -28,7 +28,7 @@ def folder(tmp_path):
 
 def test_train_then_evaluate_with_json_on_a_generated_folder(folder, tmp_path, capsys):
     out = tmp_path / "run"
-    assert main(["train", "--task", "graph", "--data", str(folder), "--out", str(out), "--iterations", "3", *TINY]) == 0
+    assert main(["train", "--task", "graph", "--data", str(folder), "--out", str(out), "--iterations", "3", "--json", *TINY]) == 0
     summary = last_json(capsys)
     assert summary["iterations"] == 3 and (out / "checkpoint.pt").exists()
     assert len((out / "metrics.jsonl").read_text().splitlines()) == 3

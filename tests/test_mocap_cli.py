@@ -22,7 +22,7 @@ HORIZONS = ["80", "160", "320", "400", "560", "1000"]
 
 
 def train(out: Path, *extra: str) -> int:
-    return main(["train", "--task", "mocap", *TINY, *ACTIONS, "--out", str(out), *extra])
+    return main(["train", "--task", "mocap", *TINY, *ACTIONS, "--json", "--out", str(out), *extra])
 
 
 def last_json(text: str) -> dict:

@@ -22,7 +22,9 @@ Temporal file: header ``nObj nSkel k k+1``, then nObj lines ``aff_k aff_k+1 obj_
 (= 1) lines ``sub_k sub_k+1 skel_id 1:v ... 160:v``.
 
 Labels are 1-based in the files and 0-based here (:data:`SUB_ACTIVITIES`, :data:`AFFORDANCES` give the names).
-Features must be dense (indices 1..F in order) and of the release's sizes (:data:`FEATURE_SIZES`); every label
+Features must be dense (indices 1..F in order), of the release's sizes (:data:`FEATURE_SIZES`) and inside the
+plausible range :data:`FEATURE_RANGE` = [0, 1] (the release's features are binary: "features_binary_svm_format");
+every label
 that a file repeats (edge lines, temporal files) must agree with the node lines. Anything else malformed raises
 :class:`CAD120FormatError` naming the file, the line and what was expected.
 
@@ -53,12 +55,13 @@ from typing import Any, Iterable, Mapping
 
 import numpy as np
 
-from ..sources import DATA_ROOT_VARIABLES, DataFormatError, read_text, resolve_data_root
+from ..sources import DATA_ROOT_VARIABLES, DataFormatError, outside_range, read_text, resolve_data_root
 
 __all__ = [
     "SUB_ACTIVITIES",
     "AFFORDANCES",
     "FEATURE_SIZES",
+    "FEATURE_RANGE",
     "ENV_VAR",
     "CAD120FormatError",
     "Video",
@@ -89,6 +92,8 @@ FEATURE_SIZES: dict[str, int] = {
     "object/temporal": 40,
     "human/temporal": 160,
 }
+#: the plausible range of every feature value: the release's features are binarised (0 or 1)
+FEATURE_RANGE: tuple[float, float] = (0.0, 1.0)
 ENV_VAR = DATA_ROOT_VARIABLES["cad120"]  # SRNN_CAD120_ROOT
 
 
@@ -178,7 +183,7 @@ def _features(tokens: list[str], size: int, path: str, lineno: int, what: str) -
         raise CAD120FormatError(
             f"{path}: line {lineno}: {what} line has {len(tokens)} features, expected {size} (dense 1:v ... {size}:v)"
         )
-    out = np.empty(size, dtype=np.float32)
+    out = np.empty(size, dtype=np.float64)
     for i, tok in enumerate(tokens):
         idx, sep, val = tok.partition(":")
         if not sep or idx != str(i + 1):
@@ -191,7 +196,12 @@ def _features(tokens: list[str], size: int, path: str, lineno: int, what: str) -
             raise CAD120FormatError(f"{path}: line {lineno}: {what} feature {i + 1}: value {val!r} is not a number") from None
     if not np.all(np.isfinite(out)):
         raise CAD120FormatError(f"{path}: line {lineno}: {what} has a non-finite feature value")
-    return out
+    bad = outside_range(out, *FEATURE_RANGE)
+    if bad is not None:
+        raise CAD120FormatError(f"{path}: line {lineno}: {what} feature {bad[0] + 1}: value {tokens[bad[0]].partition(':')[2]!r} "
+                                f"is outside the plausible range [{FEATURE_RANGE[0]:g}, {FEATURE_RANGE[1]:g}] of the "
+                                "binary feature release")
+    return out.astype(np.float32)  # exact: every value is in [0, 1]
 
 
 def _label(value: int, classes: int, path: str, lineno: int, what: str) -> int:

@@ -14,7 +14,9 @@ The data-set layout (the release's, and what :func:`save_maneuver_dataset` write
 In the release F = 13 (9 inside-the-car face features, 4 outside features: left lane, right lane, intersection,
 speed), K = 4, T = 7 and the classes hold 235 / 124 / 123 / 58 / 55 sequences. The loader is generic in F, K and
 T_k (a generator may write other sizes); a class file holding no sequence is valid (S = 0). ``ROOT`` may also be
-the ``features`` folder itself.
+the ``features`` folder itself. Plausible values: every feature ``|x| <= 1e4`` (:data:`FEATURE_LIMIT`; the release's
+stay within ±10, face features and lane indicators in [0, 1]; a generated highway set's are metres and metres per
+second of a scene); a value outside names the file, the cell, the row and the column.
 
 The authors' RNN-ready pickles (``rnn_splits/all/fold_1/{train,test}_data_<id>.pik``, Python 2 pickles) hold
 ``features`` and ``labels`` with labels 1..5 for the classes of ``actions`` and 0 for padding: the training file
@@ -38,7 +40,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from ..sources import DATA_ROOT_VARIABLES, DataFormatError, resolve_data_root
+from ..sources import DATA_ROOT_VARIABLES, DataFormatError, float32_checked, outside_range, resolve_data_root
 
 __all__ = [
     "MANEUVERS",
@@ -46,6 +48,7 @@ __all__ = [
     "STEP_SECONDS",
     "RELEASE_CLASS_COUNTS",
     "BRAIN4CARS_FEATURE_NAMES",
+    "FEATURE_LIMIT",
     "ENV_VAR",
     "ManeuverDataError",
     "ManeuverDataset",
@@ -82,6 +85,8 @@ BRAIN4CARS_FEATURE_NAMES: tuple[str, ...] = tuple(f"face_{i}" for i in range(9))
     "speed",
 )
 _RELEASE_SUFFIX = "_f_13_ww_20_df_20.mat"
+#: the plausible magnitude of a feature value (the module docstring)
+FEATURE_LIMIT = 1e4
 
 
 class ManeuverDataError(DataFormatError):
@@ -231,6 +236,10 @@ def _matrix(cell: Any, path: Path, where: str) -> np.ndarray:
     if not np.all(np.isfinite(a)):
         bad = np.argwhere(~np.isfinite(a))[0]
         raise ManeuverDataError(f"{path}: {where} holds a non-finite value at row {bad[0] + 1}, column {bad[1] + 1}")
+    bad = outside_range(np.abs(a), 0.0, FEATURE_LIMIT)
+    if bad is not None:
+        raise ManeuverDataError(f"{path}: {where} holds {float(a[bad]):.6g} at row {bad[0] + 1}, column {bad[1] + 1}, "
+                                f"outside the plausible range [-{FEATURE_LIMIT:g}, {FEATURE_LIMIT:g}] of a maneuver feature")
     return a.astype(np.float64)
 
 
@@ -269,7 +278,7 @@ def _read_class_file(path: Path) -> tuple[list[np.ndarray], int | None, tuple[st
                 f"{path}: inputObs{{1,{k + 1}}} differs from the last {K} rows of data{{1,{k + 1}}}; "
                 "expected the outside observations to be the last rows of data"
             )
-        seqs.append(x.T.astype(np.float32))
+        seqs.append(float32_checked(x.T, f"{path}: data{{1,{k + 1}}}", ManeuverDataError))
     names = None
     if "feature_names" in mat:
         raw = mat["feature_names"]
@@ -473,7 +482,7 @@ def load_rnn_pickle(path: str | os.PathLike) -> RNNPickle:
         p = int(valid[0])
         if np.any(y[p:] == 0):
             raise ManeuverDataError(f"{path}: sequence {i} has padding (label 0) after its first labelled step: {y.tolist()}")
-        feats.append(np.asarray(x[p:], dtype=np.float32))
+        feats.append(float32_checked(np.asarray(x[p:], dtype=np.float64), f"{path}: features of sequence {i}", ManeuverDataError))
         steps.append(y[p:] - 1)
         labels.append(int(y[-1]) - 1)
         padded.append(p)

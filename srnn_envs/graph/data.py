@@ -15,8 +15,12 @@ Arrays of a sequence file, T steps (the same T for every array of the file, T >=
   names the spatial edge between a and b (either order) or the temporal edge from a to b; where both exist, write
   ``edge:<a>|<b>/spatial`` or ``edge:<a>|<b>/temporal`` (the suffixes are accepted everywhere).
 
-Anything else is an error, as is a missing array, a wrong shape or dtype, a NaN or infinite value, a label out of
-range or a file that numpy cannot read: :class:`GraphDataError` names the file, the array and what was expected.
+Plausible values: every feature ``|x| <= 1e15`` (:data:`VALUE_LIMIT`), in whatever units the data has: the
+trainer standardises each node and edge type, and larger magnitudes leave float32 (which holds the batches) too
+few digits for the deviations that carry the signal; their squares in the statistics head for float32's limit.
+
+Anything else is an error, as is a missing array, a wrong shape or dtype, a NaN or infinite value, a value outside
+the plausible range, a label out of range or a file that numpy cannot read: :class:`GraphDataError` names the file, the array and what was expected.
 Nothing is skipped: :func:`scan_folder` collects every problem of the folder (``srnn data check``), and
 :func:`load_folder` raises them all at once.
 """
@@ -31,11 +35,13 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from ..sources import float32_checked, outside_range
 from ..stgraph import STGraph, STGraphError
 from .graph import GRAPH_FILE, classification_types, concatenation_graph, read_graph
 
 __all__ = [
     "SEQUENCES_DIR",
+    "VALUE_LIMIT",
     "GraphDataError",
     "SequenceFile",
     "GraphData",
@@ -46,6 +52,8 @@ __all__ = [
 ]
 
 SEQUENCES_DIR = "sequences"
+#: the plausible magnitude of a feature value (the module docstring)
+VALUE_LIMIT = 1e15
 
 
 class GraphDataError(STGraphError):
@@ -111,7 +119,12 @@ def _real_array(value: np.ndarray, where: str, shape_text: str, problems: list[s
         row = int(np.argwhere(bad)[0][0])
         problems.append(f"{where}: holds NaN or inf (first at step {row}); expected finite values {shape_text}")
         return None
-    return a.astype(np.float32)
+    out = outside_range(np.abs(a), 0.0, VALUE_LIMIT)
+    if out is not None:
+        problems.append(f"{where}: holds {a[out]:.6g} at step {out[0]}, column {out[1]}, outside the plausible range "
+                        f"[-{VALUE_LIMIT:g}, {VALUE_LIMIT:g}]; expected values {shape_text} in the data's own units")
+        return None
+    return float32_checked(a, where, GraphDataError)
 
 
 def read_sequence_file(path: str | os.PathLike, graph: STGraph, problems: list[str]) -> SequenceFile | None:

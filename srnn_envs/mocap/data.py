@@ -18,6 +18,13 @@ Pipeline (as the S-RNN / Martinez code does it):
 4. :func:`srnn_envs.mocap.graph.frames_to_sequence` turns normalised frames into an st-graph sequence of
    :func:`~srnn_envs.mocap.graph.mocap_graph` (nodes at t, targets = nodes at t+1).
 
+Plausible values (:data:`VALUE_RANGES`, checked by :func:`read_h36m_file` with the file, line and column of the
+first value outside): columns 1-3 (the root position) ``|x| <= 1e4`` (the real files stay within ±60); the
+exp-map rotation columns of the five body-part nodes (columns 4-6, the root rotation, and the joints' triplets)
+``|x| <= 2π`` (a component beyond a full turn is no rotation of the distribution; the real files stay within ±π);
+the 45 columns outside every node (:data:`srnn_envs.mocap.graph.CONSTANT_COLUMNS`) ``|x| <= 1e-4``: they are 0 in
+the distribution, and a value this small keeps them constant for :class:`NormStats`, which drops them.
+
 When no root is given anywhere, :func:`srnn_envs.mocap.synthetic.synthetic_h36m` stands in with the same dict shape
 (:func:`load_source` chooses). The body-part columns and the st-graph are in :mod:`srnn_envs.mocap.graph`, the
 training / test subjects and test windows in :mod:`srnn_envs.mocap.protocol`.
@@ -32,12 +39,14 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from ..sources import DATA_ROOT_VARIABLES, SYNTHETIC, DataFormatError, read_text, resolve_data_root
+from ..sources import DATA_ROOT_VARIABLES, SYNTHETIC, DataFormatError, outside_range, read_text, resolve_data_root
 
 __all__ = [
     "ENV_VAR",
     "SYNTHETIC",
     "N_COLUMNS",
+    "VALUE_RANGES",
+    "column_limits",
     "FRAME_RATE",
     "ACTIONS",
     "H36MFormatError",
@@ -60,6 +69,19 @@ ACTIONS = (
     "directions", "discussion", "eating", "greeting", "phoning", "posing", "purchases", "sitting",
     "sittingdown", "smoking", "takingphoto", "waiting", "walking", "walkingdog", "walkingtogether",
 )
+#: the plausible magnitude of a value, by kind of column (the module docstring): root position, exp-map rotation,
+#: and the columns outside every body-part node (constant 0 in the distribution)
+VALUE_RANGES: dict[str, float] = {"root position": 1e4, "exp-map rotation": 2 * np.pi, "constant": 1e-4}
+
+
+def column_limits() -> tuple[np.ndarray, list[str]]:
+    """(99,) the largest plausible ``|x|`` of each column (:data:`VALUE_RANGES`) and each column's kind."""
+    from .graph import CONSTANT_COLUMNS  # the node layout lives in graph.py, which imports this module
+
+    kinds = ["root position"] * 3 + ["exp-map rotation"] * (N_COLUMNS - 3)
+    for c in CONSTANT_COLUMNS:
+        kinds[c] = "constant"
+    return np.array([VALUE_RANGES[k] for k in kinds]), kinds
 
 
 class H36MFormatError(DataFormatError):
@@ -98,7 +120,8 @@ def read_h36m_file(path: str | os.PathLike) -> np.ndarray:
 
     Raises :class:`H36MFormatError` naming the file and line for a missing, unreadable (a directory, bytes that are
     not UTF-8 text) or empty file, a line whose column count
-    is not 99, a blank line between frames, or a value that is not a finite number. Trailing blank lines at the end of
+    is not 99, a blank line between frames, a value that is not a finite number, or one outside the plausible
+    range of its column (:data:`VALUE_RANGES`, with the column). Trailing blank lines at the end of
     the file are accepted (a final newline is common); nothing else is skipped.
     """
     path = Path(path)
@@ -129,6 +152,14 @@ def read_h36m_file(path: str | os.PathLike) -> np.ndarray:
                 if not np.isfinite(x):
                     raise H36MFormatError(f"{path}:{i}: column {j + 1}: {v.strip()!r} is not a finite number")
         raise H36MFormatError(f"{path}: could not parse the file as numbers")  # pragma: no cover (defensive)
+    limit, kinds = column_limits()
+    bad = outside_range(np.abs(arr), 0.0, limit)
+    if bad is not None:
+        i, j = bad
+        raise H36MFormatError(
+            f"{path}:{i + 1}: column {j + 1}: {rows[i][j].strip()!r} is outside the plausible range "
+            f"[-{limit[j]:.6g}, {limit[j]:.6g}] of a {kinds[j]} column (srnn_envs.mocap.data.VALUE_RANGES)"
+        )
     return arr
 
 
@@ -170,7 +201,8 @@ def available_h36m(
         for a in actions:
             for sub in subactions:
                 key = (subject_name(s), str(a), int(sub))
-                (present if h36m_path(path, s, a, sub).is_file() else missing).append(key)
+                # exists, not is_file: a directory in a file's place is the reader's error, not a missing file
+                (present if h36m_path(path, s, a, sub).exists() else missing).append(key)
     return present, missing
 
 

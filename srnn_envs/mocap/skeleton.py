@@ -162,6 +162,12 @@ def _limits(points: np.ndarray) -> tuple[np.ndarray, float]:
     return centre, radius
 
 
+def _ticks():
+    from matplotlib.ticker import MaxNLocator
+
+    return MaxNLocator(3)
+
+
 def _draw_pose(ax, pos: np.ndarray, centre: np.ndarray, radius: float, title: str, faded: bool = False) -> None:
     # dataset axes (x, y up, z) drawn as matplotlib's (x, z, y) so the figure stands upright
     for child, parent in BONES:
@@ -172,9 +178,12 @@ def _draw_pose(ax, pos: np.ndarray, centre: np.ndarray, radius: float, title: st
     ax.set_ylim(centre[2] - radius, centre[2] + radius)
     ax.set_zlim(centre[1] - radius, centre[1] + radius)
     ax.set_box_aspect((1, 1, 1))
-    ax.set_xticklabels([])
-    ax.set_yticklabels([])
-    ax.set_zticklabels([])
+    # forward kinematics is in millimetres (OFFSETS); the axes say so, with few ticks to keep the body visible
+    for axis, name in ((ax.xaxis, "x (mm)"), (ax.yaxis, "z (mm)"), (ax.zaxis, "y, up (mm)")):
+        axis.set_major_locator(_ticks())
+        axis.set_tick_params(labelsize=5, pad=0)
+        axis.set_label_text(name, fontsize=6)
+        axis.labelpad = -6
     ax.view_init(elev=15, azim=-70)
     ax.set_title(title, fontsize=9)
 
@@ -206,14 +215,17 @@ def render_gif(
     title: str | None = None,
     seed_frames: np.ndarray | None = None,
     dpi: int = 60,
+    progress: bool = False,
 ) -> Path:
     """Write a GIF of a forecast beside the ground truth and return its path.
 
     ``pred_frames``, ``gt_frames``: (T, 99) exp-map frames (raw scale, e.g. the env's ``info["prediction"]`` and
     ``info["frame"]``); ``seed_frames``: optional (S, 99) frames shown first in both panels (greyed, "seed").
     The GIF has S + T frames at ``fps`` frames per second; the body is drawn in its own frame (columns 0-5 zeroed)
-    on axes fixed over the whole clip.
+    on axes fixed over the whole clip, in millimetres. ``progress``: a progress bar over the frames on stderr
+    (drawing takes a fraction of a second per frame).
     """
+    from tqdm.auto import tqdm
     from PIL import Image
 
     pred = np.asarray(pred_frames, dtype=np.float64)
@@ -235,7 +247,7 @@ def render_gif(
     images = []
     fig = _figure(6.0, 3.4)
     fig.set_dpi(dpi)
-    for i in range(S + T):
+    for i in tqdm(range(S + T), desc=Path(path).name, unit="frame", disable=not progress, leave=False):
         fig.clear()
         if i < S:
             poses = (p_seed[i], p_seed[i])
@@ -261,7 +273,7 @@ def plot_error_vs_horizon(
     results: Mapping[str, Mapping[int | str, float]],
     path: str | os.PathLike,
     title: str | None = None,
-    ylabel: str = "mean Euler angle error",
+    ylabel: str = "mean Euler angle error (rad)",
 ) -> Path:
     """Write a PNG of error against horizon (ms), one line per predictor, and return its path.
 

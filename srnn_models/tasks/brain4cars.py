@@ -37,6 +37,7 @@ import numpy as np
 
 from ..evaluation import EvaluateCommand, Evaluation, Resolved, add_folds_argument, add_training_arguments
 from ..evaluation import folds_of, run_protocol, stderr_log
+from ..evaluation import number as _number
 from ..registry import FitContext, PredictorEntry, PredictorRequest
 from ..registry import register as register_predictor
 from ..registry import resolve
@@ -456,7 +457,7 @@ def _add_common(p: argparse.ArgumentParser, common: bool = True) -> None:
     if common:
         p.add_argument("--data-root", default=None, help="Brain4Cars folder (features/*.mat); default $SRNN_BRAIN4CARS_ROOT, else synthetic")
         p.add_argument("--json", action="store_true", help="print one JSON object on the last line")
-    p.add_argument("--synthetic-sequences", type=int, default=200, help="size of the synthetic source (no data root)")
+    p.add_argument("--synthetic-sequences", type=_number(int), default=200, help="size of the synthetic source (no data root)")
 
 
 def _add_data_check(p: argparse.ArgumentParser) -> None:
@@ -502,10 +503,10 @@ def _run_data_check(args: argparse.Namespace) -> int:
 def _add_cv_args(p: argparse.ArgumentParser, common: bool = True) -> None:
     p.add_argument("--split", choices=("stratified", "released"), default="stratified",
                    help="stratified k-fold split (seeded) or the authors' released split (one shared test set)")
-    p.add_argument("--k", type=int, default=5, help="number of stratified folds")
+    p.add_argument("--k", type=_number(int), default=5, help="number of stratified folds")
     p.add_argument("--fold-seed", type=int, default=0, help="seed of the stratified folds")
     add_training_arguments(p, "brain4cars", "paper", 600)
-    p.add_argument("--augment", type=float, default=0.8,
+    p.add_argument("--augment", type=_number(float, zero_ok=True), default=0.8,
                    help="probability of replacing an S-RNN training sequence by an augmented sub-sequence (0.8: the authors' 4 extra samples per sequence; 0 disables)")
     if common:
         p.add_argument("--no-progress", action="store_true", help="no progress lines on stderr")
@@ -527,6 +528,7 @@ def _run_train(args: argparse.Namespace) -> int:
     from srnn_envs.driving.data import load_source
     from srnn_envs.driving.env import make_env
 
+    from ..outputs import atomic_write
     from ..registry import RegistryError, get
     from ..train import atomic_save
 
@@ -569,11 +571,9 @@ def _run_train(args: argparse.Namespace) -> int:
                          "model_config": cfg.to_dict() if cfg is not None else None,
                          "graph": test_env.unwrapped.stgraph.to_dict(), "stats": [s.tolist() for s in test_env.unwrapped.task.stats or ()]},
                         out / "checkpoint.pt")
-        with open(out / "metrics.jsonl", "w", encoding="utf-8") as fh:
-            for r in ctx.train_log:
-                fh.write(json.dumps(r) + "\n")
-        with open(out / "results.json", "w", encoding="utf-8") as fh:
-            json.dump(row, fh, indent=1)
+        atomic_write(out / "metrics.jsonl", lambda tmp: tmp.write_text("".join(json.dumps(r) + "\n" for r in ctx.train_log)),
+                     "the metrics log")
+        atomic_write(out / "results.json", lambda tmp: tmp.write_text(json.dumps(row, indent=1)), "the results file")
         row["out"] = str(out)
     if args.json:
         print(json.dumps(row))
@@ -617,6 +617,8 @@ def _run_evaluate(args: argparse.Namespace, resolved: Resolved) -> Evaluation:
         args.seed, _fold_indices(args), {"sequences": args.synthetic_sequences}, progress=False,
         log=stderr_log(args), augment=args.augment,
     )
+    from ..outputs import atomic_write
+
     lines = [f"Maneuver anticipation on {res['source']} ({res['folds']} folds: {res['k']}; thresholds chosen on the training folds)",
              format_table(res, labels, args.settings)]
     extra: dict[str, Any] = {"iterations": args.iterations, "size": args.size, "augment": args.augment}
@@ -626,8 +628,7 @@ def _run_evaluate(args: argparse.Namespace, resolved: Resolved) -> Evaluation:
         extra["plot"] = _plot(res, out / "threshold_sweep.png")
         full = _json_summary(res, labels, args.settings, extra)
         full["per_fold"] = {k: [s.to_dict() for s in v] for k, v in res["scores"].items()}
-        with open(out / "results.json", "w", encoding="utf-8") as fh:
-            json.dump(full, fh, indent=1)
+        atomic_write(out / "results.json", lambda tmp: tmp.write_text(json.dumps(full, indent=1)), "the results file")
         lines.append(f"wrote {out / 'results.json'} and {extra['plot']}")
     summary = _json_summary(res, labels, args.settings, extra)
     return Evaluation("brain4cars", summary.pop("results"), "\n".join(lines), {k: v for k, v in summary.items() if k != "task"})

@@ -49,7 +49,8 @@ from srnn_envs.activity.metrics import (
 from srnn_envs.activity.synthetic import generate_videos
 from srnn_envs.stgraph import STGraph, STSequence, batch_sequences, obs_key
 from srnn_models.evaluation import EvaluateCommand, Evaluation, Resolved, add_folds_argument, add_training_arguments
-from srnn_models.evaluation import folds_of, run_protocol, stderr_log
+from srnn_models.evaluation import folds_of, number, run_protocol, stderr_log
+from srnn_models.outputs import atomic_write
 from srnn_models.predictor import ModelPredictor, Predictor, rollout_sequences
 from srnn_models.registry import FitContext, PredictorEntry, register as register_predictor
 from srnn_models.sizes import srnn_config
@@ -368,9 +369,9 @@ def _add_source(p: argparse.ArgumentParser, common: bool = True) -> None:
 
 def _add_training(p: argparse.ArgumentParser, iterations: int) -> None:
     add_training_arguments(p, "cad120", "paper", iterations)
-    p.add_argument("--batch-size", type=int, default=16, help="videos per mini-batch")
-    p.add_argument("--lr", type=float, default=1e-3, help="Adam step size")
-    p.add_argument("--max-objects", type=int, default=5, help="object slots of the st-graph")
+    p.add_argument("--batch-size", type=number(int), default=16, help="videos per mini-batch")
+    p.add_argument("--lr", type=number(float), default=1e-3, help="Adam step size")
+    p.add_argument("--max-objects", type=number(int), default=5, help="object slots of the st-graph")
     p.add_argument("--out", default=None, help="output folder (confusion plots, results.json, checkpoints)")
 
 
@@ -553,8 +554,8 @@ def _run_evaluate(args: argparse.Namespace, resolved: Resolved) -> Evaluation:
         "published": {k: dict(zip(_COLUMNS, v)) for k, v in PUBLISHED.items()}, "plots": plots,
     }
     evaluation = Evaluation("cad120", results, "\n".join(lines), extra)
-    with open(out / "results.json", "w", encoding="utf-8") as fh:
-        json.dump(evaluation.to_json(), fh, indent=1)
+    atomic_write(out / "results.json", lambda tmp: tmp.write_text(json.dumps(evaluation.to_json(), indent=1)),
+                 "the results file")
     return evaluation
 
 
@@ -574,7 +575,7 @@ def _add_evaluate(p: argparse.ArgumentParser) -> None:
     _add_source(p, common=False)
     _add_training(p, iterations=300)
     add_folds_argument(p, "held-out subjects (names or indices)")
-    p.add_argument("--threads", type=int, default=1, help="torch intra-op threads")
+    p.add_argument("--threads", type=number(int), default=1, help="torch intra-op threads")
 
 
 EVALUATE = EvaluateCommand(

@@ -52,7 +52,7 @@ from srnn_envs.stgraph import STGraph, STGraphError, batch_sequences, obs_key
 
 from .. import registry
 from ..baselines import FrameRNN, FrameRNNConfig, model_from_spec, model_spec
-from ..evaluation import EvaluateCommand, Evaluation, Resolved, obtain
+from ..evaluation import EvaluateCommand, Evaluation, Resolved, number, obtain
 from ..predictor import ModelPredictor, Predictor
 from ..registry import FitContext, PredictorEntry
 from ..sizes import SIZES, srnn_config
@@ -394,7 +394,7 @@ def _add_training(p: argparse.ArgumentParser) -> None:
     p.add_argument("--size", choices=SIZES, default="small", help="model size (srnn_models.sizes; default small)")
     p.add_argument("--iterations", type=_positive, default=300, help="optimiser steps (default 300)")
     p.add_argument("--batch-size", type=_positive, default=32, help="windows per batch (default 32)")
-    p.add_argument("--lr", type=float, default=3e-3, help="Adam step size (default 3e-3)")
+    p.add_argument("--lr", type=number(float), default=3e-3, help="Adam step size (default 3e-3)")
     p.add_argument("--seed", type=int, default=0, help="seed of initialisation and batch order")
 
 
@@ -460,6 +460,7 @@ def _add_train(p: argparse.ArgumentParser) -> None:
     _add_training(p)
     p.add_argument("--out", required=True, help="output folder: checkpoint.pt, metrics.jsonl")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    p.add_argument("--json", action="store_true", help="print one JSON object (the run's summary) on the last line")
 
 
 def _run_train(args: argparse.Namespace) -> int:
@@ -475,9 +476,10 @@ def _run_train(args: argparse.Namespace) -> int:
     vals = [r["val_loss"] for r in history if "val_loss" in r]
     ck = Path(args.out) / "checkpoint.pt"
     print(f"graph train: {len(history)} iterations in {wall:.1f} s, checkpoint {ck}")
-    print(json.dumps({"model": args.model, "size": args.size, "iterations": len(history), "wall_s": round(wall, 2),
-                      "train_loss": history[-1]["train_loss"], "val": vals[-1] if vals else None,
-                      "checkpoint": str(ck), "metrics": str(Path(args.out) / "metrics.jsonl")}))
+    if args.json:
+        print(json.dumps({"model": args.model, "size": args.size, "iterations": len(history), "wall_s": round(wall, 2),
+                          "train_loss": history[-1]["train_loss"], "val": vals[-1] if vals else None,
+                          "checkpoint": str(ck), "metrics": str(Path(args.out) / "metrics.jsonl")}))
     return 0
 
 

@@ -26,6 +26,7 @@ import tempfile
 from typing import Any
 
 from ..evaluation import EvaluateCommand, Evaluation, Resolved, add_folds_argument, add_training_arguments, folds_of, stderr_log
+from ..evaluation import number
 from ..registry import PredictorEntry
 from ..registry import register as register_predictor
 
@@ -33,11 +34,11 @@ SCENARIO_SETTINGS = {"highway": ("lane",), "intersection": ("turns",), "both": (
 
 
 def _add_scene_args(p: argparse.ArgumentParser, seed: bool = True) -> None:
-    p.add_argument("--episodes", type=int, default=60, help="episodes per scenario (classes in turn)")
+    p.add_argument("--episodes", type=number(int), default=60, help="episodes per scenario (classes in turn)")
     p.add_argument("--scenario", choices=("highway", "intersection", "both"), default="highway")
-    p.add_argument("--vehicles", type=int, default=5, help="K, the nearest vehicles observed")
-    p.add_argument("--horizon", type=float, default=5.6, help="seconds observed before the maneuver (7 steps of 0.8 s)")
-    p.add_argument("--traffic", type=int, default=None, help="other vehicles in the scene (default: highway-env's)")
+    p.add_argument("--vehicles", type=number(int), default=5, help="K, the nearest vehicles observed")
+    p.add_argument("--horizon", type=number(float), default=5.6, help="seconds observed before the maneuver (7 steps of 0.8 s)")
+    p.add_argument("--traffic", type=number(int, zero_ok=True), default=None, help="other vehicles in the scene (default: highway-env's)")
     if seed:  # evaluate's --seed (add_training_arguments) seeds the scenes, the folds and the training alike
         p.add_argument("--seed", type=int, default=0)
 
@@ -280,7 +281,7 @@ def _run_generate(args: argparse.Namespace) -> int:
 
 def _add_evaluate(p: argparse.ArgumentParser) -> None:
     _add_scene_args(p, seed=False)
-    p.add_argument("--k", type=int, default=3, help="stratified folds")
+    p.add_argument("--k", type=number(int), default=3, help="stratified folds")
     add_folds_argument(p, "0-based fold indices of the stratified split")
     add_training_arguments(p, "highway", "small", 300)
 

@@ -147,6 +147,16 @@ def _train_subjects(args: argparse.Namespace) -> list[str]:
     return list(subjects)
 
 
+def _check_actions(actions: Sequence[str]) -> None:
+    """Real data: every ``--actions`` name is one of the distribution's (a typo is not a missing file)."""
+    from srnn_envs.mocap.data import ACTIONS
+
+    unknown = [a for a in actions if a not in ACTIONS]
+    if unknown:
+        raise MocapCLIError(f"--actions: unknown action(s) {', '.join(map(repr, unknown))}; the Human3.6M actions "
+                            f"are {', '.join(ACTIONS)}")
+
+
 def load_training_frames(args: argparse.Namespace, quiet: bool = False) -> tuple[dict[tuple[str, str, int], np.ndarray], dict[str, Any]]:
     """The training subjects' 50 Hz frames and a description of the source (for the checkpoint)."""
     from srnn_envs.mocap.data import available_h36m, h36m_path, read_h36m_file
@@ -157,6 +167,7 @@ def load_training_frames(args: argparse.Namespace, quiet: bool = False) -> tuple
     if root is None:
         data = synthetic_h36m(subjects, args.actions, seed=args.data_seed)
         return data, {"source": "synthetic", "data_seed": args.data_seed, "train_subjects": subjects, "missing": []}
+    _check_actions(args.actions)
     present, missing = available_h36m(root, subjects, args.actions)
     if missing and not args.skip_missing:
         names = ", ".join(str(h36m_path(root, *k)) for k in missing)
@@ -182,14 +193,16 @@ def load_training_frames(args: argparse.Namespace, quiet: bool = False) -> tuple
 
 def motion_sequences(data: Mapping[Any, np.ndarray], stats, graph, odd_phase: bool) -> list[dict[str, np.ndarray]]:
     """Normalised 25 Hz motion sequences ``{type: (T, N, F)}`` float32 (even frames, and odd ones when asked)."""
-    from srnn_envs.mocap.data import downsample
+    from srnn_envs.mocap.data import H36MFormatError, downsample
     from srnn_envs.mocap.graph import split_nodes
+    from srnn_envs.sources import float32_checked
 
     out = []
-    for frames in data.values():
+    for key, frames in data.items():
         for phase in (0, 1) if odd_phase else (0,):
             x = stats.normalize(downsample(frames, phase))
-            out.append({k: v.astype(np.float32) for k, v in split_nodes(x, stats, graph).items()})
+            out.append({k: float32_checked(v, f"normalised frames of {key} ({k})", H36MFormatError)
+                        for k, v in split_nodes(x, stats, graph).items()})
     return out
 
 
@@ -224,6 +237,7 @@ def _add_train_arguments(p: argparse.ArgumentParser) -> None:
                         "zero-velocity baseline (default on with --residual)")
     p.add_argument("--out", required=True, help="output folder: metrics.jsonl, checkpoint.pt")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--json", action="store_true", help="print one JSON object (the run's summary) on the last line")
     p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.pt when it exists")
     _add_data_arguments(p)
     p.add_argument("--odd-phase", action=argparse.BooleanOptionalAction, default=True,
@@ -281,6 +295,12 @@ def _settings(args: argparse.Namespace) -> dict[str, Any]:
     s["zero_init"] = s["residual"] if args.zero_init is None else bool(args.zero_init)
     if s["zero_init"] and not s["residual"]:
         raise MocapCLIError("--zero-init needs --residual (a zero output layer predicts the input frame only then)")
+    if args.bptt is not None and s["own_predictions"]:
+        raise MocapCLIError(f"--bptt {args.bptt} has no effect with --own-predictions (the closed-loop window of "
+                            "--seed-frames + --train-horizon frames is one chunk); leave it out")
+    if args.bptt is not None and args.bptt > s["seq_length"]:
+        raise MocapCLIError(f"--bptt {args.bptt} is longer than the window (--seq-length {s['seq_length']}); expected "
+                            f"--bptt <= {s['seq_length']} (0: the whole window)")
     s["noise_schedule"] = _noise_schedule(s.pop("noise"))
     if not 0.0 <= args.dropout < 1.0:
         raise MocapCLIError(f"--dropout must be in [0, 1), got {args.dropout}")
@@ -405,7 +425,8 @@ def run_train(args: argparse.Namespace) -> int:
         }
         print(f"mocap train: {trainer.iteration} iterations ({trainer.iteration - start_it} this run, {wall:.1f} s), "
               f"checkpoint {ck_path}")
-        print(json.dumps(summary))
+        if args.json:
+            print(json.dumps(summary))
     return 0
 
 
@@ -415,7 +436,7 @@ def _training_stats(args: argparse.Namespace, cache: dict):
     from srnn_envs.mocap.data import NormStats
 
     if "stats" not in cache:
-        data, _ = load_training_frames(args, quiet=True)
+        data, _ = load_training_frames(args, quiet=bool(getattr(args, "no_progress", False)))
         cache["stats"] = NormStats.fit(list(data.values()))
     return cache["stats"]
 
@@ -641,8 +662,72 @@ def run_render(args: argparse.Namespace) -> int:
         idx = [i for i, a in enumerate(play["actions"]) if a == action][args.window]
         path = out / f"forecast_{t.replace('=', '_').replace('/', '_')}_{args.subject}_{action}_{args.window}.gif"
         skeleton.render_gif(play["forecasts"][idx], play["truth"][idx], path, seed_frames=play["seed"][idx],
-                            title=f"{t} {args.subject} {action} #{args.window}")
+                            title=f"{t} {args.subject} {action} #{args.window}", progress=not args.no_progress)
         print(f"wrote {path}")
+    return 0
+
+
+# --------------------------------------------------------------------------------------------------- data check
+def _add_data_check_arguments(p: argparse.ArgumentParser) -> None:
+    p.description = "Read every Human3.6M exp-map file under a data root and report what it holds."
+    p.add_argument("--data-root", default=None,
+                   help="Human3.6M exp-map root (holding dataset/S*/ACTION_N.txt); default $SRNN_H36M_ROOT")
+    p.add_argument("--json", action="store_true", help="print one JSON object on the last line")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def check_h36m_root(root: Path, progress: bool = False) -> dict[str, Any]:
+    """Read every ``dataset/S*/ACTION_N.txt`` under ``root`` (each file checked by
+    :func:`~srnn_envs.mocap.data.read_h36m_file`, so a bad one raises its error) and report what the copy holds:
+    ``{"subjects": {S: {action: [subactions]}}, "frames": N, "columns": C, "constant_columns": [...],
+    "missing": [...]}``. ``frames`` counts the 50 Hz frames of all files; ``constant_columns`` (0-based) are the
+    columns that hold one value in all of them (45 in the real distribution);
+    ``missing`` lists ``S/ACTION_N.txt`` of each subject present for the actions and subactions (1, 2) of the
+    distribution that the copy lacks."""
+    import re
+
+    from tqdm.auto import tqdm
+
+    from srnn_envs.mocap.data import ACTIONS, N_COLUMNS, H36MFormatError, read_h36m_file
+
+    dataset = root / "dataset"
+    if not dataset.is_dir():
+        raise H36MFormatError(f"{root}: no dataset/ folder (expected ROOT/dataset/S{{n}}/{{action}}_{{subaction}}.txt)")
+    pattern = re.compile(r"(?P<action>[a-z]+)_(?P<sub>\d+)\.txt")
+    files = []
+    for sdir in sorted(d for d in dataset.iterdir() if d.is_dir() and re.fullmatch(r"S\d+", d.name)):
+        for f in sorted(sdir.iterdir()):
+            m = pattern.fullmatch(f.name)
+            if m and m["action"] in ACTIONS:
+                files.append((sdir.name, m["action"], int(m["sub"]), f))
+    if not files:
+        raise H36MFormatError(f"{dataset}: no S{{n}}/{{action}}_{{subaction}}.txt file of the Human3.6M actions")
+    subjects: dict[str, dict[str, list[int]]] = {}
+    n, low, high = 0, np.full(N_COLUMNS, np.inf), np.full(N_COLUMNS, -np.inf)
+    for s, a, sub, f in tqdm(files, desc="h36m", unit="file", disable=not progress):
+        x = read_h36m_file(f)
+        n, low, high = n + len(x), np.minimum(low, x.min(0)), np.maximum(high, x.max(0))
+        subjects.setdefault(s, {}).setdefault(a, []).append(sub)
+    missing = [f"{s}/{a}_{k}.txt" for s in subjects for a in ACTIONS for k in (1, 2) if k not in subjects[s].get(a, [])]
+    return {"subjects": subjects, "frames": int(n), "columns": N_COLUMNS,
+            "constant_columns": [int(c) for c in np.flatnonzero(low == high)], "missing": missing}
+
+
+def run_data_check(args: argparse.Namespace) -> int:
+    from srnn_envs.mocap.data import resolve_root
+
+    root = resolve_root(args.data_root)
+    if root is None:
+        raise MocapCLIError("no data root: pass --data-root R or set $SRNN_H36M_ROOT (the folder holding dataset/S*/)")
+    report = check_h36m_root(root, progress=not args.no_progress)
+    print(f"Human3.6M exp-map root: {root}")
+    for s, actions in report["subjects"].items():
+        print(f"  {s}: " + ", ".join(f"{a} {sorted(subs)}" for a, subs in actions.items()))
+    print(f"frames (50 Hz): {report['frames']}   columns: {report['columns']}   constant columns: "
+          f"{len(report['constant_columns'])}")
+    print(f"missing ({len(report['missing'])}): " + (", ".join(report["missing"]) or "none"))
+    if args.json:
+        print(json.dumps(report))
     return 0
 
 
@@ -673,3 +758,4 @@ def register(registry: dict) -> None:
     registry["train"]["mocap"] = (_add_train_arguments, _guard("train", run_train))
     registry["evaluate"]["mocap"] = EVALUATE
     registry["render"]["mocap"] = (_add_render_arguments, _guard("render", run_render))
+    registry["data check"]["mocap"] = (_add_data_check_arguments, _guard("data check", run_data_check))
