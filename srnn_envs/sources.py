@@ -189,6 +189,6 @@ def float32_checked(values: np.ndarray, where: str, error: type[Exception] = Dat
     bad = np.isfinite(a) & ~np.isfinite(out)
     if bad.any():
         i = tuple(int(k) for k in np.argwhere(bad)[0])
-        raise error(f"{where}: value {a[i]!r} at index {list(i)} does not fit float32 (|x| <= "
+        raise error(f"{where}: value {float(a[i])!r} at index {list(i)} does not fit float32 (|x| <= "
                     f"{float(np.finfo(np.float32).max):.3g}); expected a value in the data's plausible range")
     return out

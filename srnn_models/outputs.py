@@ -74,8 +74,8 @@ def prepare_out_dir(path: str | os.PathLike, flag: str = "--out") -> bool:
     for name, what in RUN_FILES.items():
         f = out / name
         if f.exists() and not f.is_file():
-            raise OutputError(f"{f}: is a directory, not a file; expected {what} (remove it or choose another {flag})",
-                              status=2)
+            kind = "is a directory, not a file" if f.is_dir() else "is not a regular file (a device, a socket, ...)"
+            raise OutputError(f"{f}: {kind}; expected {what} (remove it or choose another {flag})", status=2)
     return created
 
 

@@ -30,7 +30,9 @@ def write_h36m(root: Path, subject: str, action: str, sub: int, lines: list[str]
 
 
 def good_lines(n: int, seed: int = 0) -> tuple[np.ndarray, list[str]]:
+    """Frames in the plausible ranges of the format (mdata.VALUE_RANGES): the columns outside every node are 0."""
     x = np.random.default_rng(seed).normal(size=(n, 99))
+    x[:, list(mgraph.CONSTANT_COLUMNS)] = 0.0
     return x, [frame_line(r) for r in x]
 
 
@@ -60,7 +62,7 @@ def test_a_good_file_reads_to_float64_frames(tmp_path):
         (lambda ls: ls[:2] + [ls[2] + ",0.5"] + ls[3:], 3, "100 columns, expected 99"),
         (lambda ls: ls[:3] + [ls[3].replace(ls[3].split(",")[4], "abc", 1)] + ls[4:], 4, "column 5: 'abc' is not a number"),
         (lambda ls: ls[:1] + ["nan," + ls[1].split(",", 1)[1]] + ls[2:], 2, "column 1: 'nan' is not a finite number"),
-        (lambda ls: ls[:4] + [ls[4].replace(ls[4].split(",")[98], "inf")], 5, "column 99: 'inf' is not a finite number"),
+        (lambda ls: ls[:4] + [",".join(ls[4].split(",")[:98] + ["inf"])], 5, "column 99: 'inf' is not a finite number"),
         (lambda ls: ls[:2] + [ls[2].replace(",", ";", 1)] + ls[3:], 3, "98 columns"),
         (lambda ls: ls[:2] + [""] + ls[2:], 3, "blank line between frames"),
         (lambda ls: ls[:1] + [",".join(ls[1].split(",")[:98]) + ","] + ls[2:], 2, "column 99: '' is not a number"),
@@ -127,7 +129,7 @@ def test_roots_are_explicit(tmp_path, monkeypatch):
 def test_too_few_frames_for_the_window(tmp_path):
     # 400 frames at 50 Hz -> 200 at 25 Hz: the standard windows fit (T >= 167); a 200-frame horizon does not
     for sub in (1, 2):
-        write_h36m(tmp_path, "S5", "walking", sub, [frame_line(r) for r in np.random.default_rng(sub).normal(size=(400, 99))])
+        write_h36m(tmp_path, "S5", "walking", sub, good_lines(400, seed=sub)[1])
     data = mdata.load_h36m(tmp_path, ["S5"], ["walking"])
     assert len(protocol_windows(data, "S5", "walking")) == 8
     with pytest.raises(ValueError, match=r"S5 walking_1 has 200 frames at 25 Hz; window 0 needs frames"):

@@ -182,7 +182,8 @@ def load_training_frames(args: argparse.Namespace, quiet: bool = False) -> tuple
               + ", ".join(f"{s}/{a}_{n}" for s, a, n in missing), file=sys.stderr)
     from tqdm.auto import tqdm
 
-    data = {k: read_h36m_file(h36m_path(root, *k)) for k in tqdm(present, desc="h36m", unit="file", disable=quiet)}
+    data = {k: read_h36m_file(h36m_path(root, *k)) for k in tqdm(present, desc="h36m", unit="file",
+                                                                disable=quiet or getattr(args, "no_progress", False))}
     covered = {a for _, a, _ in present}
     lacking = [a for a in args.actions if a not in covered]
     if lacking:
@@ -561,7 +562,7 @@ def evaluate_predictors(args: argparse.Namespace, resolved: Resolved, log=lambda
         actions = np.asarray(play["actions"])
         return {"mean": {a: mean_over_windows(play["errors"][actions == a]) for a in args.actions}, "play": play}
 
-    per = run_protocol(resolved, [args.subject], lambda fold: _context(args, log=log), score)
+    per = run_protocol(resolved, [args.subject], lambda fold: _context(args, log=log), score, log=log)
     return [{"predictor": r.name, "label": r.label, "checkpoint": r.checkpoint, **per[r.label][0].metrics}
             for r, _ in resolved]
 
