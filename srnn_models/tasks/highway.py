@@ -34,10 +34,10 @@ SCENARIO_SETTINGS = {"highway": ("lane",), "intersection": ("turns",), "both": (
 
 
 def _add_scene_args(p: argparse.ArgumentParser, seed: bool = True) -> None:
-    p.add_argument("--episodes", type=number(int), default=60, help="episodes per scenario (classes in turn)")
+    p.add_argument("--episodes", type=int, default=60, help="episodes per scenario (classes in turn)")
     p.add_argument("--scenario", choices=("highway", "intersection", "both"), default="highway")
     p.add_argument("--vehicles", type=number(int), default=5, help="K, the nearest vehicles observed")
-    p.add_argument("--horizon", type=number(float), default=5.6, help="seconds observed before the maneuver (7 steps of 0.8 s)")
+    p.add_argument("--horizon", type=float, default=5.6, help="seconds observed before the maneuver (7 steps of 0.8 s)")
     p.add_argument("--traffic", type=number(int, zero_ok=True), default=None, help="other vehicles in the scene (default: highway-env's)")
     if seed:  # evaluate's --seed (add_training_arguments) seeds the scenes, the folds and the training alike
         p.add_argument("--seed", type=int, default=0)
