@@ -22,6 +22,13 @@ Pipeline (as the S-RNN / Martinez code does it):
 4. :func:`srnn_envs.mocap.graph.frames_to_sequence` turns normalised frames into an st-graph sequence of
    :func:`~srnn_envs.mocap.graph.mocap_graph` (nodes at t, targets = nodes at t+1).
 
+Plausible values (:data:`VALUE_RANGES`, checked by :func:`read_h36m_file` with the file, line and column of the
+first value outside): columns 1-3 (the root position) ``|x| <= 1e4`` (the real files stay within ±60); the
+exp-map rotation columns of the five body-part nodes (columns 4-6, the root rotation, and the joints' triplets)
+``|x| <= 2π`` (a component beyond a full turn is no rotation of the distribution; the real files stay within ±π);
+the 45 columns outside every node (:data:`srnn_envs.mocap.graph.CONSTANT_COLUMNS`) ``|x| <= 1e-4``: they are 0 in
+the distribution, and a value this small keeps them constant for :class:`NormStats`, which drops them.
+
 When no root is given anywhere, :func:`srnn_envs.mocap.synthetic.synthetic_h36m` stands in with the same dict shape
 (:func:`load_source` chooses). The body-part columns and the st-graph are in :mod:`srnn_envs.mocap.graph`, the
 training / test subjects and test windows in :mod:`srnn_envs.mocap.protocol`.
@@ -36,13 +43,15 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from ..sources import DATA_ROOT_VARIABLES, SYNTHETIC, DataFormatError, read_text, resolve_data_root
+from ..sources import DATA_ROOT_VARIABLES, SYNTHETIC, DataFormatError, outside_range, read_text, resolve_data_root
 from .skeleton_file import Skeleton, load_skeleton
 
 __all__ = [
     "ENV_VAR",
     "SYNTHETIC",
     "N_COLUMNS",
+    "VALUE_RANGES",
+    "column_limits",
     "FRAME_RATE",
     "ACTIONS",
     "H36MFormatError",
@@ -65,6 +74,19 @@ N_COLUMNS = _H36M.columns  # 99
 FRAME_RATE = int(_H36M.frame_rate)  # 50 Hz, of the files; the evaluation runs at 25 Hz after downsample()
 #: The 15 actions of the distribution.
 ACTIONS = _H36M.actions
+#: the plausible magnitude of a value, by kind of column (the module docstring): root position, exp-map rotation,
+#: and the columns outside every body-part node (constant 0 in the exp-map distributions)
+VALUE_RANGES: dict[str, float] = {"root position": 1e4, "exp-map rotation": 2 * np.pi, "constant": 1e-4}
+
+
+def column_limits(skeleton: Skeleton | str | None = None) -> tuple[np.ndarray, list[str]]:
+    """(columns,) the largest plausible ``|x|`` of each column of ``skeleton`` (default Human3.6M's;
+    :data:`VALUE_RANGES`) and each column's kind."""
+    sk = load_skeleton(skeleton)
+    kinds = ["root position"] * 3 + ["exp-map rotation"] * (sk.columns - 3)
+    for c in sk.constant_columns:
+        kinds[c] = "constant"
+    return np.array([VALUE_RANGES[k] for k in kinds]), kinds
 
 
 class H36MFormatError(DataFormatError):
@@ -102,17 +124,19 @@ def h36m_path(
     return load_skeleton(skeleton).path(root, subject, action, subaction)
 
 
-def read_h36m_file(path: str | os.PathLike, columns: int | None = None) -> np.ndarray:
-    """Read one exp-map file: (T, 99) float64 at 50 Hz (``columns``: values per line, default 99, a skeleton's
-    ``columns``).
+def read_h36m_file(path: str | os.PathLike, skeleton: Skeleton | str | None = None) -> np.ndarray:
+    """Read one exp-map file of ``skeleton`` (default Human3.6M's): (T, columns) float64 at the skeleton's frame
+    rate (Human3.6M: (T, 99) at 50 Hz).
 
     Raises :class:`H36MFormatError` naming the file and line for a missing, unreadable (a directory, bytes that are
     not UTF-8 text) or empty file, a line whose column count
-    is not 99, a blank line between frames, or a value that is not a finite number. Trailing blank lines at the end of
+    is not 99, a blank line between frames, a value that is not a finite number, or one outside the plausible
+    range of its column (:data:`VALUE_RANGES`, with the column). Trailing blank lines at the end of
     the file are accepted (a final newline is common); nothing else is skipped.
     """
     path = Path(path)
-    N_COLUMNS = _H36M.columns if columns is None else int(columns)  # noqa: N806 (the messages below name it)
+    sk = load_skeleton(skeleton)
+    N_COLUMNS = sk.columns  # noqa: N806 (the messages below name it)
     lines = list(read_text(path, error=H36MFormatError, expected=f"{N_COLUMNS} comma-separated values per line").lines)
     while lines and not lines[-1].strip():
         lines.pop()
@@ -140,6 +164,14 @@ def read_h36m_file(path: str | os.PathLike, columns: int | None = None) -> np.nd
                 if not np.isfinite(x):
                     raise H36MFormatError(f"{path}:{i}: column {j + 1}: {v.strip()!r} is not a finite number")
         raise H36MFormatError(f"{path}: could not parse the file as numbers")  # pragma: no cover (defensive)
+    limit, kinds = column_limits(sk)
+    bad = outside_range(np.abs(arr), 0.0, limit)
+    if bad is not None:
+        i, j = bad
+        raise H36MFormatError(
+            f"{path}:{i + 1}: column {j + 1}: {rows[i][j].strip()!r} is outside the plausible range "
+            f"[-{limit[j]:.6g}, {limit[j]:.6g}] of a {kinds[j]} column (srnn_envs.mocap.data.VALUE_RANGES)"
+        )
     return arr
 
 
@@ -169,7 +201,7 @@ def load_h36m(
     else:
         canon = subject_name if skeleton is None else sk.subject
         keys = [(canon(s), str(a), int(sub)) for s in subjects for a in actions for sub in subactions]
-    return {key: read_h36m_file(h36m_path(path, *key, skeleton=skeleton), sk.columns) for key in keys}
+    return {key: read_h36m_file(h36m_path(path, *key, skeleton=skeleton), sk) for key in keys}
 
 
 def available_h36m(
@@ -199,7 +231,8 @@ def available_h36m(
                 continue
             for sub in subactions:
                 key = (canon(s), str(a), int(sub))
-                (present if h36m_path(path, *key, skeleton=skeleton).is_file() else missing).append(key)
+                # exists, not is_file: a directory in a file's place is the reader's error, not a missing file
+                (present if h36m_path(path, *key, skeleton=skeleton).exists() else missing).append(key)
     return present, missing
 
 
@@ -236,7 +269,7 @@ def check_h36m(
 
     frames, train = 0, {}
     for key, p in tqdm(found.items(), desc=sk.name, unit="file", disable=not progress):
-        x = read_h36m_file(p, sk.columns)
+        x = read_h36m_file(p, sk)
         frames += x.shape[0]
         if key[0] in sk.train_subjects:
             train[key] = x

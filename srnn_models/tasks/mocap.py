@@ -180,6 +180,14 @@ def _train_subjects(args: argparse.Namespace) -> list[str]:
     return list(subjects)
 
 
+def _check_actions(actions: Sequence[str], sk) -> None:
+    """Real data: every ``--actions`` name is one of the skeleton's (a typo is not a missing file)."""
+    unknown = [a for a in actions if a not in sk.actions]
+    if unknown:
+        raise MocapCLIError(f"--actions: unknown action(s) {', '.join(map(repr, unknown))}; the {sk.name} actions "
+                            f"are {', '.join(sk.actions)}")
+
+
 def load_training_frames(args: argparse.Namespace, quiet: bool = False) -> tuple[dict[tuple[str, str, int], np.ndarray], dict[str, Any]]:
     """The training subjects' 50 Hz frames and a description of the source (for the checkpoint)."""
     from srnn_envs.mocap.data import available_h36m, h36m_path, missing_path, read_h36m_file
@@ -191,6 +199,7 @@ def load_training_frames(args: argparse.Namespace, quiet: bool = False) -> tuple
     if root is None:
         data = synthetic_h36m(subjects, args.actions, seed=args.data_seed, skeleton=sk)
         return data, {"source": "synthetic", "data_seed": args.data_seed, "train_subjects": subjects, "missing": []}
+    _check_actions(args.actions, sk)
     present, missing = available_h36m(root, subjects, args.actions, None, sk)  # every subaction that exists
     if missing and not args.skip_missing:
         names = ", ".join(str(missing_path(root, k, sk)) for k in missing)
@@ -205,8 +214,8 @@ def load_training_frames(args: argparse.Namespace, quiet: bool = False) -> tuple
               + ", ".join(str(missing_path(root, k, sk).relative_to(root)) for k in missing), file=sys.stderr)
     from tqdm.auto import tqdm
 
-    data = {k: read_h36m_file(h36m_path(root, *k, skeleton=sk), sk.columns)
-            for k in tqdm(present, desc=sk.name, unit="file", disable=quiet)}
+    data = {k: read_h36m_file(h36m_path(root, *k, skeleton=sk), sk)
+            for k in tqdm(present, desc=sk.name, unit="file", disable=quiet or getattr(args, "no_progress", False))}
     sk.check_constant_columns(data)
     covered = {a for _, a, _ in present}
     lacking = [a for a in args.actions if a not in covered]
@@ -219,16 +228,18 @@ def load_training_frames(args: argparse.Namespace, quiet: bool = False) -> tuple
 def motion_sequences(data: Mapping[Any, np.ndarray], stats, graph, odd_phase: bool, skeleton=None) -> list[dict[str, np.ndarray]]:
     """Normalised 25 Hz motion sequences ``{type: (T, N, F)}`` float32 (even frames, and odd ones when asked; a
     skeleton that downsamples by n: phase 0, and every phase 0..n-1 when asked)."""
-    from srnn_envs.mocap.data import downsample
+    from srnn_envs.mocap.data import H36MFormatError, downsample
     from srnn_envs.mocap.graph import split_nodes
     from srnn_envs.mocap.skeleton_file import load_skeleton
+    from srnn_envs.sources import float32_checked
 
     step = load_skeleton(skeleton).step
     out = []
-    for frames in data.values():
+    for key, frames in data.items():
         for phase in range(step) if odd_phase else (0,):
             x = stats.normalize(downsample(frames, phase, step))
-            out.append({k: v.astype(np.float32) for k, v in split_nodes(x, stats, graph, skeleton).items()})
+            out.append({k: float32_checked(v, f"normalised frames of {key} ({k})", H36MFormatError)
+                        for k, v in split_nodes(x, stats, graph, skeleton).items()})
     return out
 
 
@@ -263,6 +274,7 @@ def _add_train_arguments(p: argparse.ArgumentParser) -> None:
                         "zero-velocity baseline (default on with --residual)")
     p.add_argument("--out", required=True, help="output folder: metrics.jsonl, checkpoint.pt")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--json", action="store_true", help="print one JSON object (the run's summary) on the last line")
     p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.pt when it exists")
     _add_data_arguments(p)
     p.add_argument("--odd-phase", action=argparse.BooleanOptionalAction, default=True,
@@ -320,6 +332,12 @@ def _settings(args: argparse.Namespace) -> dict[str, Any]:
     s["zero_init"] = s["residual"] if args.zero_init is None else bool(args.zero_init)
     if s["zero_init"] and not s["residual"]:
         raise MocapCLIError("--zero-init needs --residual (a zero output layer predicts the input frame only then)")
+    if args.bptt is not None and s["own_predictions"]:
+        raise MocapCLIError(f"--bptt {args.bptt} has no effect with --own-predictions (the closed-loop window of "
+                            "--seed-frames + --train-horizon frames is one chunk); leave it out")
+    if args.bptt is not None and args.bptt > s["seq_length"]:
+        raise MocapCLIError(f"--bptt {args.bptt} is longer than the window (--seq-length {s['seq_length']}); expected "
+                            f"--bptt <= {s['seq_length']} (0: the whole window)")
     s["noise_schedule"] = _noise_schedule(s.pop("noise"))
     if not 0.0 <= args.dropout < 1.0:
         raise MocapCLIError(f"--dropout must be in [0, 1), got {args.dropout}")
@@ -447,7 +465,8 @@ def run_train(args: argparse.Namespace) -> int:
         }
         print(f"mocap train: {trainer.iteration} iterations ({trainer.iteration - start_it} this run, {wall:.1f} s), "
               f"checkpoint {ck_path}")
-        print(json.dumps(summary))
+        if args.json:
+            print(json.dumps(summary))
     return 0
 
 
@@ -457,7 +476,7 @@ def _training_stats(args: argparse.Namespace, cache: dict):
     from srnn_envs.mocap.data import NormStats
 
     if "stats" not in cache:
-        data, _ = load_training_frames(args, quiet=True)
+        data, _ = load_training_frames(args, quiet=bool(getattr(args, "no_progress", False)))
         cache["stats"] = NormStats.fit(list(data.values()))
     return cache["stats"]
 
@@ -595,7 +614,7 @@ def evaluate_predictors(args: argparse.Namespace, resolved: Resolved, log=lambda
         actions = np.asarray(play["actions"])
         return {"mean": {a: mean_over_windows(play["errors"][actions == a]) for a in args.actions}, "play": play}
 
-    per = run_protocol(resolved, [args.subject], lambda fold: _context(args, log=log), score)
+    per = run_protocol(resolved, [args.subject], lambda fold: _context(args, log=log), score, log=log)
     return [{"predictor": r.name, "label": r.label, "checkpoint": r.checkpoint, **per[r.label][0].metrics}
             for r, _ in resolved]
 
@@ -702,7 +721,8 @@ def run_render(args: argparse.Namespace) -> int:
         idx = [i for i, a in enumerate(play["actions"]) if a == action][args.window]
         path = out / f"forecast_{t.replace('=', '_').replace('/', '_')}_{args.subject}_{action}_{args.window}.gif"
         skeleton.render_gif(play["forecasts"][idx], play["truth"][idx], path, seed_frames=play["seed"][idx],
-                            title=f"{t} {args.subject} {action} #{args.window}", skeleton=sk, fps=round(sk.target_rate))
+                            title=f"{t} {args.subject} {action} #{args.window}", skeleton=sk, fps=round(sk.target_rate),
+                            progress=not args.no_progress)
         print(f"wrote {path}")
     return 0
 
