@@ -232,12 +232,12 @@ def test_an_unknown_action_with_a_real_root_is_named_as_such(tmp_path, capsys):
 
     assert rc == 2
     assert capsys.readouterr().err == (f"srnn train --task mocap: error: --actions: unknown action(s) 'walkin'; the "
-                                       f"Human3.6M actions are {', '.join(ACTIONS)}\n")
+                                       f"actions of skeleton h36m are {', '.join(ACTIONS)}\n")
 
 
 def test_a_directory_in_place_of_a_file(tmp_path, capsys):
     root = tmp_path / "h36m"
-    write_h36m_root(root, ["S1"], ["walking"], frames=200)
+    write_h36m_root(root, ["S1", "S5"], ["walking"], frames=400)  # S5: the default held-out subject
     f = root / "dataset" / "S1" / "walking_2.txt"
     f.unlink()
     f.mkdir()
@@ -317,13 +317,16 @@ def test_data_check_mocap_reports_the_copy(tmp_path, capsys):
     from srnn_envs.mocap.data import ACTIONS
     from srnn_envs.mocap.graph import CONSTANT_COLUMNS
 
-    assert list(report) == ["subjects", "frames", "columns", "constant_columns", "missing"]
+    assert list(report) == ["skeleton", "subjects", "frames", "columns", "constant_columns", "missing"]
+    assert report["skeleton"] == "h36m"
     assert report["subjects"] == {"S1": {"eating": [1, 2], "walking": [1, 2]}, "S7": {"eating": [1], "walking": [1, 2]}}
     assert report["frames"] == 120 * (len(data) - 1) and report["columns"] == 99
     assert report["constant_columns"] == list(CONSTANT_COLUMNS)
+    # subactions are whatever files exist: S7 eating is present (subaction 1); every other action of S1 and S7 and
+    # every action of the skeleton's other subjects is missing
     others = [a for a in ACTIONS if a not in ("walking", "eating")]
-    assert report["missing"] == ([f"S1/{a}_{k}.txt" for a in others for k in (1, 2)]
-                                 + [f"S7/{a}_{k}.txt" for a in ACTIONS for k in (1, 2)
-                                    if a not in ("walking", "eating") or (a, k) == ("eating", 2)])
+    assert [f"dataset/S1/{a}_*.txt" for a in others] == [m for m in report["missing"] if m.startswith("dataset/S1/")]
+    assert [f"dataset/S7/{a}_*.txt" for a in others] == [m for m in report["missing"] if m.startswith("dataset/S7/")]
+    assert "dataset/S11/walking_*.txt" in report["missing"]
     assert main(["data", "check", "--task", "mocap", "--data-root", str(tmp_path / "none")]) == 2
     assert "no such folder" in capsys.readouterr().err

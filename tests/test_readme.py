@@ -46,6 +46,8 @@ EXPENSIVE = {
     "data check --task mocap": "reads every file of the real copy (138 files, about 20 s)",
     "evaluate --task brain4cars --data-root \"$SRNN_BRAIN4CARS_ROOT\" --split": "every fold and setting of the real set",
     "evaluate --task cad120 --data-root \"$SRNN_CAD120_ROOT\" --iterations": "every fold of the real set, 9 models",
+    "srnn hybrid --task mocap": "needs the two walking models of the hybrid experiment (minutes of training each)",
+    "srnn cells --task mocap": "needs the trained walking model of the hybrid experiment",
 }
 #: blocks that do not run yet, with the branch that fixes them (strict: the test fails once they run, so the mark
 #: is removed then)

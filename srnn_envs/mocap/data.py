@@ -84,8 +84,11 @@ def column_limits(skeleton: Skeleton | str | None = None) -> tuple[np.ndarray, l
     :data:`VALUE_RANGES`) and each column's kind."""
     sk = load_skeleton(skeleton)
     kinds = ["root position"] * 3 + ["exp-map rotation"] * (sk.columns - 3)
-    for c in sk.constant_columns:
-        kinds[c] = "constant"
+    if sk.columns == _H36M.columns and sk.constant_columns == _H36M.constant_columns:
+        # Human3.6M's layout: its columns outside every node hold 0 in the distribution; another skeleton's
+        # columns in no node need only be constant (Skeleton.check_constant_columns)
+        for c in sk.constant_columns:
+            kinds[c] = "constant"
     return np.array([VALUE_RANGES[k] for k in kinds]), kinds
 
 

@@ -198,7 +198,8 @@ class Skeleton:
         self, root: str | os.PathLike, subject: str | int | None = None, action: str | None = None
     ) -> dict[tuple[str, str, int], Path]:
         """Every file of the layout under ``root`` (optionally of one subject / action): ``{(subject, action,
-        subaction): path}``, sorted. Only the skeleton's actions count; no file is read."""
+        subaction): path}``, sorted. Only the skeleton's actions count; no file is read. A directory in a file's place
+        counts (the reader then names it), so nothing of the layout is passed over silently."""
         root = Path(root)
         subject = None if subject is None else self.subject(subject)
         glob = self.layout.format(subject=subject or "*", action=action or "*", subaction="*")
@@ -206,7 +207,7 @@ class Skeleton:
         out = {}
         for p in root.glob(glob):
             m = pattern.fullmatch(p.relative_to(root).as_posix())
-            if m and p.is_file():
+            if m:
                 out[(self.subject(m.group("subject")), m.group("action"), int(m.group("subaction")))] = p
         return dict(sorted(out.items()))
 

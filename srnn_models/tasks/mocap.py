@@ -157,7 +157,8 @@ def _skeleton(args: argparse.Namespace):
         args.actions = list(DEFAULT_ACTIONS) if set(DEFAULT_ACTIONS) <= set(sk.actions) else list(sk.actions)
     unknown = [a for a in args.actions if a not in sk.actions]
     if unknown:
-        raise MocapCLIError(f"--actions: unknown action(s) {unknown}; skeleton {sk.name} has {', '.join(sk.actions)}")
+        raise MocapCLIError(f"--actions: unknown action(s) {', '.join(map(repr, unknown))}; the actions of skeleton "
+                            f"{sk.name} are {', '.join(sk.actions)}")
     args._skeleton = sk
     return sk
 
@@ -180,14 +181,6 @@ def _train_subjects(args: argparse.Namespace) -> list[str]:
     return list(subjects)
 
 
-def _check_actions(actions: Sequence[str], sk) -> None:
-    """Real data: every ``--actions`` name is one of the skeleton's (a typo is not a missing file)."""
-    unknown = [a for a in actions if a not in sk.actions]
-    if unknown:
-        raise MocapCLIError(f"--actions: unknown action(s) {', '.join(map(repr, unknown))}; the {sk.name} actions "
-                            f"are {', '.join(sk.actions)}")
-
-
 def load_training_frames(args: argparse.Namespace, quiet: bool = False) -> tuple[dict[tuple[str, str, int], np.ndarray], dict[str, Any]]:
     """The training subjects' 50 Hz frames and a description of the source (for the checkpoint)."""
     from srnn_envs.mocap.data import available_h36m, h36m_path, missing_path, read_h36m_file
@@ -199,7 +192,6 @@ def load_training_frames(args: argparse.Namespace, quiet: bool = False) -> tuple
     if root is None:
         data = synthetic_h36m(subjects, args.actions, seed=args.data_seed, skeleton=sk)
         return data, {"source": "synthetic", "data_seed": args.data_seed, "train_subjects": subjects, "missing": []}
-    _check_actions(args.actions, sk)
     present, missing = available_h36m(root, subjects, args.actions, None, sk)  # every subaction that exists
     if missing and not args.skip_missing:
         names = ", ".join(str(missing_path(root, k, sk)) for k in missing)
