@@ -11,14 +11,18 @@ Targets are the next step's node features: the predictor does one-step forecasti
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Mapping
 
 import numpy as np
 
-from .core import STGraphEnv, STGraphTask
+from .actions import check_parts, part_checks
+from .core import STGraphTask
+from .entry import check_episode_limit, pop_episode_limit, refuse_vector_render
+from .render import RENDER_MODES, PictureEnv
 from .stgraph import NodeType, STGraph, STSequence
 
-__all__ = ["synthetic_graph", "generate_coupled_sequences", "SyntheticCoupledTask", "make_synthetic_env"]
+__all__ = ["synthetic_graph", "generate_coupled_sequences", "SyntheticCoupledTask", "make_synthetic_env",
+           "make_synthetic_vector_env"]
 
 
 def synthetic_graph(leaves: int = 3) -> STGraph:
@@ -72,8 +76,15 @@ def generate_coupled_sequences(
 class SyntheticCoupledTask(STGraphTask):
     """One-step forecasting of the coupled oscillators; reward = negative MSE of the prediction.
 
-    ``action_format``: "dict" (``node:hub``, ``node:leaf`` Boxes) or "flat" (one Box, hub then leaves).
+    ``action_format``: "dict" (``node:hub``, ``node:leaf`` Boxes) or "flat" (one Box, hub then leaves; its bounds
+    are the targets' range, for stable-baselines3: a finite prediction outside them is scored, as the mocap env
+    scores it). The action is checked (:func:`~srnn_envs.actions.check_values`): the space's keys and shapes,
+    finite numbers. Every episode is one sequence of ``length`` steps (``spec.max_episode_steps`` is the
+    registered default's, 40). ``render_mode="rgb_array"``: the observed node features and the last prediction
+    beside its target (:func:`~srnn_envs.render.graph_step_picture`).
     """
+
+    metadata: dict[str, Any] = {"render_modes": RENDER_MODES, "render_fps": 4}
 
     def __init__(
         self, leaves: int = 3, sequences: int = 64, length: int = 40, seed: int = 0, action_format: str = "dict"
@@ -81,15 +92,27 @@ class SyntheticCoupledTask(STGraphTask):
         graph = synthetic_graph(leaves)
         super().__init__(graph, generate_coupled_sequences(graph, sequences, length, seed), source="synthetic-coupled",
                          action_format=action_format)
+        self.episode_length = int(length)
+        self._checks = part_checks(self.action_parts(), self._flat_layout)
+
+    def check_action(self, action: Mapping[str, np.ndarray], batch: int) -> Mapping[str, np.ndarray]:
+        check_parts(action, self._checks, self._flat_layout is not None, "the next step's features per node type")
+        return action
 
 
-def make_synthetic_env(render_mode: str | None = None, **kwargs: Any) -> STGraphEnv:
-    """Entry point of ``srnn/SyntheticCoupled-v0``; kwargs go to :class:`SyntheticCoupledTask`."""
-    return STGraphEnv(SyntheticCoupledTask(**kwargs), render_mode=render_mode)
+def make_synthetic_env(render_mode: str | None = None, **kwargs: Any) -> PictureEnv:
+    """Entry point of ``srnn/SyntheticCoupled-v0`` (``gymnasium.make("srnn_envs:srnn/SyntheticCoupled-v0")``);
+    kwargs go to :class:`SyntheticCoupledTask`."""
+    return PictureEnv(SyntheticCoupledTask(**kwargs), render_mode=render_mode)
 
 
 def make_synthetic_vector_env(num_envs: int = 1, **kwargs: Any):
+    """Vector entry point: ``gymnasium.make_vec("srnn_envs:srnn/SyntheticCoupled-v0", num_envs=B,
+    vectorization_mode="vector_entry_point")``."""
     from .vector import STGraphVectorEnv
 
-    kwargs.pop("render_mode", None)
-    return STGraphVectorEnv(SyntheticCoupledTask(**kwargs), num_envs)
+    refuse_vector_render(kwargs)
+    limit = pop_episode_limit(kwargs)
+    task = SyntheticCoupledTask(**kwargs)
+    check_episode_limit(limit, task.episode_length, "srnn/SyntheticCoupled-v0")
+    return STGraphVectorEnv(task, num_envs)

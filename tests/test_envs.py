@@ -263,10 +263,11 @@ def test_one_slot_vector_env_replays_the_single_env(env_id):
     """Same seed, same actions: a one-slot vector env equals the single env, across an autoreset."""
     env = make(env_id)
     venv = make_vec(env_id, 1)
+    limit = env.spec.max_episode_steps  # gymnasium.make's TimeLimit; the native vector env never truncates
     env.action_space.seed(0)
     obs, _ = env.reset(seed=5)
     vobs, _ = venv.reset(seed=5)
-    ended, resets, after = False, 0, 0
+    ended, resets, after, t = False, 0, 0, 0
     for i in range(400):
         action = env.action_space.sample()
         batched = concatenate(env.action_space, [action], create_empty_array(env.action_space, 1))
@@ -277,12 +278,15 @@ def test_one_slot_vector_env_replays_the_single_env(env_id):
             if "sequence" in reset_info:  # the autoreset step reports the new episode as reset() does
                 assert vinfo["sequence"][0] == reset_info["sequence"]
             resets += 1
-            ended = False
+            ended, t = False, 0
         else:
             assert not vinfo["_reset"][0]
             obs, reward, terminated, truncated, _ = env.step(action)
+            t += 1
             assert vreward[0] == pytest.approx(reward, rel=1e-6, abs=1e-9)
-            assert (bool(vterm[0]), bool(vtrunc[0])) == (terminated, truncated), f"step {i}"
+            assert bool(vterm[0]) == terminated and not vtrunc[0], f"step {i}"
+            # the TimeLimit of a fixed-length id marks the last step (where the env terminates) truncated too
+            assert truncated == (limit is not None and t >= limit), f"step {i}"
             ended = terminated or truncated
         for k in obs:
             np.testing.assert_array_equal(vobs[k][0], obs[k], err_msg=f"step {i}: {k}")
@@ -314,6 +318,8 @@ def test_vector_slot_zero_matches_the_single_env_on_the_synthetic_task():
 PPO_KWARGS: dict[str, dict[str, Any]] = {
     "srnn/HighwayManeuver-v0": dict(vehicles=2, horizon=4.0, traffic=3, warmup_steps=1, lookahead=3.0),
 }
+#: the ids whose action is a probability per class (Box [0, 1], a positive sum)
+PROBABILITY_ACTION_IDS = ("srnn/ManeuverAnticipation-v0", "srnn/HighwayManeuver-v0")
 DICT_ACTION_IDS = ["srnn/SyntheticCoupled-v0", "srnn/MocapForecast-v0", "srnn/ActivityAnticipation-v0",
                    "srnn/GraphSequence-v0"]
 
@@ -377,11 +383,18 @@ def test_flat_actions_score_like_dict_actions(env_id):
 
 @pytest.mark.parametrize("env_id", srnn_envs.ENV_IDS)
 def test_ppo_multi_input_policy_trains_on_the_flat_action_format(env_id):
-    """stable-baselines3's PPO with MultiInputPolicy on every registered id, no adapter: two rollouts, two updates."""
+    """stable-baselines3's PPO with MultiInputPolicy on every registered id: two rollouts, two updates. No adapter,
+    except on the maneuver envs: their action is a probability vector, and PPO's Gaussian actions clipped to the
+    Box [0, 1] can be all zero, which the env rejects (it predicts nothing); there PPO chooses one maneuver
+    (``ManeuverChoice``: Discrete(5), the env receives its one-hot), as the ``ppo`` predictor does."""
     sb3 = pytest.importorskip("stable_baselines3", reason="needs the sb3 extra")
     torch = pytest.importorskip("torch")
     require_landed(env_id)
     env = gymnasium.make(env_id, action_format="flat", **PPO_KWARGS.get(env_id, SMALL_KWARGS.get(env_id, {})))
+    if env_id in PROBABILITY_ACTION_IDS:
+        from srnn_models.sb3_predictor import ManeuverChoice
+
+        env = ManeuverChoice(env)
     torch.manual_seed(0)
     model = sb3.PPO("MultiInputPolicy", env, n_steps=16, batch_size=16, n_epochs=1, seed=0, device="cpu",
                     policy_kwargs={"net_arch": [16]})
@@ -392,6 +405,123 @@ def test_ppo_multi_input_policy_trains_on_the_flat_action_format(env_id):
     obs, _ = env.reset(seed=0)
     action, _ = model.predict(obs, deterministic=True)
     assert env.action_space.contains(np.asarray(action, dtype=env.action_space.dtype))
+
+
+# ------------------------------------------------------------------------------------------- Gymnasium conventions
+def valid_action(env: gymnasium.Env) -> Any:
+    """A sample of the action space (every sample is a valid action: labels in range, finite values, and for the
+    maneuver envs probabilities in [0, 1] whose sum is positive unless all five uniform draws are 0)."""
+    return env.action_space.sample()
+
+
+@pytest.mark.parametrize("env_id", srnn_envs.ENV_IDS)
+def test_render_rgb_array_shows_the_step(env_id):
+    """Every id renders ``rgb_array``: (H, W, 3) uint8, not blank, one size all episode, a new picture each step."""
+    require_landed(env_id)
+    env = gymnasium.make(env_id, render_mode="rgb_array", **SMALL_KWARGS.get(env_id, {}))
+    assert "rgb_array" in env.metadata["render_modes"] and env.render_mode == "rgb_array"
+    env.action_space.seed(0)
+    env.reset(seed=0)
+    frames = [env.render()]
+    for _ in range(2):
+        env.step(valid_action(env))
+        frames.append(env.render())
+    for i, f in enumerate(frames):
+        assert isinstance(f, np.ndarray) and f.dtype == np.uint8 and f.ndim == 3 and f.shape[2] == 3, (i, type(f))
+        assert f.shape == frames[0].shape, f"picture {i}: {f.shape} != {frames[0].shape}"
+        _, counts = np.unique(f.reshape(-1, 3), axis=0, return_counts=True)
+        assert len(counts) >= 3 and counts.max() < 0.99 * counts.sum(), f"picture {i} is (nearly) blank"
+    for i in range(2):
+        assert not np.array_equal(frames[i], frames[i + 1]), f"{env_id}: the picture did not change at step {i + 1}"
+    # without a render mode nothing is drawn, as Gymnasium's API says
+    plain = make(env_id)
+    plain.reset(seed=0)
+    assert plain.render() is None
+
+
+@pytest.mark.parametrize("env_id", VECTOR_IDS)
+def test_native_vector_env_refuses_a_render_mode(env_id):
+    require_landed(env_id, vector=True)
+    with pytest.raises(ValueError, match="native vector env does not render"):
+        gymnasium.make_vec(env_id, num_envs=2, vectorization_mode="vector_entry_point", render_mode="rgb_array",
+                           **SMALL_KWARGS.get(env_id, {}))
+
+
+@pytest.mark.parametrize("env_id", srnn_envs.ENV_IDS)
+def test_max_episode_steps_is_set_exactly_where_the_episode_length_is_fixed(env_id):
+    """``spec.max_episode_steps`` is the episode length of the registered defaults where every episode has that
+    length; None where the data decide (videos of different lengths, a maneuver data set's sequences)."""
+    require_landed(env_id)
+    limit = gymnasium.spec(env_id).max_episode_steps
+    assert limit == srnn_envs.EPISODE_STEPS.get(env_id)
+    env = gymnasium.make(env_id)  # the registered defaults
+    env.action_space.seed(0)
+    lengths = []
+    for episode in range(2 if limit is not None else 4):
+        env.reset(seed=episode)
+        n, done = 0, False
+        while not done:
+            _, _, terminated, truncated, _ = env.step(valid_action(env))
+            n += 1
+            done = terminated or truncated
+            if limit is not None:  # the env terminates at the limit; TimeLimit marks that same step truncated
+                assert terminated == truncated == (n == limit), (n, terminated, truncated)
+        lengths.append(n)
+    if limit is not None:
+        assert lengths == [limit] * len(lengths)
+    elif env_id == "srnn/ActivityAnticipation-v0":
+        assert len(set(lengths)) > 1, lengths  # videos differ in length: no fixed limit to give
+    with pytest.raises(ValueError, match="max_episode_steps=3: .* episodes have"):
+        if limit is None or gymnasium.spec(env_id).vector_entry_point is None:
+            raise ValueError("max_episode_steps=3: (no native vector env) episodes have")
+        gymnasium.make_vec(env_id, num_envs=1, vectorization_mode="vector_entry_point", max_episode_steps=3)
+
+
+def test_sync_and_native_vector_envs_seed_their_slots_differently_as_documented():
+    """Same seed, different streams, by design (README, Environments): ``SyncVectorEnv`` resets sub-env i with
+    seed + i (each its own generator, Gymnasium's rule); the native vector env draws every slot's episode, in slot
+    order, from one generator seeded with the seed. Slot 0 is the single env with that seed in both."""
+    from gymnasium.utils import seeding
+
+    env_id, B, seed = "srnn/SyntheticCoupled-v0", 3, 7
+    kwargs = SMALL_KWARGS[env_id]
+    sync = gymnasium.make_vec(env_id, num_envs=B, vectorization_mode="sync", **kwargs)
+    native = make_vec(env_id, B)
+    _, sync_info = sync.reset(seed=seed)
+    _, native_info = native.reset(seed=seed)
+    singles = [make(env_id).reset(seed=seed + i)[1]["sequence"] for i in range(B)]
+    assert list(sync_info["sequence"]) == singles
+    rng, _ = seeding.np_random(seed)
+    n = len(native.unwrapped.task.bank)
+    assert list(native_info["sequence"]) == [int(rng.integers(n)) for _ in range(B)]
+    assert native_info["sequence"][0] == singles[0]
+    assert list(native_info["sequence"]) != singles  # the documented difference, for this seed
+
+
+def test_module_qualified_id_makes_an_env_without_importing_the_package(tmp_path):
+    """Gymnasium 1.x does not load the distribution's ``gymnasium.envs`` entry point: a bare ``srnn/`` id needs
+    ``import srnn_envs`` first; ``"srnn_envs:srnn/..."`` (README, env docstrings) imports it itself."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    code = (
+        "import gymnasium\n"
+        "try:\n"
+        "    gymnasium.make('srnn/SyntheticCoupled-v0')\n"
+        "except gymnasium.error.NamespaceNotFound as err:\n"
+        "    print('bare id:', err)\n"
+        "env = gymnasium.make('srnn_envs:srnn/SyntheticCoupled-v0')\n"
+        "venv = gymnasium.make_vec('srnn_envs:srnn/SyntheticCoupled-v0', num_envs=2, vectorization_mode='vector_entry_point')\n"
+        "print('qualified:', env.spec.id, env.spec.max_episode_steps, venv.num_envs)\n"
+    )
+    repo = str(Path(__file__).resolve().parents[1])
+    run = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=120,
+                         env={**os.environ, "PYTHONPATH": repo})
+    assert run.returncode == 0, run.stderr
+    assert "bare id: Namespace srnn not found" in run.stdout
+    assert "qualified: srnn/SyntheticCoupled-v0 40 2" in run.stdout
 
 
 # ------------------------------------------------------------------------------------------- recurrent state matters

@@ -20,7 +20,10 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 from gymnasium import spaces
 
-from ..core import EpisodeState, STGraphEnv, STGraphTask, fresh
+from ..actions import check_parts, part_checks
+from ..core import EpisodeState, STGraphTask, fresh
+from ..entry import refuse_vector_render
+from ..render import RENDER_MODES, PictureEnv, figure, figure_rgb, label_table
 from ..stgraph import STSequence, obs_key
 from ..vector import STGraphVectorEnv
 from .graph import MODES, NEXT_SUFFIX, activity_graph, video_to_sequence
@@ -44,6 +47,8 @@ class ActivityTask(STGraphTask):
     Targets per mode are those of :func:`~srnn_envs.activity.graph.video_to_sequence`; a label of -1 (padded
     object slot, or the next-segment label of a video's last segment) is never scored.
     """
+
+    metadata: dict[str, Any] = {"render_modes": RENDER_MODES, "render_fps": 2}
 
     def __init__(
         self,
@@ -73,6 +78,7 @@ class ActivityTask(STGraphTask):
         super().__init__(graph, seqs, source=source, action_format="flat" if flat else "dict")
         # (S, M) file object id per slot of every sequence, read by each step's info
         self._object_ids = np.stack([m["object_ids"] for m in self.bank.meta])
+        self._checks = part_checks(self.action_parts(), self._flat_layout)  # what check_action checks
         # (S*T, N) per output: the labels that count (unmasked node, target >= 0), and their number per row
         self._valid_rows = {}
         for _, tkey, t in self.outputs:
@@ -99,6 +105,13 @@ class ActivityTask(STGraphTask):
         classes = {"human": len(SUB_ACTIVITIES), "object": len(AFFORDANCES)}
         return [(k, spaces.MultiDiscrete(np.full(n[t], classes[t], dtype=np.int64))) for k, _, t in self.outputs]
 
+    def check_action(self, action: Mapping[str, np.ndarray], batch: int) -> Mapping[str, np.ndarray]:
+        """Every output's labels (:func:`~srnn_envs.actions.check_labels`): the keys of the space, (B, N) integers
+        in [0, classes) (a padded slot's label too: it is ignored, but it must be a label). A flat action has been
+        split by the core already; messages name its entries."""
+        check_parts(action, self._checks, self._flat_layout is not None, "per output one label per node")
+        return action
+
     # ------------------------------------------------------------------ reward
     def reward_and_info(
         self, state: EpisodeState, action: Mapping[str, np.ndarray], targets: Mapping[str, np.ndarray]
@@ -114,12 +127,8 @@ class ActivityTask(STGraphTask):
         reward = np.zeros(B, dtype=np.float64)
         info: dict[str, np.ndarray] = {}
         for akey, tkey, t in self.outputs:
-            if akey not in action:
-                raise KeyError(f"action has no entry {akey!r}; expected keys {[k for k, _, _ in self.outputs]}")
-            a = np.asarray(action[akey])
+            a = np.asarray(action[akey])  # checked by check_action
             y = targets[tkey]
-            if a.shape != y.shape:
-                raise ValueError(f"action[{akey!r}]: expected shape {y.shape[1:]} per env, got {a.shape[1:]}")
             valid, scored = self._valid_rows[tkey]
             correct = ((a == y) & valid[rows]).sum(axis=1)
             reward += correct
@@ -135,7 +144,7 @@ class ActivityTask(STGraphTask):
         return meta
 
 
-class ActivityEnv(STGraphEnv):
+class ActivityEnv(PictureEnv):
     """CAD-120 activity detection / anticipation: one episode is one video, one step is one segment.
 
     ## Description
@@ -174,9 +183,48 @@ class ActivityEnv(STGraphEnv):
     Info: reset gives ``video_id``, ``subject``, ``object_ids`` (stable file ids per slot, -1 = padding),
     ``num_objects``; every step gives ``target:<key>``, ``correct:<key>``, ``scored:<key>``, ``object_ids``.
 
+    ``render_mode="rgb_array"``: :meth:`render` draws the segment's labels, true / predicted per node and output,
+    and the object slots (file id, or empty).
+
     ## Version History
     * v0: initial version
     """
+
+    def picture(self) -> np.ndarray:
+        """The segment just scored (after a reset: the first segment, nothing predicted yet): one line per node
+        (the human, each object slot with its file id, or empty), per labelled segment (this one, the next one)
+        the true / predicted labels, green when right, red when wrong, grey when not scored (a padded slot, no
+        next segment)."""
+        task: ActivityTask = self.task
+        st = self._state
+        meta = task.episode_meta(st, 0)
+        if self.steps:
+            action, reward, info = self.steps[-1]
+            truth = {tkey: np.asarray(info[f"target:{tkey}"]) for _, tkey, _ in task.outputs}
+        else:
+            action, reward = None, None
+            truth = {k: v[0] for k, v in task.targets(st).items()}
+        ids = meta["object_ids"]
+        rows = ["human"] + [f"object {k} (id {int(i)})" if i >= 0 else f"slot {k} (empty)" for k, i in enumerate(ids)]
+        names = {"human": SUB_ACTIVITIES, "object": AFFORDANCES}
+        columns = []
+        for i in range(0, len(task.outputs), 2):  # (human, object) per labelled segment
+            truths, preds, correct = [], [], []
+            for akey, tkey, t in task.outputs[i : i + 2]:
+                for n, y in enumerate(truth[tkey]):
+                    present = t == "human" or ids[n] >= 0
+                    truths.append(names[t][int(y)] if y >= 0 else "-")
+                    p = None if action is None or not present else int(action[akey][n])
+                    preds.append("-" if p is None else names[t][p])
+                    correct.append(None if p is None or y < 0 else p == int(y))
+            nxt = task.outputs[i][1].endswith(NEXT_SUFFIX) or task.mode == "anticipation"
+            columns.append(("next segment" if nxt else "this segment", truths, preds, correct))
+        fig = figure(7.2, 0.6 + 0.3 * (len(rows) + 1))
+        label_table(fig.add_axes((0.02, 0.02, 0.96, 0.78)), rows, columns)
+        score = "" if reward is None else f", reward {reward:g}"
+        fig.suptitle(f"{meta['video_id']} ({meta['subject']}), {task.mode}: segment {max(len(self.steps), 1)}/"
+                     f"{meta['length']}{score} (true / predicted)", fontsize=9)
+        return figure_rgb(fig)
 
 
 class ActivityVectorEnv(STGraphVectorEnv):
@@ -210,5 +258,5 @@ def make_env(render_mode: str | None = None, **kwargs: Any) -> ActivityEnv:
 
 def make_vector_env(num_envs: int = 1, **kwargs: Any) -> ActivityVectorEnv:
     """Vector entry point: ``gymnasium.make_vec(..., vectorization_mode="vector_entry_point")``."""
-    kwargs.pop("render_mode", None)
+    refuse_vector_render(kwargs)
     return ActivityVectorEnv(_task(**kwargs), num_envs)

@@ -12,7 +12,8 @@ The contract shared with ``srnn/HighwayManeuver-v0`` (same observation keys and 
   (1, F_out), ``edge:driver-inside`` (1, 1 + F_in), ``edge:driver-outside`` (1, 1 + F_out), and ``node_mask:*`` /
   ``edge_mask:*`` (MultiBinary, all ones). Brain4Cars: F_in = 9, F_out = 4.
 - action: ``Box(0, 1, (5,), float32)``, the probability of each maneuver in MANEUVERS order (straight, left lane
-  change, right lane change, left turn, right turn). The env divides by the sum (a zero vector counts as uniform).
+  change, right lane change, left turn, right turn). Each in [0, 1] and their sum positive (else a ValueError
+  naming the entry: nothing is clipped or made uniform); the env divides by the sum.
 - reward: ``reward="correct"`` (default): 1.0 when the most likely maneuver of the action is the sequence's
   maneuver, else 0.0; ``"probability"``: the probability given to it; ``"log_probability"``: its log (floored at
   log 1e-6). Every step is labelled with the sequence's maneuver (the anticipation target).
@@ -32,7 +33,10 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 from gymnasium import spaces
 
-from ..core import ARRAY_ACTION_KEY, EpisodeState, STGraphEnv, STGraphTask
+from ..actions import check_probabilities
+from ..core import ARRAY_ACTION_KEY, EpisodeState, STGraphTask
+from ..entry import refuse_vector_render
+from ..render import RENDER_MODES, PictureEnv, figure, figure_rgb
 from ..stgraph import STGraphError
 from .data import MANEUVERS, ManeuverDataset, load_source
 from .graph import DRIVER, maneuver_graph, maneuver_to_sequence
@@ -41,6 +45,7 @@ from .protocol import split_indices
 
 __all__ = [
     "check_flat_action_format",
+    "maneuver_probabilities",
     "REWARDS",
     "ManeuverTask",
     "ManeuverEnv",
@@ -61,6 +66,18 @@ def check_flat_action_format(action_format: str) -> None:
         )
 
 
+def maneuver_probabilities(action: Mapping[str, np.ndarray], classes: Sequence[str]) -> np.ndarray:
+    """A batched maneuver action (:func:`~srnn_envs.core.batch_action` form) -> its probabilities (B, C) float64,
+    normalised to sum 1 (:func:`~srnn_envs.driving.metrics.normalize_probabilities`), after
+    :func:`~srnn_envs.actions.check_probabilities`: one array of C values in [0, 1] with a positive sum per slot.
+    The action contract of ``srnn/ManeuverAnticipation-v0`` and ``srnn/HighwayManeuver-v0``."""
+    C = len(classes)
+    if action.keys() != {ARRAY_ACTION_KEY}:
+        raise ValueError(f"action: expected one array of {C} maneuver probabilities, got a dict with keys {sorted(action)}")
+    p = check_probabilities("action", action[ARRAY_ACTION_KEY], C, f"maneuver probabilities ({', '.join(classes)})")
+    return normalize_probabilities(p)
+
+
 class ManeuverTask(STGraphTask):
     """Batched episode logic: one episode is one sequence of ``dataset.subset(indices)``.
 
@@ -71,7 +88,7 @@ class ManeuverTask(STGraphTask):
         reward: one of :data:`REWARDS`.
     """
 
-    metadata = {"render_modes": []}
+    metadata = {"render_modes": RENDER_MODES, "render_fps": 2}
 
     def __init__(
         self, dataset: ManeuverDataset, indices: Sequence[int] | np.ndarray | None = None,
@@ -104,18 +121,17 @@ class ManeuverTask(STGraphTask):
     def build_action_space(self) -> spaces.Space:
         return spaces.Box(0.0, 1.0, (len(self.classes),), np.float32)
 
+    def check_action(self, action: Mapping[str, np.ndarray], batch: int) -> Mapping[str, np.ndarray]:
+        """The action is one array of C probabilities per slot (:func:`~srnn_envs.actions.check_probabilities`:
+        each in [0, 1], a positive sum); passed on normalised to sum 1
+        (:func:`~srnn_envs.driving.metrics.normalize_probabilities`)."""
+        return {ARRAY_ACTION_KEY: maneuver_probabilities(action, self.classes)}
+
     def reward_and_info(
         self, state: EpisodeState, action: Mapping[str, np.ndarray], targets: Mapping[str, np.ndarray]
     ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-        if ARRAY_ACTION_KEY not in action:
-            raise TypeError(f"action must be an array of {len(self.classes)} maneuver probabilities, got a dict")
-        B, C = state.seq.shape[0], len(self.classes)
-        a = np.asarray(action[ARRAY_ACTION_KEY], dtype=np.float64)
-        if a.shape != (B, C):
-            raise ValueError(f"action has shape {a.shape[1:] if a.ndim else ()}, expected ({C},) maneuver probabilities")
-        if not np.isfinite(a).all() or (a < 0).any():
-            raise ValueError("action must hold finite, non-negative maneuver probabilities")
-        p = normalize_probabilities(a)
+        B = state.seq.shape[0]
+        p = action[ARRAY_ACTION_KEY]  # checked and normalised by check_action
         y = self._labels[state.seq]
         p_y = p[np.arange(B), y]
         correct = p.argmax(axis=1) == y
@@ -138,7 +154,7 @@ class ManeuverTask(STGraphTask):
         return meta
 
 
-class ManeuverEnv(STGraphEnv):
+class ManeuverEnv(PictureEnv):
     """Driver maneuver anticipation on the Brain4Cars st-graph.
 
     ## Description
@@ -156,7 +172,8 @@ class ManeuverEnv(STGraphEnv):
 
     ## Action Space
     ``Box(0, 1, (5,), float32)``: the probability of straight, left lane change, right lane change, left turn,
-    right turn (normalised by the env). Flat already: ``action_format`` accepts "flat" only (as every env does).
+    right turn, each in [0, 1] with a positive sum, normalised by the env to sum 1 (a value outside [0, 1], a NaN
+    or an all-zero vector is a ValueError naming the entry). Flat already: ``action_format`` accepts "flat" only.
 
     ## Rewards
     ``reward="correct"``: 1 when the most likely maneuver is the sequence's, else 0 (``"probability"``,
@@ -171,11 +188,49 @@ class ManeuverEnv(STGraphEnv):
     authors' split), ``setting`` (all, lane, turns: which classes' sequences), ``reward``, ``normalize``,
     ``val_fraction`` (the validation share of the training split for fit / val), ``synthetic`` (kwargs of
     :func:`~srnn_envs.driving.synthetic.synthetic_maneuver_dataset`), ``dataset`` (a :class:`ManeuverDataset` to use instead of loading),
-    ``action_format`` ("flat").
+    ``action_format`` ("flat"), ``render_mode`` ("rgb_array": the sequence so far and the predicted
+    probabilities, :meth:`picture`).
 
     ## Version History
     * v0: initial version
     """
+
+    def picture(self) -> np.ndarray:
+        """The sequence so far (its inside and outside features, z-scored, step by step; the steps to come left
+        blank) above the probabilities the agent gave at each step taken (stacked, the true maneuver marked)."""
+        task: ManeuverTask = self.task
+        st = self._state
+        i, T = int(st.seq[0]), int(st.length[0])
+        seen = min(len(self.steps) + 1, T)  # the observations shown so far (the reset's, then one per step)
+        x = np.concatenate([task.bank.nodes[t][i, :T, 0, :] for t in ("inside", "outside")], axis=1).T.astype(float)
+        x[:, seen:] = np.nan
+        n_in = task.bank.nodes["inside"].shape[-1]
+        label = int(task._labels[i])
+        fig = figure(6.4, 4.4)
+        top = fig.add_subplot(2, 1, 1)
+        top.imshow(x, aspect="auto", cmap="coolwarm", vmin=-3, vmax=3, interpolation="nearest")
+        top.axhline(n_in - 0.5, color="k", lw=0.8)
+        top.set_yticks([(n_in - 1) / 2, n_in + (x.shape[0] - n_in - 1) / 2], ["inside", "outside"], fontsize=8)
+        top.set_xticks(range(T), [""] * T)
+        top.set_title("observed features (z-scored)", fontsize=8)
+        bottom = fig.add_subplot(2, 1, 2)
+        bottom.set_xlim(-0.5, T - 0.5)
+        bottom.set_ylim(0, 1)
+        colours = ["#7f8c8d", "#2e86c1", "#e67e22", "#27ae60", "#8e44ad"]
+        if self.steps:
+            p = normalize_probabilities(np.stack([a[ARRAY_ACTION_KEY] for a, _, _ in self.steps]))  # (steps, C)
+            base = np.zeros(len(p))
+            for c, name in enumerate(task.classes):
+                bottom.bar(range(len(p)), p[:, c], bottom=base, color=colours[c % 5], label=name, width=0.8)
+                base += p[:, c]
+            bottom.legend(fontsize=6, loc="lower center", bbox_to_anchor=(0.5, 1.0), ncols=len(task.classes))
+        bottom.set_xticks(range(T), [f"{(T - 1 - t) * task.step_seconds:.1f}" for t in range(T)], fontsize=7)
+        bottom.set_xlabel("seconds to the maneuver", fontsize=8)
+        bottom.set_ylabel("probability", fontsize=8)
+        bottom.tick_params(labelsize=7)
+        fig.suptitle(f"{task.bank.meta[i]['id']}: {task.classes[label]} (true), step {len(self.steps)}/{T}", fontsize=9)
+        fig.tight_layout()
+        return figure_rgb(fig)
 
     @property
     def dataset(self) -> ManeuverDataset:
@@ -212,5 +267,5 @@ def make_vector_env(num_envs: int = 1, **kwargs: Any):
     """Vector entry point: :class:`~srnn_envs.vector.STGraphVectorEnv` over the same task."""
     from ..vector import STGraphVectorEnv
 
-    kwargs.pop("render_mode", None)
+    refuse_vector_render(kwargs)
     return STGraphVectorEnv(_build_task(**kwargs), num_envs)

@@ -29,7 +29,9 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from ..core import EpisodeState, STGraphEnv, STGraphTask
+from ..core import EpisodeState, STGraphTask
+from ..entry import check_episode_limit, pop_episode_limit, refuse_vector_render
+from ..render import RENDER_MODES, PictureEnv
 from ..stgraph import STSequence, obs_key
 from ..vector import STGraphVectorEnv
 from .data import GraphData, SequenceFile, load_folder
@@ -76,6 +78,8 @@ class GraphSequenceTask(STGraphTask):
     ``windows`` (the test protocol's :class:`~srnn_envs.graph.protocol.Window` list), ``regression`` /
     ``classification`` (node-type names).
     """
+
+    metadata: dict[str, Any] = {"render_modes": RENDER_MODES, "render_fps": 4}
 
     def __init__(self, data: str | os.PathLike | GraphData | None = None, split: str = "test",
                  seed_frames: int = DEFAULT_SEED_FRAMES, horizon: int = DEFAULT_HORIZON, split_seed: int = 0,
@@ -241,7 +245,7 @@ class GraphSequenceTask(STGraphTask):
         return reward, info
 
 
-class GraphSequenceEnv(STGraphEnv):
+class GraphSequenceEnv(PictureEnv):
     """A user's st-graph and sequences, closed loop after the seed frames.
 
     ## Description
@@ -261,10 +265,12 @@ class GraphSequenceEnv(STGraphEnv):
     ``mse:<type>``, ``correct:<type>``, ``forecast_step``, ``window``.
 
     ## Episode End
-    Terminates after ``seed_frames + horizon - 1`` steps; never truncates.
+    Terminates after ``seed_frames + horizon - 1`` steps (``spec.max_episode_steps``: 29, the registered
+    defaults'); the env itself never truncates.
 
     ## Arguments
-    ``data`` (the folder, a loaded ``GraphData``, or None: the example shipped in ``srnn_envs/graph/examples``),
+    ``render_mode`` ("rgb_array": the observed node features and the step's prediction beside its target,
+    :func:`srnn_envs.render.graph_step_picture`), ``data`` (the folder, a loaded ``GraphData``, or None: the example shipped in ``srnn_envs/graph/examples``),
     ``split`` ("test"), ``seed_frames`` (20), ``horizon`` (10), ``split_seed`` (0), ``action_format`` ("dict"; "flat":
     one Box, see :func:`srnn_envs.core.flat_action_space`). Reset options ``window``,
     ``sequence``, ``start`` (:meth:`GraphSequenceTask.reset_slots`).
@@ -282,6 +288,8 @@ def make_env(render_mode: str | None = None, **kwargs: Any) -> GraphSequenceEnv:
 def make_vector_env(num_envs: int = 1, **kwargs: Any) -> STGraphVectorEnv:
     """Vector entry point: ``gymnasium.make_vec("srnn/GraphSequence-v0", num_envs=B,
     vectorization_mode="vector_entry_point", data=DIR)``."""
-    if kwargs.pop("render_mode", None) is not None:
-        raise ValueError("srnn/GraphSequence-v0 does not render")
-    return STGraphVectorEnv(GraphSequenceTask(**kwargs), num_envs)
+    refuse_vector_render(kwargs)
+    limit = pop_episode_limit(kwargs)  # gymnasium.make_vec passes the spec's
+    task = GraphSequenceTask(**kwargs)
+    check_episode_limit(limit, task.episode_length, "srnn/GraphSequence-v0")
+    return STGraphVectorEnv(task, num_envs)

@@ -30,6 +30,7 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 import numpy as np
 
 from ..core import EpisodeState, STGraphEnv, STGraphTask, concat_feature_index
+from ..entry import check_episode_limit, pop_episode_limit
 from ..stgraph import obs_key
 from ..vector import STGraphVectorEnv
 from .data import (
@@ -571,7 +572,10 @@ def make_vector_env(num_envs: int = 1, **kwargs: Any) -> MocapForecastVectorEnv:
     vectorization_mode="vector_entry_point", ...)``."""
     if kwargs.pop("render_mode", None) is not None:
         raise ValueError("the native vector env does not render; use make_env(render_mode='rgb_array')")
-    return MocapForecastVectorEnv(MocapForecastTask(**kwargs), num_envs)
+    limit = pop_episode_limit(kwargs)  # gymnasium.make_vec passes the spec's
+    task = MocapForecastTask(**kwargs)
+    check_episode_limit(limit, task.episode_length, "srnn/MocapForecast-v0")
+    return MocapForecastVectorEnv(task, num_envs)
 
 
 # ---------------------------------------------------------------------------------------------------- evaluation
