@@ -76,7 +76,8 @@ def test_episode_contract_reward_and_info():
     ttms, rewards = [], []
     for t in range(7):
         a = np.zeros(5, np.float32)
-        a[y if t % 2 == 0 else (y + 1) % 5] = 3.0  # unnormalised: the env divides by the sum
+        a[y if t % 2 == 0 else (y + 1) % 5] = 0.6  # unnormalised: the env divides by the sum
+        a[(y + 2) % 5] = 0.1
         obs, r, term, trunc, inf = env.step(a)
         assert inf["label"] == y and inf["t"] == t and inf["correct"] == (t % 2 == 0)
         ttms.append(inf["time_to_maneuver"])
@@ -87,7 +88,7 @@ def test_episode_contract_reward_and_info():
     with pytest.raises(RuntimeError):
         env.step(np.ones(5, np.float32))
     env.reset(seed=0)
-    with pytest.raises(ValueError, match="non-negative"):
+    with pytest.raises(ValueError, match=r"action holds -1.0 at \(0,\); expected 5 maneuver probabilities"):
         env.step(np.array([-1, 0, 0, 0, 1], np.float32))
     pe = make_env(synthetic={"sequences": 40}, reward="probability")
     _, info = pe.reset(seed=1)

@@ -151,7 +151,7 @@ def test_the_maneuver_env_reports_the_normalised_probability():
 
     env = make_env(synthetic={"sequences": 20}, reward="probability")
     _, info = env.reset(seed=0)
-    for action in (np.zeros(5, np.float32), np.array([0, 1, 2, 3, 4], np.float32)):
+    for action in (np.full(5, 0.5, np.float32), np.array([0, 0.1, 0.2, 0.3, 0.4], np.float32)):
         _, reward, _, _, step_info = env.step(action)
         expected = normalize_probabilities(action)[info["label"]]
         assert reward == step_info["probability"] == expected

@@ -169,7 +169,7 @@ def test_reward_counts_correct_labels():
     env.reset(seed=0, options={"sequence": 1})
     _, r, *_ = env.step({"node:human": seq.targets["human"][0], "node:object": np.maximum(seq.targets["object"][0], 0)})
     assert r == 1 + info["num_objects"]
-    with pytest.raises(KeyError, match="node:object"):
+    with pytest.raises(ValueError, match=r"missing key\(s\) \['node:object'\]"):
         env.step({"node:human": seq.targets["human"][1]})
 
 

@@ -2,7 +2,7 @@
 maneuver-anticipation`` of Jain et al.: ``OutputActionThresh``, ``predictManeuver``, ``confusionMat``,
 ``getResults``).
 
-An agent's action is a vector of C non-negative maneuver scores; :func:`normalize_probabilities` turns it into
+An agent's action is a vector of C maneuver probabilities (each in [0, 1], a positive sum); :func:`normalize_probabilities` turns it into
 probabilities (the envs' rewards and info, and the evaluation, all use that one rule).
 
 For one sequence with per-step probabilities P (T, C):
@@ -72,8 +72,10 @@ def normalize_probabilities(scores: Any) -> np.ndarray:
     """Maneuver scores (..., C) -> probabilities (..., C), float64: each row divided by its sum; a row whose sum is
     not positive (all zeros) counts as uniform, 1 / C each.
 
-    The scores are not checked here: the callers decide what a negative or non-finite score is (the Brain4Cars env
-    rejects them, the highway env clips them to 0 first). A row whose sum is NaN also comes out uniform.
+    The scores are not checked here: the maneuver envs check an action first
+    (:func:`srnn_envs.driving.env.maneuver_probabilities`: values in [0, 1], a positive sum, else a ValueError), so
+    what they normalise is valid; the uniform rule serves other callers. A row whose sum is NaN also comes out
+    uniform.
     """
     a = np.asarray(scores, dtype=np.float64)
     s = a.sum(axis=-1, keepdims=True)

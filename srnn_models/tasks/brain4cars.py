@@ -261,7 +261,7 @@ for _e in (
 
 def collect_probabilities(env: Any, predictor: Any) -> tuple[list[np.ndarray], np.ndarray]:
     """Play every sequence of ``env`` (in order) with ``predictor``; per-step probabilities (T_k, C) (each action
-    normalised to sum 1; an all-zero action counts as uniform) and the sequences' labels."""
+    normalised to sum 1; the env has rejected any action outside [0, 1] or summing to 0) and the sequences' labels."""
     from srnn_envs.driving.metrics import normalize_probabilities
 
     from ..predictor import rollout_sequences
