@@ -264,10 +264,10 @@ def collect_probabilities(env: Any, predictor: Any) -> tuple[list[np.ndarray], n
     normalised to sum 1; the env has rejected any action outside [0, 1] or summing to 0) and the sequences' labels."""
     from srnn_envs.driving.metrics import normalize_probabilities
 
-    from ..predictor import rollout_sequences
+    from ..predictor import rollout_sequences_vector
 
     probs, labels = [], []
-    for ep in rollout_sequences(env, predictor):
+    for ep in rollout_sequences_vector(env, predictor):
         rows = []
         for action in ep.actions:
             a = np.asarray(action, dtype=np.float64)
