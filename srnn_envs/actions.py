@@ -58,13 +58,17 @@ def _kind(name: str, a: np.ndarray, kinds: str, what: str) -> None:
         raise ValueError(f"{name} has dtype {a.dtype}, expected {what}")
 
 
+def _refuse_non_finite(name: str, a: np.ndarray, what: str) -> None:
+    if not np.isfinite(a).all():
+        raise ValueError(f"{name} holds a non-finite value (NaN or inf) at {_first(~np.isfinite(a))}; expected {what}")
+
+
 def check_values(name: str, a: Any, shape: tuple[int, ...], what: str = "real values") -> np.ndarray:
     """Regression outputs: (B,) + ``shape`` numbers, all finite. Returns them as an array (not copied)."""
     a = np.asarray(a)
     check_shape(name, a, shape, what)
     _kind(name, a, "fiu", what)
-    if not np.isfinite(a).all():
-        raise ValueError(f"{name} holds a non-finite value (NaN or inf) at {_first(~np.isfinite(a))}; expected {what}")
+    _refuse_non_finite(name, a, what)
     return a
 
 
@@ -77,8 +81,8 @@ def check_labels(name: str, a: Any, shape: tuple[int, ...], classes: int | np.nd
     what = f"integer labels in {span}"
     check_shape(name, a, shape, what)
     if a.dtype.kind not in "iu":
-        if a.dtype.kind in "fc" and not np.isfinite(a).all():
-            raise ValueError(f"{name} holds a non-finite value (NaN or inf) at {_first(~np.isfinite(a))}; expected {what}")
+        if a.dtype.kind in "fc":
+            _refuse_non_finite(name, a, what)
         raise ValueError(f"{name} has dtype {a.dtype}, expected {what}")
     # one reduction on the valid path: a negative label wraps to a huge unsigned value
     if a.size and not (a.astype(np.uint64, copy=False) < counts.astype(np.uint64)).all():

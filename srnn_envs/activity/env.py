@@ -1,4 +1,5 @@
-"""CAD-120 activity detection and anticipation as a Gymnasium env: ``srnn/ActivityAnticipation-v0``.
+"""CAD-120 activity detection and anticipation as a Gymnasium env: ``srnn/ActivityAnticipation-v0``
+(``gymnasium.make("srnn_envs:srnn/ActivityAnticipation-v0", mode="anticipation")``).
 
 Built on :class:`~srnn_envs.core.STGraphTask` (one video = one episode, one segment = one step), so the single env
 (:class:`ActivityEnv`) and the native batched vector env (:class:`ActivityVectorEnv`) share one episode logic.

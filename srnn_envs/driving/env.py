@@ -1,7 +1,7 @@
 """``srnn/ManeuverAnticipation-v0``: driver maneuver anticipation on the Brain4Cars st-graph.
 
-``gymnasium.make("srnn/ManeuverAnticipation-v0", data_root=None, fold=0, split="train", folds="stratified")``
-plays the sequences of one split of one cross-validation fold; without ``data_root`` (and without
+``gymnasium.make("srnn_envs:srnn/ManeuverAnticipation-v0", data_root=None, fold=0, split="train",
+folds="stratified")`` plays the sequences of one split of one cross-validation fold; without ``data_root`` (and without
 ``$SRNN_BRAIN4CARS_ROOT``) a synthetic source with the release's shapes is used. ``make_vector_env(num_envs, ...)``
 is the native batched version (``gymnasium.make_vec(..., vectorization_mode="vector_entry_point")``).
 
@@ -73,7 +73,9 @@ def maneuver_probabilities(action: Mapping[str, np.ndarray], classes: Sequence[s
     The action contract of ``srnn/ManeuverAnticipation-v0`` and ``srnn/HighwayManeuver-v0``."""
     C = len(classes)
     if action.keys() != {ARRAY_ACTION_KEY}:
-        raise ValueError(f"action: expected one array of {C} maneuver probabilities, got a dict with keys {sorted(action)}")
+        raise ValueError(
+            f"action: expected one array of {C} maneuver probabilities, got a dict with keys {sorted(action)}"
+        )
     p = check_probabilities("action", action[ARRAY_ACTION_KEY], C, f"maneuver probabilities ({', '.join(classes)})")
     return normalize_probabilities(p)
 

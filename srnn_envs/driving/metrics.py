@@ -2,8 +2,9 @@
 maneuver-anticipation`` of Jain et al.: ``OutputActionThresh``, ``predictManeuver``, ``confusionMat``,
 ``getResults``).
 
-An agent's action is a vector of C maneuver probabilities (each in [0, 1], a positive sum); :func:`normalize_probabilities` turns it into
-probabilities (the envs' rewards and info, and the evaluation, all use that one rule).
+An agent's action is a vector of C maneuver probabilities (each in [0, 1], a positive sum);
+:func:`normalize_probabilities` divides it by its sum (the envs' rewards and info, and the evaluation, all use that
+one rule).
 
 For one sequence with per-step probabilities P (T, C):
 

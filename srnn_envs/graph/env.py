@@ -256,7 +256,7 @@ def make_env(render_mode: str | None = None, **kwargs: Any) -> GraphSequenceEnv:
 
 
 def make_vector_env(num_envs: int = 1, **kwargs: Any) -> STGraphVectorEnv:
-    """Vector entry point: ``gymnasium.make_vec("srnn/GraphSequence-v0", num_envs=B,
+    """Vector entry point: ``gymnasium.make_vec("srnn_envs:srnn/GraphSequence-v0", num_envs=B,
     vectorization_mode="vector_entry_point", data=DIR)``."""
     refuse_vector_render(kwargs)
     limit = pop_episode_limit(kwargs)  # gymnasium.make_vec passes the spec's

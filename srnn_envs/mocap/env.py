@@ -541,7 +541,7 @@ def make_env(render_mode: str | None = None, **kwargs: Any) -> MocapForecastEnv:
 
 
 def make_vector_env(num_envs: int = 1, **kwargs: Any) -> MocapForecastVectorEnv:
-    """Vector entry point: ``gymnasium.make_vec("srnn/MocapForecast-v0", num_envs=B,
+    """Vector entry point: ``gymnasium.make_vec("srnn_envs:srnn/MocapForecast-v0", num_envs=B,
     vectorization_mode="vector_entry_point", ...)``."""
     if kwargs.pop("render_mode", None) is not None:
         raise ValueError("the native vector env does not render; use make_env(render_mode='rgb_array')")

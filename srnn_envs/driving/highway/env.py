@@ -74,7 +74,8 @@ class HighwayManeuverEnv(gym.Env):
                  action_format: str = "flat", **kwargs: Any) -> None:
         check_flat_action_format(action_format)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode {render_mode!r} is not supported; choose from {self.metadata['render_modes']}")
+            modes = self.metadata["render_modes"]
+            raise ValueError(f"render_mode {render_mode!r} is not supported; choose from {modes}")
         self.render_mode = render_mode
         self.config = HighwayConfig.from_kwargs(**kwargs)
         self.maneuvers = tuple(maneuvers) if maneuvers is not None else self.config.classes
@@ -142,7 +143,8 @@ class HighwayManeuverEnv(gym.Env):
         return self._obs(), float(correct), terminated, False, info
 
     def render(self) -> np.ndarray | None:
-        """highway-env's frame of the scene at the current observation, (H, W, 3) uint8 (``render_mode="rgb_array"``)."""
+        """highway-env's frame of the scene at the current observation, (H, W, 3) uint8 (with
+        ``render_mode="rgb_array"``; else None)."""
         if self.render_mode != "rgb_array" or self.episode is None:
             return None
         return self.episode.frames[min(self._t, self.episode.length - 1)]["rgb"].copy()
