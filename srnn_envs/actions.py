@@ -7,19 +7,22 @@ numeric dtype of the right kind (integers for labels); values are finite; labels
 probabilities in ``[0, 1]`` with a positive sum per row. Nothing is clipped, rounded or replaced: a NaN, a label
 past the class count or an all-zero probability vector is an error, not a wrong or uniform prediction.
 
-Cost: the valid path is one shape and dtype test, then one reduction over the whole array (a finiteness or bounds
-test); only the error path looks for the first offending entry to name it. ``name`` is how the message names the
-entry: ``"action['node:human']"`` for a Dict entry, ``"action"`` for a plain array, or a flat action's slice.
+Cost: the valid path is one shape and dtype test, then one or two reductions over the whole array (a sum for
+finiteness, a minimum and a maximum for bounds), and builds no message; only the error path looks for the first offending entry and words the error. ``name``
+is how a message names the entry: ``"action['node:human']"`` for a Dict entry, ``"action"`` for a plain array, or a
+flat action's slice.
 """
 
 from __future__ import annotations
 
-from typing import Any, Iterable, Mapping, Optional, Sequence
+import math
+from dataclasses import dataclass
+from typing import Any, Mapping, NoReturn, Sequence
 
 import numpy as np
 
 __all__ = [
-    "entry_name", "check_keys", "check_shape", "check_values", "check_labels", "check_probabilities", "part_checks",
+    "entry_name", "check_keys", "check_values", "check_labels", "check_probabilities", "ActionCheck", "part_checks",
     "check_parts",
 ]
 
@@ -30,21 +33,14 @@ def entry_name(key: str, flat: tuple[int, int] | None = None) -> str:
     return f"action[{key!r}]" if flat is None else f"action[{flat[0]}:{flat[1]}] ({key})"
 
 
-def check_keys(action: Mapping[str, Any], expected: Iterable[str], what: str) -> None:
-    """The keys of a Dict action are exactly ``expected``; ``what`` says what each entry is (for the message)."""
-    expected = list(expected)
+def check_keys(action: Mapping[str, Any], expected: Sequence[str], what: str) -> None:
+    """The keys of a Dict action are exactly ``expected`` (in any order); ``what`` says what each entry is."""
     if action.keys() == set(expected):
         return
     unknown = sorted(set(action) - set(expected))
     missing = [k for k in expected if k not in action]
     parts = ([f"unknown key(s) {unknown}"] if unknown else []) + ([f"missing key(s) {missing}"] if missing else [])
-    raise ValueError(f"action: {'; '.join(parts)}; the action space has keys {expected} ({what})")
-
-
-def check_shape(name: str, a: np.ndarray, shape: tuple[int, ...], what: str) -> None:
-    """``a`` is (B,) + ``shape``: one entry per env slot (the single env's action has B = 1)."""
-    if a.shape[1:] != shape:
-        raise ValueError(f"{name} has shape {a.shape[1:]}, expected {shape} ({what})")
+    raise ValueError(f"action: {'; '.join(parts)}; the action space has keys {list(expected)} ({what})")
 
 
 def _first(mask: np.ndarray) -> tuple[int, ...]:
@@ -53,90 +49,121 @@ def _first(mask: np.ndarray) -> tuple[int, ...]:
     return idx[1:] if mask.shape[0] == 1 else idx
 
 
-def _kind(name: str, a: np.ndarray, kinds: str, what: str) -> None:
+def _at(a: np.ndarray, at: tuple[int, ...]) -> Any:
+    return a[(0,) + at] if a.shape[0] == 1 else a[at]
+
+
+def _form(name: str, a: np.ndarray, shape: tuple[int, ...], kinds: str, what: str) -> None:
+    """The shape per slot, then the dtype kind (error path of every check)."""
+    if a.shape[1:] != shape:
+        raise ValueError(f"{name} has shape {a.shape[1:]}, expected {shape} ({what})")
+    if a.dtype.kind in "fc" and not np.isfinite(a).all():
+        raise ValueError(f"{name} holds a non-finite value (NaN or inf) at {_first(~np.isfinite(a))}; expected {what}")
     if a.dtype.kind not in kinds:
         raise ValueError(f"{name} has dtype {a.dtype}, expected {what}")
 
 
-def _refuse_non_finite(name: str, a: np.ndarray, what: str) -> None:
-    if not np.isfinite(a).all():
-        raise ValueError(f"{name} holds a non-finite value (NaN or inf) at {_first(~np.isfinite(a))}; expected {what}")
-
-
-def check_values(name: str, a: Any, shape: tuple[int, ...], what: str = "real values") -> np.ndarray:
+def check_values(name: str, a: Any, shape: tuple[int, ...]) -> np.ndarray:
     """Regression outputs: (B,) + ``shape`` numbers, all finite. Returns them as an array (not copied)."""
     a = np.asarray(a)
-    check_shape(name, a, shape, what)
-    _kind(name, a, "fiu", what)
-    _refuse_non_finite(name, a, what)
+    # a finite sum means finite entries (NaN and inf propagate); a sum that overflows is checked entry by entry
+    if a.shape[1:] != shape or a.dtype.kind not in "fiu" or not math.isfinite(np.add.reduce(a, axis=None)):
+        _form(name, a, shape, "fiu", "real values")
     return a
 
 
-def check_labels(name: str, a: Any, shape: tuple[int, ...], classes: int | np.ndarray) -> np.ndarray:
-    """Labels: (B,) + ``shape`` integers in ``[0, classes)`` (``classes`` a count, or one count per entry of
-    ``shape``). A float array is rejected, even with whole values: a label is an index, not a score."""
+def _labels_error(name: str, a: np.ndarray, shape: tuple[int, ...], classes: int) -> NoReturn:
+    what = f"integer labels in [0, {classes})"
+    _form(name, a, shape, "iu", what)
+    at = _first((a < 0) | (a >= classes))
+    raise ValueError(f"{name} holds label {int(_at(a, at))} at {at}; expected {what}")
+
+
+def check_labels(name: str, a: Any, shape: tuple[int, ...], classes: int) -> np.ndarray:
+    """Labels: (B,) + ``shape`` integers in ``[0, classes)``. A float array is rejected, even with whole values: a
+    label is an index, not a score. Returns them as an array (not copied)."""
     a = np.asarray(a)
-    counts = np.asarray(classes)
-    span = f"[0, {int(counts)})" if counts.ndim == 0 else f"[0, nvec) with nvec {counts.tolist()}"
-    what = f"integer labels in {span}"
-    check_shape(name, a, shape, what)
-    if a.dtype.kind not in "iu":
-        if a.dtype.kind in "fc":
-            _refuse_non_finite(name, a, what)
-        raise ValueError(f"{name} has dtype {a.dtype}, expected {what}")
-    # one reduction on the valid path: a negative label wraps to a huge unsigned value
-    if a.size and not (a.astype(np.uint64, copy=False) < counts.astype(np.uint64)).all():
-        at = _first((a < 0) | (a >= counts))
-        value = a[(0,) + at] if a.shape[0] == 1 else a[at]
-        raise ValueError(f"{name} holds label {int(value)} at {at}; expected {what}")
+    if a.shape[1:] != shape or a.dtype.kind not in "iu" or (a.size and not _in_range(a, classes)):
+        _labels_error(name, a, shape, classes)
     return a
+
+
+#: the unsigned twin of each native integer dtype: viewed as it, a negative label is a huge one
+_UNSIGNED = {np.dtype(f"{k}{n}"): np.dtype(f"u{n}") for k in "iu" for n in (1, 2, 4, 8)}
+
+
+def _in_range(a: np.ndarray, classes: int) -> bool:
+    """Every integer of ``a`` in [0, classes): one maximum over the unsigned view (no copy)."""
+    unsigned = _UNSIGNED.get(a.dtype)
+    if unsigned is None:  # a non-native byte order
+        return bool(np.minimum.reduce(a, axis=None) >= 0 and np.maximum.reduce(a, axis=None) < classes)
+    return bool(np.maximum.reduce(a.view(unsigned), axis=None) < classes)
+
+
+def _probabilities_error(name: str, a: np.ndarray, classes: int, what: str) -> NoReturn:
+    what = f"{classes} {what} in [0, 1] with a positive sum"
+    _form(name, a, (classes,), "fiu", what)
+    a = a.astype(np.float64)
+    bad = ~((a >= 0.0) & (a <= 1.0))
+    if bad.any():
+        value = float(_at(a, _first(bad)))
+        kind = f"{value!r}" if np.isfinite(value) else "a non-finite value (NaN or inf)"
+        raise ValueError(f"{name} holds {kind} at {_first(bad)}; expected {what}")
+    rows = np.flatnonzero(~(a.sum(axis=-1) > 0.0)).tolist()
+    where = "" if a.shape[0] == 1 else f" in slot(s) {rows}"
+    raise ValueError(f"{name} sums to 0{where}; expected {what} (an all-zero vector predicts nothing)")
 
 
 def check_probabilities(name: str, a: Any, classes: int, what: str = "probabilities") -> np.ndarray:
-    """Probability vectors: (B, ``classes``) numbers in [0, 1] whose rows sum to more than 0. Returns them as
-    float64 (not yet normalised: :func:`srnn_envs.driving.metrics.normalize_probabilities` does that)."""
+    """Probability vectors: (B, ``classes``) numbers in [0, 1] whose rows sum to more than 0 (``what``: what they
+    are, for the message). Returns them as float64, not yet normalised
+    (:func:`srnn_envs.driving.metrics.normalize_probabilities` does that)."""
     a = np.asarray(a)
-    what = f"{classes} {what} in [0, 1] with a positive sum"
-    check_shape(name, a, (classes,), what)
-    _kind(name, a, "fiu", what)
+    if a.shape[1:] != (classes,) or a.dtype.kind not in "fiu":
+        _probabilities_error(name, a, classes, what)
     a = a.astype(np.float64, copy=False)
-    # NaN fails both comparisons and inf the upper one: one bounds test covers finiteness too
-    if not ((a >= 0.0) & (a <= 1.0)).all():
-        bad = ~((a >= 0.0) & (a <= 1.0))
-        at = _first(bad)
-        value = a[(0,) + at] if a.shape[0] == 1 else a[at]
-        kind = "a non-finite value (NaN or inf)" if not np.isfinite(value) else f"{float(value)!r}"
-        raise ValueError(f"{name} holds {kind} at {at}; expected {what}")
-    total = a.sum(axis=-1)
-    if not (total > 0.0).all():
-        rows = np.flatnonzero(~(total > 0.0)).tolist()
-        where = "" if a.shape[0] == 1 else f" in slot(s) {rows}"
-        raise ValueError(f"{name} sums to 0{where}; expected {what} (an all-zero vector predicts nothing)")
+    # entries >= 0: a row sums to more than 0 iff its largest entry is above 0; a NaN makes the minimum NaN, which
+    # fails the test, and inf fails the upper bound, so the bounds cover finiteness too
+    low = np.minimum.reduce(a, axis=None)
+    if a.shape[0] == 1:
+        high = np.maximum.reduce(a, axis=None)
+        ok = low >= 0.0 and 0.0 < high <= 1.0
+    else:
+        high = np.maximum.reduce(a, axis=1)
+        ok = low >= 0.0 and np.maximum.reduce(high) <= 1.0 and np.minimum.reduce(high) > 0.0
+    if not ok:
+        _probabilities_error(name, a, classes, what)
     return a
 
 
-#: one entry of :func:`part_checks`: (key, name in messages, shape per slot, class count or None for real values)
-PartCheck = tuple[str, str, tuple[int, ...], Optional[int]]
+@dataclass(frozen=True)
+class ActionCheck:
+    """What :func:`check_parts` checks: the Dict action's keys (None for a flat action, split by the core) and per
+    entry (key, name in messages, shape per slot, class count or None for real values); ``what`` words an entry."""
+
+    keys: frozenset[str] | None
+    entries: tuple[tuple[str, str, tuple[int, ...], int | None], ...]
+    what: str
 
 
-def part_checks(parts: Sequence[tuple[str, Any]], flat_layout: Sequence[tuple] | None = None) -> list[PartCheck]:
-    """What :func:`check_parts` checks, from a task's :meth:`~srnn_envs.core.STGraphTask.action_parts` (Box:
-    real values; MultiDiscrete: labels of one class count) and, for ``action_format="flat"``, its flat layout (a
-    message then names the flat entries)."""
+def part_checks(parts: Sequence[tuple[str, Any]], flat_layout: Sequence[tuple] | None, what: str) -> ActionCheck:
+    """The :class:`ActionCheck` of a task's :meth:`~srnn_envs.core.STGraphTask.action_parts` (Box: real values;
+    MultiDiscrete: labels of one class count) and, for ``action_format="flat"``, its flat layout (a message then
+    names the flat entries)."""
     at = {k: (a, b) for k, _, a, b, _ in flat_layout or ()}
-    out: list[PartCheck] = []
+    entries = []
     for key, space in parts:
         nvec = getattr(space, "nvec", None)
-        out.append((key, entry_name(key, at.get(key)), tuple(space.shape), None if nvec is None else int(nvec.flat[0])))
-    return out
+        entries.append((key, entry_name(key, at.get(key)), tuple(space.shape), None if nvec is None else int(nvec.flat[0])))
+    keys = None if flat_layout else frozenset(k for k, _ in parts)
+    return ActionCheck(keys, tuple(entries), what)
 
 
-def check_parts(action: Mapping[str, Any], checks: Sequence[PartCheck], flat: bool, what: str) -> None:
-    """A Dict action (a flat one split by the core already, ``flat=True``: its keys are the layout's) entry by
-    entry: the keys, then :func:`check_labels` or :func:`check_values`."""
-    if not flat:
-        check_keys(action, [c[0] for c in checks], what)
-    for key, name, shape, classes in checks:
+def check_parts(action: Mapping[str, Any], check: ActionCheck) -> None:
+    """A Dict action entry by entry: its keys, then :func:`check_labels` or :func:`check_values` per entry."""
+    if check.keys is not None and action.keys() != check.keys:
+        check_keys(action, [e[0] for e in check.entries], check.what)
+    for key, name, shape, classes in check.entries:
         if classes is None:
             check_values(name, action[key], shape)
         else:

@@ -29,8 +29,9 @@ RENDER_MODES = ["rgb_array"]
 OK, WRONG, NONE = "#1e8449", "#c0392b", "#95a5a6"
 
 
-def figure(width: float = 6.4, height: float = 3.6, dpi: int = 80):
-    """A bare matplotlib ``Figure`` (``width`` x ``height`` inches at ``dpi``) on its own Agg canvas."""
+def figure(width: float = 6.4, height: float = 3.6, dpi: int | None = 80):
+    """A bare matplotlib ``Figure`` (``width`` x ``height`` inches at ``dpi``; None: matplotlib's default) on its
+    own Agg canvas."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 

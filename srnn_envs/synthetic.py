@@ -93,10 +93,10 @@ class SyntheticCoupledTask(STGraphTask):
         super().__init__(graph, generate_coupled_sequences(graph, sequences, length, seed), source="synthetic-coupled",
                          action_format=action_format)
         self.episode_length = int(length)
-        self._checks = part_checks(self.action_parts(), self._flat_layout)
+        self._checks = part_checks(self.action_parts(), self._flat_layout, "the next step's features per node type")
 
     def check_action(self, action: Mapping[str, np.ndarray], batch: int) -> Mapping[str, np.ndarray]:
-        check_parts(action, self._checks, self._flat_layout is not None, "the next step's features per node type")
+        check_parts(action, self._checks)
         return action
 
 

@@ -79,7 +79,7 @@ class ActivityTask(STGraphTask):
         super().__init__(graph, seqs, source=source, action_format="flat" if flat else "dict")
         # (S, M) file object id per slot of every sequence, read by each step's info
         self._object_ids = np.stack([m["object_ids"] for m in self.bank.meta])
-        self._checks = part_checks(self.action_parts(), self._flat_layout)  # what check_action checks
+        self._checks = part_checks(self.action_parts(), self._flat_layout, "per output one label per node")
         # (S*T, N) per output: the labels that count (unmasked node, target >= 0), and their number per row
         self._valid_rows = {}
         for _, tkey, t in self.outputs:
@@ -110,7 +110,7 @@ class ActivityTask(STGraphTask):
         """Every output's labels (:func:`~srnn_envs.actions.check_labels`): the keys of the space, (B, N) integers
         in [0, classes) (a padded slot's label too: it is ignored, but it must be a label). A flat action has been
         split by the core already; messages name its entries."""
-        check_parts(action, self._checks, self._flat_layout is not None, "per output one label per node")
+        check_parts(action, self._checks)
         return action
 
     # ------------------------------------------------------------------ reward

@@ -71,13 +71,22 @@ def maneuver_probabilities(action: Mapping[str, np.ndarray], classes: Sequence[s
     normalised to sum 1 (:func:`~srnn_envs.driving.metrics.normalize_probabilities`), after
     :func:`~srnn_envs.actions.check_probabilities`: one array of C values in [0, 1] with a positive sum per slot.
     The action contract of ``srnn/ManeuverAnticipation-v0`` and ``srnn/HighwayManeuver-v0``."""
-    C = len(classes)
-    if action.keys() != {ARRAY_ACTION_KEY}:
+    if ARRAY_ACTION_KEY not in action or len(action) != 1:
         raise ValueError(
-            f"action: expected one array of {C} maneuver probabilities, got a dict with keys {sorted(action)}"
+            f"action: expected one array of {len(classes)} maneuver probabilities, got a dict with keys {sorted(action)}"
         )
-    p = check_probabilities("action", action[ARRAY_ACTION_KEY], C, f"maneuver probabilities ({', '.join(classes)})")
+    p = check_probabilities("action", action[ARRAY_ACTION_KEY], len(classes), _ManeuverWords(classes))
     return normalize_probabilities(p)
+
+
+class _ManeuverWords:
+    """"maneuver probabilities (end_action, ...)", worded only when a message is (the valid path builds no text)."""
+
+    def __init__(self, classes: Sequence[str]) -> None:
+        self.classes = classes
+
+    def __format__(self, spec: str) -> str:
+        return f"maneuver probabilities ({', '.join(self.classes)})"
 
 
 class ManeuverTask(STGraphTask):

@@ -25,6 +25,7 @@ from typing import Mapping
 
 import numpy as np
 
+from ..render import figure, figure_rgb
 from .data import N_COLUMNS
 from .graph import NODE_COLUMNS
 
@@ -146,14 +147,9 @@ def bone_lengths(positions: np.ndarray) -> np.ndarray:
 
 # ---------------------------------------------------------------------------------------------------- pictures
 def _figure(width: float, height: float):
-    # a bare Figure on an Agg canvas: no pyplot, no global backend switch, nothing left open
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
     from mpl_toolkits.mplot3d import Axes3D  # noqa: F401  (registers the 3d projection)
 
-    fig = Figure(figsize=(width, height))
-    FigureCanvasAgg(fig)
-    return fig
+    return figure(width, height, dpi=None)
 
 
 def _limits(points: np.ndarray) -> tuple[np.ndarray, float]:
@@ -179,9 +175,7 @@ def _draw_pose(ax, pos: np.ndarray, centre: np.ndarray, radius: float, title: st
     ax.set_title(title, fontsize=9)
 
 
-def _canvas_rgb(fig) -> np.ndarray:
-    fig.canvas.draw()
-    return np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
+_canvas_rgb = figure_rgb
 
 
 def render_pose_rgb(pred_frame: np.ndarray, gt_frame: np.ndarray, title: str = "", size: tuple[float, float] = (6.0, 3.2), dpi: int = 80) -> np.ndarray:
