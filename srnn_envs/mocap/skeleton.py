@@ -29,6 +29,7 @@ from typing import Mapping
 
 import numpy as np
 
+from ..render import figure, figure_rgb
 from .skeleton_file import Joints, Skeleton, SkeletonError, load_skeleton
 
 __all__ = [
@@ -219,14 +220,9 @@ def bone_lengths(positions: np.ndarray, skeleton: Skeleton | str | None = None) 
 
 # ---------------------------------------------------------------------------------------------------- pictures
 def _figure(width: float, height: float):
-    # a bare Figure on an Agg canvas: no pyplot, no global backend switch, nothing left open
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
     from mpl_toolkits.mplot3d import Axes3D  # noqa: F401  (registers the 3d projection)
 
-    fig = Figure(figsize=(width, height))
-    FigureCanvasAgg(fig)
-    return fig
+    return figure(width, height, dpi=None)
 
 
 def _limits(points: np.ndarray) -> tuple[np.ndarray, float]:
@@ -265,9 +261,7 @@ def _draw_pose(
     ax.set_title(title, fontsize=9)
 
 
-def _canvas_rgb(fig) -> np.ndarray:
-    fig.canvas.draw()
-    return np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
+_canvas_rgb = figure_rgb
 
 
 def render_pose_rgb(
