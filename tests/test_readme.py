@@ -40,7 +40,7 @@ TINY = {"--iterations": "2", "--size": "tiny"}
 #: blocks kept out of the default run (module docstring): a phrase of the block -> why
 EXPENSIVE = {
     "srnn generate highway": "highway-env simulates each episode for seconds",
-    'gym.make("srnn/HighwayManeuver-v0"': "highway-env resets cost seconds",
+    'srnn/HighwayManeuver-v0", scenario=': "highway-env resets cost seconds",
     "--model srnn-noedge --residual --own-predictions": "the S11 figures: six runs reading the real training files",
     "srnn render --task mocap": "the GIF draws 150 3-D frames, about 0.3 s each",
     "data check --task mocap": "reads every file of the real copy (138 files, about 20 s)",
@@ -51,10 +51,7 @@ EXPENSIVE = {
 }
 #: blocks that do not run yet, with the branch that fixes them (strict: the test fails once they run, so the mark
 #: is removed then)
-KNOWN_BROKEN = {
-    'gym.make("srnn/HighwayManeuver-v0"': "the highway snippet's `probabilities` is undefined; the env half of issue 11 "
-                                          "(faults-env) fixes the snippet",
-}
+KNOWN_BROKEN: dict[str, str] = {}
 
 
 def readme_blocks() -> list[tuple[int, str, str]]:
