@@ -13,8 +13,9 @@
     ``srnn-graph`` is the S-RNN on the highway st-graph itself (ego, K vehicle slots, road; ego-vehicle,
     vehicle-vehicle, ego-road and temporal edges), trained by the house :class:`~srnn_models.train.Trainer` on the
     same folds (the same :func:`~srnn_envs.driving.protocol.fold_splits` of the same sequence order, the same
-    validation holdout and threshold rule), so the rows compare. ``--folds`` picks fold indices, ``--size`` /
-    ``--iterations`` / ``--seed`` the budget, as in every task.
+    validation holdout and threshold rule), so the rows compare; it is scored, like every predictor, by playing an
+    env: the recorded scenes in the native vector env of :mod:`srnn_envs.driving.highway.recorded`. ``--folds``
+    picks fold indices, ``--size`` / ``--iterations`` / ``--seed`` the budget, as in every task.
 """
 
 from __future__ import annotations
@@ -84,57 +85,49 @@ def generate(out: str, episodes: int, scenario: str, vehicles: int, horizon: flo
 
 
 # ------------------------------------------------------------------------------------------ S-RNN on the highway st-graph
-def episode_sequences(eps: list, graph: Any) -> list:
-    """Episodes -> :class:`~srnn_envs.stgraph.STSequence` s of the highway st-graph: nodes / edges (T, N, F) from the
-    frames, ``targets["ego"]`` (T, 1) the episode's maneuver label at every step.
-
-    A vehicle slot's mask is "present at some step": absent steps already carry zero features and zero edges, and
-    the ego's prediction does not read the vehicles' nodeRNN outputs, so for the ego this equals the env's
-    per-step masks (what streaming ``StructuralRNN.step`` sees)."""
-    import numpy as np
-
-    from srnn_envs.stgraph import STSequence, obs_key
-
-    def part(ep: Any, kind: str, names: list) -> tuple[dict, dict]:
-        x = {n: np.stack([f[obs_key(kind, n)] for f in ep.frames]) for n in names}  # [T, N, F]
-        m = {n: np.stack([f[obs_key(kind + "_mask", n)] for f in ep.frames]).any(axis=0) for n in names}
-        return x, m
-
-    seqs = []
-    for ep in eps:
-        nodes, node_mask = part(ep, "node", list(graph.node_type_names))
-        edges, edge_mask = part(ep, "edge", [e.name for e in graph.edge_types])
-        label = np.full((len(ep.frames), 1), ep.label, dtype=np.int64)
-        seqs.append(STSequence(nodes, edges, node_mask, edge_mask, {"ego": label}))
-    return seqs
-
-
 def episodes_batch(eps: list, graph: Any) -> dict[str, Any]:
-    """Equal-length episodes -> the house batch layout (:func:`srnn_envs.stgraph.batch_sequences`, numpy): nodes /
-    edges (T, B, N, F), masks (B, N), ``targets["ego"]`` (T, B, 1), an all-true ``time_mask``."""
+    """Equal-length episodes -> the house batch layout (:func:`srnn_envs.stgraph.batch_sequences`, numpy) of their
+    :func:`~srnn_envs.driving.highway.episode_sequences`: nodes / edges (T, B, N, F), masks (B, N),
+    ``targets["ego"]`` (T, B, 1), an all-true ``time_mask``."""
+    from srnn_envs.driving.highway import episode_sequences
     from srnn_envs.stgraph import batch_sequences
 
     return batch_sequences(episode_sequences(eps, graph), pad=False)
 
 
-class GraphSRNN:
-    """The S-RNN of the highway st-graph, trained on recorded scenes: :meth:`probabilities` gives the ego's
-    per-step maneuver probabilities of episodes (the scenes' node and edge features, which the flattened
-    Brain4Cars-layout env does not carry, so it is scored on the episodes' batch, not through an env)."""
+def graph_probabilities(model: Any, graph: Any, eps: list) -> list:
+    """Per-episode (T, 5) maneuver probabilities of the ego from one forward over the episodes' batch (training's
+    validation only; the evaluation plays the recorded-scenes env, :func:`evaluate_graph_srnn`)."""
+    import torch
 
-    def __init__(self, model: Any, graph: Any) -> None:
-        self.model, self.graph, self.name = model, graph, "srnn-graph"
+    from ..srnn import to_batch
 
-    def probabilities(self, eps: list) -> list:
-        """Per-episode (T, 5) maneuver probabilities of the ego."""
-        import torch
+    model.eval()
+    with torch.no_grad():
+        p = torch.softmax(model(to_batch(episodes_batch(eps, graph)))[0]["ego"][:, :, 0, :], dim=-1).numpy()
+    return [p[:, i] for i in range(len(eps))]
 
-        from ..srnn import to_batch
 
-        self.model.eval()
-        with torch.no_grad():
-            p = torch.softmax(self.model(to_batch(episodes_batch(eps, self.graph)))[0]["ego"][:, :, 0, :], dim=-1).numpy()
-        return [p[:, i] for i in range(len(eps))]
+def graph_srnn_predictor(model: Any, graph: Any) -> Any:
+    """The ``srnn-graph`` predictor: a :class:`~srnn_models.predictor.ModelPredictor` of the S-RNN of the highway
+    st-graph whose action is the ego nodeRNN's softmax (5,) (B, 5 from a vector env), the maneuver action of the
+    recorded-scenes env (:mod:`srnn_envs.driving.highway.recorded`) and of ``srnn/HighwayManeuver-v0``."""
+    import numpy as np
+    import torch
+    from gymnasium import spaces
+
+    from srnn_envs.driving.data import MANEUVERS
+
+    from ..predictor import ModelPredictor
+
+    def to_action(outputs: Any, single: bool) -> Any:
+        p = torch.softmax(outputs["ego"][:, 0, :], dim=-1).numpy().astype(np.float32)
+        return p[0] if single else p
+
+    space = spaces.Box(0.0, 1.0, (len(MANEUVERS),), np.float32)
+    pred = ModelPredictor(model.eval(), graph, space, to_action=to_action, name="srnn-graph")
+    pred.model_config = model.config  # type: ignore[attr-defined]
+    return pred
 
 
 def train_graph_srnn(fit: list, val: list, graph: Any, iterations: int, size: str, seed: int,
@@ -148,6 +141,7 @@ def train_graph_srnn(fit: list, val: list, graph: Any, iterations: int, size: st
     import numpy as np
     import torch
 
+    from srnn_envs.driving.highway import episode_sequences
     from srnn_envs.stgraph import batch_sequences
 
     from ..sizes import srnn_config
@@ -168,10 +162,9 @@ def train_graph_srnn(fit: list, val: list, graph: Any, iterations: int, size: st
 
     best = {"val": float("inf"), "state": copy.deepcopy(model.state_dict())}
     vy = torch.as_tensor([ep.label for ep in val], dtype=torch.long)
-    scorer = GraphSRNN(model, graph)
 
     def validate(m: Any) -> float:
-        p = np.stack([q[-1] for q in scorer.probabilities(val)])  # [V, 5]
+        p = np.stack([q[-1] for q in graph_probabilities(m, graph, val)])  # [V, 5]
         v = float(torch.nn.functional.nll_loss(torch.log(torch.as_tensor(p).clamp_min(1e-12)), vy))
         if v < best["val"]:
             best.update(val=v, state=copy.deepcopy(m.state_dict()))
@@ -187,31 +180,33 @@ def train_graph_srnn(fit: list, val: list, graph: Any, iterations: int, size: st
     return model.eval()
 
 
-def build_graph_srnn(ctx: Any) -> GraphSRNN:
+def build_graph_srnn(ctx: Any) -> Any:
     """The ``srnn-graph`` predictor of one (setting, fold): trained on the fold's fit scenes
     (``ctx.options["episodes"]`` and the fold's ``"fit"`` / ``"val"`` index lists)."""
     eps = ctx.options["episodes"]
     model = train_graph_srnn([eps[i] for i in ctx.options["fit"]], [eps[i] for i in ctx.options["val"]], ctx.graph,
                              ctx.iterations, ctx.size, ctx.seed, ctx.progress, ctx.train_log)
-    return GraphSRNN(model, ctx.graph)
+    return graph_srnn_predictor(model, ctx.graph)
 
 
 def evaluate_graph_srnn(eps: list, resolved: Any, k: int, seed: int, settings: tuple, iterations: int, size: str,
                         folds: Any = None, log: Any = lambda s: None) -> dict[str, list]:
     """The Brain4Cars protocol for the S-RNN on the highway st-graph, through
     :func:`~srnn_models.evaluation.run_protocol`: per setting and fold, train on the fold's fit split, choose the
-    threshold on its validation split, score the test split (:func:`brain4cars.score_fold`). Returns
-    "<label>/<setting>" -> fold scores."""
+    threshold on its validation split, score the test split (:func:`brain4cars.score_fold`). The predictor plays
+    the recorded scenes of each split in the native vector env of :mod:`srnn_envs.driving.highway.recorded`
+    (:func:`brain4cars.collect_probabilities`: :func:`~srnn_models.predictor.rollout_sequences_vector`, one wave).
+    Returns "<label>/<setting>" -> fold scores."""
     import numpy as np
 
     from srnn_envs.driving.data import MANEUVERS, STEP_SECONDS
     from srnn_envs.driving.protocol import SETTINGS
     from srnn_envs.driving.protocol import fold_splits, stratified_holdout
-    from srnn_envs.driving.highway import highway_graph
+    from srnn_envs.driving.highway import highway_graph, make_recorded_vector_env
 
     from ..evaluation import run_protocol
     from ..registry import FitContext
-    from .brain4cars import score_fold
+    from .brain4cars import collect_probabilities, score_fold
 
     graph = highway_graph(eps[0].frames[0]["node_mask:vehicle"].shape[0])
     labels = np.array([ep.label for ep in eps])
@@ -238,9 +233,9 @@ def evaluate_graph_srnn(eps: list, resolved: Any, k: int, seed: int, settings: t
         setting, fold = run
         maneuvers = [MANEUVERS.index(c) for c in SETTINGS[setting] if c != MANEUVERS[0]]
         val, test = ctx.options["val"], ctx.options["test"]
-        vp = pred.probabilities([eps[i] for i in val])
-        tp = pred.probabilities([eps[i] for i in test])
-        sc, _ = score_fold(vp, labels[val], tp, labels[test], maneuvers, STEP_SECONDS)
+        vp, vy = collect_probabilities(make_recorded_vector_env([eps[i] for i in val], len(val)), pred)
+        tp, ty = collect_probabilities(make_recorded_vector_env([eps[i] for i in test], len(test)), pred)
+        sc, _ = score_fold(vp, vy, tp, ty, maneuvers, STEP_SECONDS)
         log(f"{setting:5s} fold {fold} srnn-graph   th={sc.threshold:.2f} Pr={100 * sc.precision:5.1f} Re={100 * sc.recall:5.1f} "
             f"TTM={sc.time_to_maneuver:.2f}s FPR={100 * sc.false_positive_rate:5.1f} ({len(test)} test seq)")
         return {"scores": sc}

@@ -61,7 +61,9 @@ are in the files' ``feature_names`` (see :func:`flat_feature_names`).
 
 Modules: :mod:`.config` (settings, feature names), :mod:`.scene` (the live highway-env scene and its simulation),
 :mod:`.graph` (the st-graph and its extraction from the scene), :mod:`.episodes` (labelled, verified maneuver
-episodes), :mod:`.env` (``srnn/HighwayManeuver-v0``), :mod:`.dataset` (data sets in the Brain4Cars layout).
+episodes), :mod:`.env` (``srnn/HighwayManeuver-v0``), :mod:`.dataset` (data sets in the Brain4Cars layout),
+:mod:`.recorded` (recorded episodes as st-graph sequences, replayed by a sequence-backed env and its native vector
+env: what evaluations play).
 The public names are importable from the package itself (``from srnn_envs.driving.highway import HighwayScene``).
 """
 
@@ -88,6 +90,7 @@ from .dataset import (
 from .env import HighwayManeuverEnv, make_env
 from .episodes import HighwayEpisode, ManeuverGenerationError, generate_episode
 from .graph import highway_graph
+from .recorded import RecordedManeuverTask, episode_sequences, make_recorded_env, make_recorded_vector_env
 from .scene import HighwayScene
 
 __all__ = [
@@ -97,6 +100,10 @@ __all__ = [
     "HighwayManeuverEnv",
     "ManeuverGenerationError",
     "highway_graph",
+    "episode_sequences",
+    "RecordedManeuverTask",
+    "make_recorded_env",
+    "make_recorded_vector_env",
     "generate_episode",
     "generate_dataset",
     "generate_episodes",
