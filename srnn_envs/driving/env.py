@@ -46,6 +46,7 @@ from .protocol import split_indices
 __all__ = [
     "check_flat_action_format",
     "maneuver_probabilities",
+    "ManeuverActionTask",
     "REWARDS",
     "ManeuverTask",
     "ManeuverEnv",
@@ -89,7 +90,53 @@ class _ManeuverWords:
         return f"maneuver probabilities ({', '.join(self.classes)})"
 
 
-class ManeuverTask(STGraphTask):
+class ManeuverActionTask(STGraphTask):
+    """The maneuver action, reward and step info over a sequence bank, shared by the maneuver tasks: the action is
+    one array of C probabilities per slot, checked and normalised (:func:`maneuver_probabilities`); the reward is
+    ``reward_kind`` (one of :data:`REWARDS`) of the sequence's label. A subclass sets ``classes``,
+    ``reward_kind``, ``label_type`` (the labelled node type), ``_labels`` (S,) (each sequence's maneuver) and
+    implements :meth:`time_to_maneuver`."""
+
+    classes: tuple[str, ...]
+    reward_kind: str
+    label_type: str
+    _labels: np.ndarray
+
+    def build_action_space(self) -> spaces.Space:
+        return spaces.Box(0.0, 1.0, (len(self.classes),), np.float32)
+
+    def check_action(self, action: Mapping[str, np.ndarray], batch: int) -> Mapping[str, np.ndarray]:
+        """The action is one array of C probabilities per slot (:func:`~srnn_envs.actions.check_probabilities`:
+        each in [0, 1], a positive sum); passed on normalised to sum 1
+        (:func:`~srnn_envs.driving.metrics.normalize_probabilities`)."""
+        return {ARRAY_ACTION_KEY: maneuver_probabilities(action, self.classes)}
+
+    def time_to_maneuver(self, state: EpisodeState) -> np.ndarray:
+        """(B,) seconds from every slot's current step to its maneuver."""
+        raise NotImplementedError
+
+    def reward_and_info(
+        self, state: EpisodeState, action: Mapping[str, np.ndarray], targets: Mapping[str, np.ndarray]
+    ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        B = state.seq.shape[0]
+        p = action[ARRAY_ACTION_KEY]  # checked and normalised by check_action
+        y = self._labels[state.seq]
+        p_y = p[np.arange(B), y]
+        correct = p.argmax(axis=1) == y
+        if self.reward_kind == "correct":
+            reward = correct.astype(np.float64)
+        elif self.reward_kind == "probability":
+            reward = p_y.copy()
+        else:
+            reward = np.log(np.maximum(p_y, 1e-6))
+        info = {
+            "label": y, "time_to_maneuver": self.time_to_maneuver(state), "correct": correct, "probability": p_y,
+            f"target:{self.label_type}": targets[self.label_type],
+        }
+        return reward, info
+
+
+class ManeuverTask(ManeuverActionTask):
     """Batched episode logic: one episode is one sequence of ``dataset.subset(indices)``.
 
     Args:
@@ -100,6 +147,7 @@ class ManeuverTask(STGraphTask):
     """
 
     metadata = {"render_modes": RENDER_MODES, "render_fps": 2}
+    label_type = DRIVER
 
     def __init__(
         self, dataset: ManeuverDataset, indices: Sequence[int] | np.ndarray | None = None,
@@ -129,35 +177,8 @@ class ManeuverTask(STGraphTask):
         self._labels = self.bank.targets[DRIVER][:, 0, 0].astype(np.int64)
         self._ttm = np.round(np.arange(-1, int(self.bank.lengths.max())).astype(np.float64) * self.step_seconds, 9)
 
-    def build_action_space(self) -> spaces.Space:
-        return spaces.Box(0.0, 1.0, (len(self.classes),), np.float32)
-
-    def check_action(self, action: Mapping[str, np.ndarray], batch: int) -> Mapping[str, np.ndarray]:
-        """The action is one array of C probabilities per slot (:func:`~srnn_envs.actions.check_probabilities`:
-        each in [0, 1], a positive sum); passed on normalised to sum 1
-        (:func:`~srnn_envs.driving.metrics.normalize_probabilities`)."""
-        return {ARRAY_ACTION_KEY: maneuver_probabilities(action, self.classes)}
-
-    def reward_and_info(
-        self, state: EpisodeState, action: Mapping[str, np.ndarray], targets: Mapping[str, np.ndarray]
-    ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-        B = state.seq.shape[0]
-        p = action[ARRAY_ACTION_KEY]  # checked and normalised by check_action
-        y = self._labels[state.seq]
-        p_y = p[np.arange(B), y]
-        correct = p.argmax(axis=1) == y
-        if self.reward_kind == "correct":
-            reward = correct.astype(np.float64)
-        elif self.reward_kind == "probability":
-            reward = p_y.copy()
-        else:
-            reward = np.log(np.maximum(p_y, 1e-6))
-        ttm = self._ttm[state.length - state.t]  # round((length - 1 - t) * step_seconds, 9), t <= length
-        info = {
-            "label": y, "time_to_maneuver": ttm, "correct": correct, "probability": p_y,
-            f"target:{DRIVER}": targets[DRIVER],
-        }
-        return reward, info
+    def time_to_maneuver(self, state: EpisodeState) -> np.ndarray:
+        return self._ttm[state.length - state.t]  # round((length - 1 - t) * step_seconds, 9), t <= length
 
     def episode_meta(self, state: EpisodeState, b: int) -> dict[str, Any]:
         meta = super().episode_meta(state, b)

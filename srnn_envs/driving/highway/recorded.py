@@ -28,12 +28,11 @@ from __future__ import annotations
 from typing import Any, Mapping, Sequence
 
 import numpy as np
-from gymnasium import spaces
 
-from ...core import ARRAY_ACTION_KEY, EpisodeState, STGraphEnv, STGraphTask
+from ...core import ARRAY_ACTION_KEY, EpisodeState, STGraphEnv
 from ...stgraph import STGraph, STGraphError, STSequence, obs_key
 from ..data import MANEUVERS
-from ..env import REWARDS, check_flat_action_format, maneuver_probabilities
+from ..env import REWARDS, ManeuverActionTask, check_flat_action_format
 from .episodes import HighwayEpisode
 from .graph import highway_graph
 
@@ -67,7 +66,7 @@ def episode_sequences(eps: Sequence[HighwayEpisode], graph: STGraph) -> list[STS
     return seqs
 
 
-class RecordedManeuverTask(STGraphTask):
+class RecordedManeuverTask(ManeuverActionTask):
     """Batched episode logic over recorded highway episodes: one env episode is one :class:`HighwayEpisode`.
 
     Args:
@@ -76,6 +75,8 @@ class RecordedManeuverTask(STGraphTask):
         reward: one of :data:`~srnn_envs.driving.env.REWARDS`.
         action_format: "flat" only (the action is one Box already).
     """
+
+    label_type = EGO
 
     def __init__(self, episodes: Sequence[HighwayEpisode], vehicles: int | None = None, reward: str = "correct",
                  action_format: str = "flat", source: str = "recorded highway episodes") -> None:
@@ -101,32 +102,16 @@ class RecordedManeuverTask(STGraphTask):
             ttm[i, : ep.length] = ep.time_to_maneuver
         self._ttm_rows = ttm.reshape(-1)
 
-    def build_action_space(self) -> spaces.Space:
-        return spaces.Box(0.0, 1.0, (len(self.classes),), np.float32)
-
-    def check_action(self, action: Mapping[str, np.ndarray], batch: int) -> Mapping[str, np.ndarray]:
-        """One array of C probabilities per slot, checked and normalised to sum 1
-        (:func:`~srnn_envs.driving.env.maneuver_probabilities`)."""
-        return {ARRAY_ACTION_KEY: maneuver_probabilities(action, self.classes)}
+    def time_to_maneuver(self, state: EpisodeState) -> np.ndarray:
+        return self._ttm_rows[self.rows(state)]  # the episode's measured seconds (rows() clips t to the last step)
 
     def reward_and_info(
         self, state: EpisodeState, action: Mapping[str, np.ndarray], targets: Mapping[str, np.ndarray]
     ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-        B = state.seq.shape[0]
-        p = action[ARRAY_ACTION_KEY]  # checked and normalised by check_action
-        y = self._labels[state.seq]
-        p_y = p[np.arange(B), y]
-        correct = p.argmax(axis=1) == y
-        if self.reward_kind == "correct":
-            reward = correct.astype(np.float64)
-        elif self.reward_kind == "probability":
-            reward = p_y.copy()
-        else:
-            reward = np.log(np.maximum(p_y, 1e-6))
-        info = {
-            "label": y, "time_to_maneuver": self._ttm_rows[self.rows(state)], "probabilities": p.astype(np.float32),
-            "correct": correct, "probability": p_y, f"target:{EGO}": targets[EGO],
-        }
+        """The maneuver reward and info (:class:`~srnn_envs.driving.env.ManeuverActionTask`), and
+        ``probabilities``: the normalised action (B, 5) float32, as ``srnn/HighwayManeuver-v0`` reports it."""
+        reward, info = super().reward_and_info(state, action, targets)
+        info["probabilities"] = action[ARRAY_ACTION_KEY].astype(np.float32)
         return reward, info
 
 
