@@ -35,7 +35,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from .stgraph import STGraph, STGraphError, STSequence, obs_key
+from .stgraph import STGraph, STGraphError, STSequence, batch_sequences, obs_key
 
 __all__ = [
     "graph_observation_space", "flat_action_space", "SequenceBank", "EpisodeState", "STGraphTask", "STGraphEnv",
@@ -131,7 +131,9 @@ def concat_feature_index(graph: STGraph, edges: bool = True) -> tuple[int, dict[
 
 
 class SequenceBank:
-    """All sequences of a source padded to a common length: arrays (S, T_max, ...), masks (S, ...).
+    """All sequences of a source padded to a common length: arrays (S, T_max, ...), masks (S, ...), built by the one
+    batch builder (:func:`srnn_envs.stgraph.batch_sequences`, so padding past a sequence's end is its: features 0,
+    integer targets -1, float targets 0).
 
     Edges are stored only when the sequences carry them; a closed-loop task derives them from node features.
     """
@@ -143,23 +145,17 @@ class SequenceBank:
             s.check(graph, source=f"{source}: sequence {i}")
         self.graph = graph
         self.lengths = np.array([s.length for s in sequences], dtype=np.int64)
-        T = int(self.lengths.max())
-        S = len(sequences)
+        # the one batch builder, time-major (T, S, ...); the bank keeps sequence-major rows (S, T, ...)
+        batch = batch_sequences(sequences, pad=True)
 
-        def pad(key_arrays: list[np.ndarray], dtype: Any) -> np.ndarray:
-            first = key_arrays[0]
-            out = np.zeros((S, T) + first.shape[1:], dtype=dtype)
-            for i, a in enumerate(key_arrays):
-                out[i, : a.shape[0]] = a
-            return out
+        def rows(part: str) -> dict[str, np.ndarray]:
+            return {k: np.ascontiguousarray(v.swapaxes(0, 1)) for k, v in batch[part].items()}
 
-        self.nodes = {k: pad([s.nodes[k] for s in sequences], np.float32) for k in sequences[0].nodes}
-        self.edges = {k: pad([s.edges[k] for s in sequences], np.float32) for k in sequences[0].edges}
-        self.targets = {
-            k: pad([s.targets[k] for s in sequences], sequences[0].targets[k].dtype) for k in sequences[0].targets
-        }
-        self.node_mask = {k: np.stack([s.node_mask[k] for s in sequences]).astype(bool) for k in sequences[0].node_mask}
-        self.edge_mask = {k: np.stack([s.edge_mask[k] for s in sequences]).astype(bool) for k in sequences[0].edge_mask}
+        self.nodes = rows("nodes")
+        self.edges = rows("edges")
+        self.targets = rows("targets")
+        self.node_mask = batch["node_mask"]
+        self.edge_mask = batch["edge_mask"]
         self.meta = [dict(s.meta) for s in sequences]
 
     def __len__(self) -> int:

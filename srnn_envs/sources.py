@@ -22,6 +22,8 @@ variable               task                       layout of the folder
                                                   ``ROOT/subjects.tsv``
 ``SRNN_BRAIN4CARS_ROOT``  brain4cars              ``ROOT/features/{class}_f_13_ww_20_df_20.mat``, optional
                                                   ``ROOT/rnn_splits/``
+``SRNN_GRAPH_ROOT``    graph (your own st-graph)  ``ROOT/graph.json``, ``ROOT/sequences/NAME.npz``, optional
+                                                  ``ROOT/splits.json`` (default: the example shipped in the package)
 =====================  =========================  ===================================================================
 
 :func:`read_text` is the one way a loader opens a text file (the Human3.6M frames, the CAD-120 SVM-struct files
@@ -64,6 +66,7 @@ DATA_ROOT_VARIABLES: dict[str, str] = {
     "mocap": "SRNN_H36M_ROOT",
     "cad120": "SRNN_CAD120_ROOT",
     "brain4cars": "SRNN_BRAIN4CARS_ROOT",
+    "graph": "SRNN_GRAPH_ROOT",
 }
 
 

@@ -34,7 +34,9 @@ SMALL_KWARGS: dict[str, dict[str, Any]] = {
     "srnn/HighwayManeuver-v0": {"traffic": 4},  # a live simulation: fewer vehicles to simulate per step
 }
 #: The variables that point a task at its real data; cleared so every env runs on its synthetic source, offline.
-DATA_ENV_VARS = ("SRNN_H36M_ROOT", "SRNN_CAD120_ROOT", "SRNN_BRAIN4CARS_ROOT")
+from srnn_envs.sources import DATA_ROOT_VARIABLES
+
+DATA_ENV_VARS = tuple(DATA_ROOT_VARIABLES.values())
 
 #: Warnings that are acceptable, each with why. Anything else the checkers (or the passive checker of
 #: gymnasium.make) emit fails the test.

@@ -82,17 +82,19 @@ class SequenceFile:
 
 
 def resolve_data(data: str | os.PathLike | None) -> Path:
-    """The folder of a graph task: ``data``, or the example folder shipped with the package when None. A folder
-    that does not exist is an error (never a silent fallback to the example)."""
-    if data is None:
+    """The folder of a graph task by the house rule (:func:`srnn_envs.sources.resolve_data_root`): ``data``, else
+    ``$SRNN_GRAPH_ROOT``, else (or for ``"synthetic"``) the example folder shipped with the package. A folder that
+    does not exist is an error (never a silent fallback to the example)."""
+    from ..sources import DATA_ROOT_VARIABLES, resolve_data_root
+
+    path = resolve_data_root(
+        data, DATA_ROOT_VARIABLES["graph"], expected=f"a folder holding {GRAPH_FILE} and {SEQUENCES_DIR}/NAME.npz",
+        error=FileNotFoundError,
+    )
+    if path is None:
         from .synthetic import EXAMPLE_DIR
 
         return EXAMPLE_DIR
-    path = Path(data).expanduser()
-    if not path.is_dir():
-        raise FileNotFoundError(
-            f"data={os.fspath(data)!r}: no such directory (expected DIR/{GRAPH_FILE} and DIR/{SEQUENCES_DIR}/NAME.npz)"
-        )
     return path
 
 
