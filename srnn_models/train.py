@@ -9,6 +9,17 @@ Data comes from ``sample_batch(rng, noise_std)``: it returns a batch in the hous
 time-major; see :func:`srnn_envs.stgraph.stack_sequences`) with ``targets`` and, optionally, ``time_mask`` (T, B)
 marking the valid steps of padded sequences. Classification targets below 0 are ignored.
 
+Best weights: with validation, the trainer keeps the weights of the best validation score (lower is better): in
+memory (:meth:`Trainer.restore_best` loads them back into the model) and, with an ``out_dir``, in ``OUT/best.pt``
+beside ``OUT/checkpoint.pt`` (the resumable last state), both written atomically. ``best.pt`` holds ``model`` (the
+weights), ``iteration``, ``val_loss`` and ``extra``, so a loader reads it like a checkpoint; :func:`run_weights`
+is the one rule for "a run folder or a file" (a folder means its ``best.pt``, else its ``checkpoint.pt``).
+
+Device: ``TrainConfig.device`` is ``auto`` (CUDA when available), ``cpu`` or ``cuda[:i]`` (:func:`resolve_device`;
+asking for CUDA without it is a ValueError). ``TrainConfig.amp`` runs the forward pass under bf16 autocast (CUDA
+or CPU; bf16 keeps fp32's exponent range, so no loss scaling is needed); the parameters, the optimiser state and
+the loss stay float32.
+
 Data parallel: started under ``torchrun --nproc_per_node=N``, every process builds the same model, parameters are
 broadcast from rank 0, each rank samples its own batches (seed + rank) and gradients are averaged with an
 all-reduce (gloo on CPU) before the optimiser step, so replicas stay equal. Only rank 0 logs and checkpoints.
@@ -32,7 +43,13 @@ from srnn_envs.stgraph import STGraph
 
 from .srnn import to_batch
 
-__all__ = ["TrainConfig", "Trainer", "masked_loss", "PAPER_NOISE_SCHEDULE", "atomic_save", "load_checkpoint"]
+__all__ = [
+    "TrainConfig", "Trainer", "masked_loss", "PAPER_NOISE_SCHEDULE", "atomic_save", "load_checkpoint", "run_weights",
+    "resolve_device", "add_device_arguments", "BEST", "CHECKPOINT",
+]
+
+#: file names inside a run folder: the best validation weights, the resumable last state
+BEST, CHECKPOINT = "best.pt", "checkpoint.pt"
 
 #: the paper's Gaussian noise curriculum for motion: (iteration, std) -- std applies from that iteration on
 PAPER_NOISE_SCHEDULE: tuple[tuple[int, float], ...] = (
@@ -85,6 +102,9 @@ class TrainConfig:
     max_seconds: float = 0.0
     """stop after this wall time (0: no limit)"""
     device: str = "cpu"
+    """auto (CUDA when available), cpu or cuda[:i]; see :func:`resolve_device`"""
+    amp: bool = False
+    """forward pass under bf16 autocast (mixed precision); parameters and optimiser stay float32"""
 
     def __post_init__(self) -> None:
         if self.iterations < 1:
@@ -187,6 +207,46 @@ def _detach(state: Any) -> Any:
     return state
 
 
+def resolve_device(name: str | torch.device = "auto") -> torch.device:
+    """``auto`` -> CUDA when available, else CPU; ``cpu``; ``cuda`` / ``cuda:i`` (a ValueError when torch sees no
+    CUDA device, naming what it sees). The one rule behind every ``--device``."""
+    text = str(name).strip().lower()
+    if text == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    try:
+        dev = torch.device(text)
+    except RuntimeError:
+        raise ValueError(f"device {name!r}: expected auto, cpu or cuda[:index]") from None
+    if dev.type not in ("cpu", "cuda"):
+        raise ValueError(f"device {name!r}: expected auto, cpu or cuda[:index]")
+    if dev.type == "cuda":
+        if not torch.cuda.is_available():
+            why = "this torch build has no CUDA" if torch.version.cuda is None else "no CUDA device is visible"
+            raise ValueError(f"device {name!r}: CUDA is not available ({why}, torch {torch.__version__}); "
+                             "use --device cpu or --device auto")
+        if dev.index is not None and dev.index >= torch.cuda.device_count():
+            raise ValueError(f"device {name!r}: only {torch.cuda.device_count()} CUDA device(s) are visible")
+    return dev
+
+
+def add_device_arguments(p: Any) -> None:
+    """``--device auto|cpu|cuda`` and ``--amp`` (an argparse parser or group): the same two flags on every
+    ``train`` and ``evaluate``."""
+    p.add_argument("--device", default="auto", metavar="auto|cpu|cuda[:i]",
+                   help="where models and batches live: auto (CUDA when available, default), cpu or cuda")
+    p.add_argument("--amp", action="store_true",
+                   help="mixed precision: the forward pass under bf16 autocast (off by default)")
+
+
+def run_weights(path: str | os.PathLike) -> Path:
+    """The weights file a user means: a run folder gives its ``best.pt`` (the best validation weights) when it
+    has one, else its ``checkpoint.pt`` (a run without validation); a file is used as given."""
+    path = Path(path)
+    if path.is_dir():
+        return path / BEST if (path / BEST).is_file() else path / CHECKPOINT
+    return path
+
+
 def atomic_save(obj: Any, path: str | os.PathLike) -> None:
     """torch.save to a temporary file in the same folder, then rename: a crash never leaves a half checkpoint."""
     path = Path(path)
@@ -239,7 +299,7 @@ class Trainer:
         self.loss_fn = loss_fn
         self.validate = validate
         self.extra = dict(extra or {})
-        self.device = torch.device(config.device)
+        self.device = resolve_device(config.device)
         self.model.to(self.device)
         # data parallel under torchrun
         self.world_size = int(os.environ.get("WORLD_SIZE", "1"))
@@ -261,14 +321,16 @@ class Trainer:
         self.rng = np.random.default_rng([config.seed, self.rank])
         self.iteration = 0  # iterations completed
         self.best = math.inf
+        self.best_iteration = 0
+        self.best_state: dict[str, Tensor] | None = None  # CPU copy of the best validation weights
         self.bad_validations = 0
         self.history: list[dict[str, Any]] = []
         self.out_dir = Path(config.out_dir) if config.out_dir else None
         if config.resume:
             if self.out_dir is None:
                 raise ValueError("TrainConfig.resume needs out_dir")
-            if (self.out_dir / "checkpoint.pt").exists():
-                self._restore(self.out_dir / "checkpoint.pt")
+            if (self.out_dir / CHECKPOINT).exists():
+                self._restore(self.out_dir / CHECKPOINT)
 
     # ------------------------------------------------------------------ checkpoints
     @property
@@ -287,6 +349,7 @@ class Trainer:
             "rng": self.rng.bit_generator.state,
             "torch_rng": torch.get_rng_state(),
             "best": self.best,
+            "best_iteration": self.best_iteration,
             "bad_validations": self.bad_validations,
             "train_config": self.config.to_dict(),
             "extra": self.extra,
@@ -296,7 +359,7 @@ class Trainer:
         if path is None:
             if self.out_dir is None:
                 raise ValueError("Trainer.save: no path and no out_dir")
-            path = self.out_dir / "checkpoint.pt"
+            path = self.out_dir / CHECKPOINT
         atomic_save(self.state_dict(), path)
         return Path(path)
 
@@ -304,6 +367,9 @@ class Trainer:
         ck = load_checkpoint(path)
         self.model.load_state_dict(ck["model"])
         self.optimizer.load_state_dict(ck["optimizer"])
+        self.best_iteration = int(ck.get("best_iteration", 0))
+        if (path.parent / BEST).exists():
+            self.best_state = load_checkpoint(path.parent / BEST)["model"]
         self.iteration = int(ck["iteration"])
         self.rng.bit_generator.state = ck["rng"]
         torch.set_rng_state(ck["torch_rng"])
@@ -341,7 +407,9 @@ class Trainer:
         total = 0.0
         metrics: dict[str, float] = {}
         for a in chunks:
-            loss, m, state = self.loss_fn(self.model, _time_slice(batch, a, min(a + window, T)), state)
+            with torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=cfg.amp):
+                loss, m, state = self.loss_fn(self.model, _time_slice(batch, a, min(a + window, T)), state)
+            loss = loss.float()
             (loss / len(chunks)).backward()
             state = _detach(state)
             total += float(loss.detach()) / len(chunks)
@@ -361,6 +429,22 @@ class Trainer:
         metrics["grad_norm"] = float(grad_norm)
         metrics["train_loss"] = total
         return metrics
+
+    def _keep_best(self, val: float) -> None:
+        """A new best validation score: keep a CPU copy of the weights (and write ``OUT/best.pt``)."""
+        self.best, self.best_iteration = val, self.iteration
+        self.best_state = {k: v.detach().to("cpu", copy=True) for k, v in self.model.state_dict().items()}
+        if self.is_main and self.out_dir is not None:
+            atomic_save({"model": self.best_state, "iteration": self.iteration, "val_loss": val,
+                         "train_config": self.config.to_dict(), "extra": self.extra}, self.out_dir / BEST)
+
+    def restore_best(self) -> bool:
+        """Load the best validation weights into the model (early stopping); False when there are none (no
+        validation ran), and the model keeps its last weights."""
+        if self.best_state is None:
+            return False
+        self.model.load_state_dict(self.best_state)
+        return True
 
     def _decay(self) -> None:
         for g in self.optimizer.param_groups:
@@ -396,7 +480,8 @@ class Trainer:
                         val = float(self.validate(self.model))
                     row["val_loss"] = val
                     if val < self.best - 1e-12:
-                        self.best, self.bad_validations = val, 0
+                        self._keep_best(val)
+                        self.bad_validations = 0
                     else:
                         self.bad_validations += 1
                         if cfg.plateau_patience and self.bad_validations >= cfg.plateau_patience:

@@ -15,7 +15,9 @@ import torch
 from srnn_envs.stgraph import stack_sequences
 from srnn_envs.synthetic import generate_coupled_sequences, synthetic_graph
 from srnn_models.srnn import SRNNConfig, StructuralRNN, to_batch
-from srnn_models.train import PAPER_NOISE_SCHEDULE, TrainConfig, Trainer, load_checkpoint, masked_loss
+from srnn_models.train import (
+    PAPER_NOISE_SCHEDULE, TrainConfig, Trainer, load_checkpoint, masked_loss, resolve_device, run_weights,
+)
 
 GRAPH = synthetic_graph(2)
 POOL = generate_coupled_sequences(GRAPH, 24, 12, seed=3)
@@ -147,6 +149,73 @@ def test_bad_config_and_checkpoint(tmp_path: Path):
         load_checkpoint(bad)
     with pytest.raises(FileNotFoundError, match="missing.pt"):
         load_checkpoint(tmp_path / "missing.pt")
+
+
+def test_best_weights_are_kept_beside_the_last_state(tmp_path: Path):
+    # a validation score that is best at iteration 4 and worse afterwards: best.pt holds iteration 4's weights
+    scores = iter([3.0, 1.0, 2.0, 5.0])
+    snapshots = {}
+
+    def validate(m):
+        snapshots[len(snapshots) + 1] = {k: v.clone() for k, v in m.state_dict().items()}
+        return next(scores)
+
+    m = model()
+    t = Trainer(m, TrainConfig(iterations=8, validate_every=2, optimizer="adam", lr=1e-2, out_dir=str(tmp_path),
+                               progress=False), sample, validate=validate, extra={"tag": "x"})
+    t.fit()
+    best = load_checkpoint(tmp_path / "best.pt")
+    assert best["iteration"] == 4 and best["val_loss"] == 1.0 and best["extra"] == {"tag": "x"}
+    for k, v in snapshots[2].items():
+        torch.testing.assert_close(best["model"][k], v)
+    last = load_checkpoint(tmp_path / "checkpoint.pt")
+    assert last["iteration"] == 8 and last["best_iteration"] == 4
+    assert not any(torch.equal(last["model"][k], best["model"][k]) for k in best["model"] if best["model"][k].numel() > 1)
+    assert not list(tmp_path.glob(".best.pt.tmp*"))
+    # restore_best puts the best weights back into the model
+    assert t.restore_best()
+    for k, v in m.state_dict().items():
+        torch.testing.assert_close(v, snapshots[2][k])
+    # a run folder means its best.pt; a file is used as given; a folder without best.pt falls back to checkpoint.pt
+    assert run_weights(tmp_path) == tmp_path / "best.pt"
+    assert run_weights(tmp_path / "checkpoint.pt") == tmp_path / "checkpoint.pt"
+    (tmp_path / "best.pt").unlink()
+    assert run_weights(tmp_path) == tmp_path / "checkpoint.pt"
+
+
+def test_best_weights_survive_resume(tmp_path: Path):
+    scores = iter([1.0, 2.0, 3.0, 4.0])
+    cfg = dict(iterations=4, validate_every=2, out_dir=str(tmp_path), progress=False, checkpoint_every=2)
+    Trainer(model(), TrainConfig(**cfg), sample, validate=lambda m: next(scores)).fit()
+    r = Trainer(model(seed=5), TrainConfig(**{**cfg, "iterations": 8}, resume=True), sample, validate=lambda m: next(scores))
+    r.fit()
+    assert load_checkpoint(tmp_path / "best.pt")["iteration"] == 2  # the later, worse scores never replace it
+    assert r.best_iteration == 2 and r.restore_best()
+    for k, v in r.model.state_dict().items():
+        torch.testing.assert_close(v, load_checkpoint(tmp_path / "best.pt")["model"][k])
+
+
+def test_no_validation_means_no_best(tmp_path: Path):
+    t = Trainer(model(), TrainConfig(iterations=2, out_dir=str(tmp_path), progress=False), sample)
+    t.fit()
+    assert not (tmp_path / "best.pt").exists() and not t.restore_best()
+
+
+def test_device_rule_and_amp():
+    assert resolve_device("cpu") == torch.device("cpu")
+    assert resolve_device("auto") == torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    with pytest.raises(ValueError, match="expected auto, cpu or cuda"):
+        resolve_device("tpu")
+    if not torch.cuda.is_available():
+        with pytest.raises(ValueError, match="CUDA is not available"):
+            resolve_device("cuda")
+        with pytest.raises(ValueError, match="CUDA is not available"):
+            Trainer(model(), TrainConfig(iterations=1, device="cuda", progress=False), sample)
+    # bf16 autocast on CPU: training runs, parameters stay float32, the loss falls
+    m = model()
+    hist = Trainer(m, TrainConfig(iterations=40, optimizer="adam", lr=1e-2, amp=True, device="cpu", progress=False), sample).fit()
+    assert all(p.dtype == torch.float32 for p in m.parameters())
+    assert np.mean([r["train_loss"] for r in hist[-5:]]) < np.mean([r["train_loss"] for r in hist[:5]])
 
 
 def test_torchrun_replicas_stay_equal(tmp_path: Path):
