@@ -32,7 +32,7 @@ from .registry import PredictorEntry, PredictorRequest, RegistryError
 
 __all__ = [
     "Evaluation", "EvaluateCommand", "FoldResult", "Resolved", "add_common_arguments", "add_folds_argument",
-    "add_training_arguments", "folds_of", "number", "obtain", "run_evaluate_command", "run_protocol", "stderr_log",
+    "add_training_arguments", "add_device_arguments", "folds_of", "number", "obtain", "run_evaluate_command", "run_protocol", "stderr_log",
 ]
 
 Resolved = list[tuple[PredictorRequest, PredictorEntry]]
@@ -74,6 +74,16 @@ def add_common_arguments(p: argparse.ArgumentParser, command: EvaluateCommand) -
     p.add_argument("--list-predictors", action="store_true", help="print the task's predictors and exit")
     p.add_argument("--json", action="store_true", help="print one JSON object on the last line")
     p.add_argument("--no-progress", action="store_true", help="no progress bars or lines on stderr")
+    add_device_arguments(p)
+
+
+def add_device_arguments(p: argparse.ArgumentParser) -> None:
+    """``--device auto|cpu|cuda[:i]`` and ``--amp``: the same two flags on every ``train`` and ``evaluate``
+    (:func:`srnn_models.train.resolve_device` reads ``--device``; asking for CUDA without it is an error)."""
+    p.add_argument("--device", default="auto", metavar="auto|cpu|cuda[:i]",
+                   help="where models and batches live: auto (CUDA when available, default), cpu or cuda")
+    p.add_argument("--amp", action="store_true",
+                   help="mixed precision: the forward pass under bf16 autocast (training; off by default)")
 
 
 def _request(text: str) -> PredictorRequest:

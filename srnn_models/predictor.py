@@ -82,7 +82,8 @@ class ModelPredictor(Predictor):
 
     def reset_slots(self, done: np.ndarray) -> None:
         if self.state is not None and np.any(done):
-            self.state = self.model.reset_state(self.state, torch.as_tensor(~np.asarray(done, dtype=bool)))
+            keep = torch.as_tensor(~np.asarray(done, dtype=bool), device=next(self.model.parameters()).device)
+            self.state = self.model.reset_state(self.state, keep)
 
     @torch.no_grad()
     def act(self, observation: Mapping[str, np.ndarray]) -> Any:

@@ -53,6 +53,8 @@ class FitContext:
     fold: Any = None
     progress: bool = False
     out_dir: str | None = None
+    device: str = "cpu"
+    """where a trained model lives (``--device``: auto, cpu, cuda; :func:`srnn_models.train.resolve_device`)"""
     options: dict[str, Any] = field(default_factory=dict)
     log: Callable[[str], None] = field(default=lambda s: None)
     train_log: list[dict[str, Any]] = field(default_factory=list)

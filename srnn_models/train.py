@@ -45,7 +45,7 @@ from .srnn import to_batch
 
 __all__ = [
     "TrainConfig", "Trainer", "masked_loss", "PAPER_NOISE_SCHEDULE", "atomic_save", "load_checkpoint", "run_weights",
-    "resolve_device", "add_device_arguments", "BEST", "CHECKPOINT",
+    "resolve_device", "BEST", "CHECKPOINT",
 ]
 
 #: file names inside a run folder: the best validation weights, the resumable last state
@@ -227,15 +227,6 @@ def resolve_device(name: str | torch.device = "auto") -> torch.device:
         if dev.index is not None and dev.index >= torch.cuda.device_count():
             raise ValueError(f"device {name!r}: only {torch.cuda.device_count()} CUDA device(s) are visible")
     return dev
-
-
-def add_device_arguments(p: Any) -> None:
-    """``--device auto|cpu|cuda`` and ``--amp`` (an argparse parser or group): the same two flags on every
-    ``train`` and ``evaluate``."""
-    p.add_argument("--device", default="auto", metavar="auto|cpu|cuda[:i]",
-                   help="where models and batches live: auto (CUDA when available, default), cpu or cuda")
-    p.add_argument("--amp", action="store_true",
-                   help="mixed precision: the forward pass under bf16 autocast (off by default)")
 
 
 def run_weights(path: str | os.PathLike) -> Path:

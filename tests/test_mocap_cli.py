@@ -16,7 +16,7 @@ import torch
 
 from srnn_models.cli import main
 
-TINY = ["--config", "tiny", "--no-progress", "--synthetic"]
+TINY = ["--preset", "tiny", "--no-progress", "--synthetic"]
 ACTIONS = ["--actions", "walking,eating"]
 HORIZONS = ["80", "160", "320", "400", "560", "1000"]
 
@@ -158,7 +158,7 @@ def test_checkpoint_folder_and_two_checkpoints_of_one_name(trained, capsys) -> N
 
 
 def test_trainable_predictor_without_checkpoint_is_trained_first(capsys) -> None:
-    assert evaluate("--predictor", "erd", "--config", "tiny", "--size", "tiny", "--iterations", "2", "--json",
+    assert evaluate("--predictor", "erd", "--preset", "tiny", "--size", "tiny", "--iterations", "2", "--json",
                     "--no-progress") == 0
     (r,) = last_json(capsys.readouterr().out)["results"]
     assert r["predictor"] == "erd" and all(np.isfinite(v) for v in r["metrics"]["errors"]["walking"].values())
@@ -210,7 +210,7 @@ def test_bad_train_arguments(tmp_path, capsys) -> None:
     with pytest.raises(SystemExit):
         train(tmp_path / "e", "--lr", "fast")
     assert "expected a float, got 'fast'" in capsys.readouterr().err
-    rc = main(["train", "--task", "mocap", "--config", "tiny", "--data-root", str(tmp_path / "nowhere"), "--out", str(tmp_path / "f")])
+    rc = main(["train", "--task", "mocap", "--preset", "tiny", "--data-root", str(tmp_path / "nowhere"), "--out", str(tmp_path / "f")])
     assert rc == 2 and "no such directory" in capsys.readouterr().err
 
 
@@ -229,7 +229,7 @@ def test_real_layout_missing_files_need_skip_missing(tmp_path, capsys) -> None:
     root = tmp_path / "h36m"
     write_h36m_root(root, ["S1", "S5"], ["walking", "eating"])
     write_h36m_root(root, ["S6"], ["walking"])
-    base = ["train", "--task", "mocap", "--config", "tiny", "--no-progress", "--data-root", str(root),
+    base = ["train", "--task", "mocap", "--preset", "tiny", "--no-progress", "--data-root", str(root),
             "--train-subjects", "S1,S6", "--actions", "walking,eating", "--iterations", "2"]
     assert main([*base, "--out", str(tmp_path / "a")]) == 2
     err = capsys.readouterr().err
@@ -268,3 +268,102 @@ def test_render_writes_gif_and_plots(trained, tmp_path, capsys) -> None:
     assert main(["render", "--task", "mocap", "--synthetic", "--actions", "walking", "--window", "9",
                  "--out", str(tmp_path)]) == 2
     assert "--window must be 0..7" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------------- model selection, --actions all, device
+def test_training_never_reads_the_test_subject(tmp_path, capsys) -> None:
+    # the test subject's files are unreadable: training (statistics, validation) must not open them
+    root = tmp_path / "h36m"
+    write_h36m_root(root, ["S1", "S6"], ["walking"])
+    bad = root / "dataset" / "S5"
+    bad.mkdir(parents=True)
+    for k in (1, 2):
+        (bad / f"walking_{k}.txt").write_text("not, a, motion file\n")
+    out = tmp_path / "run"
+    rc = main(["train", "--task", "mocap", "--preset", "tiny", "--no-progress", "--data-root", str(root), "--subject", "S5",
+               "--train-subjects", "S1,S6", "--actions", "walking", "--iterations", "10", "--validate-every", "5",
+               "--out", str(out)])
+    assert rc == 0, capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "from the last 10% of the 4 training files (held out from training)" in err
+    rows = [json.loads(ln) for ln in (out / "metrics.jsonl").read_text().splitlines()]
+    assert [r["iteration"] for r in rows if "val_loss" in r] == [5, 10]
+    best = torch.load(out / "best.pt", weights_only=False)
+    vals = {r["iteration"]: r["val_loss"] for r in rows if "val_loss" in r}
+    assert best["iteration"] == min(vals, key=vals.get) and best["val_loss"] == min(vals.values())
+    assert best["extra"]["subject"] == "S5" and best["extra"]["train_subjects"] == ["S1", "S6"]
+    # evaluation is what reads S5, and says what is wrong with it
+    rc = main(["evaluate", "--task", "mocap", "--data-root", str(root), "--subject", "S5", "--actions", "walking",
+               "--train-subjects", "S1,S6", "--predictor", f"srnn={out}"])
+    assert rc == 2 and "S5/walking_1.txt" in capsys.readouterr().err
+
+
+def test_validation_tail_needs_room(tmp_path, capsys) -> None:
+    rc = train(tmp_path / "run", "--iterations", "2", "--validate-every", "1", "--val-horizon", "600")
+    assert rc == 2 and "cannot hold a validation tail" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        train(tmp_path / "run", "--val-fraction", "0.7")
+    assert "expected a fraction in [0, 0.5)" in capsys.readouterr().err
+
+
+def test_run_folder_means_best_weights(tmp_path, capsys) -> None:
+    out = tmp_path / "run"
+    assert train(out, "--iterations", "8", "--validate-every", "2") == 0
+    summary = last_json(capsys.readouterr().out)
+    assert summary["best"] == str(out / "best.pt") and summary["best_iteration"] in (2, 4, 6, 8)
+    rc = main(["evaluate", "--task", "mocap", "--synthetic", *ACTIONS, "--predictor", f"srnn={out}",
+               "--predictor", f"srnn={out / 'best.pt'}", "--predictor", f"srnn={out / 'checkpoint.pt'}", "--json"])
+    assert rc == 0
+    folder, best, last = last_json(capsys.readouterr().out)["results"]
+    assert folder["metrics"] == best["metrics"]
+    if summary["best_iteration"] != 8:
+        assert best["metrics"] != last["metrics"]
+
+
+def test_actions_all_trains_on_every_file_present_and_evaluates_with_an_average(tmp_path, capsys) -> None:
+    root = tmp_path / "h36m"
+    write_h36m_root(root, ["S1", "S5"], ["walking", "eating"])
+    write_h36m_root(root, ["S6"], ["walking"])
+    out = tmp_path / "run"
+    rc = main(["train", "--task", "mocap", "--preset", "tiny", "--no-progress", "--data-root", str(root), "--subject",
+               "S5", "--train-subjects", "S1,S6", "--actions", "all", "--iterations", "3", "--out", str(out)])
+    assert rc == 0
+    err = capsys.readouterr().err
+    assert "training file(s) missing, training without them" in err and "S6/eating_1" in err and "S1/smoking_1" in err
+    ck = torch.load(out / "checkpoint.pt", weights_only=False)
+    assert ck["extra"]["actions"] == ["eating", "walking"]
+    assert ["S6", "eating", 1] in ck["extra"]["missing"]
+    rc = main(["evaluate", "--task", "mocap", "--data-root", str(root), "--subject", "S5", "--actions", "all", "--skip-missing",
+               "--predictor", "zero-velocity", "--predictor", f"srnn={out}", "--json"])
+    assert rc == 0
+    captured = capsys.readouterr()
+    assert "S5 lacks test files of 13 action(s), not evaluated" in captured.err
+    assert "average (2 actions)" in captured.out
+    for r in last_json(captured.out)["results"]:
+        errors, average = r["metrics"]["errors"], r["metrics"]["average"]
+        assert set(errors) == {"eating", "walking"} and list(average) == HORIZONS
+        for ms in HORIZONS:
+            assert average[ms] == pytest.approx((errors["eating"][ms] + errors["walking"][ms]) / 2, abs=2e-6)
+
+
+def test_unknown_action_is_refused(tmp_path, capsys) -> None:
+    with pytest.raises(SystemExit):
+        train(tmp_path / "run", "--actions", "walking,dancing")
+    assert "unknown action(s) ['dancing']" in capsys.readouterr().err
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="checks the error without CUDA")
+def test_device_cuda_without_cuda_is_a_clear_error(tmp_path, capsys) -> None:
+    assert train(tmp_path / "run", "--iterations", "2", "--device", "cuda") == 2
+    assert "CUDA is not available" in capsys.readouterr().err
+    assert evaluate("--predictor", "zero-velocity", "--device", "cuda") == 2
+    assert "CUDA is not available" in capsys.readouterr().err
+
+
+def test_device_cpu_and_amp_train_and_evaluate(tmp_path, capsys) -> None:
+    out = tmp_path / "run"
+    assert train(out, "--iterations", "4", "--validate-every", "2", "--device", "cpu", "--amp") == 0
+    summary = last_json(capsys.readouterr().out)
+    assert summary["device"] == "cpu" and np.isfinite(summary["train_loss"])
+    assert evaluate("--predictor", f"srnn={out}", "--device", "auto", "--json") == 0
+    assert np.isfinite(last_json(capsys.readouterr().out)["results"][0]["metrics"]["errors"]["walking"]["80"])

@@ -25,9 +25,7 @@ give the Box action of maneuver probabilities, (5,) for a single env; it is play
 from __future__ import annotations
 
 import argparse
-import copy
 import json
-import math
 import sys
 import time
 from pathlib import Path
@@ -35,7 +33,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from ..evaluation import EvaluateCommand, Evaluation, Resolved, add_folds_argument, add_training_arguments
+from ..evaluation import EvaluateCommand, Evaluation, Resolved, add_device_arguments, add_folds_argument, add_training_arguments
 from ..evaluation import folds_of, run_protocol, stderr_log
 from ..registry import FitContext, PredictorEntry, PredictorRequest
 from ..registry import register as register_predictor
@@ -134,9 +132,10 @@ def _model_probabilities(model: Any, task: Any, label_type: str = "driver") -> l
     batch = _bank_batch(task, idx)
     with torch.no_grad():
         model.eval()
-        out, _ = model(to_batch({k: batch[k] for k in ("nodes", "edges", "node_mask", "edge_mask")}))
+        out, _ = model(to_batch({k: batch[k] for k in ("nodes", "edges", "node_mask", "edge_mask")},
+                                next(model.parameters()).device))
         model.train()
-        p = torch.softmax(out[label_type][:, :, 0, :], dim=-1).numpy()  # [T, B, C]
+        p = torch.softmax(out[label_type][:, :, 0, :], dim=-1).cpu().numpy()  # [T, B, C]
     return [p[: int(task.bank.lengths[i]), i] for i in idx]
 
 
@@ -153,7 +152,7 @@ def _srnn_predictor(model: Any, graph: Any, space: Any, name: str) -> Any:
     from ..predictor import ModelPredictor
 
     def to_action(outputs: Mapping[str, Any], single: bool) -> np.ndarray:
-        p = torch.softmax(outputs["driver"][:, 0, :], dim=-1).numpy().astype(np.float32)
+        p = torch.softmax(outputs["driver"][:, 0, :], dim=-1).cpu().numpy().astype(np.float32)
         return p[0] if single else p
 
     pred = ModelPredictor(model, graph, space, to_action=to_action, name=name)
@@ -180,20 +179,13 @@ def _build_srnn(ctx: FitContext, use_edge_rnns: bool = True):
     def sample(rng: np.random.Generator, noise: float) -> dict[str, Any]:
         return _bank_batch(task, rng.choice(n, size=batch_size, replace=n < batch_size), rng, float(ctx.options.get("augment", 0.8)))
 
-    best = {"val": math.inf, "state": copy.deepcopy(model.state_dict()), "iteration": 0}
-
-    def validate(m: Any) -> float:
-        v = _val_nll(m, val_env.unwrapped.task)
-        if v < best["val"]:
-            best.update(val=v, state=copy.deepcopy(m.state_dict()))
-        return v
-
     tc = TrainConfig(
         iterations=ctx.iterations, batch_size=batch_size, optimizer="adam", lr=3e-3, clip_norm=5.0, clip_value=0.0,
-        bptt=0, validate_every=max(1, ctx.iterations // 20), seed=ctx.seed, progress=ctx.progress,
+        bptt=0, validate_every=max(1, ctx.iterations // 20), seed=ctx.seed, progress=ctx.progress, device=ctx.device,
     )
-    hist = Trainer(model, tc, sample, loss_fn=decay_loss(), validate=validate).fit()
-    model.load_state_dict(best["state"])  # early stopping on the validation part of the training folds
+    trainer = Trainer(model, tc, sample, loss_fn=decay_loss(), validate=lambda m: _val_nll(m, val_env.unwrapped.task))
+    hist = trainer.fit()
+    trainer.restore_best()  # early stopping on the validation part of the training folds (the Trainer's best.pt)
     ctx.train_log.extend(hist)
     return _srnn_predictor(model, graph, fit_env.action_space, "srnn" if use_edge_rnns else "srnn-noedge")
 
@@ -203,11 +195,9 @@ def load_srnn(name: str, ctx: FitContext, checkpoint: str):
     from srnn_envs.stgraph import STGraph
 
     from ..srnn import SRNNConfig, StructuralRNN
-    from ..train import load_checkpoint
+    from ..train import load_checkpoint, resolve_device, run_weights
 
-    path = Path(checkpoint)
-    if path.is_dir():
-        path = path / "checkpoint.pt"
+    path = run_weights(checkpoint)
     ck = load_checkpoint(path)
     if ck.get("predictor") != name or not ck.get("model_config"):
         raise ValueError(f"{path}: holds {ck.get('predictor')!r}, not a {name!r} of `srnn train --task brain4cars`")
@@ -218,7 +208,7 @@ def load_srnn(name: str, ctx: FitContext, checkpoint: str):
         raise ValueError(f"{path}: trained on another st-graph (feature sizes differ from this data set's)")
     model = StructuralRNN.from_stgraph(graph, SRNNConfig.from_dict(ck["model_config"]))
     model.load_state_dict(ck["model"])
-    return _srnn_predictor(model.eval(), graph, env.action_space, name)
+    return _srnn_predictor(model.to(resolve_device(ctx.device)).eval(), graph, env.action_space, name)
 
 
 def build_srnn(ctx: FitContext):
@@ -299,7 +289,7 @@ def run_cross_validation(
     predictors: Sequence[str | PredictorRequest] = ("srnn", "srnn-noedge", "linear"),
     settings: Sequence[str] = SETTING_ORDER, iterations: int = 600, size: str = "paper", seed: int = 0,
     folds: Sequence[int] | None = None, synthetic: Mapping[str, Any] | None = None, progress: bool = False,
-    log: Callable[[str], None] = lambda s: None, augment: float = 0.8, task: str = "brain4cars",
+    log: Callable[[str], None] = lambda s: None, augment: float = 0.8, task: str = "brain4cars", device: str = "cpu",
 ) -> dict[str, Any]:
     """The whole protocol (every setting, then every fold of ``split``; ``folds`` picks fold indices) through
     :func:`~srnn_models.evaluation.run_protocol`; ``predictors`` are registry names (of ``task``) or requests.
@@ -332,7 +322,7 @@ def run_cross_validation(
         env_kw = dict(dataset=dataset, data_root=data_root, fold=fold, folds=split, k=k, seed=fold_seed, setting=setting)
         return FitContext(task=task, make_env=lambda sp, **extra: make_env(split=sp, **{**env_kw, **extra}),
                           size=size, iterations=iterations, seed=seed + fold, fold=fold, progress=progress, log=log,
-                          options={"setting": setting, "augment": augment})
+                          device=device, options={"setting": setting, "augment": augment})
 
     def score(run: tuple[str, int], ctx: FitContext, pred: Any) -> dict[str, Any]:
         setting, fold = run
@@ -521,6 +511,7 @@ def _add_train(p: argparse.ArgumentParser) -> None:
     p.add_argument("--fold", type=int, default=0, help="0-based fold")
     p.add_argument("--setting", choices=SETTING_ORDER, default="all")
     p.add_argument("--out", default=None, help="folder for checkpoint.pt, metrics.jsonl, results.json")
+    add_device_arguments(p)
 
 
 def _run_train(args: argparse.Namespace) -> int:
@@ -543,7 +534,8 @@ def _run_train(args: argparse.Namespace) -> int:
         log = stderr_log(args)
         ctx = FitContext(task="brain4cars", make_env=lambda split, **kw: make_env(split=split, **{**env_kw, **kw}),
                          size=args.size, iterations=args.iterations, seed=args.seed, fold=args.fold,
-                         progress=not args.no_progress, log=log, options={"setting": args.setting, "augment": args.augment})
+                         progress=not args.no_progress, log=log, device=args.device,
+                         options={"setting": args.setting, "augment": args.augment})
         pred = entry.builder()(ctx)
     except (ManeuverDataError, ValueError) as err:
         print(f"srnn train: {err}", file=sys.stderr)
@@ -617,7 +609,7 @@ def _run_evaluate(args: argparse.Namespace, resolved: Resolved) -> Evaluation:
     res = run_cross_validation(
         args.data_root, args.split, args.k, args.fold_seed, requests, args.settings, args.iterations, args.size,
         args.seed, _fold_indices(args), {"sequences": args.synthetic_sequences}, progress=False,
-        log=stderr_log(args), augment=args.augment,
+        log=stderr_log(args), augment=args.augment, device=args.device,
     )
     lines = [f"Maneuver anticipation on {res['source']} ({res['folds']} folds: {res['k']}; thresholds chosen on the training folds)",
              format_table(res, labels, args.settings)]

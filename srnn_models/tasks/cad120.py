@@ -48,12 +48,12 @@ from srnn_envs.activity.metrics import (
 from srnn_envs.activity.synthetic import generate_videos
 from srnn_envs.stgraph import STGraph, STSequence, obs_key
 from srnn_models.evaluation import EvaluateCommand, Evaluation, Resolved, add_folds_argument, add_training_arguments
-from srnn_models.evaluation import folds_of, run_protocol, stderr_log
+from srnn_models.evaluation import add_device_arguments, folds_of, run_protocol, stderr_log
 from srnn_models.predictor import ModelPredictor, Predictor, rollout_sequences
 from srnn_models.registry import FitContext, PredictorEntry, register as register_predictor
 from srnn_models.sizes import srnn_config
 from srnn_models.srnn import StructuralRNN, to_batch
-from srnn_models.train import TrainConfig, Trainer, load_checkpoint, masked_loss
+from srnn_models.train import TrainConfig, Trainer, load_checkpoint, masked_loss, resolve_device, run_weights
 
 __all__ = [
     "MODELS",
@@ -123,6 +123,10 @@ def multitask_loss(graph: STGraph):
     return loss_fn
 
 
+#: the part of a fold's training videos held out for validation (model selection never sees the test subject)
+VAL_FRACTION = 0.15
+
+
 def train_model(
     name: str,
     mode: str,
@@ -131,10 +135,17 @@ def train_model(
     config: TrainConfig,
     size: str = "paper",
     max_objects: int = 5,
+    val_fraction: float = VAL_FRACTION,
 ) -> tuple[StructuralRNN, list[dict[str, Any]]]:
-    """Train one model on ``train_seqs`` (targets of ``mode``; ``multitask`` for the multi-task model)."""
+    """Train one model on ``train_seqs`` (targets of ``mode``; ``multitask`` for the multi-task model).
+
+    Model selection stays inside the training videos: a seeded ``val_fraction`` of them (at least one, when there
+    are two or more) is held out from training, the loss on it is the validation score (every
+    ``config.validate_every`` iterations) and the returned model has the weights of the best one (the Trainer's
+    best-weights mechanism, ``OUT/best.pt`` with an ``out_dir``)."""
     torch.manual_seed(config.seed)
     model = build_model(name, graph, size)
+    train_seqs, val_seqs = _hold_out(train_seqs, val_fraction if config.validate_every else 0.0, config.seed)
     bs = min(config.batch_size, len(train_seqs))
 
     def sample(rng: np.random.Generator, noise: float):
@@ -142,9 +153,28 @@ def train_model(
         return pad_batch([train_seqs[i] for i in idx])
 
     loss = multitask_loss(graph) if name == "multitask" else masked_loss(graph)
-    extra = {"task": "cad120", "model": name, "mode": mode, "size": size, "max_objects": max_objects}
-    history = Trainer(model, config, sample, loss_fn=loss, extra=extra).fit()
+    extra = {"task": "cad120", "model": name, "mode": mode, "size": size, "max_objects": max_objects,
+             "validation_videos": len(val_seqs)}
+    validate = None
+    if val_seqs:
+        val_batch = pad_batch(list(val_seqs))
+
+        def validate(m: nn.Module) -> float:
+            return float(loss(m, to_batch(val_batch, next(m.parameters()).device), None)[0])
+
+    trainer = Trainer(model, config, sample, loss_fn=loss, validate=validate, extra=extra)
+    history = trainer.fit()
+    trainer.restore_best()
     return model, history
+
+
+
+def _hold_out(seqs: Sequence[STSequence], fraction: float, seed: int) -> tuple[list[STSequence], list[STSequence]]:
+    """(training, validation) videos: a seeded ``fraction`` of ``seqs`` (at least one of two or more) held out."""
+    n = len(seqs)
+    k = 0 if fraction <= 0 or n < 2 else max(1, int(round(fraction * n)))
+    held = set(np.random.default_rng([seed, 120]).permutation(n)[:k].tolist())
+    return [s for i, s in enumerate(seqs) if i not in held], [s for i, s in enumerate(seqs) if i in held]
 
 
 @torch.no_grad()
@@ -164,7 +194,8 @@ def predict(model: StructuralRNN, mode: str, seqs: Sequence[STSequence], graph: 
         chunk = list(seqs[a : a + batch_size])
         b = pad_batch(chunk)
         tm = np.asarray(b["time_mask"])
-        outputs, _ = model(to_batch({k: v for k, v in b.items() if k != "time_mask" and k != "targets"}))
+        outputs, _ = model(to_batch({k: v for k, v in b.items() if k != "time_mask" and k != "targets"},
+                                    next(model.parameters()).device))
         if mode == "multitask":
             det, ant = _split_outputs(graph, outputs)
             by_task = {"detection": det, "anticipation": ant}
@@ -173,7 +204,7 @@ def predict(model: StructuralRNN, mode: str, seqs: Sequence[STSequence], graph: 
         for task, outs in by_task.items():
             for t in ("human", "object"):
                 key = t if task == "detection" else t + NEXT_SUFFIX
-                p = outs[t].argmax(-1).numpy()  # [T, B, N]
+                p = outs[t].argmax(-1).cpu().numpy()  # [T, B, N]
                 y = np.asarray(b["targets"][key])
                 preds.setdefault(task, {}).setdefault(t, []).append(p[tm])
                 trues.setdefault(task, {}).setdefault(t, []).append(y[tm])
@@ -258,6 +289,7 @@ def _train_config(ctx: FitContext) -> TrainConfig:
     return TrainConfig(
         iterations=ctx.iterations, batch_size=int(ctx.options.get("batch_size", 16)), optimizer="adam",
         lr=float(ctx.options.get("lr", 1e-3)), bptt=0, seed=ctx.seed, progress=ctx.progress, out_dir=ctx.out_dir,
+        validate_every=max(1, ctx.iterations // 20), device=ctx.device,
     )
 
 
@@ -276,9 +308,7 @@ def fit_predictor(name: str, ctx: FitContext) -> LabelPredictor:
 
 def load_predictor(name: str, ctx: FitContext, checkpoint: str) -> LabelPredictor:
     """A model of ``srnn train --task cad120`` (a checkpoint file or its run folder), for its own task."""
-    path = Path(checkpoint)
-    if path.is_dir():
-        path = path / "checkpoint.pt"
+    path = run_weights(checkpoint)
     ck = load_checkpoint(path)
     extra = ck.get("extra") or {}
     if extra.get("task") != "cad120" or "mode" not in extra:
@@ -290,7 +320,7 @@ def load_predictor(name: str, ctx: FitContext, checkpoint: str) -> LabelPredicto
         raise ValueError(f"{path}: trained with --max-objects {extra['max_objects']}, evaluated with {slots}")
     model = build_model(name, ctx.graph, extra["size"])
     model.load_state_dict(ck["model"])
-    return LabelPredictor({extra["mode"]: model.eval()}, ctx.graph, name)
+    return LabelPredictor({extra["mode"]: model.to(resolve_device(ctx.device)).eval()}, ctx.graph, name)
 
 
 def _entry(name: str, description: str) -> PredictorEntry:
@@ -403,7 +433,7 @@ def _context(args: argparse.Namespace, videos: Sequence, fold: str | None, log: 
     return FitContext(
         task="cad120", make_env=env, graph=activity_graph(args.max_objects), size=args.size,
         iterations=args.iterations, seed=args.seed, fold=fold, progress=not args.no_progress, out_dir=out_dir,
-        options={"batch_size": args.batch_size, "lr": args.lr}, log=log,
+        options={"batch_size": args.batch_size, "lr": args.lr}, log=log, device=args.device,
     )
 
 
@@ -569,6 +599,7 @@ def _add_train(p: argparse.ArgumentParser) -> None:
     p.add_argument("--model", choices=MODELS, default="srnn", help="the predictor to train (default srnn)")
     p.add_argument("--mode", choices=TASKS, default="detection", help="the task (ignored by --model multitask)")
     p.add_argument("--fold", default=None, help="held-out subject (name or index); default: train on every video")
+    add_device_arguments(p)
 
 
 def _add_evaluate(p: argparse.ArgumentParser) -> None:

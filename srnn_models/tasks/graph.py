@@ -57,7 +57,7 @@ from ..predictor import ModelPredictor, Predictor
 from ..registry import FitContext, PredictorEntry
 from ..sizes import SIZES, frame_layers, srnn_config
 from ..srnn import StructuralRNN
-from ..train import TrainConfig, Trainer, load_checkpoint
+from ..train import TrainConfig, Trainer, load_checkpoint, run_weights
 
 __all__ = ["TRAINABLE", "Normalizer", "GraphModelPredictor", "LastValuePredictor", "build_model", "train_predictor",
            "load_predictor", "evaluate", "register"]
@@ -298,16 +298,15 @@ def train_predictor(
         f"batch {batch_size}, adam lr {lr}, {iterations} iterations")
     trainer = Trainer(model, cfg, WindowSampler(train_task, norm, batch_size), validate=validate, extra=extra)
     history = trainer.fit()
+    trainer.restore_best()  # the best validation weights (OUT/best.pt), when validation ran
     model.eval()
     return GraphModelPredictor(model, graph, train_task.action_space, norm, labels, name), history
 
 
 def load_predictor(name: str, checkpoint: str | os.PathLike, data: GraphData) -> GraphModelPredictor:
     """The trained ``name`` from a checkpoint of ``srnn train --task graph`` (a file, or a run folder holding
-    checkpoint.pt); its st-graph must be ``data``'s."""
-    path = Path(checkpoint)
-    if path.is_dir():
-        path = path / "checkpoint.pt"
+    best.pt, else checkpoint.pt); its st-graph must be ``data``'s."""
+    path = run_weights(checkpoint)
     ck = load_checkpoint(path)
     extra = ck.get("extra") or {}
     if extra.get("task") != TASK or "spec" not in extra or "norm" not in extra:

@@ -129,8 +129,6 @@ def train_graph_srnn(fit: list, val: list, graph: Any, iterations: int, size: st
     :class:`~srnn_models.train.Trainer`: the authors' decay-weighted cross-entropy
     (:func:`~srnn_models.tasks.brain4cars.decay_loss`: step t of T weighs exp(-(T - 1 - t))), Adam, gradient-norm
     clipping; the weights of the best validation NLL (last step) are kept."""
-    import copy
-
     import numpy as np
     import torch
 
@@ -156,24 +154,20 @@ def train_graph_srnn(fit: list, val: list, graph: Any, iterations: int, size: st
         batch["step_weight"] = torch.as_tensor(np.broadcast_to(weight, (T, batch_size)).copy())
         return batch
 
-    best = {"val": float("inf"), "state": copy.deepcopy(model.state_dict())}
     vy = torch.as_tensor([ep.label for ep in val], dtype=torch.long)
     scorer = GraphSRNN(model, graph)
 
     def validate(m: Any) -> float:
         p = np.stack([q[-1] for q in scorer.probabilities(val)])  # [V, 5]
-        v = float(torch.nn.functional.nll_loss(torch.log(torch.as_tensor(p).clamp_min(1e-12)), vy))
-        if v < best["val"]:
-            best.update(val=v, state=copy.deepcopy(m.state_dict()))
-        return v
+        return float(torch.nn.functional.nll_loss(torch.log(torch.as_tensor(p).clamp_min(1e-12)), vy))
 
     cfg = TrainConfig(iterations=iterations, batch_size=batch_size, optimizer="adam", lr=3e-3, clip_norm=5.0,
                       clip_value=0.0, bptt=0, validate_every=25 if val else 0, seed=seed, progress=progress)
-    hist = Trainer(model, cfg, sample, loss_fn=decay_loss("ego"), validate=validate if val else None).fit()
+    trainer = Trainer(model, cfg, sample, loss_fn=decay_loss("ego"), validate=validate if val else None)
+    hist = trainer.fit()
     if train_log is not None:
         train_log.extend(hist)
-    if val:
-        model.load_state_dict(best["state"])
+    trainer.restore_best()  # the weights of the best validation NLL (the Trainer's best-weights mechanism)
     return model.eval()
 
 

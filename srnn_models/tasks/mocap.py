@@ -1,29 +1,37 @@
 """`srnn train|evaluate|render --task mocap`: human motion forecasting on Human3.6M exp-map data.
 
 The data is the real distribution under ``--data-root`` (or ``$SRNN_H36M_ROOT``), else the synthetic source in
-the same 99-column format (``--synthetic`` forces it). ``--subject`` is the held-out validation / test subject;
-the training subjects default to the standard ones (S1, S6, S7, S8, S9, S11) minus that subject.
+the same 99-column format (``--synthetic`` forces it). ``--subject`` is the test subject: training never reads
+it (not for the statistics, not for validation); the training subjects default to the standard ones (S1, S6, S7,
+S8, S9, S11) minus that subject. ``--actions all`` means the 15 actions of the distribution: training uses every
+file present (the missing subject/action files are listed, as ``--skip-missing`` does), evaluation every action
+whose two test files the test subject has (the others listed), with an "average" row.
 
 train
-    The S-RNN paper's supplementary recipe is the default (``--config paper``): SGD with momentum 0.9, step size
+    ``--preset paper`` (the default) is the S-RNN paper's supplementary recipe: SGD with momentum 0.9, step size
     1e-3 decayed by 0.1 on a validation plateau or at ``--decay-at`` iterations, gradient L2 norm clipped to 25 and
     each element to [-5, 5], truncated BPTT of 100 steps on windows of 100 frames, batches of 100 windows, the
-    Gaussian noise curriculum (0.01 .. 0.7 from iteration 250 .. 3300). ``--config tiny`` runs in seconds.
+    Gaussian noise curriculum (0.01 .. 0.7 from iteration 250 .. 3300). ``--preset quick`` is the recipe that
+    trains in 15 CPU minutes (:data:`PRESETS`); ``--preset tiny`` runs in seconds.
     ``--own-predictions`` trains closed loop (Martinez et al.): ``--seed-frames`` teacher-forced frames, then
     ``--train-horizon`` frames each fed back from the model's own prediction; the residual GRU trains so by default.
-    Validation (every ``--validate-every`` iterations) is the mean Euler-angle error of the model playing the
-    held-out subject's standard test windows in ``srnn/MocapForecast-v0`` for ``--val-horizon`` forecast frames
-    (the env's per-step error); it drives the plateau decay.
-    ``OUT/metrics.jsonl`` has one line per iteration, ``OUT/checkpoint.pt`` (written atomically) holds the weights,
-    the optimiser, the model spec and the normalisation statistics, so ``evaluate`` rebuilds the model from it and
-    ``--resume`` continues an interrupted run. Under ``torchrun --nproc_per_node=N`` training is data parallel.
+    Validation (every ``--validate-every`` iterations) uses the last part of every training sequence, held out
+    from training (``--val-fraction`` of its frames, at least one window): the mean Euler-angle error of the
+    model forecasting ``--val-horizon`` frames from 50 seed frames on up to two windows per held-out part
+    (:func:`tail_validator`). It drives the plateau decay and chooses the kept weights.
+    ``OUT/metrics.jsonl`` has one line per iteration, ``OUT/checkpoint.pt`` (written atomically) holds the last
+    state (weights, optimiser, model spec, normalisation statistics) for ``--resume``, ``OUT/best.pt`` the weights
+    of the best validation score (what ``evaluate`` uses for a run folder). Under ``torchrun --nproc_per_node=N``
+    training is data parallel. ``--device auto|cpu|cuda`` and ``--amp`` (bf16 autocast) as every train command.
 
 evaluate
     Every predictor (``--predictor NAME[=CHECKPOINT]``, repeatable: ``zero-velocity`` is training-free; a trainable
-    one is loaded from its checkpoint, or without one trained here first by the ``train`` recipe with ``--config``,
+    one is loaded from its checkpoint (a run folder means its ``best.pt``), or without one trained here first by
+    the ``train`` recipe with ``--preset``,
     ``--size``, ``--iterations``, ``--seed``) plays ``srnn/MocapForecast-v0`` (its native vector env, protocol
     replay: one slot per standard test window) through :class:`~srnn_models.predictor.ModelPredictor`, closed
-    loop after the seed frames, and the paper-style table (Euler-angle error at 80, 160, 320, 400, 560, 1000 ms)
+    loop after the seed frames, and the paper-style table (one per action, and their average with ``--actions
+    all`` or several actions) (Euler-angle error at 80, 160, 320, 400, 560, 1000 ms)
     is printed. ``--json``: the last line is ``{"task": "mocap", "results": [{"predictor": P, "metrics":
     {"errors": {action: {"80": x, ...}}}}, ...], "subject": S}``.
 
@@ -45,34 +53,47 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from srnn_envs.mocap.data import ACTIONS as ALL_ACTIONS
 from srnn_envs.mocap.env import DEFAULT_ACTIONS
 from srnn_envs.mocap.protocol import N_WINDOWS
 
-from ..evaluation import EvaluateCommand, Evaluation, Resolved, add_training_arguments, run_protocol, stderr_log
+from ..evaluation import (
+    EvaluateCommand, Evaluation, Resolved, add_device_arguments, add_training_arguments, run_protocol, stderr_log,
+)
 from ..evaluation import number as _number
 from ..registry import FitContext, PredictorEntry, PredictorRequest, parse_request, resolve
 from ..registry import register as register_predictor
 
-__all__ = ["register", "CONFIGS", "MODELS", "load_predictor", "evaluate_predictors"]
+__all__ = ["register", "PRESETS", "MODELS", "load_predictor", "evaluate_predictors", "tail_validator", "hold_out_tails"]
 
 #: the trainable predictors of the task (registry names; the zero-velocity baseline is training-free)
 MODELS = ("srnn", "srnn-noedge", "erd", "lstm3lr", "rgru")
 _TITLES = {"srnn": "S-RNN", "srnn-noedge": "S-RNN w/o edgeRNNs", "erd": "ERD (Fragkiadaki et al. 2015)",
            "lstm3lr": "LSTM-3LR", "rgru": "residual GRU (Martinez et al. 2017)", "zero-velocity": "zero-velocity"}
 
-#: Named training configurations; any explicit option overrides the config's value.
-CONFIGS: dict[str, dict[str, Any]] = {
+#: Named training recipes (``--preset``); any explicit option overrides the preset's value.
+PRESETS: dict[str, dict[str, Any]] = {
     # the S-RNN paper's supplementary
     "paper": dict(
         size="paper", iterations=10000, batch_size=100, seq_length=100, bptt=100, optimizer="sgd", lr=1e-3,
         momentum=0.9, clip_norm=25.0, clip_value=5.0, lr_decay=0.1, decay_at=(), plateau_patience=5,
         noise="paper", seed_frames=50, train_horizon=25, validate_every=250, val_horizon=25, checkpoint_every=250,
+        actions=list(DEFAULT_ACTIONS), residual=False, own_predictions=False,
+    ),
+    # the best recipe found that trains in 15 CPU minutes (one thread, a 2-core box; README "S11 figures"):
+    # multi-action, residual, closed loop, Adam, best validation weights
+    "quick": dict(
+        size="small", iterations=1500, batch_size=32, seq_length=50, bptt=0, optimizer="adam", lr=1e-3,
+        momentum=0.9, clip_norm=5.0, clip_value=0.0, lr_decay=0.3, decay_at=(1000,), plateau_patience=0,
+        noise="none", seed_frames=25, train_horizon=25, validate_every=100, val_horizon=25, checkpoint_every=100,
+        actions=["all"], residual=True, own_predictions=True,
     ),
     # seconds on a CPU: for tests and smoke runs
     "tiny": dict(
         size="tiny", iterations=10, batch_size=8, seq_length=20, bptt=10, optimizer="adam", lr=3e-3,
         momentum=0.9, clip_norm=25.0, clip_value=5.0, lr_decay=0.1, decay_at=(), plateau_patience=0,
         noise="paper", seed_frames=10, train_horizon=5, validate_every=5, val_horizon=10, checkpoint_every=5,
+        actions=list(DEFAULT_ACTIONS), residual=False, own_predictions=False,
     ),
 }
 
@@ -86,6 +107,17 @@ def _csv(value: str) -> list[str]:
     items = [v.strip() for v in value.split(",") if v.strip()]
     if not items:
         raise argparse.ArgumentTypeError(f"expected a comma-separated list, got {value!r}")
+    return items
+
+
+def _actions(value: str) -> list[str]:
+    """``all`` or comma-separated action names."""
+    items = _csv(value)
+    if items == ["all"]:
+        return items
+    bad = [a for a in items if a not in ALL_ACTIONS]
+    if bad:
+        raise argparse.ArgumentTypeError(f"unknown action(s) {bad}; expected 'all' or names from {list(ALL_ACTIONS)}")
     return items
 
 
@@ -118,12 +150,13 @@ def _add_data_arguments(p: argparse.ArgumentParser, data_root: bool = True) -> N
     g.add_argument("--synthetic", action="store_true", help="use the synthetic source even when a root is set")
     g.add_argument("--data-seed", type=int, default=0, help="seed of the synthetic source")
     g.add_argument("--subject", type=_subject, default="S5",
-                   help="held-out validation / test subject (default S5, the standard test subject)")
+                   help="test subject, never read by training (default S5, the standard test subject)")
     g.add_argument("--train-subjects", type=_subjects, default=None,
                    help="comma-separated training subjects (default S1,S6,S7,S8,S9,S11 minus --subject); they "
                         "also give the normalisation statistics")
-    g.add_argument("--actions", type=_csv, default=list(DEFAULT_ACTIONS),
-                   help="comma-separated actions (default walking,eating,smoking,discussion)")
+    g.add_argument("--actions", type=_actions, default=None,
+                   help="comma-separated actions, or 'all' (the 15 of the distribution; files a subject lacks are "
+                        "listed and skipped); default walking,eating,smoking,discussion (train: the --preset's)")
     g.add_argument("--skip-missing", action="store_true",
                    help="train on the training files present and list the missing ones (default: a missing "
                         "training file is an error)")
@@ -147,24 +180,53 @@ def _train_subjects(args: argparse.Namespace) -> list[str]:
     return list(subjects)
 
 
+def test_actions(args: argparse.Namespace, log=lambda s: None) -> list[str]:
+    """The actions evaluated on ``args.subject``: the named ones (default the four of the S-RNN paper), or for
+    ``all`` every action of the distribution whose two test files the subject has (the others logged)."""
+    from srnn_envs.mocap.data import available_h36m
+
+    if args.actions is None:
+        return list(DEFAULT_ACTIONS)
+    if args.actions != ["all"]:
+        return list(args.actions)
+    root = _root(args)
+    if root is None:
+        return list(ALL_ACTIONS)
+    _, missing = available_h36m(root, [args.subject], ALL_ACTIONS)
+    lacking = sorted({a for _, a, _ in missing})
+    if lacking:
+        log(f"note: {args.subject} lacks test files of {len(lacking)} action(s), not evaluated: "
+            + ", ".join(f"{s}/{a}_{n}" for s, a, n in missing))
+    actions = [a for a in ALL_ACTIONS if a not in lacking]
+    if not actions:
+        raise MocapCLIError(f"{root}: {args.subject} has the two test files of no action")
+    return actions
+
+
 def load_training_frames(args: argparse.Namespace, quiet: bool = False) -> tuple[dict[tuple[str, str, int], np.ndarray], dict[str, Any]]:
-    """The training subjects' 50 Hz frames and a description of the source (for the checkpoint)."""
+    """The training subjects' 50 Hz frames and a description of the source (for the checkpoint).
+
+    ``args.actions`` ``["all"]``: every action of the distribution, every file present (the missing files listed;
+    an action with no training file at all is left out and named)."""
     from srnn_envs.mocap.data import available_h36m, h36m_path, read_h36m_file, synthetic_h36m
 
     subjects = _train_subjects(args)
     root = _root(args)
+    every = args.actions == ["all"]
+    actions = list(ALL_ACTIONS) if every else list(args.actions or DEFAULT_ACTIONS)
     if root is None:
-        data = synthetic_h36m(subjects, args.actions, seed=args.data_seed)
-        return data, {"source": "synthetic", "data_seed": args.data_seed, "train_subjects": subjects, "missing": []}
-    present, missing = available_h36m(root, subjects, args.actions)
-    if missing and not args.skip_missing:
+        data = synthetic_h36m(subjects, actions, seed=args.data_seed)
+        return data, {"source": "synthetic", "data_seed": args.data_seed, "train_subjects": subjects, "missing": [],
+                      "actions": actions}
+    present, missing = available_h36m(root, subjects, actions)
+    if missing and not (args.skip_missing or every):
         names = ", ".join(str(h36m_path(root, *k)) for k in missing)
         raise MocapCLIError(
             f"{len(missing)} training file(s) missing under {root}: {names}; pass --skip-missing to use the "
             f"{len(present)} present, or name --train-subjects / --actions that the copy holds"
         )
     if not present:
-        raise MocapCLIError(f"no training file of subjects {subjects} and actions {args.actions} under {root}")
+        raise MocapCLIError(f"no training file of subjects {subjects} and actions {actions} under {root}")
     if missing and not quiet:
         print(f"note: {len(missing)} training file(s) missing, training without them: "
               + ", ".join(f"{s}/{a}_{n}" for s, a, n in missing), file=sys.stderr)
@@ -172,11 +234,13 @@ def load_training_frames(args: argparse.Namespace, quiet: bool = False) -> tuple
 
     data = {k: read_h36m_file(h36m_path(root, *k)) for k in tqdm(present, desc="h36m", unit="file", disable=quiet)}
     covered = {a for _, a, _ in present}
-    lacking = [a for a in args.actions if a not in covered]
-    if lacking:
+    lacking = [a for a in actions if a not in covered]
+    if lacking and not every:
         raise MocapCLIError(f"no training file at all for action(s) {lacking} under {root}")
+    if lacking and not quiet:
+        print(f"note: no training file at all for action(s) {lacking}; training on the others", file=sys.stderr)
     return data, {"source": "h36m", "data_root": str(root), "train_subjects": subjects,
-                  "missing": [list(k) for k in missing]}
+                  "missing": [list(k) for k in missing], "actions": [a for a in actions if a in covered]}
 
 
 def motion_sequences(data: Mapping[Any, np.ndarray], stats, graph, odd_phase: bool) -> list[dict[str, np.ndarray]]:
@@ -191,42 +255,109 @@ def motion_sequences(data: Mapping[Any, np.ndarray], stats, graph, odd_phase: bo
     return out
 
 
-def make_validator(env, horizon: int):
-    """``validate(model) -> float``: the mean Euler error of ``model`` playing every window of a protocol vector
-    env (:func:`protocol_env`) over its first ``horizon`` forecast frames."""
-    from ..predictor import ModelPredictor
+#: validation seed frames (those of the standard test windows) and windows per held-out part
+VAL_SEED_FRAMES, VAL_WINDOWS = 50, 2
+
+
+def hold_out_tails(
+    data: Mapping[tuple[str, str, int], np.ndarray], fraction: float, window: int, train_window: int
+) -> tuple[dict[tuple[str, str, int], np.ndarray], dict[tuple[str, str, int], np.ndarray]]:
+    """Split every training file (50 Hz frames) into a training head and a held-out validation tail.
+
+    The tail is the last ``fraction`` of the frames, at least ``2 * window`` (one validation window of ``window``
+    frames at 25 Hz); the head must keep a training window (``train_window`` + 1 frames at 25 Hz). A file too short
+    for both is an error naming it. ``fraction`` 0: no tail (``({...all}, {})``)."""
+    if fraction == 0:
+        return dict(data), {}
+    heads, tails = {}, {}
+    for key, frames in data.items():
+        T = frames.shape[0]
+        n = max(int(np.ceil(fraction * T)), 2 * window)
+        if T - n < 2 * (train_window + 1):
+            raise MocapCLIError(
+                f"{'/'.join(map(str, key))}: {T} frames (50 Hz) cannot hold a validation tail of {n} frames and a "
+                f"training window of {train_window + 1} frames at 25 Hz; lower --val-fraction / --val-horizon or "
+                f"pass --val-fraction 0 (no validation)")
+        heads[key], tails[key] = frames[: T - n], frames[T - n :]
+    return heads, tails
+
+
+def tail_validator(tails: Mapping[Any, np.ndarray], stats, graph, horizon: int, seed_frames: int = VAL_SEED_FRAMES,
+                   windows: int = VAL_WINDOWS):
+    """``validate(model) -> float``: the mean Euler-angle error (the protocol's metric, per forecast frame, over
+    the columns that move in the window) of ``model`` forecasting ``horizon`` frames closed loop after
+    ``seed_frames`` teacher-forced ones, on up to ``windows`` consecutive windows of every held-out tail (25 Hz,
+    even frames). Never reads the test subject: ``tails`` come from :func:`hold_out_tails` of the training files."""
+    import torch
+
+    from srnn_envs.mocap.data import downsample, join_nodes, split_nodes
+    from srnn_envs.mocap.metrics import euler_columns, evaluation_ground_truth, expmap_to_euler
+    from srnn_envs.stgraph import STSequence, batch_sequences
+
+    from ..motion import EdgeFeatureBuilder, forecast
+    from ..srnn import to_batch
+
+    L = seed_frames + horizon
+    seeds, truths = [], []
+    for frames in tails.values():
+        x = downsample(frames)
+        for k in range(min(windows, x.shape[0] // L)):
+            w = x[k * L : (k + 1) * L]
+            seeds.append(stats.normalize(w[:seed_frames]))
+            truths.append(evaluation_ground_truth(w[seed_frames:], stats))
+    if not seeds:
+        raise MocapCLIError(f"no held-out tail holds a validation window of {L} frames at 25 Hz")
+    nm, em = graph.empty_masks()
+    seqs = [STSequence({t: v.astype(np.float32) for t, v in split_nodes(s, stats, graph).items()}, {}, nm, em, {})
+            for s in seeds]
+    batch = batch_sequences(seqs, pad=False)
+    gt_euler = expmap_to_euler(np.stack(truths))  # (W, H, 99)
+    gt_euler[..., 0:6] = 0.0
+    columns = np.zeros(gt_euler.shape[::2], dtype=bool)  # (W, 99): the columns scored per window
+    for i, g in enumerate(gt_euler):
+        columns[i, euler_columns(g)] = True
+    builder = EdgeFeatureBuilder(graph)
 
     def validate(model) -> float:
-        was = model.training
-        errors = play_protocol(env, ModelPredictor(model, env.task.graph, env.single_action_space))["errors"]
-        model.train(was)
-        return float(errors[:, :horizon].mean())
+        device = next(model.parameters()).device
+        b = to_batch({"nodes": batch["nodes"], "node_mask": batch["node_mask"]}, device)
+        with torch.no_grad():
+            _, preds, _ = forecast(model, b["nodes"], b["node_mask"], horizon, builder)
+        raw = stats.unnormalize(join_nodes({t: v.float().cpu().numpy().transpose(1, 0, 2, 3) for t, v in preds.items()},
+                                           stats, graph))  # (W, H, 99)
+        pe = expmap_to_euler(raw)
+        pe[..., 0:6] = 0.0
+        err = np.sqrt((((pe - gt_euler) ** 2) * columns[:, None, :]).sum(-1))  # (W, H)
+        return float(err.mean())
 
+    validate.windows = len(seeds)  # type: ignore[attr-defined]
     return validate
 
 
 # -------------------------------------------------------------------------------------------------------- train
 def _add_train_arguments(p: argparse.ArgumentParser) -> None:
     p.description = "Train a motion forecaster on Human3.6M exp-map data (or the synthetic source)."
-    p.add_argument("--config", choices=sorted(CONFIGS), default="paper",
-                   help="named defaults: paper (the S-RNN supplementary, default) or tiny (seconds)")
+    p.add_argument("--preset", choices=sorted(PRESETS), default="paper",
+                   help="named recipe: paper (the S-RNN supplementary, default), quick (the best recipe found that "
+                        "trains in 15 CPU minutes: README) or tiny (seconds); every option below overrides it")
     p.add_argument("--model", choices=MODELS, default="srnn", help="predictor to train (default srnn)")
     p.add_argument("--size", choices=("paper", "small", "tiny"), default=None, help="model size (default: the config's)")
     p.add_argument("--residual", action=argparse.BooleanOptionalAction, default=None,
-                   help="velocity (residual) output; default on for rgru, off otherwise")
+                   help="velocity (residual) output; default on for rgru and --preset quick, off otherwise")
     p.add_argument("--own-predictions", action=argparse.BooleanOptionalAction, default=None,
-                   help="train closed loop on the model's own predictions; default on for rgru, off otherwise")
+                   help="train closed loop on the model's own predictions; default on for rgru and --preset quick")
     p.add_argument("--dropout", type=float, default=0.0, help="dropout before the output layer")
     p.add_argument("--zero-init", action=argparse.BooleanOptionalAction, default=None,
                    help="residual models: initialise the output layer to zero, so training starts from the "
                         "zero-velocity baseline (default on with --residual)")
-    p.add_argument("--out", required=True, help="output folder: metrics.jsonl, checkpoint.pt")
+    p.add_argument("--out", required=True, help="output folder: metrics.jsonl, checkpoint.pt (last state), best.pt")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.pt when it exists")
     _add_data_arguments(p)
     p.add_argument("--odd-phase", action=argparse.BooleanOptionalAction, default=True,
                    help="add the odd-frame 25 Hz sequences to the training data (the S-RNN code does; default on)")
-    g = p.add_argument_group("optimisation (defaults: the --config's values)")
+    add_device_arguments(p)
+    g = p.add_argument_group("optimisation (defaults: the --preset's values)")
     g.add_argument("--iterations", type=_number(int), default=None, help="total optimiser steps")
     g.add_argument("--batch-size", type=_number(int), default=None, help="windows per batch")
     g.add_argument("--seq-length", type=_number(int), default=None, help="teacher-forced window length in frames")
@@ -246,9 +377,19 @@ def _add_train_arguments(p: argparse.ArgumentParser) -> None:
                    help="input noise curriculum: 'paper', 'none' or ITER:STD,ITER:STD,...")
     g.add_argument("--validate-every", type=_number(int, zero_ok=True), default=None, help="iterations between validations (0: never)")
     g.add_argument("--val-horizon", type=_number(int), default=None, help="forecast frames scored in validation")
+    g.add_argument("--val-fraction", type=_fraction, default=0.1,
+                   help="the last part of every training file held out for validation (default 0.1; at least one "
+                        "window; 0: none, and no validation)")
     g.add_argument("--checkpoint-every", type=_number(int, zero_ok=True), default=None, help="iterations between checkpoints")
     g.add_argument("--max-seconds", type=_number(float, zero_ok=True), default=0.0, help="stop after this wall time (0: no limit)")
     g.add_argument("--seed", type=int, default=0, help="seed of the initialisation and the window sampler")
+
+
+def _fraction(value: str) -> float:
+    x = _number(float, zero_ok=True)(value)
+    if x >= 0.5:
+        raise argparse.ArgumentTypeError(f"expected a fraction in [0, 0.5), got {value!r}")
+    return x
 
 
 def _noise_schedule(spec: str) -> tuple[tuple[int, float], ...]:
@@ -269,13 +410,15 @@ def _noise_schedule(spec: str) -> tuple[tuple[int, float], ...]:
 
 
 def _settings(args: argparse.Namespace) -> dict[str, Any]:
-    s = dict(CONFIGS[args.config])
+    s = dict(PRESETS[args.preset])
     for key in list(s):
         v = getattr(args, key, None)
         if v is not None:
             s[key] = v
-    s["residual"] = (args.model == "rgru") if args.residual is None else bool(args.residual)
-    s["own_predictions"] = (args.model == "rgru") if args.own_predictions is None else bool(args.own_predictions)
+    # the residual GRU is residual and closed loop by its paper, whatever the preset
+    s["residual"] = bool(s["residual"] or args.model == "rgru") if args.residual is None else bool(args.residual)
+    s["own_predictions"] = (bool(s["own_predictions"] or args.model == "rgru") if args.own_predictions is None
+                            else bool(args.own_predictions))
     s["zero_init"] = s["residual"] if args.zero_init is None else bool(args.zero_init)
     if s["zero_init"] and not s["residual"]:
         raise MocapCLIError("--zero-init needs --residual (a zero output layer predicts the input frame only then)")
@@ -309,9 +452,11 @@ def fit(args: argparse.Namespace) -> dict[str, Any]:
 
     from ..baselines import build_model, model_spec
     from ..motion import MotionWindows, closed_loop_loss
-    from ..train import TrainConfig, Trainer, load_checkpoint
+    from ..train import TrainConfig, Trainer, load_checkpoint, resolve_device
 
     s = _settings(args)
+    device = resolve_device(args.device)
+    args.actions = list(s["actions"])
     rank0 = int(os.environ.get("RANK", "0")) == 0
     out = Path(args.out)
     ck_path = out / "checkpoint.pt"
@@ -339,34 +484,37 @@ def fit(args: argparse.Namespace) -> dict[str, Any]:
             f"{ck_path} holds a {extra.get('model')} {_spec_summary(extra['spec'])}, but the options ask for "
             f"{args.model} {_spec_summary(spec)}; resume with the options of the first run"
         )
-    seqs = motion_sequences(data, stats, graph, args.odd_phase)
     if s["own_predictions"]:
         length = s["seed_frames"] + s["train_horizon"] - 1
         loss_fn = closed_loop_loss(graph, s["seed_frames"])
         bptt = 0  # the closed-loop window is one chunk
     else:
         length, loss_fn, bptt = s["seq_length"], None, s["bptt"]
-    sampler = MotionWindows(graph, seqs, length, s["batch_size"], source=source["source"])
     validate = None
-    if s["validate_every"]:
-        val = protocol_env(args, stats, seed_frames=50, horizon=s["val_horizon"])
-        validate = make_validator(val, s["val_horizon"])
+    if s["validate_every"] and args.val_fraction > 0:
+        # model selection on the last part of every training file: the test subject is never read
+        data, tails = hold_out_tails(data, args.val_fraction, VAL_SEED_FRAMES + s["val_horizon"], length)
+        validate = tail_validator(tails, stats, graph, s["val_horizon"])
         if rank0:
             zv = validate(build_model("zero-velocity", graph))
-            print(f"mocap train: validation = mean Euler error over the first {s['val_horizon']} forecast frames of "
-                  f"{args.subject}'s {val.num_envs} test windows; zero-velocity gives {zv:.4f}", file=sys.stderr)
+            print(f"mocap train: validation = mean Euler error over {s['val_horizon']} forecast frames of "
+                  f"{validate.windows} windows from the last {args.val_fraction:.0%} of the {len(tails)} training "
+                  f"files (held out from training); zero-velocity gives {zv:.4f}", file=sys.stderr)
+    seqs = motion_sequences(data, stats, graph, args.odd_phase)
+    sampler = MotionWindows(graph, seqs, length, s["batch_size"], source=source["source"])
     cfg = TrainConfig(
         iterations=s["iterations"], batch_size=s["batch_size"], optimizer=s["optimizer"], lr=s["lr"],
         momentum=s["momentum"], clip_norm=s["clip_norm"], clip_value=s["clip_value"], lr_decay=s["lr_decay"],
         decay_at=tuple(s["decay_at"]), plateau_patience=s["plateau_patience"], noise_schedule=s["noise_schedule"],
         bptt=bptt, validate_every=s["validate_every"], checkpoint_every=s["checkpoint_every"], out_dir=str(out),
         seed=args.seed, progress=not args.no_progress and rank0, resume=bool(args.resume), max_seconds=args.max_seconds,
+        device=str(device), amp=bool(args.amp),
     )
     settings = {k: (list(v) if isinstance(v, tuple) else v) for k, v in s.items()}
     settings["noise_schedule"] = [list(p) for p in s["noise_schedule"]]
     extra = {
-        "task": "mocap", "model": args.model, "spec": spec, "stats": stats.to_dict(), "actions": list(args.actions),
-        "subject": args.subject, "odd_phase": bool(args.odd_phase), "settings": settings, **source,
+        "task": "mocap", "model": args.model, "spec": spec, "stats": stats.to_dict(), "subject": args.subject,
+        "odd_phase": bool(args.odd_phase), "settings": settings, "val_fraction": args.val_fraction, **source,
     }
     if rank0:
         n_params = sum(p.numel() for p in model.parameters())
@@ -380,6 +528,7 @@ def fit(args: argparse.Namespace) -> dict[str, Any]:
     t0, c0 = time.perf_counter(), time.process_time()
     history = trainer.fit()
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    trainer.restore_best()  # the returned model is the best validation one (OUT/best.pt); checkpoint.pt the last
     return {"model": model, "stats": stats, "graph": graph, "trainer": trainer, "history": history, "extra": extra,
             "start_it": start_it, "wall": wall, "cpu": cpu, "ck_path": ck_path, "out": out, "rank0": rank0}
 
@@ -398,7 +547,9 @@ def run_train(args: argparse.Namespace) -> int:
             "model": args.model, "iterations": trainer.iteration, "resumed_from": start_it,
             "wall_s": round(wall, 2), "cpu_s": round(cpu, 2), "train_loss": last.get("train_loss"),
             "val_loss": vals[-1] if vals else None, "best_val_loss": min(vals) if vals else None,
-            "checkpoint": str(ck_path), "metrics": str(out / "metrics.jsonl"),
+            "best_iteration": trainer.best_iteration if vals else None,
+            "checkpoint": str(ck_path), "best": str(out / "best.pt") if (out / "best.pt").exists() else None,
+            "metrics": str(out / "metrics.jsonl"), "device": str(trainer.device),
         }
         print(f"mocap train: {trainer.iteration} iterations ({trainer.iteration - start_it} this run, {wall:.1f} s), "
               f"checkpoint {ck_path}")
@@ -423,13 +574,13 @@ def load_predictor(name: str, checkpoint: str | None, args: argparse.Namespace, 
     from srnn_envs.mocap.data import NormStats, mocap_graph
 
     from ..baselines import build_model, model_from_spec
-    from ..train import load_checkpoint
+    from ..train import load_checkpoint, resolve_device, run_weights
 
+    device = resolve_device(getattr(args, "device", "cpu"))
     if checkpoint is None:
         stats = _training_stats(args, cache)
-        return build_model(name, mocap_graph(stats)).eval(), stats, {}
-    if Path(checkpoint).is_dir():
-        checkpoint = str(Path(checkpoint) / "checkpoint.pt")
+        return build_model(name, mocap_graph(stats)).to(device).eval(), stats, {}
+    checkpoint = str(run_weights(checkpoint))
     ck = load_checkpoint(checkpoint)
     extra = ck.get("extra") or {}
     if extra.get("task") != "mocap" or "spec" not in extra or "stats" not in extra:
@@ -439,6 +590,7 @@ def load_predictor(name: str, checkpoint: str | None, args: argparse.Namespace, 
     stats = NormStats.load(extra["stats"])
     model = model_from_spec(extra["spec"])
     model.load_state_dict(ck["model"])
+    model.to(device)
     if extra.get("source") == "synthetic" and _root(args) is not None:
         print(f"note: {checkpoint} was trained on the synthetic source; evaluating on real data", file=sys.stderr)
     return model.eval(), stats, extra
@@ -485,8 +637,9 @@ def _load_entry(name: str):
 
 def _fit_entry(name: str):
     def build(ctx):
-        """Train by the ``train`` recipe (``--config`` with ``--size``, ``--iterations``, ``--seed``) on the
-        training subjects, in a temporary run folder, without validation."""
+        """Train by the ``train`` recipe (``--preset``, its actions, with ``--size``, ``--iterations``, ``--seed``,
+        ``--device``) on the training subjects, in a temporary run folder; the best validation weights (held-out
+        tails of the training files) are the ones played."""
         import tempfile
 
         if name == "zero-velocity":
@@ -496,11 +649,11 @@ def _fit_entry(name: str):
         p = argparse.ArgumentParser()
         _add_train_arguments(p)
         with tempfile.TemporaryDirectory() as tmp:
-            targs = p.parse_args(["--model", name, "--out", tmp, "--config", ev.config, "--validate-every", "0"])
-            for key in ("data_root", "synthetic", "data_seed", "subject", "train_subjects", "actions", "skip_missing"):
+            targs = p.parse_args(["--model", name, "--out", tmp, "--preset", ev.preset, "--device", ev.device])
+            for key in ("data_root", "synthetic", "data_seed", "subject", "train_subjects", "skip_missing", "amp"):
                 setattr(targs, key, getattr(ev, key))
             targs.size, targs.iterations, targs.seed, targs.no_progress = ctx.size, ctx.iterations, ctx.seed, not ctx.progress
-            ctx.log(f"mocap evaluate: training {name} ({ev.config} recipe, size {ctx.size}, {ctx.iterations} iterations)")
+            ctx.log(f"mocap evaluate: training {name} ({ev.preset} recipe, size {ctx.size}, {ctx.iterations} iterations)")
             r = fit(targs)
         ctx.train_log.extend(r["history"])
         return _playing(name, r["model"].eval(), r["stats"], ctx)
@@ -549,7 +702,7 @@ def _add_eval_common(p: argparse.ArgumentParser, data_root: bool = True) -> None
     p.add_argument("--seed-frames", type=_number(int), default=50, help="seed frames per window (default 50)")
     p.add_argument("--horizon", type=_number(int), default=100, help="forecast frames per window (default 100)")
     g = p.add_argument_group("a trainable predictor given without a checkpoint is trained first, by the train recipe")
-    g.add_argument("--config", choices=sorted(CONFIGS), default="paper", help="the train --config (default paper)")
+    g.add_argument("--preset", choices=sorted(PRESETS), default="paper", help="the train --preset (default paper)")
     add_training_arguments(g, "mocap", "small", 200)
 
 
@@ -562,6 +715,14 @@ def _errors_json(mean: Mapping[str, np.ndarray]) -> dict[str, dict[str, float]]:
     from srnn_envs.mocap.metrics import at_horizons
 
     return {a: {str(ms): round(v, 6) for ms, v in at_horizons(e).items()} for a, e in mean.items()}
+
+
+def _average(mean: Mapping[str, np.ndarray]) -> dict[int, float]:
+    """``{ms: error}`` averaged over the actions of one predictor (the "average" row)."""
+    from srnn_envs.mocap.metrics import at_horizons
+
+    per = [at_horizons(e) for e in mean.values()]
+    return {ms: float(np.mean([p[ms] for p in per])) for ms in per[0]}
 
 
 def _titles(results: Sequence[Mapping[str, Any]]) -> list[str]:
@@ -577,17 +738,25 @@ def run_evaluate(args: argparse.Namespace, resolved: Resolved) -> Evaluation:
 
     torch.set_num_threads(int(os.environ.get("SRNN_THREADS", "1")))
     t0 = time.perf_counter()
+    args.actions = test_actions(args, log=stderr_log(args))
     results = evaluate_predictors(args, resolved, log=stderr_log(args))
     source = "synthetic" if _root(args) is None else str(_root(args))
     lines = [f"mocap evaluate: subject {args.subject}, {source}, {len(results[0]['play']['actions'])} windows "
              f"({args.seed_frames} seed frames, {args.horizon} forecast), {time.perf_counter() - t0:.1f} s"]
     titles = _titles(results)
+    average = [_average(r["mean"]) for r in results]  # the mean over actions, per horizon
+    several = len(args.actions) > 1
     if len(results) == 1:
-        lines.append(format_table({a: at_horizons(e) for a, e in results[0]["mean"].items()}, title=titles[0]))
+        table = {a: at_horizons(e) for a, e in results[0]["mean"].items()}
+        lines.append(format_table({**table, **({"average": average[0]} if several else {})}, title=titles[0]))
     else:
         for a in args.actions:
             lines += ["", format_table({t: at_horizons(r["mean"][a]) for t, r in zip(titles, results)}, title=a)]
-    rows = [{"predictor": r["label"], "metrics": {"errors": _errors_json(r["mean"])}} for r in results]
+        if several:
+            lines += ["", format_table(dict(zip(titles, average)), title=f"average ({len(args.actions)} actions)")]
+    rows = [{"predictor": r["label"], "metrics": {"errors": _errors_json(r["mean"]),
+                                                   "average": {str(ms): round(v, 6) for ms, v in avg.items()}}}
+            for r, avg in zip(results, average)]
     return Evaluation("mocap", rows, "\n".join(lines), {"subject": args.subject, "source": source})
 
 
@@ -601,6 +770,7 @@ def _add_render_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--gif-action", default=None, help="action of the GIF window (default: the first of --actions)")
     p.add_argument("--window", type=int, default=0, help="index (0-7) of the GIF's test window within the action")
     p.add_argument("--no-progress", action="store_true", help="no progress lines")
+    add_device_arguments(p)
 
 
 def run_render(args: argparse.Namespace) -> int:
@@ -611,6 +781,7 @@ def run_render(args: argparse.Namespace) -> int:
 
     torch.set_num_threads(int(os.environ.get("SRNN_THREADS", "1")))
     resolved = resolve("mocap", args.predictor or [PredictorRequest("zero-velocity")])
+    args.actions = test_actions(args, log=stderr_log(args))
     action = args.gif_action or args.actions[0]
     if action not in args.actions:
         raise MocapCLIError(f"--gif-action {action!r} is not among --actions {args.actions}")
