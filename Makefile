@@ -17,16 +17,16 @@ $(STAMP): pyproject.toml
 
 venv: $(STAMP)
 
-# The main job, with no data: a small S-RNN (residual output, trained on its own predictions) on the synthetic
-# Human3.6M source (a few CPU minutes), then the forecasting table against the zero-velocity baseline.
+# The main job, with no data: a short version of `--preset quick` (a small multi-action S-RNN, residual output,
+# trained on its own predictions, the best validation weights kept) on the synthetic Human3.6M source (a few CPU
+# minutes), then the forecasting table against the zero-velocity baseline (the run folder means its best.pt).
 # Re-running continues from runs/make-run (--resume), so a finished run only re-evaluates.
 MOCAP_RUN := runs/make-run
 run: $(STAMP)
-	$(VENV)/bin/srnn train --task mocap --synthetic --model srnn --size small --residual --own-predictions \
-	  --optimizer adam --lr 2e-3 --batch-size 32 --seed-frames 25 --train-horizon 25 --iterations 200 \
-	  --validate-every 50 --checkpoint-every 50 --out $(MOCAP_RUN)/srnn --resume
+	$(VENV)/bin/srnn train --task mocap --synthetic --preset quick --iterations 200 --validate-every 50 \
+	  --checkpoint-every 50 --out $(MOCAP_RUN)/srnn --resume
 	$(VENV)/bin/srnn evaluate --task mocap --synthetic --predictor zero-velocity \
-	  --predictor srnn=$(MOCAP_RUN)/srnn/checkpoint.pt
+	  --predictor srnn=$(MOCAP_RUN)/srnn
 
 test: $(STAMP)
 	# one BLAS thread: the suite shares a small machine and multi-threaded OpenBLAS stalls against torch there

@@ -52,12 +52,12 @@ from srnn_envs.stgraph import STGraph, STGraphError, obs_key, stack_sequences
 
 from .. import registry
 from ..baselines import FrameRNN, FrameRNNConfig, model_from_spec, model_spec
-from ..evaluation import EvaluateCommand, Evaluation, Resolved
+from ..evaluation import EvaluateCommand, Evaluation, Resolved, add_device_arguments
 from ..predictor import ModelPredictor, Predictor
 from ..registry import FitContext, PredictorEntry
 from ..sizes import SIZES, frame_layers, srnn_config
 from ..srnn import StructuralRNN
-from ..train import TrainConfig, Trainer, load_checkpoint, run_weights
+from ..train import TrainConfig, Trainer, load_checkpoint, resolve_device, run_weights
 
 __all__ = ["TRAINABLE", "Normalizer", "GraphModelPredictor", "LastValuePredictor", "build_model", "train_predictor",
            "load_predictor", "evaluate", "register"]
@@ -264,6 +264,7 @@ def train_predictor(
     name: str, data: GraphData, out_dir: str | os.PathLike | None, size: str = "small", iterations: int = 300,
     seed_frames: int = DEFAULT_SEED_FRAMES, horizon: int = DEFAULT_HORIZON, batch_size: int = 32, lr: float = 3e-3,
     seed: int = 0, residual: bool = True, progress: bool = False, log: Callable[[str], None] = lambda s: None,
+    device: str = "cpu",
 ) -> tuple[GraphModelPredictor, list[dict[str, Any]]]:
     """Train ``name`` on ``data``'s train split (validation: the val split's windows played closed loop, when it
     has any) and return it as a predictor with the Trainer's history. With ``out_dir``: ``checkpoint.pt`` and
@@ -289,7 +290,7 @@ def train_predictor(
             validate_every = max(1, iterations // 5)
     cfg = TrainConfig(iterations=iterations, batch_size=batch_size, optimizer="adam", lr=lr, bptt=0,
                       validate_every=validate_every, out_dir=None if out_dir is None else str(out_dir), seed=seed,
-                      progress=progress)
+                      progress=progress, device=device)
     extra = {"task": TASK, "model": name, "spec": spec, "graph": graph.to_dict(), "norm": norm.to_dict(),
              "majority_labels": labels, "size": size, "seed_frames": seed_frames, "horizon": horizon,
              "data": str(data.root), "train": list(data.splits["train"])}
@@ -303,7 +304,7 @@ def train_predictor(
     return GraphModelPredictor(model, graph, train_task.action_space, norm, labels, name), history
 
 
-def load_predictor(name: str, checkpoint: str | os.PathLike, data: GraphData) -> GraphModelPredictor:
+def load_predictor(name: str, checkpoint: str | os.PathLike, data: GraphData, device: str = "cpu") -> GraphModelPredictor:
     """The trained ``name`` from a checkpoint of ``srnn train --task graph`` (a file, or a run folder holding
     best.pt, else checkpoint.pt); its st-graph must be ``data``'s."""
     path = run_weights(checkpoint)
@@ -319,7 +320,7 @@ def load_predictor(name: str, checkpoint: str | os.PathLike, data: GraphData) ->
                             f"(trained on {trained_on!r}, the folder has {data.graph!r})")
     model = model_from_spec(extra["spec"])
     model.load_state_dict(ck["model"])
-    model.eval()
+    model.to(resolve_device(device)).eval()
     space = GraphSequenceTask(data, "all", 1, 1).action_space
     return GraphModelPredictor(model, data.graph, space, Normalizer.from_dict(extra["norm"]),
                                {k: int(v) for k, v in extra["majority_labels"].items()}, name)
@@ -337,7 +338,7 @@ def _trainer_of(name: str) -> Callable[[FitContext], Predictor]:
         predictor, history = train_predictor(
             name, _context_data(ctx), out, size=ctx.size, iterations=ctx.iterations, seed_frames=o["seed_frames"],
             horizon=o["horizon"], batch_size=o.get("batch_size", 32), lr=o.get("lr", 3e-3), seed=ctx.seed,
-            progress=ctx.progress, log=ctx.log,
+            progress=ctx.progress, log=ctx.log, device=ctx.device,
         )
         ctx.train_log.extend(history)
         return predictor
@@ -348,7 +349,7 @@ def _trainer_of(name: str) -> Callable[[FitContext], Predictor]:
 
 def _loader_of(name: str) -> Callable[[FitContext, str], Predictor]:
     def load(ctx: FitContext, checkpoint: str) -> Predictor:
-        return load_predictor(name, checkpoint, _context_data(ctx))
+        return load_predictor(name, checkpoint, _context_data(ctx), ctx.device)
 
     load.__name__ = f"load_{name.replace('-', '_')}"
     return load
@@ -459,8 +460,9 @@ def _add_train(p: argparse.ArgumentParser) -> None:
     _add_data(p)
     p.add_argument("--model", choices=TRAINABLE, default="srnn", help="predictor to train (default srnn)")
     _add_training(p)
-    p.add_argument("--out", required=True, help="output folder: checkpoint.pt, metrics.jsonl")
+    p.add_argument("--out", required=True, help="output folder: checkpoint.pt, best.pt, metrics.jsonl")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    add_device_arguments(p)
 
 
 def _run_train(args: argparse.Namespace) -> int:
@@ -470,7 +472,7 @@ def _run_train(args: argparse.Namespace) -> int:
     _, history = train_predictor(
         args.model, data, args.out, size=args.size, iterations=args.iterations, seed_frames=args.seed_frames,
         horizon=args.horizon, batch_size=args.batch_size, lr=args.lr, seed=args.seed, progress=not args.no_progress,
-        log=lambda s: print(s, file=sys.stderr),
+        log=lambda s: print(s, file=sys.stderr), device=args.device,
     )
     wall = time.perf_counter() - t0
     vals = [r["val_loss"] for r in history if "val_loss" in r]
@@ -524,6 +526,7 @@ def _run_evaluate(args: argparse.Namespace, resolved: Resolved) -> Evaluation:
     data = load_folder(args.data_root, args.split_seed)
     return evaluate(data, resolved, args.seed_frames, args.horizon, size=args.size, iterations=args.iterations,
                     seed=args.seed, progress=not args.no_progress, out_dir=args.out, batch_size=args.batch_size,
+                    device=args.device,
                     lr=args.lr, log=(lambda s: None) if args.no_progress else (lambda s: print(s, file=sys.stderr)))
 
 

@@ -232,7 +232,8 @@ def load_training_frames(args: argparse.Namespace, quiet: bool = False) -> tuple
               + ", ".join(f"{s}/{a}_{n}" for s, a, n in missing), file=sys.stderr)
     from tqdm.auto import tqdm
 
-    data = {k: read_h36m_file(h36m_path(root, *k)) for k in tqdm(present, desc="h36m", unit="file", disable=quiet)}
+    data = {k: read_h36m_file(h36m_path(root, *k)) for k in tqdm(present, desc="h36m", unit="file",
+                                                               disable=quiet or getattr(args, "no_progress", False))}
     covered = {a for _, a, _ in present}
     lacking = [a for a in actions if a not in covered]
     if lacking and not every:
