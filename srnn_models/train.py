@@ -5,14 +5,17 @@ The recipe follows the S-RNN paper's supplementary material: SGD with momentum, 
 plateau or at given iterations, the gradient clipped element-wise and in L2 norm, truncated back-propagation
 through time, and a Gaussian noise curriculum on the inputs. Everything is in :class:`TrainConfig`.
 
-Data comes from ``sample_batch(rng, noise_std)``: it returns a batch in the house data shape (numpy or torch,
-time-major; see :func:`srnn_envs.stgraph.stack_sequences`) with ``targets`` and, optionally, ``time_mask`` (T, B)
-marking the valid steps of padded sequences. Classification targets below 0 are ignored.
+Data comes from ``sample_batch(rng, noise_std)``: it returns a batch in the house batch layout, numpy or torch,
+time-major, as :func:`srnn_envs.stgraph.batch_sequences` builds it (the layout is documented there): ``nodes`` /
+``edges`` (T, B, N, F), ``node_mask`` / ``edge_mask`` (B, N), ``targets`` and, optionally, ``time_mask`` (T, B)
+marking the valid steps of padded sequences. Classification targets below 0 are ignored. The other (T, B) entries
+named in :data:`TIME_MAJOR_PARTS` (Brain4Cars' ``step_weight``) are cut with each truncated-BPTT window like the
+features; any other top-level entry reaches the loss function as it is.
 
 Best weights: with validation, the trainer keeps the weights of the best validation score (lower is better): in
 memory (:meth:`Trainer.restore_best` loads them back into the model) and, with an ``out_dir``, in ``OUT/best.pt``
 beside ``OUT/checkpoint.pt`` (the resumable last state), both written atomically. ``best.pt`` holds ``model`` (the
-weights), ``iteration``, ``val_loss`` and ``extra``, so a loader reads it like a checkpoint; :func:`run_weights`
+weights), ``iteration``, ``val_loss`` and ``extra``, so a loader reads it like a checkpoint; :func:`checkpoint_file`
 is the one rule for "a run folder or a file" (a folder means its ``best.pt``, else its ``checkpoint.pt``).
 
 Device: ``TrainConfig.device`` is ``auto`` (CUDA when available), ``cpu`` or ``cuda[:i]`` (:func:`resolve_device`;
@@ -44,7 +47,7 @@ from srnn_envs.stgraph import STGraph
 from .srnn import to_batch
 
 __all__ = [
-    "TrainConfig", "Trainer", "masked_loss", "PAPER_NOISE_SCHEDULE", "atomic_save", "load_checkpoint", "run_weights",
+    "TrainConfig", "Trainer", "masked_loss", "PAPER_NOISE_SCHEDULE", "atomic_save", "checkpoint_file", "load_checkpoint",
     "resolve_device", "BEST", "CHECKPOINT",
 ]
 
@@ -181,12 +184,16 @@ def masked_loss(graph: STGraph) -> LossFn:
     return loss_fn
 
 
+#: batch parts that are plain (T, B) arrays rather than per-type dicts: cut with the BPTT window like the features
+TIME_MAJOR_PARTS = ("time_mask", "step_weight")
+
+
 def _time_slice(batch: Mapping[str, Any], a: int, b: int) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for part, d in batch.items():
         if part in ("node_mask", "edge_mask"):
             out[part] = d
-        elif part == "time_mask":
+        elif part in TIME_MAJOR_PARTS:
             out[part] = d[a:b]
         elif isinstance(d, Mapping):
             out[part] = {k: v[a:b] for k, v in d.items()}
@@ -229,15 +236,6 @@ def resolve_device(name: str | torch.device = "auto") -> torch.device:
     return dev
 
 
-def run_weights(path: str | os.PathLike) -> Path:
-    """The weights file a user means: a run folder gives its ``best.pt`` (the best validation weights) when it
-    has one, else its ``checkpoint.pt`` (a run without validation); a file is used as given."""
-    path = Path(path)
-    if path.is_dir():
-        return path / BEST if (path / BEST).is_file() else path / CHECKPOINT
-    return path
-
-
 def atomic_save(obj: Any, path: str | os.PathLike) -> None:
     """torch.save to a temporary file in the same folder, then rename: a crash never leaves a half checkpoint."""
     path = Path(path)
@@ -247,8 +245,19 @@ def atomic_save(obj: Any, path: str | os.PathLike) -> None:
     os.replace(tmp, path)
 
 
-def load_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
+def checkpoint_file(path: str | os.PathLike) -> Path:
+    """The weights a user names: ``path`` itself when it is a file; for a run folder (the ``--out`` of ``srnn
+    train``) its ``best.pt`` (the best validation weights) when it has one, else its ``checkpoint.pt`` (a run
+    without validation)."""
     path = Path(path)
+    if path.is_dir():
+        return path / BEST if (path / BEST).is_file() else path / CHECKPOINT
+    return path
+
+
+def load_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
+    """The checkpoint dictionary of a file or a run folder (:func:`checkpoint_file`), on the CPU."""
+    path = checkpoint_file(path)
     if not path.exists():
         raise FileNotFoundError(f"{path}: no such checkpoint")
     try:

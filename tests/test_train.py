@@ -16,7 +16,7 @@ from srnn_envs.stgraph import stack_sequences
 from srnn_envs.synthetic import generate_coupled_sequences, synthetic_graph
 from srnn_models.srnn import SRNNConfig, StructuralRNN, to_batch
 from srnn_models.train import (
-    PAPER_NOISE_SCHEDULE, TrainConfig, Trainer, load_checkpoint, masked_loss, resolve_device, run_weights,
+    PAPER_NOISE_SCHEDULE, TrainConfig, Trainer, load_checkpoint, masked_loss, resolve_device, checkpoint_file,
 )
 
 GRAPH = synthetic_graph(2)
@@ -177,10 +177,10 @@ def test_best_weights_are_kept_beside_the_last_state(tmp_path: Path):
     for k, v in m.state_dict().items():
         torch.testing.assert_close(v, snapshots[2][k])
     # a run folder means its best.pt; a file is used as given; a folder without best.pt falls back to checkpoint.pt
-    assert run_weights(tmp_path) == tmp_path / "best.pt"
-    assert run_weights(tmp_path / "checkpoint.pt") == tmp_path / "checkpoint.pt"
+    assert checkpoint_file(tmp_path) == tmp_path / "best.pt"
+    assert checkpoint_file(tmp_path / "checkpoint.pt") == tmp_path / "checkpoint.pt"
     (tmp_path / "best.pt").unlink()
-    assert run_weights(tmp_path) == tmp_path / "checkpoint.pt"
+    assert checkpoint_file(tmp_path) == tmp_path / "checkpoint.pt"
 
 
 def test_best_weights_survive_resume(tmp_path: Path):

@@ -35,9 +35,10 @@ import numpy as np
 import torch
 from torch import nn
 
-from srnn_envs.activity.env import make_env, select_fold
-from srnn_envs.activity.graph import NEXT_SUFFIX, activity_graph, pad_batch
-from srnn_envs.activity.loader import AFFORDANCES, SUB_ACTIVITIES, CAD120Data, CAD120FormatError, load_cad120, resolve_root
+from srnn_envs.activity.env import make_env
+from srnn_envs.activity.graph import NEXT_SUFFIX, activity_graph
+from srnn_envs.activity.data import AFFORDANCES, SUB_ACTIVITIES, CAD120Data, CAD120FormatError, load_cad120, resolve_root
+from srnn_envs.activity.protocol import select_fold
 from srnn_envs.activity.metrics import (
     ANTICIPATION_LAST_SEGMENT,
     average_folds,
@@ -46,14 +47,14 @@ from srnn_envs.activity.metrics import (
     plot_confusion,
 )
 from srnn_envs.activity.synthetic import generate_videos
-from srnn_envs.stgraph import STGraph, STSequence, obs_key
+from srnn_envs.stgraph import STGraph, STSequence, batch_sequences, obs_key
 from srnn_models.evaluation import EvaluateCommand, Evaluation, Resolved, add_folds_argument, add_training_arguments
 from srnn_models.evaluation import add_device_arguments, folds_of, run_protocol, stderr_log
 from srnn_models.predictor import ModelPredictor, Predictor, rollout_sequences
 from srnn_models.registry import FitContext, PredictorEntry, register as register_predictor
 from srnn_models.sizes import srnn_config
 from srnn_models.srnn import StructuralRNN, to_batch
-from srnn_models.train import TrainConfig, Trainer, load_checkpoint, masked_loss, resolve_device, run_weights
+from srnn_models.train import TrainConfig, Trainer, checkpoint_file, load_checkpoint, masked_loss, resolve_device
 
 __all__ = [
     "MODELS",
@@ -150,14 +151,14 @@ def train_model(
 
     def sample(rng: np.random.Generator, noise: float):
         idx = rng.choice(len(train_seqs), size=bs, replace=False)
-        return pad_batch([train_seqs[i] for i in idx])
+        return batch_sequences([train_seqs[i] for i in idx])
 
     loss = multitask_loss(graph) if name == "multitask" else masked_loss(graph)
     extra = {"task": "cad120", "model": name, "mode": mode, "size": size, "max_objects": max_objects,
              "validation_videos": len(val_seqs)}
     validate = None
     if val_seqs:
-        val_batch = pad_batch(list(val_seqs))
+        val_batch = batch_sequences(list(val_seqs))
 
         def validate(m: nn.Module) -> float:
             return float(loss(m, to_batch(val_batch, next(m.parameters()).device), None)[0])
@@ -166,7 +167,6 @@ def train_model(
     history = trainer.fit()
     trainer.restore_best()
     return model, history
-
 
 
 def _hold_out(seqs: Sequence[STSequence], fraction: float, seed: int) -> tuple[list[STSequence], list[STSequence]]:
@@ -192,7 +192,7 @@ def predict(model: StructuralRNN, mode: str, seqs: Sequence[STSequence], graph: 
     trues: dict[str, dict[str, list]] = {}
     for a in range(0, len(seqs), batch_size):
         chunk = list(seqs[a : a + batch_size])
-        b = pad_batch(chunk)
+        b = batch_sequences(chunk)
         tm = np.asarray(b["time_mask"])
         outputs, _ = model(to_batch({k: v for k, v in b.items() if k != "time_mask" and k != "targets"},
                                     next(model.parameters()).device))
@@ -308,7 +308,7 @@ def fit_predictor(name: str, ctx: FitContext) -> LabelPredictor:
 
 def load_predictor(name: str, ctx: FitContext, checkpoint: str) -> LabelPredictor:
     """A model of ``srnn train --task cad120`` (a checkpoint file or its run folder), for its own task."""
-    path = run_weights(checkpoint)
+    path = checkpoint_file(checkpoint)
     ck = load_checkpoint(path)
     extra = ck.get("extra") or {}
     if extra.get("task") != "cad120" or "mode" not in extra:
@@ -446,8 +446,8 @@ def _score(fold: str, ctx: FitContext, predictor: Predictor) -> dict[str, Any]:
 
 
 def _run_data_check(args: argparse.Namespace) -> int:
-    root = resolve_root(args.data_root)
     try:
+        root = resolve_root(args.data_root)  # a named folder that is missing is a CAD120FormatError too
         if root is None:
             videos = generate_videos(seed=args.synthetic_seed)
             data = CAD120Data("synthetic", videos, {}, tuple(sorted({v.subject for v in videos})))
@@ -465,7 +465,7 @@ def _run_data_check(args: argparse.Namespace) -> int:
     print("sub-activity segments: " + ", ".join(f"{k} {v}" for k, v in s["sub_activity_counts"].items()))
     print("affordance labels (object x segment): " + ", ".join(f"{k} {v}" for k, v in s["affordance_counts"].items()))
     if data.quirks:
-        print("quirks of the release met (handled, see srnn_envs.activity.loader):")
+        print("quirks of the release met (handled, see srnn_envs.activity.data):")
         for k, items in data.quirks.items():
             shown = ", ".join(items[:6]) + (", ..." if len(items) > 6 else "")
             print(f"  {k}: {len(items)}" + (f"  ({shown})" if items else ""))
