@@ -368,3 +368,30 @@ def test_device_cpu_and_amp_train_and_evaluate(tmp_path, capsys) -> None:
     assert summary["device"] == "cpu" and np.isfinite(summary["train_loss"])
     assert evaluate("--predictor", f"srnn={out}", "--device", "auto", "--json") == 0
     assert np.isfinite(last_json(capsys.readouterr().out)["results"][0]["metrics"]["errors"]["walking"]["80"])
+
+
+def test_tail_validator_equals_a_direct_euler_computation() -> None:
+    # zero-velocity on the held-out tails: the validator's batched closed loop equals metrics.euler_error per window
+    from srnn_envs.mocap.data import NormStats, downsample
+    from srnn_envs.mocap.graph import mocap_graph
+    from srnn_envs.mocap.metrics import euler_error, evaluation_ground_truth
+    from srnn_envs.mocap.synthetic import synthetic_h36m
+    from srnn_models.baselines import build_model
+    from srnn_models.tasks.mocap import hold_out_tails, tail_validator
+
+    data = synthetic_h36m(["S1", "S6"], ["walking", "eating"], seed=0)
+    stats = NormStats.fit(list(data.values()))
+    graph = mocap_graph(stats)
+    heads, tails = hold_out_tails(data, 0.1, 50 + 25, 49)
+    assert all(len(heads[k]) + len(tails[k]) == len(data[k]) for k in data)
+    assert all(len(t) >= 150 for t in tails.values())
+    validate = tail_validator(tails, stats, graph, 25)
+    errors = []
+    for frames in tails.values():
+        x = downsample(frames)
+        for k in range(min(2, len(x) // 75)):
+            w = x[k * 75 : (k + 1) * 75]
+            last = evaluation_ground_truth(w[49:50], stats)
+            errors.append(euler_error(np.repeat(last, 25, axis=0), evaluation_ground_truth(w[50:], stats)))
+    assert validate.windows == len(errors) > 0
+    assert validate(build_model("zero-velocity", graph)) == pytest.approx(float(np.mean(errors)), rel=1e-6)
