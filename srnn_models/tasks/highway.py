@@ -132,12 +132,14 @@ class GraphSRNN:
 
         self.model.eval()
         with torch.no_grad():
-            p = torch.softmax(self.model(to_batch(episodes_batch(eps, self.graph)))[0]["ego"][:, :, 0, :], dim=-1).numpy()
+            device = next(self.model.parameters()).device
+            out = self.model(to_batch(episodes_batch(eps, self.graph), device))[0]
+            p = torch.softmax(out["ego"][:, :, 0, :], dim=-1).cpu().numpy()
         return [p[:, i] for i in range(len(eps))]
 
 
 def train_graph_srnn(fit: list, val: list, graph: Any, iterations: int, size: str, seed: int,
-                     progress: bool = False, train_log: list | None = None) -> Any:
+                     progress: bool = False, train_log: list | None = None, device: str = "cpu") -> Any:
     """S-RNN (sizes of :mod:`srnn_models.sizes`, task highway) on the ego label with the house
     :class:`~srnn_models.train.Trainer`: the authors' decay-weighted cross-entropy
     (:func:`~srnn_models.tasks.brain4cars.decay_loss`: step t of T weighs exp(-(T - 1 - t))), Adam, gradient-norm
@@ -171,7 +173,8 @@ def train_graph_srnn(fit: list, val: list, graph: Any, iterations: int, size: st
         return float(torch.nn.functional.nll_loss(torch.log(torch.as_tensor(p).clamp_min(1e-12)), vy))
 
     cfg = TrainConfig(iterations=iterations, batch_size=batch_size, optimizer="adam", lr=3e-3, clip_norm=5.0,
-                      clip_value=0.0, bptt=0, validate_every=25 if val else 0, seed=seed, progress=progress)
+                      clip_value=0.0, bptt=0, validate_every=25 if val else 0, seed=seed, progress=progress,
+                      device=device)
     trainer = Trainer(model, cfg, sample, loss_fn=decay_loss("ego"), validate=validate if val else None)
     hist = trainer.fit()
     if train_log is not None:
@@ -185,12 +188,12 @@ def build_graph_srnn(ctx: Any) -> GraphSRNN:
     (``ctx.options["episodes"]`` and the fold's ``"fit"`` / ``"val"`` index lists)."""
     eps = ctx.options["episodes"]
     model = train_graph_srnn([eps[i] for i in ctx.options["fit"]], [eps[i] for i in ctx.options["val"]], ctx.graph,
-                             ctx.iterations, ctx.size, ctx.seed, ctx.progress, ctx.train_log)
+                             ctx.iterations, ctx.size, ctx.seed, ctx.progress, ctx.train_log, ctx.device)
     return GraphSRNN(model, ctx.graph)
 
 
 def evaluate_graph_srnn(eps: list, resolved: Any, k: int, seed: int, settings: tuple, iterations: int, size: str,
-                        folds: Any = None, log: Any = lambda s: None) -> dict[str, list]:
+                        folds: Any = None, log: Any = lambda s: None, device: str = "cpu") -> dict[str, list]:
     """The Brain4Cars protocol for the S-RNN on the highway st-graph, through
     :func:`~srnn_models.evaluation.run_protocol`: per setting and fold, train on the fold's fit split, choose the
     threshold on its validation split, score the test split (:func:`brain4cars.score_fold`). Returns
@@ -225,7 +228,7 @@ def evaluate_graph_srnn(eps: list, resolved: Any, k: int, seed: int, settings: t
 
     def context(run: tuple) -> FitContext:
         return FitContext(task="highway", make_env=None, graph=graph, size=size, iterations=iterations,
-                          seed=seed + run[1], fold=run[1], options={"episodes": eps, **parts[run]})
+                          seed=seed + run[1], fold=run[1], device=device, options={"episodes": eps, **parts[run]})
 
     def score(run: tuple, ctx: FitContext, pred: Any) -> dict[str, Any]:
         setting, fold = run
@@ -310,11 +313,11 @@ def _run_evaluate(args: argparse.Namespace, resolved: Resolved) -> Evaluation:
         if flat:
             res = brain4cars.run_cross_validation(
                 root, "stratified", args.k, args.seed, [r for r, _ in flat], settings, args.iterations, args.size,
-                args.seed, folds, log=log, task="highway",
+                args.seed, folds, log=log, task="highway", device=args.device,
             )
         if scene:
             graph_scores = evaluate_graph_srnn(eps, scene, args.k, args.seed, settings, args.iterations, args.size,
-                                               folds, log)
+                                               folds, log, args.device)
             res["scores"].update(graph_scores)
             res["summary"].update({key: fold_summary(v) for key, v in graph_scores.items()})
     source = args.data_root or f"generated highway-env scenes ({args.scenario}, {gen['episodes']} episodes, K={args.vehicles})"

@@ -322,7 +322,8 @@ def tail_validator(tails: Mapping[Any, np.ndarray], stats, graph, horizon: int, 
         columns[i, euler_columns(g)] = True
     builder = EdgeFeatureBuilder(graph)
 
-    def validate(model) -> float:
+    def validate(model, per_frame: bool = False):
+        """The mean error (float), or with ``per_frame`` the (horizon,) mean over windows per forecast frame."""
         device = next(model.parameters()).device
         b = to_batch({"nodes": batch["nodes"], "node_mask": batch["node_mask"]}, device)
         with torch.no_grad():
@@ -332,7 +333,7 @@ def tail_validator(tails: Mapping[Any, np.ndarray], stats, graph, horizon: int, 
         pe = expmap_to_euler(raw)
         pe[..., 0:6] = 0.0
         err = np.sqrt((((pe - gt_euler) ** 2) * columns[:, None, :]).sum(-1))  # (W, H)
-        return float(err.mean())
+        return err.mean(0) if per_frame else float(err.mean())
 
     validate.windows = len(seeds)  # type: ignore[attr-defined]
     return validate
