@@ -15,8 +15,9 @@ fully connected layers, gathers and scatter sums of the st-graph, the loss, clip
 
 GFLOP/s: multiply-adds of the recurrent and fully connected layers counted from the captured shapes (an LSTM of
 width H on input F: 2 * 4H(F + H) per sample-step; a Linear: 2 * in * out per row), forward x 3 for forward +
-backward, divided by the wall time. One intra-op thread by default; wall and process CPU time are both reported
-(on a shared machine the CPU time is the steadier figure). Prints a table, then one JSON line (last).
+backward, divided by the process CPU time (one intra-op thread by default, so CPU time is the time the work ran;
+on a shared machine it is the steadier figure; the wall-time figures are in the JSON line too). ``floor share`` is
+on CPU time as well. Prints a table, then one JSON line (last).
 
     .venv/bin/python benchmarks/train_throughput.py                        # paper (1 iteration) and small (3)
     .venv/bin/python benchmarks/train_throughput.py --sizes small --repeats-small 2 --steps 50   # a quick look
@@ -169,27 +170,31 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"{size} {name} {r + 1}/{repeats}: model {wall['model'][-1]:.2f} s, recurrent floor "
                       f"{wall['floor'][-1]:.2f} s", file=sys.stderr, flush=True)
             m, f = statistics.fmean(wall["model"]), statistics.fmean(wall["floor"])
+            mc, fc = statistics.fmean(cpu["model"]), statistics.fmean(cpu["floor"])
             rows.append({
                 "model": name, "size": size, "parameters": sum(p.numel() for p in model.parameters()),
-                "repeats": repeats, "iteration_s": round(m, 4), "iteration_cpu_s": round(statistics.fmean(cpu["model"]), 4),
+                "repeats": repeats, "iteration_s": round(m, 4), "iteration_cpu_s": round(mc, 4),
+                "iterations_per_cpu_s": round(1.0 / mc, 4), "frames_per_cpu_s": round(args.batch * args.steps / mc, 1),
                 "iterations_per_s": round(1.0 / m, 4), "frames_per_s": round(args.batch * args.steps / m, 1),
-                "gflops_per_iteration": round(3 * fwd_flops / 1e9, 3), "gflop_per_s": round(3 * fwd_flops / m / 1e9, 3),
-                "floor_s": round(f, 4), "floor_cpu_s": round(statistics.fmean(cpu["floor"]), 4),
-                "floor_gflop_per_s": round(3 * rec_flops / f / 1e9, 3), "floor_share": round(f / m, 4),
+                "gflops_per_iteration": round(3 * fwd_flops / 1e9, 3), "gflop_per_cpu_s": round(3 * fwd_flops / mc / 1e9, 3),
+                "gflop_per_s": round(3 * fwd_flops / m / 1e9, 3),
+                "floor_s": round(f, 4), "floor_cpu_s": round(fc, 4),
+                "floor_gflop_per_cpu_s": round(3 * rec_flops / fc / 1e9, 3), "floor_share": round(fc / mc, 4),
+                "floor_share_wall": round(f / m, 4),
                 "recurrent_calls": len(calls),
             })
     print(f"training throughput, graph {Path(args.graph).name}; batch {args.batch} x {args.steps} frames, "
           f"teacher forced, SGD; {args.threads} thread(s); {platform.processor() or platform.machine()}, "
           f"{os.cpu_count()} CPU(s), load average {os.getloadavg()[0]:.1f}")
     print()
-    head = (f"{'model':<12}{'size':<7}{'params':>10}{'s/iter':>9}{'CPU s':>8}{'it/s':>8}{'frames/s':>10}"
-            f"{'GFLOP/s':>9}{'floor s':>9}{'floor GFLOP/s':>14}{'floor share':>12}")
+    head = (f"{'model':<12}{'size':<7}{'params':>10}{'wall s':>8}{'CPU s':>8}{'it/CPU-s':>9}{'frames/CPU-s':>13}"
+            f"{'GFLOP/CPU-s':>12}{'floor CPU s':>12}{'floor GFLOP/CPU-s':>18}{'floor share':>12}")
     print(head)
     print("-" * len(head))
     for r in rows:
-        print(f"{r['model']:<12}{r['size']:<7}{r['parameters']:>10,}{r['iteration_s']:>9.3f}{r['iteration_cpu_s']:>8.2f}"
-              f"{r['iterations_per_s']:>8.3f}{r['frames_per_s']:>10.0f}{r['gflop_per_s']:>9.2f}{r['floor_s']:>9.3f}"
-              f"{r['floor_gflop_per_s']:>14.2f}{100 * r['floor_share']:>11.0f}%")
+        print(f"{r['model']:<12}{r['size']:<7}{r['parameters']:>10,}{r['iteration_s']:>8.2f}{r['iteration_cpu_s']:>8.2f}"
+              f"{r['iterations_per_cpu_s']:>9.3f}{r['frames_per_cpu_s']:>13.0f}{r['gflop_per_cpu_s']:>12.2f}"
+              f"{r['floor_cpu_s']:>12.3f}{r['floor_gflop_per_cpu_s']:>18.2f}{100 * r['floor_share']:>11.0f}%")
     print(json.dumps({"benchmark": "train_throughput", "graph": Path(args.graph).name, "batch": args.batch,
                       "steps": args.steps, "threads": args.threads, "results": rows,
                       "load_average": round(os.getloadavg()[0], 2), "torch": torch.__version__}))
