@@ -339,7 +339,7 @@ def test_actions_all_trains_on_every_file_present_and_evaluates_with_an_average(
     assert rc == 0
     captured = capsys.readouterr()
     assert "S5 lacks test files of 13 action(s), not evaluated" in captured.err
-    assert "average (2 actions)" in captured.out
+    assert "average over 2 actions:" in captured.out
     for r in last_json(captured.out)["results"]:
         errors, average = r["metrics"]["errors"], r["metrics"]["average"]
         assert set(errors) == {"eating", "walking"} and list(average) == HORIZONS

@@ -761,7 +761,8 @@ def run_evaluate(args: argparse.Namespace, resolved: Resolved) -> Evaluation:
         for a in args.actions:
             lines += ["", format_table({t: at_horizons(r["mean"][a]) for t, r in zip(titles, results)}, title=a)]
         if several:
-            lines += ["", format_table(dict(zip(titles, average)), title=f"average ({len(args.actions)} actions)")]
+            lines += ["", f"average over {len(args.actions)} actions:",
+                      format_table(dict(zip(titles, average)), title="average")]
     rows = [{"predictor": r["label"], "metrics": {"errors": _errors_json(r["mean"]),
                                                    "average": {str(ms): round(v, 6) for ms, v in avg.items()}}}
             for r, avg in zip(results, average)]
