@@ -481,6 +481,7 @@ def _run_data_check(args: argparse.Namespace) -> int:
 
 def _run_train(args: argparse.Namespace) -> int:
     try:
+        resolve_device(args.device)  # a --device the machine lacks is an error before any work
         name, videos = _source(args)
         fold = _fold_list(videos, [args.fold])[0] if args.fold is not None else None
     except (CAD120FormatError, ValueError) as err:
