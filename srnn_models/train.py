@@ -12,6 +12,17 @@ marking the valid steps of padded sequences. Classification targets below 0 are 
 named in :data:`TIME_MAJOR_PARTS` (Brain4Cars' ``step_weight``) are cut with each truncated-BPTT window like the
 features; any other top-level entry reaches the loss function as it is.
 
+Best weights: with validation, the trainer keeps the weights of the best validation score (lower is better): in
+memory (:meth:`Trainer.restore_best` loads them back into the model) and, with an ``out_dir``, in ``OUT/best.pt``
+beside ``OUT/checkpoint.pt`` (the resumable last state), both written atomically. ``best.pt`` holds ``model`` (the
+weights), ``iteration``, ``val_loss`` and ``extra``, so a loader reads it like a checkpoint; :func:`checkpoint_file`
+is the one rule for "a run folder or a file" (a folder means its ``best.pt``, else its ``checkpoint.pt``).
+
+Device: ``TrainConfig.device`` is ``auto`` (CUDA when available), ``cpu`` or ``cuda[:i]`` (:func:`resolve_device`;
+asking for CUDA without it is a ValueError). ``TrainConfig.amp`` runs the forward pass under bf16 autocast (CUDA
+or CPU; bf16 keeps fp32's exponent range, so no loss scaling is needed); the parameters, the optimiser state and
+the loss stay float32.
+
 Data parallel: started under ``torchrun --nproc_per_node=N``, every process builds the same model, parameters are
 broadcast from rank 0, each rank samples its own batches (seed + rank) and gradients are averaged with an
 all-reduce (gloo on CPU) before the optimiser step, so replicas stay equal. Only rank 0 logs and checkpoints.
@@ -38,8 +49,11 @@ from .srnn import to_batch
 
 __all__ = [
     "TrainConfig", "Trainer", "masked_loss", "PAPER_NOISE_SCHEDULE", "atomic_save", "checkpoint_file", "load_checkpoint",
-    "read_metrics_log", "TornLogWarning",
+    "read_metrics_log", "TornLogWarning", "resolve_device", "BEST", "CHECKPOINT",
 ]
+
+#: file names inside a run folder: the best validation weights, the resumable last state
+BEST, CHECKPOINT = "best.pt", "checkpoint.pt"
 
 #: the paper's Gaussian noise curriculum for motion: (iteration, std) -- std applies from that iteration on
 PAPER_NOISE_SCHEDULE: tuple[tuple[int, float], ...] = (
@@ -92,6 +106,9 @@ class TrainConfig:
     max_seconds: float = 0.0
     """stop after this wall time (0: no limit)"""
     device: str = "cpu"
+    """auto (CUDA when available), cpu or cuda[:i]; see :func:`resolve_device`"""
+    amp: bool = False
+    """forward pass under bf16 autocast (mixed precision); parameters and optimiser stay float32"""
 
     def __post_init__(self) -> None:
         if self.iterations < 1:
@@ -198,6 +215,28 @@ def _detach(state: Any) -> Any:
     return state
 
 
+def resolve_device(name: str | torch.device = "auto") -> torch.device:
+    """``auto`` -> CUDA when available, else CPU; ``cpu``; ``cuda`` / ``cuda:i`` (a ValueError when torch sees no
+    CUDA device, naming what it sees). The one rule behind every ``--device``."""
+    text = str(name).strip().lower()
+    if text == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    try:
+        dev = torch.device(text)
+    except RuntimeError:
+        raise ValueError(f"device {name!r}: expected auto, cpu or cuda[:index]") from None
+    if dev.type not in ("cpu", "cuda"):
+        raise ValueError(f"device {name!r}: expected auto, cpu or cuda[:index]")
+    if dev.type == "cuda":
+        if not torch.cuda.is_available():
+            why = "this torch build has no CUDA" if torch.version.cuda is None else "no CUDA device is visible"
+            raise ValueError(f"device {name!r}: CUDA is not available ({why}, torch {torch.__version__}); "
+                             "use --device cpu or --device auto")
+        if dev.index is not None and dev.index >= torch.cuda.device_count():
+            raise ValueError(f"device {name!r}: only {torch.cuda.device_count()} CUDA device(s) are visible")
+    return dev
+
+
 def atomic_save(obj: Any, path: str | os.PathLike) -> None:
     """torch.save to a temporary file in the same folder, then rename: a crash never leaves a half checkpoint.
     A failed write (a full disk) removes the temporary file and raises :class:`~srnn_models.outputs.OutputError`
@@ -206,10 +245,13 @@ def atomic_save(obj: Any, path: str | os.PathLike) -> None:
 
 
 def checkpoint_file(path: str | os.PathLike) -> Path:
-    """The checkpoint a user names: ``path`` itself, or ``path/checkpoint.pt`` when it is a run folder (the
-    ``--out`` of ``srnn train``)."""
+    """The weights a user names: ``path`` itself when it is a file; for a run folder (the ``--out`` of ``srnn
+    train``) its ``best.pt`` (the best validation weights) when it has one, else its ``checkpoint.pt`` (a run
+    without validation)."""
     path = Path(path)
-    return path / "checkpoint.pt" if path.is_dir() else path
+    if path.is_dir():
+        return path / BEST if (path / BEST).is_file() else path / CHECKPOINT
+    return path
 
 
 def load_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
@@ -293,7 +335,7 @@ class Trainer:
         self.loss_fn = loss_fn
         self.validate = validate
         self.extra = dict(extra or {})
-        self.device = torch.device(config.device)
+        self.device = resolve_device(config.device)
         self.model.to(self.device)
         # data parallel under torchrun
         self.world_size = int(os.environ.get("WORLD_SIZE", "1"))
@@ -315,6 +357,8 @@ class Trainer:
         self.rng = np.random.default_rng([config.seed, self.rank])
         self.iteration = 0  # iterations completed
         self.best = math.inf
+        self.best_iteration = 0
+        self.best_state: dict[str, Tensor] | None = None  # CPU copy of the best validation weights
         self.bad_validations = 0
         self.history: list[dict[str, Any]] = []
         #: seconds of the run before a resume (the last kept log row's elapsed_s): elapsed_s continues from it
@@ -323,8 +367,8 @@ class Trainer:
         if config.resume:
             if self.out_dir is None:
                 raise ValueError("TrainConfig.resume needs out_dir")
-            if (self.out_dir / "checkpoint.pt").exists():
-                self._restore(self.out_dir / "checkpoint.pt")
+            if (self.out_dir / CHECKPOINT).exists():
+                self._restore(self.out_dir / CHECKPOINT)
 
     # ------------------------------------------------------------------ checkpoints
     @property
@@ -343,6 +387,7 @@ class Trainer:
             "rng": self.rng.bit_generator.state,
             "torch_rng": torch.get_rng_state(),
             "best": self.best,
+            "best_iteration": self.best_iteration,
             "bad_validations": self.bad_validations,
             "train_config": self.config.to_dict(),
             "extra": self.extra,
@@ -352,7 +397,7 @@ class Trainer:
         if path is None:
             if self.out_dir is None:
                 raise ValueError("Trainer.save: no path and no out_dir")
-            path = self.out_dir / "checkpoint.pt"
+            path = self.out_dir / CHECKPOINT
         atomic_save(self.state_dict(), path)
         return Path(path)
 
@@ -360,6 +405,9 @@ class Trainer:
         ck = load_checkpoint(path)
         self.model.load_state_dict(ck["model"])
         self.optimizer.load_state_dict(ck["optimizer"])
+        self.best_iteration = int(ck.get("best_iteration", 0))
+        if (path.parent / BEST).exists():
+            self.best_state = load_checkpoint(path.parent / BEST)["model"]
         self.iteration = int(ck["iteration"])
         self.rng.bit_generator.state = ck["rng"]
         torch.set_rng_state(ck["torch_rng"])
@@ -398,7 +446,9 @@ class Trainer:
         total = 0.0
         metrics: dict[str, float] = {}
         for a in chunks:
-            loss, m, state = self.loss_fn(self.model, _time_slice(batch, a, min(a + window, T)), state)
+            with torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=cfg.amp):
+                loss, m, state = self.loss_fn(self.model, _time_slice(batch, a, min(a + window, T)), state)
+            loss = loss.float()
             (loss / len(chunks)).backward()
             state = _detach(state)
             total += float(loss.detach()) / len(chunks)
@@ -418,6 +468,22 @@ class Trainer:
         metrics["grad_norm"] = float(grad_norm)
         metrics["train_loss"] = total
         return metrics
+
+    def _keep_best(self, val: float) -> None:
+        """A new best validation score: keep a CPU copy of the weights (and write ``OUT/best.pt``)."""
+        self.best, self.best_iteration = val, self.iteration
+        self.best_state = {k: v.detach().to("cpu", copy=True) for k, v in self.model.state_dict().items()}
+        if self.is_main and self.out_dir is not None:
+            atomic_save({"model": self.best_state, "iteration": self.iteration, "val_loss": val,
+                         "train_config": self.config.to_dict(), "extra": self.extra}, self.out_dir / BEST)
+
+    def restore_best(self) -> bool:
+        """Load the best validation weights into the model (early stopping); False when there are none (no
+        validation ran), and the model keeps its last weights."""
+        if self.best_state is None:
+            return False
+        self.model.load_state_dict(self.best_state)
+        return True
 
     def _decay(self) -> None:
         for g in self.optimizer.param_groups:
@@ -457,7 +523,8 @@ class Trainer:
                         val = float(self.validate(self.model))
                     row["val_loss"] = val
                     if val < self.best - 1e-12:
-                        self.best, self.bad_validations = val, 0
+                        self._keep_best(val)
+                        self.bad_validations = 0
                     else:
                         self.bad_validations += 1
                         if cfg.plateau_patience and self.bad_validations >= cfg.plateau_patience:
