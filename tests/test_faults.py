@@ -21,7 +21,7 @@ from srnn_models.cli import main
 from srnn_models.outputs import OutputError
 
 REPO = Path(__file__).resolve().parents[1]
-MOCAP_TINY = ["--config", "tiny", "--no-progress", "--synthetic", "--actions", "walking", "--validate-every", "0"]
+MOCAP_TINY = ["--preset", "tiny", "--no-progress", "--synthetic", "--actions", "walking", "--validate-every", "0"]
 GRAPH_TINY = ["--size", "tiny", "--seed-frames", "4", "--horizon", "3", "--no-progress", "--iterations", "2"]
 
 
@@ -55,7 +55,7 @@ def test_out_naming_an_existing_file_is_one_line_before_the_data_loads(tmp_path,
     f = tmp_path / "taken"
     f.write_text("x")
     # the data root does not exist either: the --out check comes first, before any data is read
-    rc = main(["train", "--task", "mocap", "--config", "tiny", "--data-root", str(tmp_path / "nowhere"), "--out", str(f)])
+    rc = main(["train", "--task", "mocap", "--preset", "tiny", "--data-root", str(tmp_path / "nowhere"), "--out", str(f)])
     assert rc == 2
     assert capsys.readouterr().err == (f"srnn train --task mocap: error: --out {f}: is a file, not a folder; expected a "
                                        "folder that the run can write into\n")
@@ -102,7 +102,8 @@ def test_a_full_disk_while_saving_a_checkpoint_is_exit_1_and_leaves_no_temporary
     rc = main(["train", "--task", "graph", *GRAPH_TINY, "--out", str(out)])
     err = capsys.readouterr().err.splitlines()[-1]
     assert rc == 1
-    assert re.fullmatch(rf"srnn train --task graph: error: {re.escape(str(out / 'checkpoint.pt'))}: cannot write the "
+    # the first checkpoint written (best.pt, the best validation weights, or checkpoint.pt) fails and is named
+    assert re.fullmatch(rf"srnn train --task graph: error: {re.escape(str(out))}/(best|checkpoint)\.pt: cannot write the "
                         r"checkpoint: the write failed with \d+ bytes free on that disk; expected a writable folder with "
                         r"free space", err), err
     assert sorted(p.name for p in out.iterdir()) == ["metrics.jsonl"]  # no .checkpoint.pt.tmp<pid>, no checkpoint
@@ -163,7 +164,7 @@ def test_an_absurd_finite_value_in_a_mocap_file_names_the_file_line_and_column(t
     write_h36m_root(root, ["S1", "S5"], ["walking"])
     f = root / "dataset" / "S1" / "walking_1.txt"
     set_value(f, 7, 40, "1e30")  # a joint's exp-map component
-    base = ["train", "--task", "mocap", "--config", "tiny", "--no-progress", "--data-root", str(root),
+    base = ["train", "--task", "mocap", "--preset", "tiny", "--no-progress", "--data-root", str(root),
             "--train-subjects", "S1", "--actions", "walking"]
     assert main([*base, "--out", str(tmp_path / "a")]) == 2
     assert capsys.readouterr().err.endswith(
@@ -226,7 +227,7 @@ def test_the_float32_cast_is_checked_where_it_happens():
 def test_an_unknown_action_with_a_real_root_is_named_as_such(tmp_path, capsys):
     root = tmp_path / "h36m"
     write_h36m_root(root, ["S1"], ["walking"], frames=200)
-    rc = main(["train", "--task", "mocap", "--config", "tiny", "--data-root", str(root), "--train-subjects", "S1",
+    rc = main(["train", "--task", "mocap", "--preset", "tiny", "--data-root", str(root), "--train-subjects", "S1",
                "--actions", "walkin", "--out", str(tmp_path / "o")])
     from srnn_envs.mocap.data import ACTIONS
 
@@ -241,7 +242,7 @@ def test_a_directory_in_place_of_a_file(tmp_path, capsys):
     f = root / "dataset" / "S1" / "walking_2.txt"
     f.unlink()
     f.mkdir()
-    rc = main(["train", "--task", "mocap", "--config", "tiny", "--no-progress", "--data-root", str(root),
+    rc = main(["train", "--task", "mocap", "--preset", "tiny", "--no-progress", "--data-root", str(root),
                "--train-subjects", "S1", "--actions", "walking", "--out", str(tmp_path / "o")])
     assert rc == 2
     assert capsys.readouterr().err == (f"srnn train --task mocap: error: {f}: is a directory, not a file (expected 99 "
@@ -281,7 +282,7 @@ def test_python_dash_m_srnn_models_is_the_srnn_command():
 
 def test_every_train_command_ends_with_one_json_line(tmp_path, capsys):
     runs = {
-        "mocap": ["--config", "tiny", "--synthetic", "--actions", "walking", "--iterations", "2", "--validate-every", "0"],
+        "mocap": ["--preset", "tiny", "--synthetic", "--actions", "walking", "--iterations", "2", "--validate-every", "0"],
         "graph": ["--size", "tiny", "--seed-frames", "4", "--horizon", "3", "--iterations", "2"],
         "cad120": ["--size", "tiny", "--iterations", "2"],
         "brain4cars": ["--synthetic-sequences", "40", "--size", "tiny", "--iterations", "2"],

@@ -107,7 +107,7 @@ def two_checkpoints(tmp_path_factory):
     out = {}
     for name, seed in (("a", 0), ("b", 1)):
         args = ["train", "--task", "mocap", "--synthetic", "--skeleton", "h36m_legs", "--actions", "walking",
-                "--config", "tiny", "--iterations", "2", "--validate-every", "0", "--no-progress", "--seed", str(seed),
+                "--preset", "tiny", "--iterations", "2", "--validate-every", "0", "--no-progress", "--seed", str(seed),
                 "--out", str(tmp / name)]
         assert main(args) == 0
         out[name] = tmp / name / "checkpoint.pt"

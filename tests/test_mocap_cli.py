@@ -331,10 +331,10 @@ def test_actions_all_trains_on_every_file_present_and_evaluates_with_an_average(
                "S5", "--train-subjects", "S1,S6", "--actions", "all", "--iterations", "3", "--out", str(out)])
     assert rc == 0
     err = capsys.readouterr().err
-    assert "training file(s) missing, training without them" in err and "S6/eating_1" in err and "S1/smoking_1" in err
+    assert "training file(s) missing, training without them" in err and "S6/eating_*" in err and "S1/smoking_*" in err
     ck = torch.load(out / "checkpoint.pt", weights_only=False)
     assert ck["extra"]["actions"] == ["eating", "walking"]
-    assert ["S6", "eating", 1] in ck["extra"]["missing"]
+    assert ["S6", "eating", None] in ck["extra"]["missing"]  # no subaction of the pair exists
     rc = main(["evaluate", "--task", "mocap", "--data-root", str(root), "--subject", "S5", "--actions", "all", "--skip-missing",
                "--predictor", "zero-velocity", "--predictor", f"srnn={out}", "--json"])
     assert rc == 0
@@ -349,9 +349,8 @@ def test_actions_all_trains_on_every_file_present_and_evaluates_with_an_average(
 
 
 def test_unknown_action_is_refused(tmp_path, capsys) -> None:
-    with pytest.raises(SystemExit):
-        train(tmp_path / "run", "--actions", "walking,dancing")
-    assert "unknown action(s) ['dancing']" in capsys.readouterr().err
+    assert train(tmp_path / "run", "--actions", "walking,dancing") == 2
+    assert "--actions: unknown action(s) 'dancing'; the actions of skeleton h36m are" in capsys.readouterr().err
 
 
 @pytest.mark.skipif(torch.cuda.is_available(), reason="checks the error without CUDA")

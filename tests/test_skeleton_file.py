@@ -211,7 +211,7 @@ def test_a_second_skeleton_trains_evaluates_and_renders_end_to_end(tmp_path, cap
 
     out = tmp_path / "run"
     base = ["--task", "mocap", "--skeleton", skf, "--data-root", str(root)]
-    assert main(["train", *base, "--config", "tiny", "--iterations", "3", "--no-progress", "--out", str(out)]) == 0
+    assert main(["train", *base, "--preset", "tiny", "--iterations", "3", "--no-progress", "--out", str(out)]) == 0
     ck = out / "checkpoint.pt"
     assert main(["evaluate", *base, "--predictor", "zero-velocity", "--predictor", f"srnn={ck}", "--json"]) == 0
     res = last_json(capsys.readouterr().out)

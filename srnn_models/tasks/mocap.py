@@ -322,12 +322,15 @@ def hold_out_tails(
 
 
 def tail_validator(tails: Mapping[Any, np.ndarray], stats, graph, horizon: int, seed_frames: int = VAL_SEED_FRAMES,
-                   windows: int = VAL_WINDOWS):
+                   windows: int = VAL_WINDOWS, skeleton=None):
     """``validate(model) -> float``: the mean Euler-angle error (the protocol's metric, per forecast frame, over
     the columns that move in the window) of ``model`` forecasting ``horizon`` frames closed loop after
     ``seed_frames`` teacher-forced ones, on up to ``windows`` consecutive windows of every held-out tail (25 Hz,
-    even frames). Never reads the test subject: ``tails`` come from :func:`hold_out_tails` of the training files."""
+    even frames; ``skeleton``: another skeleton file's columns, nodes and rate). Never reads the test subject:
+    ``tails`` come from :func:`hold_out_tails` of the training files."""
     import torch
+
+    from srnn_envs.mocap.skeleton_file import load_skeleton
 
     from srnn_envs.mocap.data import downsample
     from srnn_envs.mocap.graph import join_nodes, split_nodes
@@ -339,8 +342,9 @@ def tail_validator(tails: Mapping[Any, np.ndarray], stats, graph, horizon: int, 
 
     L = seed_frames + horizon
     seeds, truths = [], []
+    step = load_skeleton(skeleton).step
     for frames in tails.values():
-        x = downsample(frames)
+        x = downsample(frames, 0, step)
         for k in range(min(windows, x.shape[0] // L)):
             w = x[k * L : (k + 1) * L]
             seeds.append(stats.normalize(w[:seed_frames]))
@@ -348,7 +352,7 @@ def tail_validator(tails: Mapping[Any, np.ndarray], stats, graph, horizon: int, 
     if not seeds:
         raise MocapCLIError(f"no held-out tail holds a validation window of {L} frames at 25 Hz")
     nm, em = graph.empty_masks()
-    seqs = [STSequence({t: v.astype(np.float32) for t, v in split_nodes(s, stats, graph).items()}, {}, nm, em, {})
+    seqs = [STSequence({t: v.astype(np.float32) for t, v in split_nodes(s, stats, graph, skeleton).items()}, {}, nm, em, {})
             for s in seeds]
     batch = batch_sequences(seqs, pad=False)
     gt_euler = expmap_to_euler(np.stack(truths))  # (W, H, 99)
@@ -365,7 +369,7 @@ def tail_validator(tails: Mapping[Any, np.ndarray], stats, graph, horizon: int, 
         with torch.no_grad():
             _, preds, _ = forecast(model, b["nodes"], b["node_mask"], horizon, builder)
         raw = stats.unnormalize(join_nodes({t: v.float().cpu().numpy().transpose(1, 0, 2, 3) for t, v in preds.items()},
-                                           stats, graph))  # (W, H, 99)
+                                           stats, graph, skeleton))  # (W, H, columns)
         pe = expmap_to_euler(raw)
         pe[..., 0:6] = 0.0
         err = np.sqrt((((pe - gt_euler) ** 2) * columns[:, None, :]).sum(-1))  # (W, H)
@@ -547,7 +551,7 @@ def fit(args: argparse.Namespace) -> dict[str, Any]:
     if s["validate_every"] and args.val_fraction > 0:
         # model selection on the last part of every training file: the test subject is never read
         data, tails = hold_out_tails(data, args.val_fraction, VAL_SEED_FRAMES + s["val_horizon"], length)
-        validate = tail_validator(tails, stats, graph, s["val_horizon"])
+        validate = tail_validator(tails, stats, graph, s["val_horizon"], skeleton=sk)
         if rank0:
             zv = validate(build_model("zero-velocity", graph))
             print(f"mocap train: validation = mean Euler error over {s['val_horizon']} forecast frames of "
