@@ -187,7 +187,7 @@ class MocapForecastTask(STGraphTask):
         self.ground_truth = np.zeros((len(gts), T, N_COLUMNS), dtype=np.float64)
         for i, g in enumerate(gts):
             self.ground_truth[i, : g.shape[0]] = g
-        self._gt_euler = scored_euler(self.ground_truth)  # what every step's reward compares against
+        self._gt_euler = scored_euler(self.ground_truth, self.skeleton.metric_ignore)  # what every step's reward compares against
         self._gt_rows = self.ground_truth.reshape(-1, N_COLUMNS)  # views, one row per (sequence, frame)
         self._gt_euler_rows = self._gt_euler.reshape(-1, N_COLUMNS)
         super().__init__(graph, seqs, source=f"mocap {self.source} {self.subject}", action_format=action_format)
@@ -287,7 +287,7 @@ class MocapForecastTask(STGraphTask):
         """(99,) bool: the columns scored in the window starting at ``start`` (std of its target frames)."""
         first = start + self.seed_frames
         mask = np.zeros(self.skeleton.columns, dtype=bool)
-        mask[euler_columns(self._gt_euler[seq, first : first + self.horizon])] = True
+        mask[euler_columns(self._gt_euler[seq, first : first + self.horizon], ignore=self.skeleton.metric_ignore)] = True
         return mask
 
     # ------------------------------------------------------------------ per-slot buffers
@@ -428,7 +428,7 @@ class MocapForecastTask(STGraphTask):
         frame = state.seq * self.ground_truth.shape[1] + idx  # rows of the (sequences * frames, 99) tables
         if self._groups is None:
             self._groups = column_groups(self._columns)
-        # columns 0-5 are never scored (euler_columns), so the prediction's need not be zeroed as the truth's are
+        # the skeleton's metric_ignore columns are never scored (euler_columns), so the prediction's need not be zeroed
         err = euler_rows_error(expmap_to_euler(pred), self._gt_euler_rows[frame], self._groups)
         # a slot past its episode's end (the vector env's autoreset step: the action is ignored) scores nothing
         over = state.t >= state.length

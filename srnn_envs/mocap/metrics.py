@@ -116,21 +116,29 @@ def expmap_to_euler(frames: np.ndarray) -> np.ndarray:
     return out
 
 
-def euler_columns(gt_euler: np.ndarray, threshold: float = 1e-4) -> np.ndarray:
-    """Columns scored in a window: those (outside 0-5) whose ground-truth Euler std over the window > ``threshold``.
+#: the columns the Euler-angle error leaves out by default: the root's position and rotation (a skeleton file's
+#: ``metric_ignore``, :mod:`srnn_envs.mocap.skeleton_file`, may name others)
+DEFAULT_IGNORE: tuple[int, ...] = (0, 1, 2, 3, 4, 5)
 
-    ``gt_euler``: (T, 99) Euler-angle ground truth of the window (columns 0-5 are ignored).
+
+def euler_columns(gt_euler: np.ndarray, threshold: float = 1e-4, ignore: Sequence[int] = DEFAULT_IGNORE) -> np.ndarray:
+    """Columns scored in a window: those (outside ``ignore``) whose ground-truth Euler std over the window >
+    ``threshold``.
+
+    ``gt_euler``: (T, columns) Euler-angle ground truth of the window (the ``ignore`` columns are never scored).
     """
     g = np.array(gt_euler, dtype=np.float64, copy=True)
-    g[:, 0:6] = 0.0
+    g[:, list(ignore)] = 0.0
     return np.flatnonzero(np.std(g, axis=0) > threshold)
 
 
-def euler_error(pred: np.ndarray, gt: np.ndarray, columns: np.ndarray | None = None) -> np.ndarray:
+def euler_error(
+    pred: np.ndarray, gt: np.ndarray, columns: np.ndarray | None = None, ignore: Sequence[int] = DEFAULT_IGNORE
+) -> np.ndarray:
     """Per-frame Euler-angle error of one window: (T,) float64.
 
-    ``pred``, ``gt``: (T, 99) exp-map frames (raw scale, 99 columns). Both are converted to Euler angles, columns 0-5
-    zeroed, and the L2 norm is taken over the columns whose ground-truth std over the window exceeds 1e-4 (or over
+    ``pred``, ``gt``: (T, 99) exp-map frames (raw scale, 99 columns). Both are converted to Euler angles, the
+    ``ignore`` columns (default 0-5) zeroed, and the L2 norm is taken over the columns whose ground-truth std over the window exceeds 1e-4 (or over
     ``columns`` when given, e.g. the columns of the full window while scoring one step).
     """
     pred = np.asarray(pred, dtype=np.float64)
@@ -138,13 +146,15 @@ def euler_error(pred: np.ndarray, gt: np.ndarray, columns: np.ndarray | None = N
     if pred.shape != gt.shape or pred.ndim != 2:
         raise ValueError(f"euler_error: pred {pred.shape} and gt {gt.shape} must both be (T, 99)")
     pe, ge = expmap_to_euler(pred), expmap_to_euler(gt)
-    pe[:, 0:6] = 0.0
-    ge[:, 0:6] = 0.0
-    idx = euler_columns(ge) if columns is None else np.asarray(columns, dtype=np.int64)
+    pe[:, list(ignore)] = 0.0
+    ge[:, list(ignore)] = 0.0
+    idx = euler_columns(ge, ignore=ignore) if columns is None else np.asarray(columns, dtype=np.int64)
     return np.sqrt(np.sum((ge[:, idx] - pe[:, idx]) ** 2, axis=1))
 
 
-def step_euler_error(pred: np.ndarray, gt: np.ndarray, columns: np.ndarray) -> np.ndarray:
+def step_euler_error(
+    pred: np.ndarray, gt: np.ndarray, columns: np.ndarray, ignore: Sequence[int] = DEFAULT_IGNORE
+) -> np.ndarray:
     """Euler-angle error of one frame per slot, batched: (B,) float64.
 
     ``pred``, ``gt``: (B, 99) exp-map frames; ``columns``: (B, 99) bool, the window's scored columns
@@ -154,13 +164,13 @@ def step_euler_error(pred: np.ndarray, gt: np.ndarray, columns: np.ndarray) -> n
     row of a 2-row block, because numpy sums a one-row block in another order than the rows of a window).
     """
     columns = np.asarray(columns, dtype=bool)
-    return euler_rows_error(scored_euler(pred), scored_euler(gt), column_groups(columns))
+    return euler_rows_error(scored_euler(pred, ignore), scored_euler(gt, ignore), column_groups(columns))
 
 
-def scored_euler(frames: np.ndarray) -> np.ndarray:
-    """Exp-map frames -> Euler angles with columns 0-5 zeroed (as the metric scores them)."""
+def scored_euler(frames: np.ndarray, ignore: Sequence[int] = DEFAULT_IGNORE) -> np.ndarray:
+    """Exp-map frames -> Euler angles with the ``ignore`` columns (default 0-5) zeroed (as the metric scores them)."""
     e = expmap_to_euler(frames)
-    e[..., 0:6] = 0.0
+    e[..., list(ignore)] = 0.0
     return e
 
 

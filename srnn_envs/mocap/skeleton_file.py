@@ -15,9 +15,9 @@ One JSON object per data set (no code change for a new one)::
   after downsampling (their ratio must be a whole number: every ``frame_rate / target_rate``-th frame is kept).
 - ``layout``: a file's path under the data root with ``{subject}`` (any folder name), ``{action}`` (one of
   ``actions``; it may appear twice) and ``{subaction}`` (a number: the subactions are whatever files exist).
-- ``metric_ignore``: columns left out of the Euler-angle error (the global position and rotation). The error of
-  :mod:`srnn_envs.mocap.metrics` converts every exp-map triple from column 3 on and leaves out columns 0-5, so
-  today a skeleton must have ``3 + 3 * joints`` columns and ``metric_ignore`` 0-5.
+- ``metric_ignore``: columns left out of the Euler-angle error (default 0-5: the global position and rotation).
+  The error of :mod:`srnn_envs.mocap.metrics` converts every exp-map triple from column 3 on (the root position in
+  columns 0-2), so a skeleton has ``3 + 3 * joints`` columns.
 - ``nodes``: the st-graph nodes with inclusive column ranges and a node type (nodes of one type share a nodeRNN);
   the columns in no node must be constant in the training data (:meth:`Skeleton.check_constant_columns`).
   ``spatial_edges`` join nodes; every node has a temporal edge to itself.
@@ -372,9 +372,6 @@ def _from_dict(d: Mapping[str, Any], source: str) -> Skeleton:
     ignore = d.get("metric_ignore", [0, 1, 2, 3, 4, 5])
     if not isinstance(ignore, list) or not all(_int(c) and 0 <= c < columns for c in ignore):
         raise _fail(source, "metric_ignore", f"expected a list of column numbers in 0..{columns - 1}, got {ignore!r}")
-    if sorted(set(ignore)) != [0, 1, 2, 3, 4, 5]:
-        raise _fail(source, "metric_ignore", f"{ignore}: the Euler-angle error of srnn_envs.mocap.metrics leaves "
-                                             "out the root's columns 0-5; other sets are not supported")
     nodes_in = d["nodes"]
     if not isinstance(nodes_in, Mapping) or not nodes_in:
         raise _fail(source, "nodes", f"expected an object of nodes {{name: {{type, columns}}}}, got {nodes_in!r}")

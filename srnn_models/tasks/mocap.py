@@ -356,10 +356,11 @@ def tail_validator(tails: Mapping[Any, np.ndarray], stats, graph, horizon: int, 
             for s in seeds]
     batch = batch_sequences(seqs, pad=False)
     gt_euler = expmap_to_euler(np.stack(truths))  # (W, H, 99)
-    gt_euler[..., 0:6] = 0.0
+    ignore = list(load_skeleton(skeleton).metric_ignore)
+    gt_euler[..., ignore] = 0.0
     columns = np.zeros(gt_euler.shape[::2], dtype=bool)  # (W, 99): the columns scored per window
     for i, g in enumerate(gt_euler):
-        columns[i, euler_columns(g)] = True
+        columns[i, euler_columns(g, ignore=ignore)] = True
     builder = EdgeFeatureBuilder(graph)
 
     def validate(model, per_frame: bool = False):
@@ -371,7 +372,7 @@ def tail_validator(tails: Mapping[Any, np.ndarray], stats, graph, horizon: int, 
         raw = stats.unnormalize(join_nodes({t: v.float().cpu().numpy().transpose(1, 0, 2, 3) for t, v in preds.items()},
                                            stats, graph, skeleton))  # (W, H, columns)
         pe = expmap_to_euler(raw)
-        pe[..., 0:6] = 0.0
+        pe[..., ignore] = 0.0
         err = np.sqrt((((pe - gt_euler) ** 2) * columns[:, None, :]).sum(-1))  # (W, H)
         return err.mean(0) if per_frame else float(err.mean())
 
