@@ -1,4 +1,5 @@
-"""A skeleton's ``metric_ignore`` decides which columns the Euler-angle error leaves out (default 0-5, the root)."""
+"""A skeleton decides the metric: its ``metric_ignore`` (the columns the Euler-angle error leaves out, default 0-5) and
+its ``target_rate`` (how many ms ahead each forecast frame is)."""
 
 from __future__ import annotations
 
@@ -37,3 +38,10 @@ def test_a_skeleton_file_may_name_other_ignored_columns(tmp_path):
     path = tmp_path / "root_rotation_scored.json"
     path.write_text(json.dumps(d))
     assert load_skeleton(str(path)).metric_ignore == (0, 1, 2)
+
+
+def test_horizons_follow_the_skeleton_rate():
+    e = np.arange(50, dtype=np.float64)  # forecast frame k has error k
+    assert mm.at_horizons(e) == {80: 1.0, 160: 3.0, 320: 7.0, 400: 9.0, 560: 13.0, 1000: 24.0}  # 25 Hz
+    # 15 Hz (the tests' second skeleton): frame k is (k + 1) / 15 s ahead
+    assert mm.at_horizons(e, rate=15.0) == {80: 0.0, 160: 1.0, 320: 4.0, 400: 5.0, 560: 7.0, 1000: 14.0}

@@ -569,10 +569,11 @@ class ProtocolResult:
     def mean(self) -> dict[str, np.ndarray]:
         return {a: mean_over_windows(e) for a, e in self.errors.items()}
 
-    def table(self, ms: Iterable[int] = tuple(MS_FRAMES)) -> dict[str, dict[int, float]]:
-        """``{action: {ms: error}}`` (the paper's table)."""
+    def table(self, ms: Iterable[int] = tuple(MS_FRAMES), rate: float = 25.0) -> dict[str, dict[int, float]]:
+        """``{action: {ms: error}}`` (the paper's table); ``rate``: the forecast frames' rate (the skeleton's
+        ``target_rate``, 25 Hz for Human3.6M)."""
         ms = tuple(ms)
-        return {a: at_horizons(m, ms) for a, m in self.mean.items()}
+        return {a: at_horizons(m, ms, rate) for a, m in self.mean.items()}
 
 
 def _as_policy(predictor: Any) -> tuple[Callable[[int], None], Callable[[Any], Any]]:

@@ -205,13 +205,15 @@ def mean_over_windows(errors: Sequence[np.ndarray] | np.ndarray) -> np.ndarray:
     return e.mean(axis=0)
 
 
-def at_horizons(mean_error: np.ndarray, ms: Iterable[int] = tuple(MS_FRAMES)) -> dict[int, float]:
-    """``{ms: error}`` at the reported horizons (those that fit the forecast length)."""
+def at_horizons(mean_error: np.ndarray, ms: Iterable[int] = tuple(MS_FRAMES), rate: float = 25.0) -> dict[int, float]:
+    """``{ms: error}`` at the reported horizons (those that fit the forecast length). Forecast frame k (0-based) is
+    ``(k + 1) / rate`` seconds ahead; ``rate`` is the skeleton's ``target_rate`` (25 Hz for Human3.6M:
+    :data:`MS_FRAMES`)."""
     mean_error = np.asarray(mean_error, dtype=np.float64)
     out = {}
     for m in ms:
-        k = MS_FRAMES[int(m)]
-        if k < mean_error.shape[0]:
+        k = MS_FRAMES[int(m)] if rate == 25.0 and int(m) in MS_FRAMES else int(round(int(m) * rate / 1000.0)) - 1
+        if 0 <= k < mean_error.shape[0]:
             out[int(m)] = float(mean_error[k])
     return out
 

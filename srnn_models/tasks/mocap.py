@@ -785,17 +785,18 @@ def _add_evaluate_arguments(p: argparse.ArgumentParser) -> None:
     _add_eval_common(p, data_root=False)
 
 
-def _errors_json(mean: Mapping[str, np.ndarray]) -> dict[str, dict[str, float]]:
+def _errors_json(mean: Mapping[str, np.ndarray], rate: float = 25.0) -> dict[str, dict[str, float]]:
     from srnn_envs.mocap.metrics import at_horizons
 
-    return {a: {str(ms): round(v, 6) for ms, v in at_horizons(e).items()} for a, e in mean.items()}
+    return {a: {str(ms): round(v, 6) for ms, v in at_horizons(e, rate=rate).items()} for a, e in mean.items()}
 
 
-def _average(mean: Mapping[str, np.ndarray]) -> dict[int, float]:
-    """``{ms: error}`` averaged over the actions of one predictor (the "average" row)."""
+def _average(mean: Mapping[str, np.ndarray], rate: float = 25.0) -> dict[int, float]:
+    """``{ms: error}`` averaged over the actions of one predictor (the "average" row); ``rate``: the skeleton's
+    target rate (the forecast frames' spacing)."""
     from srnn_envs.mocap.metrics import at_horizons
 
-    per = [at_horizons(e) for e in mean.values()]
+    per = [at_horizons(e, rate=rate) for e in mean.values()]
     return {ms: float(np.mean([p[ms] for p in per])) for ms in per[0]}
 
 
@@ -811,7 +812,7 @@ def run_evaluate(args: argparse.Namespace, resolved: Resolved) -> Evaluation:
     from srnn_envs.mocap.metrics import at_horizons, format_table
 
     torch.set_num_threads(int(os.environ.get("SRNN_THREADS", "1")))
-    _skeleton(args)
+    rate = float(_skeleton(args).target_rate)
     t0 = time.perf_counter()
     args.actions = test_actions(args, log=stderr_log(args))
     results = evaluate_predictors(args, resolved, log=stderr_log(args))
@@ -819,18 +820,18 @@ def run_evaluate(args: argparse.Namespace, resolved: Resolved) -> Evaluation:
     lines = [f"mocap evaluate: subject {args.subject}, {source}, {len(results[0]['play']['actions'])} windows "
              f"({args.seed_frames} seed frames, {args.horizon} forecast), {time.perf_counter() - t0:.1f} s"]
     titles = _titles(results)
-    average = [_average(r["mean"]) for r in results]  # the mean over actions, per horizon
+    average = [_average(r["mean"], rate) for r in results]  # the mean over actions, per horizon
     several = len(args.actions) > 1
     if len(results) == 1:
-        table = {a: at_horizons(e) for a, e in results[0]["mean"].items()}
+        table = {a: at_horizons(e, rate=rate) for a, e in results[0]["mean"].items()}
         lines.append(format_table({**table, **({"average": average[0]} if several else {})}, title=titles[0]))
     else:
         for a in args.actions:
-            lines += ["", format_table({t: at_horizons(r["mean"][a]) for t, r in zip(titles, results)}, title=a)]
+            lines += ["", format_table({t: at_horizons(r["mean"][a], rate=rate) for t, r in zip(titles, results)}, title=a)]
         if several:
             lines += ["", f"average over {len(args.actions)} actions:",
                       format_table(dict(zip(titles, average)), title="average")]
-    rows = [{"predictor": r["label"], "metrics": {"errors": _errors_json(r["mean"]),
+    rows = [{"predictor": r["label"], "metrics": {"errors": _errors_json(r["mean"], rate),
                                                    "average": {str(ms): round(v, 6) for ms, v in avg.items()}}}
             for r, avg in zip(results, average)]
     return Evaluation("mocap", rows, "\n".join(lines), {"subject": args.subject, "source": source})
@@ -870,13 +871,14 @@ def run_render(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     plot = out / f"error_vs_horizon_{args.subject}.png"
     titles = _titles(results)
-    curves = {t: {ms: float(np.mean([at_horizons(r["mean"][a])[ms] for a in args.actions]))
-                           for ms in at_horizons(r["mean"][args.actions[0]])} for t, r in zip(titles, results)}
+    rate = float(sk.target_rate)
+    curves = {t: {ms: float(np.mean([at_horizons(r["mean"][a], rate=rate)[ms] for a in args.actions]))
+                  for ms in at_horizons(r["mean"][args.actions[0]], rate=rate)} for t, r in zip(titles, results)}
     skeleton.plot_error_vs_horizon(curves, plot, title=f"{args.subject}, mean over {', '.join(args.actions)}")
     print(f"wrote {plot}")
     for a in args.actions:
         p = out / f"error_vs_horizon_{args.subject}_{a}.png"
-        skeleton.plot_error_vs_horizon({t: at_horizons(r["mean"][a]) for t, r in zip(titles, results)}, p,
+        skeleton.plot_error_vs_horizon({t: at_horizons(r["mean"][a], rate=rate) for t, r in zip(titles, results)}, p,
                                        title=f"{args.subject} {a}")
         print(f"wrote {p}")
     if sk.joints is None:

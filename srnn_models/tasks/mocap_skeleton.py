@@ -139,7 +139,8 @@ def _run_hybrid(args: argparse.Namespace) -> int:
     errors = {}
     for name, play in plays.items():
         acts = np.asarray(play["actions"])
-        errors[name] = {a: at_horizons(mean_over_windows(play["errors"][acts == a])) for a in args.actions}
+        errors[name] = {a: at_horizons(mean_over_windows(play["errors"][acts == a]), rate=float(M._skeleton(args).target_rate))
+                        for a in args.actions}
     print(f"mocap hybrid: {path_a} with the {args.node_type} nodeRNN of {path_b}; subject {args.subject}, "
           f"{len(plays['base']['actions'])} windows")
     for a in args.actions:
