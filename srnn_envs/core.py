@@ -339,6 +339,16 @@ class STGraphTask:
         return action
 
     # ------------------------------------------------------------------ hooks
+    def checked_reset_options(self, options: Mapping[str, Any] | None, accepted: Sequence[str], env_name: str) -> dict[str, Any]:
+        """``options`` as a dict, after refusing any key that is neither one of the task's ``accepted`` reset options
+        nor a per-slot list (:attr:`slot_option_lists`); the error names the env and what it accepts."""
+        opts = dict(options or {})
+        unknown = sorted(set(opts) - set(accepted) - set(self.slot_option_lists))
+        if unknown:
+            raise ValueError(f"unknown reset option(s) {unknown}; {env_name} accepts "
+                             f"{list(accepted) + list(self.slot_option_lists)}")
+        return opts
+
     def slot_options(self, options: Mapping[str, Any] | None, n: int) -> list[Mapping[str, Any] | None]:
         """The reset options of each of ``n`` slots reset together (in order): ``options`` as given for every slot,
         except that a per-slot list (a key of :attr:`slot_option_lists`, e.g. ``{"sequences": [i_0, ..., i_{n-1}]}``)

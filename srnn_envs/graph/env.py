@@ -133,11 +133,7 @@ class GraphSequenceTask(STGraphTask):
         a vector reset takes them per slot as lists ``{"sequences": [...], "starts": [...]}``.
         Without options: a sequence and a start drawn uniformly."""
         self._alloc(state.seq.shape[0])
-        opts = dict(options or {})
-        unknown = sorted(set(opts) - set(_RESET_OPTIONS) - set(self.slot_option_lists))
-        if unknown:
-            raise ValueError(f"unknown reset option(s) {unknown}; GraphSequence accepts "
-                             f"{list(_RESET_OPTIONS) + list(self.slot_option_lists)}")
+        opts = self.checked_reset_options(options, _RESET_OPTIONS, "GraphSequence")
         if "window" in opts and set(opts) - {"window"}:
             raise ValueError("reset options: give 'window' or 'sequence'/'start', not both")
         for k, (b, opts) in enumerate(zip(np.asarray(slots), self.slot_options(opts, len(slots)))):

@@ -322,11 +322,7 @@ class MocapForecastTask(STGraphTask):
         The replay mode persists over later resets (vector autoresets included).
         """
         self._alloc(state.seq.shape[0])
-        opts = dict(options or {})
-        unknown = sorted(set(opts) - set(_RESET_OPTIONS) - set(self.slot_option_lists))
-        if unknown:
-            raise ValueError(f"unknown reset option(s) {unknown}; MocapForecast accepts "
-                             f"{list(_RESET_OPTIONS) + list(self.slot_option_lists)}")
+        opts = self.checked_reset_options(options, _RESET_OPTIONS, "MocapForecast")
         if "protocol" in opts:
             on = bool(opts["protocol"])
             if on:
