@@ -76,10 +76,8 @@ class Args:
 
 
 def parse_args(argv: list[str] | None = None) -> Args:
-    args, p = parse_dataclass_args(Args, __doc__.splitlines()[0], argv)
-    for name in ("batch", "steps", "repeats_paper", "repeats_small", "threads"):
-        if getattr(args, name) < 1:
-            p.error(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
+    args, p = parse_dataclass_args(Args, __doc__.splitlines()[0], argv,
+                                   positive=("batch", "steps", "repeats_paper", "repeats_small", "threads"))
     bad = [m for m in args.models.split(",") if m not in MODELS]
     if bad:
         p.error(f"--models: unknown {bad}; choose from {list(MODELS)}")
