@@ -51,9 +51,6 @@ EXPENSIVE = {
     "srnn hybrid --task mocap": "needs the two walking models of the hybrid experiment (minutes of training each)",
     "srnn cells --task mocap": "needs the trained walking model of the hybrid experiment",
 }
-#: blocks that do not run yet, with the branch that fixes them (strict: the test fails once they run, so the mark
-#: is removed then)
-KNOWN_BROKEN: dict[str, str] = {}
 
 
 def readme_blocks() -> list[tuple[int, str, str]]:
@@ -119,7 +116,6 @@ def blocks_to_run() -> list:
         if lang != "python" and not shell_commands(lang, text):
             continue  # an output listing with no command
         marks = [pytest.mark.expensive for phrase in EXPENSIVE if phrase in text][:1]
-        marks += [pytest.mark.xfail(reason=why, strict=True) for phrase, why in KNOWN_BROKEN.items() if phrase in text]
         params.append(pytest.param(lang, text, id=f"README.md:{line}", marks=marks))
     return params
 
