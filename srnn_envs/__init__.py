@@ -17,10 +17,10 @@ play episodes as long as their sequences (videos of 4 to 16 segments; a maneuver
 
 from __future__ import annotations
 
-from .stgraph import EdgeType, NodeType, STGraph, STGraphError, STSequence, stack_sequences
+from .stgraph import EdgePlan, EdgeType, NodeType, STGraph, STGraphError, STSequence, batch_sequences, stack_sequences
 
 __all__ = [
-    "EdgeType", "NodeType", "STGraph", "STGraphError", "STSequence", "stack_sequences", "register_envs", "ENV_IDS",
+    "EdgePlan", "EdgeType", "NodeType", "STGraph", "STGraphError", "STSequence", "batch_sequences", "stack_sequences", "register_envs", "ENV_IDS",
     "EPISODE_STEPS",
 ]
 
