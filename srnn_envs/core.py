@@ -172,11 +172,30 @@ class EpisodeState:
     t: np.ndarray  # steps taken so far
     #: a closed-loop task's (B, 2D) float32 [previous | current] node features (:meth:`STGraphTask.closed_loop`)
     loop: np.ndarray | None = None
+    #: one slot's episode (B = 1, open loop): its observation and target rows, copied once at reset
+    episode: "EpisodeTables | None" = None
 
     @classmethod
     def empty(cls, batch: int) -> "EpisodeState":
         z = np.zeros(batch, dtype=np.int64)
         return cls(z.copy(), z.copy(), np.ones(batch, dtype=np.int64), z.copy())
+
+
+@dataclass
+class EpisodeTables:
+    """The rows of one slot's episode, copied out of the task's tables once when it starts (B = 1, open loop).
+
+    ``obs``: per observation key in the space's order a (L, ...) array, row t the observation after t steps;
+    ``targets``: per target key a (L, 1, ...) array, row t the targets of step t. A step hands out row views of
+    them: memory that no other step's arrays share (each row is handed out once, the last one copied when it is
+    shown a second time after the final step) and that the env never writes again, so a returned observation stays
+    as it was, as a fresh copy would. A per-sequence entry (a mask) is repeated to L rows, so that every step's
+    array is its own memory too.
+    """
+
+    obs: list[tuple[str, np.ndarray]]
+    targets: dict[str, np.ndarray]
+    length: int
 
 
 class STGraphTask:
@@ -253,7 +272,7 @@ class STGraphTask:
         self._loop: _ClosedLoop | None = None
         self._target_rows = {k: rows(v) for k, v in bank.targets.items()}
         # per scored node type: its mask (None when every node of every sequence is present) and the unmasked
-        # nodes per sequence (at least 1; a 0-d array when constant, which divides as the per-sequence array does)
+        # nodes per sequence (at least 1), or with every node present the number of scored entries N * output
         self._scored = []
         for t in g.node_types:
             if not t.output_size:
@@ -262,7 +281,7 @@ class STGraphTask:
             count = np.maximum(m.sum(axis=1), 1)
             full = bool(m.all())
             self._scored.append((obs_key("node", t.name), t.name, t.is_classification, t.output_size,
-                                 None if full else m, np.array(count[0]) if full else count))
+                                 None if full else m, float(count[0] * t.output_size) if full else count))
 
     def rows(self, state: EpisodeState) -> np.ndarray:
         """(B,) row of every slot's current step in the tables (sequence * T_max + time index)."""
@@ -381,10 +400,29 @@ class STGraphTask:
         return i, 0, int(self.bank.lengths[i])
 
     def on_reset(self, state: EpisodeState, slots: np.ndarray) -> None:
-        """Called after ``slots`` start new episodes; the default starts a closed-loop task's buffer (an override
-        calls it)."""
+        """Called after ``slots`` start new episodes; the default starts a closed-loop task's buffer, or for one
+        slot (the single env) copies the episode's rows out (:class:`EpisodeTables`); an override calls it."""
         if self._loop is not None:
             self._loop.reset(self, state, slots)
+        elif state.seq.shape[0] == 1:
+            state.episode = self.episode_tables(state)
+
+    def episode_tables(self, state: EpisodeState) -> EpisodeTables:
+        """The :class:`EpisodeTables` of slot 0's episode: one copy of its rows of every by-row table (the feature
+        keys in one block), a per-sequence table's row repeated to the episode's length."""
+        L = int(state.length[0])
+        r0, s = int(state.seq[0]) * self._steps_per_row + int(state.start[0]), int(state.seq[0])
+        block = self._feature_rows[r0 : r0 + L].copy()
+        obs = []
+        for k, span, table, by_row in self._spans:
+            if span is not None:
+                obs.append((k, block[:, span[0] : span[1]].reshape((L,) + span[2])))
+            elif by_row:  # a by-row table outside the feature block
+                obs.append((k, table[r0 : r0 + L].copy()))
+            else:
+                obs.append((k, np.repeat(table[s : s + 1], L, axis=0)))
+        targets = {k: v[r0 : r0 + L].copy()[:, None] for k, v in self._target_rows.items()}
+        return EpisodeTables(obs, targets, L)
 
     def on_step(self, state: EpisodeState, action: Mapping[str, np.ndarray]) -> None:
         """Called with the (batched, checked) action before the clock advances (after the closed loop took it)."""
@@ -420,7 +458,13 @@ class STGraphTask:
                                for t in self._loop.fed], axis=1)
 
     def targets(self, state: EpisodeState) -> dict[str, np.ndarray]:
-        """Targets of the current step, (B, ...) per target key (fresh arrays)."""
+        """Targets of the current step, (B, ...) per target key (fresh arrays, or for one slot rows of its
+        :class:`EpisodeTables`)."""
+        ep = state.episode
+        if ep is not None and state.seq.shape[0] == 1:
+            t = int(state.t[0])
+            if t < ep.length:
+                return {k: v[t] for k, v in ep.targets.items()}
         rows = self.step_rows(state)
         return {k: fresh(v, rows) for k, v in self._target_rows.items()}
 
@@ -443,12 +487,17 @@ class STGraphTask:
                 reward += correct
                 info[f"correct:{name}"] = correct
             else:
-                # the mean over features (add.reduce / width is what ndarray.mean computes), masked, then the mean
-                # over unmasked nodes; a mask of all nodes multiplies by one, so it is skipped
-                se = np.add.reduce(np.square(a - y), axis=-1) / width
-                if node_mask is not None:
-                    se = se * node_mask[seq]
-                mse = np.add.reduce(se, axis=1) / (count if count.ndim == 0 else count[seq])
+                if node_mask is None:
+                    # every node present: the mean over nodes of the mean over features is the mean over all N * F
+                    # entries, one reduction of the squared errors of each slot (float32 sum, float64 mean)
+                    d = a - y
+                    np.multiply(d, d, out=d)
+                    mse = np.add.reduce(d.reshape(B, -1), axis=1) / count
+                else:
+                    # the mean over features (add.reduce / width is what ndarray.mean computes), masked, then the
+                    # mean over unmasked nodes
+                    se = np.add.reduce(np.square(a - y), axis=-1) / width * node_mask[seq]
+                    mse = np.add.reduce(se, axis=1) / count[seq]
                 reward -= mse
                 info[f"mse:{name}"] = mse
             info[f"target:{name}"] = y
@@ -468,11 +517,19 @@ class STGraphTask:
     def observe(self, state: EpisodeState, slot: int | None = None) -> dict[str, np.ndarray]:
         """The observation of every slot, (B, ...) per key, or with ``slot`` that slot's alone (no batch axis).
 
-        Fresh arrays on every call: one row per key gathered from the tables, a closed-loop task's features
-        gathered from its buffer (:meth:`closed_loop`).
+        Arrays that no earlier call's share: one row per key gathered from the tables, a closed-loop task's
+        features gathered from its buffer (:meth:`closed_loop`), or for one open-loop slot the row views of its
+        :class:`EpisodeTables` (each row handed out once and never written again).
         """
         if self._loop is not None:
             return self._loop.observe(self, state, slot)
+        ep = state.episode
+        if ep is not None and state.seq.shape[0] == 1:
+            t = int(state.t[0])
+            if t < ep.length:
+                return {k: v[t] for k, v in ep.obs} if slot is not None else {k: v[t : t + 1] for k, v in ep.obs}
+            # after the last step the last row is shown again: a copy, not the memory of the previous step's arrays
+            return {k: v[-1].copy() for k, v in ep.obs} if slot is not None else {k: v[-1:].copy() for k, v in ep.obs}
         if slot is None and state.seq.shape[0] > 1:
             # one gather of every feature row; the keys are views of that fresh block
             rows, seq = self.rows(state), state.seq
@@ -611,8 +668,10 @@ ARRAY_ACTION_KEY = "action"
 def batch_action(action: Any, batched: bool = False) -> dict[str, np.ndarray]:
     """An env action -> the dict of (B, ...) arrays the task hooks read: a Dict action keeps its keys, an array
     action (Box, Discrete, ...) is passed under :data:`ARRAY_ACTION_KEY`. ``batched``: the action already has B."""
-    if isinstance(action, Mapping):
-        return {k: np.asarray(v) if batched else np.asarray(v)[None] for k, v in action.items()}
+    if type(action) is dict or isinstance(action, Mapping):  # a dict first: the ABC check costs microseconds
+        if batched:
+            return {k: np.asarray(v) for k, v in action.items()}
+        return {k: np.asarray(v)[None] for k, v in action.items()}
     if isinstance(action, (np.ndarray, list, tuple, int, float, np.number)):
         a = np.asarray(action)
         return {ARRAY_ACTION_KEY: a if batched else a[None]}

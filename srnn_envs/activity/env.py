@@ -80,12 +80,13 @@ class ActivityTask(STGraphTask):
         # (S, M) file object id per slot of every sequence, read by each step's info
         self._object_ids = np.stack([m["object_ids"] for m in self.bank.meta])
         self._checks = part_checks(self.action_parts(), self._flat_layout, "per output one label per node")
-        # (S*T, N) per output: the labels that count (unmasked node, target >= 0), and their number per row
-        self._valid_rows = {}
+        # (S*T, N) per output: the target where the label counts (unmasked node, target >= 0), else -1, which no
+        # checked action label equals (labels are in [0, classes)); and the number of labels that count per row
+        self._scoring_rows = {}
         for _, tkey, t in self.outputs:
             y = self._target_rows[tkey]
             valid = np.repeat(self.bank.node_mask[t], self._steps_per_row, axis=0) & (y >= 0)
-            self._valid_rows[tkey] = (valid, valid.sum(axis=1))
+            self._scoring_rows[tkey] = (np.where(valid, y, -1), valid.sum(axis=1))
 
     # ------------------------------------------------------------------ spaces
     def build_observation_space(self) -> spaces.Dict:
@@ -128,10 +129,10 @@ class ActivityTask(STGraphTask):
         reward = np.zeros(B, dtype=np.float64)
         info: dict[str, np.ndarray] = {}
         for akey, tkey, t in self.outputs:
-            a = np.asarray(action[akey])  # checked by check_action
             y = targets[tkey]
-            valid, scored = self._valid_rows[tkey]
-            correct = ((a == y) & valid[rows]).sum(axis=1)
+            scoring, scored = self._scoring_rows[tkey]
+            # labels in [0, classes) (check_action): equal to a scoring target only where the label counts
+            correct = np.add.reduce(np.asarray(action[akey]) == scoring[rows], axis=1)
             reward += correct
             info[f"target:{tkey}"] = y  # the bank's rows taken by fancy indexing: already a fresh array
             info[f"correct:{tkey}"] = correct

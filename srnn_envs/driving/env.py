@@ -77,7 +77,7 @@ def maneuver_probabilities(action: Mapping[str, np.ndarray], classes: Sequence[s
             f"action: expected one array of {len(classes)} maneuver probabilities, got a dict with keys {sorted(action)}"
         )
     p = check_probabilities("action", action[ARRAY_ACTION_KEY], len(classes), _ManeuverWords(classes))
-    return normalize_probabilities(p)
+    return normalize_probabilities(p, positive=True)  # checked: every row has a positive sum
 
 
 class _ManeuverWords:

@@ -69,9 +69,10 @@ SETTING_TITLES = {"lane": "Lane change", "turns": "Turns", "all": "All maneuvers
 DEFAULT_THRESHOLDS = tuple(np.round(np.arange(0.20, 0.96, 0.01), 2).tolist())
 
 
-def normalize_probabilities(scores: Any) -> np.ndarray:
+def normalize_probabilities(scores: Any, positive: bool = False) -> np.ndarray:
     """Maneuver scores (..., C) -> probabilities (..., C), float64: each row divided by its sum; a row whose sum is
-    not positive (all zeros) counts as uniform, 1 / C each.
+    not positive (all zeros) counts as uniform, 1 / C each. ``positive=True``: every row is known to have a
+    positive sum (a checked action), so the rows are divided without the test (the same values).
 
     The scores are not checked here: the maneuver envs check an action first
     (:func:`srnn_envs.driving.env.maneuver_probabilities`: values in [0, 1], a positive sum, else a ValueError), so
@@ -80,6 +81,8 @@ def normalize_probabilities(scores: Any) -> np.ndarray:
     """
     a = np.asarray(scores, dtype=np.float64)
     s = a.sum(axis=-1, keepdims=True)
+    if positive:
+        return a / s
     return np.where(s > 0, a / np.where(s > 0, s, 1.0), 1.0 / a.shape[-1])
 
 

@@ -29,6 +29,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from ..actions import check_labels, check_values, part_checks
 from ..core import EpisodeState, STGraphTask
 from ..entry import check_episode_limit, pop_episode_limit, refuse_vector_render
 from ..render import RENDER_MODES, PictureEnv
@@ -111,6 +112,8 @@ class GraphSequenceTask(STGraphTask):
         self.closed_loop(self.regression, self.seed_frames, self._concat if self._concat is not None else False,
                          given, first_previous="sequence")
         self._action_shapes = {k: sp.shape for k, sp in self.action_parts()}
+        self._checks = part_checks(self.action_parts(), None, "per regression node type its next features, "
+                                   "per classification node type its labels")
         self._batch = 0
         self._alloc(1)
 
@@ -185,17 +188,11 @@ class GraphSequenceTask(STGraphTask):
             raise ValueError(f"action keys {sorted(action)} do not match the action space {sorted(self._action_shapes)} "
                              "(per regression node type its next features, per classification node type its labels)")
         out = {}
-        for k, shape in self._action_shapes.items():
-            t = self.graph.node_type(k.split(":", 1)[1])
-            a = np.asarray(action[k])
-            if a.shape != (B,) + shape:
-                raise ValueError(f"action[{k!r}] has shape {a.shape[1:]}, expected {shape} (per slot)")
-            if t.is_classification:
-                if a.dtype.kind not in "iu" or (a < 0).any() or (a >= t.classes).any():
-                    raise ValueError(f"action[{k!r}]: expected integer labels in [0, {t.classes})")
-            elif not np.isfinite(a).all():
-                raise ValueError(f"action[{k!r}] holds a non-finite value (NaN or inf)")
-            out[k] = a if t.is_classification else a.astype(np.float32)
+        for k, name, shape, classes in self._checks.entries:  # the shared checks (srnn_envs.actions)
+            if classes is None:
+                out[k] = check_values(name, action[k], shape).astype(np.float32, copy=False)
+            else:
+                out[k] = check_labels(name, action[k], shape, classes)
         return out
 
     def reward_and_info(self, state: EpisodeState, action: Mapping[str, np.ndarray],

@@ -49,6 +49,7 @@ from .metrics import (
     euler_rows_error,
     evaluation_ground_truth,
     expmap_to_euler,
+    joint_columns,
     mean_over_windows,
     scored_euler,
 )
@@ -190,6 +191,10 @@ class MocapForecastTask(STGraphTask):
         self._gt_euler = scored_euler(self.ground_truth, self.skeleton.metric_ignore)  # what every step's reward compares against
         self._gt_rows = self.ground_truth.reshape(-1, N_COLUMNS)  # views, one row per (sequence, frame)
         self._gt_euler_rows = self._gt_euler.reshape(-1, N_COLUMNS)
+        # a window scores only columns that vary over it, so only the joints with a column that varies anywhere in
+        # the ground truth (the metric_ignore columns, zeroed, never do) need the prediction in Euler angles
+        varying = np.flatnonzero((self._gt_euler_rows != self._gt_euler_rows[:1]).any(axis=0))
+        self._euler_joints = joint_columns(varying)
         super().__init__(graph, seqs, source=f"mocap {self.source} {self.subject}", action_format=action_format)
         # the action in the graph's node layout (node types in order, their nodes, their features: D values) ->
         # the raw columns it fills: pred[cols] = a * std[cols] + mean[cols], the other columns 0 * std + mean, which
@@ -425,7 +430,7 @@ class MocapForecastTask(STGraphTask):
         if self._groups is None:
             self._groups = column_groups(self._columns)
         # the skeleton's metric_ignore columns are never scored (euler_columns), so the prediction's need not be zeroed
-        err = euler_rows_error(expmap_to_euler(pred), self._gt_euler_rows[frame], self._groups)
+        err = euler_rows_error(expmap_to_euler(pred, self._euler_joints), self._gt_euler_rows[frame], self._groups)
         # a slot past its episode's end (the vector env's autoreset step: the action is ignored) scores nothing
         over = state.t >= state.length
         err[over] = 0.0

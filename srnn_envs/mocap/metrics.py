@@ -21,6 +21,7 @@ __all__ = [
     "expmap_to_rotmat",
     "rotmat_to_euler",
     "expmap_to_euler",
+    "joint_columns",
     "euler_columns",
     "euler_error",
     "step_euler_error",
@@ -104,16 +105,35 @@ def _euler_into(R: np.ndarray, out: np.ndarray) -> None:
     out[..., 1] = e2
 
 
-def expmap_to_euler(frames: np.ndarray) -> np.ndarray:
-    """(..., 99) exp-map frames -> (..., 99) with every triplet of columns 3..98 in Euler angles (columns 0-2 kept)."""
+def expmap_to_euler(frames: np.ndarray, columns: np.ndarray | None = None) -> np.ndarray:
+    """(..., 99) exp-map frames -> (..., 99) with every triplet of columns 3..98 in Euler angles (columns 0-2 kept).
+
+    ``columns``: only these triplets are converted (:func:`joint_columns`: whole triplets, in order); the other
+    columns are copied as given. Each triplet's angles are those of the full conversion, bit for bit (the same
+    operations, joint by joint), so a caller that scores only some joints converts only those.
+    """
     frames = np.asarray(frames, dtype=np.float64)
     D = frames.shape[-1]
     if D < 6 or D % 3 != 0:
         raise ValueError(f"expmap_to_euler: expected a multiple of 3 columns (99), got {D}")
     out = frames.copy()
-    lead = frames.shape[:-1] + ((D - 3) // 3, 3)
-    _euler_into(_rotmat(frames[..., 3:].reshape(lead)), out[..., 3:].reshape(lead))
+    if columns is None:
+        lead = frames.shape[:-1] + ((D - 3) // 3, 3)
+        _euler_into(_rotmat(frames[..., 3:].reshape(lead)), out[..., 3:].reshape(lead))
+        return out
+    lead = frames.shape[:-1] + (columns.shape[0] // 3, 3)
+    part = np.empty(lead)
+    _euler_into(_rotmat(frames[..., columns].reshape(lead)), part)
+    out[..., columns] = part.reshape(frames.shape[:-1] + (columns.shape[0],))
     return out
+
+
+def joint_columns(columns: np.ndarray) -> np.ndarray:
+    """The whole joint triplets (columns 3k, 3k + 1, 3k + 2 for k >= 1) that hold any of ``columns``, in order:
+    what :func:`expmap_to_euler` must convert to score ``columns``."""
+    joints = np.unique(np.asarray(columns, dtype=np.int64) // 3)
+    joints = joints[joints >= 1]
+    return (3 * joints[:, None] + np.arange(3)).reshape(-1)
 
 
 #: the columns the Euler-angle error leaves out by default: the root's position and rotation (a skeleton file's
