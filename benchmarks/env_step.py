@@ -16,6 +16,11 @@ alternating), and the median of each is reported with ``ratio`` = env / trivial 
 of the vector env / steps/s of the trivial single env). Targets (issue 12): single sequence-backed envs >= 0.05,
 the mocap env (an Euler-angle error every step) >= 0.02, vector envs at B = 128 >= 0.25.
 
+At the largest B the vector env is also timed against its memory floor (interleaved again): one ``np.take`` per
+step of B rows as wide as one slot's observation (all keys' bytes) from a 4096-row table into a new block, what
+any vector env handing out fresh observations must read and write. The row then has ``gather_floor_steps_per_s``
+(window-steps/s) and ``share_of_gather_floor`` (env / floor).
+
 The highway env (``srnn/HighwayManeuver-v0``, a live simulation: its reset simulates and labels the whole episode,
 its steps replay it) gets a ``single`` row and its own note: highway-env's own frames per second
 (``benchmarks/highway_stress.py:highway_env_rate``, its ``env.step`` on a scene with the same traffic) against the
@@ -137,6 +142,26 @@ def vector_stepper(venv: gymnasium.vector.VectorEnv, actions: Any, seed: int) ->
     return run
 
 
+def gather_floor_stepper(space: gymnasium.spaces.Dict, batch: int, seed: int, rows: int = 4096) -> Callable[[int], float]:
+    """The memory floor of a vector step: per step one gather of ``batch`` rows, each as many bytes as one slot's
+    observation (every key of ``space``), from a table of ``rows`` rows into a new block (what a vector env that
+    hands out fresh observations must at least read and write)."""
+    width = sum(int(np.prod(sp.shape)) * sp.dtype.itemsize for sp in space.spaces.values())
+    table = np.random.default_rng(seed).integers(0, 255, size=(rows, width), dtype=np.uint8)
+    index = np.random.default_rng(seed).integers(0, rows, size=batch)
+
+    def run(n: int) -> float:
+        idx = index
+        t0 = time.perf_counter()
+        for _ in range(n):
+            np.take(table, idx, axis=0)
+            idx = idx + 1
+            idx[idx >= rows] = 0
+        return time.perf_counter() - t0
+
+    return run
+
+
 def calibrate(run: Callable[[int], float], seconds: float, multiple: int = 1) -> int:
     """Steps that take about ``seconds`` (from a short warm-up run), rounded up to a multiple of ``multiple`` (an
     episode length: every block then holds the same number of resets)."""
@@ -197,9 +222,15 @@ def measure_env(env_id: str, batches: list[int], args: Args) -> list[dict[str, A
         venv.action_space.seed(args.seed)
         actions = concatenate(env.action_space, [env.action_space.sample() for _ in range(B)],
                               create_empty_array(env.action_space, B))
-        rate, floor = interleaved(vector_stepper(venv, actions, args.seed), trivial_run, args)
+        stepper = vector_stepper(venv, actions, args.seed)
+        rate, floor = interleaved(stepper, trivial_run, args)
         rows.append(row(env_id, "vector", B, B * rate, floor))
         log(f"{env_id} vector B={B}: {B * rate:.0f} window-steps/s, trivial single {floor:.0f}")
+        if B == max(batches):  # the memory floor: one fresh gather of B observations' bytes per step
+            again, gather = interleaved(stepper, gather_floor_stepper(env.observation_space, B, args.seed), args)
+            rows[-1]["gather_floor_steps_per_s"] = B * gather
+            rows[-1]["share_of_gather_floor"] = again / gather
+            log(f"{env_id} vector B={B}: {100 * again / gather:.1f}% of the gather floor ({B * gather:.0f} window-steps/s)")
         venv.close()
     return rows
 
@@ -292,8 +323,9 @@ def main() -> int:
         print(head)
         print("-" * len(head))
         for r in rows:
+            floor = f"   {100 * r['share_of_gather_floor']:.0f}% of the gather floor" if "share_of_gather_floor" in r else ""
             print(f"{r['env']:<30} {r['mode']:<7} {r['batch']:>4} {r['steps_per_s']:>10,.0f} "
-                  f"{r['trivial_steps_per_s']:>16,.0f} {100 * r['ratio']:>7.2f}%")
+                  f"{r['trivial_steps_per_s']:>16,.0f} {100 * r['ratio']:>7.2f}%{floor}")
         if note is not None:
             print(f"\nhighway ({note['traffic']} vehicles in the scene, {note['vehicles']} slots, "
                   f"{note['steps_per_episode']} steps per episode): highway-env {note['highway_env_frames_per_s']:,.0f} "

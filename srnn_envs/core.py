@@ -22,8 +22,10 @@ a score per class for each label (:func:`flat_action_space`).
 
 Speed: what depends only on the sequences (masked features, masks, targets, per-sequence mask counts) is laid out
 once at construction in tables with one row per (sequence, step), so a step gathers one row per key. Every call
-returns fresh arrays (Gymnasium's ``check_env`` rejects observations that share memory between calls); the copy
-of a row costs about as much as a view would (``benchmarks/env_step.py``).
+returns arrays that no other call's share (Gymnasium's ``check_env`` rejects observations that share memory
+between calls) and that the env never writes again: the vector env gathers fresh rows; the single env (one slot)
+copies its episode's rows once at reset (:class:`EpisodeTables`) and hands out one row view of that copy per step,
+so a step copies nothing (``benchmarks/env_step.py``).
 """
 
 from __future__ import annotations

@@ -11,6 +11,7 @@ state beats the same model with its state cleared every step.
 
 from __future__ import annotations
 
+import copy
 import importlib
 import re
 import warnings
@@ -650,3 +651,36 @@ def test_recurrent_state_carries_information_on_the_synthetic_task():
     # untrained model scores -1.33 both ways, so the gap is what training the recurrent state bought)
     assert scores["state"] > scores["memoryless"] + 0.05, scores
     assert scores["memoryless"] < 2.0 * scores["state"], scores  # at least twice the per-step MSE
+
+
+@pytest.mark.parametrize("env_id", srnn_envs.ENV_IDS)
+def test_returned_observations_are_the_users(env_id):
+    """Observations (and step infos) kept over two episodes of the same sequence never change, share no memory
+    with each other, and writing into one changes nothing the env shows later (the single env hands out row views
+    of an episode copy, so this is what the copy must guarantee)."""
+    from gymnasium.utils.passive_env_checker import data_shares_objects
+
+    def episode(env: gymnasium.Env) -> list[tuple[dict, dict]]:
+        env.action_space.seed(3)
+        out = [env.reset(seed=11)]
+        for _ in range(300):
+            obs, _, terminated, truncated, info = env.step(env.action_space.sample())
+            out.append((obs, info))
+            if terminated or truncated:
+                return out
+        raise AssertionError("no episode end within 300 steps")
+
+    env = make(env_id)
+    first = episode(env)
+    snapshot = copy.deepcopy(first)
+    for obs, _ in first:  # scribble over everything the user holds
+        for v in obs.values():
+            if v.dtype.kind in "fiu" and v.flags.writeable:
+                v[...] = 7
+    second = episode(env)  # the same seed: the same sequence and actions
+    assert_same([o for o, _ in second], [o for o, _ in snapshot[: len(second)]], "replayed observations")
+    kept = [o for o, _ in first] + [o for o, _ in second]
+    for i in range(len(kept)):
+        for j in range(i + 1, min(len(kept), i + 4)):
+            assert not data_shares_objects(kept[i], kept[j]), f"observations {i} and {j} share memory"
+    assert not data_shares_objects(second[-1][0], second[-2][0]), "the final observation shares the previous one's"

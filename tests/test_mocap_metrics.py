@@ -296,3 +296,17 @@ def test_format_table_layout():
         "eating          |  0.27 |   n/a | 12.35 ",
     ]
     assert mm.format_table({"smoking": {80: 0.26}}, title="zero-velocity").splitlines()[0] == "zero-velocity   |    80 "
+
+
+def test_converting_some_joints_gives_their_angles_bit_for_bit():
+    rng = np.random.default_rng(4)
+    frames = rng.normal(scale=1.5, size=(7, 99))
+    frames[2, 9:12] = 0.0  # a zero rotation
+    full = mm.expmap_to_euler(frames)
+    cols = mm.joint_columns(np.array([4, 10, 11, 50, 98, 0, 1]))  # the root position's columns hold no joint
+    np.testing.assert_array_equal(cols, [3, 4, 5, 9, 10, 11, 48, 49, 50, 96, 97, 98])
+    part = mm.expmap_to_euler(frames, cols)
+    np.testing.assert_array_equal(part[:, cols], full[:, cols])
+    rest = np.setdiff1d(np.arange(99), cols)
+    np.testing.assert_array_equal(part[:, rest], frames[:, rest])  # the others as given
+    np.testing.assert_array_equal(mm.expmap_to_euler(frames[0], cols), part[0])  # one frame too
