@@ -599,6 +599,7 @@ class _ClosedLoop:
         fed_index = [index[obs_key("node", t)].reshape(-1) for t in self.fed]
         fed_pos = np.concatenate(fed_index) - self.D if fed_index else np.zeros(0, np.int64)
         self.fed_pos = None if np.array_equal(fed_pos, np.arange(self.D)) else fed_pos  # None: every feature
+        self.fed_cols = None if self.fed_pos is None else self.D + self.fed_pos  # their columns in the buffer
         # per observation key, in the space's order: (key, loop index or None, table, by row, given (S, E) or None)
         self.layout = []
         for key, table, by_row in task._layout:
@@ -612,6 +613,12 @@ class _ClosedLoop:
             if mask is not None and table is None:
                 raise STGraphError(f"closed loop: {key!r} has given edges but the sequences carry no features")
             self.layout.append((key, index[key], table, by_row, mask))
+        # the keys gathered from the buffer alone, side by side: one gather per step, each key a view of that fresh
+        # block (start, stop, per-slot shape), as the open-loop vector step does with its rows
+        gathered = [(k, i) for k, i, _, _, given_mask in self.layout if i is not None and given_mask is None]
+        self.gather_index = np.concatenate([i.reshape(-1) for _, i in gathered]) if gathered else None
+        ends = np.cumsum([0] + [i.size for _, i in gathered])
+        self.spans = {k: (int(a), int(b), i.shape) for (k, i), a, b in zip(gathered, ends[:-1], ends[1:])}
 
     def reset(self, task: STGraphTask, state: EpisodeState, slots: np.ndarray) -> None:
         B = state.seq.shape[0]
@@ -638,8 +645,10 @@ class _ClosedLoop:
             fed = task.fed_action(action, src.shape[0])
             if self.fed_pos is None:
                 src[closed, D:] = fed[closed]
+            elif closed.all():  # every slot (the single env past its seed frames): no row selection
+                src[:, self.fed_cols] = fed
             else:
-                src[np.ix_(closed, D + self.fed_pos)] = fed[closed]
+                src[np.ix_(closed, self.fed_cols)] = fed[closed]
 
     def observe(self, task: STGraphTask, state: EpisodeState, slot: int | None) -> dict[str, np.ndarray]:
         if slot is None:
@@ -647,12 +656,15 @@ class _ClosedLoop:
         else:
             src, rows, seq = state.loop[slot], task.row(state, slot), int(state.seq[slot])
         obs = {}
+        block = src[..., self.gather_index] if self.gather_index is not None else None  # fresh: a gather
+        lead = src.shape[:-1]
         for key, index, table, by_row, given in self.layout:
             if index is None:
                 v = table[rows if by_row else seq]
                 obs[key] = v if slot is None else v.copy()
             elif given is None:
-                obs[key] = src[..., index]  # fresh: a gather
+                a, b, shape = self.spans[key]
+                obs[key] = block[..., a:b].reshape(lead + shape)
             else:
                 obs[key] = np.where(given[seq], table[rows], src[..., index])
         return obs
