@@ -21,6 +21,9 @@ step of B rows as wide as one slot's observation (all keys' bytes) from a 4096-r
 any vector env handing out fresh observations must read and write. The row then has ``gather_floor_steps_per_s``
 (window-steps/s) and ``share_of_gather_floor`` (env / floor).
 
+``--sample-actions`` adds a second ``single`` row per env (``"sampled_actions": true``) where both loops draw a new
+``env.action_space.sample()`` every step, timed with the step: the loop most users write.
+
 The highway env (``srnn/HighwayManeuver-v0``, a live simulation: its reset simulates and labels the whole episode,
 its steps replay it) gets a ``single`` row and its own note: highway-env's own frames per second
 (``benchmarks/highway_stress.py:highway_env_rate``, its ``env.step`` on a scene with the same traffic) against the
@@ -85,6 +88,9 @@ class Args:
     """print only the JSON line"""
     seed: int = 0
     """reset seed and action-sample seed"""
+    sample_actions: bool = False
+    """single rows: a new ``env.action_space.sample()`` every step, in the env's loop and in the trivial env's
+    (the loop most users write) instead of one fixed action"""
 
 
 class TrivialEnv(gymnasium.Env):
@@ -113,17 +119,25 @@ warnings.filterwarnings("ignore", message=r".*share an object", module=r"gymnasi
 
 
 # ---------------------------------------------------------------------------------------------- stepping loops
-def single_stepper(env: gymnasium.Env, action: Any, seed: int) -> Callable[[int], float]:
-    """A function ``n -> seconds`` that plays n steps of ``env`` (reset when an episode ends)."""
+def single_stepper(env: gymnasium.Env, action: Any, seed: int, sample: bool = False) -> Callable[[int], float]:
+    """A function ``n -> seconds`` that plays n steps of ``env`` (reset when an episode ends); ``sample``: a new
+    ``env.action_space.sample()`` every step (timed with the step) instead of ``action``."""
     env.reset(seed=seed)
+    env.action_space.seed(seed)
 
     def run(n: int) -> float:
-        step, reset = env.step, env.reset
+        step, reset, draw = env.step, env.reset, env.action_space.sample
         t0 = time.perf_counter()
-        for _ in range(n):
-            _, _, terminated, truncated, _ = step(action)
-            if terminated or truncated:
-                reset()
+        if sample:
+            for _ in range(n):
+                _, _, terminated, truncated, _ = step(draw())
+                if terminated or truncated:
+                    reset()
+        else:
+            for _ in range(n):
+                _, _, terminated, truncated, _ = step(action)
+                if terminated or truncated:
+                    reset()
         return time.perf_counter() - t0
 
     return run
@@ -214,6 +228,11 @@ def measure_env(env_id: str, batches: list[int], args: Args) -> list[dict[str, A
     trivial_run = single_stepper(trivial, action, args.seed)
     rate, floor = interleaved(real_run, trivial_run, args, episode=length)
     rows = [row(env_id, "single", 1, rate, floor)]
+    if args.sample_actions:
+        rate, sampled_floor = interleaved(single_stepper(env, action, args.seed, sample=True),
+                                          single_stepper(trivial, action, args.seed, sample=True), args, episode=length)
+        rows.append({**row(env_id, "single", 1, rate, sampled_floor), "sampled_actions": True})
+        log(f"{env_id} single, sampled actions: {rate:.0f} steps/s, trivial {sampled_floor:.0f}")
     log(f"{env_id} single: {rate:.0f} steps/s, trivial {floor:.0f}")
     if gymnasium.spec(env_id).vector_entry_point is None:
         return rows
@@ -324,6 +343,7 @@ def main() -> int:
         print("-" * len(head))
         for r in rows:
             floor = f"   {100 * r['share_of_gather_floor']:.0f}% of the gather floor" if "share_of_gather_floor" in r else ""
+            floor += "   (sampled actions)" if r.get("sampled_actions") else ""
             print(f"{r['env']:<30} {r['mode']:<7} {r['batch']:>4} {r['steps_per_s']:>10,.0f} "
                   f"{r['trivial_steps_per_s']:>16,.0f} {100 * r['ratio']:>7.2f}%{floor}")
         if note is not None:
