@@ -682,11 +682,15 @@ ARRAY_ACTION_KEY = "action"
 def batch_action(action: Any, batched: bool = False) -> dict[str, np.ndarray]:
     """An env action -> the dict of (B, ...) arrays the task hooks read: a Dict action keeps its keys, an array
     action (Box, Discrete, ...) is passed under :data:`ARRAY_ACTION_KEY`. ``batched``: the action already has B."""
-    if type(action) is dict or isinstance(action, Mapping):  # a dict first: the ABC check costs microseconds
+    # the common types first (dict, ndarray): the Mapping ABC check costs microseconds
+    if type(action) is not dict and isinstance(action, np.ndarray):
+        a = np.asarray(action)  # a subclass as a plain array
+        return {ARRAY_ACTION_KEY: a if batched else a[None]}
+    if type(action) is dict or isinstance(action, Mapping):
         if batched:
             return {k: np.asarray(v) for k, v in action.items()}
         return {k: np.asarray(v)[None] for k, v in action.items()}
-    if isinstance(action, (np.ndarray, list, tuple, int, float, np.number)):
+    if isinstance(action, (list, tuple, int, float, np.number)):
         a = np.asarray(action)
         return {ARRAY_ACTION_KEY: a if batched else a[None]}
     raise TypeError(f"action must be a dict keyed like the action space or an array, got {type(action).__name__}")
