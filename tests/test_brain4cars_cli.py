@@ -301,3 +301,37 @@ def test_brain4cars_training_on_the_built_batches_equals_training_on_the_old_gat
         params.append(model.state_dict())
     for k, v in params[0].items():
         torch.testing.assert_close(params[1][k], v, rtol=0, atol=0)
+
+
+def test_threshold_on_test_is_the_published_protocol_and_never_the_default(tmp_path, capsys):
+    """``--threshold-on test`` picks each fold's threshold on the test fold itself (the authors' protocol): its
+    test F1 is the best of the sweep, so at least the validation-chosen one's, and the table says so."""
+    from srnn_envs.driving.metrics import DEFAULT_THRESHOLDS, choose_threshold, threshold_sweep
+    from srnn_models.tasks.brain4cars import score_fold
+
+    argv = ["evaluate", "--task", "brain4cars", "--synthetic-sequences", "80", "--iterations", "10", "--folds", "0",
+            "--settings", "all", "--predictor", "linear", "--no-progress", "--json"]
+    runs = {}
+    for on in (None, "test"):
+        assert main(argv + ([] if on is None else ["--threshold-on", on])) == 0
+        runs[on] = _last_json(capsys)
+    (js_val, text_val), (js_test, text_test) = runs[None], runs["test"]
+    assert js_val["threshold_on"] == "val" and js_val["protocol"] == "ours" and "published protocol" not in text_val
+    assert js_test["threshold_on"] == "test" and js_test["protocol"] == "published"
+    assert "published protocol: thresholds chosen on the test folds" in text_test
+    assert "Linear/SVM-style (ours) [published protocol]" in text_test
+    assert js_test["results"][0]["metrics"]["all"]["f1"] >= js_val["results"][0]["metrics"]["all"]["f1"]
+
+    # score_fold: the threshold is the best-F1 one of the test sweep; the validation sweep is still returned
+    rng = np.random.default_rng(0)
+    val = [rng.dirichlet(np.ones(5), size=4) for _ in range(20)]
+    test = [rng.dirichlet(np.ones(5), size=4) for _ in range(20)]
+    vy, ty = rng.integers(0, 5, 20), rng.integers(0, 5, 20)
+    sc, vsweep = score_fold(val, vy, test, ty, [1, 2, 3, 4], 0.8, "test")
+    assert sc.threshold == choose_threshold(threshold_sweep(test, ty, [1, 2, 3, 4], DEFAULT_THRESHOLDS, 0.8))
+    assert len(vsweep) == len(DEFAULT_THRESHOLDS)
+    with pytest.raises(ValueError, match="threshold_on: expected one of"):
+        score_fold(val, vy, test, ty, [1, 2, 3, 4], 0.8, "train")
+    with pytest.raises(SystemExit):
+        main(argv + ["--threshold-on", "train"])
+    assert "invalid choice: 'train'" in capsys.readouterr().err

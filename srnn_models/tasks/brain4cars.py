@@ -271,16 +271,32 @@ def collect_probabilities(env: Any, predictor: Any) -> tuple[list[np.ndarray], n
 
 
 # ------------------------------------------------------------------------------------------ cross-validation
+#: where a fold's threshold is chosen: ``val`` (the validation part of the training folds, the default) or
+#: ``test`` (the test fold itself: the authors' protocol, reported only as "published protocol")
+THRESHOLD_ON = ("val", "test")
+PUBLISHED_PROTOCOL = "published protocol: thresholds chosen on the test folds"
+
+
+def _check_threshold_on(threshold_on: str) -> None:
+    if threshold_on not in THRESHOLD_ON:
+        raise ValueError(f"threshold_on: expected one of {list(THRESHOLD_ON)}, got {threshold_on!r}")
+
+
 def score_fold(
     val_probs: Sequence[np.ndarray], val_labels: np.ndarray, test_probs: Sequence[np.ndarray], test_labels: np.ndarray,
-    maneuvers: Sequence[int], step_seconds: float,
+    maneuvers: Sequence[int], step_seconds: float, threshold_on: str = "val",
 ) -> tuple[Any, list]:
-    """One fold of the protocol: the threshold of the best F1 on the validation split, the test split scored at
-    it. Returns (test ManeuverScores, validation sweep)."""
+    """One fold of the protocol: the threshold of the best F1 on the validation split (``threshold_on="test"``:
+    on the test split itself, the authors' choice, optimistic), the test split scored at it. Returns (test
+    ManeuverScores, validation sweep)."""
     from srnn_envs.driving.metrics import DEFAULT_THRESHOLDS, choose_threshold, evaluate_probabilities, threshold_sweep
 
+    _check_threshold_on(threshold_on)
     vsweep = threshold_sweep(val_probs, val_labels, maneuvers, DEFAULT_THRESHOLDS, step_seconds)
-    th = choose_threshold(vsweep)
+    if threshold_on == "test":
+        th = choose_threshold(threshold_sweep(test_probs, test_labels, maneuvers, DEFAULT_THRESHOLDS, step_seconds))
+    else:
+        th = choose_threshold(vsweep)
     return evaluate_probabilities(test_probs, test_labels, th, maneuvers, step_seconds), vsweep
 
 
@@ -290,10 +306,12 @@ def run_cross_validation(
     settings: Sequence[str] = SETTING_ORDER, iterations: int = 600, size: str = "paper", seed: int = 0,
     folds: Sequence[int] | None = None, synthetic: Mapping[str, Any] | None = None, progress: bool = False,
     log: Callable[[str], None] = lambda s: None, augment: float = 0.8, task: str = "brain4cars", device: str = "cpu",
+    threshold_on: str = "val",
 ) -> dict[str, Any]:
     """The whole protocol (every setting, then every fold of ``split``; ``folds`` picks fold indices) through
-    :func:`~srnn_models.evaluation.run_protocol`; ``predictors`` are registry names (of ``task``) or requests.
-    Returns per (predictor label, setting) fold scores, summaries and sweep curves."""
+    :func:`~srnn_models.evaluation.run_protocol`; ``predictors`` are registry names (of ``task``) or requests;
+    ``threshold_on`` where each fold's threshold is chosen (:func:`score_fold`; ``"test"`` only for the published
+    protocol). Returns per (predictor label, setting) fold scores, summaries and sweep curves."""
     from srnn_envs.driving.data import load_source
     from srnn_envs.driving.env import make_env
     from srnn_envs.driving.metrics import DEFAULT_THRESHOLDS, fold_summary, threshold_sweep
@@ -308,7 +326,9 @@ def run_cross_validation(
         if bad:
             raise ValueError(f"--folds {bad}: the {split} split has folds {fold_ids}")
         fold_ids = [f for f in fold_ids if f in set(folds)]
-    results: dict[str, Any] = {"source": dataset.source, "folds": split, "k": len(fold_ids), "scores": {}, "sweeps": {}}
+    _check_threshold_on(threshold_on)
+    results: dict[str, Any] = {"source": dataset.source, "folds": split, "k": len(fold_ids), "scores": {}, "sweeps": {},
+                               "threshold_on": threshold_on}
     t0 = time.perf_counter()
     runs = []
     for setting in settings:
@@ -331,7 +351,7 @@ def run_cross_validation(
         maneuvers = _setting_maneuvers(dataset, setting)
         vp, vy = collect_probabilities(ctx.make_env("val"), pred)
         tp, ty = collect_probabilities(ctx.make_env("test"), pred)
-        sc, vsweep = score_fold(vp, vy, tp, ty, maneuvers, dataset.step_seconds)
+        sc, vsweep = score_fold(vp, vy, tp, ty, maneuvers, dataset.step_seconds, threshold_on)
         tsweep = threshold_sweep(tp, ty, maneuvers, DEFAULT_THRESHOLDS, dataset.step_seconds)
         log(
             f"[{time.perf_counter() - t0:7.1f}s] {setting:5s} fold {fold} {getattr(pred, 'name', ''):12s} th={sc.threshold:.2f} "
@@ -372,14 +392,17 @@ def _title(label: str) -> str:
 
 
 def format_table(results: Mapping[str, Any], predictors: Sequence[str], settings: Sequence[str] = SETTING_ORDER) -> str:
-    """The maneuver-anticipation table; ``predictors`` are labels (``NAME`` or ``NAME=CHECKPOINT``)."""
+    """The maneuver-anticipation table; ``predictors`` are labels (``NAME`` or ``NAME=CHECKPOINT``). Results of
+    ``threshold_on="test"`` say so in the method column (``[published protocol]``)."""
     from srnn_envs.driving.metrics import SETTING_TITLES
 
-    head = f"{'Method':28s}" + "".join(f"| {SETTING_TITLES[s]:^27s}" for s in settings)
-    sub = f"{'':28s}" + "".join(f"| {'Pr (%)':>8s} {'Re (%)':>8s} {'t (s)':>8s} " for _ in settings)
+    mark = " [published protocol]" if results.get("threshold_on") == "test" else ""
+    w = max([28] + [len(_title(p) + mark) + 1 for p in predictors])
+    head = f"{'Method':{w}s}" + "".join(f"| {SETTING_TITLES[s]:^27s}" for s in settings)
+    sub = f"{'':{w}s}" + "".join(f"| {'Pr (%)':>8s} {'Re (%)':>8s} {'t (s)':>8s} " for _ in settings)
     lines = [head, sub, "-" * len(sub)]
     for name, rows in PUBLISHED.items():
-        lines.append(f"{name:28s}" + "".join(
+        lines.append(f"{name:{w}s}" + "".join(
             f"| {rows[s][0]:8.1f} {rows[s][1]:8.1f} {rows[s][2]:8.2f} " if s in rows else f"| {'-':>8s} {'-':>8s} {'-':>8s} "
             for s in settings))
     for p in predictors:
@@ -391,7 +414,7 @@ def format_table(results: Mapping[str, Any], predictors: Sequence[str], settings
                 continue
             t = sm["time_to_maneuver"]
             cells.append(f"| {100 * sm['precision']:8.1f} {100 * sm['recall']:8.1f} {t if t is not None else float('nan'):8.2f} ")
-        lines.append(f"{_title(p):28s}" + "".join(cells))
+        lines.append(f"{_title(p) + mark:{w}s}" + "".join(cells))
     lines.append("")
     lines.append("std over folds (Pr, Re, t) and false positive rate on straight sequences:")
     for p in predictors:
@@ -441,7 +464,8 @@ def _plot(results: Mapping[str, Any], path: Path) -> str:
             mean.append(ManeuverScores(pr, re, float("nan"), float("nan"), ths[j]))
         curves[f"{key} (test folds)"] = (ths, mean)
         chosen[f"{key} (test folds)"] = float(np.mean([s.threshold for s in results["scores"][key]]))
-    return plot_threshold_sweep(curves, str(path), title="maneuver anticipation: threshold sweep (chosen on training folds)", chosen=chosen)
+    where = "chosen on training folds" if results.get("threshold_on", "val") == "val" else PUBLISHED_PROTOCOL
+    return plot_threshold_sweep(curves, str(path), title=f"maneuver anticipation: threshold sweep ({where})", chosen=chosen)
 
 
 # ------------------------------------------------------------------------------------------ commands
@@ -500,6 +524,10 @@ def _add_cv_args(p: argparse.ArgumentParser, common: bool = True) -> None:
     add_training_arguments(p, "brain4cars", "paper", 600)
     p.add_argument("--augment", type=_number(float, zero_ok=True), default=0.8,
                    help="probability of replacing an S-RNN training sequence by an augmented sub-sequence (0.8: the authors' 4 extra samples per sequence; 0 disables)")
+    p.add_argument("--threshold-on", choices=THRESHOLD_ON, default="val",
+                   help="where each fold's threshold is chosen: val (the validation part of the training folds, the "
+                        "default) or test (the test fold itself, as the authors did: printed as 'published protocol', "
+                        "optimistic; use it with --split released to compare with the published rows)")
     if common:
         p.add_argument("--no-progress", action="store_true", help="no progress lines on stderr")
 
@@ -548,13 +576,14 @@ def _run_train(args: argparse.Namespace) -> int:
         return 2
     vp, vy = collect_probabilities(ctx.make_env("val"), pred)
     tp, ty = collect_probabilities(test_env, pred)
-    sc, _ = score_fold(vp, vy, tp, ty, maneuvers, dataset.step_seconds)
+    sc, _ = score_fold(vp, vy, tp, ty, maneuvers, dataset.step_seconds, args.threshold_on)
     th = sc.threshold
-    print(f"{args.model} fold {args.fold} ({args.split}, {args.setting}): threshold {th:.2f} (validation part of the training folds)")
+    where = "validation part of the training folds" if args.threshold_on == "val" else PUBLISHED_PROTOCOL.replace("folds", "fold")
+    print(f"{args.model} fold {args.fold} ({args.split}, {args.setting}): threshold {th:.2f} ({where})")
     print(f"test: precision {100 * sc.precision:.1f}%  recall {100 * sc.recall:.1f}%  time-to-maneuver {sc.time_to_maneuver:.2f} s  "
           f"FPR {100 * sc.false_positive_rate:.1f}%  ({sc.sequences} sequences)")
     row = {"task": "brain4cars", "model": args.model, "fold": args.fold, "split": args.split, "setting": args.setting,
-           "source": dataset.source, **sc.to_dict()}
+           "source": dataset.source, "threshold_on": args.threshold_on, **sc.to_dict()}
     if args.out:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
@@ -609,13 +638,16 @@ def _run_evaluate(args: argparse.Namespace, resolved: Resolved) -> Evaluation:
     res = run_cross_validation(
         args.data_root, args.split, args.k, args.fold_seed, requests, args.settings, args.iterations, args.size,
         args.seed, _fold_indices(args), {"sequences": args.synthetic_sequences}, progress=False,
-        log=stderr_log(args), augment=args.augment, device=args.device,
+        log=stderr_log(args), augment=args.augment, device=args.device, threshold_on=args.threshold_on,
     )
     from ..outputs import atomic_write
 
-    lines = [f"Maneuver anticipation on {res['source']} ({res['folds']} folds: {res['k']}; thresholds chosen on the training folds)",
+    where = "thresholds chosen on the training folds" if args.threshold_on == "val" else PUBLISHED_PROTOCOL
+    lines = [f"Maneuver anticipation on {res['source']} ({res['folds']} folds: {res['k']}; {where})",
              format_table(res, labels, args.settings)]
-    extra: dict[str, Any] = {"iterations": args.iterations, "size": args.size, "augment": args.augment}
+    extra: dict[str, Any] = {"iterations": args.iterations, "size": args.size, "augment": args.augment,
+                             "threshold_on": args.threshold_on,
+                             "protocol": "ours" if args.threshold_on == "val" else "published"}
     if args.out:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
