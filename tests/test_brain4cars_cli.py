@@ -335,3 +335,88 @@ def test_threshold_on_test_is_the_published_protocol_and_never_the_default(tmp_p
     with pytest.raises(SystemExit):
         main(argv + ["--threshold-on", "train"])
     assert "invalid choice: 'train'" in capsys.readouterr().err
+
+
+def test_class_weights_and_the_weighted_decay_loss():
+    """Inverse-frequency weights (power 1), all ones at power 0; the weighted loss scales each step's
+    cross-entropy by its label's weight, and weights of one give the unweighted loss."""
+    import torch
+
+    from srnn_models.tasks.brain4cars import class_weights, decay_loss
+
+    labels = np.array([0] * 6 + [1] * 3 + [2] * 3)  # 12 sequences, classes 3 and 4 absent
+    w = class_weights(labels, 5, 1.0)
+    np.testing.assert_allclose(w, [12 / 30, 12 / 15, 12 / 15, 12 / 5, 12 / 5])
+    np.testing.assert_allclose(class_weights(labels, 5, 0.0), np.ones(5))
+    np.testing.assert_allclose(class_weights(labels, 5, 0.5), np.sqrt(w))
+
+    T, B, C = 3, 4, 5
+    gen = torch.Generator().manual_seed(0)
+    logits = torch.randn(T, B, 1, C, generator=gen)
+    y = torch.tensor([[0, 1, 2, 4]] * T, dtype=torch.float32)[:, :, None]
+    step_w = torch.rand(T, B, generator=gen)
+    batch = {"targets": {"driver": y}, "step_weight": step_w}
+
+    def model(batch, state):
+        return {"driver": logits}, state
+
+    ce = torch.nn.functional.cross_entropy(logits[:, :, 0].reshape(-1, C), y[:, :, 0].long().reshape(-1), reduction="none").reshape(T, B)
+    plain, _, _ = decay_loss()(model, batch, None)
+    torch.testing.assert_close(plain, (ce * step_w).sum(0).mean())
+    ones, _, _ = decay_loss(class_weight=np.ones(C))(model, batch, None)
+    torch.testing.assert_close(ones, plain)
+    weighted, _, _ = decay_loss(class_weight=w)(model, batch, None)
+    per = torch.as_tensor(w, dtype=torch.float32)[y[:, :, 0].long()]
+    torch.testing.assert_close(weighted, (ce * per * step_w).sum(0).mean())
+
+
+def test_balanced_threshold_rule():
+    """``balanced``: the threshold where min(precision, recall) is best (ties to the lowest), where the best-F1 rule
+    would take a precise, low-recall point; ``--threshold-rule f1`` keeps the best F1."""
+    from srnn_envs.driving.metrics import ManeuverScores, choose_threshold
+    from srnn_models.tasks.brain4cars import balanced_threshold, score_fold
+
+    pr_re = [(0.50, 0.80), (0.66, 0.70), (0.70, 0.66), (0.90, 0.62), (0.95, 0.40)]
+    sweep = [ManeuverScores(p, r, 1.0, 0.0, th) for (p, r), th in zip(pr_re, (0.3, 0.4, 0.5, 0.6, 0.7))]
+    assert choose_threshold(sweep) == 0.6  # best F1 (0.734): precision 0.90, recall 0.62
+    assert balanced_threshold(sweep) == 0.4  # min 0.66 at 0.4 and 0.5: the lowest
+    with pytest.raises(ValueError, match="empty sweep"):
+        balanced_threshold([])
+    rng = np.random.default_rng(1)
+    seqs = [rng.dirichlet(np.ones(5), size=4) for _ in range(30)]
+    y = rng.integers(0, 5, 30)
+    from srnn_envs.driving.metrics import DEFAULT_THRESHOLDS, threshold_sweep
+
+    vs = threshold_sweep(seqs, y, [1, 2, 3, 4], DEFAULT_THRESHOLDS, 0.8)
+    assert score_fold(seqs, y, seqs, y, [1, 2, 3, 4], 0.8)[0].threshold == balanced_threshold(vs)
+    assert score_fold(seqs, y, seqs, y, [1, 2, 3, 4], 0.8, threshold_rule="f1")[0].threshold == choose_threshold(vs)
+    with pytest.raises(ValueError, match="threshold_rule: expected one of"):
+        score_fold(seqs, y, seqs, y, [1, 2, 3, 4], 0.8, threshold_rule="median")
+
+
+def test_srnn_recipe_flags_select_the_validation_score(tmp_path, capsys):
+    """``--select f1`` (the default) keeps the weights of the best validation F1: the logged validation score is
+    minus an F1, in [-1, 0]; ``--select nll`` logs the NLL (> 0). The recipe lands in evaluate's JSON."""
+    from srnn_models.train import read_metrics_log
+
+    base = ["train", "--task", "brain4cars", "--synthetic-sequences", "60", "--iterations", "20", "--size", "tiny",
+            "--no-progress", "--json"]
+    scores = {}
+    for select in ("f1", "nll"):
+        out = tmp_path / select
+        assert main(base + ["--select", select, "--out", str(out)]) == 0
+        capsys.readouterr()
+        scores[select] = [r["val_loss"] for r in read_metrics_log(out / "metrics.jsonl") if "val_loss" in r]
+    assert len(scores["f1"]) == 20 and all(-1.0 <= v <= 0.0 for v in scores["f1"]) and min(scores["f1"]) < 0
+    assert all(v > 0 for v in scores["nll"])
+    argv = ["evaluate", "--task", "brain4cars", "--synthetic-sequences", "60", "--iterations", "10", "--size", "tiny",
+            "--folds", "0", "--settings", "all", "--predictor", "srnn", "--no-progress", "--json"]
+    assert main(argv) == 0
+    js, _ = _last_json(capsys)
+    assert (js["select"], js["class_weight"], js["threshold_rule"]) == ("f1", 1.0, "balanced")
+    assert main(argv + ["--class-weight", "0", "--select", "nll", "--threshold-rule", "f1"]) == 0
+    js, _ = _last_json(capsys)
+    assert (js["select"], js["class_weight"], js["threshold_rule"]) == ("nll", 0.0, "f1")
+    with pytest.raises(SystemExit):
+        main(argv + ["--class-weight", "-1"])
+    assert "expected a value >= 0, got '-1'" in capsys.readouterr().err

@@ -104,16 +104,29 @@ def decay_weights(time_mask: np.ndarray) -> Any:
     return torch.as_tensor(np.where(valid, np.exp(-(lengths[None, :] - 1 - t).clip(min=0)), 0.0), dtype=torch.float32)
 
 
-def decay_loss(label_type: str = "driver") -> Callable:
-    """Cross-entropy of the labelled node weighted by ``step_weight`` (T, B), summed over time, mean over batch."""
+def class_weights(labels: np.ndarray, n_classes: int, power: float) -> np.ndarray:
+    """Per-class loss weights (C,) from a training split's sequence labels (N,): ``(N / (C * n_c)) ** power`` for
+    a class of n_c sequences (``power`` 1: inverse frequency, 0: all ones; a class without sequences counts as
+    one). The scores average precision and recall over the maneuver classes, so the rare turns weigh as much as
+    the lane changes; unweighted, the S-RNN leaves turns at "straight"."""
+    counts = np.bincount(np.asarray(labels, dtype=np.int64), minlength=n_classes)[:n_classes].astype(np.float64)
+    return (counts.sum() / (n_classes * np.maximum(counts, 1.0))) ** float(power)
+
+
+def decay_loss(label_type: str = "driver", class_weight: Sequence[float] | None = None) -> Callable:
+    """Cross-entropy of the labelled node weighted by ``step_weight`` (T, B), summed over time, mean over batch;
+    ``class_weight`` (C,) scales each step's cross-entropy by the weight of its label (:func:`class_weights`)."""
     import torch
+
+    cw = None if class_weight is None else torch.as_tensor(np.asarray(class_weight), dtype=torch.float32)
 
     def loss_fn(model: Any, batch: Mapping[str, Any], state: Any):
         outputs, state = model(batch, state)
         logits = outputs[label_type][:, :, 0, :]  # [T, B, C]
         y = batch["targets"][label_type][:, :, 0].long()  # [T, B]
         T, B, C = logits.shape
-        ce = torch.nn.functional.cross_entropy(logits.reshape(-1, C), y.clamp_min(0).reshape(-1), reduction="none").reshape(T, B)
+        ce = torch.nn.functional.cross_entropy(logits.reshape(-1, C), y.clamp_min(0).reshape(-1), reduction="none",
+                                               weight=None if cw is None else cw.to(logits.device)).reshape(T, B)
         w = batch["step_weight"][:T].to(ce.device)
         loss = (ce * w).sum(0).mean()
         return loss, {f"loss:{label_type}": float(loss.detach())}, state
@@ -142,6 +155,24 @@ def _val_nll(model: Any, task: Any) -> float:
     probs = _model_probabilities(model, task)
     y = task.dataset.labels
     return float(-np.mean([np.log(max(float(p[-1, int(c)]), 1e-9)) for p, c in zip(probs, y)]))
+
+
+def _val_f1(model: Any, task: Any, maneuvers: Sequence[int]) -> float:
+    """Minus the best F1 of the threshold sweep on a validation task (lower is better, as the Trainer wants):
+    the score the evaluation reports, at its best threshold."""
+    from srnn_envs.driving.metrics import DEFAULT_THRESHOLDS, threshold_sweep
+
+    sweep = threshold_sweep(_model_probabilities(model, task), task.dataset.labels, maneuvers, DEFAULT_THRESHOLDS,
+                            task.dataset.step_seconds)
+    return -max(s.f1 for s in sweep)
+
+
+#: the S-RNN training recipe of both variants (srnn, srnn-noedge), chosen on the validation parts of the training
+#: folds (README "Maneuver anticipation"): ``select`` the validation score that keeps the best weights (``f1``:
+#: the best F1 of the threshold sweep, ``nll``: the last step's NLL), ``class_weight`` the power of
+#: :func:`class_weights`; the CLI's ``--select`` / ``--class-weight`` set them
+SRNN_RECIPE = {"select": "f1", "class_weight": 1.0}
+SELECT_SCORES = ("f1", "nll")
 
 
 def _srnn_predictor(model: Any, graph: Any, space: Any, name: str) -> Any:
@@ -178,11 +209,19 @@ def _build_srnn(ctx: FitContext, use_edge_rnns: bool = True):
     def sample(rng: np.random.Generator, noise: float) -> dict[str, Any]:
         return _bank_batch(task, rng.choice(n, size=batch_size, replace=n < batch_size), rng, float(ctx.options.get("augment", 0.8)))
 
+    select = ctx.options.get("select", SRNN_RECIPE["select"])
+    if select not in SELECT_SCORES:
+        raise ValueError(f"select: expected one of {list(SELECT_SCORES)}, got {select!r}")
+    vtask = val_env.unwrapped.task
+    maneuvers = _setting_maneuvers(task.dataset, ctx.options.get("setting", "all"))
+    validate = (lambda m: _val_f1(m, vtask, maneuvers)) if select == "f1" else (lambda m: _val_nll(m, vtask))
+    power = float(ctx.options.get("class_weight", SRNN_RECIPE["class_weight"]))
+    weights = class_weights(task.dataset.labels, len(task.dataset.classes), power) if power else None
     tc = TrainConfig(
         iterations=ctx.iterations, batch_size=batch_size, optimizer="adam", lr=3e-3, clip_norm=5.0, clip_value=0.0,
         bptt=0, validate_every=max(1, ctx.iterations // 20), seed=ctx.seed, progress=ctx.progress, device=ctx.device,
     )
-    trainer = Trainer(model, tc, sample, loss_fn=decay_loss(), validate=lambda m: _val_nll(m, val_env.unwrapped.task))
+    trainer = Trainer(model, tc, sample, loss_fn=decay_loss(class_weight=weights), validate=validate)
     hist = trainer.fit()
     trainer.restore_best()  # early stopping on the validation part of the training folds (the Trainer's best.pt)
     ctx.train_log.extend(hist)
@@ -277,26 +316,43 @@ THRESHOLD_ON = ("val", "test")
 PUBLISHED_PROTOCOL = "published protocol: thresholds chosen on the test folds"
 
 
-def _check_threshold_on(threshold_on: str) -> None:
+#: how a threshold is chosen from a sweep: ``balanced`` (the default) the best min(precision, recall),
+#: ``f1`` the best F1 (:func:`srnn_envs.driving.metrics.choose_threshold`)
+THRESHOLD_RULES = ("balanced", "f1")
+
+
+def _check_threshold_on(threshold_on: str, rule: str = "balanced") -> None:
     if threshold_on not in THRESHOLD_ON:
         raise ValueError(f"threshold_on: expected one of {list(THRESHOLD_ON)}, got {threshold_on!r}")
+    if rule not in THRESHOLD_RULES:
+        raise ValueError(f"threshold_rule: expected one of {list(THRESHOLD_RULES)}, got {rule!r}")
+
+
+def balanced_threshold(sweep: Sequence[Any]) -> float:
+    """The threshold of a sweep (ManeuverScores) where the worse of precision and recall is best; ties go to the
+    lowest threshold. The table is judged on both; the best-F1 threshold of a confident model sits where its
+    precision is well above its recall."""
+    if not sweep:
+        raise ValueError("balanced_threshold: empty sweep")
+    best = max(range(len(sweep)), key=lambda i: (round(min(sweep[i].precision, sweep[i].recall), 12), -i))
+    return sweep[best].threshold
 
 
 def score_fold(
     val_probs: Sequence[np.ndarray], val_labels: np.ndarray, test_probs: Sequence[np.ndarray], test_labels: np.ndarray,
-    maneuvers: Sequence[int], step_seconds: float, threshold_on: str = "val",
+    maneuvers: Sequence[int], step_seconds: float, threshold_on: str = "val", threshold_rule: str = "balanced",
 ) -> tuple[Any, list]:
-    """One fold of the protocol: the threshold of the best F1 on the validation split (``threshold_on="test"``:
-    on the test split itself, the authors' choice, optimistic), the test split scored at it. Returns (test
-    ManeuverScores, validation sweep)."""
+    """One fold of the protocol: the threshold chosen by ``threshold_rule`` (:data:`THRESHOLD_RULES`) on the
+    validation split (``threshold_on="test"``: the best F1 on the test split itself, the authors' choice,
+    optimistic), the test split scored at it. Returns (test ManeuverScores, validation sweep)."""
     from srnn_envs.driving.metrics import DEFAULT_THRESHOLDS, choose_threshold, evaluate_probabilities, threshold_sweep
 
-    _check_threshold_on(threshold_on)
+    _check_threshold_on(threshold_on, threshold_rule)
     vsweep = threshold_sweep(val_probs, val_labels, maneuvers, DEFAULT_THRESHOLDS, step_seconds)
     if threshold_on == "test":
         th = choose_threshold(threshold_sweep(test_probs, test_labels, maneuvers, DEFAULT_THRESHOLDS, step_seconds))
     else:
-        th = choose_threshold(vsweep)
+        th = balanced_threshold(vsweep) if threshold_rule == "balanced" else choose_threshold(vsweep)
     return evaluate_probabilities(test_probs, test_labels, th, maneuvers, step_seconds), vsweep
 
 
@@ -306,12 +362,12 @@ def run_cross_validation(
     settings: Sequence[str] = SETTING_ORDER, iterations: int = 600, size: str = "paper", seed: int = 0,
     folds: Sequence[int] | None = None, synthetic: Mapping[str, Any] | None = None, progress: bool = False,
     log: Callable[[str], None] = lambda s: None, augment: float = 0.8, task: str = "brain4cars", device: str = "cpu",
-    threshold_on: str = "val",
+    threshold_on: str = "val", threshold_rule: str = "balanced", recipe: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
     """The whole protocol (every setting, then every fold of ``split``; ``folds`` picks fold indices) through
     :func:`~srnn_models.evaluation.run_protocol`; ``predictors`` are registry names (of ``task``) or requests;
-    ``threshold_on`` where each fold's threshold is chosen (:func:`score_fold`; ``"test"`` only for the published
-    protocol). Returns per (predictor label, setting) fold scores, summaries and sweep curves."""
+    ``threshold_on`` / ``threshold_rule`` where and how each fold's threshold is chosen (:func:`score_fold`;
+    ``"test"`` only for the published protocol); ``recipe`` overrides :data:`SRNN_RECIPE` keys. Returns per (predictor label, setting) fold scores, summaries and sweep curves."""
     from srnn_envs.driving.data import load_source
     from srnn_envs.driving.env import make_env
     from srnn_envs.driving.metrics import DEFAULT_THRESHOLDS, fold_summary, threshold_sweep
@@ -326,9 +382,9 @@ def run_cross_validation(
         if bad:
             raise ValueError(f"--folds {bad}: the {split} split has folds {fold_ids}")
         fold_ids = [f for f in fold_ids if f in set(folds)]
-    _check_threshold_on(threshold_on)
+    _check_threshold_on(threshold_on, threshold_rule)
     results: dict[str, Any] = {"source": dataset.source, "folds": split, "k": len(fold_ids), "scores": {}, "sweeps": {},
-                               "threshold_on": threshold_on}
+                               "threshold_on": threshold_on, "threshold_rule": threshold_rule}
     t0 = time.perf_counter()
     runs = []
     for setting in settings:
@@ -343,7 +399,7 @@ def run_cross_validation(
         env_kw = dict(dataset=dataset, data_root=data_root, fold=fold, folds=split, k=k, seed=fold_seed, setting=setting)
         return FitContext(task=task, make_env=lambda sp, **extra: make_env(split=sp, **{**env_kw, **extra}),
                           size=size, iterations=iterations, seed=seed + fold, fold=fold, progress=progress, log=log,
-                          device=device, options={"setting": setting, "augment": augment})
+                          device=device, options={"setting": setting, "augment": augment, **SRNN_RECIPE, **(recipe or {})})
 
     def score(run: tuple[str, int], ctx: FitContext, pred: Any) -> dict[str, Any]:
         setting, fold = run
@@ -351,7 +407,7 @@ def run_cross_validation(
         maneuvers = _setting_maneuvers(dataset, setting)
         vp, vy = collect_probabilities(ctx.make_env("val"), pred)
         tp, ty = collect_probabilities(ctx.make_env("test"), pred)
-        sc, vsweep = score_fold(vp, vy, tp, ty, maneuvers, dataset.step_seconds, threshold_on)
+        sc, vsweep = score_fold(vp, vy, tp, ty, maneuvers, dataset.step_seconds, threshold_on, threshold_rule)
         tsweep = threshold_sweep(tp, ty, maneuvers, DEFAULT_THRESHOLDS, dataset.step_seconds)
         log(
             f"[{time.perf_counter() - t0:7.1f}s] {setting:5s} fold {fold} {getattr(pred, 'name', ''):12s} th={sc.threshold:.2f} "
@@ -528,8 +584,22 @@ def _add_cv_args(p: argparse.ArgumentParser, common: bool = True) -> None:
                    help="where each fold's threshold is chosen: val (the validation part of the training folds, the "
                         "default) or test (the test fold itself, as the authors did: printed as 'published protocol', "
                         "optimistic; use it with --split released to compare with the published rows)")
+    p.add_argument("--threshold-rule", choices=THRESHOLD_RULES, default="balanced",
+                   help="how the validation sweep picks the threshold: balanced (the best min(precision, recall), the "
+                        "default) or f1 (the best F1)")
+    p.add_argument("--select", choices=SELECT_SCORES, default=SRNN_RECIPE["select"],
+                   help="S-RNN early stopping on the validation part: f1 (the best F1 of the threshold sweep, the "
+                        "default) or nll (the last step's NLL)")
+    p.add_argument("--class-weight", type=_number(float, zero_ok=True), default=SRNN_RECIPE["class_weight"],
+                   help="S-RNN loss weight of a class: (N / (C * n_c)) ** this (1: inverse frequency, the default; 0: "
+                        "unweighted)")
     if common:
         p.add_argument("--no-progress", action="store_true", help="no progress lines on stderr")
+
+
+def _recipe(args: argparse.Namespace) -> dict[str, Any]:
+    """The :data:`SRNN_RECIPE` keys of the command line."""
+    return {"select": args.select, "class_weight": args.class_weight}
 
 
 def _add_train(p: argparse.ArgumentParser) -> None:
@@ -565,7 +635,7 @@ def _run_train(args: argparse.Namespace) -> int:
         ctx = FitContext(task="brain4cars", make_env=lambda split, **kw: make_env(split=split, **{**env_kw, **kw}),
                          size=args.size, iterations=args.iterations, seed=args.seed, fold=args.fold,
                          progress=not args.no_progress, log=log, device=args.device,
-                         options={"setting": args.setting, "augment": args.augment})
+                         options={"setting": args.setting, "augment": args.augment, **_recipe(args)})
         pred = entry.builder()(ctx)
     except (ManeuverDataError, ValueError) as err:
         print(f"srnn train: {err}", file=sys.stderr)
@@ -576,7 +646,7 @@ def _run_train(args: argparse.Namespace) -> int:
         return 2
     vp, vy = collect_probabilities(ctx.make_env("val"), pred)
     tp, ty = collect_probabilities(test_env, pred)
-    sc, _ = score_fold(vp, vy, tp, ty, maneuvers, dataset.step_seconds, args.threshold_on)
+    sc, _ = score_fold(vp, vy, tp, ty, maneuvers, dataset.step_seconds, args.threshold_on, args.threshold_rule)
     th = sc.threshold
     where = "validation part of the training folds" if args.threshold_on == "val" else PUBLISHED_PROTOCOL.replace("folds", "fold")
     print(f"{args.model} fold {args.fold} ({args.split}, {args.setting}): threshold {th:.2f} ({where})")
@@ -639,6 +709,7 @@ def _run_evaluate(args: argparse.Namespace, resolved: Resolved) -> Evaluation:
         args.data_root, args.split, args.k, args.fold_seed, requests, args.settings, args.iterations, args.size,
         args.seed, _fold_indices(args), {"sequences": args.synthetic_sequences}, progress=False,
         log=stderr_log(args), augment=args.augment, device=args.device, threshold_on=args.threshold_on,
+        threshold_rule=args.threshold_rule, recipe=_recipe(args),
     )
     from ..outputs import atomic_write
 
@@ -646,7 +717,7 @@ def _run_evaluate(args: argparse.Namespace, resolved: Resolved) -> Evaluation:
     lines = [f"Maneuver anticipation on {res['source']} ({res['folds']} folds: {res['k']}; {where})",
              format_table(res, labels, args.settings)]
     extra: dict[str, Any] = {"iterations": args.iterations, "size": args.size, "augment": args.augment,
-                             "threshold_on": args.threshold_on,
+                             "threshold_on": args.threshold_on, "threshold_rule": args.threshold_rule, **_recipe(args),
                              "protocol": "ours" if args.threshold_on == "val" else "published"}
     if args.out:
         out = Path(args.out)
