@@ -109,12 +109,18 @@ class FrameRNNConfig:
         residual: the output is the input frame plus the predicted change (velocity output).
         dropout: dropout before the output layer.
         kind: a label saved with checkpoints (``erd``, ``lstm3lr``, ``rgru`` or ``frame``).
+        dense: every run of consecutive recurrent layers is the authors' multilayer LSTM (each layer after the
+            first also reads the run's input; the run outputs all its layers' outputs concatenated:
+            ``LayerStack(dense_runs=True)``), as ERD and LSTM-3LR are built in the S-RNN code (RNNexp
+            ``trainDRA.py``); the ``erd`` and ``lstm3lr`` presets set it. A checkpoint without the field is a plain
+            stack (False).
     """
 
     layers: tuple[str, ...] = FRAME_SIZES["lstm3lr"]["paper"]
     residual: bool = False
     dropout: float = 0.0
     kind: str = "frame"
+    dense: bool = False
 
     def __post_init__(self) -> None:
         _parse_layers(self.layers, f"FrameRNNConfig({self.kind})")
@@ -124,9 +130,12 @@ class FrameRNNConfig:
     @classmethod
     def preset(cls, kind: str, size: str = "paper", **kw: Any) -> "FrameRNNConfig":
         """The ``erd``, ``lstm3lr`` or ``rgru`` stack at ``size`` (:data:`srnn_models.sizes.FRAME_SIZES`); ``kw``
-        sets the other fields. The residual GRU defaults to a velocity output (``residual=True``)."""
+        sets the other fields. The residual GRU defaults to a velocity output (``residual=True``); ERD and LSTM-3LR
+        to the authors' dense multilayer LSTM (``dense=True``)."""
         if kind == "rgru":
             kw.setdefault("residual", True)
+        else:
+            kw.setdefault("dense", True)
         return cls(layers=frame_layers(kind, size), kind=kind, **kw)
 
     @classmethod
@@ -145,11 +154,12 @@ class FrameRNNConfig:
         return cls.preset("rgru", size, **kw)
 
     def to_dict(self) -> dict[str, Any]:
-        return {"layers": list(self.layers), "residual": self.residual, "dropout": self.dropout, "kind": self.kind}
+        return {"layers": list(self.layers), "residual": self.residual, "dropout": self.dropout, "kind": self.kind,
+                "dense": self.dense}
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> "FrameRNNConfig":
-        known = {"layers", "residual", "dropout", "kind"}
+        known = {"layers", "residual", "dropout", "kind", "dense"}
         unknown = set(d) - known
         if unknown:
             raise ValueError(f"FrameRNNConfig: unknown key(s) {sorted(unknown)}; known keys {sorted(known)}")
@@ -180,7 +190,8 @@ class FrameRNN(GraphModel):
             for name, _, f, o in self.layout:
                 if o != f:
                     raise ValueError(f"residual output needs output size == feature size for node type {name!r} ({o} != {f})")
-        self.stack = LayerStack(self.input_size, self.config.layers, where=f"{self.config.kind} stack")
+        self.stack = LayerStack(self.input_size, self.config.layers, where=f"{self.config.kind} stack",
+                                dense_runs=self.config.dense)
         self.dropout = nn.Dropout(self.config.dropout)
         self.head = nn.Linear(self.stack.output_size, self.output_size)
 

@@ -66,14 +66,22 @@ class MotionWindows:
         length: steps per window (inputs ``x[s:s+length]``, targets ``x[s+1:s+length+1]``).
         batch_size: windows per batch.
         source: names the data in errors.
+        noise_fraction: the share of input frames that get noise (default 1/2).
 
     Noise of std ``noise_std`` is added to the input node features only (the paper's curriculum); the edge
-    features are the concatenation features of the noisy nodes; targets stay clean.
+    features are the concatenation features of the noisy nodes; targets stay clean. As in the authors' code
+    (RNNexp ``processdata.addNoise`` / ``addNoiseMalik``), each input frame (one step of one window, every node at
+    once) is perturbed with probability ``noise_fraction`` and left clean otherwise, so the model always sees clean
+    frames among the noisy ones; 1.0 perturbs every frame.
     """
 
     def __init__(
-        self, graph: STGraph, sequences: Sequence[Mapping[str, np.ndarray]], length: int, batch_size: int, source: str = "motion data"
+        self, graph: STGraph, sequences: Sequence[Mapping[str, np.ndarray]], length: int, batch_size: int, source: str = "motion data",
+        noise_fraction: float = 0.5,
     ) -> None:
+        if not 0.0 < noise_fraction <= 1.0:
+            raise ValueError(f"MotionWindows: noise_fraction must be in (0, 1], got {noise_fraction}")
+        self.noise_fraction = float(noise_fraction)
         if length < 1:
             raise ValueError(f"MotionWindows: length must be >= 1, got {length}")
         if batch_size < 1:
@@ -120,8 +128,9 @@ class MotionWindows:
             ))
         batch = batch_sequences(windows, pad=False)
         if noise_std > 0:
+            hit = (rng.random((L, B)) < self.noise_fraction).astype(np.float32)[:, :, None, None]  # frames perturbed
             for t, x in batch["nodes"].items():
-                x += rng.normal(0.0, noise_std, size=x.shape).astype(np.float32)
+                x += rng.normal(0.0, noise_std, size=x.shape).astype(np.float32) * hit
         batch["edges"] = self.graph.default_edge_features(batch["nodes"])
         return batch
 

@@ -134,17 +134,31 @@ class SRNNConfig:
 class LayerStack(nn.Module):
     """A stack of FC (ReLU) and recurrent layers over (T, M, F) sequences with explicit recurrent state.
 
-    With ``skip``, every layer after the first reads ``[previous output, stack input]``.
+    With ``skip``, every layer after the first reads ``[previous output, stack input]``. With ``dense_runs``, every
+    run of consecutive recurrent layers is the published motion baselines' multilayer LSTM (RNNexp's
+    ``multilayerLSTM(skip_input=True, skip_output=True)``): each layer after the run's first reads ``[previous
+    output, run input]``, and the run outputs the concatenation of all its layers' outputs.
     """
 
-    def __init__(self, input_size: int, layers: Sequence[str], skip: bool = False, where: str = "stack") -> None:
+    def __init__(self, input_size: int, layers: Sequence[str], skip: bool = False, where: str = "stack",
+                 dense_runs: bool = False) -> None:
         super().__init__()
         self.specs = _parse_layers(layers, where)
+        if skip and dense_runs:
+            raise ValueError(f"{where}: skip and dense_runs are exclusive")
         self.skip = skip
+        rec = [kind != "fc" for kind, _ in self.specs]
+        # per layer: continues a recurrent run (reads the run input too) / ends one (outputs the run's concatenation)
+        self._inside = [dense_runs and r and i > 0 and rec[i - 1] for i, r in enumerate(rec)]
+        self._ends = [dense_runs and r and (i + 1 == len(rec) or not rec[i + 1]) for i, r in enumerate(rec)]
         self.layers = nn.ModuleList()
         size = input_size
+        run_in = run_out = 0
         for i, (kind, width) in enumerate(self.specs):
             in_size = size + (input_size if skip and i > 0 else 0)
+            if dense_runs and rec[i]:
+                run_in, run_out = (run_in, run_out + width) if self._inside[i] else (size, width)
+                in_size += run_in if self._inside[i] else 0
             if kind == "fc":
                 self.layers.append(nn.Linear(in_size, width))
             elif kind == "lstm":
@@ -153,7 +167,7 @@ class LayerStack(nn.Module):
                 self.layers.append(nn.GRU(in_size, width))
             else:
                 self.layers.append(nn.RNN(in_size, width, nonlinearity="tanh"))
-            size = width
+            size = run_out if self._ends[i] else width
         self.output_size = size
 
     def forward(self, x: Tensor, state: list | None = None) -> tuple[Tensor, list]:
@@ -161,8 +175,13 @@ class LayerStack(nn.Module):
         inp = x
         h = x
         new_state: list = []
+        run_in, run_outs = h, []
         for i, ((kind, _), layer) in enumerate(zip(self.specs, self.layers)):
             z = torch.cat([h, inp], dim=-1) if self.skip and i > 0 else h
+            if self._inside[i]:
+                z = torch.cat([h, run_in], dim=-1)
+            elif kind != "fc":
+                run_in, run_outs = h, []
             if kind == "fc":
                 h = torch.relu(layer(z))
                 new_state.append(None)
@@ -170,6 +189,9 @@ class LayerStack(nn.Module):
                 s = state[i] if state is not None else None
                 h, s = layer(z, s)
                 new_state.append(s)
+                run_outs.append(h)
+            if self._ends[i]:
+                h = torch.cat(run_outs, dim=-1)
         return h, new_state
 
 

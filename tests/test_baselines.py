@@ -21,7 +21,7 @@ from srnn_models.baselines import (
     model_spec,
 )
 from srnn_models.motion import EdgeFeatureBuilder, MotionWindows, closed_loop_loss, forecast
-from srnn_models.srnn import StructuralRNN, to_batch
+from srnn_models.srnn import LayerStack, StructuralRNN, to_batch
 from srnn_models.train import TrainConfig, Trainer
 
 
@@ -278,3 +278,44 @@ def test_every_predictor_shares_the_graph_model_base() -> None:
                     if x is not None:
                         rows = model.state_rows(key, torch.tensor([1.0, 0.0]))
                         assert x.shape[1] == rows.shape[0] and torch.all(x[:, rows == 0] == 0), (name, key)
+
+
+def test_erd_and_lstm3lr_are_the_authors_dense_multilayer_lstm() -> None:
+    """RNNexp builds ERD and LSTM-3LR with multilayerLSTM(skip_input=True, skip_output=True): every LSTM after the
+    first also reads the run's input, and the layer above reads all the LSTMs' outputs concatenated."""
+    lstm3 = build_model("lstm3lr", GRAPH, size="tiny")  # lstm:24 x 3 on the 6 + 2*4 + 2*3 = 20 frame features
+    assert lstm3.config.dense and not build_model("rgru", GRAPH, size="tiny").config.dense
+    assert [layer.input_size for layer in lstm3.stack.layers] == [20, 24 + 20, 24 + 20]
+    assert lstm3.head.in_features == 3 * 24
+    erd = FrameRNN(GRAPH, FrameRNNConfig(layers=("fc:8", "lstm:6", "lstm:5", "fc:4"), kind="erd", dense=True))
+    assert [getattr(m, "input_size", getattr(m, "in_features", None)) for m in erd.stack.layers] == [20, 8, 6 + 8, 6 + 5]
+    # the head's view of the first LSTM is direct: cutting the second LSTM off leaves the first one's output in place
+    x = torch.randn(5, 2, 20)
+    h, _ = lstm3.stack(x)
+    first, _ = lstm3.stack.layers[0](x)
+    torch.testing.assert_close(h[..., :24], first)
+    # a checkpoint written before the field rebuilds the plain stack it was trained as
+    old = {k: v for k, v in lstm3.config.to_dict().items() if k != "dense"}
+    assert not FrameRNNConfig.from_dict(old).dense
+    with pytest.raises(ValueError, match="exclusive"):
+        LayerStack(4, ("lstm:3", "lstm:3"), skip=True, dense_runs=True)
+
+
+def test_noise_curriculum_perturbs_about_half_of_the_frames_whole() -> None:
+    """The authors' addNoise: each input frame (step, window) gets Gaussian noise on every feature of every node
+    with probability 1/2; the other frames and all targets stay clean."""
+    seqs = smooth_sequences(4, 60, 5)
+    clean = MotionWindows(GRAPH, seqs, length=50, batch_size=64)(np.random.default_rng(3), 0.0)
+    noisy = MotionWindows(GRAPH, seqs, length=50, batch_size=64)(np.random.default_rng(3), 0.5)
+    changed = {t: np.abs(noisy["nodes"][t] - clean["nodes"][t]) > 0 for t in clean["nodes"]}  # [T, B, N, F]
+    frame_hit = [c.any(axis=(2, 3)) for c in changed.values()]
+    for c, hit in zip(changed.values(), frame_hit):
+        np.testing.assert_array_equal(hit, frame_hit[0])  # one draw per frame for every node type
+        np.testing.assert_array_equal(c.all(axis=(2, 3)), hit)  # a perturbed frame is perturbed everywhere
+    assert 0.4 < frame_hit[0].mean() < 0.6
+    for t in clean["targets"]:
+        np.testing.assert_array_equal(noisy["targets"][t], clean["targets"][t])
+    every = MotionWindows(GRAPH, seqs, length=50, batch_size=64, noise_fraction=1.0)(np.random.default_rng(3), 0.5)
+    assert all((np.abs(every["nodes"][t] - clean["nodes"][t]) > 0).all() for t in clean["nodes"])
+    with pytest.raises(ValueError, match="noise_fraction"):
+        MotionWindows(GRAPH, seqs, length=50, batch_size=4, noise_fraction=0.0)
