@@ -13,6 +13,8 @@ shape (``{"nodes": {type: (T, B, N, F)}, "node_mask": {type: (B, N)}, ...}``) an
   * ``erd``: Fragkiadaki et al., ICCV 2015, as configured in the S-RNN paper's supplementary: encoder FC(500)-FC(500),
     LSTM(1000)-LSTM(1000), decoder FC(500)-FC(100)-FC(out);
   * ``lstm3lr``: three LSTM(1000) layers and a linear output (Fragkiadaki et al.'s LSTM-3LR);
+  * both with the LSTMs wired as in the authors' code (``dense``: every LSTM after the first also reads the LSTMs'
+    input, and the layer above reads all the LSTMs' outputs concatenated) and an absolute (not residual) output;
   * ``rgru``: Martinez, Black, Romero, CVPR 2017 ("On human motion prediction using recurrent neural networks"):
     one GRU(1024) with a linear output added to the input frame (residual / velocity output). The paper's
     sequence-to-sequence model with a tied encoder and decoder is exactly this cell run over the seed frames and

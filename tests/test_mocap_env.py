@@ -417,9 +417,11 @@ def test_real_s11_protocol_zero_velocity(real_data_root):
 
 
 # ------------------------------------------------------------------------------------------------ with the models
-def test_models_play_the_env_through_the_predictor_interface():
-    """ZeroVelocity through ModelPredictor gives the numbers above; a tiny S-RNN's closed-loop rollout in the env
-    equals srnn_models.motion.forecast on the same seed frames (the env feeds back exactly what forecast does)."""
+@pytest.mark.parametrize("name", ["srnn", "erd", "lstm3lr"])
+def test_models_play_the_env_through_the_predictor_interface(name):
+    """ZeroVelocity through ModelPredictor gives the numbers above; a tiny S-RNN's (or absolute-output ERD's and
+    LSTM-3LR's) closed-loop rollout in the env equals srnn_models.motion.forecast on the same seed frames (the env
+    seeds the model with every seed frame and feeds back exactly what forecast does)."""
     torch = pytest.importorskip("torch")
     from srnn_models.baselines import build_model
     from srnn_models.motion import forecast
@@ -436,7 +438,7 @@ def test_models_play_the_env_through_the_predictor_interface():
         evaluate_protocol(zero_velocity, env=make_vector_env(3, protocol=True, **kwargs))
 
     torch.manual_seed(0)
-    model = build_model("srnn", graph, size="tiny")
+    model = build_model(name, graph, size="tiny")
     pred = ModelPredictor(model, graph, venv.single_action_space)
     obs, _ = venv.reset(seed=0)
     pred.reset(8)

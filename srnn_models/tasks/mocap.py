@@ -14,7 +14,8 @@ train
     ``--preset paper`` (the default) is the S-RNN paper's supplementary recipe: SGD with momentum 0.9, step size
     1e-3 decayed by 0.1 on a validation plateau or at ``--decay-at`` iterations, gradient L2 norm clipped to 25 and
     each element to [-5, 5], truncated BPTT of 100 steps on windows of 100 frames, batches of 100 windows, the
-    Gaussian noise curriculum (0.01 .. 0.7 from iteration 250 .. 3300). ``--preset quick`` is the recipe that
+    Gaussian noise curriculum (std 0.01 .. 0.7 from iteration 250 .. 3300, on the normalised inputs of half of the
+    frames, as the authors' code: :class:`~srnn_models.motion.MotionWindows`). ``--preset quick`` is the recipe that
     trains in 15 CPU minutes (:data:`PRESETS`); ``--preset tiny`` runs in seconds.
     ``--own-predictions`` trains closed loop (Martinez et al.): ``--seed-frames`` teacher-forced frames, then
     ``--train-horizon`` frames each fed back from the model's own prediction; the residual GRU trains so by default.
