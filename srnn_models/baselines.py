@@ -13,6 +13,8 @@ shape (``{"nodes": {type: (T, B, N, F)}, "node_mask": {type: (B, N)}, ...}``) an
   * ``erd``: Fragkiadaki et al., ICCV 2015, as configured in the S-RNN paper's supplementary: encoder FC(500)-FC(500),
     LSTM(1000)-LSTM(1000), decoder FC(500)-FC(100)-FC(out);
   * ``lstm3lr``: three LSTM(1000) layers and a linear output (Fragkiadaki et al.'s LSTM-3LR);
+  * both with the LSTMs wired as in the authors' code (``dense``: every LSTM after the first also reads the LSTMs'
+    input, and the layer above reads all the LSTMs' outputs concatenated) and an absolute (not residual) output;
   * ``rgru``: Martinez, Black, Romero, CVPR 2017 ("On human motion prediction using recurrent neural networks"):
     one GRU(1024) with a linear output added to the input frame (residual / velocity output). The paper's
     sequence-to-sequence model with a tied encoder and decoder is exactly this cell run over the seed frames and
@@ -109,12 +111,18 @@ class FrameRNNConfig:
         residual: the output is the input frame plus the predicted change (velocity output).
         dropout: dropout before the output layer.
         kind: a label saved with checkpoints (``erd``, ``lstm3lr``, ``rgru`` or ``frame``).
+        dense: every run of consecutive recurrent layers is the authors' multilayer LSTM (each layer after the
+            first also reads the run's input; the run outputs all its layers' outputs concatenated:
+            ``LayerStack(dense_runs=True)``), as ERD and LSTM-3LR are built in the S-RNN code (RNNexp
+            ``trainDRA.py``); the ``erd`` and ``lstm3lr`` presets set it. A checkpoint without the field is a plain
+            stack (False).
     """
 
     layers: tuple[str, ...] = FRAME_SIZES["lstm3lr"]["paper"]
     residual: bool = False
     dropout: float = 0.0
     kind: str = "frame"
+    dense: bool = False
 
     def __post_init__(self) -> None:
         _parse_layers(self.layers, f"FrameRNNConfig({self.kind})")
@@ -124,9 +132,12 @@ class FrameRNNConfig:
     @classmethod
     def preset(cls, kind: str, size: str = "paper", **kw: Any) -> "FrameRNNConfig":
         """The ``erd``, ``lstm3lr`` or ``rgru`` stack at ``size`` (:data:`srnn_models.sizes.FRAME_SIZES`); ``kw``
-        sets the other fields. The residual GRU defaults to a velocity output (``residual=True``)."""
+        sets the other fields. The residual GRU defaults to a velocity output (``residual=True``); ERD and LSTM-3LR
+        to the authors' dense multilayer LSTM (``dense=True``)."""
         if kind == "rgru":
             kw.setdefault("residual", True)
+        else:
+            kw.setdefault("dense", True)
         return cls(layers=frame_layers(kind, size), kind=kind, **kw)
 
     @classmethod
@@ -145,11 +156,12 @@ class FrameRNNConfig:
         return cls.preset("rgru", size, **kw)
 
     def to_dict(self) -> dict[str, Any]:
-        return {"layers": list(self.layers), "residual": self.residual, "dropout": self.dropout, "kind": self.kind}
+        return {"layers": list(self.layers), "residual": self.residual, "dropout": self.dropout, "kind": self.kind,
+                "dense": self.dense}
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> "FrameRNNConfig":
-        known = {"layers", "residual", "dropout", "kind"}
+        known = {"layers", "residual", "dropout", "kind", "dense"}
         unknown = set(d) - known
         if unknown:
             raise ValueError(f"FrameRNNConfig: unknown key(s) {sorted(unknown)}; known keys {sorted(known)}")
@@ -180,7 +192,8 @@ class FrameRNN(GraphModel):
             for name, _, f, o in self.layout:
                 if o != f:
                     raise ValueError(f"residual output needs output size == feature size for node type {name!r} ({o} != {f})")
-        self.stack = LayerStack(self.input_size, self.config.layers, where=f"{self.config.kind} stack")
+        self.stack = LayerStack(self.input_size, self.config.layers, where=f"{self.config.kind} stack",
+                                dense_runs=self.config.dense)
         self.dropout = nn.Dropout(self.config.dropout)
         self.head = nn.Linear(self.stack.output_size, self.output_size)
 
