@@ -176,3 +176,100 @@ def test_data_check_real(real_data_root, capsys):
         assert d["segments"] == 878 and d["objects_histogram"] == {"1": 27, "2": 38, "3": 18, "4": 6, "5": 4}
         assert d["quirks"] == {"temporal_past_last_segment": 38, "unlisted_segments": 12, "subjects_without_video": 0}
         assert d["videos_per_subject"] == {"S1": 31, "S3": 31, "S4": 31}
+
+
+def test_input_dropout_zeroes_and_rescales_features_only():
+    from srnn_envs.stgraph import batch_sequences
+    from srnn_models.tasks.cad120 import _input_dropout
+
+    g = activity_graph(5)
+    seqs = [video_to_sequence(v, g, "detection") for v in generate_videos(1, 6, seed=1)]
+    b = batch_sequences(seqs)
+    assert _input_dropout(b, 0.0, np.random.default_rng(0)) is b
+    d = _input_dropout(b, 0.25, np.random.default_rng(0))
+    for part in ("nodes", "edges"):
+        for k, x in b[part].items():
+            y = d[part][k]
+            assert y.dtype == x.dtype and y.shape == x.shape
+            on = x != 0
+            kept = y[on] != 0
+            np.testing.assert_allclose(y[on][kept], x[on][kept] / 0.75, rtol=1e-6)  # inverted dropout
+            assert (y[~on] == 0).all()
+            assert 0.65 < kept.mean() < 0.85, (part, k, kept.mean())
+    for part in ("node_mask", "edge_mask", "targets"):
+        assert d[part] is b[part]
+    np.testing.assert_array_equal(d["time_mask"], b["time_mask"])
+    again = _input_dropout(b, 0.25, np.random.default_rng(0))
+    np.testing.assert_array_equal(again["nodes"]["human"], d["nodes"]["human"])  # seeded
+
+
+def test_recipe_checks_and_validation_scores():
+    from srnn_envs.activity.metrics import confusion_matrix, macro_scores
+    from srnn_envs.stgraph import batch_sequences
+    from srnn_models.srnn import to_batch
+    from srnn_models.tasks.cad120 import Recipe, validation_scores
+    from srnn_models.train import masked_loss
+
+    with pytest.raises(ValueError, match="dropout must be in"):
+        Recipe(dropout=1.0)
+    with pytest.raises(ValueError, match="input_dropout must be in"):
+        Recipe(input_dropout=-0.1)
+    with pytest.raises(ValueError, match="select must be one of"):
+        Recipe(select="accuracy")
+    g = activity_graph(5)
+    videos = generate_videos(1, 6, seed=2)
+    torch.manual_seed(0)
+    model = build_model("srnn", g, "tiny").eval()
+    seqs = [video_to_sequence(v, g, "anticipation") for v in videos]
+    b = batch_sequences(seqs)
+    sc = validation_scores(model, "srnn", b, g)
+    with torch.no_grad():
+        assert sc["loss"] == pytest.approx(float(masked_loss(g)(model, to_batch(b), None)[0]))
+    # the F1 columns are those of predict() on the same videos (multitask targets carry the anticipation labels)
+    out = predict(model, "anticipation", [video_to_sequence(v, g, "multitask") for v in videos], g)
+    want = np.mean([macro_scores(confusion_matrix(out["true"]["anticipation"][t], out["pred"]["anticipation"][t], c))
+                    ["f1_mean"] for t, c in (("human", 10), ("object", 12))])
+    assert sc["f1"] == pytest.approx(want)
+    multi = build_model("multitask", g, "tiny").eval()
+    msc = validation_scores(multi, "multitask", batch_sequences([video_to_sequence(v, g, "multitask") for v in videos]), g)
+    assert 0.0 <= msc["f1"] <= 1.0 and msc["loss"] > 0
+
+
+@pytest.mark.parametrize("select", ["f1", "loss"])
+def test_training_keeps_the_best_validation_of_the_chosen_score(select: str):
+    from srnn_models.tasks.cad120 import Recipe, train_model
+
+    videos = generate_videos(subjects=1, videos_per_subject=14, seed=4)
+    g = activity_graph(5)
+    seqs = [video_to_sequence(v, g, "detection") for v in videos]
+    cfg = TrainConfig(iterations=24, batch_size=4, optimizer="adam", lr=3e-3, bptt=0, progress=False, validate_every=3,
+                      weight_decay=1e-4)
+    recipe = Recipe(dropout=0.3, input_dropout=0.2, select=select)
+    model, hist = train_model("srnn-noedge", "detection", seqs, g, cfg, "tiny", recipe=recipe)
+    vals = [(h["val_loss"], h["iteration"]) for h in hist if "val_loss" in h]
+    assert len(vals) == 8
+    best = min(vals)  # the first of equal scores is kept (strict improvement)
+    last = hist[-1]
+    assert last["best_iteration"] == min(it for v, it in vals if v == best[0])
+    if select == "loss":
+        assert last["best_val_loss"] == pytest.approx(best[0], rel=1e-5)
+    else:
+        assert -last["best_val_f1"] + 1e-3 * last["best_val_loss"] == pytest.approx(best[0], rel=1e-5)
+        # the score is the macro F1, not the loss: a better F1 beats any lower loss
+        assert last["best_val_f1"] == pytest.approx(max(-v for v, _ in vals), abs=1e-2)
+
+
+def test_cli_recipe_flags_reach_the_training(tmp_path: Path, capsys):
+    run = tmp_path / "run"
+    assert main(["train", "--task", "cad120", "--model", "srnn", "--size", "tiny", "--iterations", "4",
+                 "--weight-decay", "0.01", "--dropout", "0.3", "--input-dropout", "0.1", "--select", "loss",
+                 "--out", str(run), "--no-progress"]) == 0
+    capsys.readouterr()
+    ck = torch.load(run / "checkpoint.pt", weights_only=False)
+    assert ck["train_config"]["weight_decay"] == 0.01
+    assert ck["extra"]["recipe"] == {"dropout": 0.3, "input_dropout": 0.1, "select": "loss"}
+    for bad in (["--dropout", "1"], ["--input-dropout", "-0.2"], ["--weight-decay", "-1"]):
+        with pytest.raises(SystemExit) as exit_:
+            main(["train", "--task", "cad120", "--size", "tiny", "--iterations", "1", "--no-progress", *bad])
+        assert exit_.value.code == 2
+        assert "expected" in capsys.readouterr().err

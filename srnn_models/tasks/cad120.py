@@ -28,6 +28,7 @@ import json
 import os
 import sys
 import time
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
@@ -60,9 +61,11 @@ from srnn_models.train import TrainConfig, Trainer, checkpoint_file, load_checkp
 __all__ = [
     "MODELS",
     "PUBLISHED",
+    "Recipe",
     "LabelPredictor",
     "build_model",
     "train_model",
+    "validation_scores",
     "predict",
     "play_confusions",
     "register",
@@ -86,12 +89,14 @@ _PUBLISHED_OF = {"srnn": "S-RNN", "multitask": "S-RNN multi-task"}
 
 
 # ---------------------------------------------------------------------------------------------------- models
-def build_model(name: str, graph: STGraph, size: str = "paper") -> StructuralRNN:
-    """The S-RNN of a predictor (module docstring) at a size of :mod:`srnn_models.sizes`. The multi-task model's
-    heads give 2C logits per node."""
+def build_model(name: str, graph: STGraph, size: str = "paper", dropout: float = 0.0) -> StructuralRNN:
+    """The S-RNN of a predictor (module docstring) at a size of :mod:`srnn_models.sizes`, ``dropout`` before the
+    softmax layers (training only; the weights do not depend on it). The multi-task model's heads give 2C logits
+    per node."""
     if name not in MODELS:
         raise ValueError(f"CAD-120 model must be one of {MODELS}, got {name!r}")
-    model = StructuralRNN.from_stgraph(graph, srnn_config("cad120", size, use_edge_rnns=name != "srnn-noedge"))
+    model = StructuralRNN.from_stgraph(
+        graph, srnn_config("cad120", size, use_edge_rnns=name != "srnn-noedge", dropout=dropout))
     if name == "multitask":
         for key, head in list(model.heads.items()):
             model.heads[key] = nn.Linear(head.in_features, 2 * head.out_features)
@@ -127,6 +132,71 @@ def multitask_loss(graph: STGraph):
 
 #: the part of a fold's training videos held out for validation (model selection never sees the test subject)
 VAL_FRACTION = 0.15
+#: what the validation videos select: ``f1`` (the mean macro F1 of the model's columns, the paper's measure) or
+#: ``loss`` (the masked cross-entropy)
+SELECT = ("f1", "loss")
+
+
+@dataclass(frozen=True)
+class Recipe:
+    """The training knobs of a CAD-120 model beyond :class:`~srnn_models.train.TrainConfig` (the same for every
+    predictor, so that S-RNN and S-RNN without edgeRNNs are compared like with like).
+
+    - ``dropout``: dropout before each softmax layer;
+    - ``input_dropout``: dropout on every node and edge feature of a training batch (each feature of each node /
+      edge and segment zeroed with this probability, the rest scaled by 1/(1-p)); the features the edgeRNNs read
+      (or, without edgeRNNs, the nodeRNNs) are the same ones;
+    - ``select``: the validation score of :data:`SELECT` whose best validation keeps the weights.
+    """
+
+    dropout: float = 0.0
+    input_dropout: float = 0.0
+    select: str = "f1"
+
+    def __post_init__(self) -> None:
+        for name in ("dropout", "input_dropout"):
+            v = getattr(self, name)
+            if not 0.0 <= v < 1.0:
+                raise ValueError(f"Recipe.{name} must be in [0, 1), got {v}")
+        if self.select not in SELECT:
+            raise ValueError(f"Recipe.select must be one of {SELECT}, got {self.select!r}")
+
+
+#: the default recipe of `srnn train|evaluate --task cad120` (chosen on the validation videos; README)
+RECIPE = Recipe()
+WEIGHT_DECAY = 0.0
+
+
+def _input_dropout(batch: dict[str, Any], p: float, rng: np.random.Generator) -> dict[str, Any]:
+    """``batch`` (of :func:`batch_sequences`) with inverted dropout of rate ``p`` on its node and edge features."""
+    if p <= 0:
+        return batch
+    keep = 1.0 - p
+    out = dict(batch)
+    for part in ("nodes", "edges"):
+        out[part] = {k: v * (rng.random(v.shape) < keep).astype(v.dtype) / np.float32(keep)
+                     for k, v in batch[part].items()}
+    return out
+
+
+@torch.no_grad()
+def validation_scores(model: nn.Module, name: str, batch: Mapping[str, Any], graph: STGraph) -> dict[str, float]:
+    """``{"loss", "f1"}`` of ``model`` on a batch of validation videos (targets of the model's mode, both tasks'
+    for ``multitask``): the masked cross-entropy and the mean over the model's columns (sub-activity, affordance;
+    per task) of the macro F1 (mean of per-class F1)."""
+    loss_fn = multitask_loss(graph) if name == "multitask" else masked_loss(graph)
+    tb = to_batch(batch, next(model.parameters()).device)
+    loss = float(loss_fn(model, tb, None)[0])
+    outputs, _ = model(tb)
+    heads = _split_outputs(graph, outputs) if name == "multitask" else (outputs,)
+    tm = np.asarray(batch["time_mask"])
+    f1 = []
+    for k, outs in enumerate(heads):
+        for _, t, classes in LABELS:
+            key = t if k == 0 else t + NEXT_SUFFIX
+            pred = outs[t].argmax(-1).cpu().numpy()[tm]
+            f1.append(macro_scores(confusion_matrix(np.asarray(batch["targets"][key])[tm], pred, len(classes)))["f1_mean"])
+    return {"loss": loss, "f1": float(np.mean(f1))}
 
 
 def train_model(
@@ -138,35 +208,42 @@ def train_model(
     size: str = "paper",
     max_objects: int = 5,
     val_fraction: float = VAL_FRACTION,
+    recipe: Recipe = Recipe(),
 ) -> tuple[StructuralRNN, list[dict[str, Any]]]:
     """Train one model on ``train_seqs`` (targets of ``mode``; ``multitask`` for the multi-task model).
 
     Model selection stays inside the training videos: a seeded ``val_fraction`` of them (at least one, when there
-    are two or more) is held out from training, the loss on it is the validation score (every
-    ``config.validate_every`` iterations) and the returned model has the weights of the best one (the Trainer's
-    best-weights mechanism, ``OUT/best.pt`` with an ``out_dir``)."""
+    are two or more) is held out from training and scored every ``config.validate_every`` iterations
+    (:func:`validation_scores`); the returned model has the weights of the best validation (the Trainer's
+    best-weights mechanism, ``OUT/best.pt`` with an ``out_dir``): the highest macro F1 with ``recipe.select ==
+    "f1"`` (among equal F1, the lower loss: the score is ``-f1 + 1e-3 * loss``), the lowest loss with ``"loss"``.
+    The last history row carries ``best_iteration``, ``best_val_f1`` and ``best_val_loss`` of the returned weights."""
     torch.manual_seed(config.seed)
-    model = build_model(name, graph, size)
+    model = build_model(name, graph, size, recipe.dropout)
     train_seqs, val_seqs = _hold_out(train_seqs, val_fraction if config.validate_every else 0.0, config.seed)
     bs = min(config.batch_size, len(train_seqs))
 
     def sample(rng: np.random.Generator, noise: float):
         idx = rng.choice(len(train_seqs), size=bs, replace=False)
-        return batch_sequences([train_seqs[i] for i in idx])
+        return _input_dropout(batch_sequences([train_seqs[i] for i in idx]), recipe.input_dropout, rng)
 
     loss = multitask_loss(graph) if name == "multitask" else masked_loss(graph)
     extra = {"task": "cad120", "model": name, "mode": mode, "size": size, "max_objects": max_objects,
-             "validation_videos": len(val_seqs)}
+             "validation_videos": len(val_seqs), "recipe": asdict(recipe)}
     validate = None
     if val_seqs:
         val_batch = batch_sequences(list(val_seqs))
 
         def validate(m: nn.Module) -> float:
-            return float(loss(m, to_batch(val_batch, next(m.parameters()).device), None)[0])
+            sc = validation_scores(m, name, val_batch, graph)
+            return sc["loss"] if recipe.select == "loss" else -sc["f1"] + 1e-3 * sc["loss"]
 
     trainer = Trainer(model, config, sample, loss_fn=loss, validate=validate, extra=extra)
     history = trainer.fit()
-    trainer.restore_best()
+    if trainer.restore_best() and history:
+        model.eval()
+        sc = validation_scores(model, name, val_batch, graph)
+        history[-1].update(best_iteration=trainer.best_iteration, best_val_f1=sc["f1"], best_val_loss=sc["loss"])
     return model, history
 
 
@@ -290,8 +367,15 @@ def _train_config(ctx: FitContext) -> TrainConfig:
     return TrainConfig(
         iterations=ctx.iterations, batch_size=int(ctx.options.get("batch_size", 16)), optimizer="adam",
         lr=float(ctx.options.get("lr", 1e-3)), bptt=0, seed=ctx.seed, progress=ctx.progress, out_dir=ctx.out_dir,
+        weight_decay=float(ctx.options.get("weight_decay", WEIGHT_DECAY)),
         validate_every=max(1, ctx.iterations // 20), device=ctx.device,
     )
+
+
+def _recipe(ctx: FitContext) -> Recipe:
+    o = ctx.options
+    return Recipe(dropout=float(o.get("dropout", RECIPE.dropout)), input_dropout=float(o.get("input_dropout", RECIPE.input_dropout)),
+                  select=str(o.get("select", RECIPE.select)))
 
 
 def fit_predictor(name: str, ctx: FitContext) -> LabelPredictor:
@@ -302,8 +386,12 @@ def fit_predictor(name: str, ctx: FitContext) -> LabelPredictor:
     for mode in modes:
         seqs = ctx.make_env("train", mode=mode).unwrapped.task.sequences
         ctx.log(f"fold {ctx.fold}: training {name} ({mode}) on {len(seqs)} videos, {cfg.iterations} iterations")
-        models[mode], hist = train_model(name, mode, seqs, ctx.graph, cfg, ctx.size, len(ctx.graph.nodes_of_type("object")))
+        models[mode], hist = train_model(name, mode, seqs, ctx.graph, cfg, ctx.size, len(ctx.graph.nodes_of_type("object")),
+                                         recipe=_recipe(ctx))
         ctx.train_log.extend({"mode": mode, **r} for r in hist)
+        if "best_val_f1" in hist[-1]:
+            ctx.log(f"fold {ctx.fold}: {name} ({mode}) kept iteration {hist[-1]['best_iteration']}: validation macro F1 "
+                    f"{100 * hist[-1]['best_val_f1']:.1f}, loss {hist[-1]['best_val_loss']:.3f}")
     return LabelPredictor(models, ctx.graph, name)
 
 
@@ -398,10 +486,25 @@ def _add_source(p: argparse.ArgumentParser, common: bool = True) -> None:
     p.add_argument("--synthetic-seed", type=int, default=0, help="seed of the synthetic source")
 
 
+def _rate(value: str) -> float:
+    """argparse type: a dropout rate in [0, 1)."""
+    x = number(float, zero_ok=True)(value)
+    if x >= 1:
+        raise argparse.ArgumentTypeError(f"expected a rate in [0, 1), got {value!r}")
+    return x
+
+
 def _add_training(p: argparse.ArgumentParser, iterations: int) -> None:
     add_training_arguments(p, "cad120", "paper", iterations)
     p.add_argument("--batch-size", type=number(int), default=16, help="videos per mini-batch")
     p.add_argument("--lr", type=number(float), default=1e-3, help="Adam step size")
+    p.add_argument("--weight-decay", type=number(float, zero_ok=True), default=WEIGHT_DECAY, help=f"Adam weight decay (default {WEIGHT_DECAY})")
+    p.add_argument("--dropout", type=_rate, default=RECIPE.dropout,
+                   help=f"dropout before the softmax layers (default {RECIPE.dropout})")
+    p.add_argument("--input-dropout", type=_rate, default=RECIPE.input_dropout,
+                   help=f"dropout on the node and edge features of training batches (default {RECIPE.input_dropout})")
+    p.add_argument("--select", choices=SELECT, default=RECIPE.select,
+                   help=f"what the validation videos select the weights by (default {RECIPE.select})")
     p.add_argument("--max-objects", type=number(int), default=5, help="object slots of the st-graph")
     p.add_argument("--out", default=None, help="output folder (confusion plots, results.json, checkpoints)")
 
@@ -434,7 +537,8 @@ def _context(args: argparse.Namespace, videos: Sequence, fold: str | None, log: 
     return FitContext(
         task="cad120", make_env=env, graph=activity_graph(args.max_objects), size=args.size,
         iterations=args.iterations, seed=args.seed, fold=fold, progress=not args.no_progress, out_dir=out_dir,
-        options={"batch_size": args.batch_size, "lr": args.lr}, log=log, device=args.device,
+        options={"batch_size": args.batch_size, "lr": args.lr, "weight_decay": args.weight_decay, "dropout": args.dropout,
+                 "input_dropout": args.input_dropout, "select": args.select}, log=log, device=args.device,
     )
 
 
@@ -493,7 +597,8 @@ def _run_train(args: argparse.Namespace) -> int:
     ctx = _context(args, videos, fold, out_dir=out)
     train_v = ctx.make_env("train", mode=mode).unwrapped.task.sequences
     t0 = time.perf_counter()
-    model, hist = train_model(args.model, mode, train_v, ctx.graph, _train_config(ctx), args.size, args.max_objects)
+    model, hist = train_model(args.model, mode, train_v, ctx.graph, _train_config(ctx), args.size, args.max_objects,
+                              recipe=_recipe(ctx))
     seconds = time.perf_counter() - t0
     row: dict[str, Any] = {
         "task": "cad120", "source": name, "model": args.model, "mode": mode, "fold": fold, "size": args.size,
@@ -524,6 +629,9 @@ def _summarise(request: Any, folds: Sequence[Any], videos: Sequence) -> dict[str
         for mode in sorted({r["mode"] for r in fr.train_log}):
             losses = [r["train_loss"] for r in fr.train_log if r["mode"] == mode]
             row[f"final_train_loss/{mode}"] = float(np.mean(losses[-10:]))
+            last = [r for r in fr.train_log if r["mode"] == mode][-1]
+            if "best_val_f1" in last:  # the validation videos' scores of the kept weights (model selection)
+                row[f"validation/{mode}"] = {k: last[k] for k in ("best_iteration", "best_val_f1", "best_val_loss")}
         row["train_seconds"], row["train_cpu_seconds"] = fr.seconds, fr.cpu_seconds
         rows.append(row)
         for key, cm in fr.metrics["confusion"].items():
