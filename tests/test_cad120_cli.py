@@ -54,6 +54,12 @@ def test_evaluate_tiny_synthetic(tmp_path: Path, capsys):
     assert "S-RNN w/o edgeRNNs (ours)" in text and "mean of per-class F1" in text and "last segment" in text
     assert len(d["plots"]) == 12 and all(Path(p).read_bytes()[:4] == b"\x89PNG" for p in d["plots"])
     assert json.loads((out / "results.json").read_text())["iterations"] == 3
+    assert d["recipe"] == {"dropout": 0.5, "input_dropout": 0.2, "select": "f1"} and "input dropout 0.2" in text
+    for r in d["results"]:  # the kept weights' validation scores, per fold and task
+        (f,) = r["metrics"]["folds"]
+        for mode in (("multitask",) if r["predictor"] == "multitask" else ("detection", "anticipation")):
+            v = f[f"validation/{mode}"]
+            assert 0.0 <= v["best_val_f1"] <= 1.0 and 1 <= v["best_iteration"] <= 3
 
 
 def test_evaluate_bad_fold_is_a_clear_error(capsys):
@@ -260,6 +266,10 @@ def test_training_keeps_the_best_validation_of_the_chosen_score(select: str):
 
 
 def test_cli_recipe_flags_reach_the_training(tmp_path: Path, capsys):
+    from dataclasses import asdict
+
+    from srnn_models.tasks.cad120 import RECIPE, WEIGHT_DECAY
+
     run = tmp_path / "run"
     assert main(["train", "--task", "cad120", "--model", "srnn", "--size", "tiny", "--iterations", "4",
                  "--weight-decay", "0.01", "--dropout", "0.3", "--input-dropout", "0.1", "--select", "loss",
@@ -268,6 +278,11 @@ def test_cli_recipe_flags_reach_the_training(tmp_path: Path, capsys):
     ck = torch.load(run / "checkpoint.pt", weights_only=False)
     assert ck["train_config"]["weight_decay"] == 0.01
     assert ck["extra"]["recipe"] == {"dropout": 0.3, "input_dropout": 0.1, "select": "loss"}
+    default = tmp_path / "default"
+    assert main(["train", "--task", "cad120", "--size", "tiny", "--iterations", "2", "--out", str(default),
+                 "--no-progress"]) == 0
+    ck = torch.load(default / "checkpoint.pt", weights_only=False)
+    assert ck["extra"]["recipe"] == asdict(RECIPE) and ck["train_config"]["weight_decay"] == WEIGHT_DECAY
     for bad in (["--dropout", "1"], ["--input-dropout", "-0.2"], ["--weight-decay", "-1"]):
         with pytest.raises(SystemExit) as exit_:
             main(["train", "--task", "cad120", "--size", "tiny", "--iterations", "1", "--no-progress", *bad])

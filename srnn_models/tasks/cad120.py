@@ -163,7 +163,7 @@ class Recipe:
 
 
 #: the default recipe of `srnn train|evaluate --task cad120` (chosen on the validation videos; README)
-RECIPE = Recipe()
+RECIPE = Recipe(dropout=0.5, input_dropout=0.2, select="f1")
 WEIGHT_DECAY = 0.0
 
 
@@ -208,7 +208,7 @@ def train_model(
     size: str = "paper",
     max_objects: int = 5,
     val_fraction: float = VAL_FRACTION,
-    recipe: Recipe = Recipe(),
+    recipe: Recipe = RECIPE,
 ) -> tuple[StructuralRNN, list[dict[str, Any]]]:
     """Train one model on ``train_seqs`` (targets of ``mode``; ``multitask`` for the multi-task model).
 
@@ -675,7 +675,9 @@ def _run_evaluate(args: argparse.Namespace, resolved: Resolved) -> Evaluation:
     train_seconds = round(sum(s["train_seconds"] for s in summaries.values()), 2)
     train_cpu = round(sum(s["train_cpu_seconds"] for s in summaries.values()), 2)
     lines = [f"CAD-120 (source: {name}), leave-one-subject-out over {len(folds)} folds {folds}; "
-             f"size {args.size}, {args.iterations} iterations of batch {args.batch_size} per model", ANTICIPATION_LAST_SEGMENT]
+             f"size {args.size}, {args.iterations} iterations of batch {args.batch_size} per model; Adam step {args.lr}, "
+             f"weight decay {args.weight_decay}, dropout {args.dropout}, input dropout {args.input_dropout}, "
+             f"weights of the best validation {args.select}", ANTICIPATION_LAST_SEGMENT]
     for way, title in (("f1_mean", "mean of per-class F1"), ("f1_of_means", "F1 of macro precision and recall")):
         lines.append(f"\nTable 2 layout: macro F1 (%) = {title}; ours: mean±std over folds")
         lines.append(format_table([(r, summaries[r.label]["mean"]) for r, _ in resolved], way))
@@ -689,7 +691,9 @@ def _run_evaluate(args: argparse.Namespace, resolved: Resolved) -> Evaluation:
                for r, s in ((r, summaries[r.label]) for r, _ in resolved)]
     extra = {
         "source": name, "folds": folds, "size": args.size, "iterations": args.iterations,
-        "batch_size": args.batch_size, "train_seconds": train_seconds, "train_cpu_seconds": train_cpu,
+        "batch_size": args.batch_size, "lr": args.lr, "weight_decay": args.weight_decay,
+        "recipe": {"dropout": args.dropout, "input_dropout": args.input_dropout, "select": args.select},
+        "train_seconds": train_seconds, "train_cpu_seconds": train_cpu,
         "wall_seconds": round(wall, 2), "anticipation_last_segment": ANTICIPATION_LAST_SEGMENT,
         "published": {k: dict(zip(_COLUMNS, v)) for k, v in PUBLISHED.items()}, "plots": plots,
     }
