@@ -66,13 +66,17 @@ class MotionWindows:
         length: steps per window (inputs ``x[s:s+length]``, targets ``x[s+1:s+length+1]``).
         batch_size: windows per batch.
         source: names the data in errors.
+        groups: optional label per sequence (e.g. its action): each group is drawn equally often, and within a
+            group a sequence in proportion to its number of windows (default: every window equally likely, so
+            long sequences dominate).
 
     Noise of std ``noise_std`` is added to the input node features only (the paper's curriculum); the edge
     features are the concatenation features of the noisy nodes; targets stay clean.
     """
 
     def __init__(
-        self, graph: STGraph, sequences: Sequence[Mapping[str, np.ndarray]], length: int, batch_size: int, source: str = "motion data"
+        self, graph: STGraph, sequences: Sequence[Mapping[str, np.ndarray]], length: int, batch_size: int,
+        source: str = "motion data", groups: Sequence[Any] | None = None,
     ) -> None:
         if length < 1:
             raise ValueError(f"MotionWindows: length must be >= 1, got {length}")
@@ -99,8 +103,15 @@ class MotionWindows:
             if T < length + 1:
                 raise ValueError(f"{source}: sequence {i} has {T} frames; a window of {length} steps needs {length + 1}")
             self.sequences.append({t: np.asarray(s[t], dtype=np.float32) for t in graph.node_type_names})
-        # sample sequences in proportion to their number of windows
+        # sample sequences in proportion to their number of windows (within each group, groups equally often)
         counts = np.array([next(iter(s.values())).shape[0] - length for s in self.sequences], dtype=np.float64)
+        self.groups = None if groups is None else list(groups)
+        if groups is not None:
+            if len(groups) != len(self.sequences):
+                raise ValueError(f"{source}: {len(groups)} group labels for {len(self.sequences)} sequences")
+            labels = list(groups)
+            total = {g: counts[[i for i, h in enumerate(labels) if h == g]].sum() for g in set(labels)}
+            counts = np.array([c / total[g] for c, g in zip(counts, labels)]) / len(total)
         self.weights = counts / counts.sum()
         self._nm, self._em = graph.empty_masks()
 

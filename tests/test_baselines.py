@@ -258,6 +258,19 @@ def test_windows_reject_short_sequences() -> None:
         MotionWindows(GRAPH, smooth_sequences(1, 10, 0), length=10, batch_size=2)
 
 
+def test_windows_groups_are_drawn_equally_often() -> None:
+    # one long sequence (group a) against two short ones (group b): by windows a dominates, balanced ~half each
+    seqs = smooth_sequences(1, 400, 0) + smooth_sequences(2, 30, 1)
+    plain = MotionWindows(GRAPH, seqs, length=9, batch_size=4)
+    balanced = MotionWindows(GRAPH, seqs, length=9, batch_size=4, groups=["a", "b", "b"])
+    assert plain.weights[0] > 0.9
+    np.testing.assert_allclose(balanced.weights, [0.5, 0.25, 0.25])
+    draws = np.random.default_rng(0).choice(3, size=4000, p=balanced.weights)
+    assert abs(np.mean(draws == 0) - 0.5) < 0.03
+    with pytest.raises(ValueError, match="2 group labels for 3 sequences"):
+        MotionWindows(GRAPH, seqs, length=9, batch_size=4, groups=["a", "b"])
+
+
 def test_every_predictor_shares_the_graph_model_base() -> None:
     from srnn_models.base import GraphModel
 

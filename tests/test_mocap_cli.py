@@ -395,3 +395,49 @@ def test_tail_validator_equals_a_direct_euler_computation() -> None:
             errors.append(euler_error(np.repeat(last, 25, axis=0), evaluation_ground_truth(w[50:], stats)))
     assert validate.windows == len(errors) > 0
     assert validate(build_model("zero-velocity", graph)) == pytest.approx(float(np.mean(errors)), rel=1e-6)
+
+
+def test_tail_validator_per_action_weighs_every_action_the_same() -> None:
+    # the per-action score is the mean of the actions' own scores, whatever their number of windows
+    from srnn_envs.mocap.data import NormStats
+    from srnn_envs.mocap.graph import mocap_graph
+    from srnn_envs.mocap.synthetic import synthetic_h36m
+    from srnn_models.baselines import build_model
+    from srnn_models.tasks.mocap import hold_out_tails, tail_validator
+
+    data = synthetic_h36m(["S1", "S6", "S7"], ["walking"], seed=0)
+    data.update(synthetic_h36m(["S1"], ["eating"], seed=1))
+    stats = NormStats.fit(list(data.values()))
+    graph = mocap_graph(stats)
+    _, tails = hold_out_tails(data, 0.1, 50 + 25, 49)
+    zv = build_model("zero-velocity", graph)
+    per = {a: tail_validator({k: v for k, v in tails.items() if k[1] == a}, stats, graph, 25) for a in ("walking", "eating")}
+    assert per["walking"].windows > per["eating"].windows
+    balanced = tail_validator(tails, stats, graph, 25, per_action=True)
+    assert balanced(zv) == pytest.approx((per["walking"](zv) + per["eating"](zv)) / 2, rel=1e-6)
+    np.testing.assert_allclose(balanced(zv, per_frame=True),
+                               (per["walking"](zv, per_frame=True) + per["eating"](zv, per_frame=True)) / 2, rtol=1e-6)
+    assert tail_validator(tails, stats, graph, 25)(zv) != pytest.approx(balanced(zv), rel=1e-6)
+
+
+def test_balance_actions_and_weight_decay_reach_the_sampler_and_optimizer(tmp_path) -> None:
+    import argparse
+
+    from srnn_models.tasks.mocap import _add_train_arguments, fit
+
+    p = argparse.ArgumentParser()
+    _add_train_arguments(p)
+    options = [*TINY, "--actions", "all", "--iterations", "2", "--validate-every", "1"]
+    plain = fit(p.parse_args([*options, "--out", str(tmp_path / "a")]))["trainer"]
+    r = fit(p.parse_args([*options, "--out", str(tmp_path / "b"), "--balance-actions", "--weight-decay", "1e-3",
+                          "--val-score", "actions"]))
+    trainer, extra = r["trainer"], r["extra"]
+    assert plain.optimizer.param_groups[0]["weight_decay"] == 0.0
+    assert trainer.optimizer.param_groups[0]["weight_decay"] == 1e-3
+    assert extra["settings"]["balance_actions"] is True and extra["settings"]["val_score"] == "actions"
+    # every action's sequences together are drawn equally often (by windows without the flag)
+    assert plain.sample_batch.groups is None
+    groups = np.array(trainer.sample_batch.groups)
+    assert sorted(set(groups)) == sorted(extra["actions"]) and len(extra["actions"]) == 15
+    for a in extra["actions"]:
+        assert trainer.sample_batch.weights[groups == a].sum() == pytest.approx(1 / 15)

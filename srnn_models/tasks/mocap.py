@@ -21,7 +21,10 @@ train
     Validation (every ``--validate-every`` iterations) uses the last part of every training sequence, held out
     from training (``--val-fraction`` of its frames, at least one window): the mean Euler-angle error of the
     model forecasting ``--val-horizon`` frames from 50 seed frames on up to two windows per held-out part
-    (:func:`tail_validator`). It drives the plateau decay and chooses the kept weights.
+    (:func:`tail_validator`; ``--val-score actions``: the mean over the actions of each action's mean). It drives
+    the plateau decay and chooses the kept weights. ``--balance-actions`` draws every action's training windows
+    equally often (by default every window is equally likely, so the actions with long files dominate);
+    ``--weight-decay`` is the optimiser's L2 decay.
     ``OUT/metrics.jsonl`` has one line per iteration, ``OUT/checkpoint.pt`` (written atomically) holds the last
     state (weights, optimiser, model spec, normalisation statistics) for ``--resume``, ``OUT/best.pt`` the weights
     of the best validation score (what ``evaluate`` uses for a run folder). Under ``torchrun --nproc_per_node=N``
@@ -80,7 +83,8 @@ PRESETS: dict[str, dict[str, Any]] = {
         size="paper", iterations=10000, batch_size=100, seq_length=100, bptt=100, optimizer="sgd", lr=1e-3,
         momentum=0.9, clip_norm=25.0, clip_value=5.0, lr_decay=0.1, decay_at=(), plateau_patience=5,
         noise="paper", seed_frames=50, train_horizon=25, validate_every=250, val_horizon=25, checkpoint_every=250,
-        actions=list(DEFAULT_ACTIONS), residual=False, own_predictions=False,
+        actions=list(DEFAULT_ACTIONS), residual=False, own_predictions=False, balance_actions=False,
+        val_score="windows", weight_decay=0.0,
     ),
     # the best recipe found that trains in 15 CPU minutes (one thread, a 2-core box; README "S11 figures"), chosen on
     # the validation tails only: multi-action, residual, closed loop (25 + 25 frames), batches of 64, Adam 1e-3
@@ -89,14 +93,16 @@ PRESETS: dict[str, dict[str, Any]] = {
         size="small", iterations=400, batch_size=64, seq_length=50, bptt=0, optimizer="adam", lr=1e-3,
         momentum=0.9, clip_norm=5.0, clip_value=0.0, lr_decay=0.3, decay_at=(), plateau_patience=1,
         noise="none", seed_frames=25, train_horizon=25, validate_every=50, val_horizon=25, checkpoint_every=50,
-        actions=["all"], residual=True, own_predictions=True,
+        actions=["all"], residual=True, own_predictions=True, balance_actions=False, val_score="windows",
+        weight_decay=0.0,
     ),
     # seconds on a CPU: for tests and smoke runs
     "tiny": dict(
         size="tiny", iterations=10, batch_size=8, seq_length=20, bptt=10, optimizer="adam", lr=3e-3,
         momentum=0.9, clip_norm=25.0, clip_value=5.0, lr_decay=0.1, decay_at=(), plateau_patience=0,
         noise="paper", seed_frames=10, train_horizon=5, validate_every=5, val_horizon=10, checkpoint_every=5,
-        actions=list(DEFAULT_ACTIONS), residual=False, own_predictions=False,
+        actions=list(DEFAULT_ACTIONS), residual=False, own_predictions=False, balance_actions=False,
+        val_score="windows", weight_decay=0.0,
     ),
 }
 
@@ -276,9 +282,11 @@ def load_training_frames(args: argparse.Namespace, quiet: bool = False) -> tuple
                   "missing": [list(k) for k in missing], "actions": [a for a in actions if a in covered]}
 
 
-def motion_sequences(data: Mapping[Any, np.ndarray], stats, graph, odd_phase: bool, skeleton=None) -> list[dict[str, np.ndarray]]:
+def motion_sequences(data: Mapping[Any, np.ndarray], stats, graph, odd_phase: bool, skeleton=None,
+                     keys: list | None = None) -> list[dict[str, np.ndarray]]:
     """Normalised 25 Hz motion sequences ``{type: (T, N, F)}`` float32 (even frames, and odd ones when asked; a
-    skeleton that downsamples by n: phase 0, and every phase 0..n-1 when asked)."""
+    skeleton that downsamples by n: phase 0, and every phase 0..n-1 when asked). ``keys``: a list that gets the
+    ``data`` key of every returned sequence appended, in order."""
     from srnn_envs.mocap.data import H36MFormatError, downsample
     from srnn_envs.mocap.graph import split_nodes
     from srnn_envs.mocap.skeleton_file import load_skeleton
@@ -289,6 +297,8 @@ def motion_sequences(data: Mapping[Any, np.ndarray], stats, graph, odd_phase: bo
     for key, frames in data.items():
         for phase in range(step) if odd_phase else (0,):
             x = stats.normalize(downsample(frames, phase, step))
+            if keys is not None:
+                keys.append(key)
             out.append({k: float32_checked(v, f"normalised frames of {key} ({k})", H36MFormatError)
                         for k, v in split_nodes(x, stats, graph, skeleton).items()})
     return out
@@ -322,11 +332,13 @@ def hold_out_tails(
 
 
 def tail_validator(tails: Mapping[Any, np.ndarray], stats, graph, horizon: int, seed_frames: int = VAL_SEED_FRAMES,
-                   windows: int = VAL_WINDOWS, skeleton=None):
+                   windows: int = VAL_WINDOWS, skeleton=None, per_action: bool = False):
     """``validate(model) -> float``: the mean Euler-angle error (the protocol's metric, per forecast frame, over
     the columns that move in the window) of ``model`` forecasting ``horizon`` frames closed loop after
     ``seed_frames`` teacher-forced ones, on up to ``windows`` consecutive windows of every held-out tail (25 Hz,
-    even frames; ``skeleton``: another skeleton file's columns, nodes and rate). Never reads the test subject:
+    even frames; ``skeleton``: another skeleton file's columns, nodes and rate). ``per_action``: the mean over the
+    actions (``key[1]`` of the ``(subject, action, subaction)`` keys) of each action's mean, so that an action with
+    few or short files weighs like one with many; else the mean over the windows. Never reads the test subject:
     ``tails`` come from :func:`hold_out_tails` of the training files."""
     import torch
 
@@ -341,14 +353,15 @@ def tail_validator(tails: Mapping[Any, np.ndarray], stats, graph, horizon: int, 
     from ..srnn import to_batch
 
     L = seed_frames + horizon
-    seeds, truths = [], []
+    seeds, truths, groups = [], [], []
     step = load_skeleton(skeleton).step
-    for frames in tails.values():
+    for key, frames in tails.items():
         x = downsample(frames, 0, step)
         for k in range(min(windows, x.shape[0] // L)):
             w = x[k * L : (k + 1) * L]
             seeds.append(stats.normalize(w[:seed_frames]))
             truths.append(evaluation_ground_truth(w[seed_frames:], stats))
+            groups.append(key[1] if per_action else None)
     if not seeds:
         raise MocapCLIError(f"no held-out tail holds a validation window of {L} frames at 25 Hz")
     nm, em = graph.empty_masks()
@@ -362,9 +375,12 @@ def tail_validator(tails: Mapping[Any, np.ndarray], stats, graph, horizon: int, 
     for i, g in enumerate(gt_euler):
         columns[i, euler_columns(g, ignore=ignore)] = True
     builder = EdgeFeatureBuilder(graph)
+    size = Counter(groups)  # the weight of a window: 1 / (groups x windows of its group)
+    weight = np.array([1.0 / (len(size) * size[g]) for g in groups])
 
     def validate(model, per_frame: bool = False):
-        """The mean error (float), or with ``per_frame`` the (horizon,) mean over windows per forecast frame."""
+        """The (weighted) mean error (float), or with ``per_frame`` the (horizon,) mean over windows per forecast
+        frame."""
         device = next(model.parameters()).device
         b = to_batch({"nodes": batch["nodes"], "node_mask": batch["node_mask"]}, device)
         with torch.no_grad():
@@ -374,7 +390,8 @@ def tail_validator(tails: Mapping[Any, np.ndarray], stats, graph, horizon: int, 
         pe = expmap_to_euler(raw)
         pe[..., ignore] = 0.0
         err = np.sqrt((((pe - gt_euler) ** 2) * columns[:, None, :]).sum(-1))  # (W, H)
-        return err.mean(0) if per_frame else float(err.mean())
+        per = (err * weight[:, None]).sum(0)
+        return per if per_frame else float(per.mean())
 
     validate.windows = len(seeds)  # type: ignore[attr-defined]
     return validate
@@ -427,6 +444,13 @@ def _add_train_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--val-fraction", type=_fraction, default=0.1,
                    help="the last part of every training file held out for validation (default 0.1; at least one "
                         "window; 0: none, and no validation)")
+    g.add_argument("--val-score", choices=("windows", "actions"), default=None,
+                   help="validation score: the mean over the held-out windows, or over the actions of each action's "
+                        "mean (every action weighs the same)")
+    g.add_argument("--balance-actions", action=argparse.BooleanOptionalAction, default=None,
+                   help="draw every action's training windows equally often (default: every window equally "
+                        "likely, so the long files dominate)")
+    g.add_argument("--weight-decay", type=_number(float, zero_ok=True), default=None, help="L2 weight decay")
     g.add_argument("--checkpoint-every", type=_number(int, zero_ok=True), default=None, help="iterations between checkpoints")
     g.add_argument("--max-seconds", type=_number(float, zero_ok=True), default=0.0, help="stop after this wall time (0: no limit)")
     g.add_argument("--seed", type=int, default=0, help="seed of the initialisation and the window sampler")
@@ -552,17 +576,21 @@ def fit(args: argparse.Namespace) -> dict[str, Any]:
     if s["validate_every"] and args.val_fraction > 0:
         # model selection on the last part of every training file: the test subject is never read
         data, tails = hold_out_tails(data, args.val_fraction, VAL_SEED_FRAMES + s["val_horizon"], length)
-        validate = tail_validator(tails, stats, graph, s["val_horizon"], skeleton=sk)
+        validate = tail_validator(tails, stats, graph, s["val_horizon"], skeleton=sk,
+                                  per_action=s["val_score"] == "actions")
         if rank0:
             zv = validate(build_model("zero-velocity", graph))
-            print(f"mocap train: validation = mean Euler error over {s['val_horizon']} forecast frames of "
-                  f"{validate.windows} windows from the last {args.val_fraction:.0%} of the {len(tails)} training "
+            print(f"mocap train: validation = mean Euler error ({s['val_score']} mean) over {s['val_horizon']} "
+                  f"forecast frames of {validate.windows} windows from the last {args.val_fraction:.0%} of the {len(tails)} training "
                   f"files (held out from training); zero-velocity gives {zv:.4f}", file=sys.stderr)
-    seqs = motion_sequences(data, stats, graph, args.odd_phase, sk)
-    sampler = MotionWindows(graph, seqs, length, s["batch_size"], source=source["source"])
+    keys: list = []
+    seqs = motion_sequences(data, stats, graph, args.odd_phase, sk, keys=keys)
+    sampler = MotionWindows(graph, seqs, length, s["batch_size"], source=source["source"],
+                            groups=[k[1] for k in keys] if s["balance_actions"] else None)
     cfg = TrainConfig(
         iterations=s["iterations"], batch_size=s["batch_size"], optimizer=s["optimizer"], lr=s["lr"],
-        momentum=s["momentum"], clip_norm=s["clip_norm"], clip_value=s["clip_value"], lr_decay=s["lr_decay"],
+        momentum=s["momentum"], weight_decay=s["weight_decay"], clip_norm=s["clip_norm"], clip_value=s["clip_value"],
+        lr_decay=s["lr_decay"],
         decay_at=tuple(s["decay_at"]), plateau_patience=s["plateau_patience"], noise_schedule=s["noise_schedule"],
         bptt=bptt, validate_every=s["validate_every"], checkpoint_every=s["checkpoint_every"], out_dir=str(out),
         seed=args.seed, progress=not args.no_progress and rank0, resume=bool(args.resume), max_seconds=args.max_seconds,
