@@ -441,3 +441,8 @@ def test_balance_actions_and_weight_decay_reach_the_sampler_and_optimizer(tmp_pa
     assert sorted(set(groups)) == sorted(extra["actions"]) and len(extra["actions"]) == 15
     for a in extra["actions"]:
         assert trainer.sample_batch.weights[groups == a].sum() == pytest.approx(1 / 15)
+    # the quick preset balances the actions and selects on the per-action mean
+    quick = fit(p.parse_args(["--preset", "quick", "--size", "tiny", "--synthetic", "--no-progress", "--iterations", "1",
+                              "--out", str(tmp_path / "c")]))
+    assert quick["trainer"].sample_batch.groups is not None
+    assert quick["extra"]["settings"]["val_score"] == "actions" and quick["extra"]["settings"]["plateau_patience"] == 2

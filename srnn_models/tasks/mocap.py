@@ -87,13 +87,14 @@ PRESETS: dict[str, dict[str, Any]] = {
         val_score="windows", weight_decay=0.0,
     ),
     # the best recipe found that trains in 15 CPU minutes (one thread, a 2-core box; README "S11 figures"), chosen on
-    # the validation tails only: multi-action, residual, closed loop (25 + 25 frames), batches of 64, Adam 1e-3
-    # decayed by 0.3 after every validation without improvement, the best validation weights kept
+    # the validation tails only (the per-action mean, so that posing weighs like walking): multi-action with every
+    # action's windows drawn equally often, residual, closed loop (25 + 25 frames), batches of 64, Adam 1e-3
+    # decayed by 0.3 after two validations without improvement, the best validation weights kept
     "quick": dict(
         size="small", iterations=400, batch_size=64, seq_length=50, bptt=0, optimizer="adam", lr=1e-3,
-        momentum=0.9, clip_norm=5.0, clip_value=0.0, lr_decay=0.3, decay_at=(), plateau_patience=1,
+        momentum=0.9, clip_norm=5.0, clip_value=0.0, lr_decay=0.3, decay_at=(), plateau_patience=2,
         noise="none", seed_frames=25, train_horizon=25, validate_every=50, val_horizon=25, checkpoint_every=50,
-        actions=["all"], residual=True, own_predictions=True, balance_actions=False, val_score="windows",
+        actions=["all"], residual=True, own_predictions=True, balance_actions=True, val_score="actions",
         weight_decay=0.0,
     ),
     # seconds on a CPU: for tests and smoke runs
