@@ -17,9 +17,10 @@ $(STAMP): pyproject.toml
 
 venv: $(STAMP)
 
-# The main job, with no data: a short version of `--preset quick` (a small multi-action S-RNN, residual output,
-# trained on its own predictions, the best validation weights kept) on the synthetic Human3.6M source (a few CPU
-# minutes), then the forecasting table against the zero-velocity baseline (the run folder means its best.pt).
+# The main job, with no data: a short version of `--preset quick` (a small multi-action S-RNN, every action drawn
+# equally often, residual output, trained on its own predictions, the best validation weights kept) on the
+# synthetic Human3.6M source (a few CPU minutes), then the forecasting table against the zero-velocity baseline
+# (the run folder means its best.pt).
 # Re-running continues from runs/make-run (--resume), so a finished run only re-evaluates.
 MOCAP_RUN := runs/make-run
 run: $(STAMP)
