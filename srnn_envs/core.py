@@ -419,9 +419,9 @@ class STGraphTask:
         for k, span, table, by_row in self._spans:
             if span is not None:
                 obs.append((k, block[:, span[0] : span[1]].reshape((L,) + span[2])))
-            elif by_row:  # a by-row table outside the feature block
-                obs.append((k, table[r0 : r0 + L].copy()))
-            else:
+            elif by_row:  # every by-row table is in the feature block; this one the sequences do not carry
+                raise STGraphError(f"{k!r}: the sequences carry no such features (only a closed-loop task rebuilds them)")
+            else:  # a per-sequence table (a mask)
                 obs.append((k, np.repeat(table[s : s + 1], L, axis=0)))
         targets = {k: v[r0 : r0 + L].copy()[:, None] for k, v in self._target_rows.items()}
         return EpisodeTables(obs, targets, L)
