@@ -169,6 +169,7 @@ def forecast(
     steps: int,
     builder: EdgeFeatureBuilder | None = None,
     state: Any = None,
+    feedback: Any = None,
 ) -> tuple[dict[str, Tensor], dict[str, Tensor], Any]:
     """Run the seed frames teacher-forced, then ``steps - 1`` further steps on the model's own predictions.
 
@@ -177,6 +178,9 @@ def forecast(
         seed_nodes: ``{type: (S, B, N, F)}`` seed inputs.
         node_mask: ``{type: (B, N)}``.
         steps: number of predicted frames H >= 1 (the first comes from the last seed step).
+        feedback: ``feedback(prediction, previous) -> prediction`` (``{type: (B, N, F)}`` each, ``previous`` the
+            frame the model was given): applied to every forecast frame before it is kept and fed back (a decoding
+            rule such as :class:`srnn_models.tasks.mocap_guard.BranchGuard`); None keeps the model's outputs.
 
     Returns ``(seed_outputs {type: (S, B, N, F)}, predictions {type: (H, B, N, F)}, state)``. Gradients flow through
     the fed-back predictions (the model learns from its own errors, as in Martinez et al. 2017).
@@ -190,14 +194,15 @@ def forecast(
                  for k, v in g.edge_mask_from_nodes({t: m.detach().cpu().numpy() for t, m in node_mask.items()}).items()}
     seed_batch = {"nodes": dict(seed_nodes), "edges": builder(seed_nodes), "node_mask": node_mask, "edge_mask": edge_mask}
     seed_out, state = model(seed_batch, state)
-    preds = [{t: v[-1] for t, v in seed_out.items()}]  # [B, N, F] each
     previous = {t: v[-1] for t, v in seed_nodes.items()}
+    first = {t: v[-1] for t, v in seed_out.items()}  # [B, N, F] each
+    preds = [first if feedback is None else feedback(first, previous)]
     for _ in range(steps - 1):
         cur = {t: preds[-1].get(t, previous[t]) for t in previous}
         edges = builder({t: v[None] for t, v in cur.items()}, {t: v[None] for t, v in previous.items()})
         step_batch = {"nodes": cur, "edges": {k: v[0] for k, v in edges.items()}, "node_mask": node_mask, "edge_mask": edge_mask}
         out, state = model.step(step_batch, state)
-        preds.append(out)
+        preds.append(out if feedback is None else feedback(out, cur))
         previous = cur
     predictions = {t: torch.stack([p[t] for p in preds], dim=0) for t in preds[0]}
     return seed_out, predictions, state

@@ -85,18 +85,19 @@ PRESETS: dict[str, dict[str, Any]] = {
         momentum=0.9, clip_norm=25.0, clip_value=5.0, lr_decay=0.1, decay_at=(), plateau_patience=5,
         noise="paper", seed_frames=50, train_horizon=25, validate_every=250, val_horizon=25, checkpoint_every=250,
         actions=list(DEFAULT_ACTIONS), residual=False, own_predictions=False, balance_actions=False,
-        val_score="windows", weight_decay=0.0,
+        val_score="windows", weight_decay=0.0, branch_guard=False,
     ),
     # the best recipe found that trains in 15 CPU minutes (one thread, a 2-core box; README "S11 figures"), chosen on
     # the validation tails only (the per-action mean, so that posing weighs like walking): multi-action with every
     # action's windows drawn equally often, residual, closed loop (25 + 25 frames), batches of 64, Adam 1e-3
-    # decayed by 0.3 after two validations without improvement, the best validation weights kept
+    # decayed by 0.3 after two validations without improvement, the best validation weights kept, forecasts decoded
+    # with the Euler-branch guard (mocap_guard; validation per action 1.468 -> 1.439 on the run without it)
     "quick": dict(
         size="small", iterations=400, batch_size=64, seq_length=50, bptt=0, optimizer="adam", lr=1e-3,
         momentum=0.9, clip_norm=5.0, clip_value=0.0, lr_decay=0.3, decay_at=(), plateau_patience=2,
         noise="none", seed_frames=25, train_horizon=25, validate_every=50, val_horizon=25, checkpoint_every=50,
         actions=["all"], residual=True, own_predictions=True, balance_actions=True, val_score="actions",
-        weight_decay=0.0,
+        weight_decay=0.0, branch_guard=True,
     ),
     # seconds on a CPU: for tests and smoke runs
     "tiny": dict(
@@ -104,7 +105,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         momentum=0.9, clip_norm=25.0, clip_value=5.0, lr_decay=0.1, decay_at=(), plateau_patience=0,
         noise="paper", seed_frames=10, train_horizon=5, validate_every=5, val_horizon=10, checkpoint_every=5,
         actions=list(DEFAULT_ACTIONS), residual=False, own_predictions=False, balance_actions=False,
-        val_score="windows", weight_decay=0.0,
+        val_score="windows", weight_decay=0.0, branch_guard=False,
     ),
 }
 
@@ -334,14 +335,16 @@ def hold_out_tails(
 
 
 def tail_validator(tails: Mapping[Any, np.ndarray], stats, graph, horizon: int, seed_frames: int = VAL_SEED_FRAMES,
-                   windows: int = VAL_WINDOWS, skeleton=None, per_action: bool = False):
+                   windows: int = VAL_WINDOWS, skeleton=None, per_action: bool = False, guard=None):
     """``validate(model) -> float``: the mean Euler-angle error (the protocol's metric, per forecast frame, over
     the columns that move in the window) of ``model`` forecasting ``horizon`` frames closed loop after
     ``seed_frames`` teacher-forced ones, on up to ``windows`` consecutive windows of every held-out tail (25 Hz,
     even frames; ``skeleton``: another skeleton file's columns, nodes and rate). ``per_action``: the mean over the
     actions (``key[1]`` of the ``(subject, action, subaction)`` keys) of each action's mean, so that an action with
-    few or short files weighs like one with many; else the mean over the windows. Never reads the test subject:
-    ``tails`` come from :func:`hold_out_tails` of the training files."""
+    few or short files weighs like one with many; else the mean over the windows. ``guard``: a
+    :class:`~srnn_models.tasks.mocap_guard.BranchGuard` applied to every forecast frame (as the evaluation plays a
+    model trained with it). Never reads the test subject: ``tails`` come from :func:`hold_out_tails` of the
+    training files."""
     import torch
 
     from srnn_envs.mocap.skeleton_file import load_skeleton
@@ -377,6 +380,7 @@ def tail_validator(tails: Mapping[Any, np.ndarray], stats, graph, horizon: int, 
     for i, g in enumerate(gt_euler):
         columns[i, euler_columns(g, ignore=ignore)] = True
     builder = EdgeFeatureBuilder(graph)
+    feedback = None if guard is None else guard.feedback(graph, skeleton)
     size = Counter(groups)  # the weight of a window: 1 / (groups x windows of its group)
     weight = np.array([1.0 / (len(size) * size[g]) for g in groups])
 
@@ -386,7 +390,7 @@ def tail_validator(tails: Mapping[Any, np.ndarray], stats, graph, horizon: int, 
         device = next(model.parameters()).device
         b = to_batch({"nodes": batch["nodes"], "node_mask": batch["node_mask"]}, device)
         with torch.no_grad():
-            _, preds, _ = forecast(model, b["nodes"], b["node_mask"], horizon, builder)
+            _, preds, _ = forecast(model, b["nodes"], b["node_mask"], horizon, builder, feedback=feedback)
         raw = stats.unnormalize(join_nodes({t: v.float().cpu().numpy().transpose(1, 0, 2, 3) for t, v in preds.items()},
                                            stats, graph, skeleton))  # (W, H, columns)
         pe = expmap_to_euler(raw)
@@ -453,6 +457,10 @@ def _add_train_arguments(p: argparse.ArgumentParser) -> None:
                    help="draw every action's training windows equally often (default: every window equally "
                         "likely, so the long files dominate)")
     g.add_argument("--weight-decay", type=_number(float, zero_ok=True), default=None, help="L2 weight decay")
+    g.add_argument("--branch-guard", action=argparse.BooleanOptionalAction, default=None,
+                   help="decode forecasts with the Euler-branch guard (a joint whose Euler angles would jump by more "
+                        "than pi/2 in one frame keeps its last values; srnn_models.tasks.mocap_guard): validation "
+                        "uses it, the checkpoint records it and evaluate plays it (default: on for --preset quick)")
     g.add_argument("--checkpoint-every", type=_number(int, zero_ok=True), default=None, help="iterations between checkpoints")
     g.add_argument("--max-seconds", type=_number(float, zero_ok=True), default=0.0, help="stop after this wall time (0: no limit)")
     g.add_argument("--seed", type=int, default=0, help="seed of the initialisation and the window sampler")
@@ -533,6 +541,7 @@ def fit(args: argparse.Namespace) -> dict[str, Any]:
     from ..baselines import build_model, model_spec
     from ..motion import MotionWindows, closed_loop_loss
     from ..train import TrainConfig, Trainer, load_checkpoint, resolve_device
+    from .mocap_guard import DEFAULT_JUMP, BranchGuard
 
     s = _settings(args)
     given = args.actions is not None
@@ -579,7 +588,8 @@ def fit(args: argparse.Namespace) -> dict[str, Any]:
         # model selection on the last part of every training file: the test subject is never read
         data, tails = hold_out_tails(data, args.val_fraction, VAL_SEED_FRAMES + s["val_horizon"], length)
         validate = tail_validator(tails, stats, graph, s["val_horizon"], skeleton=sk,
-                                  per_action=s["val_score"] == "actions")
+                                  per_action=s["val_score"] == "actions",
+                                  guard=BranchGuard(stats, sk) if s["branch_guard"] else None)
         if rank0:
             zv = validate(build_model("zero-velocity", graph))
             print(f"mocap train: validation = mean Euler error ({s['val_score']} mean) over {s['val_horizon']} "
@@ -603,7 +613,7 @@ def fit(args: argparse.Namespace) -> dict[str, Any]:
     extra = {
         "task": "mocap", "model": args.model, "spec": spec, "stats": stats.to_dict(), "subject": args.subject,
         "odd_phase": bool(args.odd_phase), "settings": settings, "val_fraction": args.val_fraction, **source,
-        "skeleton": sk.to_dict(),
+        "skeleton": sk.to_dict(), "branch_guard": {"jump": DEFAULT_JUMP} if s["branch_guard"] else None,
     }
     if rank0:
         n_params = sum(p.numel() for p in model.parameters())
@@ -720,20 +730,27 @@ def play_protocol(env, predictor) -> dict[str, Any]:
     return play(env, predictor)
 
 
-def _playing(name: str, model, stats, ctx) -> Any:
-    """A :class:`ModelPredictor` of ``model`` on the protocol env of its own statistics (``predictor.env``)."""
+def _playing(name: str, model, stats, ctx, extra: Mapping[str, Any] | None = None) -> Any:
+    """A :class:`ModelPredictor` of ``model`` on the protocol env of its own statistics (``predictor.env``), with
+    the Euler-branch guard when the run was trained with it (``extra["branch_guard"]``) and evaluate was not given
+    ``--no-branch-guard``."""
     from ..predictor import ModelPredictor
+    from .mocap_guard import BranchGuard, BranchGuardPredictor
 
     env = ctx.make_vector_env("test", stats=stats)
     predictor = ModelPredictor(model, env.task.graph, env.single_action_space, name=name)
+    guard = (extra or {}).get("branch_guard")
+    if guard and getattr(ctx.options["args"], "branch_guard", True):
+        sk = _skeleton(ctx.options["args"])
+        predictor = BranchGuardPredictor(predictor, BranchGuard(stats, sk, jump=guard["jump"]), env.task.graph, sk)
     predictor.env = env  # type: ignore[attr-defined]
     return predictor
 
 
 def _load_entry(name: str):
     def load(ctx, checkpoint: str):
-        model, stats, _ = load_predictor(name, checkpoint, ctx.options["args"], ctx.options["cache"])
-        return _playing(name, model, stats, ctx)
+        model, stats, extra = load_predictor(name, checkpoint, ctx.options["args"], ctx.options["cache"])
+        return _playing(name, model, stats, ctx, extra)
 
     return load
 
@@ -760,7 +777,7 @@ def _fit_entry(name: str):
             ctx.log(f"mocap evaluate: training {name} ({ev.preset} recipe, size {ctx.size}, {ctx.iterations} iterations)")
             r = fit(targs)
         ctx.train_log.extend(r["history"])
-        return _playing(name, r["model"].eval(), r["stats"], ctx)
+        return _playing(name, r["model"].eval(), r["stats"], ctx, r["extra"])
 
     return build
 
@@ -808,6 +825,9 @@ def _add_eval_common(p: argparse.ArgumentParser, data_root: bool = True) -> None
     g = p.add_argument_group("a trainable predictor given without a checkpoint is trained first, by the train recipe")
     g.add_argument("--preset", choices=sorted(PRESETS), default="paper", help="the train --preset (default paper)")
     add_training_arguments(g, "mocap", "small", 200)
+    p.add_argument("--branch-guard", action=argparse.BooleanOptionalAction, default=True,
+                   help="play a run trained with the Euler-branch guard with it (default); --no-branch-guard plays "
+                        "its raw forecasts")
 
 
 def _add_evaluate_arguments(p: argparse.ArgumentParser) -> None:
