@@ -32,7 +32,7 @@ def test_cad120_model_selection_holds_out_training_videos(tmp_path: Path, capsys
     scores = []
     for ck in (run, run / "best.pt"):
         assert main(["evaluate", "--task", "cad120", "--predictor", f"srnn={ck}", "--folds", "S3", "--json",
-                     "--no-progress"]) == 0
+                     "--no-progress", "--out", str(tmp_path / "evaluate")]) == 0
         scores.append(json.loads(capsys.readouterr().out.strip().splitlines()[-1])["results"][0]["metrics"]["mean"])
     assert scores[0] == scores[1]
 
