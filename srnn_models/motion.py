@@ -145,8 +145,10 @@ class MotionWindows:
         return batch
 
 
-def _frame_loss(graph: STGraph, outputs: Mapping[str, Tensor], targets: Mapping[str, Tensor], node_mask: Mapping[str, Tensor]) -> tuple[Tensor, dict[str, float]]:
-    """Squared error summed over features, averaged over valid (t, b, node), summed over node types."""
+def _frame_loss(graph: STGraph, outputs: Mapping[str, Tensor], targets: Mapping[str, Tensor], node_mask: Mapping[str, Tensor],
+                weights: Mapping[str, Tensor] | None = None) -> tuple[Tensor, dict[str, float]]:
+    """Squared error summed over features (each times ``weights[type]`` (N, F) when given), averaged over valid
+    (t, b, node), summed over node types."""
     total = None
     metrics: dict[str, float] = {}
     for t in graph.node_types:
@@ -154,7 +156,8 @@ def _frame_loss(graph: STGraph, outputs: Mapping[str, Tensor], targets: Mapping[
             continue
         out = outputs[t.name]  # [T, B, N, F]
         valid = node_mask[t.name].to(out.dtype)[None, :, :].expand(out.shape[:3])
-        per = ((out - targets[t.name]) ** 2).sum(-1)
+        sq = (out - targets[t.name]) ** 2
+        per = (sq if weights is None else sq * weights[t.name].to(sq)).sum(-1)
         lt = (per * valid).sum() / valid.sum().clamp_min(1)
         metrics[f"loss:{t.name}"] = float(lt.detach())
         total = lt if total is None else total + lt
@@ -208,7 +211,8 @@ def forecast(
     return seed_out, predictions, state
 
 
-def closed_loop_loss(graph: STGraph, seed: int, seed_weight: float = 0.0):
+def closed_loop_loss(graph: STGraph, seed: int, seed_weight: float = 0.0,
+                     weights: Mapping[str, Any] | None = None):
     """A ``loss_fn`` for the Trainer that trains on the model's own predictions.
 
     The batch (from :class:`MotionWindows` with ``length = seed + horizon - 1``) has inputs x[0:L] and targets
@@ -216,12 +220,20 @@ def closed_loop_loss(graph: STGraph, seed: int, seed_weight: float = 0.0):
     step) and every later frame are fed back as the next input, with edge features rebuilt from the predicted
     frames (:class:`EdgeFeatureBuilder`). The loss is the error of the ``horizon`` fed-back predictions plus
     ``seed_weight`` times the one-step error on the seed steps (0 gives Martinez et al.'s decoder-only loss).
+    ``weights``: ``{node type: (N, F)}`` factors of every feature's squared error (e.g. the training variance of
+    normalised features, so that the loss is the squared error in the data's own units); None weighs all alike.
 
     The window must fit one truncated-BPTT chunk: use ``TrainConfig(bptt=0)`` or ``bptt >= L``.
     """
     if seed < 1:
         raise ValueError(f"closed_loop_loss: seed must be >= 1, got {seed}")
     builder = EdgeFeatureBuilder(graph)
+    if weights is not None:
+        weights = {t: torch.as_tensor(np.asarray(w), dtype=torch.float32) for t, w in weights.items()}
+        for t in graph.node_types:
+            if t.output_size and tuple(weights[t.name].shape) != (len(graph.nodes_of_type(t.name)), t.output_size):
+                raise ValueError(f"closed_loop_loss: weights[{t.name!r}] has shape {tuple(weights[t.name].shape)}, "
+                                 f"expected ({len(graph.nodes_of_type(t.name))}, {t.output_size})")
 
     def loss_fn(model: nn.Module, batch: Mapping[str, Any], state: Any) -> tuple[Tensor, dict[str, float], Any]:
         L = next(iter(batch["nodes"].values())).shape[0]
@@ -233,11 +245,12 @@ def closed_loop_loss(graph: STGraph, seed: int, seed_weight: float = 0.0):
         seed_nodes = {t: v[:seed] for t, v in batch["nodes"].items()}
         seed_out, preds, _ = forecast(model, seed_nodes, batch["node_mask"], L - seed + 1, builder)
         targets = batch["targets"]
-        loss, metrics = _frame_loss(graph, preds, {t: v[seed - 1 :] for t, v in targets.items()}, batch["node_mask"])
+        loss, metrics = _frame_loss(graph, preds, {t: v[seed - 1 :] for t, v in targets.items()}, batch["node_mask"],
+                                    weights)
         metrics = {f"closed_{k}": v for k, v in metrics.items()}
         metrics["closed_loss"] = float(loss.detach())
         if seed_weight:
-            sl, sm = _frame_loss(graph, seed_out, {t: v[:seed] for t, v in targets.items()}, batch["node_mask"])
+            sl, sm = _frame_loss(graph, seed_out, {t: v[:seed] for t, v in targets.items()}, batch["node_mask"], weights)
             metrics["seed_loss"] = float(sl.detach())
             loss = loss + seed_weight * sl
         return loss, metrics, None

@@ -167,3 +167,34 @@ def test_branch_guard_is_recorded_by_train_and_played_by_evaluate(tmp_path, caps
     assert not played
     # the guard changes a forecast only where an angle jumps: the tiny synthetic run has none to hold
     assert guarded["results"][0]["metrics"] == raw["results"][0]["metrics"]
+
+
+def test_variance_loss_weights_are_the_squared_error_in_the_datas_units() -> None:
+    from srnn_models.motion import _frame_loss, closed_loop_loss
+
+    stats = _stats()
+    graph = mocap_graph(stats)
+    var = stats.std[stats.dims_to_use] ** 2
+    w = split_nodes(var / var.mean(), stats, graph)
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(3, 2, stats.size))  # (T, B, size) normalised frames
+    y = rng.normal(size=(3, 2, stats.size))
+    nodes = lambda a: {t: torch.tensor(v, dtype=torch.float32) for t, v in split_nodes(a, stats, graph).items()}
+    mask = {t: torch.ones(2, len(graph.nodes_of_type(t))) for t in graph.node_type_names}
+    loss, _ = _frame_loss(graph, nodes(x), nodes(y), mask, {t: torch.tensor(v) for t, v in w.items()})
+    # by hand: sum over node types of the mean over (t, b, node) of sum over features of var-weighted squares
+    want = 0.0
+    for t in graph.node_type_names:
+        sq = (split_nodes(x, stats, graph)[t] - split_nodes(y, stats, graph)[t]) ** 2 * w[t]
+        want += sq.sum(-1).mean()
+    assert float(loss) == pytest.approx(want, rel=1e-5)
+    with pytest.raises(ValueError, match=r"weights\[.*\] has shape"):
+        closed_loop_loss(graph, 2, weights={t: np.ones((1, 1)) for t in graph.node_type_names})
+
+
+def test_loss_weights_need_closed_loop_training(tmp_path, capsys) -> None:
+    from srnn_models.cli import main
+
+    rc = main(["train", "--task", "mocap", "--preset", "tiny", "--synthetic", "--no-progress", "--loss-weights",
+               "variance", "--out", str(tmp_path / "r")])
+    assert rc == 2 and "--loss-weights variance needs --own-predictions" in capsys.readouterr().err

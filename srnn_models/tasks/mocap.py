@@ -85,7 +85,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         momentum=0.9, clip_norm=25.0, clip_value=5.0, lr_decay=0.1, decay_at=(), plateau_patience=5,
         noise="paper", seed_frames=50, train_horizon=25, validate_every=250, val_horizon=25, checkpoint_every=250,
         actions=list(DEFAULT_ACTIONS), residual=False, own_predictions=False, balance_actions=False,
-        val_score="windows", weight_decay=0.0, branch_guard=False,
+        val_score="windows", weight_decay=0.0, loss_weights="uniform", branch_guard=False,
     ),
     # the best recipe found that trains in 15 CPU minutes (one thread, a 2-core box; README "S11 figures"), chosen on
     # the validation tails only (the per-action mean, so that posing weighs like walking): multi-action with every
@@ -97,7 +97,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         momentum=0.9, clip_norm=5.0, clip_value=0.0, lr_decay=0.3, decay_at=(), plateau_patience=2,
         noise="none", seed_frames=25, train_horizon=25, validate_every=50, val_horizon=25, checkpoint_every=50,
         actions=["all"], residual=True, own_predictions=True, balance_actions=True, val_score="actions",
-        weight_decay=0.0, branch_guard=True,
+        weight_decay=0.0, loss_weights="uniform", branch_guard=True,
     ),
     # seconds on a CPU: for tests and smoke runs
     "tiny": dict(
@@ -105,7 +105,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         momentum=0.9, clip_norm=25.0, clip_value=5.0, lr_decay=0.1, decay_at=(), plateau_patience=0,
         noise="paper", seed_frames=10, train_horizon=5, validate_every=5, val_horizon=10, checkpoint_every=5,
         actions=list(DEFAULT_ACTIONS), residual=False, own_predictions=False, balance_actions=False,
-        val_score="windows", weight_decay=0.0, branch_guard=False,
+        val_score="windows", weight_decay=0.0, loss_weights="uniform", branch_guard=False,
     ),
 }
 
@@ -457,6 +457,9 @@ def _add_train_arguments(p: argparse.ArgumentParser) -> None:
                    help="draw every action's training windows equally often (default: every window equally "
                         "likely, so the long files dominate)")
     g.add_argument("--weight-decay", type=_number(float, zero_ok=True), default=None, help="L2 weight decay")
+    g.add_argument("--loss-weights", choices=("uniform", "variance"), default=None,
+                   help="closed-loop training: every normalised dimension's squared error alike (uniform, default), "
+                        "or times its training variance (the squared error in radians, the metric's units)")
     g.add_argument("--branch-guard", action=argparse.BooleanOptionalAction, default=None,
                    help="decode forecasts with the Euler-branch guard (a joint whose Euler angles would jump by more "
                         "than pi/2 in one frame keeps its last values; srnn_models.tasks.mocap_guard): validation "
@@ -503,6 +506,8 @@ def _settings(args: argparse.Namespace) -> dict[str, Any]:
     s["zero_init"] = s["residual"] if args.zero_init is None else bool(args.zero_init)
     if s["zero_init"] and not s["residual"]:
         raise MocapCLIError("--zero-init needs --residual (a zero output layer predicts the input frame only then)")
+    if s["loss_weights"] != "uniform" and not s["own_predictions"]:
+        raise MocapCLIError(f"--loss-weights {s['loss_weights']} needs --own-predictions (closed-loop training)")
     if args.bptt is not None and s["own_predictions"]:
         raise MocapCLIError(f"--bptt {args.bptt} has no effect with --own-predictions (the closed-loop window of "
                             "--seed-frames + --train-horizon frames is one chunk); leave it out")
@@ -536,7 +541,7 @@ def fit(args: argparse.Namespace) -> dict[str, Any]:
     import torch
 
     from srnn_envs.mocap.data import NormStats
-    from srnn_envs.mocap.graph import mocap_graph
+    from srnn_envs.mocap.graph import mocap_graph, split_nodes
 
     from ..baselines import build_model, model_spec
     from ..motion import MotionWindows, closed_loop_loss
@@ -579,7 +584,11 @@ def fit(args: argparse.Namespace) -> dict[str, Any]:
         )
     if s["own_predictions"]:
         length = s["seed_frames"] + s["train_horizon"] - 1
-        loss_fn = closed_loop_loss(graph, s["seed_frames"])
+        weights = None
+        if s["loss_weights"] == "variance":
+            var = stats.std[stats.dims_to_use] ** 2
+            weights = split_nodes(var / var.mean(), stats, graph, sk)
+        loss_fn = closed_loop_loss(graph, s["seed_frames"], weights=weights)
         bptt = 0  # the closed-loop window is one chunk
     else:
         length, loss_fn, bptt = s["seq_length"], None, s["bptt"]
