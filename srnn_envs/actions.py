@@ -88,12 +88,21 @@ def check_labels(name: str, a: Any, shape: tuple[int, ...], classes: int) -> np.
     return a
 
 
+#: up to this many labels the range check runs on a Python list (a minimum and a maximum of ints cost less
+#: than one numpy reduction's set-up); beyond it one numpy maximum over the unsigned view
+_SMALL = 32
+
+
 #: the unsigned twin of each native integer dtype: viewed as it, a negative label is a huge one
 _UNSIGNED = {np.dtype(f"{k}{n}"): np.dtype(f"u{n}") for k in "iu" for n in (1, 2, 4, 8)}
 
 
 def _in_range(a: np.ndarray, classes: int) -> bool:
-    """Every integer of ``a`` in [0, classes): one maximum over the unsigned view (no copy)."""
+    """Every integer of ``a`` in [0, classes): for a few, the minimum and maximum of their Python ints; else one
+    maximum over the unsigned view (no copy)."""
+    if a.size <= _SMALL:
+        v = a.ravel().tolist()
+        return min(v) >= 0 and max(v) < classes
     unsigned = _UNSIGNED.get(a.dtype)
     if unsigned is None:  # a non-native byte order
         return bool(np.minimum.reduce(a, axis=None) >= 0 and np.maximum.reduce(a, axis=None) < classes)
@@ -159,12 +168,20 @@ def part_checks(parts: Sequence[tuple[str, Any]], flat_layout: Sequence[tuple] |
     return ActionCheck(keys, tuple(entries), what)
 
 
-def check_parts(action: Mapping[str, Any], check: ActionCheck) -> None:
-    """A Dict action entry by entry: its keys, then :func:`check_labels` or :func:`check_values` per entry."""
+def check_parts(action: Mapping[str, Any], check: ActionCheck, finite: bool = True) -> None:
+    """A Dict action entry by entry: its keys, then :func:`check_labels` or :func:`check_values` per entry.
+
+    ``finite=False``: real values get their shape and dtype checked here and their finiteness later, by a task
+    whose reward sums every entry (:meth:`srnn_envs.core.STGraphTask.reward_and_info`: a sum that is not finite
+    has the entries checked with :func:`check_values`), which saves one reduction per entry."""
     if check.keys is not None and action.keys() != check.keys:
         check_keys(action, [e[0] for e in check.entries], check.what)
     for key, name, shape, classes in check.entries:
-        if classes is None:
+        if classes is not None:
+            check_labels(name, action[key], shape, classes)
+        elif finite:
             check_values(name, action[key], shape)
         else:
-            check_labels(name, action[key], shape, classes)
+            a = action[key]
+            if type(a) is not np.ndarray or a.shape[1:] != shape or a.dtype.kind not in "fiu":
+                _form(name, np.asarray(a), shape, "fiu", "real values")

@@ -30,6 +30,8 @@ so a step copies nothing (``benchmarks/env_step.py``).
 
 from __future__ import annotations
 
+import math
+import sys
 from dataclasses import dataclass
 from typing import Any, Mapping, Sequence
 
@@ -37,6 +39,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from .actions import check_values, entry_name
 from .stgraph import STGraph, STGraphError, STSequence, batch_sequences, obs_key
 
 __all__ = [
@@ -176,6 +179,9 @@ class EpisodeState:
     loop: np.ndarray | None = None
     #: one slot's episode (B = 1, open loop): its observation and target rows, copied once at reset
     episode: "EpisodeTables | None" = None
+    #: the state of a single env (:class:`STGraphEnv`, B = 1): :meth:`STGraphTask.step_batch` and the hooks may
+    #: return slot 0's values (``t``, termination, reward, info) without the batch axis, as the env hands them out
+    single: bool = False
 
     @classmethod
     def empty(cls, batch: int) -> "EpisodeState":
@@ -183,21 +189,77 @@ class EpisodeState:
         return cls(z.copy(), z.copy(), np.ones(batch, dtype=np.int64), z.copy())
 
 
-@dataclass
 class EpisodeTables:
-    """The rows of one slot's episode, copied out of the task's tables once when it starts (B = 1, open loop).
+    """The rows of one slot's episode, copied out of the task's tables when it starts (B = 1, open loop).
 
-    ``obs``: per observation key in the space's order a (L, ...) array, row t the observation after t steps;
-    ``targets``: per target key a (L, 1, ...) array, row t the targets of step t. A step hands out row views of
-    them: memory that no other step's arrays share (each row is handed out once, the last one copied when it is
-    shown a second time after the final step) and that the env never writes again, so a returned observation stays
-    as it was, as a fresh copy would. A per-sequence entry (a mask) is repeated to L rows, so that every step's
-    array is its own memory too.
+    ``obs``: per observation key in the space's order a (C, ...) array, row t the observation after t steps;
+    ``targets``: per target key a (C, 1, ...) array, row t the targets of step t; C (the capacity) is the task's
+    longest sequence, the episode uses its first ``length`` rows. ``steps[t]`` / ``target_steps[t]`` are the dicts
+    of row-t views of them, built once. A step hands out those views: memory that no other step's arrays share
+    (each row is handed out once; the observation shown after the final step and the final step's targets are
+    copies) and that the env never writes while anyone can still reach it, so a returned observation stays as it
+    was, as a fresh copy would. A per-sequence entry (a mask) is repeated to C rows, so that every step's array is
+    its own memory too.
+
+    Recycling: a new episode of the same task refills these arrays and reuses the dicts (:meth:`refill`) only when
+    nothing outside holds any of them, which CPython's reference counts tell exactly (:meth:`unused`: every base
+    array, every view and every dict at the count it had when built; any view a user makes of an observation holds
+    its base). Otherwise the next episode gets new arrays and the old ones stay as the user holds them. Building the
+    views costs about as much as the steps that use them, so recycling makes a step cost no view at all.
     """
 
-    obs: list[tuple[str, np.ndarray]]
-    targets: dict[str, np.ndarray]
-    length: int
+    def __init__(self, task: "STGraphTask", state: "EpisodeState") -> None:
+        self._build(task)
+        self.length = 0
+        self.refill(task, state)
+        self._counts = self._refcounts()  # here no local name holds an array: the counts of the object alone
+
+    def _build(self, task: "STGraphTask") -> None:
+        C = task._steps_per_row
+        #: the arrays this episode copy owns: the feature block, the repeated per-sequence tables, the targets
+        self.block = np.empty((C, task._feature_rows.shape[1]), np.float32)
+        self.obs: list[tuple[str, np.ndarray]] = []
+        self._repeated: list[tuple[np.ndarray, np.ndarray]] = []  # (C, ...) array, its per-sequence table
+        for k, span, table, by_row in task._spans:
+            if span is not None:
+                self.obs.append((k, self.block[:, span[0] : span[1]].reshape((C,) + span[2])))
+            elif by_row:  # every by-row table is in the feature block; this one the sequences do not carry
+                raise STGraphError(f"{k!r}: the sequences carry no such features (only a closed-loop task rebuilds them)")
+            else:  # a per-sequence table (a mask)
+                a = np.empty((C,) + table.shape[1:], table.dtype)
+                self.obs.append((k, a))
+                self._repeated.append((a, table))
+        self.targets = {k: np.empty((C, 1) + v.shape[1:], v.dtype) for k, v in task._target_rows.items()}
+        self.steps = [{k: v[t] for k, v in self.obs} for t in range(C)]
+        self.target_steps = [{k: v[t] for k, v in self.targets.items()} for t in range(C)]
+        self._owned = [self.block, *(a for a, _ in self._repeated), *self.targets.values()]
+        self._views = [v for d in (*self.steps, *self.target_steps) for v in d.values()]
+
+    def refill(self, task: "STGraphTask", state: "EpisodeState") -> None:
+        """Copy slot 0's episode in: its rows of every by-row table (the feature keys in one block), a
+        per-sequence table's row repeated."""
+        L = int(state.length[0])
+        r0, s = int(state.seq[0]) * task._steps_per_row + int(state.start[0]), int(state.seq[0])
+        self.block[:L] = task._feature_rows[r0 : r0 + L]
+        for a, table in self._repeated:
+            a[:L] = table[s]
+        for k, v in self.targets.items():
+            v[:L, 0] = task._target_rows[k][r0 : r0 + L]
+        self.length = L
+
+    def _refcounts(self) -> tuple[int, ...]:
+        count = sys.getrefcount
+        return (*map(count, self._owned), sum(map(count, self._views)), sum(map(count, self.steps)),
+                sum(map(count, self.target_steps)))
+
+    def unused(self) -> bool:
+        """Whether nothing outside this object holds any of its arrays or dicts (every count as when built)."""
+        return self._refcounts() == self._counts
+
+    def final_observation(self) -> dict[str, np.ndarray]:
+        """The observation after the last step (the last row shown again): copies, so that it holds none of this
+        object's memory."""
+        return {k: v[self.length - 1].copy() for k, v in self.obs}
 
 
 class STGraphTask:
@@ -282,8 +344,16 @@ class STGraphTask:
             m = bank.node_mask[t.name]
             count = np.maximum(m.sum(axis=1), 1)
             full = bool(m.all())
-            self._scored.append((obs_key("node", t.name), t.name, t.is_classification, t.output_size,
-                                 None if full else m, float(count[0] * t.output_size) if full else count))
+            key = obs_key("node", t.name)
+            # the count of a full type as a float32 scalar: a float32 sum divided by it is what the Python float
+            # gives (an integer below 2**24 is exact), and a float64 one stays float64, at a scalar's cost
+            self._scored.append((key, t.name, t.is_classification, t.output_size, None if full else m,
+                                 np.float32(count[0] * t.output_size) if full else count,
+                                 (f"correct:{t.name}" if t.is_classification else f"mse:{t.name}"), f"target:{t.name}"))
+        at = {k: (a, b) for k, _, a, b, _ in self._flat_layout or ()}
+        #: per regression action key: (how an error message names it, its shape per slot)
+        self._value_entries = {k: (entry_name(k, at.get(k)), (len(g.nodes_of_type(name)), width))
+                               for k, name, classification, width, *_ in self._scored if not classification}
 
     def rows(self, state: EpisodeState) -> np.ndarray:
         """(B,) row of every slot's current step in the tables (sequence * T_max + time index)."""
@@ -299,8 +369,8 @@ class STGraphTask:
 
     def row(self, state: EpisodeState, b: int) -> int:
         """:meth:`rows` of slot ``b`` alone, as a Python int."""
-        t, n = int(state.t[b]), int(state.length[b])
-        return int(state.seq[b]) * self._steps_per_row + int(state.start[b]) + (t if t < n else n - 1)
+        t, n = state.t.item(b), state.length.item(b)
+        return state.seq.item(b) * self._steps_per_row + state.start.item(b) + (t if t < n else n - 1)
 
     # ------------------------------------------------------------------ spaces
     def build_observation_space(self) -> spaces.Dict:
@@ -403,28 +473,16 @@ class STGraphTask:
 
     def on_reset(self, state: EpisodeState, slots: np.ndarray) -> None:
         """Called after ``slots`` start new episodes; the default starts a closed-loop task's buffer, or for one
-        slot (the single env) copies the episode's rows out (:class:`EpisodeTables`); an override calls it."""
+        slot (the single env) copies the episode's rows out (:class:`EpisodeTables`, its arrays refilled when
+        nothing outside holds them); an override calls it."""
         if self._loop is not None:
             self._loop.reset(self, state, slots)
         elif state.seq.shape[0] == 1:
-            state.episode = self.episode_tables(state)
-
-    def episode_tables(self, state: EpisodeState) -> EpisodeTables:
-        """The :class:`EpisodeTables` of slot 0's episode: one copy of its rows of every by-row table (the feature
-        keys in one block), a per-sequence table's row repeated to the episode's length."""
-        L = int(state.length[0])
-        r0, s = int(state.seq[0]) * self._steps_per_row + int(state.start[0]), int(state.seq[0])
-        block = self._feature_rows[r0 : r0 + L].copy()
-        obs = []
-        for k, span, table, by_row in self._spans:
-            if span is not None:
-                obs.append((k, block[:, span[0] : span[1]].reshape((L,) + span[2])))
-            elif by_row:  # every by-row table is in the feature block; this one the sequences do not carry
-                raise STGraphError(f"{k!r}: the sequences carry no such features (only a closed-loop task rebuilds them)")
-            else:  # a per-sequence table (a mask)
-                obs.append((k, np.repeat(table[s : s + 1], L, axis=0)))
-        targets = {k: v[r0 : r0 + L].copy()[:, None] for k, v in self._target_rows.items()}
-        return EpisodeTables(obs, targets, L)
+            ep = state.episode
+            if ep is not None and ep.unused():
+                ep.refill(self, state)
+            else:
+                state.episode = EpisodeTables(self, state)
 
     def on_step(self, state: EpisodeState, action: Mapping[str, np.ndarray]) -> None:
         """Called with the (batched, checked) action before the clock advances (after the closed loop took it)."""
@@ -464,45 +522,70 @@ class STGraphTask:
         :class:`EpisodeTables`)."""
         ep = state.episode
         if ep is not None and state.seq.shape[0] == 1:
-            t = int(state.t[0])
-            if t < ep.length:
-                return {k: v[t] for k, v in ep.targets.items()}
+            t = state.t.item()
+            if t < ep.length - 1:
+                return ep.target_steps[t]
+            if t == ep.length - 1:  # the final step's: copies (its info is what a user holds over the next reset)
+                return {k: v.copy() for k, v in ep.target_steps[t].items()}
         rows = self.step_rows(state)
         return {k: fresh(v, rows) for k, v in self._target_rows.items()}
 
     def reward_and_info(
         self, state: EpisodeState, action: Mapping[str, np.ndarray], targets: Mapping[str, np.ndarray]
     ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-        """Reward (B,) and info arrays (B, ...) for one step. Default: regression types add the negative masked
-        mean squared error; classification types add the number of correct labels.
+        """Reward (B,) and info arrays (B, ...) for one step; for the single env (``state.single``) the reward may
+        be slot 0's already (a float) and so may info entries that are scalars (numpy scalars, not arrays: every
+        array keeps the slot axis); :meth:`STGraphEnv.step` hands out both forms.
+        Default: regression types add the negative masked mean squared error; classification types add the number
+        of correct labels.
+
+        The default also finishes the check of regression actions: their squared errors cover every entry, so a
+        finite reward means finite entries (NaN and inf propagate, also through a mask's 0), and a reward that is
+        not finite has each regression entry checked (:func:`~srnn_envs.actions.check_values`, the error naming it;
+        finite entries whose squares overflow pass, scored as before). A task whose :meth:`check_action` leaves
+        finiteness out (``check_parts(..., finite=False)``) relies on that.
         """
+        single = state.single
         B = state.seq.shape[0]
-        reward = np.zeros(B, dtype=np.float64)
-        info: dict[str, np.ndarray] = {}
+        reward: Any = 0.0 if single else np.zeros(B, dtype=np.float64)
+        info: dict[str, Any] = {}
         seq = state.seq
-        for key, name, classification, width, node_mask, count in self._scored:
+        for key, name, classification, width, node_mask, count, score_key, target_key in self._scored:
             a = np.asarray(action[key])
             y = targets[name]
             if classification:
                 hit = a == y
                 correct = (hit if node_mask is None else hit & node_mask[seq]).sum(axis=1)
-                reward += correct
-                info[f"correct:{name}"] = correct
+                if single:
+                    correct = correct[0]
+                    reward += float(correct)
+                else:
+                    reward += correct
+                info[score_key] = correct
             else:
                 if node_mask is None:
                     # every node present: the mean over nodes of the mean over features is the mean over all N * F
-                    # entries, one reduction of the squared errors of each slot (float32 sum, float64 mean)
+                    # entries, one reduction of the squared errors of each slot (float32 sum, float64 mean); one
+                    # slot: the same reduction over the whole array, a scalar
                     d = a - y
-                    np.multiply(d, d, out=d)
-                    mse = np.add.reduce(d.reshape(B, -1), axis=1) / count
+                    np.square(d, out=d)
+                    mse = np.add.reduce(d.ravel(), 0) / count if single else np.add.reduce(d.reshape(B, -1), axis=1) / count
                 else:
                     # the mean over features (add.reduce / width is what ndarray.mean computes), masked, then the
                     # mean over unmasked nodes
                     se = np.add.reduce(np.square(a - y), axis=-1) / width * node_mask[seq]
                     mse = np.add.reduce(se, axis=1) / count[seq]
-                reward -= mse
-                info[f"mse:{name}"] = mse
-            info[f"target:{name}"] = y
+                    if single:
+                        mse = mse[0]
+                if single:
+                    reward -= float(mse)  # float64, as the array's subtraction
+                else:
+                    reward -= mse
+                info[score_key] = mse
+            info[target_key] = y  # an array keeps its slot axis (the env's unbatching takes slot 0's)
+        if self._value_entries and not math.isfinite(reward if single else np.add.reduce(reward)):
+            for key, (name, shape) in self._value_entries.items():
+                check_values(name, action[key], shape)  # raises on the first entry that is not finite
         return reward, info
 
     # ------------------------------------------------------------------ batched core
@@ -527,11 +610,13 @@ class STGraphTask:
             return self._loop.observe(self, state, slot)
         ep = state.episode
         if ep is not None and state.seq.shape[0] == 1:
-            t = int(state.t[0])
+            t = state.t.item()
+            if slot is not None:
+                # after the last step the last row is shown again: a copy, not the memory of the previous step's
+                return ep.steps[t] if t < ep.length else ep.final_observation()
             if t < ep.length:
-                return {k: v[t] for k, v in ep.obs} if slot is not None else {k: v[t : t + 1] for k, v in ep.obs}
-            # after the last step the last row is shown again: a copy, not the memory of the previous step's arrays
-            return {k: v[-1].copy() for k, v in ep.obs} if slot is not None else {k: v[-1:].copy() for k, v in ep.obs}
+                return {k: v[t : t + 1] for k, v in ep.obs}
+            return {k: v[ep.length - 1 : ep.length].copy() for k, v in ep.obs}
         if slot is None and state.seq.shape[0] > 1:
             # one gather of every feature row; the keys are views of that fresh block
             rows, seq = self.rows(state), state.seq
@@ -557,20 +642,26 @@ class STGraphTask:
         """Score ``action`` against the current targets and advance every slot one step.
 
         Returns reward (B,), terminated (B,) and info arrays (fresh, the env hands them out as they are); the caller
-        observes afterwards.
+        observes afterwards. For a single env's state (``state.single``) terminated and ``info["t"]`` are slot 0's
+        (a bool, an int), and the reward and info may be (see :meth:`reward_and_info`).
         """
         if self._flat_layout is not None:
             action = self.unflatten_action(action)
         action = self.check_action(action, state.seq.shape[0])
         targets = self.targets(state)
         reward, info = self.reward_and_info(state, action, targets)
-        info["t"] = state.t.copy()
         if self._loop is not None:
             self._loop.advance(self, state, action)
         self.on_step(state, action)
-        state.t += 1
-        terminated = state.t >= state.length
-        return reward, terminated, info
+        t = state.t
+        if state.single:  # slot 0's values as Python scalars (array updates of one entry cost ~0.5 us each)
+            now = t.item()
+            info["t"] = now
+            t[0] = now + 1
+            return reward, now + 1 >= state.length.item(), info
+        info["t"] = t.copy()
+        t += 1
+        return reward, t >= state.length, info
 
     def episode_meta(self, state: EpisodeState, b: int) -> dict[str, Any]:
         i = int(state.seq[b])
@@ -670,9 +761,11 @@ class _ClosedLoop:
         return obs
 
 
-def _unbatch(tree: Mapping[str, np.ndarray]) -> dict[str, Any]:
-    # the task's info arrays are fresh every step, so slot 0's entries are handed out without a copy
-    return {k: (v[0] if isinstance(v, np.ndarray) and v.ndim > 0 else v) for k, v in tree.items()}
+def _unbatch(tree: Mapping[str, Any]) -> dict[str, Any]:
+    # the task's info arrays are fresh every step, so slot 0's entries are handed out without a copy; an entry
+    # that is slot 0's already (a scalar, an int) as it is
+    # (an exact type test: the hooks' arrays are plain ndarrays, and isinstance on every scalar costs more)
+    return {k: (v[0] if type(v) is np.ndarray and v.shape else v) for k, v in tree.items()}
 
 
 #: key under which a task's hooks receive an action that is a plain array (a Box action space, not a Dict)
@@ -735,6 +828,7 @@ class STGraphEnv(gym.Env):
         self.observation_space = task.observation_space
         self.action_space = task.action_space
         self._state = EpisodeState.empty(1)
+        self._state.single = True
         self._needs_reset = True
 
     @property
@@ -750,13 +844,10 @@ class STGraphEnv(gym.Env):
     def step(self, action: Any):
         if self._needs_reset:
             raise RuntimeError("step() called before reset() or after the episode ended; call reset() first")
-        reward, terminated, info = self.task.step_batch(self._state, batch_action(action))
-        done = bool(terminated[0])
+        reward, done, info = self.task.step_batch(self._state, batch_action(action))
         self._needs_reset = done
-        obs = self.task.observe(self._state, 0)
-        info_out = _unbatch(info)
-        info_out["t"] = int(info["t"][0])
-        return obs, float(reward[0]), done, False, info_out
+        return (self.task.observe(self._state, 0), reward if type(reward) is float else float(reward[0]), done, False,
+                _unbatch(info))
 
     def vector_env(self, num_envs: int) -> Any:
         """A native vector env (:class:`~srnn_envs.vector.STGraphVectorEnv`) of ``num_envs`` slots over this env's

@@ -96,7 +96,8 @@ class SyntheticCoupledTask(STGraphTask):
         self._checks = part_checks(self.action_parts(), self._flat_layout, "the next step's features per node type")
 
     def check_action(self, action: Mapping[str, np.ndarray], batch: int) -> Mapping[str, np.ndarray]:
-        check_parts(action, self._checks)
+        # finiteness: the default reward's sum of squared errors covers every entry (STGraphTask.reward_and_info)
+        check_parts(action, self._checks, finite=False)
         return action
 
 

@@ -125,6 +125,8 @@ class ActivityTask(STGraphTask):
         (-1 for padding), stable over the episode. A flat action has been split into the dict form by the core.
         """
         B = state.seq.shape[0]
+        if state.single:
+            return self._one_slot_reward(state, action, targets)
         rows = self.step_rows(state)
         reward = np.zeros(B, dtype=np.float64)
         info: dict[str, np.ndarray] = {}
@@ -139,6 +141,30 @@ class ActivityTask(STGraphTask):
             info[f"scored:{tkey}"] = fresh(scored, rows)
         info["object_ids"] = self._object_ids[state.seq]
         return reward, info
+
+    def _one_slot_reward(
+        self, state: EpisodeState, action: Mapping[str, np.ndarray], targets: Mapping[str, np.ndarray]
+    ) -> tuple[float, dict[str, Any]]:
+        """:meth:`reward_and_info` of the single env: the same values and types, as slot 0's (the counts as
+        numpy int64 scalars). A few labels are compared as Python ints: that costs less than one numpy comparison
+        of arrays this small and its count."""
+        r, s = self.row(state, 0), state.seq.item()
+        reward = 0.0
+        info: dict[str, Any] = {}
+        for akey, tkey, t in self.outputs:
+            scoring, scored = self._scoring_rows[tkey]
+            a = np.asarray(action[akey])
+            if a.size <= 32:
+                hits = sum(map(int.__eq__, a.ravel().tolist(), scoring[r].tolist()))
+            else:
+                hits = np.count_nonzero(a == scoring[r])
+            correct = np.int64(hits)
+            reward += hits
+            info[f"target:{tkey}"] = targets[tkey]
+            info[f"correct:{tkey}"] = correct
+            info[f"scored:{tkey}"] = scored[r]
+        info["object_ids"] = self._object_ids[s : s + 1].copy()
+        return float(reward), info
 
     def episode_meta(self, state: EpisodeState, b: int) -> dict[str, Any]:
         meta = super().episode_meta(state, b)

@@ -46,6 +46,7 @@ from .protocol import split_indices
 __all__ = [
     "check_flat_action_format",
     "maneuver_probabilities",
+    "one_slot_probabilities",
     "ManeuverActionTask",
     "REWARDS",
     "ManeuverTask",
@@ -76,8 +77,31 @@ def maneuver_probabilities(action: Mapping[str, np.ndarray], classes: Sequence[s
         raise ValueError(
             f"action: expected one array of {len(classes)} maneuver probabilities, got a dict with keys {sorted(action)}"
         )
-    p = check_probabilities("action", action[ARRAY_ACTION_KEY], len(classes), _ManeuverWords(classes))
+    a = action[ARRAY_ACTION_KEY]
+    one = one_slot_probabilities(a, len(classes))
+    if one is not None:
+        return np.array([one])
+    p = check_probabilities("action", a, len(classes), _ManeuverWords(classes))
     return normalize_probabilities(p, positive=True)  # checked: every row has a positive sum
+
+
+def one_slot_probabilities(a: Any, classes: int) -> list[float] | None:
+    """One slot's action of fewer than 8 probabilities, checked and normalised in plain Python: the values
+    :func:`maneuver_probabilities` gives for a (1, C) array, bit for bit (the bounds in float64; the sum in
+    numpy's order, which below 8 values adds them one after the other from 0.0; one division each). None where
+    it does not apply: another shape or dtype, 8 classes or more, or a value to reject (the numpy path then
+    words the error). A step of one slot costs a few list operations instead of about ten numpy calls."""
+    if type(a) is not np.ndarray or a.shape != (1, classes) or classes >= 8 or a.dtype.kind not in "fiu":
+        return None
+    values = a.tolist()[0]  # exact: every float32 / float16 / small integer is a float64
+    total = 0.0
+    for x in values:
+        if not 0.0 <= x <= 1.0:  # NaN fails both comparisons
+            return None
+        total += x
+    if not total > 0.0:  # entries >= 0: the sum is positive iff one entry is
+        return None
+    return [x / total for x in values]
 
 
 class _ManeuverWords:
@@ -112,7 +136,8 @@ class ManeuverActionTask(STGraphTask):
         return {ARRAY_ACTION_KEY: maneuver_probabilities(action, self.classes)}
 
     def time_to_maneuver(self, state: EpisodeState) -> np.ndarray:
-        """(B,) seconds from every slot's current step to its maneuver."""
+        """(B,) seconds from every slot's current step to its maneuver (for a single env's state, ``state.single``,
+        slot 0's may come as a scalar)."""
         raise NotImplementedError
 
     def reward_and_info(
@@ -120,6 +145,8 @@ class ManeuverActionTask(STGraphTask):
     ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         B = state.seq.shape[0]
         p = action[ARRAY_ACTION_KEY]  # checked and normalised by check_action
+        if state.single and B == 1 and p.shape[1] < 8:
+            return self._one_slot_reward(state, p[0].tolist(), targets)
         y = self._labels[state.seq]
         p_y = p[np.arange(B), y]
         correct = p.argmax(axis=1) == y
@@ -132,6 +159,28 @@ class ManeuverActionTask(STGraphTask):
         info = {
             "label": y, "time_to_maneuver": self.time_to_maneuver(state), "correct": correct, "probability": p_y,
             f"target:{self.label_type}": targets[self.label_type],
+        }
+        return reward, info
+
+
+    def _one_slot_reward(
+        self, state: EpisodeState, p: list[float], targets: Mapping[str, np.ndarray]
+    ) -> tuple[float, dict[str, Any]]:
+        """:meth:`reward_and_info` of the single env, on the normalised probabilities as a list: the same values
+        and types, as slot 0's (the first largest probability, as ``argmax``)."""
+        label = self._labels[state.seq.item()]  # np.int64, as slot 0 of the batched info
+        y = int(label)
+        p_y = p[y]
+        correct = p.index(max(p)) == y  # no NaN here (checked): the first largest, as argmax
+        if self.reward_kind == "correct":
+            reward = float(correct)
+        elif self.reward_kind == "probability":
+            reward = p_y
+        else:
+            reward = float(np.log(np.maximum(p_y, 1e-6)))
+        info = {
+            "label": label, "time_to_maneuver": self.time_to_maneuver(state), "correct": np.bool_(correct),
+            "probability": np.float64(p_y), f"target:{self.label_type}": targets[self.label_type],
         }
         return reward, info
 
@@ -178,6 +227,8 @@ class ManeuverTask(ManeuverActionTask):
         self._ttm = np.round(np.arange(-1, int(self.bank.lengths.max())).astype(np.float64) * self.step_seconds, 9)
 
     def time_to_maneuver(self, state: EpisodeState) -> np.ndarray:
+        if state.single:  # slot 0's, a scalar
+            return self._ttm[state.length.item() - state.t.item()]
         return self._ttm[state.length - state.t]  # round((length - 1 - t) * step_seconds, 9), t <= length
 
     def episode_meta(self, state: EpisodeState, b: int) -> dict[str, Any]:
