@@ -193,29 +193,30 @@ class EpisodeTables:
     """The rows of one slot's episode, copied out of the task's tables when it starts (B = 1, open loop).
 
     ``obs``: per observation key in the space's order a (C, ...) array, row t the observation after t steps;
-    ``targets``: per target key a (C, 1, ...) array, row t the targets of step t; C (the capacity) is the task's
-    longest sequence, the episode uses its first ``length`` rows. ``steps[t]`` / ``target_steps[t]`` are the dicts
-    of row-t views of them, built once. A step hands out those views: memory that no other step's arrays share
-    (each row is handed out once; the observation shown after the final step and the final step's targets are
-    copies) and that the env never writes while anyone can still reach it, so a returned observation stays as it
-    was, as a fresh copy would. A per-sequence entry (a mask) is repeated to C rows, so that every step's array is
-    its own memory too.
+    ``targets``: per target key a (C, 1, ...) array, row t the targets of step t. C (``capacity``) is the length
+    of the episode they were built for; an episode refilled into them uses its first ``length`` rows.
+    ``steps[t]`` / ``target_steps[t]`` are the dicts of row-t views, built once. A step hands out those views:
+    memory that no other step's arrays share (each row is handed out once; the observation shown after the final
+    step and the final step's targets are copies) and that the env never writes while anyone can still reach it,
+    so a returned observation stays as it was, as a fresh copy would. A per-sequence entry (a mask) is repeated to
+    C rows, so that every step's array is its own memory too.
 
-    Recycling: a new episode of the same task refills these arrays and reuses the dicts (:meth:`refill`) only when
-    nothing outside holds any of them, which CPython's reference counts tell exactly (:meth:`unused`: every base
-    array, every view and every dict at the count it had when built; any view a user makes of an observation holds
-    its base). Otherwise the next episode gets new arrays and the old ones stay as the user holds them. Building the
-    views costs about as much as the steps that use them, so recycling makes a step cost no view at all.
+    Recycling: the next episode refills these arrays and reuses the dicts (:meth:`refill`) only when it fits and
+    nothing outside holds any of them, which CPython's reference counts tell exactly (:meth:`reusable`: every
+    array it owns, every view and every dict at the count it had when built; any view a user makes of an
+    observation holds the array it owns). Otherwise the episode gets new arrays and the old ones stay as the user
+    holds them. Building the views costs about what the steps that use them would, so a recycled episode's steps
+    cost no view at all (``benchmarks/env_step.py``).
     """
 
     def __init__(self, task: "STGraphTask", state: "EpisodeState") -> None:
-        self._build(task)
+        self.capacity = int(state.length[0])
+        self._build(task, self.capacity)
         self.length = 0
         self.refill(task, state)
         self._counts = self._refcounts()  # here no local name holds an array: the counts of the object alone
 
-    def _build(self, task: "STGraphTask") -> None:
-        C = task._steps_per_row
+    def _build(self, task: "STGraphTask", C: int) -> None:
         #: the arrays this episode copy owns: the feature block, the repeated per-sequence tables, the targets
         self.block = np.empty((C, task._feature_rows.shape[1]), np.float32)
         self.obs: list[tuple[str, np.ndarray]] = []
@@ -250,11 +251,12 @@ class EpisodeTables:
     def _refcounts(self) -> tuple[int, ...]:
         count = sys.getrefcount
         return (*map(count, self._owned), sum(map(count, self._views)), sum(map(count, self.steps)),
-                sum(map(count, self.target_steps)))
+                sum(map(count, self.target_steps)))  # every count is at least the built one: equal sums, equal counts
 
-    def unused(self) -> bool:
-        """Whether nothing outside this object holds any of its arrays or dicts (every count as when built)."""
-        return self._refcounts() == self._counts
+    def reusable(self, state: "EpisodeState") -> bool:
+        """Whether slot 0's new episode fits (no longer than the capacity) and nothing outside this object holds
+        any of its arrays or dicts (every count as when built)."""
+        return state.length.item() <= self.capacity and self._refcounts() == self._counts
 
     def final_observation(self) -> dict[str, np.ndarray]:
         """The observation after the last step (the last row shown again): copies, so that it holds none of this
@@ -277,6 +279,9 @@ class STGraphTask:
     metadata: dict[str, Any] = {"render_modes": []}
     #: per-slot list options of a vector reset (:meth:`slot_options`): list name -> the option each slot receives
     slot_option_lists: dict[str, str] = {"sequences": "sequence"}
+    #: the default :meth:`reward_and_info` finishes the check of the regression actions (their finiteness: see
+    #: there); a task sets it when its :meth:`check_action` leaves that out, which saves one reduction per entry
+    reward_checks_finite: bool = False
 
     def __init__(
         self, graph: STGraph, sequences: Sequence[STSequence], source: str = "source", action_format: str = "dict"
@@ -479,7 +484,7 @@ class STGraphTask:
             self._loop.reset(self, state, slots)
         elif state.seq.shape[0] == 1:
             ep = state.episode
-            if ep is not None and ep.unused():
+            if ep is not None and ep.reusable(state):
                 ep.refill(self, state)
             else:
                 state.episode = EpisodeTables(self, state)
@@ -543,7 +548,7 @@ class STGraphTask:
         finite reward means finite entries (NaN and inf propagate, also through a mask's 0), and a reward that is
         not finite has each regression entry checked (:func:`~srnn_envs.actions.check_values`, the error naming it;
         finite entries whose squares overflow pass, scored as before). A task whose :meth:`check_action` leaves
-        finiteness out (``check_parts(..., finite=False)``) relies on that.
+        finiteness out (``check_parts(..., finite=False)``) sets :attr:`reward_checks_finite` and relies on that.
         """
         single = state.single
         B = state.seq.shape[0]
@@ -583,7 +588,8 @@ class STGraphTask:
                     reward -= mse
                 info[score_key] = mse
             info[target_key] = y  # an array keeps its slot axis (the env's unbatching takes slot 0's)
-        if self._value_entries and not math.isfinite(reward if single else np.add.reduce(reward)):
+        if self.reward_checks_finite and self._value_entries and not math.isfinite(
+                reward if single else np.add.reduce(reward)):
             for key, (name, shape) in self._value_entries.items():
                 check_values(name, action[key], shape)  # raises on the first entry that is not finite
         return reward, info

@@ -85,6 +85,7 @@ class SyntheticCoupledTask(STGraphTask):
     """
 
     metadata: dict[str, Any] = {"render_modes": RENDER_MODES, "render_fps": 4}
+    reward_checks_finite = True  # check_action leaves finiteness to the default reward
 
     def __init__(
         self, leaves: int = 3, sequences: int = 64, length: int = 40, seed: int = 0, action_format: str = "dict"
@@ -96,7 +97,7 @@ class SyntheticCoupledTask(STGraphTask):
         self._checks = part_checks(self.action_parts(), self._flat_layout, "the next step's features per node type")
 
     def check_action(self, action: Mapping[str, np.ndarray], batch: int) -> Mapping[str, np.ndarray]:
-        # finiteness: the default reward's sum of squared errors covers every entry (STGraphTask.reward_and_info)
+        # finiteness: the default reward's squared errors cover every entry (reward_checks_finite)
         check_parts(action, self._checks, finite=False)
         return action
 

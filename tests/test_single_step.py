@@ -1,0 +1,106 @@
+"""The single env's step shortcuts (issue 12) give what the batched path gives, and keep a returned observation as
+the user's: recycled episode tables, the one-slot maneuver probabilities, the small-label range check, the
+regression finiteness checked by the reward."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import gymnasium
+
+import srnn_envs  # noqa: F401  (registers the ids)
+from srnn_envs.actions import check_labels, check_probabilities
+from srnn_envs.driving.env import one_slot_probabilities
+from srnn_envs.driving.metrics import normalize_probabilities
+from srnn_envs.sources import DATA_ROOT_VARIABLES
+
+SYNTHETIC = "srnn/SyntheticCoupled-v0"
+
+
+@pytest.fixture(autouse=True)
+def _synthetic_sources(monkeypatch):
+    for name in DATA_ROOT_VARIABLES.values():
+        monkeypatch.delenv(name, raising=False)
+
+
+def play_episode(env, action):
+    obs, info = env.reset()
+    out = [(obs, info)]
+    while True:
+        obs, _, terminated, truncated, info = env.step(action)
+        out.append((obs, info))
+        if terminated or truncated:
+            return out
+
+
+def test_episode_tables_are_recycled_only_when_nothing_outside_holds_them():
+    env = gymnasium.make(SYNTHETIC, sequences=3, length=5)
+    action = {k: np.zeros(s.shape, s.dtype) for k, s in env.action_space.spaces.items()}
+    env.reset(seed=0)
+    state = env.unwrapped._state
+    play_episode(env, action)
+    tables = state.episode
+    play_episode(env, action)  # nothing kept: the same arrays, refilled
+    assert state.episode is tables
+    # a view of a view of an observation (its base is the episode copy), a whole observation, a step's info
+    for keep in (lambda ep: ep[2][0]["node:leaf"][1:], lambda ep: ep[1][0], lambda ep: ep[2][1]["target:leaf"]):
+        episode = play_episode(env, action)
+        kept, snapshot = keep(episode), None
+        snapshot = {k: v.copy() for k, v in kept.items()} if isinstance(kept, dict) else kept.copy()
+        del episode
+        held = state.episode
+        for _ in range(4):  # other sequences, other rows: none written into what is kept
+            play_episode(env, action)
+        assert state.episode is not held
+        if isinstance(kept, dict):
+            for k in kept:
+                np.testing.assert_array_equal(kept[k], snapshot[k])
+        else:
+            np.testing.assert_array_equal(kept, snapshot)
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64, np.float16, np.int64])
+def test_one_slot_probabilities_are_the_numpy_path_bit_for_bit(dtype):
+    rng = np.random.default_rng(0)
+    for i in range(3000):
+        p = rng.random((1, 5))
+        p[0, rng.random(5) < 0.3] = 0.0  # zeros
+        if i % 7 == 0:
+            p[0, :] = p[0, 0]  # ties
+        if dtype is np.int64:
+            p = (p > 0.5).astype(np.int64)
+        a = p.astype(dtype)
+        one = one_slot_probabilities(a, 5)
+        if not a.any():
+            assert one is None  # the numpy path words the error
+            continue
+        expected = normalize_probabilities(check_probabilities("action", a, 5), positive=True)
+        assert one is not None and np.array([one]).tobytes() == expected.tobytes()
+        assert one.index(max(one)) == int(expected.argmax())
+    for bad in (np.full((1, 5), np.nan), np.full((1, 5), 1.5), np.zeros((1, 5)), np.full((2, 5), 0.2),
+                np.full((1, 9), 0.1), np.full((1, 5), True)):
+        assert one_slot_probabilities(bad, bad.shape[1]) is None
+
+
+def test_the_small_label_check_rejects_as_the_reduction_does():
+    for a in (np.array([[0, 3, 9]]), np.arange(40).reshape(1, 40) % 10):
+        check_labels("action", a, a.shape[1:], 10)
+    for a, label in ((np.array([[0, -1, 9]]), -1), (np.array([[0, 10]]), 10), (np.array([[-3] * 40]), -3)):
+        with pytest.raises(ValueError, match=f"holds label {label} at"):
+            check_labels("action", a, a.shape[1:], 10)
+
+
+@pytest.mark.filterwarnings("ignore:overflow encountered", "ignore:.*The reward is an inf value")
+def test_the_reward_checks_regression_finiteness_single_and_vector():
+    env = gymnasium.make(SYNTHETIC, sequences=4, length=6)
+    env.reset(seed=0)
+    huge = {"node:hub": np.full((1, 2), 3e38, np.float32), "node:leaf": np.zeros((3, 2), np.float32)}
+    _, reward, *_ = env.step(huge)  # finite entries whose squares overflow: scored, not rejected
+    assert reward == -np.inf
+    venv = gymnasium.make_vec(SYNTHETIC, num_envs=2, vectorization_mode="vector_entry_point", sequences=4, length=6)
+    venv.reset(seed=0)
+    action = {"node:hub": np.zeros((2, 1, 2), np.float32), "node:leaf": np.zeros((2, 3, 2), np.float32)}
+    action["node:hub"][1, 0, 1] = np.nan
+    with pytest.raises(ValueError, match=r"action\['node:hub'\] holds a non-finite value \(NaN or inf\) at \(1, 0, 1\)"):
+        venv.step(action)
