@@ -66,10 +66,17 @@ def _form(name: str, a: np.ndarray, shape: tuple[int, ...], kinds: str, what: st
 def check_values(name: str, a: Any, shape: tuple[int, ...]) -> np.ndarray:
     """Regression outputs: (B,) + ``shape`` numbers, all finite. Returns them as an array (not copied)."""
     a = np.asarray(a)
-    # a finite sum means finite entries (NaN and inf propagate); a sum that overflows is checked entry by entry
-    if a.shape[1:] != shape or a.dtype.kind not in "fiu" or not math.isfinite(np.add.reduce(a, axis=None)):
+    if a.shape[1:] != shape or a.dtype.kind not in "fiu" or not _finite(a):
         _form(name, a, shape, "fiu", "real values")
     return a
+
+
+def _finite(a: np.ndarray) -> bool:
+    """Whether every number of ``a`` is finite: for a few, each Python float in turn; else one sum (a finite sum
+    means finite entries, NaN and inf propagate; a sum that overflows has its entries checked by the caller)."""
+    if a.size <= _SMALL:
+        return all(map(math.isfinite, a.ravel().tolist()))
+    return math.isfinite(np.add.reduce(a, axis=None))
 
 
 def _labels_error(name: str, a: np.ndarray, shape: tuple[int, ...], classes: int) -> NoReturn:

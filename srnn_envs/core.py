@@ -217,24 +217,41 @@ class EpisodeTables:
         self._counts = self._refcounts()  # here no local name holds an array: the counts of the object alone
 
     def _build(self, task: "STGraphTask", C: int) -> None:
-        #: the arrays this episode copy owns: the feature block, the repeated per-sequence tables, the targets
+        #: the arrays this episode copy owns: the feature block, the repeated per-sequence tables, the targets, and
+        #: for a closed-loop task the block its buffer's gathers are written into (row t at step t)
         self.block = np.empty((C, task._feature_rows.shape[1]), np.float32)
-        self.obs: list[tuple[str, np.ndarray]] = []
+        loop = task._loop
+        gathered = loop is not None and loop.gather_index is not None
+        self.loop_block = np.empty((C, loop.gather_index.size), np.float32) if gathered else None
+        self.obs: list[tuple[str, np.ndarray | None]] = []  # None: a key built every step (given edges)
+        #: a closed loop's keys built every step, ``(key, loop index, table, given)``
+        self.dynamic: list[tuple[str, np.ndarray, np.ndarray, np.ndarray]] = []
         self._repeated: list[tuple[np.ndarray, np.ndarray]] = []  # (C, ...) array, its per-sequence table
-        for k, span, table, by_row in task._spans:
-            if span is not None:
-                self.obs.append((k, self.block[:, span[0] : span[1]].reshape((C,) + span[2])))
-            elif by_row:  # every by-row table is in the feature block; this one the sequences do not carry
-                raise STGraphError(f"{k!r}: the sequences carry no such features (only a closed-loop task rebuilds them)")
+        spans = {k: span for k, span, _, _ in task._spans}
+        layout = loop.layout if loop is not None else [(k, None, table, by_row, None) for k, table, by_row in task._layout]
+        for k, index, table, by_row, given in layout:
+            if index is not None and given is None:  # gathered from the closed loop's buffer
+                a, b, shape = loop.spans[k]
+                self.obs.append((k, self.loop_block[:, a:b].reshape((C,) + shape)))
+            elif index is not None:
+                self.obs.append((k, None))
+                self.dynamic.append((k, index, table, given))
+            elif by_row:
+                if spans[k] is None:  # every by-row table is in the feature block; this one the sequences do not carry
+                    raise STGraphError(f"{k!r}: the sequences carry no such features (only a closed-loop task rebuilds them)")
+                a, b, shape = spans[k]
+                self.obs.append((k, self.block[:, a:b].reshape((C,) + shape)))
             else:  # a per-sequence table (a mask)
                 a = np.empty((C,) + table.shape[1:], table.dtype)
                 self.obs.append((k, a))
                 self._repeated.append((a, table))
         self.targets = {k: np.empty((C, 1) + v.shape[1:], v.dtype) for k, v in task._target_rows.items()}
-        self.steps = [{k: v[t] for k, v in self.obs} for t in range(C)]
+        self.steps = [{k: None if v is None else v[t] for k, v in self.obs} for t in range(C)]
         self.target_steps = [{k: v[t] for k, v in self.targets.items()} for t in range(C)]
         self._owned = [self.block, *(a for a, _ in self._repeated), *self.targets.values()]
-        self._views = [v for d in (*self.steps, *self.target_steps) for v in d.values()]
+        if self.loop_block is not None:
+            self._owned.append(self.loop_block)
+        self._views = [v for d in (*self.steps, *self.target_steps) for v in d.values() if v is not None]
 
     def refill(self, task: "STGraphTask", state: "EpisodeState") -> None:
         """Copy slot 0's episode in: its rows of every by-row table (the feature keys in one block), a
@@ -247,6 +264,25 @@ class EpisodeTables:
         for k, v in self.targets.items():
             v[:L, 0] = task._target_rows[k][r0 : r0 + L]
         self.length = L
+        self.shown = -1  # the last step whose closed-loop row is written
+
+    def loop_observation(self, task: "STGraphTask", state: "EpisodeState", t: int) -> dict[str, np.ndarray]:
+        """Step t's observation of a closed-loop task (t < ``length``): the buffer's gather written into row t
+        of ``loop_block`` once (a second call at the same step shows the same row), the dict of row-t views; a
+        key built every step (given edges) in a copy of that dict."""
+        loop = task._loop
+        src = state.loop[0]
+        if t != self.shown and self.loop_block is not None:
+            # indices are in range by construction (no bounds buffering: "clip")
+            np.take(src, loop.gather_index, out=self.loop_block[t], mode="clip")
+        self.shown = t
+        if not self.dynamic:
+            return self.steps[t]
+        obs = dict(self.steps[t])
+        r, s = task.row(state, 0), state.seq.item()
+        for key, index, table, given in self.dynamic:
+            obs[key] = np.where(given[s], table[r], src[index])
+        return obs
 
     def _refcounts(self) -> tuple[int, ...]:
         count = sys.getrefcount
@@ -477,12 +513,12 @@ class STGraphTask:
         return i, 0, int(self.bank.lengths[i])
 
     def on_reset(self, state: EpisodeState, slots: np.ndarray) -> None:
-        """Called after ``slots`` start new episodes; the default starts a closed-loop task's buffer, or for one
+        """Called after ``slots`` start new episodes; the default starts a closed-loop task's buffer and for one
         slot (the single env) copies the episode's rows out (:class:`EpisodeTables`, its arrays refilled when
         nothing outside holds them); an override calls it."""
         if self._loop is not None:
             self._loop.reset(self, state, slots)
-        elif state.seq.shape[0] == 1:
+        if state.seq.shape[0] == 1:
             ep = state.episode
             if ep is not None and ep.reusable(state):
                 ep.refill(self, state)
@@ -560,11 +596,11 @@ class STGraphTask:
             y = targets[name]
             if classification:
                 hit = a == y
-                correct = (hit if node_mask is None else hit & node_mask[seq]).sum(axis=1)
-                if single:
-                    correct = correct[0]
+                if single:  # one count (an int64 scalar, as the batched sum's entry)
+                    correct = np.int64(np.count_nonzero(hit if node_mask is None else hit & node_mask[seq]))
                     reward += float(correct)
                 else:
+                    correct = (hit if node_mask is None else hit & node_mask[seq]).sum(axis=1)
                     reward += correct
                 info[score_key] = correct
             else:
@@ -609,12 +645,17 @@ class STGraphTask:
         """The observation of every slot, (B, ...) per key, or with ``slot`` that slot's alone (no batch axis).
 
         Arrays that no earlier call's share: one row per key gathered from the tables, a closed-loop task's
-        features gathered from its buffer (:meth:`closed_loop`), or for one open-loop slot the row views of its
-        :class:`EpisodeTables` (each row handed out once and never written again).
+        features gathered from its buffer (:meth:`closed_loop`), or for the one slot of a single env the row views
+        of its :class:`EpisodeTables` (each row handed out once and never written again; a closed loop's gather
+        written into its row first).
         """
-        if self._loop is not None:
-            return self._loop.observe(self, state, slot)
         ep = state.episode
+        if self._loop is not None:
+            if ep is not None and slot is not None:
+                t = state.t.item()
+                if t < ep.length:
+                    return ep.loop_observation(self, state, t)
+            return self._loop.observe(self, state, slot)
         if ep is not None and state.seq.shape[0] == 1:
             t = state.t.item()
             if slot is not None:
@@ -697,6 +738,10 @@ class _ClosedLoop:
         fed_pos = np.concatenate(fed_index) - self.D if fed_index else np.zeros(0, np.int64)
         self.fed_pos = None if np.array_equal(fed_pos, np.arange(self.D)) else fed_pos  # None: every feature
         self.fed_cols = None if self.fed_pos is None else self.D + self.fed_pos  # their columns in the buffer
+        # the same columns as a slice when they are one run (basic indexing: no fancy assignment per step)
+        run = (self.fed_cols is not None and self.fed_cols.size > 0
+               and np.array_equal(self.fed_cols, np.arange(self.fed_cols[0], self.fed_cols[-1] + 1)))
+        self.fed_block = slice(int(self.fed_cols[0]), int(self.fed_cols[-1]) + 1) if run else self.fed_cols
         # per observation key, in the space's order: (key, loop index or None, table, by row, given (S, E) or None)
         self.layout = []
         for key, table, by_row in task._layout:
@@ -732,6 +777,15 @@ class _ClosedLoop:
         showing ``action`` once past the seed frames."""
         D, src = self.D, state.loop
         src[:, :D] = src[:, D:]
+        if state.single:  # one slot: the same copies, with Python scalars for the step arithmetic
+            t, n = state.t.item(), state.length.item()
+            if t + 1 >= self.seed_frames and self.fed_pos is None:
+                src[:, D:] = task.fed_action(action, 1)
+                return
+            src[0, D:] = self.rows[state.seq.item() * task._steps_per_row + state.start.item() + min(t + 1, n - 1)]
+            if t + 1 >= self.seed_frames:
+                src[:, self.fed_block] = task.fed_action(action, 1)
+            return
         closed = state.t + 1 >= self.seed_frames
         if closed.all() and self.fed_pos is None:
             src[:, D:] = task.fed_action(action, src.shape[0])
@@ -743,7 +797,7 @@ class _ClosedLoop:
             if self.fed_pos is None:
                 src[closed, D:] = fed[closed]
             elif closed.all():  # every slot (the single env past its seed frames): no row selection
-                src[:, self.fed_cols] = fed
+                src[:, self.fed_block] = fed
             else:
                 src[np.ix_(closed, self.fed_cols)] = fed[closed]
 

@@ -201,6 +201,12 @@ class GraphSequenceTask(STGraphTask):
         :meth:`STGraphTask.reward_and_info`) and info: ``target:<type>``, ``mse:<type>``, ``correct:<type>``,
         ``forecast_step`` (k >= 0 when the action predicts forecast frame k + 1, -1 during the seed), ``window``."""
         reward, info = super().reward_and_info(state, action, targets)
+        if state.single:  # slot 0's, as scalars of the same types
+            t = state.t.item()
+            k = t - (self.seed_frames - 1)
+            info["forecast_step"] = np.int64(k if k >= 0 and t < state.length.item() else -1)
+            info["window"] = self._window[0]
+            return reward, info
         k = state.t - (self.seed_frames - 1)
         # a slot past its episode's end (the vector env's autoreset step: the action is ignored) forecasts nothing
         info["forecast_step"] = np.where((k >= 0) & (state.t < state.length), k, -1).astype(np.int64)
