@@ -842,7 +842,7 @@ def batch_action(action: Any, batched: bool = False) -> dict[str, np.ndarray]:
     if type(action) is dict or isinstance(action, Mapping):
         if batched:
             return {k: np.asarray(v) for k, v in action.items()}
-        return {k: np.asarray(v)[None] for k, v in action.items()}
+        return {k: v[None] if type(v) is np.ndarray else np.asarray(v)[None] for k, v in action.items()}
     if isinstance(action, (list, tuple, int, float, np.number)):
         a = np.asarray(action)
         return {ARRAY_ACTION_KEY: a if batched else a[None]}

@@ -87,6 +87,8 @@ class ActivityTask(STGraphTask):
             y = self._target_rows[tkey]
             valid = np.repeat(self.bank.node_mask[t], self._steps_per_row, axis=0) & (y >= 0)
             self._scoring_rows[tkey] = (np.where(valid, y, -1), valid.sum(axis=1))
+        #: per output (action key, target key, and its info keys: target, correct, scored)
+        self._info_keys = [(a, k, f"target:{k}", f"correct:{k}", f"scored:{k}") for a, k, _ in self.outputs]
 
     # ------------------------------------------------------------------ spaces
     def build_observation_space(self) -> spaces.Dict:
@@ -149,20 +151,19 @@ class ActivityTask(STGraphTask):
         numpy int64 scalars). A few labels are compared as Python ints: that costs less than one numpy comparison
         of arrays this small and its count."""
         r, s = self.row(state, 0), state.seq.item()
-        reward = 0.0
+        reward = 0
         info: dict[str, Any] = {}
-        for akey, tkey, t in self.outputs:
+        for akey, tkey, target_key, correct_key, scored_key in self._info_keys:
             scoring, scored = self._scoring_rows[tkey]
             a = np.asarray(action[akey])
             if a.size <= 32:
                 hits = sum(map(int.__eq__, a.ravel().tolist(), scoring[r].tolist()))
             else:
-                hits = np.count_nonzero(a == scoring[r])
-            correct = np.int64(hits)
+                hits = int(np.count_nonzero(a == scoring[r]))
             reward += hits
-            info[f"target:{tkey}"] = targets[tkey]
-            info[f"correct:{tkey}"] = correct
-            info[f"scored:{tkey}"] = scored[r]
+            info[target_key] = targets[tkey]
+            info[correct_key] = np.int64(hits)
+            info[scored_key] = scored[r]
         info["object_ids"] = self._object_ids[s : s + 1].copy()
         return float(reward), info
 
