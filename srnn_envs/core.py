@@ -23,9 +23,12 @@ a score per class for each label (:func:`flat_action_space`).
 Speed: what depends only on the sequences (masked features, masks, targets, per-sequence mask counts) is laid out
 once at construction in tables with one row per (sequence, step), so a step gathers one row per key. Every call
 returns arrays that no other call's share (Gymnasium's ``check_env`` rejects observations that share memory
-between calls) and that the env never writes again: the vector env gathers fresh rows; the single env (one slot)
-copies its episode's rows once at reset (:class:`EpisodeTables`) and hands out one row view of that copy per step,
-so a step copies nothing (``benchmarks/env_step.py``).
+between calls) and that the env never writes while anyone can reach them: the vector env gathers fresh rows; the
+single env (one slot) copies its episode's rows at reset (:class:`EpisodeTables`: into the previous episode's
+arrays when nothing outside holds any of them) and hands out a prebuilt dict of row views per step, so a step
+copies nothing and builds no view (a closed loop writes its one gather into the step's row). The single env's
+state is marked (``EpisodeState.single``) so that the step's bookkeeping and the hooks can return slot 0's values
+as Python or numpy scalars instead of one-entry arrays (``benchmarks/env_step.py``).
 """
 
 from __future__ import annotations
