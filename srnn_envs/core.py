@@ -214,10 +214,27 @@ class EpisodeTables:
 
     def __init__(self, task: "STGraphTask", state: "EpisodeState") -> None:
         self.capacity = int(state.length[0])
+        self._task = task
         self._build(task, self.capacity)
         self.length = 0
         self.refill(task, state)
         self._counts = self._refcounts()  # here no local name holds an array: the counts of the object alone
+
+    # a copy (copy.deepcopy, pickle) would turn every view into an array of its own, unlinked from the arrays a
+    # refill writes: the state is the owned arrays, and the views and dicts are built again over their copies
+    def __getstate__(self) -> dict[str, Any]:
+        return {"task": self._task, "capacity": self.capacity, "length": self.length, "shown": self.shown,
+                "owned": self._owned}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self._task, self.capacity, self.length, self.shown = state["task"], state["capacity"], state["length"], state["shown"]
+        self._build(self._task, self.capacity)
+        self._fill(state["owned"])
+        self._counts = self._refcounts()
+
+    def _fill(self, owned: Sequence[np.ndarray]) -> None:
+        for mine, theirs in zip(self._owned, owned):
+            mine[...] = theirs
 
     def _build(self, task: "STGraphTask", C: int) -> None:
         #: the arrays this episode copy owns: the feature block, the repeated per-sequence tables, the targets, and

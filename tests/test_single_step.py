@@ -1,6 +1,6 @@
 """The single env's step shortcuts (issue 12) give what the batched path gives, and keep a returned observation as
-the user's: recycled episode tables, the one-slot maneuver probabilities, the small-label range check, the
-regression finiteness checked by the reward."""
+the user's: recycled episode tables (also across copy.deepcopy and pickle), the one-slot maneuver probabilities,
+the small-label range check, the regression finiteness checked by the reward."""
 
 from __future__ import annotations
 
@@ -104,3 +104,38 @@ def test_the_reward_checks_regression_finiteness_single_and_vector():
     action["node:hub"][1, 0, 1] = np.nan
     with pytest.raises(ValueError, match=r"action\['node:hub'\] holds a non-finite value \(NaN or inf\) at \(1, 0, 1\)"):
         venv.step(action)
+
+
+@pytest.mark.parametrize("env_id, kwargs", [(SYNTHETIC, {"sequences": 3, "length": 5}),
+                                            ("srnn/GraphSequence-v0", {"seed_frames": 3, "horizon": 3})])
+def test_a_copied_env_steps_as_the_original(env_id, kwargs):
+    """copy.deepcopy and pickle make arrays of views: the episode tables are rebuilt over their copies, so a copy
+    taken mid-episode shows what the original shows, this episode and the next ones."""
+    import copy
+    import pickle
+
+    env = gymnasium.make(env_id, **kwargs)
+    env.action_space.seed(0)
+    env.reset(seed=4)
+    for _ in range(2):
+        env.step(env.action_space.sample())
+    copies = [copy.deepcopy(env), pickle.loads(pickle.dumps(env))]
+    actions = [env.action_space.sample() for _ in range(20)]
+    played = play_actions(env, actions)
+    for twin in copies:
+        other = play_actions(twin, actions)
+        assert len(other) == len(played) > len(actions)  # an episode ended on the way
+        for original, copied in zip(played, other):
+            for k in original:
+                np.testing.assert_array_equal(original[k], copied[k], err_msg=k)
+
+
+def play_actions(env, actions):
+    """The observations of ``actions`` played from the env's current state (reset when an episode ends)."""
+    out = []
+    for a in actions:
+        obs, _, terminated, truncated, _ = env.step(a)
+        out.append({k: v.copy() for k, v in obs.items()})
+        if terminated or truncated:
+            out.append({k: v.copy() for k, v in env.reset()[0].items()})
+    return out
