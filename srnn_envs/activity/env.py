@@ -87,6 +87,8 @@ class ActivityTask(STGraphTask):
             y = self._target_rows[tkey]
             valid = np.repeat(self.bank.node_mask[t], self._steps_per_row, axis=0) & (y >= 0)
             self._scoring_rows[tkey] = (np.where(valid, y, -1), valid.sum(axis=1))
+        #: per output (action key, target key, and its info keys: target, correct, scored)
+        self._info_keys = [(a, k, f"target:{k}", f"correct:{k}", f"scored:{k}") for a, k, _ in self.outputs]
 
     # ------------------------------------------------------------------ spaces
     def build_observation_space(self) -> spaces.Dict:
@@ -125,6 +127,8 @@ class ActivityTask(STGraphTask):
         (-1 for padding), stable over the episode. A flat action has been split into the dict form by the core.
         """
         B = state.seq.shape[0]
+        if state.single:
+            return self._one_slot_reward(state, action, targets)
         rows = self.step_rows(state)
         reward = np.zeros(B, dtype=np.float64)
         info: dict[str, np.ndarray] = {}
@@ -139,6 +143,29 @@ class ActivityTask(STGraphTask):
             info[f"scored:{tkey}"] = fresh(scored, rows)
         info["object_ids"] = self._object_ids[state.seq]
         return reward, info
+
+    def _one_slot_reward(
+        self, state: EpisodeState, action: Mapping[str, np.ndarray], targets: Mapping[str, np.ndarray]
+    ) -> tuple[float, dict[str, Any]]:
+        """:meth:`reward_and_info` of the single env: the same values and types, as slot 0's (the counts as
+        numpy int64 scalars). A few labels are compared as Python ints: that costs less than one numpy comparison
+        of arrays this small and its count."""
+        r, s = self.row(state, 0), state.seq.item()
+        reward = 0
+        info: dict[str, Any] = {}
+        for akey, tkey, target_key, correct_key, scored_key in self._info_keys:
+            scoring, scored = self._scoring_rows[tkey]
+            a = np.asarray(action[akey])
+            if a.size <= 32:
+                hits = sum(map(int.__eq__, a.ravel().tolist(), scoring[r].tolist()))
+            else:
+                hits = int(np.count_nonzero(a == scoring[r]))
+            reward += hits
+            info[target_key] = targets[tkey]
+            info[correct_key] = np.int64(hits)
+            info[scored_key] = scored[r]
+        info["object_ids"] = self._object_ids[s : s + 1].copy()
+        return float(reward), info
 
     def episode_meta(self, state: EpisodeState, b: int) -> dict[str, Any]:
         meta = super().episode_meta(state, b)
