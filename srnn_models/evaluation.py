@@ -33,7 +33,7 @@ from .registry import PredictorEntry, PredictorRequest, RegistryError
 
 __all__ = [
     "Evaluation", "EvaluateCommand", "FoldResult", "Resolved", "add_common_arguments", "add_folds_argument",
-    "add_training_arguments", "add_device_arguments", "folds_of", "number", "obtain", "run_evaluate_command", "run_protocol", "stderr_log",
+    "add_training_arguments", "add_device_arguments", "folds_of", "number", "obtain", "rate", "run_evaluate_command", "run_protocol", "stderr_log",
 ]
 
 Resolved = list[tuple[PredictorRequest, PredictorEntry]]
@@ -178,6 +178,14 @@ def number(kind: type, zero_ok: bool = False) -> Callable[[str], Any]:
         return x
 
     return parse
+
+
+def rate(value: str) -> float:
+    """argparse type: a rate in [0, 1) (a dropout probability), with a message naming the bad value."""
+    x = number(float, zero_ok=True)(value)
+    if x >= 1:
+        raise argparse.ArgumentTypeError(f"expected a rate in [0, 1), got {value!r}")
+    return x
 
 
 def stderr_log(args: argparse.Namespace) -> Callable[[str], None]:

@@ -420,3 +420,37 @@ def test_srnn_recipe_flags_select_the_validation_score(tmp_path, capsys):
     with pytest.raises(SystemExit):
         main(argv + ["--class-weight", "-1"])
     assert "expected a value >= 0, got '-1'" in capsys.readouterr().err
+
+
+def test_srnn_lr_weight_decay_and_dropout_flags_reach_the_training(tmp_path, capsys):
+    """``--lr`` is the Adam step of every logged iteration, ``--dropout`` lands in the model config of the
+    checkpoint, ``--weight-decay`` shrinks the trained weights (same seed, same batches); all three land in
+    evaluate's JSON, and a rate of 1 is an argparse error."""
+    import torch
+
+    from srnn_models.train import read_metrics_log
+
+    base = ["train", "--task", "brain4cars", "--synthetic-sequences", "40", "--iterations", "12", "--size", "tiny",
+            "--select", "nll", "--no-progress"]
+    norms = {}
+    for wd in ("0", "0.5"):
+        out = tmp_path / wd
+        assert main(base + ["--lr", "0.02", "--weight-decay", wd, "--dropout", "0.3", "--out", str(out)]) == 0
+        rows = [r for r in read_metrics_log(out / "metrics.jsonl") if "lr" in r]
+        assert rows and all(r["lr"] == pytest.approx(0.02) for r in rows)
+        ck = torch.load(out / "checkpoint.pt", weights_only=False)
+        assert ck["model_config"]["dropout"] == 0.3
+        norms[wd] = float(sum((v.float() ** 2).sum() for k, v in ck["model"].items() if "weight" in k))
+    assert norms["0.5"] < norms["0"]
+    capsys.readouterr()
+    argv = ["evaluate", "--task", "brain4cars", "--synthetic-sequences", "60", "--iterations", "4", "--size", "tiny",
+            "--folds", "0", "--settings", "all", "--predictor", "srnn", "--no-progress", "--json"]
+    assert main(argv) == 0
+    js, _ = _last_json(capsys)
+    assert (js["lr"], js["weight_decay"], js["dropout"]) == (3e-3, 0.0, 0.0)
+    assert main(argv + ["--lr", "1e-3", "--weight-decay", "1e-4", "--dropout", "0.2"]) == 0
+    js, _ = _last_json(capsys)
+    assert (js["lr"], js["weight_decay"], js["dropout"]) == (1e-3, 1e-4, 0.2)
+    with pytest.raises(SystemExit):
+        main(argv + ["--dropout", "1"])
+    assert "expected a rate in [0, 1), got '1'" in capsys.readouterr().err

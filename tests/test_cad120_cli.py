@@ -54,7 +54,7 @@ def test_evaluate_tiny_synthetic(tmp_path: Path, capsys):
     assert "S-RNN w/o edgeRNNs (ours)" in text and "mean of per-class F1" in text and "last segment" in text
     assert len(d["plots"]) == 12 and all(Path(p).read_bytes()[:4] == b"\x89PNG" for p in d["plots"])
     assert json.loads((out / "results.json").read_text())["iterations"] == 3
-    assert d["recipe"] == {"dropout": 0.5, "input_dropout": 0.2, "select": "f1"} and "input dropout 0.2" in text
+    assert d["recipe"] == {"dropout": 0.5, "input_dropout": 0.2, "select": "f1", "edge_layers": []} and "input dropout 0.2" in text
     for r in d["results"]:  # the kept weights' validation scores, per fold and task
         (f,) = r["metrics"]["folds"]
         for mode in (("multitask",) if r["predictor"] == "multitask" else ("detection", "anticipation")):
@@ -277,7 +277,7 @@ def test_cli_recipe_flags_reach_the_training(tmp_path: Path, capsys):
     capsys.readouterr()
     ck = torch.load(run / "checkpoint.pt", weights_only=False)
     assert ck["train_config"]["weight_decay"] == 0.01
-    assert ck["extra"]["recipe"] == {"dropout": 0.3, "input_dropout": 0.1, "select": "loss"}
+    assert ck["extra"]["recipe"] == {"dropout": 0.3, "input_dropout": 0.1, "select": "loss", "edge_layers": ()}
     default = tmp_path / "default"
     assert main(["train", "--task", "cad120", "--size", "tiny", "--iterations", "2", "--out", str(default),
                  "--no-progress"]) == 0
@@ -288,3 +288,32 @@ def test_cli_recipe_flags_reach_the_training(tmp_path: Path, capsys):
             main(["train", "--task", "cad120", "--size", "tiny", "--iterations", "1", "--no-progress", *bad])
         assert exit_.value.code == 2
         assert "expected" in capsys.readouterr().err
+
+
+def test_edge_layers_replace_the_srnn_edge_rnns_only(tmp_path: Path, capsys):
+    """``--edge-layers`` (``Recipe.edge_layers``) sets the S-RNN's edgeRNN stack in place of the size's; S-RNN
+    without edgeRNNs is the same model; a checkpoint of `srnn train` plays back with its own stack."""
+    from srnn_models.tasks.cad120 import Recipe
+
+    g = activity_graph(5)
+    torch.manual_seed(0)
+    default, narrow = build_model("srnn", g, "tiny"), build_model("srnn", g, "tiny", edge_layers=["lstm:4"])
+    assert {s.output_size for s in default.edge_rnns.values()} == {16}  # the tiny size's lstm:16
+    assert {s.output_size for s in narrow.edge_rnns.values()} == {4}
+    assert narrow.num_parameters() < default.num_parameters()
+    noedge = [build_model("srnn-noedge", g, "tiny", edge_layers=e).num_parameters() for e in ((), ("lstm:4",))]
+    assert noedge[0] == noedge[1]
+    assert Recipe(edge_layers=["lstm:4"]).edge_layers == ("lstm:4",)
+    run = tmp_path / "run"
+    assert main(["train", "--task", "cad120", "--size", "tiny", "--iterations", "2", "--edge-layers", "lstm:4",
+                 "--out", str(run), "--no-progress"]) == 0
+    ck = torch.load(run / "checkpoint.pt", weights_only=False)
+    assert ck["extra"]["recipe"]["edge_layers"] == ("lstm:4",)
+    assert {v.shape[0] for k, v in ck["model"].items() if k.startswith("edge_rnns.") and k.endswith("weight_hh_l0")} == {16}
+    capsys.readouterr()
+    assert main(["evaluate", "--task", "cad120", "--size", "tiny", "--folds", "S1", "--predictor", f"srnn={run}",
+                 "--out", str(tmp_path / "eval"), "--json", "--no-progress"]) == 0
+    d, _ = _last_json(capsys)
+    assert d["results"][0]["predictor"] == f"srnn={run}"
+    with pytest.raises(ValueError, match="lstm:x"):
+        build_model("srnn", g, "tiny", edge_layers=["lstm:x"])

@@ -37,6 +37,7 @@ import numpy as np
 from ..evaluation import EvaluateCommand, Evaluation, Resolved, add_device_arguments, add_folds_argument, add_training_arguments
 from ..evaluation import folds_of, run_protocol, stderr_log
 from ..evaluation import number as _number
+from ..evaluation import rate as _rate
 from ..registry import FitContext, PredictorEntry, PredictorRequest
 from ..registry import register as register_predictor
 from ..registry import resolve
@@ -171,8 +172,10 @@ def _val_f1(model: Any, task: Any, maneuvers: Sequence[int]) -> float:
 #: the S-RNN training recipe of both variants (srnn, srnn-noedge), chosen on the validation parts of the training
 #: folds (README "Maneuver anticipation"): ``select`` the validation score that keeps the best weights (``f1``:
 #: the best F1 of the threshold sweep, ``nll``: the last step's NLL), ``class_weight`` the power of
-#: :func:`class_weights`; the CLI's ``--select`` / ``--class-weight`` set them
-SRNN_RECIPE = {"select": "f1", "class_weight": 1.0}
+#: :func:`class_weights`, ``lr`` Adam's step, ``weight_decay`` its L2 term, ``dropout`` the dropout before the
+#: softmax (training only); the CLI's ``--select`` / ``--class-weight`` / ``--lr`` / ``--weight-decay`` /
+#: ``--dropout`` set them
+SRNN_RECIPE = {"select": "f1", "class_weight": 1.0, "lr": 3e-3, "weight_decay": 0.0, "dropout": 0.0}
 SELECT_SCORES = ("f1", "nll")
 
 
@@ -203,7 +206,9 @@ def _build_srnn(ctx: FitContext, use_edge_rnns: bool = True):
     val_env = ctx.make_env("val")
     graph = fit_env.unwrapped.stgraph
     task = fit_env.unwrapped.task
-    model = StructuralRNN.from_stgraph(graph, srnn_config("brain4cars", ctx.size, use_edge_rnns=use_edge_rnns))
+    recipe = {**SRNN_RECIPE, **ctx.options}
+    model = StructuralRNN.from_stgraph(graph, srnn_config("brain4cars", ctx.size, use_edge_rnns=use_edge_rnns,
+                                                          dropout=float(recipe["dropout"])))
     n = len(task.bank)
     batch_size = min(64, n)
 
@@ -219,7 +224,8 @@ def _build_srnn(ctx: FitContext, use_edge_rnns: bool = True):
     power = float(ctx.options.get("class_weight", SRNN_RECIPE["class_weight"]))
     weights = class_weights(task.dataset.labels, len(task.dataset.classes), power) if power else None
     tc = TrainConfig(
-        iterations=ctx.iterations, batch_size=batch_size, optimizer="adam", lr=3e-3, clip_norm=5.0, clip_value=0.0,
+        iterations=ctx.iterations, batch_size=batch_size, optimizer="adam", lr=float(recipe["lr"]),
+        weight_decay=float(recipe["weight_decay"]), clip_norm=5.0, clip_value=0.0,
         bptt=0, validate_every=max(1, ctx.iterations // 20), seed=ctx.seed, progress=ctx.progress, device=ctx.device,
     )
     trainer = Trainer(model, tc, sample, loss_fn=decay_loss(class_weight=weights), validate=validate)
@@ -594,13 +600,20 @@ def _add_cv_args(p: argparse.ArgumentParser, common: bool = True) -> None:
     p.add_argument("--class-weight", type=_number(float, zero_ok=True), default=SRNN_RECIPE["class_weight"],
                    help="S-RNN loss weight of a class: (N / (C * n_c)) ** this (1: inverse frequency, the default; 0: "
                         "unweighted)")
+    p.add_argument("--lr", type=_number(float), default=SRNN_RECIPE["lr"],
+                   help=f"S-RNN Adam step size (default {SRNN_RECIPE['lr']})")
+    p.add_argument("--weight-decay", type=_number(float, zero_ok=True), default=SRNN_RECIPE["weight_decay"],
+                   help=f"S-RNN Adam weight decay (default {SRNN_RECIPE['weight_decay']})")
+    p.add_argument("--dropout", type=_rate, default=SRNN_RECIPE["dropout"],
+                   help=f"S-RNN dropout before the softmax, training only (default {SRNN_RECIPE['dropout']})")
     if common:
         p.add_argument("--no-progress", action="store_true", help="no progress lines on stderr")
 
 
 def _recipe(args: argparse.Namespace) -> dict[str, Any]:
     """The :data:`SRNN_RECIPE` keys of the command line."""
-    return {"select": args.select, "class_weight": args.class_weight}
+    return {"select": args.select, "class_weight": args.class_weight, "lr": args.lr, "weight_decay": args.weight_decay,
+            "dropout": args.dropout}
 
 
 def _add_train(p: argparse.ArgumentParser) -> None:

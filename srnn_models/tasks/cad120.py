@@ -51,6 +51,7 @@ from srnn_envs.activity.synthetic import generate_videos
 from srnn_envs.stgraph import STGraph, STSequence, batch_sequences, obs_key
 from srnn_models.evaluation import EvaluateCommand, Evaluation, Resolved, add_folds_argument, add_training_arguments
 from srnn_models.evaluation import add_device_arguments, folds_of, number, run_protocol, stderr_log
+from srnn_models.evaluation import rate as _rate
 from srnn_models.outputs import atomic_write
 from srnn_models.predictor import ModelPredictor, Predictor, rollout_sequences_vector
 from srnn_models.registry import FitContext, PredictorEntry, register as register_predictor
@@ -89,14 +90,18 @@ _PUBLISHED_OF = {"srnn": "S-RNN", "multitask": "S-RNN multi-task"}
 
 
 # ---------------------------------------------------------------------------------------------------- models
-def build_model(name: str, graph: STGraph, size: str = "paper", dropout: float = 0.0) -> StructuralRNN:
+def build_model(name: str, graph: STGraph, size: str = "paper", dropout: float = 0.0,
+                edge_layers: Sequence[str] = ()) -> StructuralRNN:
     """The S-RNN of a predictor (module docstring) at a size of :mod:`srnn_models.sizes`, ``dropout`` before the
-    softmax layers (training only; the weights do not depend on it). The multi-task model's heads give 2C logits
-    per node."""
+    softmax layers (training only; the weights do not depend on it), ``edge_layers`` the edgeRNNs' layer stack
+    in place of the size's (empty: the size's; no effect without edgeRNNs). The multi-task model's heads give 2C
+    logits per node."""
     if name not in MODELS:
         raise ValueError(f"CAD-120 model must be one of {MODELS}, got {name!r}")
-    model = StructuralRNN.from_stgraph(
-        graph, srnn_config("cad120", size, use_edge_rnns=name != "srnn-noedge", dropout=dropout))
+    config = srnn_config("cad120", size, use_edge_rnns=name != "srnn-noedge", dropout=dropout)
+    if edge_layers:
+        config = config.with_(edge_layers=tuple(edge_layers))
+    model = StructuralRNN.from_stgraph(graph, config)
     if name == "multitask":
         for key, head in list(model.heads.items()):
             model.heads[key] = nn.Linear(head.in_features, 2 * head.out_features)
@@ -146,12 +151,15 @@ class Recipe:
     - ``input_dropout``: dropout on every node and edge feature of a training batch (each feature of each node /
       edge and segment zeroed with this probability, the rest scaled by 1/(1-p)); the features the edgeRNNs read
       (or, without edgeRNNs, the nodeRNNs) are the same ones;
-    - ``select``: the validation score of :data:`SELECT` whose best validation keeps the weights.
+    - ``select``: the validation score of :data:`SELECT` whose best validation keeps the weights;
+    - ``edge_layers``: the edgeRNNs' layer stack (``("lstm:64",)``) in place of the size's (empty: the size's);
+      S-RNN without edgeRNNs has none, so it is the same model whatever this is.
     """
 
     dropout: float = 0.0
     input_dropout: float = 0.0
     select: str = "f1"
+    edge_layers: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         for name in ("dropout", "input_dropout"):
@@ -160,6 +168,7 @@ class Recipe:
                 raise ValueError(f"Recipe.{name} must be in [0, 1), got {v}")
         if self.select not in SELECT:
             raise ValueError(f"Recipe.select must be one of {SELECT}, got {self.select!r}")
+        object.__setattr__(self, "edge_layers", tuple(self.edge_layers))
 
 
 #: the default recipe of `srnn train|evaluate --task cad120` (chosen on the validation videos; README)
@@ -219,7 +228,7 @@ def train_model(
     "f1"`` (among equal F1, the lower loss: the score is ``-f1 + 1e-3 * loss``), the lowest loss with ``"loss"``.
     The last history row carries ``best_iteration``, ``best_val_f1`` and ``best_val_loss`` of the returned weights."""
     torch.manual_seed(config.seed)
-    model = build_model(name, graph, size, recipe.dropout)
+    model = build_model(name, graph, size, recipe.dropout, recipe.edge_layers)
     train_seqs, val_seqs = _hold_out(train_seqs, val_fraction if config.validate_every else 0.0, config.seed)
     bs = min(config.batch_size, len(train_seqs))
 
@@ -375,7 +384,7 @@ def _train_config(ctx: FitContext) -> TrainConfig:
 def _recipe(ctx: FitContext) -> Recipe:
     o = ctx.options
     return Recipe(dropout=float(o.get("dropout", RECIPE.dropout)), input_dropout=float(o.get("input_dropout", RECIPE.input_dropout)),
-                  select=str(o.get("select", RECIPE.select)))
+                  select=str(o.get("select", RECIPE.select)), edge_layers=tuple(o.get("edge_layers") or RECIPE.edge_layers))
 
 
 def fit_predictor(name: str, ctx: FitContext) -> LabelPredictor:
@@ -407,7 +416,7 @@ def load_predictor(name: str, ctx: FitContext, checkpoint: str) -> LabelPredicto
     slots = len(ctx.graph.nodes_of_type("object"))
     if int(extra.get("max_objects", slots)) != slots:
         raise ValueError(f"{path}: trained with --max-objects {extra['max_objects']}, evaluated with {slots}")
-    model = build_model(name, ctx.graph, extra["size"])
+    model = build_model(name, ctx.graph, extra["size"], edge_layers=(extra.get("recipe") or {}).get("edge_layers") or ())
     model.load_state_dict(ck["model"])
     return LabelPredictor({extra["mode"]: model.to(resolve_device(ctx.device)).eval()}, ctx.graph, name)
 
@@ -486,14 +495,6 @@ def _add_source(p: argparse.ArgumentParser, common: bool = True) -> None:
     p.add_argument("--synthetic-seed", type=int, default=0, help="seed of the synthetic source")
 
 
-def _rate(value: str) -> float:
-    """argparse type: a dropout rate in [0, 1)."""
-    x = number(float, zero_ok=True)(value)
-    if x >= 1:
-        raise argparse.ArgumentTypeError(f"expected a rate in [0, 1), got {value!r}")
-    return x
-
-
 def _add_training(p: argparse.ArgumentParser, iterations: int) -> None:
     add_training_arguments(p, "cad120", "paper", iterations)
     p.add_argument("--batch-size", type=number(int), default=16, help="videos per mini-batch")
@@ -505,6 +506,8 @@ def _add_training(p: argparse.ArgumentParser, iterations: int) -> None:
                    help=f"dropout on the node and edge features of training batches (default {RECIPE.input_dropout})")
     p.add_argument("--select", choices=SELECT, default=RECIPE.select,
                    help=f"what the validation videos select the weights by (default {RECIPE.select})")
+    p.add_argument("--edge-layers", nargs="+", default=list(RECIPE.edge_layers), metavar="LAYER",
+                   help="the S-RNN's edgeRNN layer stack in place of the size's (e.g. lstm:64; default: the size's)")
     p.add_argument("--max-objects", type=number(int), default=5, help="object slots of the st-graph")
     p.add_argument("--out", default=None, help="output folder (confusion plots, results.json, checkpoints)")
 
@@ -538,7 +541,8 @@ def _context(args: argparse.Namespace, videos: Sequence, fold: str | None, log: 
         task="cad120", make_env=env, graph=activity_graph(args.max_objects), size=args.size,
         iterations=args.iterations, seed=args.seed, fold=fold, progress=not args.no_progress, out_dir=out_dir,
         options={"batch_size": args.batch_size, "lr": args.lr, "weight_decay": args.weight_decay, "dropout": args.dropout,
-                 "input_dropout": args.input_dropout, "select": args.select}, log=log, device=args.device,
+                 "input_dropout": args.input_dropout, "select": args.select, "edge_layers": tuple(args.edge_layers)},
+        log=log, device=args.device,
     )
 
 
@@ -692,7 +696,8 @@ def _run_evaluate(args: argparse.Namespace, resolved: Resolved) -> Evaluation:
     extra = {
         "source": name, "folds": folds, "size": args.size, "iterations": args.iterations,
         "batch_size": args.batch_size, "lr": args.lr, "weight_decay": args.weight_decay,
-        "recipe": {"dropout": args.dropout, "input_dropout": args.input_dropout, "select": args.select},
+        "recipe": {"dropout": args.dropout, "input_dropout": args.input_dropout, "select": args.select,
+                   "edge_layers": list(args.edge_layers)},
         "train_seconds": train_seconds, "train_cpu_seconds": train_cpu,
         "wall_seconds": round(wall, 2), "anticipation_last_segment": ANTICIPATION_LAST_SEGMENT,
         "published": {k: dict(zip(_COLUMNS, v)) for k, v in PUBLISHED.items()}, "plots": plots,
