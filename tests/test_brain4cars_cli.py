@@ -447,7 +447,9 @@ def test_srnn_lr_weight_decay_and_dropout_flags_reach_the_training(tmp_path, cap
             "--folds", "0", "--settings", "all", "--predictor", "srnn", "--no-progress", "--json"]
     assert main(argv) == 0
     js, _ = _last_json(capsys)
-    assert (js["lr"], js["weight_decay"], js["dropout"]) == (3e-3, 0.0, 0.0)
+    from srnn_models.tasks.brain4cars import SRNN_RECIPE
+
+    assert (js["lr"], js["weight_decay"], js["dropout"]) == tuple(SRNN_RECIPE[k] for k in ("lr", "weight_decay", "dropout"))
     assert main(argv + ["--lr", "1e-3", "--weight-decay", "1e-4", "--dropout", "0.2"]) == 0
     js, _ = _last_json(capsys)
     assert (js["lr"], js["weight_decay"], js["dropout"]) == (1e-3, 1e-4, 0.2)

@@ -175,7 +175,7 @@ def _val_f1(model: Any, task: Any, maneuvers: Sequence[int]) -> float:
 #: :func:`class_weights`, ``lr`` Adam's step, ``weight_decay`` its L2 term, ``dropout`` the dropout before the
 #: softmax (training only); the CLI's ``--select`` / ``--class-weight`` / ``--lr`` / ``--weight-decay`` /
 #: ``--dropout`` set them
-SRNN_RECIPE = {"select": "f1", "class_weight": 1.0, "lr": 3e-3, "weight_decay": 0.0, "dropout": 0.0}
+SRNN_RECIPE = {"select": "f1", "class_weight": 1.0, "lr": 1e-3, "weight_decay": 0.0, "dropout": 0.3}
 SELECT_SCORES = ("f1", "nll")
 
 
