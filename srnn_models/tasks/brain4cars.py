@@ -17,9 +17,9 @@ Adding a predictor: register a :class:`~srnn_models.registry.PredictorEntry` for
 "highway")`` whose ``build(ctx)`` takes a :class:`~srnn_models.registry.FitContext`: ``ctx.make_env(split)`` builds
 the fold's env (``split`` in fit, val, train, test; extra kwargs go to the env, e.g. ``reward="probability"``),
 ``ctx.iterations`` / ``ctx.seed`` / ``ctx.progress`` / ``ctx.size`` are the budget, ``ctx.options["setting"]`` and
-``ctx.options["augment"]`` the setting and the S-RNN's augmentation (and ``select`` / ``class_weight``, the
-:data:`SRNN_RECIPE` keys). The returned predictor's ``act(obs)`` must
-give the Box action of maneuver probabilities, (5,) for a single env; it is played one sequence at a time with
+``ctx.options["augment"]`` the setting and the S-RNN's augmentation (and ``select`` / ``class_weight`` / ``lr`` /
+``weight_decay`` / ``dropout``, the :data:`SRNN_RECIPE` keys). The returned predictor's ``act(obs)`` must give the
+Box action of maneuver probabilities, (5,) for a single env; it is played one sequence at a time with
 ``reset(1)`` before each.
 """
 
