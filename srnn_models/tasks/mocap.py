@@ -91,9 +91,10 @@ PRESETS: dict[str, dict[str, Any]] = {
     # the validation tails only (the per-action mean, so that posing weighs like walking): multi-action with every
     # action's windows drawn equally often, residual, closed loop (25 + 25 frames), batches of 64, Adam 1e-3
     # decayed by 0.3 after two validations without improvement, the best validation weights kept, forecasts decoded
-    # with the Euler-branch guard (mocap_guard; validation per action 1.468 -> 1.439 on the run without it)
+    # with the Euler-branch guard (mocap_guard; validation per action 1.468 -> 1.439 on the run without it), 800
+    # iterations (validation, two seeds: 1.437 at 400, 1.425 at 800)
     "quick": dict(
-        size="small", iterations=400, batch_size=64, seq_length=50, bptt=0, optimizer="adam", lr=1e-3,
+        size="small", iterations=800, batch_size=64, seq_length=50, bptt=0, optimizer="adam", lr=1e-3,
         momentum=0.9, clip_norm=5.0, clip_value=0.0, lr_decay=0.3, decay_at=(), plateau_patience=2,
         noise="none", seed_frames=25, train_horizon=25, validate_every=50, val_horizon=25, checkpoint_every=50,
         actions=["all"], residual=True, own_predictions=True, balance_actions=True, val_score="actions",
