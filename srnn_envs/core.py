@@ -33,6 +33,7 @@ as Python or numpy scalars instead of one-entry arrays (``benchmarks/env_step.py
 
 from __future__ import annotations
 
+import itertools
 import math
 import sys
 from dataclasses import dataclass
@@ -197,7 +198,8 @@ class EpisodeTables:
 
     ``obs``: per observation key in the space's order a (C, ...) array, row t the observation after t steps;
     ``targets``: per target key a (C, 1, ...) array, row t the targets of step t. C (``capacity``) is the length
-    of the episode they were built for; an episode refilled into them uses its first ``length`` rows.
+    of the episode they were built for, or more (``capacity``: an outgrown copy's rows doubled, at most the task's
+    longest sequence); an episode refilled into them uses its first ``length`` rows.
     ``steps[t]`` / ``target_steps[t]`` are the dicts of row-t views, built once. A step hands out those views:
     memory that no other step's arrays share (each row is handed out once; the observation shown after the final
     step and the final step's targets are copies) and that the env never writes while anyone can still reach it,
@@ -212,13 +214,13 @@ class EpisodeTables:
     cost no view at all (``benchmarks/env_step.py``).
     """
 
-    def __init__(self, task: "STGraphTask", state: "EpisodeState") -> None:
-        self.capacity = int(state.length[0])
+    def __init__(self, task: "STGraphTask", state: "EpisodeState", capacity: int = 0) -> None:
+        self.capacity = max(int(state.length[0]), capacity)
         self._task = task
         self._build(task, self.capacity)
         self.length = 0
         self.refill(task, state)
-        self._counts = self._refcounts()  # here no local name holds an array: the counts of the object alone
+        self._counts = self._built_counts()  # here no local name holds an array: the counts of the object alone
 
     # a copy (copy.deepcopy, pickle) would turn every view into an array of its own, unlinked from the arrays a
     # refill writes: the state is the owned arrays, and the views and dicts are built again over their copies
@@ -230,7 +232,7 @@ class EpisodeTables:
         self._task, self.capacity, self.length, self.shown = state["task"], state["capacity"], state["length"], state["shown"]
         self._build(self._task, self.capacity)
         self._fill(state["owned"])
-        self._counts = self._refcounts()
+        self._counts = self._built_counts()
 
     def _fill(self, owned: Sequence[np.ndarray]) -> None:
         for mine, theirs in zip(self._owned, owned):
@@ -271,7 +273,12 @@ class EpisodeTables:
         self._owned = [self.block, *(a for a, _ in self._repeated), *self.targets.values()]
         if self.loop_block is not None:
             self._owned.append(self.loop_block)
-        self._views = [v for d in (*self.steps, *self.target_steps) for v in d.values() if v is not None]
+        # row by row (row t's observation views, then its target views), so that the rows of one episode are a
+        # prefix: ``_row_ends[n]`` views belong to rows < n
+        self._views = [v for t in range(C) for d in (self.steps[t], self.target_steps[t]) for v in d.values()
+                       if v is not None]
+        self._row_ends = [0, *itertools.accumulate(
+            sum(v is not None for v in self.steps[t].values()) + len(self.target_steps[t]) for t in range(C))]
 
     def refill(self, task: "STGraphTask", state: "EpisodeState") -> None:
         """Copy slot 0's episode in: its rows of every by-row table (the feature keys in one block), a
@@ -304,15 +311,29 @@ class EpisodeTables:
             obs[key] = np.where(given[s], table[r], src[index])
         return obs
 
-    def _refcounts(self) -> tuple[int, ...]:
+    def _built_counts(self) -> tuple[tuple[int, ...], list[int], list[int], list[int]]:
+        """The reference counts as built: the owned arrays', and for every n the sums over rows < n of the views',
+        the observation dicts' and the target dicts' (every count is at least the built one: equal sums, equal
+        counts)."""
         count = sys.getrefcount
-        return (*map(count, self._owned), sum(map(count, self._views)), sum(map(count, self.steps)),
-                sum(map(count, self.target_steps)))  # every count is at least the built one: equal sums, equal counts
+        return (tuple(map(count, self._owned)), [0, *itertools.accumulate(map(count, self._views))],
+                [0, *itertools.accumulate(map(count, self.steps))], [0, *itertools.accumulate(map(count, self.target_steps))])
 
     def reusable(self, state: "EpisodeState") -> bool:
         """Whether slot 0's new episode fits (no longer than the capacity) and nothing outside this object holds
         any of its arrays or dicts (every count as when built)."""
-        return state.length.item() <= self.capacity and self._refcounts() == self._counts
+        return state.length.item() <= self.capacity and self.free()
+
+    def free(self) -> bool:
+        """Whether nothing outside this object holds any of its arrays or dicts (every count as when built)."""
+        # only the last episode's rows can be held: the episode before it found every row free (or they were
+        # built), and a step hands out rows < length alone (the shown last row and final targets are copies)
+        owned, views, steps, targets = self._counts
+        n, count = self.length, sys.getrefcount
+        return (tuple(map(count, self._owned)) == owned
+                and sum(map(count, itertools.islice(self._views, self._row_ends[n]))) == views[self._row_ends[n]]
+                and sum(map(count, itertools.islice(self.steps, n))) == steps[n]
+                and sum(map(count, itertools.islice(self.target_steps, n))) == targets[n])
 
     def final_observation(self) -> dict[str, np.ndarray]:
         """The observation after the last step (the last row shown again): copies, so that it holds none of this
@@ -542,6 +563,10 @@ class STGraphTask:
             ep = state.episode
             if ep is not None and ep.reusable(state):
                 ep.refill(self, state)
+            elif ep is not None and ep.free():
+                # outgrown, held by no one: room for longer episodes, so that episodes of varying length settle
+                # on one copy (its arrays refilled) instead of a new one at every longer episode
+                state.episode = EpisodeTables(self, state, min(2 * ep.capacity, self._steps_per_row))
             else:
                 state.episode = EpisodeTables(self, state)
 
@@ -654,6 +679,14 @@ class STGraphTask:
     def reset_slots(
         self, state: EpisodeState, slots: np.ndarray, rng: np.random.Generator, options: Mapping[str, Any] | None
     ) -> None:
+        if state.single and not (options and any(k in options for k in self.slot_option_lists)):
+            # the single env's one slot (what slot_options gives it, without building the list)
+            seq, start, length = self.sample_episode(rng, options)
+            if length < 1:
+                raise STGraphError(f"episode of sequence {seq} has no step")
+            state.seq[0], state.start[0], state.length[0], state.t[0] = seq, start, length, 0
+            self.on_reset(state, slots)
+            return
         for b, opts in zip(slots, self.slot_options(options, len(slots))):
             seq, start, length = self.sample_episode(rng, opts)
             if length < 1:

@@ -60,6 +60,33 @@ def test_episode_tables_are_recycled_only_when_nothing_outside_holds_them():
             np.testing.assert_array_equal(kept, snapshot)
 
 
+def test_episodes_of_varying_length_settle_on_one_copy_and_keep_what_is_held():
+    env = gymnasium.make("srnn/ActivityAnticipation-v0")
+    action = {k: np.zeros(s.shape, s.dtype) for k, s in env.action_space.spaces.items()}
+    env.reset(seed=0)
+    state, task = env.unwrapped._state, env.unwrapped.task
+    lengths, copies = set(), []
+    for _ in range(40):  # nothing held: an outgrown copy grows (at most the longest sequence), then is refilled
+        lengths.add(len(play_episode(env, action)) - 1)
+        copies.append(state.episode)
+    assert len(lengths) > 1
+    assert len({id(c) for c in copies[-20:]}) == 1
+    assert max(lengths) <= copies[-1].capacity <= task._steps_per_row
+    # a short episode's observations and targets, held: the longer episodes after it write none of them
+    while True:
+        episode = play_episode(env, action)
+        if len(episode) - 1 < copies[-1].capacity:
+            break
+    kept = [episode[1][0], episode[-2][0], episode[1][1]["target:object"]]
+    snapshot = [{k: v.copy() for k, v in kept[0].items()}, {k: v.copy() for k, v in kept[1].items()}, kept[2].copy()]
+    del episode
+    for _ in range(20):
+        play_episode(env, action)
+    for held, was in zip(kept, snapshot):
+        for k in (held if isinstance(held, dict) else [None]):
+            np.testing.assert_array_equal(held[k] if k else held, was[k] if k else was)
+
+
 @pytest.mark.parametrize("dtype", [np.float32, np.float64, np.float16, np.int64])
 def test_one_slot_probabilities_are_the_numpy_path_bit_for_bit(dtype):
     rng = np.random.default_rng(0)
