@@ -248,7 +248,12 @@ class EpisodeTables:
         self.obs: list[tuple[str, np.ndarray | None]] = []  # None: a key built every step (given edges)
         #: a closed loop's keys built every step, ``(key, loop index, table, given)``
         self.dynamic: list[tuple[str, np.ndarray, np.ndarray, np.ndarray]] = []
-        self._repeated: list[tuple[np.ndarray, np.ndarray]] = []  # (C, ...) array, its per-sequence table
+        # the per-sequence tables (masks) side by side, one (C, W) array per dtype and its (S, W) table: a refill
+        # repeats each in one assignment
+        joined, where = task._per_sequence_tables()
+        self._repeated: list[tuple[np.ndarray, np.ndarray]] = [(np.empty((C,) + t.shape[1:], t.dtype), t)
+                                                              for t in joined.values()]
+        repeated = dict(zip(joined, (a for a, _ in self._repeated)))
         spans = {k: span for k, span, _, _ in task._spans}
         layout = loop.layout if loop is not None else [(k, None, table, by_row, None) for k, table, by_row in task._layout]
         for k, index, table, by_row, given in layout:
@@ -263,10 +268,9 @@ class EpisodeTables:
                     raise STGraphError(f"{k!r}: the sequences carry no such features (only a closed-loop task rebuilds them)")
                 a, b, shape = spans[k]
                 self.obs.append((k, self.block[:, a:b].reshape((C,) + shape)))
-            else:  # a per-sequence table (a mask)
-                a = np.empty((C,) + table.shape[1:], table.dtype)
-                self.obs.append((k, a))
-                self._repeated.append((a, table))
+            else:  # a per-sequence table (a mask), its columns of the repeated block of its dtype
+                dtype, a, b, shape = where[k]
+                self.obs.append((k, repeated[dtype][:, a:b].reshape((C,) + shape)))
         self.targets = {k: np.empty((C, 1) + v.shape[1:], v.dtype) for k, v in task._target_rows.items()}
         self.steps = [{k: None if v is None else v[t] for k, v in self.obs} for t in range(C)]
         self.target_steps = [{k: v[t] for k, v in self.targets.items()} for t in range(C)]
@@ -416,6 +420,7 @@ class STGraphTask:
         #: the layout with each feature key's (start, stop, per-slot shape) in _feature_rows (None for the others)
         self._spans = [(k, spans.get(k), table, by_row) for k, table, by_row in self._layout]
         self._loop: _ClosedLoop | None = None
+        self._joined: tuple[dict, dict] | None = None  # _per_sequence_tables, built on first use
         self._target_rows = {k: rows(v) for k, v in bank.targets.items()}
         # per scored node type: its mask (None when every node of every sequence is present) and the unmasked
         # nodes per sequence (at least 1), or with every node present the number of scored entries N * output
@@ -436,6 +441,22 @@ class STGraphTask:
         #: per regression action key: (how an error message names it, its shape per slot)
         self._value_entries = {k: (entry_name(k, at.get(k)), (len(g.nodes_of_type(name)), width))
                                for k, name, classification, width, *_ in self._scored if not classification}
+
+    def _per_sequence_tables(self) -> tuple[dict[np.dtype, np.ndarray], dict[str, tuple[np.dtype, int, int, tuple[int, ...]]]]:
+        """The observation's per-sequence tables (masks) side by side: per dtype one (S, W) table, and per key its
+        (dtype, start, stop, per-slot shape) in it (built once, for :class:`EpisodeTables`)."""
+        if self._joined is None:
+            parts: dict[np.dtype, list[tuple[str, np.ndarray]]] = {}
+            for k, table, by_row in self._layout:
+                if not by_row:
+                    parts.setdefault(table.dtype, []).append((k, table))
+            joined, where, S = {}, {}, len(self.bank)
+            for dtype, tables in parts.items():
+                ends = np.cumsum([0] + [t[0].size for _, t in tables])
+                joined[dtype] = np.concatenate([t.reshape(S, -1) for _, t in tables], axis=1)
+                where.update((k, (dtype, int(a), int(b), t.shape[1:])) for (k, t), a, b in zip(tables, ends[:-1], ends[1:]))
+            self._joined = joined, where
+        return self._joined
 
     def rows(self, state: EpisodeState) -> np.ndarray:
         """(B,) row of every slot's current step in the tables (sequence * T_max + time index)."""
@@ -741,7 +762,8 @@ class STGraphTask:
     ) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
         """Score ``action`` against the current targets and advance every slot one step.
 
-        Returns reward (B,), terminated (B,) and info arrays (fresh, the env hands them out as they are); the caller
+        Returns reward (B,), terminated (B,) and a fresh info dict of fresh arrays (the env hands them out as they
+        are; the single env takes slot 0's entries in that dict, so a hook builds a new one every step); the caller
         observes afterwards. For a single env's state (``state.single``) terminated and ``info["t"]`` are slot 0's
         (a bool, an int), and the reward and info may be (see :meth:`reward_and_info`).
         """
@@ -874,11 +896,19 @@ class _ClosedLoop:
         return obs
 
 
-def _unbatch(tree: Mapping[str, Any]) -> dict[str, Any]:
+def _unbatch(tree: dict[str, Any]) -> dict[str, Any]:
     # the task's info arrays are fresh every step, so slot 0's entries are handed out without a copy; an entry
     # that is slot 0's already (a scalar, an int) as it is
     # (an exact type test: the hooks' arrays are plain ndarrays, and isinstance on every scalar costs more)
-    return {k: (v[0] if type(v) is np.ndarray and v.shape else v) for k, v in tree.items()}
+    # in place: step_batch's info dict is fresh every step (it writes "t" into it), and replacing values while
+    # iterating changes no key, so no second dict is built
+    for k, v in tree.items():
+        if type(v) is _NDARRAY and v.shape:
+            tree[k] = v[0]
+    return tree
+
+
+_NDARRAY = np.ndarray
 
 
 #: key under which a task's hooks receive an action that is a plain array (a Box action space, not a Dict)
