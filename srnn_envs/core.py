@@ -287,8 +287,8 @@ class EpisodeTables:
     def refill(self, task: "STGraphTask", state: "EpisodeState") -> None:
         """Copy slot 0's episode in: its rows of every by-row table (the feature keys in one block), a
         per-sequence table's row repeated."""
-        L = int(state.length[0])
-        r0, s = int(state.seq[0]) * task._steps_per_row + int(state.start[0]), int(state.seq[0])
+        L, s = state.length.item(0), state.seq.item(0)
+        r0 = s * task._steps_per_row + state.start.item(0)
         self.block[:L] = task._feature_rows[r0 : r0 + L]
         for a, table in self._repeated:
             a[:L] = table[s]

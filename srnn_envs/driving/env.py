@@ -73,6 +73,12 @@ def maneuver_probabilities(action: Mapping[str, np.ndarray], classes: Sequence[s
     normalised to sum 1 (:func:`~srnn_envs.driving.metrics.normalize_probabilities`), after
     :func:`~srnn_envs.actions.check_probabilities`: one array of C values in [0, 1] with a positive sum per slot.
     The action contract of ``srnn/ManeuverAnticipation-v0`` and ``srnn/HighwayManeuver-v0``."""
+    return checked_probabilities(action, classes)[0]
+
+
+def checked_probabilities(action: Mapping[str, np.ndarray], classes: Sequence[str]) -> tuple[np.ndarray, list[float] | None]:
+    """:func:`maneuver_probabilities` and, where it checked one slot in Python (:func:`one_slot_probabilities`),
+    that slot's normalised values as the list they were computed in (else None)."""
     if ARRAY_ACTION_KEY not in action or len(action) != 1:
         raise ValueError(
             f"action: expected one array of {len(classes)} maneuver probabilities, got a dict with keys {sorted(action)}"
@@ -80,9 +86,9 @@ def maneuver_probabilities(action: Mapping[str, np.ndarray], classes: Sequence[s
     a = action[ARRAY_ACTION_KEY]
     one = one_slot_probabilities(a, len(classes))
     if one is not None:
-        return np.array([one])
+        return np.array([one]), one
     p = check_probabilities("action", a, len(classes), _ManeuverWords(classes))
-    return normalize_probabilities(p, positive=True)  # checked: every row has a positive sum
+    return normalize_probabilities(p, positive=True), None  # checked: every row has a positive sum
 
 
 def one_slot_probabilities(a: Any, classes: int) -> list[float] | None:
@@ -125,6 +131,8 @@ class ManeuverActionTask(STGraphTask):
     reward_kind: str
     label_type: str
     _labels: np.ndarray
+    #: the last checked action's array and, for one slot checked in Python, its values as a list (check_action)
+    _one_slot: tuple[np.ndarray | None, list[float] | None] = (None, None)
 
     def build_action_space(self) -> spaces.Space:
         return spaces.Box(0.0, 1.0, (len(self.classes),), np.float32)
@@ -133,7 +141,11 @@ class ManeuverActionTask(STGraphTask):
         """The action is one array of C probabilities per slot (:func:`~srnn_envs.actions.check_probabilities`:
         each in [0, 1], a positive sum); passed on normalised to sum 1
         (:func:`~srnn_envs.driving.metrics.normalize_probabilities`)."""
-        return {ARRAY_ACTION_KEY: maneuver_probabilities(action, self.classes)}
+        p, values = checked_probabilities(action, self.classes)
+        # one slot's values as the list they were checked in, kept with their array: the single env's reward reads
+        # the list back only for that very array (a hook may score another)
+        self._one_slot = (p, values)
+        return {ARRAY_ACTION_KEY: p}
 
     def time_to_maneuver(self, state: EpisodeState) -> np.ndarray:
         """(B,) seconds from every slot's current step to its maneuver (for a single env's state, ``state.single``,
@@ -146,7 +158,8 @@ class ManeuverActionTask(STGraphTask):
         B = state.seq.shape[0]
         p = action[ARRAY_ACTION_KEY]  # checked and normalised by check_action
         if state.single and B == 1 and p.shape[1] < 8:
-            return self._one_slot_reward(state, p[0].tolist(), targets)
+            checked, values = self._one_slot
+            return self._one_slot_reward(state, values if checked is p and values is not None else p[0].tolist(), targets)
         y = self._labels[state.seq]
         p_y = p[np.arange(B), y]
         correct = p.argmax(axis=1) == y
