@@ -33,6 +33,7 @@ as Python or numpy scalars instead of one-entry arrays (``benchmarks/env_step.py
 
 from __future__ import annotations
 
+import itertools
 import math
 import sys
 from dataclasses import dataclass
@@ -197,7 +198,8 @@ class EpisodeTables:
 
     ``obs``: per observation key in the space's order a (C, ...) array, row t the observation after t steps;
     ``targets``: per target key a (C, 1, ...) array, row t the targets of step t. C (``capacity``) is the length
-    of the episode they were built for; an episode refilled into them uses its first ``length`` rows.
+    of the episode they were built for, or more (``capacity``: an outgrown copy's rows doubled, at most the task's
+    longest sequence); an episode refilled into them uses its first ``length`` rows.
     ``steps[t]`` / ``target_steps[t]`` are the dicts of row-t views, built once. A step hands out those views:
     memory that no other step's arrays share (each row is handed out once; the observation shown after the final
     step and the final step's targets are copies) and that the env never writes while anyone can still reach it,
@@ -212,13 +214,13 @@ class EpisodeTables:
     cost no view at all (``benchmarks/env_step.py``).
     """
 
-    def __init__(self, task: "STGraphTask", state: "EpisodeState") -> None:
-        self.capacity = int(state.length[0])
+    def __init__(self, task: "STGraphTask", state: "EpisodeState", capacity: int = 0) -> None:
+        self.capacity = max(int(state.length[0]), capacity)
         self._task = task
         self._build(task, self.capacity)
         self.length = 0
         self.refill(task, state)
-        self._counts = self._refcounts()  # here no local name holds an array: the counts of the object alone
+        self._counts = self._built_counts()  # here no local name holds an array: the counts of the object alone
 
     # a copy (copy.deepcopy, pickle) would turn every view into an array of its own, unlinked from the arrays a
     # refill writes: the state is the owned arrays, and the views and dicts are built again over their copies
@@ -230,7 +232,7 @@ class EpisodeTables:
         self._task, self.capacity, self.length, self.shown = state["task"], state["capacity"], state["length"], state["shown"]
         self._build(self._task, self.capacity)
         self._fill(state["owned"])
-        self._counts = self._refcounts()
+        self._counts = self._built_counts()
 
     def _fill(self, owned: Sequence[np.ndarray]) -> None:
         for mine, theirs in zip(self._owned, owned):
@@ -246,7 +248,12 @@ class EpisodeTables:
         self.obs: list[tuple[str, np.ndarray | None]] = []  # None: a key built every step (given edges)
         #: a closed loop's keys built every step, ``(key, loop index, table, given)``
         self.dynamic: list[tuple[str, np.ndarray, np.ndarray, np.ndarray]] = []
-        self._repeated: list[tuple[np.ndarray, np.ndarray]] = []  # (C, ...) array, its per-sequence table
+        # the per-sequence tables (masks) side by side, one (C, W) array per dtype and its (S, W) table: a refill
+        # repeats each in one assignment
+        joined, where = task._per_sequence_tables()
+        self._repeated: list[tuple[np.ndarray, np.ndarray]] = [(np.empty((C,) + t.shape[1:], t.dtype), t)
+                                                              for t in joined.values()]
+        repeated = dict(zip(joined, (a for a, _ in self._repeated)))
         spans = {k: span for k, span, _, _ in task._spans}
         layout = loop.layout if loop is not None else [(k, None, table, by_row, None) for k, table, by_row in task._layout]
         for k, index, table, by_row, given in layout:
@@ -261,23 +268,27 @@ class EpisodeTables:
                     raise STGraphError(f"{k!r}: the sequences carry no such features (only a closed-loop task rebuilds them)")
                 a, b, shape = spans[k]
                 self.obs.append((k, self.block[:, a:b].reshape((C,) + shape)))
-            else:  # a per-sequence table (a mask)
-                a = np.empty((C,) + table.shape[1:], table.dtype)
-                self.obs.append((k, a))
-                self._repeated.append((a, table))
+            else:  # a per-sequence table (a mask), its columns of the repeated block of its dtype
+                dtype, a, b, shape = where[k]
+                self.obs.append((k, repeated[dtype][:, a:b].reshape((C,) + shape)))
         self.targets = {k: np.empty((C, 1) + v.shape[1:], v.dtype) for k, v in task._target_rows.items()}
         self.steps = [{k: None if v is None else v[t] for k, v in self.obs} for t in range(C)]
         self.target_steps = [{k: v[t] for k, v in self.targets.items()} for t in range(C)]
         self._owned = [self.block, *(a for a, _ in self._repeated), *self.targets.values()]
         if self.loop_block is not None:
             self._owned.append(self.loop_block)
-        self._views = [v for d in (*self.steps, *self.target_steps) for v in d.values() if v is not None]
+        # row by row (row t's observation views, then its target views), so that the rows of one episode are a
+        # prefix: ``_row_ends[n]`` views belong to rows < n
+        self._views = [v for t in range(C) for d in (self.steps[t], self.target_steps[t]) for v in d.values()
+                       if v is not None]
+        self._row_ends = [0, *itertools.accumulate(
+            sum(v is not None for v in self.steps[t].values()) + len(self.target_steps[t]) for t in range(C))]
 
     def refill(self, task: "STGraphTask", state: "EpisodeState") -> None:
         """Copy slot 0's episode in: its rows of every by-row table (the feature keys in one block), a
         per-sequence table's row repeated."""
-        L = int(state.length[0])
-        r0, s = int(state.seq[0]) * task._steps_per_row + int(state.start[0]), int(state.seq[0])
+        L, s = state.length.item(0), state.seq.item(0)
+        r0 = s * task._steps_per_row + state.start.item(0)
         self.block[:L] = task._feature_rows[r0 : r0 + L]
         for a, table in self._repeated:
             a[:L] = table[s]
@@ -304,15 +315,29 @@ class EpisodeTables:
             obs[key] = np.where(given[s], table[r], src[index])
         return obs
 
-    def _refcounts(self) -> tuple[int, ...]:
+    def _built_counts(self) -> tuple[tuple[int, ...], list[int], list[int], list[int]]:
+        """The reference counts as built: the owned arrays', and for every n the sums over rows < n of the views',
+        the observation dicts' and the target dicts' (every count is at least the built one: equal sums, equal
+        counts)."""
         count = sys.getrefcount
-        return (*map(count, self._owned), sum(map(count, self._views)), sum(map(count, self.steps)),
-                sum(map(count, self.target_steps)))  # every count is at least the built one: equal sums, equal counts
+        return (tuple(map(count, self._owned)), [0, *itertools.accumulate(map(count, self._views))],
+                [0, *itertools.accumulate(map(count, self.steps))], [0, *itertools.accumulate(map(count, self.target_steps))])
 
     def reusable(self, state: "EpisodeState") -> bool:
         """Whether slot 0's new episode fits (no longer than the capacity) and nothing outside this object holds
         any of its arrays or dicts (every count as when built)."""
-        return state.length.item() <= self.capacity and self._refcounts() == self._counts
+        return state.length.item() <= self.capacity and self.free()
+
+    def free(self) -> bool:
+        """Whether nothing outside this object holds any of its arrays or dicts (every count as when built)."""
+        # only the last episode's rows can be held: the episode before it found every row free (or they were
+        # built), and a step hands out rows < length alone (the shown last row and final targets are copies)
+        owned, views, steps, targets = self._counts
+        n, count = self.length, sys.getrefcount
+        return (tuple(map(count, self._owned)) == owned
+                and sum(map(count, itertools.islice(self._views, self._row_ends[n]))) == views[self._row_ends[n]]
+                and sum(map(count, itertools.islice(self.steps, n))) == steps[n]
+                and sum(map(count, itertools.islice(self.target_steps, n))) == targets[n])
 
     def final_observation(self) -> dict[str, np.ndarray]:
         """The observation after the last step (the last row shown again): copies, so that it holds none of this
@@ -395,6 +420,7 @@ class STGraphTask:
         #: the layout with each feature key's (start, stop, per-slot shape) in _feature_rows (None for the others)
         self._spans = [(k, spans.get(k), table, by_row) for k, table, by_row in self._layout]
         self._loop: _ClosedLoop | None = None
+        self._joined: tuple[dict, dict] | None = None  # _per_sequence_tables, built on first use
         self._target_rows = {k: rows(v) for k, v in bank.targets.items()}
         # per scored node type: its mask (None when every node of every sequence is present) and the unmasked
         # nodes per sequence (at least 1), or with every node present the number of scored entries N * output
@@ -415,6 +441,22 @@ class STGraphTask:
         #: per regression action key: (how an error message names it, its shape per slot)
         self._value_entries = {k: (entry_name(k, at.get(k)), (len(g.nodes_of_type(name)), width))
                                for k, name, classification, width, *_ in self._scored if not classification}
+
+    def _per_sequence_tables(self) -> tuple[dict[np.dtype, np.ndarray], dict[str, tuple[np.dtype, int, int, tuple[int, ...]]]]:
+        """The observation's per-sequence tables (masks) side by side: per dtype one (S, W) table, and per key its
+        (dtype, start, stop, per-slot shape) in it (built once, for :class:`EpisodeTables`)."""
+        if self._joined is None:
+            parts: dict[np.dtype, list[tuple[str, np.ndarray]]] = {}
+            for k, table, by_row in self._layout:
+                if not by_row:
+                    parts.setdefault(table.dtype, []).append((k, table))
+            joined, where, S = {}, {}, len(self.bank)
+            for dtype, tables in parts.items():
+                ends = np.cumsum([0] + [t[0].size for _, t in tables])
+                joined[dtype] = np.concatenate([t.reshape(S, -1) for _, t in tables], axis=1)
+                where.update((k, (dtype, int(a), int(b), t.shape[1:])) for (k, t), a, b in zip(tables, ends[:-1], ends[1:]))
+            self._joined = joined, where
+        return self._joined
 
     def rows(self, state: EpisodeState) -> np.ndarray:
         """(B,) row of every slot's current step in the tables (sequence * T_max + time index)."""
@@ -542,6 +584,10 @@ class STGraphTask:
             ep = state.episode
             if ep is not None and ep.reusable(state):
                 ep.refill(self, state)
+            elif ep is not None and ep.free():
+                # outgrown, held by no one: room for longer episodes, so that episodes of varying length settle
+                # on one copy (its arrays refilled) instead of a new one at every longer episode
+                state.episode = EpisodeTables(self, state, min(2 * ep.capacity, self._steps_per_row))
             else:
                 state.episode = EpisodeTables(self, state)
 
@@ -654,6 +700,14 @@ class STGraphTask:
     def reset_slots(
         self, state: EpisodeState, slots: np.ndarray, rng: np.random.Generator, options: Mapping[str, Any] | None
     ) -> None:
+        if state.single and not (options and any(k in options for k in self.slot_option_lists)):
+            # the single env's one slot (what slot_options gives it, without building the list)
+            seq, start, length = self.sample_episode(rng, options)
+            if length < 1:
+                raise STGraphError(f"episode of sequence {seq} has no step")
+            state.seq[0], state.start[0], state.length[0], state.t[0] = seq, start, length, 0
+            self.on_reset(state, slots)
+            return
         for b, opts in zip(slots, self.slot_options(options, len(slots))):
             seq, start, length = self.sample_episode(rng, opts)
             if length < 1:
@@ -708,7 +762,8 @@ class STGraphTask:
     ) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
         """Score ``action`` against the current targets and advance every slot one step.
 
-        Returns reward (B,), terminated (B,) and info arrays (fresh, the env hands them out as they are); the caller
+        Returns reward (B,), terminated (B,) and a fresh info dict of fresh arrays (the env hands them out as they
+        are; the single env takes slot 0's entries in that dict, so a hook builds a new one every step); the caller
         observes afterwards. For a single env's state (``state.single``) terminated and ``info["t"]`` are slot 0's
         (a bool, an int), and the reward and info may be (see :meth:`reward_and_info`).
         """
@@ -841,11 +896,19 @@ class _ClosedLoop:
         return obs
 
 
-def _unbatch(tree: Mapping[str, Any]) -> dict[str, Any]:
+def _unbatch(tree: dict[str, Any]) -> dict[str, Any]:
     # the task's info arrays are fresh every step, so slot 0's entries are handed out without a copy; an entry
     # that is slot 0's already (a scalar, an int) as it is
     # (an exact type test: the hooks' arrays are plain ndarrays, and isinstance on every scalar costs more)
-    return {k: (v[0] if type(v) is np.ndarray and v.shape else v) for k, v in tree.items()}
+    # in place: step_batch's info dict is fresh every step (it writes "t" into it), and replacing values while
+    # iterating changes no key, so no second dict is built
+    for k, v in tree.items():
+        if type(v) is _NDARRAY and v.shape:
+            tree[k] = v[0]
+    return tree
+
+
+_NDARRAY = np.ndarray
 
 
 #: key under which a task's hooks receive an action that is a plain array (a Box action space, not a Dict)
