@@ -919,6 +919,8 @@ def batch_action(action: Any, batched: bool = False) -> dict[str, np.ndarray]:
     """An env action -> the dict of (B, ...) arrays the task hooks read: a Dict action keeps its keys, an array
     action (Box, Discrete, ...) is passed under :data:`ARRAY_ACTION_KEY`. ``batched``: the action already has B."""
     # the common types first (dict, ndarray): the Mapping ABC check costs microseconds
+    if type(action) is _NDARRAY:
+        return {ARRAY_ACTION_KEY: action if batched else action[None]}
     if type(action) is not dict and isinstance(action, np.ndarray):
         a = np.asarray(action)  # a subclass as a plain array
         return {ARRAY_ACTION_KEY: a if batched else a[None]}
@@ -987,10 +989,21 @@ class STGraphEnv(gym.Env):
     def step(self, action: Any):
         if self._needs_reset:
             raise RuntimeError("step() called before reset() or after the episode ended; call reset() first")
-        reward, done, info = self.task.step_batch(self._state, batch_action(action))
+        task, state = self.task, self._state
+        reward, done, info = task.step_batch(state, batch_action(action))
         self._needs_reset = done
-        return (self.task.observe(self._state, 0), reward if type(reward) is float else float(reward[0]), done, False,
-                _unbatch(info))
+        out = (task.observe(state, 0), reward if type(reward) is float else float(reward[0]), done, False, _unbatch(info))
+        if self.render_mode is not None and self._records_steps:
+            self.record_step(action, out)
+        return out
+
+    #: whether a valid step is handed to :meth:`record_step` while rendering (:class:`~srnn_envs.render.PictureEnv`);
+    #: a flag, not an override of :meth:`step`: a layer more costs every step about 0.4 us
+    _records_steps = False
+
+    def record_step(self, action: Any, out: tuple) -> None:
+        """Called by :meth:`step` with the action as given and what the step returns, after a valid step, while
+        ``render_mode`` is set, when :attr:`_records_steps`."""
 
     def vector_env(self, num_envs: int) -> Any:
         """A native vector env (:class:`~srnn_envs.vector.STGraphVectorEnv`) of ``num_envs`` slots over this env's

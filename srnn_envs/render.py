@@ -62,14 +62,13 @@ class PictureEnv(STGraphEnv):
         self.steps = []
         return super().reset(seed=seed, options=options)
 
-    def step(self, action: Any):
-        out = super().step(action)
-        if self.render_mode is not None:  # the action was valid: step() checked it
-            parts = batch_action(action)
-            if self.task._flat_layout is not None:
-                parts = self.task.unflatten_action(parts)
-            self.steps.append(({k: np.asarray(v)[0] for k, v in parts.items()}, out[1], out[4]))
-        return out
+    _records_steps = True  # STGraphEnv.step hands every valid step to record_step while rendering
+
+    def record_step(self, action: Any, out: tuple) -> None:
+        parts = batch_action(action)  # the action was valid: step() checked it
+        if self.task._flat_layout is not None:
+            parts = self.task.unflatten_action(parts)
+        self.steps.append(({k: np.asarray(v)[0] for k, v in parts.items()}, out[1], out[4]))
 
     def render(self) -> np.ndarray | None:
         if self.render_mode != "rgb_array":

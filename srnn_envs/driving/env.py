@@ -57,6 +57,8 @@ __all__ = [
 
 REWARDS = ("correct", "probability", "log_probability")
 
+_NP_BOOLS = (np.False_, np.True_)  # np.bool_(x) by index: the same objects, without the constructor call
+
 
 # ------------------------------------------------------------------------------------------ the task
 def check_flat_action_format(action_format: str) -> None:
@@ -141,6 +143,12 @@ class ManeuverActionTask(STGraphTask):
         """The action is one array of C probabilities per slot (:func:`~srnn_envs.actions.check_probabilities`:
         each in [0, 1], a positive sum); passed on normalised to sum 1
         (:func:`~srnn_envs.driving.metrics.normalize_probabilities`)."""
+        if len(action) == 1 and ARRAY_ACTION_KEY in action:  # the single env's step: one layer less
+            values = one_slot_probabilities(action[ARRAY_ACTION_KEY], len(self.classes))
+            if values is not None:
+                p = np.array([values])
+                self._one_slot = (p, values)
+                return {ARRAY_ACTION_KEY: p}
         p, values = checked_probabilities(action, self.classes)
         # one slot's values as the list they were checked in, kept with their array: the single env's reward reads
         # the list back only for that very array (a hook may score another)
@@ -155,11 +163,14 @@ class ManeuverActionTask(STGraphTask):
     def reward_and_info(
         self, state: EpisodeState, action: Mapping[str, np.ndarray], targets: Mapping[str, np.ndarray]
     ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-        B = state.seq.shape[0]
         p = action[ARRAY_ACTION_KEY]  # checked and normalised by check_action
-        if state.single and B == 1 and p.shape[1] < 8:
+        if state.single:
             checked, values = self._one_slot
-            return self._one_slot_reward(state, values if checked is p and values is not None else p[0].tolist(), targets)
+            if checked is p and values is not None:  # p is (1, C < 8): checked in Python
+                return self._one_slot_reward(state, values, targets)
+            if p.shape[1] < 8:
+                return self._one_slot_reward(state, p[0].tolist(), targets)
+        B = state.seq.shape[0]
         y = self._labels[state.seq]
         p_y = p[np.arange(B), y]
         correct = p.argmax(axis=1) == y
@@ -192,7 +203,7 @@ class ManeuverActionTask(STGraphTask):
         else:
             reward = float(np.log(np.maximum(p_y, 1e-6)))
         info = {
-            "label": label, "time_to_maneuver": self.time_to_maneuver(state), "correct": np.bool_(correct),
+            "label": label, "time_to_maneuver": self.time_to_maneuver(state), "correct": _NP_BOOLS[correct],
             "probability": np.float64(p_y), f"target:{self.label_type}": targets[self.label_type],
         }
         return reward, info
