@@ -572,7 +572,7 @@ class STGraphTask:
                 raise ValueError(f"reset option 'sequence'={i} out of range [0, {len(self.bank)})")
         else:
             i = int(rng.integers(len(self.bank)))
-        return i, 0, int(self.bank.lengths[i])
+        return i, 0, self.bank.lengths.item(i)
 
     def on_reset(self, state: EpisodeState, slots: np.ndarray) -> None:
         """Called after ``slots`` start new episodes; the default starts a closed-loop task's buffer and for one
@@ -786,8 +786,8 @@ class STGraphTask:
         return reward, t >= state.length, info
 
     def episode_meta(self, state: EpisodeState, b: int) -> dict[str, Any]:
-        i = int(state.seq[b])
-        return {"sequence": i, "start": int(state.start[b]), "length": int(state.length[b]), **self.bank.meta[i]}
+        i = state.seq.item(b)  # Python ints (item: without a numpy scalar in between)
+        return {"sequence": i, "start": state.start.item(b), "length": state.length.item(b), **self.bank.meta[i]}
 
 
 class _ClosedLoop:
