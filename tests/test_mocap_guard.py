@@ -79,7 +79,7 @@ def test_node_layout_and_forecast_feedback_hold_the_same_joint() -> None:
     guard = BranchGuard(stats)
     pn = {t: v.astype(np.float32) for t, v in split_nodes(stats.normalize(pred)[None], stats, graph).items()}
     rn = {t: v.astype(np.float32) for t, v in split_nodes(stats.normalize(ref)[None], stats, graph).items()}
-    kept = guard.nodes(pn, rn, graph)
+    kept = guard.nodes(pn, rn)
     want = split_nodes(guard(stats.normalize(pred), stats.normalize(ref))[None], stats, graph)
     for t in pn:
         assert kept[t].dtype == np.float32
@@ -100,7 +100,7 @@ def test_node_layout_and_forecast_feedback_hold_the_same_joint() -> None:
     assert len(seen) == 3
 
 
-def test_guarded_predictor_plays_the_env_and_changes_only_crossing_frames() -> None:
+def test_guarded_predictor_plays_the_env_and_passes_frames_without_a_jump_unchanged() -> None:
     import gymnasium as gym
 
     from srnn_models.predictor import ModelPredictor
@@ -112,8 +112,8 @@ def test_guarded_predictor_plays_the_env_and_changes_only_crossing_frames() -> N
     stats, graph = task.stats, task.graph
     torch.manual_seed(0)
     inner = ModelPredictor(build_model("srnn", graph, "tiny").eval(), graph, env.action_space)
-    guard = BranchGuard(stats)
-    guarded = BranchGuardPredictor(inner, guard, graph)
+    guard = BranchGuard(stats, graph=graph)
+    guarded = BranchGuardPredictor(inner, guard)
     guarded.reset()
     inner_copy = ModelPredictor(inner.model, graph, env.action_space)
     inner_copy.reset()

@@ -381,7 +381,7 @@ def tail_validator(tails: Mapping[Any, np.ndarray], stats, graph, horizon: int, 
     for i, g in enumerate(gt_euler):
         columns[i, euler_columns(g, ignore=ignore)] = True
     builder = EdgeFeatureBuilder(graph)
-    feedback = None if guard is None else guard.feedback(graph, skeleton)
+    feedback = None if guard is None else guard.feedback()
     size = Counter(groups)  # the weight of a window: 1 / (groups x windows of its group)
     weight = np.array([1.0 / (len(size) * size[g]) for g in groups])
 
@@ -599,7 +599,7 @@ def fit(args: argparse.Namespace) -> dict[str, Any]:
         data, tails = hold_out_tails(data, args.val_fraction, VAL_SEED_FRAMES + s["val_horizon"], length)
         validate = tail_validator(tails, stats, graph, s["val_horizon"], skeleton=sk,
                                   per_action=s["val_score"] == "actions",
-                                  guard=BranchGuard(stats, sk) if s["branch_guard"] else None)
+                                  guard=BranchGuard(stats, sk, graph=graph) if s["branch_guard"] else None)
         if rank0:
             zv = validate(build_model("zero-velocity", graph))
             print(f"mocap train: validation = mean Euler error ({s['val_score']} mean) over {s['val_horizon']} "
@@ -752,7 +752,7 @@ def _playing(name: str, model, stats, ctx, extra: Mapping[str, Any] | None = Non
     guard = (extra or {}).get("branch_guard")
     if guard and getattr(ctx.options["args"], "branch_guard", True):
         sk = _skeleton(ctx.options["args"])
-        predictor = BranchGuardPredictor(predictor, BranchGuard(stats, sk, jump=guard["jump"]), env.task.graph, sk)
+        predictor = BranchGuardPredictor(predictor, BranchGuard(stats, sk, jump=guard["jump"], graph=env.task.graph))
     predictor.env = env  # type: ignore[attr-defined]
     return predictor
 

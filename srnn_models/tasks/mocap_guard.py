@@ -39,9 +39,11 @@ class BranchGuard:
         stats: the model's normalisation statistics (``dims_to_use``, ``unnormalize``).
         skeleton: the skeleton (its ``metric_ignore`` columns are not checked); None: Human3.6M's.
         jump: the threshold in radians (> 0).
+        graph: the motion graph of ``stats`` and ``skeleton`` (the node layout of :meth:`nodes`); None builds it.
     """
 
-    def __init__(self, stats, skeleton: Any = None, jump: float = DEFAULT_JUMP) -> None:
+    def __init__(self, stats, skeleton: Any = None, jump: float = DEFAULT_JUMP, graph=None) -> None:
+        from srnn_envs.mocap.graph import mocap_graph
         from srnn_envs.mocap.metrics import joint_columns
         from srnn_envs.mocap.skeleton_file import load_skeleton
 
@@ -49,7 +51,9 @@ class BranchGuard:
             raise ValueError(f"BranchGuard: jump must be a positive number of radians, got {jump}")
         self.stats = stats
         self.jump = float(jump)
-        ignore = set(load_skeleton(skeleton).metric_ignore)
+        self.skeleton = load_skeleton(skeleton)
+        self.graph = graph if graph is not None else mocap_graph(stats, self.skeleton)
+        ignore = set(self.skeleton.metric_ignore)
         dims = np.asarray(stats.dims_to_use, dtype=np.int64)
         checked = np.array([c for c in dims if c >= 3 and c not in ignore], dtype=np.int64)
         #: the exp-map triplets converted (whole joints holding a checked column), and the checked columns' places
@@ -93,25 +97,23 @@ class BranchGuard:
         out[m] = np.asarray(ref)[m]
         return out
 
-    def nodes(self, pred: Mapping[str, np.ndarray], ref: Mapping[str, np.ndarray], graph, skeleton: Any = None,
-              ) -> dict[str, np.ndarray]:
-        """The guard on ``{node type: (..., N, F)}`` frames (:func:`srnn_envs.mocap.graph.join_nodes` order);
-        returns the same layout and dtypes as ``pred``."""
+    def nodes(self, pred: Mapping[str, np.ndarray], ref: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """The guard on ``{node type: (..., N, F)}`` frames (:func:`srnn_envs.mocap.graph.join_nodes` order of
+        :attr:`graph`); returns the same layout and dtypes as ``pred``."""
         from srnn_envs.mocap.graph import join_nodes, split_nodes
 
-        p = join_nodes(pred, self.stats, graph, skeleton)
-        r = join_nodes(ref, self.stats, graph, skeleton)
-        out = split_nodes(self(p, r), self.stats, graph, skeleton)
+        g, sk = self.graph, self.skeleton
+        out = split_nodes(self(join_nodes(pred, self.stats, g, sk), join_nodes(ref, self.stats, g, sk)), self.stats, g, sk)
         return {t: out[t].astype(np.asarray(pred[t]).dtype, copy=False) for t in pred}
 
-    def feedback(self, graph, skeleton: Any = None):
+    def feedback(self):
         """A ``feedback(prediction, previous)`` for :func:`srnn_models.motion.forecast` (torch ``{type: (B, N,
         F)}``); the guarded frames come back on the prediction's device and dtype."""
         import torch
 
         def fb(pred: Mapping[str, Any], previous: Mapping[str, Any]) -> dict[str, Any]:
             kept = self.nodes({t: v.detach().cpu().numpy() for t, v in pred.items()},
-                              {t: previous[t].detach().cpu().numpy() for t in pred}, graph, skeleton)
+                              {t: previous[t].detach().cpu().numpy() for t in pred})
             return {t: torch.as_tensor(kept[t], device=v.device, dtype=v.dtype) for t, v in pred.items()}
 
         return fb
@@ -121,13 +123,11 @@ class BranchGuardPredictor(Predictor):
     """A mocap predictor with the guard: the reference is the observation's frame (the seed frame, then the
     predictor's own fed-back forecast), so the env scores and feeds back the guarded frame."""
 
-    def __init__(self, inner: Predictor, guard: BranchGuard, graph, skeleton: Any = None) -> None:
+    def __init__(self, inner: Predictor, guard: BranchGuard) -> None:
         self.inner = inner
         self.guard = guard
-        self.graph = graph
-        self.skeleton = skeleton
         self.name = inner.name
-        self._keys = {t: obs_key("node", t) for t in graph.node_type_names}
+        self._keys = {t: obs_key("node", t) for t in guard.graph.node_type_names}
 
     def reset(self, num_envs: int = 1) -> None:
         self.inner.reset(num_envs)
@@ -138,8 +138,7 @@ class BranchGuardPredictor(Predictor):
     def act(self, observation: Mapping[str, np.ndarray]) -> Any:
         action = self.inner.act(observation)
         k = self._keys
-        kept = self.guard.nodes({t: action[k[t]] for t in k}, {t: observation[k[t]] for t in k}, self.graph,
-                                self.skeleton)
+        kept = self.guard.nodes({t: action[k[t]] for t in k}, {t: observation[k[t]] for t in k})
         return {**action, **{k[t]: kept[t] for t in k}}
 
     def __getattr__(self, name: str) -> Any:  # env, model, ... of the wrapped predictor
