@@ -41,14 +41,12 @@ from .data import (
     resolve_root,
 )
 from .graph import frames_to_sequence, mocap_graph, node_indices
+from .kernel import EulerStepError
 from .metrics import (
     MS_FRAMES,
     at_horizons,
-    column_groups,
     euler_columns,
-    euler_rows_error,
     evaluation_ground_truth,
-    expmap_to_euler,
     joint_columns,
     mean_over_windows,
     scored_euler,
@@ -195,6 +193,8 @@ class MocapForecastTask(STGraphTask):
         # the ground truth (the metric_ignore columns, zeroed, never do) need the prediction in Euler angles
         varying = np.flatnonzero((self._gt_euler_rows != self._gt_euler_rows[:1]).any(axis=0))
         self._euler_joints = joint_columns(varying)
+        # every step's error, compiled (bit for bit metrics.step_euler_error: srnn_envs.mocap.kernel)
+        self._euler_step = EulerStepError(self._gt_euler_rows, self._euler_joints, self.skeleton.metric_ignore)
         super().__init__(graph, seqs, source=f"mocap {self.source} {self.subject}", action_format=action_format)
         # the action in the graph's node layout (node types in order, their nodes, their features: D values) ->
         # the raw columns it fills: pred[cols] = a * std[cols] + mean[cols], the other columns 0 * std + mean, which
@@ -205,6 +205,7 @@ class MocapForecastTask(STGraphTask):
         self._pred_scale = self.stats.std[self._pred_cols]
         self._pred_shift = self.stats.mean[self._pred_cols]
         self._pred_rest = np.zeros(N_COLUMNS) * self.stats.std + self.stats.mean
+        self._unnormalize = (self._pred_cols, self._pred_scale, self._pred_shift, self._pred_rest)
         self._action_shapes = {k: sp.shape for k, sp in self.action_parts()}  # in the node layout's order
         # closed loop: every node type is fed back; x(-1) = x(0) at a window's first step, as in training
         self.closed_loop(graph.node_type_names, self.seed_frames)
@@ -302,7 +303,6 @@ class MocapForecastTask(STGraphTask):
         self._batch = B
         self._action_flat = np.zeros((B, self._loop.D), np.float32)  # this step's checked action (check_action)
         self._columns = np.zeros((B, self.skeleton.columns), dtype=bool)
-        self._groups: list | None = None  # column_groups(self._columns), rebuilt after a reset
         self._window = np.full(B, -1, dtype=np.int64)
 
     @property
@@ -357,7 +357,6 @@ class MocapForecastTask(STGraphTask):
                 self._columns[b] = self._window_columns(seq, start)
             state.seq[b], state.start[b], state.length[b], state.t[b] = seq, start, L, 0
             self._window[b] = window
-        self._groups = None
         self.on_reset(state, np.asarray(slots))
 
     def _draw(self, rng: np.random.Generator, opts: Mapping[str, Any]) -> tuple[int, int]:
@@ -423,14 +422,9 @@ class MocapForecastTask(STGraphTask):
     ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """Reward = minus the Euler-angle error of the predicted frame (the protocol's metric, float64)."""
         idx = state.start + np.minimum(state.t, state.length - 1) + 1  # 25 Hz index of the predicted frame
-        B = state.seq.shape[0]
-        pred = self._pred_rest[None].repeat(B, axis=0)  # stats.unnormalize of the action (see __init__)
-        pred[:, self._pred_cols] = self._action_flat.astype(np.float64) * self._pred_scale + self._pred_shift
         frame = state.seq * self.ground_truth.shape[1] + idx  # rows of the (sequences * frames, 99) tables
-        if self._groups is None:
-            self._groups = column_groups(self._columns)
-        # the skeleton's metric_ignore columns are never scored (euler_columns), so the prediction's need not be zeroed
-        err = euler_rows_error(expmap_to_euler(pred, self._euler_joints), self._gt_euler_rows[frame], self._groups)
+        # stats.unnormalize of the action (see __init__) and its error, in one compiled pass
+        pred, err = self._euler_step.of_action(self._action_flat, self._unnormalize, frame, self._columns)
         # a slot past its episode's end (the vector env's autoreset step: the action is ignored) scores nothing
         over = state.t >= state.length
         err[over] = 0.0
