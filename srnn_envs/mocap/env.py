@@ -41,7 +41,7 @@ from .data import (
     resolve_root,
 )
 from .graph import frames_to_sequence, mocap_graph, node_indices
-from .kernel import EulerStepError
+from .kernel import EulerStepError, flatten_action
 from .metrics import (
     MS_FRAMES,
     at_horizons,
@@ -205,8 +205,12 @@ class MocapForecastTask(STGraphTask):
         self._pred_scale = self.stats.std[self._pred_cols]
         self._pred_shift = self.stats.mean[self._pred_cols]
         self._pred_rest = np.zeros(N_COLUMNS) * self.stats.std + self.stats.mean
-        self._unnormalize = (self._pred_cols, self._pred_scale, self._pred_shift, self._pred_rest)
+        self._unnormalize = (  # as the compiled step reads them (kernel._step_parts)
+            np.concatenate([self._pred_cols, self._euler_joints]).astype(np.int64),
+            np.concatenate([self._pred_scale, self._pred_shift, self._pred_rest]).astype(np.float64),
+        )
         self._action_shapes = {k: sp.shape for k, sp in self.action_parts()}  # in the node layout's order
+        self._target_keys = tuple((f"target:{t}", t) for t in graph.node_type_names)
         # closed loop: every node type is fed back; x(-1) = x(0) at a window's first step, as in training
         self.closed_loop(graph.node_type_names, self.seed_frames)
 
@@ -406,14 +410,13 @@ class MocapForecastTask(STGraphTask):
             )
         parts = []
         for k, shape in expected.items():
-            a = np.asarray(action[k], dtype=np.float32)
+            a = np.ascontiguousarray(action[k], dtype=np.float32)  # the same array when it is one already
             if a.shape != (batch,) + shape:
                 raise ValueError(f"action[{k!r}] has shape {a.shape[1:]}, expected {shape} (per slot)")
-            parts.append(a.reshape(batch, -1))
-        flat = np.concatenate(parts, axis=1)
-        if not np.isfinite(flat).all():
-            bad = next(k for k, a in zip(expected, parts) if not np.isfinite(a).all())
-            raise ValueError(f"action[{bad!r}] holds a non-finite value (NaN or inf)")
+            parts.append(a)
+        flat, bad = flatten_action(tuple(parts), self._loop.D)  # the concatenation and the finiteness check
+        if bad >= 0:
+            raise ValueError(f"action[{list(expected)[bad]!r}] holds a non-finite value (NaN or inf)")
         self._action_flat = flat
         return action
 
@@ -421,23 +424,22 @@ class MocapForecastTask(STGraphTask):
         self, state: EpisodeState, action: Mapping[str, np.ndarray], targets: Mapping[str, np.ndarray]
     ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """Reward = minus the Euler-angle error of the predicted frame (the protocol's metric, float64)."""
-        idx = state.start + np.minimum(state.t, state.length - 1) + 1  # 25 Hz index of the predicted frame
-        frame = state.seq * self.ground_truth.shape[1] + idx  # rows of the (sequences * frames, 99) tables
-        # stats.unnormalize of the action (see __init__) and its error, in one compiled pass
-        pred, err = self._euler_step.of_action(self._action_flat, self._unnormalize, frame, self._columns)
+        # compiled (srnn_envs.mocap.kernel): the predicted frame's index start + min(t, length - 1) + 1 (25 Hz), its
+        # rows of the (sequences * frames, 99) tables, stats.unnormalize of the action (see __init__), its error;
         # a slot past its episode's end (the vector env's autoreset step: the action is ignored) scores nothing
-        over = state.t >= state.length
-        err[over] = 0.0
-        info: dict[str, np.ndarray] = {f"target:{t}": targets[t] for t in self.graph.node_type_names}
+        pred, frame, idx, step, err = self._euler_step.env_step(
+            self._action_flat, state.seq, state.start, state.t, state.length, self.ground_truth.shape[1],
+            self.seed_frames, self._unnormalize, self._gt_rows, self._columns)
+        info: dict[str, Any] = {key: targets[t] for key, t in self._target_keys}
         info.update(
             euler_error=err,
-            frame=self._gt_rows[frame],
+            frame=frame,
             prediction=pred,
-            forecast_step=np.where(over, -1, np.maximum(state.t - (self.seed_frames - 1), -1)),
+            forecast_step=step,
             window=self._window.copy(),
             frame_index=idx,
         )
-        return -err, info
+        return (-err.item() if state.single else -err), info
 
 
 # ---------------------------------------------------------------------------------------------------- the envs
@@ -489,6 +491,8 @@ class MocapForecastEnv(STGraphEnv):
     * v0: initial version
     """
 
+    _records_steps = True  # while rendering, STGraphEnv.step hands each step to record_step (no step layer)
+
     def __init__(self, task: MocapForecastTask, render_mode: str | None = None) -> None:
         super().__init__(task, render_mode=render_mode)
         self._last_info: dict[str, Any] | None = None
@@ -499,10 +503,8 @@ class MocapForecastEnv(STGraphEnv):
         self._last_info = None
         return super().reset(seed=seed, options=options)
 
-    def step(self, action: Any):
-        out = super().step(action)
-        self._last_info = out[4]
-        return out
+    def record_step(self, action: Any, out: tuple) -> None:
+        self._last_info = out[4]  # what render draws
 
     def vector_env(self, num_envs: int) -> "MocapForecastVectorEnv":
         self._needs_reset = True

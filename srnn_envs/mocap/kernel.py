@@ -32,10 +32,8 @@ from numba.extending import intrinsic
 
 from .metrics import _EPS, DEFAULT_IGNORE
 
-__all__ = ["EulerStepError"]
+__all__ = ["EulerStepError", "flatten_action"]
 
-#: the entries of R the Euler angles read, in the order of the R buffer: R00, R01, R02, R12, R22
-_R00, _R01, _R02, _R12, _R22 = range(5)
 #: ``colsrc`` codes of a column outside the converted joints: scored as given (columns 0-2, as expmap_to_euler keeps
 #: them), as 0 (an ignored column), or a joint column left unconverted (NaN: ``check_columns`` refuses to score it)
 _RAW, _ZERO, _MISSING = -1, -2, -3
@@ -62,75 +60,114 @@ def _dot3(a0, a1, a2, b0, b1, b2):
     return _fma(a2, b2, _fma(a1, b1, _fma(a0, b0, 0.0)))
 
 
-@njit(**_JIT)
-def _rotation_parts(pred, jcols, R, sin_arg):
-    """Rodrigues of every converted joint of every slot. ``pred`` (B, C) exp-map frames, ``jcols`` (3J,) the joints'
-    columns; writes ``R`` (B, J, 5) (R00, R01, R02, R12, R22) and ``sin_arg`` (B, J) = clip(R02, -1, 1)."""
-    B = pred.shape[0]
-    J = jcols.shape[0] // 3
-    for b in range(B):
-        for j in range(J):
-            r0 = pred[b, jcols[3 * j]]
-            r1 = pred[b, jcols[3 * j + 1]]
-            r2 = pred[b, jcols[3 * j + 2]]
-            theta = math.sqrt((r0 * r0 + r1 * r1) + r2 * r2)
-            den = theta + _EPS
-            u0, u1, u2 = r0 / den, r1 / den, r2 / den
-            # K = [[0, -u2, u1], [u2, 0, -u0], [-u1, u0, 0]] (the sign flips are exact, zeros included)
-            k01, k02, k10, k12, k20, k21 = -u2, u1, u2, -u0, -u1, u0
-            s = math.sin(theta)
-            c = 1.0 - math.cos(theta)
-            kk00 = _dot3(0.0, k01, k02, 0.0, k10, k20)
-            kk01 = _dot3(0.0, k01, k02, k01, 0.0, k21)
-            kk02 = _dot3(0.0, k01, k02, k02, k12, 0.0)
-            kk12 = _dot3(k10, 0.0, k12, k02, k12, 0.0)
-            kk22 = _dot3(k20, k21, 0.0, k02, k12, 0.0)
-            R[b, j, _R00] = (1.0 + s * 0.0) + c * kk00
-            R[b, j, _R01] = (0.0 + s * k01) + c * kk01
-            r02 = (0.0 + s * k02) + c * kk02
-            R[b, j, _R02] = r02
-            R[b, j, _R12] = (0.0 + s * k12) + c * kk12
-            R[b, j, _R22] = (1.0 + s * 0.0) + c * kk22
-            sin_arg[b, j] = -1.0 if r02 < -1.0 else (1.0 if r02 > 1.0 else r02)
+# the scratch block F (16, B, J) float64 of one step, one plane per quantity (the numpy calls read and write whole
+# planes: contiguous, none overlapping another, as numpy's SIMD loops need)
+_R00, _R01, _R02, _R12, _R22 = range(5)  # the entries of R the Euler angles read
+_SIN_ARG, _ASIN, _E2 = 5, 6, 7  # clip(R02, -1, 1); its arcsin; E2 = -arcsin
+_Y, _X, _AT = 8, 10, 12  # arctan2's arguments (E1, E3) = arctan2((R12, R01) / c2, (R22, R00) / c2): 2 planes each
+_D = 14  # arctan2(R01, R02), E1 at a gimbal lock
+_PLANES = 15
+# the int block I (2, B): per slot the row of the ground-truth tables, and 1 where the slot scores nothing
+_FRAME, _OVER = 0, 1
+
+
+@njit(inline="always", **_JIT)
+def _rotation_of(pred, b, jcols, F):
+    """Rodrigues of every converted joint of slot b of ``pred`` (B, C) exp-map frames into the R planes of F."""
+    for j in range(jcols.shape[0] // 3):
+        r0 = pred[b, jcols[3 * j]]
+        r1 = pred[b, jcols[3 * j + 1]]
+        r2 = pred[b, jcols[3 * j + 2]]
+        theta = math.sqrt((r0 * r0 + r1 * r1) + r2 * r2)
+        den = theta + _EPS
+        u0, u1, u2 = r0 / den, r1 / den, r2 / den
+        # K = [[0, -u2, u1], [u2, 0, -u0], [-u1, u0, 0]] (the sign flips are exact, zeros included)
+        k01, k02, k10, k12, k20, k21 = -u2, u1, u2, -u0, -u1, u0
+        s = math.sin(theta)
+        c = 1.0 - math.cos(theta)
+        kk00 = _dot3(0.0, k01, k02, 0.0, k10, k20)
+        kk01 = _dot3(0.0, k01, k02, k01, 0.0, k21)
+        kk02 = _dot3(0.0, k01, k02, k02, k12, 0.0)
+        kk12 = _dot3(k10, 0.0, k12, k02, k12, 0.0)
+        kk22 = _dot3(k20, k21, 0.0, k02, k12, 0.0)
+        F[_R00, b, j] = (1.0 + s * 0.0) + c * kk00
+        F[_R01, b, j] = (0.0 + s * k01) + c * kk01
+        r02 = (0.0 + s * k02) + c * kk02
+        F[_R02, b, j] = r02
+        F[_R12, b, j] = (0.0 + s * k12) + c * kk12
+        F[_R22, b, j] = (1.0 + s * 0.0) + c * kk22
+        F[_SIN_ARG, b, j] = -1.0 if r02 < -1.0 else (1.0 if r02 > 1.0 else r02)
 
 
 @njit(**_JIT)
-def _unnormalized_rotation_parts(action, pcols, scale, shift, rest, jcols, pred, R, sin_arg):
-    """``pred`` (B, C) = the action (B, D) float32 mapped back to raw columns (``pred[:, pcols] = a * scale + shift``,
-    the other columns ``rest``), then :func:`_rotation_parts`."""
+def _rotation_parts(pred, frame, jcols, F, I):
+    """The first pass over given frames: ``pred`` (B, C), ``frame`` (B,) their ground-truth rows."""
+    for b in range(pred.shape[0]):
+        I[_FRAME, b] = frame[b]
+        I[_OVER, b] = 0
+        _rotation_of(pred, b, jcols, F)
+
+
+@njit(**_JIT)
+def _step_parts(action, seq, start, t, length, frames, seed_frames, ints, floats, gt_rows, pred, truth, index, step, F, I):
+    """The first pass of a mocap env step (:class:`~srnn_envs.mocap.env.MocapForecastTask`), per slot b:
+
+    * the predicted frame's 25 Hz index ``index[b] = start + min(t, length - 1) + 1``, its ground-truth row
+      ``seq * frames + index`` (``I``), ``truth[b]`` = that row of ``gt_rows`` (N, C), ``step[b]`` the forecast step
+      (``max(t - (seed_frames - 1), -1)``, -1 past the episode's end, where the slot scores nothing);
+    * ``pred[b]`` = the action (B, D) float32 mapped back to raw columns: ``pred[b, cols] = a * scale + shift``, the
+      other columns ``rest`` (``ints`` = cols (D,) then the joints' columns (3J,); ``floats`` = scale (D,), shift (D,),
+      rest (C,));
+    * Rodrigues of its joints (F).
+    """
+    D, C = action.shape[1], pred.shape[1]
+    jcols = ints[D:]
     for b in range(action.shape[0]):
-        pred[b, :] = rest
-        for i in range(pcols.shape[0]):
-            pred[b, pcols[i]] = np.float64(action[b, i]) * scale[i] + shift[i]
-    _rotation_parts(pred, jcols, R, sin_arg)
+        tb, n = t[b], length[b]
+        k = start[b] + min(tb, n - 1) + 1
+        index[b] = k
+        g = seq[b] * frames + k
+        I[_FRAME, b] = g
+        over = tb >= n
+        I[_OVER, b] = over
+        step[b] = -1 if over else max(tb - (seed_frames - 1), -1)
+        for c in range(C):
+            truth[b, c] = gt_rows[g, c]
+            pred[b, c] = floats[2 * D + c]
+        for i in range(D):
+            pred[b, ints[i]] = np.float64(action[b, i]) * floats[i] + floats[D + i]
+        _rotation_of(pred, b, jcols, F)
 
 
 @njit(**_JIT)
-def _euler_pairs(asin, R, e2, y, x):
-    """E2 = -arcsin and the arctan2 arguments of (E1, E3): ``y`` / ``x`` (B, J, 2) = (R12, R01) / c2, (R22, R00) / c2
-    with c2 = cos(E2). Returns the number of gimbal locks (|R02| == 1 exactly)."""
+def _euler_pairs(F):
+    """E2 = -arcsin and the arctan2 arguments of (E1, E3) with c2 = cos(E2). Returns the number of gimbal locks
+    (|R02| == 1 exactly)."""
     locks = 0
-    for b in range(R.shape[0]):
-        for j in range(R.shape[1]):
-            a = -asin[b, j]
-            e2[b, j] = a
+    for b in range(F.shape[1]):
+        for j in range(F.shape[2]):
+            a = -F[_ASIN, b, j]
+            F[_E2, b, j] = a
             c2 = math.cos(a)
-            y[b, j, 0] = R[b, j, _R12] / c2
-            y[b, j, 1] = R[b, j, _R01] / c2
-            x[b, j, 0] = R[b, j, _R22] / c2
-            x[b, j, 1] = R[b, j, _R00] / c2
-            if abs(R[b, j, _R02]) == 1.0:
+            F[_Y, b, j] = F[_R12, b, j] / c2
+            F[_Y + 1, b, j] = F[_R01, b, j] / c2
+            F[_X, b, j] = F[_R22, b, j] / c2
+            F[_X + 1, b, j] = F[_R00, b, j] / c2
+            if abs(F[_R02, b, j]) == 1.0:
                 locks += 1
     return locks
 
 
 @njit(**_JIT)
-def _rows_error(at, e2, d, locks, R, pred, colsrc, gt, frame, columns, err):
+def _rows_error(F, locks, pred, colsrc, gt, columns, I, err):
     """Per slot b: sqrt of the sum, one column after the other from 0, over its scored columns (``columns[b]``) of
-    ``(gt[frame[b], c] - pe_c)^2``, pe_c the prediction's angle (``colsrc[c]`` = 3j + k: joint j's E1, E2, E3),
-    its raw value (``_RAW``) or 0 (``_ZERO``, an ignored column). ``d`` (B, J): arctan2(R01, R02), read at locks."""
+    ``(gt[I[_FRAME, b], c] - pe_c)^2``, pe_c the prediction's angle (``colsrc[c]`` = 3j + k: joint j's E1, E2, E3),
+    its raw value (``_RAW``) or 0 (``_ZERO``, an ignored column); 0 where ``I[_OVER, b]``."""
     for b in range(pred.shape[0]):
-        g = frame[b]
+        if I[_OVER, b]:
+            err[b] = 0.0
+            continue
+        g = I[_FRAME, b]
         acc = 0.0
         for c in range(columns.shape[1]):
             if not columns[b, c]:
@@ -144,21 +181,49 @@ def _rows_error(at, e2, d, locks, R, pred, colsrc, gt, frame, columns, err):
                 p = np.nan
             else:
                 j, k = src // 3, src % 3
-                if locks > 0 and abs(R[b, j, _R02]) == 1.0:
+                r02 = F[_R02, b, j]
+                if locks > 0 and abs(r02) == 1.0:
                     # gimbal lock: E3 = 0, E2 = +-pi/2, E1 = arctan2(R01, R02) (metrics._euler_into)
                     if k == 0:
-                        p = d[b, j]
+                        p = F[_D, b, j]
                     elif k == 1:
-                        p = np.pi / 2 if R[b, j, _R02] == -1.0 else -np.pi / 2
+                        p = np.pi / 2 if r02 == -1.0 else -np.pi / 2
                     else:
                         p = 0.0
                 elif k == 1:
-                    p = e2[b, j]
+                    p = F[_E2, b, j]
                 else:
-                    p = at[b, j, k // 2]
+                    p = F[_AT + k // 2, b, j]
             diff = gt[g, c] - p
             acc += diff * diff
         err[b] = math.sqrt(acc)
+
+
+@njit(**_JIT)
+def _flatten(parts, flat):
+    """``flat`` (B, D) float32 = the parts (B, N, F) side by side, each node's features in turn; returns the index
+    of the first part holding a non-finite value, or -1."""
+    bad = -1
+    for b in range(flat.shape[0]):
+        col = 0
+        for p in range(len(parts)):
+            a = parts[p]
+            for n in range(a.shape[1]):
+                for f in range(a.shape[2]):
+                    v = a[b, n, f]
+                    flat[b, col] = v
+                    col += 1
+                    if bad < 0 and not math.isfinite(v):
+                        bad = p
+    return bad
+
+
+def flatten_action(parts: tuple[np.ndarray, ...], width: int) -> tuple[np.ndarray, int]:
+    """``np.concatenate([a.reshape(B, -1) for a in parts], axis=1)`` of C-ordered float32 (B, N, F) parts
+    (``width`` = D, the sum of N * F) in one compiled pass, and the index of the first part that holds a NaN or an
+    inf (-1: every value finite)."""
+    flat = np.empty((parts[0].shape[0], width), dtype=np.float32)
+    return flat, _flatten(parts, flat)
 
 
 class EulerStepError:
@@ -166,9 +231,10 @@ class EulerStepError:
 
     ``gt_euler``: (N, C) float64 ground-truth rows as :func:`~srnn_envs.mocap.metrics.scored_euler` gives them (the
     ``ignore`` columns zeroed); ``joints``: (3J,) the whole joint triplets to convert
-    (:func:`~srnn_envs.mocap.metrics.joint_columns`), which must hold every scored column outside 0-2 and ``ignore``.
-    A call scores ``frame`` (B,) rows of ``gt_euler`` over ``columns`` (B, C) bool per slot, exactly as
-    :func:`~srnn_envs.mocap.metrics.step_euler_error` on those frames (bit for bit: see the module docstring).
+    (:func:`~srnn_envs.mocap.metrics.joint_columns`), which must hold every scored column outside 0-2 and ``ignore``
+    (:meth:`check_columns`). A call scores ``frame`` (B,) rows of ``gt_euler`` over ``columns`` (B, C) bool per
+    slot, exactly as :func:`~srnn_envs.mocap.metrics.step_euler_error` on those frames (bit for bit: see the module
+    docstring). Not thread-safe: one scratch block per instance.
     """
 
     def __init__(self, gt_euler: np.ndarray, joints: np.ndarray, ignore: Sequence[int] = DEFAULT_IGNORE) -> None:
@@ -186,14 +252,11 @@ class EulerStepError:
     def _buffers(self, B: int) -> None:
         if self._B == B:
             return
-        J = self.joints.shape[0] // 3
-        self._R = np.empty((B, J, 5))
-        self._sin_arg = np.empty((B, J))
-        self._asin = np.empty((B, J))
-        self._e2 = np.empty((B, J))
-        self._y = np.empty((B, J, 2))
-        self._x = np.empty((B, J, 2))
-        self._at = np.empty((B, J, 2))
+        F = np.empty((_PLANES, B, self.joints.shape[0] // 3))
+        self._F, self._I = F, np.empty((2, B), dtype=np.int64)
+        self._sin_arg, self._asin = F[_SIN_ARG], F[_ASIN]
+        self._y, self._x, self._at = F[_Y : _Y + 2], F[_X : _X + 2], F[_AT : _AT + 2]
+        self._r01, self._r02, self._d = F[_R01], F[_R02], F[_D]
         self._B = B
 
     def check_columns(self, columns: np.ndarray) -> None:
@@ -202,30 +265,45 @@ class EulerStepError:
         if bad.size:
             raise ValueError(f"EulerStepError: columns {bad.tolist()} are scored but their joints are not converted")
 
-    def _finish(self, pred: np.ndarray, frame: np.ndarray, columns: np.ndarray) -> np.ndarray:
-        np.arcsin(self._sin_arg, out=self._asin)  # numpy's arcsin / arctan2 (see the module docstring)
-        locks = _euler_pairs(self._asin, self._R, self._e2, self._y, self._x)
+    def _finish(self, pred: np.ndarray, columns: np.ndarray, err: np.ndarray) -> None:
+        """The passes after the first: numpy's arcsin, the pairs, numpy's arctan2, the errors into ``err``."""
+        F = self._F
+        np.arcsin(self._sin_arg, out=self._asin)  # numpy's, on planes of their own (see the module docstring)
+        locks = _euler_pairs(F)
         np.arctan2(self._y, self._x, out=self._at)
-        d = np.arctan2(self._R[..., _R01], self._R[..., _R02]) if locks else self._e2
-        err = np.empty(pred.shape[0])
-        _rows_error(self._at, self._e2, d, locks, self._R, pred, self.colsrc, self.gt_euler, frame, columns, err)
-        return err
+        if locks:
+            np.arctan2(self._r01, self._r02, out=self._d)
+        _rows_error(F, locks, pred, self.colsrc, self.gt_euler, columns, self._I, err)
 
     def __call__(self, pred: np.ndarray, frame: np.ndarray, columns: np.ndarray) -> np.ndarray:
         """(B,) errors of ``pred`` (B, C) float64 exp-map frames against ``gt_euler[frame]`` over ``columns``."""
+        pred = np.ascontiguousarray(pred, dtype=np.float64)
+        columns = np.ascontiguousarray(columns, dtype=bool)
+        self.check_columns(columns)
         self._buffers(pred.shape[0])
-        _rotation_parts(pred, self.joints, self._R, self._sin_arg)
-        return self._finish(pred, frame, columns)
+        _rotation_parts(pred, np.asarray(frame, dtype=np.int64), self.joints, self._F, self._I)
+        err = np.empty(pred.shape[0])
+        self._finish(pred, columns, err)
+        return err
 
-    def of_action(
-        self, action: np.ndarray, unnormalize: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
-        frame: np.ndarray, columns: np.ndarray,
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """The prediction (B, C) float64 and its (B,) errors, from ``action`` (B, D) float32 normalised values and
-        ``unnormalize = (cols, scale, shift, rest)``: ``pred[:, cols] = float64(a) * scale + shift``, the other
-        columns ``rest`` (what ``stats.unnormalize`` computes column by column)."""
-        B = action.shape[0]
+    def env_step(
+        self, action: np.ndarray, seq: np.ndarray, start: np.ndarray, t: np.ndarray, length: np.ndarray,
+        frames: int, seed_frames: int, unnormalize: tuple[np.ndarray, np.ndarray], gt_rows: np.ndarray,
+        columns: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """One mocap env step's scoring (:func:`_step_parts`), fresh arrays: the prediction (B, C), the ground truth
+        ``truth`` (B, C) (rows of ``gt_rows``, the frames as evaluated), the predicted frame's 25 Hz ``index`` (B,),
+        the forecast ``step`` (B,) and the error (B,) (0 past the episode's end).
+
+        ``action`` (B, D) float32 normalised values; ``seq``, ``start``, ``t``, ``length`` (B,) int64 the episodes'
+        state; ``frames`` the 25 Hz frames per sequence in the tables (row ``seq * frames + index``);
+        ``unnormalize = (ints, floats)`` as :func:`_step_parts` reads them; ``columns`` (B, C) bool.
+        """
+        B, C = action.shape[0], self.gt_euler.shape[1]
         self._buffers(B)
-        pred = np.empty((B, self.gt_euler.shape[1]))
-        _unnormalized_rotation_parts(action, *unnormalize, self.joints, pred, self._R, self._sin_arg)
-        return pred, self._finish(pred, frame, columns)
+        pred, truth, err = np.empty((B, C)), np.empty((B, C)), np.empty(B)
+        index, step = np.empty(B, dtype=np.int64), np.empty(B, dtype=np.int64)
+        _step_parts(action, seq, start, t, length, frames, seed_frames, *unnormalize, gt_rows, pred, truth, index,
+                    step, self._F, self._I)
+        self._finish(pred, columns, err)
+        return pred, truth, index, step, err
