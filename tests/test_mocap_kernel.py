@@ -1,0 +1,135 @@
+"""The compiled per-step Euler error (srnn_envs.mocap.kernel) against the numpy metric, bit for bit."""
+
+import numpy as np
+import pytest
+
+from srnn_envs.mocap.kernel import EulerStepError, flatten_action
+from srnn_envs.mocap.metrics import (
+    DEFAULT_IGNORE,
+    euler_columns,
+    expmap_to_euler,
+    expmap_to_rotmat,
+    joint_columns,
+    scored_euler,
+    step_euler_error,
+)
+
+ALL_JOINTS = joint_columns(np.arange(99))
+#: exp-maps (0, +-THETA, 0) whose numpy rotation has R[0, 2] exactly +-1 (a gimbal lock): u = r / (theta + eps)
+#: rounds to the unit vector only for theta > ~1e9, and sin(THETA) rounds to 1
+LOCK_THETA = 1256637088.1394548
+
+
+def kernel_error(pred, gt, columns, joints=ALL_JOINTS, ignore=DEFAULT_IGNORE):
+    """The kernel on frames: gt rows converted once (as the env does), each slot scoring its own row."""
+    return EulerStepError(scored_euler(gt, ignore), joints, ignore)(pred, np.arange(len(pred)), columns)
+
+
+def assert_same(pred, gt, columns, **kw):
+    want = step_euler_error(pred, gt, columns, kw.get("ignore", DEFAULT_IGNORE))
+    got = kernel_error(pred, gt, columns, **kw)
+    assert got.dtype == np.float64 and got.shape == want.shape
+    np.testing.assert_array_equal(got, want)  # bit for bit: equal, not close
+
+
+@pytest.mark.parametrize("B", [1, 2, 7, 128])
+@pytest.mark.parametrize("scale", [0.3, 1.5, 4.0])
+def test_kernel_equals_the_numpy_metric_bit_for_bit(B, scale):
+    rng = np.random.default_rng(B * 10 + int(scale * 10))
+    gt = rng.normal(scale=scale, size=(B, 99))
+    pred = gt + rng.normal(scale=0.3, size=gt.shape)
+    shared = np.repeat(rng.random((1, 99)) < 0.7, B, axis=0)
+    assert_same(pred, gt, shared)  # one column set: numpy reduces every slot in one block
+    assert_same(pred, gt, rng.random((B, 99)) < 0.7)  # a set per slot: one block each
+    # the window columns the env scores
+    cols = np.zeros((B, 99), bool)
+    cols[:, euler_columns(expmap_to_euler(gt))] = True
+    assert_same(pred, gt, cols)
+
+
+def test_kernel_near_pi():
+    # rotation angles near and at pi about each axis and a mixed one, and Euler angles near +-pi: arctan2 on both
+    # sides of its branch cut (a y that is +-0 or tiny, an x that is negative)
+    rows = []
+    for axis in np.eye(3).tolist() + [[1.0, 1.0, 0.0], [1.0, -2.0, 3.0]]:
+        axis = np.asarray(axis) / np.linalg.norm(axis)
+        for theta in (np.pi, np.nextafter(np.pi, 0), np.nextafter(np.pi, 4), np.pi - 1e-8, np.pi + 1e-8, 3.0, 2 * np.pi):
+            rows.append(theta * axis)
+            rows.append(-theta * axis)
+    r = np.asarray(rows)  # (n, 3)
+    pred = np.zeros((len(r), 99))
+    pred[:, 3:] = np.tile(r, 32)
+    gt = np.roll(pred, 1, axis=0)
+    e = expmap_to_euler(pred)[:, 3:]
+    assert (np.abs(np.abs(e) - np.pi) < 1e-6).any()  # the cases reach the branch cut
+    cols = np.ones((len(r), 99), bool)
+    assert_same(pred, gt, cols)
+    assert_same(pred[:1], gt[:1], cols[:1])
+
+
+def test_kernel_gimbal_lock():
+    pred = np.zeros((4, 99))
+    pred[0, 6:9] = (0.0, LOCK_THETA, 0.0)  # R[0, 2] == 1
+    pred[1, 6:9] = (0.0, -LOCK_THETA, 0.0)  # R[0, 2] == -1
+    pred[2, 6:9] = (1e-9, LOCK_THETA, 0.0)
+    pred[3, 9:12] = (0.0, -LOCK_THETA, 1e-9)
+    pred[:, 12:15] = (0.1, 0.2, 0.3)  # an ordinary joint beside them
+    R = expmap_to_rotmat(pred[:, 3:].reshape(4, 32, 3))
+    assert (np.abs(R[..., 0, 2]) == 1.0).sum() == 4 and (R[..., 0, 2] == -1.0).sum() == 2
+    e = expmap_to_euler(pred)
+    assert e[0, 8] == 0.0 and e[0, 7] == -np.pi / 2 and e[1, 7] == np.pi / 2  # numpy took its lock branch
+    gt = np.random.default_rng(0).normal(size=(4, 99))
+    assert_same(pred, gt, np.ones((4, 99), bool))
+    for b in range(4):  # one slot: the lock among one slot's joints
+        assert_same(pred[b : b + 1], gt[b : b + 1], np.ones((1, 99), bool))
+
+
+def test_kernel_ignored_columns():
+    rng = np.random.default_rng(3)
+    gt = rng.normal(size=(5, 99))
+    pred = gt + rng.normal(scale=0.2, size=gt.shape)
+    cols = np.ones((5, 99), bool)  # the ignored columns too: scored as 0 - 0, in their place of the sum
+    assert_same(pred, gt, cols)
+    assert_same(pred, gt, cols, ignore=(0, 1, 2, 3, 4, 5, 30, 31, 40))
+    # columns 0-2 not ignored: scored as given (expmap_to_euler keeps them), as the numpy metric does
+    assert_same(pred, gt, cols, ignore=(3, 4, 5))
+    assert_same(pred, gt, cols, ignore=())
+    # the ignored columns do count: the error differs from the one without them in the sum
+    assert not np.array_equal(kernel_error(pred, gt, cols, ignore=(3, 4, 5)), kernel_error(pred, gt, cols))
+
+
+def test_kernel_converts_only_the_given_joints():
+    rng = np.random.default_rng(4)
+    gt = rng.normal(size=(6, 99))
+    pred = gt + rng.normal(scale=0.2, size=gt.shape)
+    cols = np.zeros((6, 99), bool)
+    cols[:, [7, 8, 20, 21, 22, 60]] = True
+    joints = joint_columns(np.flatnonzero(cols.any(axis=0)))
+    assert_same(pred, gt, cols, joints=joints)
+    cols[2, 90] = True  # a joint the error does not convert
+    with pytest.raises(ValueError, match=r"columns \[90\] are scored but their joints are not converted"):
+        kernel_error(pred, gt, cols, joints=joints)
+    with pytest.raises(ValueError, match="whole triplets"):
+        EulerStepError(scored_euler(gt), np.array([3, 4]))
+
+
+def test_kernel_scratch_follows_the_batch_size():
+    rng = np.random.default_rng(5)
+    gt = rng.normal(size=(8, 99))
+    pred = gt + rng.normal(scale=0.2, size=gt.shape)
+    cols = np.ones((8, 99), bool)
+    k = EulerStepError(scored_euler(gt), ALL_JOINTS)
+    for B in (8, 1, 3, 8):
+        np.testing.assert_array_equal(k(pred[:B], np.arange(B), cols[:B]), step_euler_error(pred[:B], gt[:B], cols[:B]))
+
+
+def test_flatten_action_concatenates_and_finds_non_finite_parts():
+    rng = np.random.default_rng(6)
+    parts = (rng.normal(size=(3, 1, 4)).astype(np.float32), rng.normal(size=(3, 2, 5)).astype(np.float32))
+    flat, bad = flatten_action(parts, 14)
+    assert bad == -1 and flat.dtype == np.float32
+    np.testing.assert_array_equal(flat, np.concatenate([p.reshape(3, -1) for p in parts], axis=1))
+    for value in (np.nan, np.inf, -np.inf):
+        broken = (parts[0], parts[1].copy())
+        broken[1][2, 1, 3] = value
+        assert flatten_action(broken, 14)[1] == 1
