@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from srnn_envs.mocap.kernel import EulerStepError, flatten_action
+from srnn_envs.mocap.kernel import EulerStepError
 from srnn_envs.mocap.metrics import (
     DEFAULT_IGNORE,
     euler_columns,
@@ -123,13 +123,30 @@ def test_kernel_scratch_follows_the_batch_size():
         np.testing.assert_array_equal(k(pred[:B], np.arange(B), cols[:B]), step_euler_error(pred[:B], gt[:B], cols[:B]))
 
 
-def test_flatten_action_concatenates_and_finds_non_finite_parts():
-    rng = np.random.default_rng(6)
-    parts = (rng.normal(size=(3, 1, 4)).astype(np.float32), rng.normal(size=(3, 2, 5)).astype(np.float32))
-    flat, bad = flatten_action(parts, 14)
-    assert bad == -1 and flat.dtype == np.float32
-    np.testing.assert_array_equal(flat, np.concatenate([p.reshape(3, -1) for p in parts], axis=1))
-    for value in (np.nan, np.inf, -np.inf):
-        broken = (parts[0], parts[1].copy())
-        broken[1][2, 1, 3] = value
-        assert flatten_action(broken, 14)[1] == 1
+def test_env_step_checks_every_part_and_changes_nothing_on_a_non_finite_value():
+    # the compiled pass lays the action out and checks it; a NaN or an inf anywhere raises, naming the part (the
+    # first one holding it), before the step changes anything: the steps after it are those of an env without it
+    from srnn_envs.mocap.env import make_vector_env
+
+    kw = dict(actions=["walking"], seed_frames=5, horizon=10)
+    env, ref = make_vector_env(3, **kw), make_vector_env(3, **kw)
+    env.reset(seed=1), ref.reset(seed=1)
+    rng = np.random.default_rng(7)
+    keys = [f"node:{t}" for t in env.task.graph.node_type_names]  # the node layout's order
+    for t in range(12):
+        a = {k: rng.normal(size=(3,) + sp.shape).astype(np.float32) for k, sp in env.single_action_space.spaces.items()}
+        p, value = keys[t % len(keys)], (np.nan, np.inf, -np.inf)[t % 3]
+        broken = {k: v.copy() for k, v in a.items()}
+        broken[p][2, -1, -1] = value
+        if t % 2 and p != keys[-1]:
+            broken[keys[-1]][0, 0, 0] = np.nan  # a later part of the layout too: the first one is named
+        with pytest.raises(ValueError, match=rf"action\['{p}'\] holds a non-finite value \(NaN or inf\)"):
+            env.step(broken)
+        got, want = env.step(a), ref.step(a)
+        for x, y in zip(got[:4], want[:4]):
+            if isinstance(x, dict):
+                assert x.keys() == y.keys() and all(np.array_equal(x[k], y[k]) for k in x)
+            else:
+                np.testing.assert_array_equal(x, y)
+        for k in ("euler_error", "prediction", "frame", "forecast_step"):
+            np.testing.assert_array_equal(got[4][k], want[4][k])

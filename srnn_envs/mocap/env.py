@@ -41,7 +41,7 @@ from .data import (
     resolve_root,
 )
 from .graph import frames_to_sequence, mocap_graph, node_indices
-from .kernel import EulerStepError, flatten_action
+from .kernel import EulerStepError
 from .metrics import (
     MS_FRAMES,
     at_horizons,
@@ -227,6 +227,7 @@ class MocapForecastTask(STGraphTask):
         except ValueError as err:
             self.windows = []
             self._protocol_error = f"{self.source} {self.subject}: the standard test windows do not fit: {err}"
+        self._column_memo: dict[tuple[int, int], np.ndarray] = {}
         self._protocol_columns = np.stack([self._window_columns(w.seq, w.start) for w in self.windows]) if self.windows else None
 
         self._cursor = 0
@@ -294,10 +295,15 @@ class MocapForecastTask(STGraphTask):
         return st, files
 
     def _window_columns(self, seq: int, start: int) -> np.ndarray:
-        """(99,) bool: the columns scored in the window starting at ``start`` (std of its target frames)."""
-        first = start + self.seed_frames
-        mask = np.zeros(self.skeleton.columns, dtype=bool)
-        mask[euler_columns(self._gt_euler[seq, first : first + self.horizon], ignore=self.skeleton.metric_ignore)] = True
+        """(99,) bool: the columns scored in the window starting at ``start`` (std of its target frames), read-only:
+        computed once per window (a reset of a random window would spend more on it than on the rest of the reset)."""
+        mask = self._column_memo.get((seq, start))
+        if mask is None:
+            first = start + self.seed_frames
+            mask = np.zeros(self.skeleton.columns, dtype=bool)
+            mask[euler_columns(self._gt_euler[seq, first : first + self.horizon], ignore=self.skeleton.metric_ignore)] = True
+            mask.flags.writeable = False
+            self._column_memo[(seq, start)] = mask  # at most one entry per window of the bank
         return mask
 
     # ------------------------------------------------------------------ per-slot buffers
@@ -305,7 +311,7 @@ class MocapForecastTask(STGraphTask):
         if self._batch == B:
             return
         self._batch = B
-        self._action_flat = np.zeros((B, self._loop.D), np.float32)  # this step's checked action (check_action)
+        self._action_flat = np.zeros((B, self._loop.D), np.float32)  # this step's action, the node layout (reward)
         self._columns = np.zeros((B, self.skeleton.columns), dtype=bool)
         self._window = np.full(B, -1, dtype=np.int64)
 
@@ -397,11 +403,11 @@ class MocapForecastTask(STGraphTask):
 
     # ------------------------------------------------------------------ closed loop
     def fed_action(self, action: Mapping[str, np.ndarray], batch: int) -> np.ndarray:
-        return self._action_flat  # check_action laid the action out in the loop's node layout already
+        return self._action_flat  # reward_and_info laid the action out in the loop's node layout already
 
     def check_action(self, action: Mapping[str, np.ndarray], batch: int) -> Mapping[str, np.ndarray]:
-        """Keys and shapes against the action space, then one finiteness check; keeps the action as float32 in
-        the node layout for the reward and the closed loop."""
+        """Keys and shapes against the action space; keeps the parts as C-ordered float32 for the reward, whose
+        compiled pass lays them out in the node layout (for the closed loop) and checks that they are finite."""
         expected = self._action_shapes
         if action.keys() != expected.keys():
             raise ValueError(
@@ -414,22 +420,23 @@ class MocapForecastTask(STGraphTask):
             if a.shape != (batch,) + shape:
                 raise ValueError(f"action[{k!r}] has shape {a.shape[1:]}, expected {shape} (per slot)")
             parts.append(a)
-        flat, bad = flatten_action(tuple(parts), self._loop.D)  # the concatenation and the finiteness check
-        if bad >= 0:
-            raise ValueError(f"action[{list(expected)[bad]!r}] holds a non-finite value (NaN or inf)")
-        self._action_flat = flat
+        self._action_parts = tuple(parts)
         return action
 
     def reward_and_info(
         self, state: EpisodeState, action: Mapping[str, np.ndarray], targets: Mapping[str, np.ndarray]
     ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """Reward = minus the Euler-angle error of the predicted frame (the protocol's metric, float64)."""
-        # compiled (srnn_envs.mocap.kernel): the predicted frame's index start + min(t, length - 1) + 1 (25 Hz), its
+        # compiled (srnn_envs.mocap.kernel): the action in the node layout (self._action_flat, what the closed loop
+        # feeds back) and its finiteness, the predicted frame's index start + min(t, length - 1) + 1 (25 Hz), its
         # rows of the (sequences * frames, 99) tables, stats.unnormalize of the action (see __init__), its error;
         # a slot past its episode's end (the vector env's autoreset step: the action is ignored) scores nothing
-        pred, frame, idx, step, err = self._euler_step.env_step(
-            self._action_flat, state.seq, state.start, state.t, state.length, self.ground_truth.shape[1],
-            self.seed_frames, self._unnormalize, self._gt_rows, self._columns)
+        bad, out = self._euler_step.env_step(
+            self._action_parts, self._action_flat, state.seq, state.start, state.t, state.length,
+            self.ground_truth.shape[1], self.seed_frames, self._unnormalize, self._gt_rows, self._columns)
+        if out is None:  # before anything of the step is changed
+            raise ValueError(f"action[{list(self._action_shapes)[bad]!r}] holds a non-finite value (NaN or inf)")
+        pred, frame, idx, step, err = out
         info: dict[str, Any] = {key: targets[t] for key, t in self._target_keys}
         info.update(
             euler_error=err,

@@ -32,7 +32,7 @@ from numba.extending import intrinsic
 
 from .metrics import _EPS, DEFAULT_IGNORE
 
-__all__ = ["EulerStepError", "flatten_action"]
+__all__ = ["EulerStepError"]
 
 #: ``colsrc`` codes of a column outside the converted joints: scored as given (columns 0-2, as expmap_to_euler keeps
 #: them), as 0 (an ignored column), or a joint column left unconverted (NaN: ``check_columns`` refuses to score it)
@@ -73,18 +73,30 @@ _FRAME, _OVER = 0, 1
 
 @njit(inline="always", **_JIT)
 def _rotation_of(pred, b, jcols, F):
-    """Rodrigues of every converted joint of slot b of ``pred`` (B, C) exp-map frames into the R planes of F."""
-    for j in range(jcols.shape[0] // 3):
+    """Rodrigues of every converted joint of slot b of ``pred`` (B, C) exp-map frames into the R planes of F.
+
+    Three loops over the joints, so that the two without calls can run in SIMD lanes (the same IEEE operations, so
+    the same bits): theta and u (into the Y, X planes, free until the pairs), sin and cos (into AT), then R."""
+    J = jcols.shape[0] // 3
+    for j in range(J):
         r0 = pred[b, jcols[3 * j]]
         r1 = pred[b, jcols[3 * j + 1]]
         r2 = pred[b, jcols[3 * j + 2]]
         theta = math.sqrt((r0 * r0 + r1 * r1) + r2 * r2)
         den = theta + _EPS
-        u0, u1, u2 = r0 / den, r1 / den, r2 / den
+        F[_Y, b, j] = r0 / den
+        F[_Y + 1, b, j] = r1 / den
+        F[_X, b, j] = r2 / den
+        F[_X + 1, b, j] = theta
+    for j in range(J):
+        theta = F[_X + 1, b, j]
+        F[_AT, b, j] = math.sin(theta)
+        F[_AT + 1, b, j] = 1.0 - math.cos(theta)
+    for j in range(J):
+        u0, u1, u2 = F[_Y, b, j], F[_Y + 1, b, j], F[_X, b, j]
+        s, c = F[_AT, b, j], F[_AT + 1, b, j]
         # K = [[0, -u2, u1], [u2, 0, -u0], [-u1, u0, 0]] (the sign flips are exact, zeros included)
         k01, k02, k10, k12, k20, k21 = -u2, u1, u2, -u0, -u1, u0
-        s = math.sin(theta)
-        c = 1.0 - math.cos(theta)
         kk00 = _dot3(0.0, k01, k02, 0.0, k10, k20)
         kk01 = _dot3(0.0, k01, k02, k01, 0.0, k21)
         kk02 = _dot3(0.0, k01, k02, k02, k12, 0.0)
@@ -108,21 +120,47 @@ def _rotation_parts(pred, frame, jcols, F, I):
         _rotation_of(pred, b, jcols, F)
 
 
+@njit(inline="always", **_JIT)
+def _flatten_slot(parts, b, flat):
+    """Row b of ``flat`` (B, D) float32 = slot b of the parts (B, N, F) side by side, each node's features in turn;
+    the index of the first part holding a NaN or an inf there, or -1."""
+    bad = -1
+    col = 0
+    for p in range(len(parts)):
+        a = parts[p]
+        for n in range(a.shape[1]):
+            for f in range(a.shape[2]):
+                v = a[b, n, f]
+                flat[b, col] = v
+                col += 1
+                if bad < 0 and not math.isfinite(v):
+                    bad = p
+    return bad
+
+
 @njit(**_JIT)
-def _step_parts(action, seq, start, t, length, frames, seed_frames, ints, floats, gt_rows, pred, truth, index, step, F, I):
+def _step_parts(parts, seq, start, t, length, frames, seed_frames, ints, floats, gt_rows, flat, pred, truth, index,
+                step, F, I):
     """The first pass of a mocap env step (:class:`~srnn_envs.mocap.env.MocapForecastTask`), per slot b:
 
+    * ``flat[b]`` (B, D) float32 = the action's parts (B, N, F) float32 side by side (the node layout);
     * the predicted frame's 25 Hz index ``index[b] = start + min(t, length - 1) + 1``, its ground-truth row
       ``seq * frames + index`` (``I``), ``truth[b]`` = that row of ``gt_rows`` (N, C), ``step[b]`` the forecast step
       (``max(t - (seed_frames - 1), -1)``, -1 past the episode's end, where the slot scores nothing);
-    * ``pred[b]`` = the action (B, D) float32 mapped back to raw columns: ``pred[b, cols] = a * scale + shift``, the
-      other columns ``rest`` (``ints`` = cols (D,) then the joints' columns (3J,); ``floats`` = scale (D,), shift (D,),
+    * ``pred[b]`` = the action mapped back to raw columns: ``pred[b, cols] = float64(a) * scale + shift``, the other
+      columns ``rest`` (``ints`` = cols (D,) then the joints' columns (3J,); ``floats`` = scale (D,), shift (D,),
       rest (C,));
     * Rodrigues of its joints (F).
+
+    Returns the index of the first part that holds a NaN or an inf (-1: every value finite).
     """
-    D, C = action.shape[1], pred.shape[1]
+    D, C = flat.shape[1], pred.shape[1]
     jcols = ints[D:]
-    for b in range(action.shape[0]):
+    bad = -1
+    for b in range(flat.shape[0]):
+        p = _flatten_slot(parts, b, flat)
+        if p >= 0 and (bad < 0 or p < bad):
+            bad = p
         tb, n = t[b], length[b]
         k = start[b] + min(tb, n - 1) + 1
         index[b] = k
@@ -135,8 +173,9 @@ def _step_parts(action, seq, start, t, length, frames, seed_frames, ints, floats
             truth[b, c] = gt_rows[g, c]
             pred[b, c] = floats[2 * D + c]
         for i in range(D):
-            pred[b, ints[i]] = np.float64(action[b, i]) * floats[i] + floats[D + i]
+            pred[b, ints[i]] = np.float64(flat[b, i]) * floats[i] + floats[D + i]
         _rotation_of(pred, b, jcols, F)
+    return bad
 
 
 @njit(**_JIT)
@@ -197,33 +236,6 @@ def _rows_error(F, locks, pred, colsrc, gt, columns, I, err):
             diff = gt[g, c] - p
             acc += diff * diff
         err[b] = math.sqrt(acc)
-
-
-@njit(**_JIT)
-def _flatten(parts, flat):
-    """``flat`` (B, D) float32 = the parts (B, N, F) side by side, each node's features in turn; returns the index
-    of the first part holding a non-finite value, or -1."""
-    bad = -1
-    for b in range(flat.shape[0]):
-        col = 0
-        for p in range(len(parts)):
-            a = parts[p]
-            for n in range(a.shape[1]):
-                for f in range(a.shape[2]):
-                    v = a[b, n, f]
-                    flat[b, col] = v
-                    col += 1
-                    if bad < 0 and not math.isfinite(v):
-                        bad = p
-    return bad
-
-
-def flatten_action(parts: tuple[np.ndarray, ...], width: int) -> tuple[np.ndarray, int]:
-    """``np.concatenate([a.reshape(B, -1) for a in parts], axis=1)`` of C-ordered float32 (B, N, F) parts
-    (``width`` = D, the sum of N * F) in one compiled pass, and the index of the first part that holds a NaN or an
-    inf (-1: every value finite)."""
-    flat = np.empty((parts[0].shape[0], width), dtype=np.float32)
-    return flat, _flatten(parts, flat)
 
 
 class EulerStepError:
@@ -287,23 +299,28 @@ class EulerStepError:
         return err
 
     def env_step(
-        self, action: np.ndarray, seq: np.ndarray, start: np.ndarray, t: np.ndarray, length: np.ndarray,
-        frames: int, seed_frames: int, unnormalize: tuple[np.ndarray, np.ndarray], gt_rows: np.ndarray,
-        columns: np.ndarray,
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """One mocap env step's scoring (:func:`_step_parts`), fresh arrays: the prediction (B, C), the ground truth
-        ``truth`` (B, C) (rows of ``gt_rows``, the frames as evaluated), the predicted frame's 25 Hz ``index`` (B,),
-        the forecast ``step`` (B,) and the error (B,) (0 past the episode's end).
+        self, parts: tuple[np.ndarray, ...], flat: np.ndarray, seq: np.ndarray, start: np.ndarray, t: np.ndarray,
+        length: np.ndarray, frames: int, seed_frames: int, unnormalize: tuple[np.ndarray, np.ndarray],
+        gt_rows: np.ndarray, columns: np.ndarray,
+    ) -> tuple[int, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None]:
+        """One mocap env step's scoring (:func:`_step_parts`): ``flat`` (B, D) float32 filled with the action's
+        ``parts`` (C-ordered float32 (B, N, F) arrays, the node types in order) side by side, then, when every value
+        is finite, fresh arrays: the prediction (B, C), the ground truth ``truth`` (B, C) (rows of ``gt_rows``, the
+        frames as evaluated), the predicted frame's 25 Hz ``index`` (B,), the forecast ``step`` (B,) and the error
+        (B,) (0 past the episode's end). Returns ``(bad, arrays)``: ``bad`` the first part holding a NaN or an inf
+        (then ``arrays`` is None), else -1.
 
-        ``action`` (B, D) float32 normalised values; ``seq``, ``start``, ``t``, ``length`` (B,) int64 the episodes'
-        state; ``frames`` the 25 Hz frames per sequence in the tables (row ``seq * frames + index``);
-        ``unnormalize = (ints, floats)`` as :func:`_step_parts` reads them; ``columns`` (B, C) bool.
+        ``seq``, ``start``, ``t``, ``length`` (B,) int64 the episodes' state; ``frames`` the 25 Hz frames per
+        sequence in the tables (row ``seq * frames + index``); ``unnormalize = (ints, floats)`` as
+        :func:`_step_parts` reads them; ``columns`` (B, C) bool.
         """
-        B, C = action.shape[0], self.gt_euler.shape[1]
+        B, C = flat.shape[0], self.gt_euler.shape[1]
         self._buffers(B)
         pred, truth, err = np.empty((B, C)), np.empty((B, C)), np.empty(B)
         index, step = np.empty(B, dtype=np.int64), np.empty(B, dtype=np.int64)
-        _step_parts(action, seq, start, t, length, frames, seed_frames, *unnormalize, gt_rows, pred, truth, index,
-                    step, self._F, self._I)
+        bad = _step_parts(parts, seq, start, t, length, frames, seed_frames, *unnormalize, gt_rows, flat, pred, truth,
+                          index, step, self._F, self._I)
+        if bad >= 0:
+            return bad, None
         self._finish(pred, columns, err)
-        return pred, truth, index, step, err
+        return bad, (pred, truth, index, step, err)
