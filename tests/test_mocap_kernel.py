@@ -1,9 +1,12 @@
 """The compiled per-step Euler error (srnn_envs.mocap.kernel) against the numpy metric, bit for bit."""
 
+import os
+import platform
+
 import numpy as np
 import pytest
 
-from srnn_envs.mocap.kernel import EulerStepError
+from srnn_envs.mocap.kernel import EulerStepError, kernel_matches_numpy
 from srnn_envs.mocap.metrics import (
     DEFAULT_IGNORE,
     euler_columns,
@@ -20,16 +23,37 @@ ALL_JOINTS = joint_columns(np.arange(99))
 LOCK_THETA = 1256637088.1394548
 
 
-def kernel_error(pred, gt, columns, joints=ALL_JOINTS, ignore=DEFAULT_IGNORE):
+
+
+def _kernel_should_match() -> bool:
+    """Where the kernels are built to give numpy's bits: x86-64 with FMA, numpy on OpenBLAS (its wheels)."""
+    blas = str(np.show_config(mode="dicts").get("Build Dependencies", {}).get("blas", {}).get("name", ""))
+    flags = open("/proc/cpuinfo").read().split() if os.path.exists("/proc/cpuinfo") else []
+    return platform.machine().lower() in ("x86_64", "amd64") and "openblas" in blas.lower() and "fma" in flags
+
+
+SHOULD_MATCH = _kernel_should_match()
+compiled_only = pytest.mark.skipif(not SHOULD_MATCH, reason="not x86-64 + FMA + OpenBLAS: the env scores with numpy")
+
+
+def test_the_kernels_are_used_where_they_match_numpy():
+    if SHOULD_MATCH:
+        assert kernel_matches_numpy()  # else a kernel bug would silently fall back to the numpy metric
+    assert EulerStepError(np.zeros((1, 99)), ALL_JOINTS).compiled == kernel_matches_numpy()
+
+
+def kernel_error(pred, gt, columns, joints=ALL_JOINTS, ignore=DEFAULT_IGNORE, compiled=True):
     """The kernel on frames: gt rows converted once (as the env does), each slot scoring its own row."""
-    return EulerStepError(scored_euler(gt, ignore), joints, ignore)(pred, np.arange(len(pred)), columns)
+    k = EulerStepError(scored_euler(gt, ignore), joints, ignore, compiled=compiled)
+    return k(pred, np.arange(len(pred)), columns)
 
 
 def assert_same(pred, gt, columns, **kw):
     want = step_euler_error(pred, gt, columns, kw.get("ignore", DEFAULT_IGNORE))
-    got = kernel_error(pred, gt, columns, **kw)
-    assert got.dtype == np.float64 and got.shape == want.shape
-    np.testing.assert_array_equal(got, want)  # bit for bit: equal, not close
+    for compiled in (True, False) if SHOULD_MATCH else (False,):  # the kernels, and the numpy fallback
+        got = kernel_error(pred, gt, columns, compiled=compiled, **kw)
+        assert got.dtype == np.float64 and got.shape == want.shape
+        np.testing.assert_array_equal(got, want)  # bit for bit: equal, not close
 
 
 @pytest.mark.parametrize("B", [1, 2, 7, 128])
@@ -95,7 +119,8 @@ def test_kernel_ignored_columns():
     assert_same(pred, gt, cols, ignore=(3, 4, 5))
     assert_same(pred, gt, cols, ignore=())
     # the ignored columns do count: the error differs from the one without them in the sum
-    assert not np.array_equal(kernel_error(pred, gt, cols, ignore=(3, 4, 5)), kernel_error(pred, gt, cols))
+    assert not np.array_equal(kernel_error(pred, gt, cols, ignore=(3, 4, 5), compiled=SHOULD_MATCH),
+                              kernel_error(pred, gt, cols, compiled=SHOULD_MATCH))
 
 
 def test_kernel_converts_only_the_given_joints():
@@ -109,6 +134,16 @@ def test_kernel_converts_only_the_given_joints():
     cols[2, 90] = True  # a joint the error does not convert
     with pytest.raises(ValueError, match=r"columns \[90\] are scored but their joints are not converted"):
         kernel_error(pred, gt, cols, joints=joints)
+    # the env's step has no such check per step: its joints are every joint whose columns vary anywhere; a
+    # column it did not convert would score NaN, not a wrong number
+    k = EulerStepError(scored_euler(gt), joints, compiled=True)
+    k._buffers(6)
+    err = np.empty(6)
+    from srnn_envs.mocap import kernel as mkernel
+
+    mkernel._rotation_parts(pred, np.arange(6), k.joints, k._F, k._I)
+    k._finish(pred, cols, err)
+    assert np.isnan(err[2]) and np.isfinite(np.delete(err, 2)).all()
     with pytest.raises(ValueError, match="whole triplets"):
         EulerStepError(scored_euler(gt), np.array([3, 4]))
 
@@ -118,7 +153,7 @@ def test_kernel_scratch_follows_the_batch_size():
     gt = rng.normal(size=(8, 99))
     pred = gt + rng.normal(scale=0.2, size=gt.shape)
     cols = np.ones((8, 99), bool)
-    k = EulerStepError(scored_euler(gt), ALL_JOINTS)
+    k = EulerStepError(scored_euler(gt), ALL_JOINTS, compiled=SHOULD_MATCH)
     for B in (8, 1, 3, 8):
         np.testing.assert_array_equal(k(pred[:B], np.arange(B), cols[:B]), step_euler_error(pred[:B], gt[:B], cols[:B]))
 
@@ -149,4 +184,20 @@ def test_env_step_checks_every_part_and_changes_nothing_on_a_non_finite_value():
             else:
                 np.testing.assert_array_equal(x, y)
         for k in ("euler_error", "prediction", "frame", "forecast_step"):
+            np.testing.assert_array_equal(got[4][k], want[4][k])
+
+
+def test_env_step_with_the_numpy_fallback_gives_the_same_steps():
+    from srnn_envs.mocap.env import make_vector_env
+
+    kw = dict(actions=["walking", "eating"], seed_frames=5, horizon=10)
+    fast, slow = make_vector_env(4, **kw), make_vector_env(4, **kw)
+    slow.task._euler_step.compiled = False
+    fast.reset(seed=3), slow.reset(seed=3)
+    rng = np.random.default_rng(8)
+    for _ in range(40):  # past the ends of the episodes: the autoreset steps score 0 in both
+        a = {k: rng.normal(size=(4,) + sp.shape).astype(np.float32) for k, sp in fast.single_action_space.spaces.items()}
+        got, want = fast.step(a), slow.step(a)
+        np.testing.assert_array_equal(got[1], want[1])
+        for k in want[4]:
             np.testing.assert_array_equal(got[4][k], want[4][k])

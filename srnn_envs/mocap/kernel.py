@@ -30,9 +30,9 @@ from llvmlite import ir
 from numba import njit, types
 from numba.extending import intrinsic
 
-from .metrics import _EPS, DEFAULT_IGNORE
+from .metrics import _EPS, DEFAULT_IGNORE, column_groups, euler_rows_error, joint_columns, scored_euler, step_euler_error
 
-__all__ = ["EulerStepError"]
+__all__ = ["EulerStepError", "kernel_matches_numpy"]
 
 #: ``colsrc`` codes of a column outside the converted joints: scored as given (columns 0-2, as expmap_to_euler keeps
 #: them), as 0 (an ignored column), or a joint column left unconverted (NaN: ``check_columns`` refuses to score it)
@@ -247,9 +247,15 @@ class EulerStepError:
     (:meth:`check_columns`). A call scores ``frame`` (B,) rows of ``gt_euler`` over ``columns`` (B, C) bool per
     slot, exactly as :func:`~srnn_envs.mocap.metrics.step_euler_error` on those frames (bit for bit: see the module
     docstring). Not thread-safe: one scratch block per instance.
+
+    ``compiled``: None (default) uses the kernels where :func:`kernel_matches_numpy` (else the errors come from
+    the numpy metric, on the first pass's prediction); False forces the numpy metric.
     """
 
-    def __init__(self, gt_euler: np.ndarray, joints: np.ndarray, ignore: Sequence[int] = DEFAULT_IGNORE) -> None:
+    def __init__(self, gt_euler: np.ndarray, joints: np.ndarray, ignore: Sequence[int] = DEFAULT_IGNORE,
+                 compiled: bool | None = None) -> None:
+        self.compiled = kernel_matches_numpy() if compiled is None else bool(compiled)
+        self.ignore = tuple(ignore)
         self.gt_euler = np.ascontiguousarray(gt_euler, dtype=np.float64)
         C = self.gt_euler.shape[1]
         self.joints = np.ascontiguousarray(joints, dtype=np.int64)
@@ -279,6 +285,11 @@ class EulerStepError:
 
     def _finish(self, pred: np.ndarray, columns: np.ndarray, err: np.ndarray) -> None:
         """The passes after the first: numpy's arcsin, the pairs, numpy's arctan2, the errors into ``err``."""
+        if not self.compiled:  # the numpy metric itself (the angles of every joint, as scored_euler converts them)
+            frame, over = self._I[_FRAME], self._I[_OVER] != 0
+            err[:] = euler_rows_error(scored_euler(pred, self.ignore), self.gt_euler[frame], column_groups(columns))
+            err[over] = 0.0
+            return
         F = self._F
         np.arcsin(self._sin_arg, out=self._asin)  # numpy's, on planes of their own (see the module docstring)
         locks = _euler_pairs(F)
@@ -324,3 +335,28 @@ class EulerStepError:
             return bad, None
         self._finish(pred, columns, err)
         return bad, (pred, truth, index, step, err)
+
+
+_MATCHES: list[bool] = []  # kernel_matches_numpy's answer, once per process
+
+
+def kernel_matches_numpy() -> bool:
+    """Whether the kernels give numpy's bits on this machine, probed once per process: 64 random frames and frames
+    whose rotation angle is near pi, every joint scored, kernel against
+    :func:`~srnn_envs.mocap.metrics.step_euler_error`.
+
+    They do where numpy's 3x3 ``matmul`` is OpenBLAS's FMA chain and its ``sin`` / ``cos`` are the C library's
+    (every x86-64 machine with FMA we know of: numpy's wheels ship OpenBLAS). Elsewhere (a numpy with another BLAS,
+    a CPU without FMA) :class:`EulerStepError` scores with the numpy metric instead: slower, and still the same
+    numbers as the evaluation."""
+    if not _MATCHES:
+        rng = np.random.default_rng(0)
+        gt = rng.normal(scale=1.5, size=(64, 99))
+        pred = gt + rng.normal(scale=0.3, size=gt.shape)
+        axis = rng.normal(size=(64, 32, 3))
+        axis /= np.linalg.norm(axis, axis=-1, keepdims=True)
+        pred[32:, 3:] = (axis[32:] * (np.pi - rng.uniform(-1e-6, 1e-6, (32, 32, 1)))).reshape(32, 96)
+        columns = np.ones((64, 99), dtype=bool)
+        kernel = EulerStepError(scored_euler(gt), joint_columns(np.arange(99)), compiled=True)
+        _MATCHES.append(bool(np.array_equal(kernel(pred, np.arange(64), columns), step_euler_error(pred, gt, columns))))
+    return _MATCHES[0]
