@@ -341,9 +341,9 @@ _MATCHES: list[bool] = []  # kernel_matches_numpy's answer, once per process
 
 
 def kernel_matches_numpy() -> bool:
-    """Whether the kernels give numpy's bits on this machine, probed once per process: 64 random frames and frames
-    whose rotation angle is near pi, every joint scored, kernel against
-    :func:`~srnn_envs.mocap.metrics.step_euler_error`.
+    """Whether the kernels give numpy's bits on this machine, probed once per process through the env's own road
+    (:meth:`EulerStepError.env_step`, so no other kernel is compiled for it): 64 random float32 frames, half of
+    them with rotation angles near pi, every joint scored, against :func:`~srnn_envs.mocap.metrics.step_euler_error`.
 
     They do where numpy's 3x3 ``matmul`` is OpenBLAS's FMA chain and its ``sin`` / ``cos`` are the C library's
     (every x86-64 machine with FMA we know of: numpy's wheels ship OpenBLAS). Elsewhere (a numpy with another BLAS,
@@ -351,12 +351,25 @@ def kernel_matches_numpy() -> bool:
     numbers as the evaluation."""
     if not _MATCHES:
         rng = np.random.default_rng(0)
-        gt = rng.normal(scale=1.5, size=(64, 99))
-        pred = gt + rng.normal(scale=0.3, size=gt.shape)
-        axis = rng.normal(size=(64, 32, 3))
+        B, C = 64, 99
+        gt = rng.normal(scale=1.5, size=(B, C))
+        axis = rng.normal(size=(B, 32, 3))
         axis /= np.linalg.norm(axis, axis=-1, keepdims=True)
-        pred[32:, 3:] = (axis[32:] * (np.pi - rng.uniform(-1e-6, 1e-6, (32, 32, 1)))).reshape(32, 96)
-        columns = np.ones((64, 99), dtype=bool)
-        kernel = EulerStepError(scored_euler(gt), joint_columns(np.arange(99)), compiled=True)
-        _MATCHES.append(bool(np.array_equal(kernel(pred, np.arange(64), columns), step_euler_error(pred, gt, columns))))
+        angle = np.where(np.arange(B)[:, None, None] < B // 2, rng.uniform(0, 4, (B, 32, 1)),
+                         np.pi - rng.uniform(-1e-6, 1e-6, (B, 32, 1)))
+        part = (axis * angle).astype(np.float32)  # (B, 32 nodes, 3) = columns 3..98
+        pred = np.zeros((B, C))
+        pred[:, 3:] = part.reshape(B, 96)
+        # in three parts, as the Human3.6M st-graph's three node types: the env's own compiled specialisation
+        parts = tuple(np.ascontiguousarray(p) for p in np.split(part, [10, 21], axis=1))
+        columns = np.ones((B, C), dtype=bool)
+        joints = joint_columns(np.arange(C))
+        kernel = EulerStepError(scored_euler(gt), joints, compiled=True)
+        unnormalize = (np.concatenate([np.arange(3, C), joints]), np.concatenate([np.ones(96), np.zeros(96 + C)]))
+        z = np.zeros(B, dtype=np.int64)
+        # seq 0, start b - 1, t 0, length 1: the predicted frame of slot b is row b of the tables
+        _, out = kernel.env_step(parts, np.empty((B, 96), np.float32), z, np.arange(B) - 1, z, z + 1, B, 1,
+                                 unnormalize, gt, columns)
+        _MATCHES.append(out is not None and bool(np.array_equal(out[0], pred))
+                        and bool(np.array_equal(out[4], step_euler_error(pred, gt, columns))))
     return _MATCHES[0]
