@@ -1,23 +1,31 @@
 """The compiled per-step Euler-angle error of the mocap env (numba), bit for bit :mod:`srnn_envs.mocap.metrics`.
 
 :mod:`srnn_envs.mocap.metrics` is the definition of the metric (the evaluation calls it); this module computes the
-same numbers for the env's step with three compiled loops instead of some thirty small numpy calls. "The same" is
-checked bit for bit (``tests/test_mocap_kernel.py``), which fixes every operation and its order:
+same numbers for the env's step (:meth:`EulerStepError.env_step`) with three compiled passes and two numpy calls
+instead of some forty small numpy calls. "The same" is checked bit for bit (``tests/test_mocap_kernel.py``), which
+fixes every operation and its order:
 
 * Rodrigues as ``metrics._rotmat``: ``theta = sqrt((r0^2 + r1^2) + r2^2)`` (numpy's reduction over a length-3 last
   axis), ``u = r / (theta + eps)``, ``R = (I + sin(theta) K) + (1 - cos(theta)) (K @ K)``, where ``K @ K`` is what
   OpenBLAS's dgemm computes for a 3x3 product: per entry a fused multiply-add chain over k = 0, 1, 2 from a zero
   accumulator (``llvm.fma``; a plain sum of products differs in the last bit for about a third of the entries);
-* ``arcsin`` and ``arctan2`` stay numpy calls (two per step, on all slots and joints at once): on AVX-512 machines
-  numpy computes them with its own SIMD library, whose last bit differs from the C library's ``asin`` / ``atan2``
-  (what compiled code calls) for some 5-10 % of the arguments. ``sin``, ``cos``, ``sqrt`` and the divisions are the
-  C library's / IEEE's in both;
+* ``arcsin`` and ``arctan2`` stay numpy calls (two per step, on all slots and joints at once, on planes of their
+  own: numpy's SIMD loops need inputs and outputs that do not overlap): on AVX-512 machines numpy computes them
+  with its own SIMD library, whose last bit differs from the C library's ``asin`` / ``atan2`` (what compiled code
+  calls) for some 5-10 % of the arguments. ``sin``, ``cos``, ``sqrt`` and the divisions are the C library's /
+  IEEE's in both;
 * the error as ``metrics.euler_rows_error``: squared differences over the slot's scored columns, summed one column
   after the other, then ``sqrt``. (``ge[block][:, idx]`` there is a column-major block, so ``np.sum(..., axis=1)``
   adds whole columns in turn: per row a plain running sum, not numpy's pairwise order, which it takes on a
   contiguous row.)
 
-The kernels are compiled on first use and cached on disk (``cache=True``, numba's ``__pycache__`` beside this file).
+Where this machine's numpy computes otherwise (another BLAS, a CPU without FMA), :func:`kernel_matches_numpy` (one
+probe per process) says so and :class:`EulerStepError` takes the numpy metric for the angles and the error.
+
+Cost of the compilation: the kernels are compiled on first use and cached on disk (``cache=True``: numba's
+``__pycache__`` beside this file, or its user-wide cache where that is read-only). On the 2-core development box:
+importing numba about 0.5 s, a process's first use with the cache about 0.6 s (numba's own start), the first use
+on a machine (compiling) about 4 s.
 """
 
 from __future__ import annotations
