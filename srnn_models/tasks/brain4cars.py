@@ -176,6 +176,10 @@ def _val_f1(model: Any, task: Any, maneuvers: Sequence[int]) -> float:
 #: softmax (training only); the CLI's ``--select`` / ``--class-weight`` / ``--lr`` / ``--weight-decay`` /
 #: ``--dropout`` set them
 SRNN_RECIPE = {"select": "f1", "class_weight": 1.0, "lr": 1e-3, "weight_decay": 0.0, "dropout": 0.3}
+#: the probability of replacing an S-RNN training sequence by one of the authors' augmented sub-sequences
+#: (``--augment``; the authors' 0.8 gives 4 extra samples per sequence): 0.5 won the third validation round
+#: (README "Maneuver anticipation"; validation min(P, R) 79.3 against 77.8 at 0.8)
+AUGMENT = 0.5
 SELECT_SCORES = ("f1", "nll")
 
 
@@ -213,7 +217,7 @@ def _build_srnn(ctx: FitContext, use_edge_rnns: bool = True):
     batch_size = min(64, n)
 
     def sample(rng: np.random.Generator, noise: float) -> dict[str, Any]:
-        return _bank_batch(task, rng.choice(n, size=batch_size, replace=n < batch_size), rng, float(ctx.options.get("augment", 0.8)))
+        return _bank_batch(task, rng.choice(n, size=batch_size, replace=n < batch_size), rng, float(ctx.options.get("augment", AUGMENT)))
 
     select = ctx.options.get("select", SRNN_RECIPE["select"])
     if select not in SELECT_SCORES:
@@ -368,7 +372,7 @@ def run_cross_validation(
     predictors: Sequence[str | PredictorRequest] = ("srnn", "srnn-noedge", "linear"),
     settings: Sequence[str] = SETTING_ORDER, iterations: int = 600, size: str = "paper", seed: int = 0,
     folds: Sequence[int] | None = None, synthetic: Mapping[str, Any] | None = None, progress: bool = False,
-    log: Callable[[str], None] = lambda s: None, augment: float = 0.8, task: str = "brain4cars", device: str = "cpu",
+    log: Callable[[str], None] = lambda s: None, augment: float = AUGMENT, task: str = "brain4cars", device: str = "cpu",
     threshold_on: str = "val", threshold_rule: str = "balanced", recipe: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
     """The whole protocol (every setting, then every fold of ``split``; ``folds`` picks fold indices) through
@@ -585,8 +589,9 @@ def _add_cv_args(p: argparse.ArgumentParser, common: bool = True) -> None:
     p.add_argument("--k", type=_number(int), default=5, help="number of stratified folds")
     p.add_argument("--fold-seed", type=int, default=0, help="seed of the stratified folds")
     add_training_arguments(p, "brain4cars", "paper", 600)
-    p.add_argument("--augment", type=_number(float, zero_ok=True), default=0.8,
-                   help="probability of replacing an S-RNN training sequence by an augmented sub-sequence (0.8: the authors' 4 extra samples per sequence; 0 disables)")
+    p.add_argument("--augment", type=_number(float, zero_ok=True), default=AUGMENT,
+                   help=f"probability of replacing an S-RNN training sequence by an augmented sub-sequence (default {AUGMENT}, "
+                        "chosen on validation; 0.8: the authors' 4 extra samples per sequence; 0 disables)")
     p.add_argument("--threshold-on", choices=THRESHOLD_ON, default="val",
                    help="where each fold's threshold is chosen: val (the validation part of the training folds, the "
                         "default) or test (the test fold itself, as the authors did: printed as 'published protocol', "
