@@ -196,15 +196,17 @@ class EpisodeState:
 class EpisodeTables:
     """The rows of one slot's episode, copied out of the task's tables when it starts (B = 1, open loop).
 
-    ``obs``: per observation key in the space's order a (C, ...) array, row t the observation after t steps;
+    ``obs``: per observation key in the space's order a (C + 1, ...) array, row t the observation after t steps;
     ``targets``: per target key a (C, 1, ...) array, row t the targets of step t. C (``capacity``) is the length
     of the episode they were built for, or more (``capacity``: an outgrown copy's rows doubled, at most the task's
-    longest sequence); an episode refilled into them uses its first ``length`` rows.
+    longest sequence); an episode refilled into them uses its first ``length`` observation rows, and row
+    ``length`` holds the last one again, copied at refill (the observation shown after the final step: its own
+    memory, not the step before's), and its first ``length`` target rows.
     ``steps[t]`` / ``target_steps[t]`` are the dicts of row-t views, built once. A step hands out those views:
-    memory that no other step's arrays share (each row is handed out once; the observation shown after the final
-    step and the final step's targets are copies) and that the env never writes while anyone can still reach it,
-    so a returned observation stays as it was, as a fresh copy would. A per-sequence entry (a mask) is repeated to
-    C rows, so that every step's array is its own memory too.
+    memory that no other step's arrays share (each row is handed out once; the final step's targets are copies)
+    and that the env never writes while anyone can still reach it, so a returned observation stays as it was, as
+    a fresh copy would. A per-sequence entry (a mask) is repeated to C + 1 rows, so that every step's array is its
+    own memory too.
 
     Recycling: the next episode refills these arrays and reuses the dicts (:meth:`refill`) only when it fits and
     nothing outside holds any of them, which CPython's reference counts tell exactly (:meth:`reusable`: every
@@ -241,17 +243,18 @@ class EpisodeTables:
     def _build(self, task: "STGraphTask", C: int) -> None:
         #: the arrays this episode copy owns: the feature block, the repeated per-sequence tables, the targets, and
         #: for a closed-loop task the block its buffer's gathers are written into (row t at step t)
-        self.block = np.empty((C, task._feature_rows.shape[1]), np.float32)
+        rows = C + 1  # the episode's observations and the last one again (shown after the final step)
+        self.block = np.empty((rows, task._feature_rows.shape[1]), np.float32)
         loop = task._loop
         gathered = loop is not None and loop.gather_index is not None
-        self.loop_block = np.empty((C, loop.gather_index.size), np.float32) if gathered else None
+        self.loop_block = np.empty((rows, loop.gather_index.size), np.float32) if gathered else None
         self.obs: list[tuple[str, np.ndarray | None]] = []  # None: a key built every step (given edges)
         #: a closed loop's keys built every step, ``(key, loop index, table, given)``
         self.dynamic: list[tuple[str, np.ndarray, np.ndarray, np.ndarray]] = []
         # the per-sequence tables (masks) side by side, one (C, W) array per dtype and its (S, W) table: a refill
         # repeats each in one assignment
         joined, where = task._per_sequence_tables()
-        self._repeated: list[tuple[np.ndarray, np.ndarray]] = [(np.empty((C,) + t.shape[1:], t.dtype), t)
+        self._repeated: list[tuple[np.ndarray, np.ndarray]] = [(np.empty((rows,) + t.shape[1:], t.dtype), t)
                                                               for t in joined.values()]
         repeated = dict(zip(joined, (a for a, _ in self._repeated)))
         spans = {k: span for k, span, _, _ in task._spans}
@@ -259,7 +262,7 @@ class EpisodeTables:
         for k, index, table, by_row, given in layout:
             if index is not None and given is None:  # gathered from the closed loop's buffer
                 a, b, shape = loop.spans[k]
-                self.obs.append((k, self.loop_block[:, a:b].reshape((C,) + shape)))
+                self.obs.append((k, self.loop_block[:, a:b].reshape((rows,) + shape)))
             elif index is not None:
                 self.obs.append((k, None))
                 self.dynamic.append((k, index, table, given))
@@ -267,22 +270,22 @@ class EpisodeTables:
                 if spans[k] is None:  # every by-row table is in the feature block; this one the sequences do not carry
                     raise STGraphError(f"{k!r}: the sequences carry no such features (only a closed-loop task rebuilds them)")
                 a, b, shape = spans[k]
-                self.obs.append((k, self.block[:, a:b].reshape((C,) + shape)))
+                self.obs.append((k, self.block[:, a:b].reshape((rows,) + shape)))
             else:  # a per-sequence table (a mask), its columns of the repeated block of its dtype
                 dtype, a, b, shape = where[k]
-                self.obs.append((k, repeated[dtype][:, a:b].reshape((C,) + shape)))
+                self.obs.append((k, repeated[dtype][:, a:b].reshape((rows,) + shape)))
         self.targets = {k: np.empty((C, 1) + v.shape[1:], v.dtype) for k, v in task._target_rows.items()}
-        self.steps = [{k: None if v is None else v[t] for k, v in self.obs} for t in range(C)]
-        self.target_steps = [{k: v[t] for k, v in self.targets.items()} for t in range(C)]
+        self.steps = [{k: None if v is None else v[t] for k, v in self.obs} for t in range(rows)]
+        self.target_steps = [{k: v[t] for k, v in self.targets.items()} for t in range(C)] + [{}]
         self._owned = [self.block, *(a for a, _ in self._repeated), *self.targets.values()]
         if self.loop_block is not None:
             self._owned.append(self.loop_block)
         # row by row (row t's observation views, then its target views), so that the rows of one episode are a
-        # prefix: ``_row_ends[n]`` views belong to rows < n
-        self._views = [v for t in range(C) for d in (self.steps[t], self.target_steps[t]) for v in d.values()
+        # prefix: ``_row_ends[n]`` views belong to rows < n (row C has no targets: an empty dict)
+        self._views = [v for t in range(rows) for d in (self.steps[t], self.target_steps[t]) for v in d.values()
                        if v is not None]
         self._row_ends = [0, *itertools.accumulate(
-            sum(v is not None for v in self.steps[t].values()) + len(self.target_steps[t]) for t in range(C))]
+            sum(v is not None for v in self.steps[t].values()) + len(self.target_steps[t]) for t in range(rows))]
 
     def refill(self, task: "STGraphTask", state: "EpisodeState") -> None:
         """Copy slot 0's episode in: its rows of every by-row table (the feature keys in one block), a
@@ -290,8 +293,9 @@ class EpisodeTables:
         L, s = state.length.item(0), state.seq.item(0)
         r0 = s * task._steps_per_row + state.start.item(0)
         self.block[:L] = task._feature_rows[r0 : r0 + L]
+        self.block[L] = self.block[L - 1]  # the observation after the final step: the last row, its own memory
         for a, table in self._repeated:
-            a[:L] = table[s]
+            a[: L + 1] = table[s]
         for k, v in self.targets.items():
             v[:L, 0] = task._target_rows[k][r0 : r0 + L]
         self.length = L
@@ -331,18 +335,14 @@ class EpisodeTables:
     def free(self) -> bool:
         """Whether nothing outside this object holds any of its arrays or dicts (every count as when built)."""
         # only the last episode's rows can be held: the episode before it found every row free (or they were
-        # built), and a step hands out rows < length alone (the shown last row and final targets are copies)
+        # built), and a step hands out rows <= length alone (row length: the final observation; the final
+        # targets are copies; the target views of row length, if any, were not handed out and count as built)
         owned, views, steps, targets = self._counts
-        n, count = self.length, sys.getrefcount
+        n, count = self.length + 1, sys.getrefcount
         return (tuple(map(count, self._owned)) == owned
                 and sum(map(count, itertools.islice(self._views, self._row_ends[n]))) == views[self._row_ends[n]]
                 and sum(map(count, itertools.islice(self.steps, n))) == steps[n]
                 and sum(map(count, itertools.islice(self.target_steps, n))) == targets[n])
-
-    def final_observation(self) -> dict[str, np.ndarray]:
-        """The observation after the last step (the last row shown again): copies, so that it holds none of this
-        object's memory."""
-        return {k: v[self.length - 1].copy() for k, v in self.obs}
 
 
 class STGraphTask:
@@ -733,8 +733,8 @@ class STGraphTask:
         if ep is not None and state.seq.shape[0] == 1:
             t = state.t.item()
             if slot is not None:
-                # after the last step the last row is shown again: a copy, not the memory of the previous step's
-                return ep.steps[t] if t < ep.length else ep.final_observation()
+                # t <= length: after the last step, row length (the last row again, its own memory)
+                return ep.steps[t]
             if t < ep.length:
                 return {k: v[t : t + 1] for k, v in ep.obs}
             return {k: v[ep.length - 1 : ep.length].copy() for k, v in ep.obs}
@@ -784,6 +784,14 @@ class STGraphTask:
         info["t"] = t.copy()
         t += 1
         return reward, t >= state.length, info
+
+    def step_one(self, state: EpisodeState, action: Any) -> tuple[dict[str, np.ndarray], float, bool, dict[str, Any]]:
+        """The single env's step (``state.single``, B = 1) on its action as given (not batched): the observation
+        after it (:meth:`observe` of slot 0), the reward as a float, terminated and the info as slot 0's entries.
+        Default: :meth:`step_batch` of the batched action. A task may override it with a fused path (one frame,
+        no batched dict) that gives the same values and types, and hands anything else to this one."""
+        reward, done, info = self.step_batch(state, batch_action(action))
+        return self.observe(state, 0), reward if type(reward) is float else float(reward[0]), done, _unbatch(info)
 
     def episode_meta(self, state: EpisodeState, b: int) -> dict[str, Any]:
         i = state.seq.item(b)  # Python ints (item: without a numpy scalar in between)
@@ -989,10 +997,9 @@ class STGraphEnv(gym.Env):
     def step(self, action: Any):
         if self._needs_reset:
             raise RuntimeError("step() called before reset() or after the episode ended; call reset() first")
-        task, state = self.task, self._state
-        reward, done, info = task.step_batch(state, batch_action(action))
+        obs, reward, done, info = self.task.step_one(self._state, action)
         self._needs_reset = done
-        out = (task.observe(state, 0), reward if type(reward) is float else float(reward[0]), done, False, _unbatch(info))
+        out = (obs, reward, done, False, info)
         if self.render_mode is not None and self._records_steps:
             self.record_step(action, out)
         return out

@@ -101,7 +101,11 @@ def one_slot_probabilities(a: Any, classes: int) -> list[float] | None:
     words the error). A step of one slot costs a few list operations instead of about ten numpy calls."""
     if type(a) is not np.ndarray or a.shape != (1, classes) or classes >= 8 or a.dtype.kind not in "fiu":
         return None
-    values = a.tolist()[0]  # exact: every float32 / float16 / small integer is a float64
+    return _normalised(a.tolist()[0])  # exact: every float32 / float16 / small integer is a float64
+
+
+def _normalised(values: list[float]) -> list[float] | None:
+    """:func:`one_slot_probabilities` on the values as Python numbers (fewer than 8)."""
     total = 0.0
     for x in values:
         if not 0.0 <= x <= 1.0:  # NaN fails both comparisons
@@ -166,10 +170,11 @@ class ManeuverActionTask(STGraphTask):
         p = action[ARRAY_ACTION_KEY]  # checked and normalised by check_action
         if state.single:
             checked, values = self._one_slot
-            if checked is p and values is not None:  # p is (1, C < 8): checked in Python
-                return self._one_slot_reward(state, values, targets)
-            if p.shape[1] < 8:
-                return self._one_slot_reward(state, p[0].tolist(), targets)
+            if checked is not p or values is None:  # not checked in Python: p's values, if fewer than 8
+                values = p[0].tolist() if p.shape[1] < 8 else None
+            if values is not None:
+                return self._one_slot_reward(state.seq.item(), values, self.time_to_maneuver(state),
+                                             targets[self.label_type])
         B = state.seq.shape[0]
         y = self._labels[state.seq]
         p_y = p[np.arange(B), y]
@@ -188,11 +193,12 @@ class ManeuverActionTask(STGraphTask):
 
 
     def _one_slot_reward(
-        self, state: EpisodeState, p: list[float], targets: Mapping[str, np.ndarray]
+        self, seq: int, p: list[float], time_to_maneuver: Any, target: np.ndarray
     ) -> tuple[float, dict[str, Any]]:
-        """:meth:`reward_and_info` of the single env, on the normalised probabilities as a list: the same values
-        and types, as slot 0's (the first largest probability, as ``argmax``)."""
-        label = self._labels[state.seq.item()]  # np.int64, as slot 0 of the batched info
+        """:meth:`reward_and_info` of the single env, on sequence ``seq``'s step with the normalised
+        probabilities as a list, the step's seconds to the maneuver and its target: the same values and types, as
+        slot 0's (the first largest probability, as ``argmax``)."""
+        label = self._labels[seq]  # np.int64, as slot 0 of the batched info
         y = int(label)
         p_y = p[y]
         correct = p.index(max(p)) == y  # no NaN here (checked): the first largest, as argmax
@@ -203,8 +209,8 @@ class ManeuverActionTask(STGraphTask):
         else:
             reward = float(np.log(np.maximum(p_y, 1e-6)))
         info = {
-            "label": label, "time_to_maneuver": self.time_to_maneuver(state), "correct": _NP_BOOLS[correct],
-            "probability": np.float64(p_y), f"target:{self.label_type}": targets[self.label_type],
+            "label": label, "time_to_maneuver": time_to_maneuver, "correct": _NP_BOOLS[correct],
+            "probability": np.float64(p_y), f"target:{self.label_type}": target,
         }
         return reward, info
 
@@ -249,11 +255,38 @@ class ManeuverTask(ManeuverActionTask):
         # step of the vector env has t = length: -1 steps left)
         self._labels = self.bank.targets[DRIVER][:, 0, 0].astype(np.int64)
         self._ttm = np.round(np.arange(-1, int(self.bank.lengths.max())).astype(np.float64) * self.step_seconds, 9)
+        # step_one's fused path: one slot's action shape, fewer than 8 classes (one_slot_probabilities), and none
+        # of the hooks it stands for overridden by a subclass
+        self._action_shape = (len(self.classes),)
+        hooks = ("check_action", "reward_and_info", "targets", "time_to_maneuver", "on_step", "observe", "step_batch")
+        self._fused = len(self.classes) < 8 and all(getattr(type(self), h) is getattr(ManeuverTask, h) for h in hooks)
 
     def time_to_maneuver(self, state: EpisodeState) -> np.ndarray:
         if state.single:  # slot 0's, a scalar
             return self._ttm[state.length.item() - state.t.item()]
         return self._ttm[state.length - state.t]  # round((length - 1 - t) * step_seconds, 9), t <= length
+
+    def step_one(self, state: EpisodeState, action: Any) -> tuple[dict[str, np.ndarray], float, bool, dict[str, Any]]:
+        """The single env's step in one frame: the check and normalisation of the probabilities in Python
+        (:func:`one_slot_probabilities`), :meth:`_one_slot_reward`, the clock and the episode copy's next
+        observation, without the batched action dict and its array; the values and types of the batched path
+        (:meth:`~srnn_envs.core.STGraphTask.step_one`), which takes any other action (to word its error) and every
+        step of a subclass that overrides a hook of the step."""
+        ep = state.episode
+        if (type(action) is not np.ndarray or action.shape != self._action_shape or action.dtype.kind not in "fiu"
+                or ep is None or not self._fused):
+            return super().step_one(state, action)
+        p = _normalised(action.tolist())
+        if p is None:  # a value to reject: the batched path words the error
+            return super().step_one(state, action)
+        t, n = state.t.item(), ep.length
+        target = ep.target_steps[t][self.label_type]  # as :meth:`targets` gives it: the final step's a copy
+        target = (target if t < n - 1 else target.copy())[0]  # slot 0's, as the batched path unbatches it
+        reward, info = self._one_slot_reward(state.seq.item(), p, self._ttm[n - t], target)
+        info["t"] = t
+        state.t[0] = t + 1
+        done = t + 1 >= n
+        return ep.steps[t + 1], reward, done, info  # row length after the final step: the last row again
 
     def episode_meta(self, state: EpisodeState, b: int) -> dict[str, Any]:
         meta = super().episode_meta(state, b)
