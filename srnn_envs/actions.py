@@ -23,7 +23,7 @@ import numpy as np
 
 __all__ = [
     "entry_name", "check_keys", "check_values", "check_labels", "check_probabilities", "ActionCheck", "part_checks",
-    "check_parts",
+    "check_parts", "one_slot_labels",
 ]
 
 
@@ -114,6 +114,16 @@ def _in_range(a: np.ndarray, classes: int) -> bool:
     if unsigned is None:  # a non-native byte order
         return bool(np.minimum.reduce(a, axis=None) >= 0 and np.maximum.reduce(a, axis=None) < classes)
     return bool(np.maximum.reduce(a.view(unsigned), axis=None) < classes)
+
+
+def one_slot_labels(a: Any, shape: tuple[int, ...], classes: int) -> list[int] | None:
+    """One slot's labels (``shape``, no slot axis) as a list of Python ints, where :func:`check_labels` would
+    pass them (an integer array of that shape, every label in ``[0, classes)``) and they are at most 32; else
+    None (the caller then checks the batched way, which words any error)."""
+    if type(a) is not np.ndarray or a.shape != shape or a.dtype.kind not in "iu" or a.size > _SMALL:
+        return None
+    v = a.tolist() if a.ndim == 1 else a.ravel().tolist()
+    return v if not v or (min(v) >= 0 and max(v) < classes) else None
 
 
 def _probabilities_error(name: str, a: np.ndarray, classes: int, what: str) -> NoReturn:

@@ -301,6 +301,11 @@ class EpisodeTables:
         self.length = L
         self.shown = -1  # the last step whose closed-loop row is written
 
+    def step_targets(self, t: int) -> dict[str, np.ndarray]:
+        """Step t's targets (t < ``length``), (1, ...) per target key: the dict of row-t views, or for the final
+        step copies (its info is what a user holds over the next reset)."""
+        return self.target_steps[t] if t < self.length - 1 else {k: v.copy() for k, v in self.target_steps[t].items()}
+
     def loop_observation(self, task: "STGraphTask", state: "EpisodeState", t: int) -> dict[str, np.ndarray]:
         """Step t's observation of a closed-loop task (t < ``length``): the buffer's gather written into row t
         of ``loop_block`` once (a second call at the same step shows the same row), the dict of row-t views; a
@@ -630,10 +635,8 @@ class STGraphTask:
         ep = state.episode
         if ep is not None and state.seq.shape[0] == 1:
             t = state.t.item()
-            if t < ep.length - 1:
-                return ep.target_steps[t]
-            if t == ep.length - 1:  # the final step's: copies (its info is what a user holds over the next reset)
-                return {k: v.copy() for k, v in ep.target_steps[t].items()}
+            if t < ep.length:
+                return ep.step_targets(t)
         rows = self.step_rows(state)
         return {k: fresh(v, rows) for k, v in self._target_rows.items()}
 

@@ -11,12 +11,13 @@ Targets are the next step's node features: the predictor does one-step forecasti
 
 from __future__ import annotations
 
+import math
 from typing import Any, Mapping
 
 import numpy as np
 
-from .actions import check_parts, part_checks
-from .core import STGraphTask
+from .actions import check_parts, check_values, part_checks
+from .core import EpisodeState, STGraphTask
 from .entry import check_episode_limit, pop_episode_limit, refuse_vector_render
 from .render import RENDER_MODES, PictureEnv
 from .stgraph import NodeType, STGraph, STSequence
@@ -95,11 +96,49 @@ class SyntheticCoupledTask(STGraphTask):
                          action_format=action_format)
         self.episode_length = int(length)
         self._checks = part_checks(self.action_parts(), self._flat_layout, "the next step's features per node type")
+        # step_one's fused path: a Dict action, every scored type a regression with every node present (the
+        # default reward's one reduction per type), and none of the hooks it stands for overridden by a subclass
+        hooks = ("check_action", "reward_and_info", "targets", "on_step", "observe", "step_batch")
+        self._fused = (self._flat_layout is None and all(not c and m is None for _, _, c, _, m, *_ in self._scored)
+                       and all(getattr(type(self), h) is getattr(SyntheticCoupledTask, h) for h in hooks))
 
     def check_action(self, action: Mapping[str, np.ndarray], batch: int) -> Mapping[str, np.ndarray]:
         # finiteness: the default reward's squared errors cover every entry (reward_checks_finite)
         check_parts(action, self._checks, finite=False)
         return action
+
+    def step_one(self, state: EpisodeState, action: Any) -> tuple[dict[str, np.ndarray], float, bool, dict[str, Any]]:
+        """The single env's step in one frame: the check of :meth:`check_action` and the default reward's
+        squared errors on the action's (N, F) entries as given, the clock and the episode copy's next observation,
+        without the batched action dict; the values (bit for bit: the same float32 subtraction, square and
+        reduction per type) and types of the batched path (:meth:`~srnn_envs.core.STGraphTask.step_one`), which
+        takes any other action (to word its error) and every step of a subclass that overrides a hook of the
+        step."""
+        ep = state.episode
+        if type(action) is not dict or ep is None or not self._fused or action.keys() != self._checks.keys:
+            return super().step_one(state, action)
+        for key, _, shape, _ in self._checks.entries:
+            a = action[key]
+            if type(a) is not np.ndarray or a.shape != shape or a.dtype.kind not in "fiu":
+                return super().step_one(state, action)  # it words the error
+        t = state.t.item()
+        targets = ep.step_targets(t)
+        reward = 0.0
+        info: dict[str, Any] = {}
+        for key, name, _, _, _, count, score_key, target_key in self._scored:
+            y = targets[name][0]  # slot 0's, as the batched path unbatches it
+            d = action[key] - y
+            np.square(d, out=d)
+            mse = np.add.reduce(d.ravel(), 0) / count
+            reward -= float(mse)
+            info[score_key] = mse
+            info[target_key] = y
+        if not math.isfinite(reward):  # as the default reward: a non-finite entry is an error naming it
+            for key, (name, shape) in self._value_entries.items():
+                check_values(name, action[key][None], shape)
+        info["t"] = t
+        state.t[0] = t + 1
+        return ep.steps[t + 1], reward, t + 1 >= ep.length, info  # row length after the final step: the last row
 
 
 def make_synthetic_env(render_mode: str | None = None, **kwargs: Any) -> PictureEnv:

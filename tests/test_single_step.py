@@ -166,3 +166,72 @@ def play_actions(env, actions):
         if terminated or truncated:
             out.append({k: v.copy() for k, v in env.reset()[0].items()})
     return out
+
+
+def same_step_data(a, b, where):
+    """``a`` and ``b`` hold the same keys in the same order, the same types, and the same values bit for bit
+    (arrays: dtype, shape, bytes)."""
+    assert type(a) is type(b), f"{where}: {type(a).__name__} against {type(b).__name__}"
+    if isinstance(a, dict):
+        assert list(a) == list(b), f"{where}: keys {list(a)} against {list(b)}"
+        for k in a:
+            same_step_data(a[k], b[k], f"{where}[{k!r}]")
+    elif isinstance(a, tuple):
+        assert len(a) == len(b), where
+        for i, (x, y) in enumerate(zip(a, b)):
+            same_step_data(x, y, f"{where}[{i}]")
+    elif isinstance(a, (np.ndarray, np.generic)):
+        assert a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes(), f"{where}: {a!r} against {b!r}"
+    else:
+        assert a == b or (a != a and b != b), f"{where}: {a!r} against {b!r}"
+
+
+@pytest.mark.parametrize("env_id, kwargs", [
+    ("srnn/ManeuverAnticipation-v0", {}), ("srnn/ManeuverAnticipation-v0", {"reward": "log_probability"}),
+    ("srnn/ActivityAnticipation-v0", {}), ("srnn/ActivityAnticipation-v0", {"mode": "multitask"}),
+    (SYNTHETIC, {"sequences": 4, "length": 6}),
+])
+def test_the_fused_single_step_gives_what_the_batched_path_gives(env_id, kwargs):
+    """A task's fused ``step_one`` (one frame, the action as given) against the same task's batched path (the
+    core's ``step_one``: ``step_batch`` of the batched action): the same observations, rewards (bit for bit),
+    ends and infos (keys in order, types, dtypes, shapes, values), over several episodes."""
+    fused, batched = gymnasium.make(env_id, **kwargs), gymnasium.make(env_id, **kwargs)
+    assert fused.unwrapped.task._fused
+    batched.unwrapped.task._fused = False
+    fused.action_space.seed(1)
+    for env in (fused, batched):
+        env.reset(seed=2)
+    episodes = 0
+    for i in range(200):
+        action = fused.action_space.sample()
+        a, b = fused.step(action), batched.step(action)
+        same_step_data(a[:4], b[:4], f"step {i}")
+        same_step_data(a[4], b[4], f"step {i} info")
+        if a[2] or a[3]:
+            episodes += 1
+            same_step_data(fused.reset(), batched.reset(), f"reset after step {i}")
+    assert episodes >= 3
+
+
+@pytest.mark.parametrize("env_id, bad, message", [
+    ("srnn/ManeuverAnticipation-v0", np.array([0.5, -0.1, 0.2, 0.2, 0.2], np.float32), r"holds -0\.1"),
+    ("srnn/ManeuverAnticipation-v0", np.zeros(5, np.float32), "sums to 0"),
+    ("srnn/ActivityAnticipation-v0", {"node:human": np.array([10]), "node:object": np.zeros(5, np.int64)},
+     r"action\['node:human'\] holds label 10"),
+    ("srnn/ActivityAnticipation-v0", {"node:human": np.array([0.0]), "node:object": np.zeros(5, np.int64)},
+     "has dtype float64"),
+    (SYNTHETIC, {"node:hub": np.array([[0.0, np.nan]], np.float32), "node:leaf": np.zeros((3, 2), np.float32)},
+     r"action\['node:hub'\] holds a non-finite value"),
+    (SYNTHETIC, {"node:hub": np.zeros((2, 2), np.float32), "node:leaf": np.zeros((3, 2), np.float32)},
+     r"action\['node:hub'\] has shape"),
+])
+def test_the_fused_single_step_rejects_what_the_batched_path_rejects(env_id, bad, message):
+    """An action the fused path does not take goes the batched way, which words the error; the step is not
+    taken (the next valid step is the episode's first)."""
+    env = gymnasium.make(env_id)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=message):
+        env.step(bad)
+    assert env.unwrapped._state.t.item() == 0
+    env.step(env.action_space.sample())
+    assert env.unwrapped._state.t.item() == 1

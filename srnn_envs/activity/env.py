@@ -21,7 +21,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 from gymnasium import spaces
 
-from ..actions import check_parts, part_checks
+from ..actions import check_parts, one_slot_labels, part_checks
 from ..core import EpisodeState, STGraphTask, fresh
 from ..entry import refuse_vector_render
 from ..render import RENDER_MODES, PictureEnv, figure, figure_rgb, label_table
@@ -89,6 +89,14 @@ class ActivityTask(STGraphTask):
             self._scoring_rows[tkey] = (np.where(valid, y, -1), valid.sum(axis=1))
         #: per output (action key, target key, and its info keys: target, correct, scored)
         self._info_keys = [(a, k, f"target:{k}", f"correct:{k}", f"scored:{k}") for a, k, _ in self.outputs]
+        # the single env's step compares Python ints: each scoring row as a list, once
+        self._scoring_lists = {k: scoring.tolist() for k, (scoring, _) in self._scoring_rows.items()}
+        # step_one's fused path: a Dict action of at most 32 labels a key (one_slot_labels), and none of the hooks
+        # it stands for overridden by a subclass
+        hooks = ("check_action", "reward_and_info", "targets", "on_step", "observe", "step_batch")
+        small = all(int(np.prod(shape)) <= 32 for _, _, shape, _ in self._checks.entries)
+        self._fused = (self._flat_layout is None and small
+                       and all(getattr(type(self), h) is getattr(ActivityTask, h) for h in hooks))
 
     # ------------------------------------------------------------------ spaces
     def build_observation_space(self) -> spaces.Dict:
@@ -128,7 +136,8 @@ class ActivityTask(STGraphTask):
         """
         B = state.seq.shape[0]
         if state.single:
-            return self._one_slot_reward(state, action, targets)
+            labels = [np.asarray(action[akey]).ravel().tolist() for akey, *_ in self._info_keys]
+            return self._one_slot_reward(self.row(state, 0), state.seq.item(), labels, targets, False)
         rows = self.step_rows(state)
         reward = np.zeros(B, dtype=np.float64)
         info: dict[str, np.ndarray] = {}
@@ -145,27 +154,45 @@ class ActivityTask(STGraphTask):
         return reward, info
 
     def _one_slot_reward(
-        self, state: EpisodeState, action: Mapping[str, np.ndarray], targets: Mapping[str, np.ndarray]
+        self, r: int, s: int, labels: Sequence[list[int]], targets: Mapping[str, np.ndarray], unbatched: bool
     ) -> tuple[float, dict[str, Any]]:
-        """:meth:`reward_and_info` of the single env: the same values and types, as slot 0's (the counts as
-        numpy int64 scalars). A few labels are compared as Python ints: that costs less than one numpy comparison
-        of arrays this small and its count."""
-        r, s = self.row(state, 0), state.seq.item()
+        """:meth:`reward_and_info` of the single env at table row ``r`` of sequence ``s``, the action's labels a
+        list of Python ints per output (checked): the same values and types, as slot 0's (the counts as numpy
+        int64 scalars). Python ints compare faster than one numpy comparison of arrays this small and its count.
+        ``unbatched``: the info's arrays without the slot axis (targets ``(1, N)`` taken at 0), as the env hands
+        them out."""
         reward = 0
         info: dict[str, Any] = {}
-        for akey, tkey, target_key, correct_key, scored_key in self._info_keys:
-            scoring, scored = self._scoring_rows[tkey]
-            a = np.asarray(action[akey])
-            if a.size <= 32:
-                hits = sum(map(int.__eq__, a.ravel().tolist(), scoring[r].tolist()))
-            else:
-                hits = int(np.count_nonzero(a == scoring[r]))
+        for (akey, tkey, target_key, correct_key, scored_key), v in zip(self._info_keys, labels):
+            hits = sum(map(int.__eq__, v, self._scoring_lists[tkey][r]))
             reward += hits
-            info[target_key] = targets[tkey]
+            info[target_key] = targets[tkey][0] if unbatched else targets[tkey]
             info[correct_key] = np.int64(hits)
-            info[scored_key] = scored[r]
-        info["object_ids"] = self._object_ids[s : s + 1].copy()
+            info[scored_key] = self._scoring_rows[tkey][1][r]
+        info["object_ids"] = self._object_ids[s].copy() if unbatched else self._object_ids[s : s + 1].copy()
         return float(reward), info
+
+    def step_one(self, state: EpisodeState, action: Any) -> tuple[dict[str, np.ndarray], float, bool, dict[str, Any]]:
+        """The single env's step in one frame: each output's labels checked as Python ints
+        (:func:`~srnn_envs.actions.one_slot_labels`), :meth:`_one_slot_reward`, the clock and the episode copy's
+        next observation, without the batched action dict; the values and types of the batched path
+        (:meth:`~srnn_envs.core.STGraphTask.step_one`), which takes any other action (to word its error) and every
+        step of a subclass that overrides a hook of the step."""
+        ep = state.episode
+        if type(action) is not dict or ep is None or not self._fused or action.keys() != self._checks.keys:
+            return super().step_one(state, action)
+        labels = []
+        for key, _, shape, classes in self._checks.entries:
+            v = one_slot_labels(action[key], shape, classes)
+            if v is None:  # not one slot's valid labels: the batched path checks (and words the error)
+                return super().step_one(state, action)
+            labels.append(v)
+        t, n, s = state.t.item(), ep.length, state.seq.item()
+        r = s * self._steps_per_row + state.start.item() + t
+        reward, info = self._one_slot_reward(r, s, labels, ep.step_targets(t), True)
+        info["t"] = t
+        state.t[0] = t + 1
+        return ep.steps[t + 1], reward, t + 1 >= n, info  # row length after the final step: the last row again
 
     def episode_meta(self, state: EpisodeState, b: int) -> dict[str, Any]:
         meta = super().episode_meta(state, b)

@@ -280,8 +280,7 @@ class ManeuverTask(ManeuverActionTask):
         if p is None:  # a value to reject: the batched path words the error
             return super().step_one(state, action)
         t, n = state.t.item(), ep.length
-        target = ep.target_steps[t][self.label_type]  # as :meth:`targets` gives it: the final step's a copy
-        target = (target if t < n - 1 else target.copy())[0]  # slot 0's, as the batched path unbatches it
+        target = ep.step_targets(t)[self.label_type][0]  # slot 0's, as the batched path unbatches it
         reward, info = self._one_slot_reward(state.seq.item(), p, self._ttm[n - t], target)
         info["t"] = t
         state.t[0] = t + 1
