@@ -182,7 +182,7 @@ class EpisodeState:
     #: a closed-loop task's (B, 2D) float32 [previous | current] node features (:meth:`STGraphTask.closed_loop`)
     loop: np.ndarray | None = None
     #: one slot's episode (B = 1, open loop): its observation and target rows, copied once at reset
-    episode: "EpisodeTables | None" = None
+    episode: "EpisodeTables | BorrowedEpisode | None" = None
     #: the state of a single env (:class:`STGraphEnv`, B = 1): :meth:`STGraphTask.step_batch` and the hooks may
     #: return slot 0's values (``t``, termination, reward, info) without the batch axis, as the env hands them out
     single: bool = False
@@ -350,6 +350,69 @@ class EpisodeTables:
                 and sum(map(count, itertools.islice(self.target_steps, n))) == targets[n])
 
 
+class BorrowedEpisode:
+    """One slot's whole-sequence episode as read-only views of the task's tables, for a task that sets
+    :attr:`STGraphTask.borrow_rows` (open loop, single env): nothing is copied at reset but the first observation.
+
+    The interface of :class:`EpisodeTables` that a step reads: ``length``, ``steps[t]`` (the observation after t
+    steps, t <= ``length``) and :meth:`step_targets`. Row t's feature arrays are views of the task's feature
+    table, its masks views of the sequence's masks repeated to ``length + 1`` rows (so every step's arrays are
+    memory of their own within the episode), row ``length`` the last row again as a copy of its own; all of it is
+    read-only, and the same memory again when the sequence is played again: neither the env nor a user can write
+    into it (numpy refuses), so what a user keeps stays as it was. The first observation (the reset's) is a fresh,
+    writable copy, as two resets to one sequence must not share memory (Gymnasium's ``check_env``). The views are
+    built once per sequence (:meth:`STGraphTask.on_reset` keeps them); copies (``copy.deepcopy``, pickle) rebuild
+    them over the copied task.
+    """
+
+    def __init__(self, task: "STGraphTask", seq: int) -> None:
+        self._task, self.seq = task, seq
+        L, T = task.bank.lengths.item(seq), task._steps_per_row
+        r0 = seq * T
+        # the feature rows are the task's (never written after construction: read-only from here on, so that no
+        # view of them can be made writable), the last row again a copy; masks and targets are small: copies
+        task._feature_rows.flags.writeable = False
+        last = task._feature_rows[r0 + L - 1 : r0 + L].copy()
+        joined, where = task._per_sequence_tables()
+        masks = {dtype: np.repeat(table[seq : seq + 1], L + 1, axis=0) for dtype, table in joined.items()}
+        targets = {k: v[r0 : r0 + L].copy() for k, v in task._target_rows.items()}
+        for a in (last, *masks.values(), *targets.values()):
+            a.flags.writeable = False
+        self.length = L
+        self._template: list[dict[str, np.ndarray]] = []
+        for t in range(L + 1):
+            row = {}
+            for k, span, table, by_row in task._spans:
+                if by_row:
+                    a, b, shape = span
+                    row[k] = (task._feature_rows[r0 + t] if t < L else last[0])[a:b].reshape(shape)
+                else:
+                    dtype, a, b, shape = where[k]
+                    row[k] = masks[dtype][t, a:b].reshape(shape)
+            self._template.append(row)
+        self.target_steps = [{k: v[t : t + 1] for k, v in targets.items()} for t in range(L)]
+        self.steps = self._template
+
+    def __reduce__(self):
+        return BorrowedEpisode, (self._task, self.seq)
+
+    def start(self) -> "BorrowedEpisode":
+        """A new episode of the sequence: ``steps[0]`` a fresh copy (the others are shared, read-only)."""
+        self.steps = [{k: v.copy() for k, v in self._template[0].items()}, *self._template[1:]]
+        return self
+
+    def step_targets(self, t: int) -> dict[str, np.ndarray]:
+        """Step t's targets (t < ``length``), (1, ...) read-only views per target key."""
+        return self.target_steps[t]
+
+
+class _BorrowedCache(dict):
+    """A task's :class:`BorrowedEpisode` per sequence; copied or pickled empty (rebuilt over the copy)."""
+
+    def __reduce__(self):
+        return _BorrowedCache, ()
+
+
 class STGraphTask:
     """Batched episode logic over a :class:`SequenceBank`. Subclass it for a task.
 
@@ -368,6 +431,10 @@ class STGraphTask:
     #: the default :meth:`reward_and_info` finishes the check of the regression actions (their finiteness: see
     #: there); a task sets it when its :meth:`check_action` leaves that out, which saves one reduction per entry
     reward_checks_finite: bool = False
+    #: the single env plays whole sequences of an open-loop task as read-only views of the tables
+    #: (:class:`BorrowedEpisode`) instead of a copy per episode (:class:`EpisodeTables`): a task with large
+    #: observation rows sets it, where copying an episode's rows at every reset is most of the cost of a step
+    borrow_rows: bool = False
 
     def __init__(
         self, graph: STGraph, sequences: Sequence[STSequence], source: str = "source", action_format: str = "dict"
@@ -426,6 +493,7 @@ class STGraphTask:
         self._spans = [(k, spans.get(k), table, by_row) for k, table, by_row in self._layout]
         self._loop: _ClosedLoop | None = None
         self._joined: tuple[dict, dict] | None = None  # _per_sequence_tables, built on first use
+        self._borrowed = _BorrowedCache()  # borrow_rows: the BorrowedEpisode of each sequence played so far
         self._target_rows = {k: rows(v) for k, v in bank.targets.items()}
         # per scored node type: its mask (None when every node of every sequence is present) and the unmasked
         # nodes per sequence (at least 1), or with every node present the number of scored entries N * output
@@ -585,8 +653,17 @@ class STGraphTask:
         nothing outside holds them); an override calls it."""
         if self._loop is not None:
             self._loop.reset(self, state, slots)
-        if state.seq.shape[0] == 1:
+        if state.single and self.borrow_rows and self._loop is None and state.start.item() == 0 and (
+                state.length.item() == self.bank.lengths.item(state.seq.item())):
+            s = state.seq.item()
+            ep = self._borrowed.get(s)
+            if ep is None:
+                ep = self._borrowed[s] = BorrowedEpisode(self, s)
+            state.episode = ep.start()
+        elif state.seq.shape[0] == 1:
             ep = state.episode
+            if isinstance(ep, BorrowedEpisode):
+                ep = None
             if ep is not None and ep.reusable(state):
                 ep.refill(self, state)
             elif ep is not None and ep.free():

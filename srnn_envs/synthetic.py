@@ -129,7 +129,7 @@ class SyntheticCoupledTask(STGraphTask):
             y = targets[name][0]  # slot 0's, as the batched path unbatches it
             d = action[key] - y
             np.square(d, out=d)
-            mse = np.add.reduce(d.ravel(), 0) / count
+            mse = np.add.reduce(d, None) / count  # a contiguous array: the same pairwise sum as over its ravel
             reward -= float(mse)
             info[score_key] = mse
             info[target_key] = y

@@ -365,7 +365,9 @@ def to_batch(arrays: Mapping[str, Any], device: torch.device | str | None = None
             continue
         conv = {}
         for k, v in d.items():
-            t = torch.as_tensor(np.asarray(v))
+            v = np.asarray(v)
+            # a read-only array (the activity env's borrowed rows) is copied: torch shares only writable memory
+            t = torch.as_tensor(v if v.flags.writeable else v.copy())
             if part in ("node_mask", "edge_mask"):
                 t = t.bool()
             elif t.is_floating_point():

@@ -4,6 +4,8 @@ the small-label range check, the regression finiteness checked by the reward."""
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import pytest
 
@@ -63,8 +65,9 @@ def test_episode_tables_are_recycled_only_when_nothing_outside_holds_them():
 def test_episodes_of_varying_length_settle_on_one_copy_and_keep_what_is_held():
     env = gymnasium.make("srnn/ActivityAnticipation-v0")
     action = {k: np.zeros(s.shape, s.dtype) for k, s in env.action_space.spaces.items()}
-    env.reset(seed=0)
     state, task = env.unwrapped._state, env.unwrapped.task
+    task.borrow_rows = False  # the episode copies (the activity task borrows its rows by default)
+    env.reset(seed=0)
     lengths, copies = set(), []
     for _ in range(40):  # nothing held: an outgrown copy grows (at most the longest sequence), then is refilled
         lengths.add(len(play_episode(env, action)) - 1)
@@ -189,7 +192,7 @@ def same_step_data(a, b, where):
 @pytest.mark.parametrize("env_id, kwargs", [
     ("srnn/ManeuverAnticipation-v0", {}), ("srnn/ManeuverAnticipation-v0", {"reward": "log_probability"}),
     ("srnn/ActivityAnticipation-v0", {}), ("srnn/ActivityAnticipation-v0", {"mode": "multitask"}),
-    (SYNTHETIC, {"sequences": 4, "length": 6}),
+    (SYNTHETIC, {"sequences": 4, "length": 6}), (SYNTHETIC, {"sequences": 4, "length": 6, "leaves": 70}),
 ])
 def test_the_fused_single_step_gives_what_the_batched_path_gives(env_id, kwargs):
     """A task's fused ``step_one`` (one frame, the action as given) against the same task's batched path (the
@@ -235,3 +238,32 @@ def test_the_fused_single_step_rejects_what_the_batched_path_rejects(env_id, bad
     assert env.unwrapped._state.t.item() == 0
     env.step(env.action_space.sample())
     assert env.unwrapped._state.t.item() == 1
+
+
+def test_borrowed_episodes_copy_nothing_but_the_first_observation_and_cannot_be_written():
+    """The activity env's single episodes are read-only views of the task's tables (no copy at reset): what a
+    user keeps stays as it was over later episodes of the same video, only the reset's observation is a fresh
+    writable copy, and the final observation is memory of its own."""
+    env = gymnasium.make("srnn/ActivityAnticipation-v0")
+    action = {k: np.zeros(s.shape, s.dtype) for k, s in env.action_space.spaces.items()}
+    task, state = env.unwrapped.task, env.unwrapped._state
+    first = play_episode(env, action)
+    (obs0, _), (obs1, info1) = first[0], first[1]
+    assert all(v.flags.writeable for v in obs0.values())
+    assert not any(np.shares_memory(v, task._feature_rows) for v in obs0.values())
+    assert np.shares_memory(obs1["node:human"], task._feature_rows)  # a view, not a copy
+    for v in (*obs1.values(), info1["target:human"]):
+        assert not v.flags.writeable
+        with pytest.raises(ValueError, match="read-only"):
+            v[...] = 7
+    snapshot = copy.deepcopy(first)
+    seq = state.seq.item()
+    for _ in range(3):  # the same video again: the same read-only memory, unchanged
+        env.reset(options={"sequence": seq})
+        while not env.step(action)[2]:
+            pass
+    for (o, i), (o2, i2) in zip(first, snapshot):
+        for k in o:
+            np.testing.assert_array_equal(o[k], o2[k])
+    final, before = first[-1][0], first[-2][0]
+    assert not any(np.shares_memory(final[k], before[k]) for k in final)

@@ -50,6 +50,9 @@ class ActivityTask(STGraphTask):
     """
 
     metadata: dict[str, Any] = {"render_modes": RENDER_MODES, "render_fps": 2}
+    #: a segment's observation is about 5,900 floats (23 KB): the single env hands out read-only row views of the
+    #: tables instead of copying each video's rows at every reset (:class:`~srnn_envs.core.BorrowedEpisode`)
+    borrow_rows = True
 
     def __init__(
         self,
