@@ -92,8 +92,11 @@ class ActivityTask(STGraphTask):
             self._scoring_rows[tkey] = (np.where(valid, y, -1), valid.sum(axis=1))
         #: per output (action key, target key, and its info keys: target, correct, scored)
         self._info_keys = [(a, k, f"target:{k}", f"correct:{k}", f"scored:{k}") for a, k, _ in self.outputs]
-        # the single env's step compares Python ints: each scoring row as a list, once
+        # the single env's step compares Python ints: each scoring row as a list, once; its counts as numpy int64
+        # scalars (immutable: handed out as they are), the scored ones per row and every count of correct labels
         self._scoring_lists = {k: scoring.tolist() for k, (scoring, _) in self._scoring_rows.items()}
+        self._scored_lists = {k: list(scored) for k, (_, scored) in self._scoring_rows.items()}
+        self._counts = tuple(np.int64(i) for i in range(max(s.shape[1] for s, _ in self._scoring_rows.values()) + 1))
         # step_one's fused path: a Dict action of at most 32 labels a key (one_slot_labels), and none of the hooks
         # it stands for overridden by a subclass
         hooks = ("check_action", "reward_and_info", "targets", "on_step", "observe", "step_batch")
@@ -170,8 +173,8 @@ class ActivityTask(STGraphTask):
             hits = sum(map(int.__eq__, v, self._scoring_lists[tkey][r]))
             reward += hits
             info[target_key] = targets[tkey][0] if unbatched else targets[tkey]
-            info[correct_key] = np.int64(hits)
-            info[scored_key] = self._scoring_rows[tkey][1][r]
+            info[correct_key] = self._counts[hits]
+            info[scored_key] = self._scored_lists[tkey][r]
         info["object_ids"] = self._object_ids[s].copy() if unbatched else self._object_ids[s : s + 1].copy()
         return float(reward), info
 
