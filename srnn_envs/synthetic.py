@@ -26,6 +26,9 @@ __all__ = ["synthetic_graph", "generate_coupled_sequences", "SyntheticCoupledTas
            "make_synthetic_vector_env"]
 
 
+_sum = np.add.reduce
+
+
 def synthetic_graph(leaves: int = 3) -> STGraph:
     if leaves < 1:
         raise ValueError(f"leaves must be >= 1, got {leaves}")
@@ -128,8 +131,8 @@ class SyntheticCoupledTask(STGraphTask):
         for key, name, _, _, _, count, score_key, target_key in self._scored:
             y = targets[name][0]  # slot 0's, as the batched path unbatches it
             d = action[key] - y
-            np.square(d, out=d)
-            mse = np.add.reduce(d, None) / count  # a contiguous array: the same pairwise sum as over its ravel
+            d *= d  # np.square's bits
+            mse = _sum(d, None) / count  # a contiguous array: the same pairwise sum as over its ravel
             reward -= float(mse)
             info[score_key] = mse
             info[target_key] = y
