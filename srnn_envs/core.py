@@ -26,9 +26,13 @@ returns arrays that no other call's share (Gymnasium's ``check_env`` rejects obs
 between calls) and that the env never writes while anyone can reach them: the vector env gathers fresh rows; the
 single env (one slot) copies its episode's rows at reset (:class:`EpisodeTables`: into the previous episode's
 arrays when nothing outside holds any of them) and hands out a prebuilt dict of row views per step, so a step
-copies nothing and builds no view (a closed loop writes its one gather into the step's row). The single env's
-state is marked (``EpisodeState.single``) so that the step's bookkeeping and the hooks can return slot 0's values
-as Python or numpy scalars instead of one-entry arrays (``benchmarks/env_step.py``).
+copies nothing and builds no view (a closed loop writes its one gather into the step's row); a task whose rows
+are large (``borrow_rows``: activity) hands out read-only views of its own tables instead, copying nothing but
+the reset's observation (:class:`BorrowedEpisode`: the same read-only memory when a sequence is replayed). The
+single env's state is marked (``EpisodeState.single``) so that the step's bookkeeping and the hooks can return
+slot 0's values as Python or numpy scalars instead of one-entry arrays, and its step is one hook,
+:meth:`STGraphTask.step_one`, that a task may fuse into one frame on the action as given, with the batched
+path's values bit for bit (``benchmarks/env_step.py``).
 """
 
 from __future__ import annotations

@@ -220,7 +220,8 @@ class ActivityEnv(PictureEnv):
     ``edge:object-object`` (M(M-1)/2, 200; absent when M = 1; the mean of the two directed release vectors),
     ``edge:human/temporal`` (1, 160), ``edge:object/temporal`` (M, 40) (segment t-1 to t; zeros at t = 0), and a
     ``node_mask:``/``edge_mask:`` MultiBinary per type. Objects fill the first slots in increasing file id;
-    padded slots are zeros with mask 0.
+    padded slots are zeros with mask 0. A step's observation and info targets are read-only views of the env's
+    tables (nothing is copied per video; copy an array to write into it); the reset's observation is a fresh copy.
 
     ## Action Space
     ``action_format="dict"``: ``node:human`` MultiDiscrete([10]), ``node:object`` MultiDiscrete([12] * M);
