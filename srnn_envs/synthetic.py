@@ -118,10 +118,11 @@ class SyntheticCoupledTask(STGraphTask):
         takes any other action (to word its error) and every step of a subclass that overrides a hook of the
         step."""
         ep = state.episode
-        if type(action) is not dict or ep is None or not self._fused or action.keys() != self._checks.keys:
+        # the space's keys: as many, each present (get: None is no array)
+        if type(action) is not dict or ep is None or not self._fused or len(action) != len(self._checks.entries):
             return super().step_one(state, action)
         for key, _, shape, _ in self._checks.entries:
-            a = action[key]
+            a = action.get(key)
             if type(a) is not np.ndarray or a.shape != shape or a.dtype.kind not in "fiu":
                 return super().step_one(state, action)  # it words the error
         t = state.t.item()

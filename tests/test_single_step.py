@@ -227,6 +227,10 @@ def test_the_fused_single_step_gives_what_the_batched_path_gives(env_id, kwargs)
      r"action\['node:hub'\] holds a non-finite value"),
     (SYNTHETIC, {"node:hub": np.zeros((2, 2), np.float32), "node:leaf": np.zeros((3, 2), np.float32)},
      r"action\['node:hub'\] has shape"),
+    (SYNTHETIC, {"node:hub": np.zeros((1, 2), np.float32), "node:leave": np.zeros((3, 2), np.float32)},
+     r"unknown key\(s\) \['node:leave'\]; missing key\(s\) \['node:leaf'\]"),
+    ("srnn/ActivityAnticipation-v0", {"node:human": np.array([1]), "node:object": np.zeros(5, np.int64), "x": 1},
+     r"unknown key\(s\) \['x'\]"),
 ])
 def test_the_fused_single_step_rejects_what_the_batched_path_rejects(env_id, bad, message):
     """An action the fused path does not take goes the batched way, which words the error; the step is not

@@ -185,11 +185,12 @@ class ActivityTask(STGraphTask):
         (:meth:`~srnn_envs.core.STGraphTask.step_one`), which takes any other action (to word its error) and every
         step of a subclass that overrides a hook of the step."""
         ep = state.episode
-        if type(action) is not dict or ep is None or not self._fused or action.keys() != self._checks.keys:
+        # the space's keys: as many, each present (get: None is no array, which one_slot_labels refuses)
+        if type(action) is not dict or ep is None or not self._fused or len(action) != len(self._checks.entries):
             return super().step_one(state, action)
         labels = []
         for key, _, shape, classes in self._checks.entries:
-            v = one_slot_labels(action[key], shape, classes)
+            v = one_slot_labels(action.get(key), shape, classes)
             if v is None:  # not one slot's valid labels: the batched path checks (and words the error)
                 return super().step_one(state, action)
             labels.append(v)
