@@ -310,6 +310,10 @@ class EpisodeTables:
         step copies (its info is what a user holds over the next reset)."""
         return self.target_steps[t] if t < self.length - 1 else {k: v.copy() for k, v in self.target_steps[t].items()}
 
+    def step_target_rows(self, t: int) -> dict[str, np.ndarray]:
+        """:meth:`step_targets` without the slot axis, (...) per target key (views of those)."""
+        return {k: v[0] for k, v in self.step_targets(t).items()}
+
     def loop_observation(self, task: "STGraphTask", state: "EpisodeState", t: int) -> dict[str, np.ndarray]:
         """Step t's observation of a closed-loop task (t < ``length``): the buffer's gather written into row t
         of ``loop_block`` once (a second call at the same step shows the same row), the dict of row-t views; a
@@ -395,6 +399,7 @@ class BorrowedEpisode:
                     row[k] = masks[dtype][t, a:b].reshape(shape)
             self._template.append(row)
         self.target_steps = [{k: v[t : t + 1] for k, v in targets.items()} for t in range(L)]
+        self._target_rows = [{k: v[t] for k, v in targets.items()} for t in range(L)]
         self.steps = self._template
 
     def __reduce__(self):
@@ -408,6 +413,10 @@ class BorrowedEpisode:
     def step_targets(self, t: int) -> dict[str, np.ndarray]:
         """Step t's targets (t < ``length``), (1, ...) read-only views per target key."""
         return self.target_steps[t]
+
+    def step_target_rows(self, t: int) -> dict[str, np.ndarray]:
+        """:meth:`step_targets` without the slot axis, (...) per target key (prebuilt read-only views)."""
+        return self._target_rows[t]
 
 
 class _BorrowedCache(dict):

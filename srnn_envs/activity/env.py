@@ -22,7 +22,7 @@ import numpy as np
 from gymnasium import spaces
 
 from ..actions import check_parts, one_slot_labels, part_checks
-from ..core import EpisodeState, STGraphTask, fresh
+from ..core import BorrowedEpisode, EpisodeState, STGraphTask, fresh
 from ..entry import refuse_vector_render
 from ..render import RENDER_MODES, PictureEnv, figure, figure_rgb, label_table
 from ..stgraph import STSequence, obs_key
@@ -97,6 +97,10 @@ class ActivityTask(STGraphTask):
         self._scoring_lists = {k: scoring.tolist() for k, (scoring, _) in self._scoring_rows.items()}
         self._scored_lists = {k: list(scored) for k, (_, scored) in self._scoring_rows.items()}
         self._counts = tuple(np.int64(i) for i in range(max(s.shape[1] for s, _ in self._scoring_rows.values()) + 1))
+        # (S*T) read-only (M,) rows of every (sequence, step)'s object ids: the info of a borrowed episode's step
+        rows = np.repeat(self._object_ids, self._steps_per_row, axis=0)
+        rows.flags.writeable = False
+        self._object_id_rows = list(rows)
         # step_one's fused path: a Dict action of at most 32 labels a key (one_slot_labels), and none of the hooks
         # it stands for overridden by a subclass
         hooks = ("check_action", "reward_and_info", "targets", "on_step", "observe", "step_batch")
@@ -143,7 +147,8 @@ class ActivityTask(STGraphTask):
         B = state.seq.shape[0]
         if state.single:
             labels = [np.asarray(action[akey]).ravel().tolist() for akey, *_ in self._info_keys]
-            return self._one_slot_reward(self.row(state, 0), state.seq.item(), labels, targets, False)
+            s = state.seq.item()
+            return self._one_slot_reward(self.row(state, 0), labels, targets, self._object_ids[s : s + 1].copy())
         rows = self.step_rows(state)
         reward = np.zeros(B, dtype=np.float64)
         info: dict[str, np.ndarray] = {}
@@ -160,7 +165,7 @@ class ActivityTask(STGraphTask):
         return reward, info
 
     def _one_slot_reward(
-        self, r: int, s: int, labels: Sequence[list[int]], targets: Mapping[str, np.ndarray], unbatched: bool
+        self, r: int, labels: Sequence[list[int]], targets: Mapping[str, np.ndarray], object_ids: np.ndarray
     ) -> tuple[float, dict[str, Any]]:
         """:meth:`reward_and_info` of the single env at table row ``r`` of sequence ``s``, the action's labels a
         list of Python ints per output (checked): the same values and types, as slot 0's (the counts as numpy
@@ -172,10 +177,10 @@ class ActivityTask(STGraphTask):
         for (akey, tkey, target_key, correct_key, scored_key), v in zip(self._info_keys, labels):
             hits = sum(map(int.__eq__, v, self._scoring_lists[tkey][r]))
             reward += hits
-            info[target_key] = targets[tkey][0] if unbatched else targets[tkey]
+            info[target_key] = targets[tkey]
             info[correct_key] = self._counts[hits]
             info[scored_key] = self._scored_lists[tkey][r]
-        info["object_ids"] = self._object_ids[s].copy() if unbatched else self._object_ids[s : s + 1].copy()
+        info["object_ids"] = object_ids
         return float(reward), info
 
     def step_one(self, state: EpisodeState, action: Any) -> tuple[dict[str, np.ndarray], float, bool, dict[str, Any]]:
@@ -196,7 +201,10 @@ class ActivityTask(STGraphTask):
             labels.append(v)
         t, n, s = state.t.item(), ep.length, state.seq.item()
         r = s * self._steps_per_row + state.start.item() + t
-        reward, info = self._one_slot_reward(r, s, labels, ep.step_targets(t), True)
+        # a borrowed episode's targets and object ids are read-only rows (prebuilt views), as its observations
+        borrowed = type(ep) is BorrowedEpisode
+        reward, info = self._one_slot_reward(r, labels, ep.step_target_rows(t),
+                                             self._object_id_rows[r] if borrowed else self._object_ids[s].copy())
         info["t"] = t
         state.t[0] = t + 1
         return ep.steps[t + 1], reward, t + 1 >= n, info  # row length after the final step: the last row again
