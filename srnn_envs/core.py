@@ -26,9 +26,13 @@ returns arrays that no other call's share (Gymnasium's ``check_env`` rejects obs
 between calls) and that the env never writes while anyone can reach them: the vector env gathers fresh rows; the
 single env (one slot) copies its episode's rows at reset (:class:`EpisodeTables`: into the previous episode's
 arrays when nothing outside holds any of them) and hands out a prebuilt dict of row views per step, so a step
-copies nothing and builds no view (a closed loop writes its one gather into the step's row). The single env's
-state is marked (``EpisodeState.single``) so that the step's bookkeeping and the hooks can return slot 0's values
-as Python or numpy scalars instead of one-entry arrays (``benchmarks/env_step.py``).
+copies nothing and builds no view (a closed loop writes its one gather into the step's row); a task whose rows
+are large (``borrow_rows``: activity) hands out read-only views of its own tables instead, copying nothing but
+the reset's observation (:class:`BorrowedEpisode`: the same read-only memory when a sequence is replayed). The
+single env's state is marked (``EpisodeState.single``) so that the step's bookkeeping and the hooks can return
+slot 0's values as Python or numpy scalars instead of one-entry arrays, and its step is one hook,
+:meth:`STGraphTask.step_one`, that a task may fuse into one frame on the action as given, with the batched
+path's values bit for bit (``benchmarks/env_step.py``).
 """
 
 from __future__ import annotations
@@ -182,7 +186,7 @@ class EpisodeState:
     #: a closed-loop task's (B, 2D) float32 [previous | current] node features (:meth:`STGraphTask.closed_loop`)
     loop: np.ndarray | None = None
     #: one slot's episode (B = 1, open loop): its observation and target rows, copied once at reset
-    episode: "EpisodeTables | None" = None
+    episode: "EpisodeTables | BorrowedEpisode | None" = None
     #: the state of a single env (:class:`STGraphEnv`, B = 1): :meth:`STGraphTask.step_batch` and the hooks may
     #: return slot 0's values (``t``, termination, reward, info) without the batch axis, as the env hands them out
     single: bool = False
@@ -196,15 +200,17 @@ class EpisodeState:
 class EpisodeTables:
     """The rows of one slot's episode, copied out of the task's tables when it starts (B = 1, open loop).
 
-    ``obs``: per observation key in the space's order a (C, ...) array, row t the observation after t steps;
+    ``obs``: per observation key in the space's order a (C + 1, ...) array, row t the observation after t steps;
     ``targets``: per target key a (C, 1, ...) array, row t the targets of step t. C (``capacity``) is the length
     of the episode they were built for, or more (``capacity``: an outgrown copy's rows doubled, at most the task's
-    longest sequence); an episode refilled into them uses its first ``length`` rows.
+    longest sequence); an episode refilled into them uses its first ``length`` observation rows, and row
+    ``length`` holds the last one again, copied at refill (the observation shown after the final step: its own
+    memory, not the step before's), and its first ``length`` target rows.
     ``steps[t]`` / ``target_steps[t]`` are the dicts of row-t views, built once. A step hands out those views:
-    memory that no other step's arrays share (each row is handed out once; the observation shown after the final
-    step and the final step's targets are copies) and that the env never writes while anyone can still reach it,
-    so a returned observation stays as it was, as a fresh copy would. A per-sequence entry (a mask) is repeated to
-    C rows, so that every step's array is its own memory too.
+    memory that no other step's arrays share (each row is handed out once; the final step's targets are copies)
+    and that the env never writes while anyone can still reach it, so a returned observation stays as it was, as
+    a fresh copy would. A per-sequence entry (a mask) is repeated to C + 1 rows, so that every step's array is its
+    own memory too.
 
     Recycling: the next episode refills these arrays and reuses the dicts (:meth:`refill`) only when it fits and
     nothing outside holds any of them, which CPython's reference counts tell exactly (:meth:`reusable`: every
@@ -241,17 +247,18 @@ class EpisodeTables:
     def _build(self, task: "STGraphTask", C: int) -> None:
         #: the arrays this episode copy owns: the feature block, the repeated per-sequence tables, the targets, and
         #: for a closed-loop task the block its buffer's gathers are written into (row t at step t)
-        self.block = np.empty((C, task._feature_rows.shape[1]), np.float32)
+        rows = C + 1  # the episode's observations and the last one again (shown after the final step)
+        self.block = np.empty((rows, task._feature_rows.shape[1]), np.float32)
         loop = task._loop
         gathered = loop is not None and loop.gather_index is not None
-        self.loop_block = np.empty((C, loop.gather_index.size), np.float32) if gathered else None
+        self.loop_block = np.empty((rows, loop.gather_index.size), np.float32) if gathered else None
         self.obs: list[tuple[str, np.ndarray | None]] = []  # None: a key built every step (given edges)
         #: a closed loop's keys built every step, ``(key, loop index, table, given)``
         self.dynamic: list[tuple[str, np.ndarray, np.ndarray, np.ndarray]] = []
         # the per-sequence tables (masks) side by side, one (C, W) array per dtype and its (S, W) table: a refill
         # repeats each in one assignment
         joined, where = task._per_sequence_tables()
-        self._repeated: list[tuple[np.ndarray, np.ndarray]] = [(np.empty((C,) + t.shape[1:], t.dtype), t)
+        self._repeated: list[tuple[np.ndarray, np.ndarray]] = [(np.empty((rows,) + t.shape[1:], t.dtype), t)
                                                               for t in joined.values()]
         repeated = dict(zip(joined, (a for a, _ in self._repeated)))
         spans = {k: span for k, span, _, _ in task._spans}
@@ -259,7 +266,7 @@ class EpisodeTables:
         for k, index, table, by_row, given in layout:
             if index is not None and given is None:  # gathered from the closed loop's buffer
                 a, b, shape = loop.spans[k]
-                self.obs.append((k, self.loop_block[:, a:b].reshape((C,) + shape)))
+                self.obs.append((k, self.loop_block[:, a:b].reshape((rows,) + shape)))
             elif index is not None:
                 self.obs.append((k, None))
                 self.dynamic.append((k, index, table, given))
@@ -267,22 +274,22 @@ class EpisodeTables:
                 if spans[k] is None:  # every by-row table is in the feature block; this one the sequences do not carry
                     raise STGraphError(f"{k!r}: the sequences carry no such features (only a closed-loop task rebuilds them)")
                 a, b, shape = spans[k]
-                self.obs.append((k, self.block[:, a:b].reshape((C,) + shape)))
+                self.obs.append((k, self.block[:, a:b].reshape((rows,) + shape)))
             else:  # a per-sequence table (a mask), its columns of the repeated block of its dtype
                 dtype, a, b, shape = where[k]
-                self.obs.append((k, repeated[dtype][:, a:b].reshape((C,) + shape)))
+                self.obs.append((k, repeated[dtype][:, a:b].reshape((rows,) + shape)))
         self.targets = {k: np.empty((C, 1) + v.shape[1:], v.dtype) for k, v in task._target_rows.items()}
-        self.steps = [{k: None if v is None else v[t] for k, v in self.obs} for t in range(C)]
-        self.target_steps = [{k: v[t] for k, v in self.targets.items()} for t in range(C)]
+        self.steps = [{k: None if v is None else v[t] for k, v in self.obs} for t in range(rows)]
+        self.target_steps = [{k: v[t] for k, v in self.targets.items()} for t in range(C)] + [{}]
         self._owned = [self.block, *(a for a, _ in self._repeated), *self.targets.values()]
         if self.loop_block is not None:
             self._owned.append(self.loop_block)
         # row by row (row t's observation views, then its target views), so that the rows of one episode are a
-        # prefix: ``_row_ends[n]`` views belong to rows < n
-        self._views = [v for t in range(C) for d in (self.steps[t], self.target_steps[t]) for v in d.values()
+        # prefix: ``_row_ends[n]`` views belong to rows < n (row C has no targets: an empty dict)
+        self._views = [v for t in range(rows) for d in (self.steps[t], self.target_steps[t]) for v in d.values()
                        if v is not None]
         self._row_ends = [0, *itertools.accumulate(
-            sum(v is not None for v in self.steps[t].values()) + len(self.target_steps[t]) for t in range(C))]
+            sum(v is not None for v in self.steps[t].values()) + len(self.target_steps[t]) for t in range(rows))]
 
     def refill(self, task: "STGraphTask", state: "EpisodeState") -> None:
         """Copy slot 0's episode in: its rows of every by-row table (the feature keys in one block), a
@@ -290,12 +297,22 @@ class EpisodeTables:
         L, s = state.length.item(0), state.seq.item(0)
         r0 = s * task._steps_per_row + state.start.item(0)
         self.block[:L] = task._feature_rows[r0 : r0 + L]
+        self.block[L] = self.block[L - 1]  # the observation after the final step: the last row, its own memory
         for a, table in self._repeated:
-            a[:L] = table[s]
+            a[: L + 1] = table[s]
         for k, v in self.targets.items():
             v[:L, 0] = task._target_rows[k][r0 : r0 + L]
         self.length = L
         self.shown = -1  # the last step whose closed-loop row is written
+
+    def step_targets(self, t: int) -> dict[str, np.ndarray]:
+        """Step t's targets (t < ``length``), (1, ...) per target key: the dict of row-t views, or for the final
+        step copies (its info is what a user holds over the next reset)."""
+        return self.target_steps[t] if t < self.length - 1 else {k: v.copy() for k, v in self.target_steps[t].items()}
+
+    def step_target_rows(self, t: int) -> dict[str, np.ndarray]:
+        """:meth:`step_targets` without the slot axis, (...) per target key (views of those)."""
+        return {k: v[0] for k, v in self.step_targets(t).items()}
 
     def loop_observation(self, task: "STGraphTask", state: "EpisodeState", t: int) -> dict[str, np.ndarray]:
         """Step t's observation of a closed-loop task (t < ``length``): the buffer's gather written into row t
@@ -331,18 +348,82 @@ class EpisodeTables:
     def free(self) -> bool:
         """Whether nothing outside this object holds any of its arrays or dicts (every count as when built)."""
         # only the last episode's rows can be held: the episode before it found every row free (or they were
-        # built), and a step hands out rows < length alone (the shown last row and final targets are copies)
+        # built), and a step hands out rows <= length alone (row length: the final observation; the final
+        # targets are copies; the target views of row length, if any, were not handed out and count as built)
         owned, views, steps, targets = self._counts
-        n, count = self.length, sys.getrefcount
+        n, count = self.length + 1, sys.getrefcount
         return (tuple(map(count, self._owned)) == owned
                 and sum(map(count, itertools.islice(self._views, self._row_ends[n]))) == views[self._row_ends[n]]
                 and sum(map(count, itertools.islice(self.steps, n))) == steps[n]
                 and sum(map(count, itertools.islice(self.target_steps, n))) == targets[n])
 
-    def final_observation(self) -> dict[str, np.ndarray]:
-        """The observation after the last step (the last row shown again): copies, so that it holds none of this
-        object's memory."""
-        return {k: v[self.length - 1].copy() for k, v in self.obs}
+
+class BorrowedEpisode:
+    """One slot's whole-sequence episode as read-only views of the task's tables, for a task that sets
+    :attr:`STGraphTask.borrow_rows` (open loop, single env): nothing is copied at reset but the first observation.
+
+    The interface of :class:`EpisodeTables` that a step reads: ``length``, ``steps[t]`` (the observation after t
+    steps, t <= ``length``) and :meth:`step_targets`. Row t's feature arrays are views of the task's feature
+    table, its masks views of the sequence's masks repeated to ``length + 1`` rows (so every step's arrays are
+    memory of their own within the episode), row ``length`` the last row again as a copy of its own; all of it is
+    read-only, and the same memory again when the sequence is played again: neither the env nor a user can write
+    into it (numpy refuses), so what a user keeps stays as it was. The first observation (the reset's) is a fresh,
+    writable copy, as two resets to one sequence must not share memory (Gymnasium's ``check_env``). The views are
+    built once per sequence (:meth:`STGraphTask.on_reset` keeps them); copies (``copy.deepcopy``, pickle) rebuild
+    them over the copied task.
+    """
+
+    def __init__(self, task: "STGraphTask", seq: int) -> None:
+        self._task, self.seq = task, seq
+        L, T = task.bank.lengths.item(seq), task._steps_per_row
+        r0 = seq * T
+        # the feature rows are the task's (never written after construction: read-only from here on, so that no
+        # view of them can be made writable), the last row again a copy; masks and targets are small: copies
+        task._feature_rows.flags.writeable = False
+        last = task._feature_rows[r0 + L - 1 : r0 + L].copy()
+        joined, where = task._per_sequence_tables()
+        masks = {dtype: np.repeat(table[seq : seq + 1], L + 1, axis=0) for dtype, table in joined.items()}
+        targets = {k: v[r0 : r0 + L].copy() for k, v in task._target_rows.items()}
+        for a in (last, *masks.values(), *targets.values()):
+            a.flags.writeable = False
+        self.length = L
+        self._template: list[dict[str, np.ndarray]] = []
+        for t in range(L + 1):
+            row = {}
+            for k, span, table, by_row in task._spans:
+                if by_row:
+                    a, b, shape = span
+                    row[k] = (task._feature_rows[r0 + t] if t < L else last[0])[a:b].reshape(shape)
+                else:
+                    dtype, a, b, shape = where[k]
+                    row[k] = masks[dtype][t, a:b].reshape(shape)
+            self._template.append(row)
+        self.target_steps = [{k: v[t : t + 1] for k, v in targets.items()} for t in range(L)]
+        self._target_rows = [{k: v[t] for k, v in targets.items()} for t in range(L)]
+        self.steps = self._template
+
+    def __reduce__(self):
+        return BorrowedEpisode, (self._task, self.seq)
+
+    def start(self) -> "BorrowedEpisode":
+        """A new episode of the sequence: ``steps[0]`` a fresh copy (the others are shared, read-only)."""
+        self.steps = [{k: v.copy() for k, v in self._template[0].items()}, *self._template[1:]]
+        return self
+
+    def step_targets(self, t: int) -> dict[str, np.ndarray]:
+        """Step t's targets (t < ``length``), (1, ...) read-only views per target key."""
+        return self.target_steps[t]
+
+    def step_target_rows(self, t: int) -> dict[str, np.ndarray]:
+        """:meth:`step_targets` without the slot axis, (...) per target key (prebuilt read-only views)."""
+        return self._target_rows[t]
+
+
+class _BorrowedCache(dict):
+    """A task's :class:`BorrowedEpisode` per sequence; copied or pickled empty (rebuilt over the copy)."""
+
+    def __reduce__(self):
+        return _BorrowedCache, ()
 
 
 class STGraphTask:
@@ -363,6 +444,10 @@ class STGraphTask:
     #: the default :meth:`reward_and_info` finishes the check of the regression actions (their finiteness: see
     #: there); a task sets it when its :meth:`check_action` leaves that out, which saves one reduction per entry
     reward_checks_finite: bool = False
+    #: the single env plays whole sequences of an open-loop task as read-only views of the tables
+    #: (:class:`BorrowedEpisode`) instead of a copy per episode (:class:`EpisodeTables`): a task with large
+    #: observation rows sets it, where copying an episode's rows at every reset is most of the cost of a step
+    borrow_rows: bool = False
 
     def __init__(
         self, graph: STGraph, sequences: Sequence[STSequence], source: str = "source", action_format: str = "dict"
@@ -421,6 +506,7 @@ class STGraphTask:
         self._spans = [(k, spans.get(k), table, by_row) for k, table, by_row in self._layout]
         self._loop: _ClosedLoop | None = None
         self._joined: tuple[dict, dict] | None = None  # _per_sequence_tables, built on first use
+        self._borrowed = _BorrowedCache()  # borrow_rows: the BorrowedEpisode of each sequence played so far
         self._target_rows = {k: rows(v) for k, v in bank.targets.items()}
         # per scored node type: its mask (None when every node of every sequence is present) and the unmasked
         # nodes per sequence (at least 1), or with every node present the number of scored entries N * output
@@ -580,8 +666,17 @@ class STGraphTask:
         nothing outside holds them); an override calls it."""
         if self._loop is not None:
             self._loop.reset(self, state, slots)
-        if state.seq.shape[0] == 1:
+        if state.single and self.borrow_rows and self._loop is None and state.start.item() == 0 and (
+                state.length.item() == self.bank.lengths.item(state.seq.item())):
+            s = state.seq.item()
+            ep = self._borrowed.get(s)
+            if ep is None:
+                ep = self._borrowed[s] = BorrowedEpisode(self, s)
+            state.episode = ep.start()
+        elif state.seq.shape[0] == 1:
             ep = state.episode
+            if isinstance(ep, BorrowedEpisode):
+                ep = None
             if ep is not None and ep.reusable(state):
                 ep.refill(self, state)
             elif ep is not None and ep.free():
@@ -630,10 +725,8 @@ class STGraphTask:
         ep = state.episode
         if ep is not None and state.seq.shape[0] == 1:
             t = state.t.item()
-            if t < ep.length - 1:
-                return ep.target_steps[t]
-            if t == ep.length - 1:  # the final step's: copies (its info is what a user holds over the next reset)
-                return {k: v.copy() for k, v in ep.target_steps[t].items()}
+            if t < ep.length:
+                return ep.step_targets(t)
         rows = self.step_rows(state)
         return {k: fresh(v, rows) for k, v in self._target_rows.items()}
 
@@ -733,8 +826,8 @@ class STGraphTask:
         if ep is not None and state.seq.shape[0] == 1:
             t = state.t.item()
             if slot is not None:
-                # after the last step the last row is shown again: a copy, not the memory of the previous step's
-                return ep.steps[t] if t < ep.length else ep.final_observation()
+                # t <= length: after the last step, row length (the last row again, its own memory)
+                return ep.steps[t]
             if t < ep.length:
                 return {k: v[t : t + 1] for k, v in ep.obs}
             return {k: v[ep.length - 1 : ep.length].copy() for k, v in ep.obs}
@@ -784,6 +877,14 @@ class STGraphTask:
         info["t"] = t.copy()
         t += 1
         return reward, t >= state.length, info
+
+    def step_one(self, state: EpisodeState, action: Any) -> tuple[dict[str, np.ndarray], float, bool, dict[str, Any]]:
+        """The single env's step (``state.single``, B = 1) on its action as given (not batched): the observation
+        after it (:meth:`observe` of slot 0), the reward as a float, terminated and the info as slot 0's entries.
+        Default: :meth:`step_batch` of the batched action. A task may override it with a fused path (one frame,
+        no batched dict) that gives the same values and types, and hands anything else to this one."""
+        reward, done, info = self.step_batch(state, batch_action(action))
+        return self.observe(state, 0), reward if type(reward) is float else float(reward[0]), done, _unbatch(info)
 
     def episode_meta(self, state: EpisodeState, b: int) -> dict[str, Any]:
         i = state.seq.item(b)  # Python ints (item: without a numpy scalar in between)
@@ -989,10 +1090,9 @@ class STGraphEnv(gym.Env):
     def step(self, action: Any):
         if self._needs_reset:
             raise RuntimeError("step() called before reset() or after the episode ended; call reset() first")
-        task, state = self.task, self._state
-        reward, done, info = task.step_batch(state, batch_action(action))
+        obs, reward, done, info = self.task.step_one(self._state, action)
         self._needs_reset = done
-        out = (task.observe(state, 0), reward if type(reward) is float else float(reward[0]), done, False, _unbatch(info))
+        out = (obs, reward, done, False, info)
         if self.render_mode is not None and self._records_steps:
             self.record_step(action, out)
         return out
