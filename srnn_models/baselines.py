@@ -42,7 +42,7 @@ from srnn_envs.stgraph import STGraph
 
 from .base import GraphModel, State
 from .sizes import FRAME_SIZES, check_size, frame_layers, srnn_config
-from .srnn import LayerStack, SRNNConfig, StructuralRNN, _parse_layers
+from .srnn import LayerStack, SRNNConfig, StructuralRNN, _parse_layers, check_inputs, input_differences
 
 __all__ = [
     "FrameRNNConfig",
@@ -116,6 +116,9 @@ class FrameRNNConfig:
             ``LayerStack(dense_runs=True)``), as ERD and LSTM-3LR are built in the S-RNN code (RNNexp
             ``trainDRA.py``); the ``erd`` and ``lstm3lr`` presets set it. A checkpoint without the field is a plain
             stack (False).
+        inputs: what the stack reads of the frame (:data:`srnn_models.srnn.INPUTS`): ``pose`` the frame,
+            ``velocity`` its change since the previous step (0 at the first step; the previous frame kept in the
+            state), ``both`` the two concatenated. A residual output is still added to the frame.
     """
 
     layers: tuple[str, ...] = FRAME_SIZES["lstm3lr"]["paper"]
@@ -123,9 +126,11 @@ class FrameRNNConfig:
     dropout: float = 0.0
     kind: str = "frame"
     dense: bool = False
+    inputs: str = "pose"
 
     def __post_init__(self) -> None:
         _parse_layers(self.layers, f"FrameRNNConfig({self.kind})")
+        check_inputs(self.inputs, f"FrameRNNConfig({self.kind})")
         if not 0.0 <= self.dropout < 1.0:
             raise ValueError(f"FrameRNNConfig: dropout must be in [0, 1), got {self.dropout}")
 
@@ -157,11 +162,11 @@ class FrameRNNConfig:
 
     def to_dict(self) -> dict[str, Any]:
         return {"layers": list(self.layers), "residual": self.residual, "dropout": self.dropout, "kind": self.kind,
-                "dense": self.dense}
+                "dense": self.dense, "inputs": self.inputs}
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> "FrameRNNConfig":
-        known = {"layers", "residual", "dropout", "kind", "dense"}
+        known = {"layers", "residual", "dropout", "kind", "dense", "inputs"}
         unknown = set(d) - known
         if unknown:
             raise ValueError(f"FrameRNNConfig: unknown key(s) {sorted(unknown)}; known keys {sorted(known)}")
@@ -192,18 +197,24 @@ class FrameRNN(GraphModel):
             for name, _, f, o in self.layout:
                 if o != f:
                     raise ValueError(f"residual output needs output size == feature size for node type {name!r} ({o} != {f})")
-        self.stack = LayerStack(self.input_size, self.config.layers, where=f"{self.config.kind} stack",
+        widen = 2 if self.config.inputs == "both" else 1  # both: [frame, its difference]
+        self.stack = LayerStack(widen * self.input_size, self.config.layers, where=f"{self.config.kind} stack",
                                 dense_runs=self.config.dense)
         self.dropout = nn.Dropout(self.config.dropout)
         self.head = nn.Linear(self.stack.output_size, self.output_size)
 
     def forward(self, batch: Mapping[str, Mapping[str, Tensor]], state: State | None = None) -> tuple[dict[str, Tensor], State]:
         x = _concat_frame(batch, self.layout)  # [T, B, D_in]
-        h, st = self.stack(x, None if state is None else state["frame"])  # [T, B, H]
+        new_state: State = {}
+        z = x
+        if self.config.inputs != "pose":
+            (d,), new_state["inputs"] = input_differences([x], None if state is None else state["inputs"])
+            z = d if self.config.inputs == "velocity" else torch.cat([x, d], dim=-1)
+        h, new_state["frame"] = self.stack(z, None if state is None else state["frame"])  # [T, B, H]
         y = self.head(self.dropout(h))  # [T, B, D_out]
         if self.config.residual:
             y = y + x
-        return _split_frame(y, batch, self.layout), {"frame": st}
+        return _split_frame(y, batch, self.layout), new_state
 
 
 # ---------------------------------------------------------------------------------------------------- zero velocity
@@ -237,7 +248,8 @@ class ZeroVelocity(GraphModel):
 MODEL_NAMES = ("srnn", "srnn-noedge", "erd", "lstm3lr", "rgru", "zero-velocity")
 
 
-def build_model(name: str, graph: STGraph, size: str = "paper", residual: bool | None = None, dropout: float = 0.0) -> nn.Module:
+def build_model(name: str, graph: STGraph, size: str = "paper", residual: bool | None = None, dropout: float = 0.0,
+                inputs: str = "pose") -> nn.Module:
     """A predictor by name for ``graph`` at one of :data:`srnn_models.sizes.SIZES` (task ``mocap``'s rows).
 
     Args:
@@ -246,17 +258,23 @@ def build_model(name: str, graph: STGraph, size: str = "paper", residual: bool |
             ``tiny`` (seconds, for tests); the layer stacks are those of :mod:`srnn_models.sizes`.
         residual: velocity output; default False for S-RNN, ERD and LSTM-3LR, True for the residual GRU.
         dropout: dropout before the output layer.
+        inputs: what a trainable model reads (:data:`srnn_models.srnn.INPUTS`: ``pose``, ``velocity``, ``both``);
+            zero-velocity takes only ``pose``.
     """
     if name not in MODEL_NAMES:
         raise ValueError(f"unknown model {name!r}; choose from {list(MODEL_NAMES)}")
     check_size(size)
+    check_inputs(inputs, f"build_model({name!r})")
     if name == "zero-velocity":
+        if inputs != "pose":
+            raise ValueError(f"zero-velocity reads the pose only; inputs {inputs!r} does not apply to it")
         return ZeroVelocity(graph)
     if name in ("srnn", "srnn-noedge"):
-        cfg = srnn_config("mocap", size, use_edge_rnns=(name == "srnn"), residual=bool(residual), dropout=dropout)
+        cfg = srnn_config("mocap", size, use_edge_rnns=(name == "srnn"), residual=bool(residual), dropout=dropout,
+                          inputs=inputs)
         return StructuralRNN.from_stgraph(graph, cfg)
     kw = {} if residual is None else {"residual": bool(residual)}
-    return FrameRNN(graph, FrameRNNConfig.preset(name, size, dropout=dropout, **kw))
+    return FrameRNN(graph, FrameRNNConfig.preset(name, size, dropout=dropout, inputs=inputs, **kw))
 
 
 def model_spec(model: nn.Module) -> dict[str, Any]:

@@ -31,12 +31,46 @@ from .sizes import SRNN_SIZES, srnn_config
 
 __all__ = [
     "SRNNConfig", "LayerStack", "StructuralRNN", "edge_rows", "incident_sum", "to_batch", "observation_to_batch", "State",
+    "INPUTS", "check_inputs", "input_differences",
 ]
 
 #: the defaults of SRNNConfig: the generic graph's paper size (what `srnn architecture` builds)
 _DEFAULT = SRNN_SIZES["graph"]["paper"]
 
 _LAYER = re.compile(r"^(fc|lstm|gru|rnn):(\d+)$")
+
+#: what a motion model reads of every input tensor: the features as given (``pose``), their change since the
+#: previous step (``velocity``: x_t - x_{t-1}, 0 at a sequence's first step), or both concatenated (``both``)
+INPUTS = ("pose", "velocity", "both")
+
+
+def check_inputs(inputs: str, where: str) -> str:
+    if inputs not in INPUTS:
+        raise ValueError(f"{where}: inputs must be one of {list(INPUTS)}, got {inputs!r}")
+    return inputs
+
+
+def input_differences(xs: Sequence[Tensor], previous: list | None) -> tuple[list[Tensor], list]:
+    """Frame differences of a model's input tensors, streamed: ``xs[k]`` [T, B, ...] -> ``x_t - x_{t-1}`` (same
+    shape), where x_{-1} is the last frame of the previous call (``previous``, the state this returns) and the
+    difference at a sequence's first step is 0.
+
+    The state is ``[last_0 (1, B, K_0), ..., last_k, seen (1, B, 1)]`` (each input's last frame flattened, and 1
+    where a frame was seen), in the house state layout (batch axis second), so
+    :meth:`~srnn_models.base.GraphModel.reset_state` zeroing a slot's rows makes its next difference 0, as at a
+    sequence's start. Running a sequence in one call or step by step gives the same differences.
+    """
+    T, B = xs[0].shape[:2]
+    flat = [x.reshape(T, B, -1) for x in xs]
+    seen = None if previous is None else previous[-1]
+    diffs = []
+    for k, (x, f) in enumerate(zip(xs, flat)):
+        before = f[:1] if previous is None else previous[k]  # no previous frame: x_0 - x_0 = 0
+        d = f - torch.cat([before, f[:-1]], dim=0)
+        if seen is not None:  # a reset slot (seen 0) has no previous frame either
+            d = torch.cat([d[:1] * seen, d[1:]], dim=0)
+        diffs.append(d.reshape(x.shape))
+    return diffs, [f[-1:] for f in flat] + [flat[0].new_ones(1, B, 1)]
 
 
 def _parse_layers(layers: Sequence[str], where: str) -> list[tuple[str, int]]:
@@ -67,6 +101,10 @@ class SRNNConfig:
         residual: regression outputs are the node's input features plus the predicted change (velocity output);
             needs output size == feature size for those node types.
         dropout: dropout before the output layer.
+        inputs: what the edgeRNNs and nodeRNNs read of the node and edge features (:data:`INPUTS`): ``pose`` the
+            features as given, ``velocity`` their change since the previous step (computed inside the model, the
+            previous step's features kept in the state; 0 at the first step), ``both`` the two concatenated (twice
+            the input width). A residual output is still added to the features as given.
     """
 
     edge_layers: tuple[str, ...] = _DEFAULT["edge_layers"]
@@ -77,6 +115,10 @@ class SRNNConfig:
     use_edge_rnns: bool = True
     residual: bool = False
     dropout: float = 0.0
+    inputs: str = "pose"
+
+    def __post_init__(self) -> None:
+        check_inputs(self.inputs, "SRNNConfig")
 
     # conveniences over the one size table (srnn_models/sizes.py); ``kw`` sets the other fields
     @classmethod
@@ -113,6 +155,7 @@ class SRNNConfig:
             "use_edge_rnns": self.use_edge_rnns,
             "residual": self.residual,
             "dropout": self.dropout,
+            "inputs": self.inputs,
         }
 
     @classmethod
@@ -260,19 +303,20 @@ class StructuralRNN(GraphModel):
             self._blocks[(e, v)] = names
         self.edge_rnns = nn.ModuleDict()
         edge_out: dict[str, int] = {}
+        widen = 2 if cfg.inputs == "both" else 1  # both: [features, their differences]
         for spec in architecture.edge_rnns:
             if cfg.use_edge_rnns:
                 layers = cfg.edge_overrides.get(spec.name, cfg.edge_layers)
-                stack = LayerStack(spec.input_size, layers, where=f"edgeRNN {spec.name}")
+                stack = LayerStack(widen * spec.input_size, layers, where=f"edgeRNN {spec.name}")
                 self.edge_rnns[self._key(spec.name)] = stack
                 edge_out[spec.name] = stack.output_size
             else:
-                edge_out[spec.name] = spec.input_size
+                edge_out[spec.name] = widen * spec.input_size
         self.node_rnns = nn.ModuleDict()
         self.heads = nn.ModuleDict()
         self.dropout = nn.Dropout(cfg.dropout)
         for spec in architecture.node_rnns:
-            in_size = spec.input_size + sum(edge_out[e] for e in spec.edge_rnns)
+            in_size = widen * spec.input_size + sum(edge_out[e] for e in spec.edge_rnns)
             layers = cfg.node_overrides.get(spec.name, cfg.node_layers)
             stack = LayerStack(in_size, layers, skip=cfg.skip, where=f"nodeRNN {spec.name}")
             self.node_rnns[self._key(spec.name)] = stack
@@ -302,14 +346,17 @@ class StructuralRNN(GraphModel):
         g = self.graph
         nodes = batch["nodes"]
         node_mask = {k: v.to(nodes[k].dtype) for k, v in batch["node_mask"].items()}
+        edges = batch["edges"]
         T, B = next(iter(nodes.values())).shape[:2]
         new_state: State = {}
+        if self.config.inputs != "pose":
+            nodes, edges, new_state["inputs"] = self._input_features(nodes, edges, None if state is None else state["inputs"])
         # 1) edgeRNN inputs: for each wired (E, V), the sum of v's incident edges of type E
         rows: dict[str, Tensor] = {}
         summed: dict[tuple[str, str], Tensor] = {}
         for e, v in self._wired:
             if e not in rows:
-                rows[e] = edge_rows(batch["edges"][e], batch["edge_mask"][e])  # [E, T, B, F], padded edges zero
+                rows[e] = edge_rows(edges[e], batch["edge_mask"][e])  # [E, T, B, F], padded edges zero
             blocks = [(None if edge_buf is None else getattr(self, edge_buf), getattr(self, node_buf))
                       for edge_buf, node_buf in self._blocks[(e, v)]]
             summed[(e, v)] = incident_sum(rows[e], blocks, nodes[v].shape[2]).permute(1, 2, 0, 3)  # [T, B, N, F]
@@ -321,7 +368,7 @@ class StructuralRNN(GraphModel):
                 for v in fed:
                     edge_outputs[(spec.name, v)] = summed[(spec.name, v)]
                 continue
-            parts = [summed[(spec.name, v)].reshape(T, -1, spec.input_size) for v in fed]  # [T, B*N_v, F]
+            parts = [summed[(spec.name, v)].flatten(1, 2) for v in fed]  # [T, B*N_v, F] (2F with inputs "both")
             x = torch.cat(parts, dim=1)
             y, st = self.edge_rnns[self._key(spec.name)](x, None if state is None else state[f"edge:{spec.name}"])
             new_state[f"edge:{spec.name}"] = st
@@ -343,11 +390,27 @@ class StructuralRNN(GraphModel):
                 continue
             out = self.heads[self._key(v)](self.dropout(h)).reshape(T, B, n_v, -1)
             if self.config.residual and not spec.classification:
-                out = out + xv
+                out = out + (xv if self.config.inputs == "pose" else batch["nodes"][v] * node_mask[v][None, :, :, None])
             outputs[v] = out * node_mask[v][None, :, :, None]  # padded nodes: zero output, no gradient
         return outputs, new_state
 
+    def _input_features(self, nodes: Mapping[str, Tensor], edges: Mapping[str, Tensor], previous: list | None
+                        ) -> tuple[dict[str, Tensor], dict[str, Tensor], list]:
+        """The node and edge features the stacks read under ``config.inputs`` "velocity" or "both" (each input's
+        differences, or [features, differences]), and the new "inputs" state (:func:`input_differences`)."""
+        names = [("n", v) for v in self.graph.node_type_names] + [("e", s.name) for s in self.architecture.edge_rnns]
+        xs = [nodes[n] if kind == "n" else edges[n] for kind, n in names]
+        diffs, st = input_differences(xs, previous)
+        if self.config.inputs == "both":
+            diffs = [torch.cat([x, d], dim=-1) for x, d in zip(xs, diffs)]
+        out: dict[str, dict[str, Tensor]] = {"n": {}, "e": {}}
+        for (kind, n), d in zip(names, diffs):
+            out[kind][n] = d
+        return out["n"], out["e"], st
+
     def state_rows(self, key: str, keep: Tensor) -> Tensor:
+        if key == "inputs":
+            return keep  # input_differences' state: one row per sample
         # the M axis of a stack's state is [B*N_v for v in fed], batch-major within each node type
         kind, name = key.split(":", 1)
         fed = self.architecture.node_types_fed_by(name) if kind == "edge" else (name,)

@@ -69,6 +69,7 @@ from ..evaluation import (
 from ..evaluation import number as _number
 from ..registry import FitContext, PredictorEntry, PredictorRequest, parse_request, resolve
 from ..registry import register as register_predictor
+from ..srnn import INPUTS
 
 __all__ = ["register", "PRESETS", "MODELS", "load_predictor", "evaluate_predictors", "tail_validator", "hold_out_tails"]
 
@@ -85,7 +86,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         momentum=0.9, clip_norm=25.0, clip_value=5.0, lr_decay=0.1, decay_at=(), plateau_patience=5,
         noise="paper", seed_frames=50, train_horizon=25, validate_every=250, val_horizon=25, checkpoint_every=250,
         actions=list(DEFAULT_ACTIONS), residual=False, own_predictions=False, balance_actions=False,
-        val_score="windows", weight_decay=0.0, loss_weights="uniform", branch_guard=False,
+        val_score="windows", weight_decay=0.0, loss_weights="uniform", branch_guard=False, inputs="pose",
     ),
     # the best recipe found that trains in 15 CPU minutes (one thread, a 2-core box; README "S11 figures"), chosen on
     # the validation tails only (the per-action mean, so that posing weighs like walking): multi-action with every
@@ -98,7 +99,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         momentum=0.9, clip_norm=5.0, clip_value=0.0, lr_decay=0.3, decay_at=(), plateau_patience=2,
         noise="none", seed_frames=25, train_horizon=25, validate_every=50, val_horizon=25, checkpoint_every=50,
         actions=["all"], residual=True, own_predictions=True, balance_actions=True, val_score="actions",
-        weight_decay=0.0, loss_weights="uniform", branch_guard=True,
+        weight_decay=0.0, loss_weights="uniform", branch_guard=True, inputs="pose",
     ),
     # seconds on a CPU: for tests and smoke runs
     "tiny": dict(
@@ -106,7 +107,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         momentum=0.9, clip_norm=25.0, clip_value=5.0, lr_decay=0.1, decay_at=(), plateau_patience=0,
         noise="paper", seed_frames=10, train_horizon=5, validate_every=5, val_horizon=10, checkpoint_every=5,
         actions=list(DEFAULT_ACTIONS), residual=False, own_predictions=False, balance_actions=False,
-        val_score="windows", weight_decay=0.0, loss_weights="uniform", branch_guard=False,
+        val_score="windows", weight_decay=0.0, loss_weights="uniform", branch_guard=False, inputs="pose",
     ),
 }
 
@@ -417,6 +418,10 @@ def _add_train_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--own-predictions", action=argparse.BooleanOptionalAction, default=None,
                    help="train closed loop on the model's own predictions; default on for rgru and --preset quick")
     p.add_argument("--dropout", type=float, default=0.0, help="dropout before the output layer")
+    p.add_argument("--inputs", choices=INPUTS, default=None,
+                   help="what the model reads of every frame: pose (the features, default), velocity (their change "
+                        "since the previous frame, computed inside the model; 0 at the first frame) or both "
+                        "(concatenated); a residual output is still added to the pose; the checkpoint records it")
     p.add_argument("--zero-init", action=argparse.BooleanOptionalAction, default=None,
                    help="residual models: initialise the output layer to zero, so training starts from the "
                         "zero-velocity baseline (default on with --residual)")
@@ -574,7 +579,7 @@ def fit(args: argparse.Namespace) -> dict[str, Any]:
         stats = NormStats.fit(list(data.values()))
     graph = mocap_graph(stats, sk)
     torch.manual_seed(args.seed)
-    model = build_model(args.model, graph, s["size"], residual=s["residual"], dropout=args.dropout)
+    model = build_model(args.model, graph, s["size"], residual=s["residual"], dropout=args.dropout, inputs=s["inputs"])
     if s["zero_init"]:
         zero_output_layers(model)
     spec = model_spec(model)
@@ -627,7 +632,7 @@ def fit(args: argparse.Namespace) -> dict[str, Any]:
     }
     if rank0:
         n_params = sum(p.numel() for p in model.parameters())
-        print(f"mocap train: {args.model} ({s['size']}, residual={s['residual']}, own predictions="
+        print(f"mocap train: {args.model} ({s['size']}, inputs={s['inputs']}, residual={s['residual']}, own predictions="
               f"{s['own_predictions']}), {n_params} parameters; {len(seqs)} training sequences from "
               f"{source['source']} subjects {','.join(source['train_subjects'])}, held out {args.subject}; "
               f"{stats.size} normalised dimensions; windows of {length} frames, batch {s['batch_size']}, "
