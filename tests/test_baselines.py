@@ -146,9 +146,11 @@ def test_residual_output_adds_the_input() -> None:
         torch.testing.assert_close(out[t], x)
 
 
-def test_hidden_state_carries_information_and_reset_clears_it() -> None:
+@pytest.mark.parametrize("name, inputs", [("lstm3lr", "pose"), ("srnn", "velocity"), ("rgru", "both")])
+def test_hidden_state_carries_information_and_reset_clears_it(name: str, inputs: str) -> None:
+    # with velocity inputs the state also holds the previous frame: a reset slot's next difference is 0 again
     torch.manual_seed(0)
-    model = build_model("lstm3lr", GRAPH, size="tiny").eval()
+    model = build_model(name, GRAPH, size="tiny", inputs=inputs).eval()
     batch = batch_from(smooth_sequences(2, 10, 3), 6)
     with torch.no_grad():
         _, state = model({k: {t: v[:3] for t, v in d.items()} if k in ("nodes", "edges") else d for k, d in batch.items()})
@@ -226,10 +228,11 @@ def test_closed_loop_loss_rejects_a_window_without_horizon() -> None:
         closed_loop_loss(GRAPH, seed=4)(model, batch, None)
 
 
-@pytest.mark.parametrize("name", MODEL_NAMES)
-def test_model_spec_round_trip(name: str) -> None:
+@pytest.mark.parametrize("name, inputs", [(n, "pose") for n in MODEL_NAMES] + [("srnn", "both"), ("rgru", "velocity")])
+def test_model_spec_round_trip(name: str, inputs: str) -> None:
     torch.manual_seed(0)
-    model = build_model(name, GRAPH, size="tiny", residual=(name != "zero-velocity"))
+    model = build_model(name, GRAPH, size="tiny", residual=(name != "zero-velocity"), inputs=inputs)
+    assert model_spec(model)["config"].get("inputs", "pose") == inputs
     rebuilt = model_from_spec(model_spec(model))
     rebuilt.load_state_dict(model.state_dict())
     batch = batch_from(smooth_sequences(2, 10, 3), 4)
@@ -332,3 +335,106 @@ def test_noise_curriculum_perturbs_about_half_of_the_frames_whole() -> None:
     assert all((np.abs(every["nodes"][t] - clean["nodes"][t]) > 0).all() for t in clean["nodes"])
     with pytest.raises(ValueError, match="noise_fraction"):
         MotionWindows(GRAPH, seqs, length=50, batch_size=4, noise_fraction=0.0)
+
+
+# ---------------------------------------------------------------------------------------------- inputs (velocity)
+def _shifted(batch: dict, offsets: dict) -> dict:
+    """``batch`` with ``offsets[type]`` (F,) added to every frame of every node, edges rebuilt from the new nodes."""
+    nodes = {t: v + offsets[t] for t, v in batch["nodes"].items()}
+    return {**batch, "nodes": nodes, "edges": EdgeFeatureBuilder(GRAPH)(nodes)}
+
+
+def _steps(model, batch: dict, T: int, state=None) -> list[dict]:
+    outs = []
+    for k in range(T):
+        step = {"nodes": {t: v[k] for t, v in batch["nodes"].items()},
+                "edges": {e: v[k] for e, v in batch["edges"].items()},
+                "node_mask": batch["node_mask"], "edge_mask": batch["edge_mask"]}
+        o, state = model.step(step, state)
+        outs.append(o)
+    return outs
+
+
+def test_input_differences_are_zero_first_then_frame_changes_streamed() -> None:
+    from srnn_models.srnn import input_differences
+
+    x = torch.randn(5, 3, 2, 4)
+    (d,), state = input_differences([x], None)
+    assert d.shape == x.shape and torch.equal(d[0], torch.zeros_like(d[0]))
+    torch.testing.assert_close(d[1:], x[1:] - x[:-1])
+    # in two calls, the state carries the last frame across; a reset slot (seen 0) starts again at 0
+    (a,), s = input_differences([x[:2]], None)
+    (b,), _ = input_differences([x[2:]], s)
+    torch.testing.assert_close(torch.cat([a, b]), d)
+    s[-1] = s[-1] * torch.tensor([1.0, 0.0, 1.0])[None, :, None]
+    (c,), _ = input_differences([x[2:]], s)
+    torch.testing.assert_close(c[:, [0, 2]], d[2:, [0, 2]])
+    assert torch.equal(c[0, 1], torch.zeros_like(c[0, 1])) and torch.equal(c[1:, 1], d[3:, 1])
+
+
+@pytest.mark.parametrize("name", ["srnn", "srnn-noedge", "rgru", "lstm3lr"])
+@pytest.mark.parametrize("inputs", ["velocity", "both"])
+def test_velocity_inputs_shapes_and_step_equals_forward(name: str, inputs: str) -> None:
+    torch.manual_seed(0)
+    model = build_model(name, GRAPH, size="tiny", residual=True, inputs=inputs).eval()
+    pose = build_model(name, GRAPH, size="tiny", residual=True)
+    wider = model.num_parameters() > pose.num_parameters()
+    assert wider == (inputs == "both")  # both: the stacks read [features, differences]
+    batch = batch_from(smooth_sequences(3, 12, 0), 8)
+    with torch.no_grad():
+        out, state = model(batch)
+        steps = _steps(model, batch, 8)
+        half = {k: {t: v[:3] for t, v in d.items()} if k in ("nodes", "edges") else d for k, d in batch.items()}
+        rest = {k: {t: v[3:] for t, v in d.items()} if k in ("nodes", "edges") else d for k, d in batch.items()}
+        a, s = model(half)
+        b, _ = model(rest, s)
+    assert "inputs" in state
+    for t in GRAPH.node_types:
+        assert out[t.name].shape == (8, 3, len(GRAPH.nodes_of_type(t.name)), t.features)
+        torch.testing.assert_close(torch.stack([o[t.name] for o in steps]), out[t.name], atol=1e-5, rtol=1e-5)
+        torch.testing.assert_close(torch.cat([a[t.name], b[t.name]]), out[t.name], atol=1e-5, rtol=1e-5)
+
+
+@pytest.mark.parametrize("name", ["srnn", "rgru"])
+def test_velocity_inputs_read_only_the_frame_changes(name: str) -> None:
+    """A constant offset added to every frame leaves a velocity model's predicted change as it is (the residual
+    output moves by the offset exactly), while the pose and both models see it."""
+    batch = batch_from(smooth_sequences(2, 12, 4), 8)
+    offsets = {t.name: torch.linspace(-1.5, 2.0, t.features) for t in GRAPH.node_types}
+    moved = _shifted(batch, offsets)
+    for inputs in ("velocity", "pose", "both"):
+        torch.manual_seed(0)
+        model = build_model(name, GRAPH, size="tiny", residual=True, inputs=inputs).eval()
+        with torch.no_grad():
+            a, _ = model(batch)
+            b, _ = model(moved)
+        change_a = {t: a[t] - batch["nodes"][t] for t in a}
+        change_b = {t: b[t] - moved["nodes"][t] for t in b}
+        same = all(torch.allclose(change_a[t], change_b[t], atol=1e-5) for t in a)
+        assert same == (inputs == "velocity"), inputs
+
+
+@pytest.mark.parametrize("name", ["srnn", "rgru"])
+def test_inputs_default_to_pose_also_in_a_spec_from_before_the_option(name: str) -> None:
+    # (test_model_spec_round_trip rebuilds velocity and both models) a spec without "inputs" is a pose model, as
+    # every default one; a pose model's state has no inputs entry
+    spec = model_spec(build_model(name, GRAPH, size="tiny", residual=True, inputs="both"))
+    batch = batch_from(smooth_sequences(2, 10, 3), 4)
+    old = {**spec, "config": {k: v for k, v in spec["config"].items() if k != "inputs"}}
+    assert model_from_spec(old).config.inputs == "pose" == build_model(name, GRAPH, size="tiny").config.inputs
+    with torch.no_grad():
+        _, state = build_model(name, GRAPH, size="tiny").eval()(batch)
+    assert "inputs" not in state
+
+
+def test_bad_inputs_raise() -> None:
+    from srnn_models.srnn import SRNNConfig
+
+    with pytest.raises(ValueError, match="inputs must be one of"):
+        build_model("srnn", GRAPH, size="tiny", inputs="acceleration")
+    with pytest.raises(ValueError, match="inputs must be one of"):
+        SRNNConfig.from_dict({"inputs": "speed"})
+    with pytest.raises(ValueError, match="inputs must be one of"):
+        FrameRNNConfig(layers=("gru:4",), inputs="speed")
+    with pytest.raises(ValueError, match="zero-velocity reads the pose only"):
+        build_model("zero-velocity", GRAPH, inputs="velocity")

@@ -446,3 +446,24 @@ def test_balance_actions_and_weight_decay_reach_the_sampler_and_optimizer(tmp_pa
                               "--out", str(tmp_path / "c")]))
     assert quick["trainer"].sample_batch.groups is not None
     assert quick["extra"]["settings"]["val_score"] == "actions" and quick["extra"]["settings"]["plateau_patience"] == 2
+
+
+def test_velocity_inputs_train_record_and_evaluate(tmp_path, capsys) -> None:
+    """--inputs reaches the model, the checkpoint records it, evaluate rebuilds it from the run folder (the best
+    validation weights) and plays it; resuming with other inputs is refused; the presets default to pose."""
+    from srnn_models.tasks.mocap import PRESETS
+
+    assert {p["inputs"] for p in PRESETS.values()} == {"pose"}
+    out = tmp_path / "vel"
+    assert train(out, "--inputs", "velocity", "--residual", "--own-predictions", "--iterations", "4",
+                 "--validate-every", "2") == 0
+    ck = torch.load(out / "best.pt", weights_only=False)
+    assert ck["extra"]["spec"]["config"]["inputs"] == "velocity" and ck["extra"]["settings"]["inputs"] == "velocity"
+    capsys.readouterr()
+    assert evaluate("--predictor", "zero-velocity", "--predictor", f"srnn={out}", "--json") == 0
+    zv, srnn = last_json(capsys.readouterr().out)["results"]
+    assert all(np.isfinite(v) for v in srnn["metrics"]["errors"]["walking"].values())
+    assert srnn["metrics"]["errors"]["walking"] != zv["metrics"]["errors"]["walking"]
+    assert train(out, "--inputs", "both", "--residual", "--own-predictions", "--iterations", "5",
+                 "--validate-every", "2", "--resume") == 2
+    assert "resume with the options of the first run" in capsys.readouterr().err

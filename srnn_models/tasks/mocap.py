@@ -25,7 +25,10 @@ train
     (:func:`tail_validator`; ``--val-score actions``: the mean over the actions of each action's mean). It drives
     the plateau decay and chooses the kept weights. ``--balance-actions`` draws every action's training windows
     equally often (by default every window is equally likely, so the actions with long files dominate);
-    ``--weight-decay`` is the optimiser's L2 decay.
+    ``--weight-decay`` is the optimiser's L2 decay. ``--inputs velocity`` feeds the model each frame's change since
+    the previous one instead of the pose (``both``: the two; the default ``pose`` is the paper's), computed inside
+    the model (:func:`~srnn_models.srnn.input_differences`), so the edge features are those of the differences;
+    a residual output still adds the change to the pose, and the checkpoint's model spec records the option.
     ``OUT/metrics.jsonl`` has one line per iteration, ``OUT/checkpoint.pt`` (written atomically) holds the last
     state (weights, optimiser, model spec, normalisation statistics) for ``--resume``, ``OUT/best.pt`` the weights
     of the best validation score (what ``evaluate`` uses for a run folder). Under ``torchrun --nproc_per_node=N``
