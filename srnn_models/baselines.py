@@ -208,8 +208,8 @@ class FrameRNN(GraphModel):
         new_state: State = {}
         z = x
         if self.config.inputs != "pose":
-            (d,), new_state["inputs"] = input_differences([x], None if state is None else state["inputs"])
-            z = d if self.config.inputs == "velocity" else torch.cat([x, d], dim=-1)
+            (z,), new_state["inputs"] = input_differences([x], None if state is None else state["inputs"],
+                                                          with_features=self.config.inputs == "both")
         h, new_state["frame"] = self.stack(z, None if state is None else state["frame"])  # [T, B, H]
         y = self.head(self.dropout(h))  # [T, B, D_out]
         if self.config.residual:

@@ -50,10 +50,11 @@ def check_inputs(inputs: str, where: str) -> str:
     return inputs
 
 
-def input_differences(xs: Sequence[Tensor], previous: list | None) -> tuple[list[Tensor], list]:
-    """Frame differences of a model's input tensors, streamed: ``xs[k]`` [T, B, ...] -> ``x_t - x_{t-1}`` (same
-    shape), where x_{-1} is the last frame of the previous call (``previous``, the state this returns) and the
-    difference at a sequence's first step is 0.
+def input_differences(xs: Sequence[Tensor], previous: list | None, with_features: bool = False
+                      ) -> tuple[list[Tensor], list]:
+    """Frame differences of a model's input tensors, streamed: ``xs[k]`` [T, B, ..., F] -> ``x_t - x_{t-1}`` (same
+    shape; ``with_features``: ``[x_t, x_t - x_{t-1}]``, [T, B, ..., 2F]), where x_{-1} is the last frame of the
+    previous call (``previous``, the state this returns) and the difference at a sequence's first step is 0.
 
     The state is ``[last_0 (1, B, K_0), ..., last_k, seen (1, B, 1)]`` (each input's last frame flattened, and 1
     where a frame was seen), in the house state layout (batch axis second), so
@@ -69,7 +70,8 @@ def input_differences(xs: Sequence[Tensor], previous: list | None) -> tuple[list
         d = f - torch.cat([before, f[:-1]], dim=0)
         if seen is not None:  # a reset slot (seen 0) has no previous frame either
             d = torch.cat([d[:1] * seen, d[1:]], dim=0)
-        diffs.append(d.reshape(x.shape))
+        d = d.reshape(x.shape)
+        diffs.append(torch.cat([x, d], dim=-1) if with_features else d)
     return diffs, [f[-1:] for f in flat] + [flat[0].new_ones(1, B, 1)]
 
 
@@ -400,9 +402,7 @@ class StructuralRNN(GraphModel):
         differences, or [features, differences]), and the new "inputs" state (:func:`input_differences`)."""
         names = [("n", v) for v in self.graph.node_type_names] + [("e", s.name) for s in self.architecture.edge_rnns]
         xs = [nodes[n] if kind == "n" else edges[n] for kind, n in names]
-        diffs, st = input_differences(xs, previous)
-        if self.config.inputs == "both":
-            diffs = [torch.cat([x, d], dim=-1) for x, d in zip(xs, diffs)]
+        diffs, st = input_differences(xs, previous, with_features=self.config.inputs == "both")
         out: dict[str, dict[str, Tensor]] = {"n": {}, "e": {}}
         for (kind, n), d in zip(names, diffs):
             out[kind][n] = d

@@ -17,6 +17,9 @@ CONFIGS = {
     "rnn-residual": SRNNConfig(edge_layers=("rnn:5",), node_layers=("gru:6",), residual=True),
     "no-edge-rnns": SRNNConfig.tiny(use_edge_rnns=False),
 }
+#: also streamed: models reading frame differences (the previous frame kept in the state)
+STREAMED = {**CONFIGS, "velocity": SRNNConfig.tiny(inputs="velocity", residual=True),
+            "both-no-edge-rnns": SRNNConfig.tiny(inputs="both", use_edge_rnns=False)}
 
 
 def _model(graph: STGraph, cfg: SRNNConfig, seed: int = 0) -> StructuralRNN:
@@ -90,11 +93,11 @@ def test_edge_rnn_input_is_s_transpose_f(human_object_graph):
 
 
 # ---------------------------------------------------------------------- streaming
-@pytest.mark.parametrize("cfg_name", sorted(CONFIGS))
+@pytest.mark.parametrize("cfg_name", sorted(STREAMED))
 def test_streaming_step_equals_full_forward(cfg_name):
     rng = np.random.default_rng(7)
     graph = random_stgraph(rng)
-    model = _model(graph, CONFIGS[cfg_name])
+    model = _model(graph, STREAMED[cfg_name])
     T = 6
     batch = random_batch(graph, T=T, B=4, rng=rng, pad_prob=0.3)
     with torch.no_grad():
