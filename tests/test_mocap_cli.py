@@ -467,3 +467,11 @@ def test_velocity_inputs_train_record_and_evaluate(tmp_path, capsys) -> None:
     assert train(out, "--inputs", "both", "--residual", "--own-predictions", "--iterations", "5",
                  "--validate-every", "2", "--resume") == 2
     assert "resume with the options of the first run" in capsys.readouterr().err
+    # a run from before the option (its spec has no "inputs") resumes as the pose model it is
+    old = tmp_path / "old"
+    assert train(old, "--iterations", "2", "--validate-every", "0") == 0
+    ck = torch.load(old / "checkpoint.pt", weights_only=False)
+    del ck["extra"]["spec"]["config"]["inputs"]
+    torch.save(ck, old / "checkpoint.pt")
+    assert train(old, "--iterations", "3", "--validate-every", "0", "--resume") == 0
+    assert train(old, "--iterations", "4", "--validate-every", "0", "--resume", "--inputs", "velocity") == 2

@@ -541,7 +541,8 @@ def zero_output_layers(model) -> None:
 
 
 def _spec_summary(spec: Mapping[str, Any]) -> dict[str, Any]:
-    return {"class": spec["class"], "config": spec["config"]}
+    # a checkpoint from before --inputs holds no "inputs": it is a pose model
+    return {"class": spec["class"], "config": {"inputs": "pose", **spec["config"]}}
 
 
 def fit(args: argparse.Namespace) -> dict[str, Any]:
