@@ -96,7 +96,9 @@ PRESETS: dict[str, dict[str, Any]] = {
     # action's windows drawn equally often, residual, closed loop (25 + 25 frames), batches of 64, Adam 1e-3
     # decayed by 0.3 after two validations without improvement, the best validation weights kept, forecasts decoded
     # with the Euler-branch guard (mocap_guard; validation per action 1.468 -> 1.439 on the run without it), 800
-    # iterations (validation, two seeds: 1.437 at 400, 1.425 at 800)
+    # iterations (validation, two seeds: 1.437 at 400, 1.425 at 800). Inputs stay the pose: --inputs both led at 400
+    # iterations (seed 0: 1.430 against 1.443) but not at 800 (seeds 0/1: 1.430/1.419 against 1.428/1.422), and
+    # --inputs velocity lost at 400 (1.446)
     "quick": dict(
         size="small", iterations=800, batch_size=64, seq_length=50, bptt=0, optimizer="adam", lr=1e-3,
         momentum=0.9, clip_norm=5.0, clip_value=0.0, lr_decay=0.3, decay_at=(), plateau_patience=2,
