@@ -74,6 +74,7 @@ DEFAULT_ACTIONS = ("walking", "eating", "smoking", "discussion")
 #: The seven subjects of the exp-map distribution (S5 is the standard test subject).
 ALL_SUBJECTS = ("S1", "S5", "S6", "S7", "S8", "S9", "S11")
 _RESET_OPTIONS = ("protocol", "window", "sequence", "start")
+_FLOAT32 = np.dtype(np.float32)
 
 
 def _parse_actions(actions: str | Iterable[str] | None, skeleton: Skeleton | None = None) -> tuple[str, ...]:
@@ -213,6 +214,12 @@ class MocapForecastTask(STGraphTask):
         self._target_keys = tuple((f"target:{t}", t) for t in graph.node_type_names)
         # closed loop: every node type is fed back; x(-1) = x(0) at a window's first step, as in training
         self.closed_loop(graph.node_type_names, self.seed_frames)
+        # step_one's fused path: a Dict action of C-ordered float32 parts, every feature fed back (the loop's layout
+        # is the action's), the compiled error, and none of the hooks it stands for overridden by a subclass
+        hooks = ("check_action", "reward_and_info", "targets", "fed_action", "on_step", "observe", "step_batch")
+        self._fused = (self._flat_layout is None and self._loop.fed_pos is None and self._euler_step.compiled
+                       and all(getattr(type(self), h) is getattr(MocapForecastTask, h) for h in hooks))
+        self._one_parts = tuple((k, shape, np.empty(shape, np.float32).strides) for k, shape in self._action_shapes.items())
 
         # ---- the standard test windows, in protocol order (8 per action)
         # (a source too short for them still plays random windows; asking for the protocol then raises)
@@ -435,7 +442,7 @@ class MocapForecastTask(STGraphTask):
             self._action_parts, self._action_flat, state.seq, state.start, state.t, state.length,
             self.ground_truth.shape[1], self.seed_frames, self._unnormalize, self._gt_rows, self._columns)
         if out is None:  # before anything of the step is changed
-            raise ValueError(f"action[{list(self._action_shapes)[bad]!r}] holds a non-finite value (NaN or inf)")
+            raise self._non_finite(bad)
         pred, frame, idx, step, err = out
         info: dict[str, Any] = {key: targets[t] for key, t in self._target_keys}
         info.update(
@@ -447,6 +454,46 @@ class MocapForecastTask(STGraphTask):
             frame_index=idx,
         )
         return (-err.item() if state.single else -err), info
+
+    def _non_finite(self, part: int) -> ValueError:
+        return ValueError(f"action[{list(self._action_shapes)[part]!r}] holds a non-finite value (NaN or inf)")
+
+    def step_one(self, state: EpisodeState, action: Any) -> tuple[dict[str, np.ndarray], float, bool, dict[str, Any]]:
+        """The single env's step in one frame: the compiled error of one slot on the action's (N, F) parts as
+        given (:meth:`EulerStepError.step_one`), the closed loop's advance, the clock, the episode copy's next
+        observation and the info without the batched action dict; the values (bit for bit) and types of the
+        batched path (:meth:`~srnn_envs.core.STGraphTask.step_one`), which takes any other action (to convert it
+        or word its error) and every step of a subclass that overrides a hook of the step."""
+        ep = state.episode
+        # the space's keys: as many, each present (get: None is no array)
+        if type(action) is not dict or ep is None or not self._fused or len(action) != len(self._one_parts):
+            return super().step_one(state, action)
+        parts = []
+        for key, shape, strides in self._one_parts:
+            a = action.get(key)
+            if type(a) is not np.ndarray or a.dtype is not _FLOAT32 or a.shape != shape or a.strides != strides:
+                return super().step_one(state, action)  # it converts the array, or words the error
+            parts.append(a)
+        t, n = state.t.item(), state.length.item()  # t < n: a single env steps no ended episode
+        index = state.start.item() + t + 1  # the predicted frame
+        bad, out, err = self._euler_step.step_one(
+            tuple(parts), self._action_flat, state.seq.item() * self.ground_truth.shape[1] + index, self._unnormalize,
+            self._gt_rows, self._columns[0])
+        if out is None:  # before anything of the step is changed
+            raise self._non_finite(bad)
+        targets = ep.step_targets(t)
+        info: dict[str, Any] = {key: targets[name][0] for key, name in self._target_keys}
+        info["euler_error"] = np.float64(err)
+        info["frame"] = out[1]
+        info["prediction"] = out[0]
+        info["forecast_step"] = np.int64(max(t - (self.seed_frames - 1), -1))
+        info["window"] = self._window[0]
+        info["frame_index"] = np.int64(index)
+        info["t"] = t
+        self._loop.advance(self, state, action)  # fed_action: self._action_flat, laid out by the error's pass
+        state.t[0] = t + 1
+        obs = ep.loop_observation(self, state, t + 1) if t + 1 < n else self.observe(state, 0)
+        return obs, -err, t + 1 >= n, info
 
 
 # ---------------------------------------------------------------------------------------------------- the envs

@@ -135,15 +135,25 @@ def _flatten_slot(parts, b, flat):
     bad = -1
     col = 0
     for p in range(len(parts)):
-        a = parts[p]
-        for n in range(a.shape[1]):
-            for f in range(a.shape[2]):
-                v = a[b, n, f]
-                flat[b, col] = v
-                col += 1
-                if bad < 0 and not math.isfinite(v):
-                    bad = p
+        col, finite = _flatten_part(parts[p][b], flat[b], col)
+        if bad < 0 and not finite:
+            bad = p
     return bad
+
+
+@njit(inline="always", **_JIT)
+def _flatten_part(a, row, col):
+    """``row[col:]`` = the part ``a`` (N, F), each node's features in turn. Returns the next column and whether
+    every value is finite."""
+    finite = True
+    for n in range(a.shape[0]):
+        for f in range(a.shape[1]):
+            v = a[n, f]
+            row[col] = v
+            col += 1
+            if finite and not math.isfinite(v):
+                finite = False
+    return col, finite
 
 
 @njit(**_JIT)
@@ -177,12 +187,35 @@ def _step_parts(parts, seq, start, t, length, frames, seed_frames, ints, floats,
         over = tb >= n
         I[_OVER, b] = over
         step[b] = -1 if over else max(tb - (seed_frames - 1), -1)
-        for c in range(C):
-            truth[b, c] = gt_rows[g, c]
-            pred[b, c] = floats[2 * D + c]
-        for i in range(D):
-            pred[b, ints[i]] = np.float64(flat[b, i]) * floats[i] + floats[D + i]
-        _rotation_of(pred, b, jcols, F)
+        _slot_frames(flat, b, g, ints, floats, gt_rows, pred, truth, F)
+    return bad
+
+
+@njit(inline="always", **_JIT)
+def _slot_frames(flat, b, g, ints, floats, gt_rows, pred, truth, F):
+    """Slot b's ``truth[b]`` = row g of ``gt_rows``, ``pred[b]`` = ``flat[b]`` mapped back to raw columns (see
+    :func:`_step_parts`) and Rodrigues of its joints (F)."""
+    D, C = flat.shape[1], pred.shape[1]
+    for c in range(C):
+        truth[b, c] = gt_rows[g, c]
+        pred[b, c] = floats[2 * D + c]
+    for i in range(D):
+        pred[b, ints[i]] = np.float64(flat[b, i]) * floats[i] + floats[D + i]
+    _rotation_of(pred, b, ints[D:], F)
+
+
+@njit(**_JIT)
+def _step_one(parts, flat, g, ints, floats, gt_rows, out, F):
+    """:func:`_step_parts` of one slot whose episode has not ended, its ground-truth row ``g`` given: ``parts``
+    the slot's (N, F) float32 arrays, ``flat`` (1, D), ``out`` (2, C): the prediction, then the ground truth.
+    Returns the first part holding a NaN or an inf, or -1."""
+    bad = -1
+    col = 0
+    for p in range(len(parts)):
+        col, finite = _flatten_part(parts[p], flat[0], col)
+        if bad < 0 and not finite:
+            bad = p
+    _slot_frames(flat, 0, g, ints, floats, gt_rows, out[:1], out[1:], F)
     return bad
 
 
@@ -211,39 +244,48 @@ def _rows_error(F, locks, pred, colsrc, gt, columns, I, err):
     ``(gt[I[_FRAME, b], c] - pe_c)^2``, pe_c the prediction's angle (``colsrc[c]`` = 3j + k: joint j's E1, E2, E3),
     its raw value (``_RAW``) or 0 (``_ZERO``, an ignored column); 0 where ``I[_OVER, b]``."""
     for b in range(pred.shape[0]):
-        if I[_OVER, b]:
-            err[b] = 0.0
+        err[b] = 0.0 if I[_OVER, b] else _slot_error(F, locks, pred, b, colsrc, gt, I[_FRAME, b], columns[b])
+
+
+@njit(**_JIT)
+def _error_one(F, locks, out, colsrc, gt, g, columns):
+    """:func:`_rows_error` of one slot that scores, its ground-truth row ``g`` given: ``out`` (2, C) as
+    :func:`_step_one` fills it, ``columns`` (C,) bool. Returns the error."""
+    return _slot_error(F, locks, out, 0, colsrc, gt, g, columns)
+
+
+@njit(inline="always", **_JIT)
+def _slot_error(F, locks, pred, b, colsrc, gt, g, columns):
+    """Slot b's error against row g of ``gt`` over ``columns`` (C,) bool (see :func:`_rows_error`)."""
+    acc = 0.0
+    for c in range(columns.shape[0]):
+        if not columns[c]:
             continue
-        g = I[_FRAME, b]
-        acc = 0.0
-        for c in range(columns.shape[1]):
-            if not columns[b, c]:
-                continue
-            src = colsrc[c]
-            if src == _RAW:
-                p = pred[b, c]
-            elif src == _ZERO:
-                p = 0.0
-            elif src == _MISSING:
-                p = np.nan
-            else:
-                j, k = src // 3, src % 3
-                r02 = F[_R02, b, j]
-                if locks > 0 and abs(r02) == 1.0:
-                    # gimbal lock: E3 = 0, E2 = +-pi/2, E1 = arctan2(R01, R02) (metrics._euler_into)
-                    if k == 0:
-                        p = F[_D, b, j]
-                    elif k == 1:
-                        p = np.pi / 2 if r02 == -1.0 else -np.pi / 2
-                    else:
-                        p = 0.0
+        src = colsrc[c]
+        if src == _RAW:
+            p = pred[b, c]
+        elif src == _ZERO:
+            p = 0.0
+        elif src == _MISSING:
+            p = np.nan
+        else:
+            j, k = src // 3, src % 3
+            r02 = F[_R02, b, j]
+            if locks > 0 and abs(r02) == 1.0:
+                # gimbal lock: E3 = 0, E2 = +-pi/2, E1 = arctan2(R01, R02) (metrics._euler_into)
+                if k == 0:
+                    p = F[_D, b, j]
                 elif k == 1:
-                    p = F[_E2, b, j]
+                    p = np.pi / 2 if r02 == -1.0 else -np.pi / 2
                 else:
-                    p = F[_AT + k // 2, b, j]
-            diff = gt[g, c] - p
-            acc += diff * diff
-        err[b] = math.sqrt(acc)
+                    p = 0.0
+            elif k == 1:
+                p = F[_E2, b, j]
+            else:
+                p = F[_AT + k // 2, b, j]
+        diff = gt[g, c] - p
+        acc += diff * diff
+    return math.sqrt(acc)
 
 
 class EulerStepError:
@@ -274,15 +316,20 @@ class EulerStepError:
         self.colsrc[self.joints] = np.arange(self.joints.shape[0])
         self.colsrc[list(ignore)] = _ZERO  # zeroed after the conversion, as scored_euler does
         self._B = -1
+        self._one = self._scratch(1)  # step_one's (the single env's), apart from the batch's
+
+    def _scratch(self, B: int) -> tuple[np.ndarray, ...]:
+        """A scratch block F (16, B, J) and the planes the numpy calls read and write: F, sin_arg, asin, y, x, at,
+        r01, r02, d."""
+        F = np.empty((_PLANES, B, self.joints.shape[0] // 3))
+        return F, F[_SIN_ARG], F[_ASIN], F[_Y : _Y + 2], F[_X : _X + 2], F[_AT : _AT + 2], F[_R01], F[_R02], F[_D]
 
     def _buffers(self, B: int) -> None:
         if self._B == B:
             return
-        F = np.empty((_PLANES, B, self.joints.shape[0] // 3))
-        self._F, self._I = F, np.empty((2, B), dtype=np.int64)
-        self._sin_arg, self._asin = F[_SIN_ARG], F[_ASIN]
-        self._y, self._x, self._at = F[_Y : _Y + 2], F[_X : _X + 2], F[_AT : _AT + 2]
-        self._r01, self._r02, self._d = F[_R01], F[_R02], F[_D]
+        (self._F, self._sin_arg, self._asin, self._y, self._x, self._at, self._r01, self._r02,
+         self._d) = self._scratch(B)
+        self._I = np.empty((2, B), dtype=np.int64)
         self._B = B
 
     def check_columns(self, columns: np.ndarray) -> None:
@@ -343,6 +390,30 @@ class EulerStepError:
             return bad, None
         self._finish(pred, columns, err)
         return bad, (pred, truth, index, step, err)
+
+
+    def step_one(
+        self, parts: tuple[np.ndarray, ...], flat: np.ndarray, g: int, unnormalize: tuple[np.ndarray, np.ndarray],
+        gt_rows: np.ndarray, columns: np.ndarray,
+    ) -> tuple[int, np.ndarray | None, float]:
+        """:meth:`env_step` of one slot whose episode has not ended (the single env's step; compiled only), in
+        three compiled calls: ``parts`` the slot's C-ordered float32 (N, F) arrays, ``flat`` (1, D) float32,
+        ``g`` the predicted frame's row of the tables (``seq * frames + index``), ``columns`` (C,) bool.
+        Returns ``(bad, out, error)``: ``bad`` the first part holding a NaN or an inf (then ``out`` is None),
+        else -1, ``out`` a fresh (2, C) block (the prediction, then the ground truth) and ``error`` a float, the
+        bits of :meth:`env_step`'s."""
+        F, sin_arg, asin, y, x, at, r01, r02, d = self._one
+        out = np.empty((2, self.gt_euler.shape[1]))
+        ints, floats = unnormalize
+        bad = _step_one(parts, flat, g, ints, floats, gt_rows, out, F)
+        if bad >= 0:
+            return bad, None, 0.0
+        np.arcsin(sin_arg, out=asin)  # numpy's (see the module docstring)
+        locks = _euler_pairs(F)
+        np.arctan2(y, x, out=at)
+        if locks:
+            np.arctan2(r01, r02, out=d)
+        return -1, out, _error_one(F, locks, out, self.colsrc, self.gt_euler, g, columns)
 
 
 _MATCHES: list[bool] = []  # kernel_matches_numpy's answer, once per process
