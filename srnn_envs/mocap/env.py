@@ -75,6 +75,7 @@ DEFAULT_ACTIONS = ("walking", "eating", "smoking", "discussion")
 ALL_SUBJECTS = ("S1", "S5", "S6", "S7", "S8", "S9", "S11")
 _RESET_OPTIONS = ("protocol", "window", "sequence", "start")
 _FLOAT32 = np.dtype(np.float32)
+_MINUS_ONE = np.int64(-1)
 
 
 def _parse_actions(actions: str | Iterable[str] | None, skeleton: Skeleton | None = None) -> tuple[str, ...]:
@@ -218,7 +219,11 @@ class MocapForecastTask(STGraphTask):
         # is the action's), the compiled error, and none of the hooks it stands for overridden by a subclass
         hooks = ("check_action", "reward_and_info", "targets", "fed_action", "on_step", "observe", "step_batch")
         self._fused = (self._flat_layout is None and self._loop.fed_pos is None and self._euler_step.compiled
+                       and self._loop.gather_index is not None
                        and all(getattr(type(self), h) is getattr(MocapForecastTask, h) for h in hooks))
+        self._no_row = np.empty(0, np.float32)  # the final step's gather: none (its observation is fresh)
+        # the info's int64 scalars, built once (a numpy scalar costs more to make than to look up): 0..frames
+        self._int64s = tuple(np.arange(self.ground_truth.shape[1] + 1))
         self._one_parts = tuple((k, shape, np.empty(shape, np.float32).strides) for k, shape in self._action_shapes.items())
 
         # ---- the standard test windows, in protocol order (8 per action)
@@ -474,11 +479,16 @@ class MocapForecastTask(STGraphTask):
             if type(a) is not np.ndarray or a.dtype is not _FLOAT32 or a.shape != shape or a.strides != strides:
                 return super().step_one(state, action)  # it converts the array, or words the error
             parts.append(a)
-        t, n = state.t.item(), state.length.item()  # t < n: a single env steps no ended episode
-        index = state.start.item() + t + 1  # the predicted frame
+        t, n, seq, start = state.t.item(), state.length.item(), state.seq.item(), state.start.item()
+        index = start + t + 1  # the predicted frame (t < n: a single env steps no ended episode)
+        # the closed loop's advance (_ClosedLoop.advance of one slot, every feature fed) and the next observation's
+        # gather into its row of the episode copy (EpisodeTables.loop_observation) are the compiled pass's
+        loop = self._loop
+        nxt = -1 if t + 1 >= self.seed_frames else seq * self._steps_per_row + start + min(t + 1, n - 1)
+        shown = ep.loop_block[t + 1] if t + 1 < n else self._no_row
         bad, out, err = self._euler_step.step_one(
-            tuple(parts), self._action_flat, state.seq.item() * self.ground_truth.shape[1] + index, self._unnormalize,
-            self._gt_rows, self._columns[0])
+            tuple(parts), self._action_flat, seq * self.ground_truth.shape[1] + index, self._unnormalize,
+            self._gt_rows, self._columns[0], (state.loop, loop.rows, nxt, loop.gather_index, shown))
         if out is None:  # before anything of the step is changed
             raise self._non_finite(bad)
         targets = ep.step_targets(t)
@@ -486,14 +496,15 @@ class MocapForecastTask(STGraphTask):
         info["euler_error"] = np.float64(err)
         info["frame"] = out[1]
         info["prediction"] = out[0]
-        info["forecast_step"] = np.int64(max(t - (self.seed_frames - 1), -1))
+        info["forecast_step"] = self._int64s[t - (self.seed_frames - 1)] if t >= self.seed_frames - 1 else _MINUS_ONE
         info["window"] = self._window[0]
-        info["frame_index"] = np.int64(index)
+        info["frame_index"] = self._int64s[index]
         info["t"] = t
-        self._loop.advance(self, state, action)  # fed_action: self._action_flat, laid out by the error's pass
         state.t[0] = t + 1
-        obs = ep.loop_observation(self, state, t + 1) if t + 1 < n else self.observe(state, 0)
-        return obs, -err, t + 1 >= n, info
+        if t + 1 < n:
+            ep.shown = t + 1  # its row is written
+            return ep.loop_observation(self, state, t + 1), -err, False, info
+        return self.observe(state, 0), -err, True, info
 
 
 # ---------------------------------------------------------------------------------------------------- the envs

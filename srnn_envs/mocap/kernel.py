@@ -205,18 +205,31 @@ def _slot_frames(flat, b, g, ints, floats, gt_rows, pred, truth, F):
 
 
 @njit(**_JIT)
-def _step_one(parts, flat, g, ints, floats, gt_rows, out, F):
+def _step_one(parts, flat, g, ints, floats, gt_rows, out, F, loop, rows, nxt, gather, shown):
     """:func:`_step_parts` of one slot whose episode has not ended, its ground-truth row ``g`` given: ``parts``
     the slot's (N, F) float32 arrays, ``flat`` (1, D), ``out`` (2, C): the prediction, then the ground truth.
-    Returns the first part holding a NaN or an inf, or -1."""
+    Then, when every value is finite, the single env's closed loop (:meth:`~srnn_envs.core.STGraphTask.closed_loop`
+    with every feature fed back, as its ``advance`` and the observation's gather): ``loop`` (1, 2D) float32
+    [previous | current] takes the current as the previous and as the current ``flat`` (``nxt`` < 0: past the seed
+    frames) or row ``nxt`` of ``rows``, then ``shown[i] = loop[0, gather[i]]``.
+    Returns the first part holding a NaN or an inf (nothing but ``flat`` written), or -1."""
     bad = -1
     col = 0
     for p in range(len(parts)):
         col, finite = _flatten_part(parts[p], flat[0], col)
         if bad < 0 and not finite:
             bad = p
+    if bad >= 0:
+        return bad
     _slot_frames(flat, 0, g, ints, floats, gt_rows, out[:1], out[1:], F)
-    return bad
+    D = flat.shape[1]
+    for i in range(D):
+        loop[0, i] = loop[0, D + i]
+    for i in range(D):
+        loop[0, D + i] = flat[0, i] if nxt < 0 else rows[nxt, i]
+    for i in range(shown.shape[0]):
+        shown[i] = loop[0, gather[i]]
+    return -1
 
 
 @njit(**_JIT)
@@ -394,18 +407,19 @@ class EulerStepError:
 
     def step_one(
         self, parts: tuple[np.ndarray, ...], flat: np.ndarray, g: int, unnormalize: tuple[np.ndarray, np.ndarray],
-        gt_rows: np.ndarray, columns: np.ndarray,
+        gt_rows: np.ndarray, columns: np.ndarray, loop: tuple[np.ndarray, np.ndarray, int, np.ndarray, np.ndarray],
     ) -> tuple[int, np.ndarray | None, float]:
         """:meth:`env_step` of one slot whose episode has not ended (the single env's step; compiled only), in
         three compiled calls: ``parts`` the slot's C-ordered float32 (N, F) arrays, ``flat`` (1, D) float32,
-        ``g`` the predicted frame's row of the tables (``seq * frames + index``), ``columns`` (C,) bool.
-        Returns ``(bad, out, error)``: ``bad`` the first part holding a NaN or an inf (then ``out`` is None),
-        else -1, ``out`` a fresh (2, C) block (the prediction, then the ground truth) and ``error`` a float, the
-        bits of :meth:`env_step`'s."""
+        ``g`` the predicted frame's row of the tables (``seq * frames + index``), ``columns`` (C,) bool; ``loop``
+        = ``(loop, rows, nxt, gather, shown)`` the closed loop's step as :func:`_step_one` takes it, done when the
+        action is finite. Returns ``(bad, out, error)``: ``bad`` the first part holding a NaN or an inf (then
+        ``out`` is None), else -1, ``out`` a fresh (2, C) block (the prediction, then the ground truth) and
+        ``error`` a float, the bits of :meth:`env_step`'s."""
         F, sin_arg, asin, y, x, at, r01, r02, d = self._one
         out = np.empty((2, self.gt_euler.shape[1]))
         ints, floats = unnormalize
-        bad = _step_one(parts, flat, g, ints, floats, gt_rows, out, F)
+        bad = _step_one(parts, flat, g, ints, floats, gt_rows, out, F, *loop)
         if bad >= 0:
             return bad, None, 0.0
         np.arcsin(sin_arg, out=asin)  # numpy's (see the module docstring)
