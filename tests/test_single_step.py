@@ -18,6 +18,17 @@ from srnn_envs.driving.metrics import normalize_probabilities
 from srnn_envs.sources import DATA_ROOT_VARIABLES
 
 SYNTHETIC = "srnn/SyntheticCoupled-v0"
+MOCAP = "srnn/MocapForecast-v0"
+MOCAP_SHORT = {"seed_frames": 5, "horizon": 10}  # 14 steps: episodes end within a test, seed and closed loop both
+
+
+def mocap_action(value=0.0, **parts):
+    """A mocap action of the synthetic Human3.6M st-graph (torso (1, 18), arms (2, 10), legs (2, 8)), float32
+    ``value`` everywhere, with ``parts`` replacing or adding entries."""
+    action = {"node:torso": np.full((1, 18), value, np.float32), "node:arm": np.full((2, 10), value, np.float32),
+              "node:leg": np.full((2, 8), value, np.float32)}
+    action.update(parts)
+    return action
 
 
 @pytest.fixture(autouse=True)
@@ -193,6 +204,7 @@ def same_step_data(a, b, where):
     ("srnn/ManeuverAnticipation-v0", {}), ("srnn/ManeuverAnticipation-v0", {"reward": "log_probability"}),
     ("srnn/ActivityAnticipation-v0", {}), ("srnn/ActivityAnticipation-v0", {"mode": "multitask"}),
     (SYNTHETIC, {"sequences": 4, "length": 6}), (SYNTHETIC, {"sequences": 4, "length": 6, "leaves": 70}),
+    (MOCAP, MOCAP_SHORT), (MOCAP, {**MOCAP_SHORT, "protocol": True}),
 ])
 def test_the_fused_single_step_gives_what_the_batched_path_gives(env_id, kwargs):
     """A task's fused ``step_one`` (one frame, the action as given) against the same task's batched path (the
@@ -231,6 +243,13 @@ def test_the_fused_single_step_gives_what_the_batched_path_gives(env_id, kwargs)
      r"unknown key\(s\) \['node:leave'\]; missing key\(s\) \['node:leaf'\]"),
     ("srnn/ActivityAnticipation-v0", {"node:human": np.array([1]), "node:object": np.zeros(5, np.int64), "x": 1},
      r"unknown key\(s\) \['x'\]"),
+    (MOCAP, mocap_action(**{"node:arm": np.array([[0.0] * 9 + [np.nan]] * 2, np.float32)}),
+     r"action\['node:arm'\] holds a non-finite value \(NaN or inf\)"),
+    (MOCAP, mocap_action(**{"node:leg": np.full((2, 8), -np.inf)}), r"action\['node:leg'\] holds a non-finite value"),
+    (MOCAP, mocap_action(**{"node:torso": np.zeros((2, 18), np.float32)}),
+     r"action\['node:torso'\] has shape \(2, 18\), expected \(1, 18\) \(per slot\)"),
+    (MOCAP, mocap_action(**{"node:legs": np.zeros((2, 8), np.float32)}), r"action keys \[.*\] do not match the action space"),
+    (MOCAP, {"node:torso": np.zeros((1, 18), np.float32)}, r"action keys \['node:torso'\] do not match the action space"),
 ])
 def test_the_fused_single_step_rejects_what_the_batched_path_rejects(env_id, bad, message):
     """An action the fused path does not take goes the batched way, which words the error; the step is not
@@ -271,3 +290,38 @@ def test_borrowed_episodes_copy_nothing_but_the_first_observation_and_cannot_be_
             np.testing.assert_array_equal(o[k], o2[k])
     final, before = first[-1][0], first[-2][0]
     assert not any(np.shares_memory(final[k], before[k]) for k in final)
+
+
+def test_the_fused_mocap_step_hands_other_action_forms_and_rejections_to_the_batched_path_mid_episode():
+    """The mocap env's fused step takes C-ordered float32 parts; other forms (float64, a strided view, nested
+    lists) go the batched way, which converts them, and a rejected action (a NaN, seed frames and closed loop
+    alike) changes nothing, the loop's buffer included: mixed over episodes, the steps are a batched env's."""
+    fused, batched = gymnasium.make(MOCAP, **MOCAP_SHORT), gymnasium.make(MOCAP, **MOCAP_SHORT)
+    assert fused.unwrapped.task._fused
+    batched.unwrapped.task._fused = False
+    rng = np.random.default_rng(3)
+    for env in (fused, batched):
+        env.reset(seed=5)
+    forms = [
+        lambda a: a,
+        lambda a: {k: v.astype(np.float64) for k, v in a.items()},
+        lambda a: {k: np.repeat(v, 2, axis=-1)[..., ::2] for k, v in a.items()},  # not C-ordered
+        lambda a: {k: v.tolist() for k, v in a.items()},
+        lambda a: dict(reversed(list(a.items()))),  # another key order: still the fused path's
+    ]
+    episodes = 0
+    for i in range(60):
+        action = {k: rng.normal(size=v.shape).astype(np.float32) for k, v in mocap_action().items()}
+        if i % 4 == 1:
+            broken = {k: v.copy() for k, v in action.items()}
+            broken["node:leg"][1, 3] = np.nan
+            for env in (fused, batched):
+                with pytest.raises(ValueError, match=r"action\['node:leg'\] holds a non-finite value"):
+                    env.step(broken)
+        a, b = fused.step(forms[i % len(forms)](action)), batched.step(action)
+        same_step_data(a[:4], b[:4], f"step {i}")
+        same_step_data(a[4], b[4], f"step {i} info")
+        if a[2]:
+            episodes += 1
+            same_step_data(fused.reset(), batched.reset(), f"reset after step {i}")
+    assert episodes >= 3

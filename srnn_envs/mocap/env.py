@@ -216,10 +216,10 @@ class MocapForecastTask(STGraphTask):
         # closed loop: every node type is fed back; x(-1) = x(0) at a window's first step, as in training
         self.closed_loop(graph.node_type_names, self.seed_frames)
         # step_one's fused path: a Dict action of C-ordered float32 parts, every feature fed back (the loop's layout
-        # is the action's), the compiled error, and none of the hooks it stands for overridden by a subclass
+        # is the action's), the compiled error (checked per step: it can be switched off), and none of the hooks
+        # it stands for overridden by a subclass
         hooks = ("check_action", "reward_and_info", "targets", "fed_action", "on_step", "observe", "step_batch")
-        self._fused = (self._flat_layout is None and self._loop.fed_pos is None and self._euler_step.compiled
-                       and self._loop.gather_index is not None
+        self._fused = (self._flat_layout is None and self._loop.fed_pos is None and self._loop.gather_index is not None
                        and all(getattr(type(self), h) is getattr(MocapForecastTask, h) for h in hooks))
         self._no_row = np.empty(0, np.float32)  # the final step's gather: none (its observation is fresh)
         # the info's int64 scalars, built once (a numpy scalar costs more to make than to look up): 0..frames
@@ -471,7 +471,8 @@ class MocapForecastTask(STGraphTask):
         or word its error) and every step of a subclass that overrides a hook of the step."""
         ep = state.episode
         # the space's keys: as many, each present (get: None is no array)
-        if type(action) is not dict or ep is None or not self._fused or len(action) != len(self._one_parts):
+        if (type(action) is not dict or ep is None or not self._fused or len(action) != len(self._one_parts)
+                or not self._euler_step.compiled):  # the numpy metric: the batched path
             return super().step_one(state, action)
         parts = []
         for key, shape, strides in self._one_parts:
