@@ -325,3 +325,49 @@ def test_the_fused_mocap_step_hands_other_action_forms_and_rejections_to_the_bat
             episodes += 1
             same_step_data(fused.reset(), batched.reset(), f"reset after step {i}")
     assert episodes >= 3
+
+
+def test_the_one_slot_mocap_kernel_is_the_batched_kernel_bit_for_bit():
+    """``EulerStepError.step_one`` (the fused step's three compiled calls) against ``env_step`` of one slot: the
+    prediction, the ground truth, the error (bit for bit, gimbal locks and rotations near pi included), the
+    closed loop's buffer and the gather; a non-finite value names its part and leaves the loop as it was."""
+    from srnn_envs.mocap.kernel import EulerStepError, kernel_matches_numpy
+    from srnn_envs.mocap.metrics import joint_columns, scored_euler
+
+    if not kernel_matches_numpy():
+        pytest.skip("this machine scores with the numpy metric (no compiled step)")
+    rng = np.random.default_rng(11)
+    C, D = 99, 96
+    lock = 1256637088.1394548  # an exp-map (0, +-lock, 0) has R[0, 2] == +-1 exactly (tests/test_mocap_kernel.py)
+    frames = rng.normal(scale=1.5, size=(12, C))
+    axis = rng.normal(size=(4, 32, 3))
+    axis /= np.linalg.norm(axis, axis=-1, keepdims=True)
+    frames[4:8, 3:] = (axis * (np.pi - rng.uniform(-1e-6, 1e-6, (4, 32, 1)))).reshape(4, D)
+    frames[8:, 6:9] = [(0.0, lock, 0.0), (0.0, -lock, 0.0), (1e-9, lock, 0.0), (0.0, -lock, 1e-9)]
+    gt = rng.normal(scale=1.5, size=(12, C))
+    joints = joint_columns(np.arange(C))
+    kernel = EulerStepError(scored_euler(gt), joints, compiled=True)
+    z = np.zeros(1, dtype=np.int64)
+    ones = tuple(np.ones((1, n, 3), np.float32) for n in (10, 11, 11))  # three node types, as the env's st-graph
+    rows = rng.normal(size=(5, D)).astype(np.float32)
+    gather = rng.permutation(2 * D)[:150]
+    for b, frame in enumerate(frames):
+        # the frame exactly: every part 1, scaled by its column's value (the other columns: the frame's)
+        unnormalize = (np.concatenate([np.arange(3, C), joints]), np.concatenate([frame[3:], np.zeros(D), frame]))
+        columns = np.ones((1, C), bool) if b % 2 else rng.random((1, C)) < 0.7
+        _, (pred, truth, _, _, err) = kernel.env_step(ones, np.empty((1, D), np.float32), z, z + b - 1, z, z + 1, 12,
+                                                      1, unnormalize, gt, columns)
+        loop = rng.normal(size=(1, 2 * D)).astype(np.float32)
+        nxt = -1 if b % 3 else b % 5
+        want_loop = np.concatenate([loop[0, D:], np.ones(D, np.float32) if nxt < 0 else rows[nxt]])[None]
+        flat, shown = np.empty((1, D), np.float32), np.empty(150, np.float32)
+        bad, out, got = kernel.step_one(tuple(p[0] for p in ones), flat, b, unnormalize, gt, columns[0],
+                                        (loop, rows, nxt, gather, shown))
+        assert bad == -1 and type(got) is float
+        same_step_data((out[0], out[1], np.float64(got)), (pred[0], truth[0], err[0]), f"frame {b}")
+        same_step_data((loop, shown), (want_loop, want_loop[0, gather]), f"loop of frame {b}")
+        broken = [p[0].copy() for p in ones]
+        broken[1 + b % 2][b % 10, 1] = (np.nan, np.inf)[b % 2]
+        kept = loop.copy()
+        bad, out, _ = kernel.step_one(tuple(broken), flat, b, unnormalize, gt, columns[0], (loop, rows, nxt, gather, shown))
+        assert (bad, out) == (1 + b % 2, None) and loop.tobytes() == kept.tobytes()

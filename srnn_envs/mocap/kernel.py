@@ -19,6 +19,10 @@ fixes every operation and its order:
   adds whole columns in turn: per row a plain running sum, not numpy's pairwise order, which it takes on a
   contiguous row.)
 
+The single env's step (:meth:`EulerStepError.step_one`, one slot) is three compiled calls and the two numpy calls
+(the fewest: the numpy calls sit between the compiled ones), its first pass also the closed loop's advance and the
+next observation's gather.
+
 Where this machine's numpy computes otherwise (another BLAS, a CPU without FMA), :func:`kernel_matches_numpy` (one
 probe per process) says so and :class:`EulerStepError` takes the numpy metric for the angles and the error.
 
@@ -172,8 +176,6 @@ def _step_parts(parts, seq, start, t, length, frames, seed_frames, ints, floats,
 
     Returns the index of the first part that holds a NaN or an inf (-1: every value finite).
     """
-    D, C = flat.shape[1], pred.shape[1]
-    jcols = ints[D:]
     bad = -1
     for b in range(flat.shape[0]):
         p = _flatten_slot(parts, b, flat)
