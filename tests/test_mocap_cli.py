@@ -450,10 +450,19 @@ def test_balance_actions_and_weight_decay_reach_the_sampler_and_optimizer(tmp_pa
 
 def test_velocity_inputs_train_record_and_evaluate(tmp_path, capsys) -> None:
     """--inputs reaches the model, the checkpoint records it, evaluate rebuilds it from the run folder (the best
-    validation weights) and plays it; resuming with other inputs is refused; the presets default to pose."""
-    from srnn_models.tasks.mocap import PRESETS
+    validation weights) and plays it; resuming with other inputs is refused; the presets default to pose but for the
+    quick preset's S-RNN, and the frame baselines read the pose whatever the preset."""
+    import argparse
 
-    assert {p["inputs"] for p in PRESETS.values()} == {"pose"}
+    from srnn_models.tasks.mocap import PRESETS, _add_train_arguments, _settings
+
+    assert {n: p["inputs"] for n, p in PRESETS.items()} == {"paper": "pose", "quick": "velocity", "tiny": "pose"}
+    parser = argparse.ArgumentParser()
+    _add_train_arguments(parser)
+    for model, want in (("srnn", "velocity"), ("srnn-noedge", "velocity"), ("rgru", "pose"), ("erd", "pose")):
+        assert _settings(parser.parse_args(["--preset", "quick", "--model", model, "--out", "x"]))["inputs"] == want
+    assert _settings(parser.parse_args(["--preset", "quick", "--model", "rgru", "--inputs", "both", "--out", "x"]))[
+        "inputs"] == "both"
     out = tmp_path / "vel"
     assert train(out, "--inputs", "velocity", "--residual", "--own-predictions", "--iterations", "4",
                  "--validate-every", "2") == 0

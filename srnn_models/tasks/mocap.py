@@ -96,15 +96,18 @@ PRESETS: dict[str, dict[str, Any]] = {
     # action's windows drawn equally often, residual, closed loop (25 + 25 frames), batches of 64, Adam 1e-3
     # decayed by 0.3 after two validations without improvement, the best validation weights kept, forecasts decoded
     # with the Euler-branch guard (mocap_guard; validation per action 1.468 -> 1.439 on the run without it), 800
-    # iterations (validation, two seeds: 1.437 at 400, 1.425 at 800). Inputs stay the pose: --inputs both led at 400
-    # iterations (seed 0: 1.430 against 1.443) but not at 800 (seeds 0/1: 1.430/1.419 against 1.428/1.422), and
-    # --inputs velocity lost at 400 (1.446)
+    # iterations (validation, two seeds: 1.437 at 400, 1.425 at 800), and the S-RNN reads velocities (--inputs
+    # velocity): chosen on a validation SUBJECT, S8 held out of training (S1, S6, S7, S9 trained, 400 iterations; S8's
+    # 14-action average at 80 .. 1000 ms 0.259 0.480 0.775 0.875 1.066 1.514 against pose 0.288 0.528 0.869 0.988
+    # 1.194 1.579 and zero-velocity 0.285 0.528 0.842 0.949 1.160 1.562). The validation tails of the training files
+    # rank them the other way (pose 1.443, both 1.430, velocity 1.446 at 400; pose and both level at 800): a tail is
+    # the same person as its training head, so reading the absolute pose pays there and not on a new subject
     "quick": dict(
         size="small", iterations=800, batch_size=64, seq_length=50, bptt=0, optimizer="adam", lr=1e-3,
         momentum=0.9, clip_norm=5.0, clip_value=0.0, lr_decay=0.3, decay_at=(), plateau_patience=2,
         noise="none", seed_frames=25, train_horizon=25, validate_every=50, val_horizon=25, checkpoint_every=50,
         actions=["all"], residual=True, own_predictions=True, balance_actions=True, val_score="actions",
-        weight_decay=0.0, loss_weights="uniform", branch_guard=True, inputs="pose",
+        weight_decay=0.0, loss_weights="uniform", branch_guard=True, inputs="velocity",
     ),
     # seconds on a CPU: for tests and smoke runs
     "tiny": dict(
@@ -424,8 +427,9 @@ def _add_train_arguments(p: argparse.ArgumentParser) -> None:
                    help="train closed loop on the model's own predictions; default on for rgru and --preset quick")
     p.add_argument("--dropout", type=float, default=0.0, help="dropout before the output layer")
     p.add_argument("--inputs", choices=INPUTS, default=None,
-                   help="what the model reads of every frame: pose (the features, default), velocity (their change "
-                        "since the previous frame, computed inside the model; 0 at the first frame) or both "
+                   help="what the model reads of every frame: pose (the features; the default, and the frame "
+                        "baselines' whatever the preset), velocity (their change since the previous frame, computed "
+                        "inside the model; 0 at the first frame; the S-RNN's with --preset quick) or both "
                         "(concatenated); a residual output is still added to the pose; the checkpoint records it")
     p.add_argument("--zero-init", action=argparse.BooleanOptionalAction, default=None,
                    help="residual models: initialise the output layer to zero, so training starts from the "
@@ -510,7 +514,11 @@ def _settings(args: argparse.Namespace) -> dict[str, Any]:
         v = getattr(args, key, None)
         if v is not None:
             s[key] = v
-    # the residual GRU is residual and closed loop by its paper, whatever the preset
+    # the residual GRU is residual and closed loop by its paper, whatever the preset; the frame baselines (ERD,
+    # LSTM-3LR, residual GRU) read the pose as in their papers unless --inputs says otherwise (a preset's inputs
+    # are the S-RNN's recipe)
+    if args.inputs is None and args.model not in ("srnn", "srnn-noedge"):
+        s["inputs"] = "pose"
     s["residual"] = bool(s["residual"] or args.model == "rgru") if args.residual is None else bool(args.residual)
     s["own_predictions"] = (bool(s["own_predictions"] or args.model == "rgru") if args.own_predictions is None
                             else bool(args.own_predictions))
