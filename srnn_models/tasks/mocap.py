@@ -600,7 +600,8 @@ def fit(args: argparse.Namespace) -> dict[str, Any]:
     if resuming and _spec_summary(extra["spec"]) != _spec_summary(spec):
         raise MocapCLIError(
             f"{ck_path} holds a {extra.get('model')} {_spec_summary(extra['spec'])}, but the options ask for "
-            f"{args.model} {_spec_summary(spec)}; resume with the options of the first run"
+            f"{args.model} {_spec_summary(spec)}; resume with the options of the first run (a --preset's defaults "
+            f"change between versions: name them), or start afresh in another --out or after removing {ck_path.parent}"
         )
     if s["own_predictions"]:
         length = s["seed_frames"] + s["train_horizon"] - 1
