@@ -27,6 +27,8 @@ __all__ = ["synthetic_graph", "generate_coupled_sequences", "SyntheticCoupledTas
 
 
 _sum = np.add.reduce
+_subtract = np.subtract
+_F32 = np.dtype(np.float32)
 
 
 def synthetic_graph(leaves: int = 3) -> STGraph:
@@ -104,6 +106,31 @@ class SyntheticCoupledTask(STGraphTask):
         hooks = ("check_action", "reward_and_info", "targets", "on_step", "observe", "step_batch")
         self._fused = (self._flat_layout is None and all(not c and m is None for _, _, c, _, m, *_ in self._scored)
                        and all(getattr(type(self), h) is getattr(SyntheticCoupledTask, h) for h in hooks))
+        # per scored type in the reward's order, what step_one checks and scores in one pass: (action key, shape,
+        # type, count, score key, target key); fused only when these are exactly the space's keys
+        shapes = {key: shape for key, _, shape, _ in self._checks.entries}
+        self._fused_entries = tuple((key, shapes.get(key), name, count, score_key, target_key)
+                                    for key, name, _, _, _, count, score_key, target_key in self._scored)
+        self._fused = self._fused and len(shapes) == len(self._fused_entries) and all(
+            e[1] is not None for e in self._fused_entries)
+        # two float32 types whose squared errors fit one (2, K) block, K the larger size, the other's row padded
+        # with zeros only when it has at most 2 entries: the block's one row-wise sum then gives each row the bits
+        # of its type's own sum (a padded row of <= 2 entries: adding zeros in any order is exact; a full row: the
+        # same reduction over K contiguous entries); None: one sum per type
+        sizes = [math.prod(shape) for _, shape, *_ in self._fused_entries] if self._fused else []
+        self._block_sizes = tuple(sizes) if (
+            len(sizes) == 2 and all(n == max(sizes) or n <= 2 for n in sizes)
+            and all(self._target_rows[name].dtype == np.float32 for _, _, name, *_ in self._fused_entries)) else None
+        self._block: tuple[np.ndarray, tuple[np.ndarray, ...]] | None = None
+
+    def _sum_block(self) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
+        """A new (2, K) float32 scratch block of step_one's squared errors (zeros past each row's size) and per
+        type its row's (N, F) view; step_one builds it on first use and again in a copy (a deep copy or pickle
+        unlinks the views from the block)."""
+        block = np.zeros((2, max(self._block_sizes)), np.float32)
+        self._block = block, tuple(block[i, :n].reshape(shape) for i, (n, (_, shape, *_)) in
+                                   enumerate(zip(self._block_sizes, self._fused_entries)))
+        return self._block
 
     def check_action(self, action: Mapping[str, np.ndarray], batch: int) -> Mapping[str, np.ndarray]:
         # finiteness: the default reward's squared errors cover every entry (reward_checks_finite)
@@ -114,29 +141,55 @@ class SyntheticCoupledTask(STGraphTask):
         """The single env's step in one frame: the check of :meth:`check_action` and the default reward's
         squared errors on the action's (N, F) entries as given, the clock and the episode copy's next observation,
         without the batched action dict; the values (bit for bit: the same float32 subtraction, square and
-        reduction per type) and types of the batched path (:meth:`~srnn_envs.core.STGraphTask.step_one`), which
+        reduction per type, float32 parts of both types in one block: ``_block_sizes``) and types of the batched path (:meth:`~srnn_envs.core.STGraphTask.step_one`), which
         takes any other action (to word its error) and every step of a subclass that overrides a hook of the
         step."""
         ep = state.episode
+        entries = self._fused_entries
         # the space's keys: as many, each present (get: None is no array)
-        if type(action) is not dict or ep is None or not self._fused or len(action) != len(self._checks.entries):
+        if type(action) is not dict or ep is None or not self._fused or len(action) != len(entries):
             return super().step_one(state, action)
-        for key, _, shape, _ in self._checks.entries:
-            a = action.get(key)
-            if type(a) is not np.ndarray or a.shape != shape or a.dtype.kind not in "fiu":
-                return super().step_one(state, action)  # it words the error
         t = state.t.item()
-        targets = ep.step_targets(t)
-        reward = 0.0
+        # step_targets(t) inlined: the final step's targets are copies
+        targets = ep.target_steps[t] if t < ep.length - 1 else ep.step_targets(t)
+        reward: float | None = None  # None: not yet scored
         info: dict[str, Any] = {}
-        for key, name, _, _, _, count, score_key, target_key in self._scored:
-            y = targets[name][0]  # slot 0's, as the batched path unbatches it
-            d = action[key] - y
-            d *= d  # np.square's bits
-            mse = _sum(d, None) / count  # a contiguous array: the same pairwise sum as over its ravel
-            reward -= float(mse)
-            info[score_key] = mse
-            info[target_key] = y
+        if self._block_sizes is not None:  # float32 parts: the squared errors in the block, one square, one sum
+            block, outs = self._block if self._block is not None and self._block[1][0].base is self._block[0] \
+                else self._sum_block()
+            for (key, shape, name, _, score_key, target_key), out in zip(entries, outs):
+                a = action.get(key)
+                if type(a) is not np.ndarray or a.shape != shape or a.dtype != _F32:
+                    info.clear()  # nothing changed but the scratch block: the per-type pass below
+                    break
+                y = targets[name][0]  # slot 0's, as the batched path unbatches it
+                _subtract(a, y, out=out)
+                info[score_key] = None  # the info's order: each type's score, then its target
+                info[target_key] = y
+            else:
+                block *= block  # np.square's bits
+                reward = 0.0
+                # each row's float32 sum as a Python float (exact: tolist is cheaper than iterating scalars),
+                # divided by the float32 count: a float32 scalar, as the per-type division
+                for (_, _, _, count, score_key, _), total in zip(entries, _sum(block, 1).tolist()):
+                    mse = total / count
+                    reward -= float(mse)
+                    info[score_key] = mse
+        if reward is None:
+            reward = 0.0
+            # one pass checks and scores each part; nothing is changed before every part passed, so a part that
+            # does not goes the batched way, which words its error
+            for key, shape, name, count, score_key, target_key in entries:
+                a = action.get(key)
+                if type(a) is not np.ndarray or a.shape != shape or a.dtype.kind not in "fiu":
+                    return super().step_one(state, action)
+                y = targets[name][0]  # slot 0's, as the batched path unbatches it
+                d = a - y
+                d *= d  # np.square's bits
+                mse = _sum(d, None) / count  # a contiguous array: the same pairwise sum as over its ravel
+                reward -= float(mse)
+                info[score_key] = mse
+                info[target_key] = y
         if not math.isfinite(reward):  # as the default reward: a non-finite entry is an error naming it
             for key, (name, shape) in self._value_entries.items():
                 check_values(name, action[key][None], shape)

@@ -371,3 +371,40 @@ def test_the_one_slot_mocap_kernel_is_the_batched_kernel_bit_for_bit():
         kept = loop.copy()
         bad, out, _ = kernel.step_one(tuple(broken), flat, b, unnormalize, gt, columns[0], (loop, rows, nxt, gather, shown))
         assert (bad, out) == (1 + b % 2, None) and loop.tobytes() == kept.tobytes()
+
+
+@pytest.mark.parametrize("leaves", [1, 2, 3, 70])
+def test_the_synthetic_step_sums_its_squared_errors_in_one_block_with_the_per_type_bits(leaves):
+    """The synthetic fused step's float32 squared errors of both types in one (2, K) block, summed row-wise,
+    against the same fused step summing per type and the batched path, bit for bit: actions of any magnitude,
+    other forms mixed in mid-episode (float64, int, a strided view: the per-type pass), and a deep copy of the
+    env mid-episode (its block's views are rebuilt over the copied block)."""
+    kwargs = {"sequences": 4, "length": 6, "leaves": leaves}
+    block, per_type, batched = (gymnasium.make(SYNTHETIC, **kwargs) for _ in range(3))
+    assert block.unwrapped.task._block_sizes == (2, 2 * leaves)
+    per_type.unwrapped.task._block_sizes = None
+    batched.unwrapped.task._fused = False
+    envs = [block, per_type, batched]
+    for env in envs:
+        env.reset(seed=4)
+    rng = np.random.default_rng(5)
+    forms = [lambda a: a, lambda a: {k: v.astype(np.float64) for k, v in a.items()},
+             lambda a: {k: np.rint(v).astype(np.int64) for k, v in a.items()},
+             lambda a: {k: np.repeat(v, 2, axis=-1)[..., ::2] for k, v in a.items()}]
+    episodes = 0
+    for i in range(80):
+        scale = 10.0 ** rng.integers(-20, 19)
+        action = {"node:hub": (rng.normal(size=(1, 2)) * scale).astype(np.float32),
+                  "node:leaf": (rng.normal(size=(leaves, 2)) * scale).astype(np.float32)}
+        action = forms[i % len(forms)](action) if i % 3 == 2 else action
+        if i == 17:
+            envs[0] = copy.deepcopy(envs[0])
+        steps = [env.step(action) for env in envs]
+        for other in steps[1:]:
+            same_step_data(steps[0][:4], other[:4], f"step {i}")
+            same_step_data(steps[0][4], other[4], f"step {i} info")
+        if steps[0][2]:
+            episodes += 1
+            for env in envs:
+                env.reset()
+    assert episodes >= 3
