@@ -225,6 +225,7 @@ class MocapForecastTask(STGraphTask):
         # the info's int64 scalars, built once (a numpy scalar costs more to make than to look up): 0..frames
         self._int64s = tuple(np.arange(self.ground_truth.shape[1] + 1))
         self._one_parts = tuple((k, shape, np.empty(shape, np.float32).strides) for k, shape in self._action_shapes.items())
+        self._batch_plan: tuple[Any, Any, Any] | None = None  # _build_batch_plan, on a batch's first step
 
         # ---- the standard test windows, in protocol order (8 per action)
         # (a source too short for them still plays random windows; asking for the protocol then raises)
@@ -506,6 +507,57 @@ class MocapForecastTask(STGraphTask):
             ep.shown = t + 1  # its row is written
             return ep.loop_observation(self, state, t + 1), -err, False, info
         return self.observe(state, 0), -err, True, info
+
+    # ------------------------------------------------------------------ the vector env's gathers (B > 1)
+    def _build_batch_plan(self) -> tuple[Any, Any, Any]:
+        """What the batched :meth:`targets` and :meth:`observe` read, built once: ``(targets, observation,
+        per-sequence tables)``. ``targets`` = the target tables side by side, ((S*T, W) table, per target name
+        (name, start, stop, per-slot shape)); ``observation`` = per observation key, in the space's order, (key,
+        source, start, stop, per-slot shape), source None for the closed loop's gather (its spans), else the dtype
+        of the per-sequence table (:meth:`~srnn_envs.core.STGraphTask._per_sequence_tables`) holding it; each None
+        where the layout is not of that form (then the generic paths run)."""
+        rows = self._target_rows
+        targets = None
+        if len({v.dtype for v in rows.values()}) == 1:
+            widths = np.cumsum([0] + [int(np.prod(v.shape[1:])) for v in rows.values()])
+            table = np.concatenate([v.reshape(v.shape[0], -1) for v in rows.values()], axis=1)
+            targets = table, tuple((k, int(a), int(b), v.shape[1:]) for (k, v), a, b in zip(rows.items(), widths[:-1], widths[1:]))
+        loop, joined, where = self._loop, *self._per_sequence_tables()
+        observation: list[tuple[str, Any, int, int, tuple[int, ...]]] | None = []
+        for key, index, _table, by_row, given in loop.layout if loop.gather_index is not None else ():
+            if index is not None and given is None:
+                observation.append((key, None, *loop.spans[key]))
+            elif index is None and not by_row and key in where:
+                observation.append((key, *where[key]))
+            else:
+                observation = None
+                break
+        self._batch_plan = targets, observation if loop.gather_index is not None else None, joined
+        return self._batch_plan
+
+    def targets(self, state: EpisodeState) -> dict[str, np.ndarray]:
+        """As the generic targets; with more than one slot one gather of the side-by-side target rows, each key a
+        view of that fresh block (one gather instead of one per node type)."""
+        B = state.seq.shape[0]
+        if B > 1:
+            plan = (self._batch_plan or self._build_batch_plan())[0]
+            if plan is not None:
+                block = np.take(plan[0], self.rows(state), axis=0)
+                return {k: block[:, a:b].reshape((B,) + shape) for k, a, b, shape in plan[1]}
+        return super().targets(state)
+
+    def observe(self, state: EpisodeState, slot: int | None = None) -> dict[str, np.ndarray]:
+        """As the generic observe; for every slot of a batch (``slot`` None, more than one slot) the closed loop's
+        one gather and one gather of the per-sequence tables (the masks) per dtype, each key a view of those fresh
+        blocks (the same values; the masks' per-key gathers cost about 1 us each)."""
+        B = state.seq.shape[0]
+        if slot is None and B > 1:
+            plan = self._batch_plan or self._build_batch_plan()
+            if plan[1] is not None:
+                blocks: dict[Any, np.ndarray] = {d: table[state.seq] for d, table in plan[2].items()}
+                blocks[None] = state.loop[:, self._loop.gather_index]
+                return {k: blocks[src][:, a:b].reshape((B,) + shape) for k, src, a, b, shape in plan[1]}
+        return super().observe(state, slot)
 
 
 # ---------------------------------------------------------------------------------------------------- the envs
