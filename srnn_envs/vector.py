@@ -51,6 +51,7 @@ class STGraphVectorEnv(VectorEnv):
         self._needs_reset = np.ones(self.num_envs, dtype=bool)
         self._np_random, _ = seeding.np_random(None)
         self._started = False
+        self._flag_names: dict[tuple[str, ...], tuple[str, ...]] = {}  # step: info keys -> their "_" flags' names
 
     @property
     def stgraph(self) -> STGraph:
@@ -84,7 +85,14 @@ class STGraphVectorEnv(VectorEnv):
         truncated = np.zeros(self.num_envs, dtype=bool)
         # Gymnasium's vector-info convention: "_<key>" marks the slots whose entry is real. A resetting slot took no
         # step (its metric terms and target are left over from the ended episode); it reports its new episode instead.
-        info = {**info, **{f"_{k}": ~resetting for k in info}}
+        # (step_batch's info dict is fresh every step: the flags go into it, each its own array, under names made once)
+        keys = tuple(info)
+        names = self._flag_names.get(keys)
+        if names is None:
+            names = self._flag_names[keys] = tuple(f"_{k}" for k in keys)
+        valid = ~resetting
+        for name in names:
+            info[name] = valid.copy()
         info["sequence"], info["_sequence"] = self._state.seq.copy(), resetting.copy()
         info["start"], info["_start"] = self._state.start.copy(), resetting.copy()
         info["_reset"] = resetting
