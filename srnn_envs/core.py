@@ -314,12 +314,21 @@ class EpisodeTables:
         """:meth:`step_targets` without the slot axis, (...) per target key (views of those)."""
         return {k: v[0] for k, v in self.step_targets(t).items()}
 
-    def loop_observation(self, task: "STGraphTask", state: "EpisodeState", t: int) -> dict[str, np.ndarray]:
+    def loop_row(self, t: int) -> np.ndarray:
+        """Row t of the closed loop's gather block, for a fused step that writes step t's gather itself (then
+        ``loop_observation(..., t, written=True)``)."""
+        return self.loop_block[t]
+
+    def loop_observation(self, task: "STGraphTask", state: "EpisodeState", t: int,
+                         written: bool = False) -> dict[str, np.ndarray]:
         """Step t's observation of a closed-loop task (t < ``length``): the buffer's gather written into row t
-        of ``loop_block`` once (a second call at the same step shows the same row), the dict of row-t views; a
-        key built every step (given edges) in a copy of that dict."""
+        of ``loop_block`` once (a second call at the same step shows the same row; ``written``: the caller wrote
+        it into :meth:`loop_row` already), the dict of row-t views; a key built every step (given edges) in a
+        copy of that dict."""
         loop = task._loop
         src = state.loop[0]
+        if written:
+            self.shown = t
         if t != self.shown and self.loop_block is not None:
             # indices are in range by construction (no bounds buffering: "clip")
             np.take(src, loop.gather_index, out=self.loop_block[t], mode="clip")

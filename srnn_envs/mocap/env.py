@@ -487,7 +487,7 @@ class MocapForecastTask(STGraphTask):
         # gather into its row of the episode copy (EpisodeTables.loop_observation) are the compiled pass's
         loop = self._loop
         nxt = -1 if t + 1 >= self.seed_frames else seq * self._steps_per_row + start + min(t + 1, n - 1)
-        shown = ep.loop_block[t + 1] if t + 1 < n else self._no_row
+        shown = ep.loop_row(t + 1) if t + 1 < n else self._no_row
         bad, out, err = self._euler_step.step_one(
             tuple(parts), self._action_flat, seq * self.ground_truth.shape[1] + index, self._unnormalize,
             self._gt_rows, self._columns[0], (state.loop, loop.rows, nxt, loop.gather_index, shown))
@@ -504,8 +504,7 @@ class MocapForecastTask(STGraphTask):
         info["t"] = t
         state.t[0] = t + 1
         if t + 1 < n:
-            ep.shown = t + 1  # its row is written
-            return ep.loop_observation(self, state, t + 1), -err, False, info
+            return ep.loop_observation(self, state, t + 1, written=True), -err, False, info
         return self.observe(state, 0), -err, True, info
 
     # ------------------------------------------------------------------ the vector env's gathers (B > 1)
