@@ -103,6 +103,8 @@ class SRNNConfig:
         residual: regression outputs are the node's input features plus the predicted change (velocity output);
             needs output size == feature size for those node types.
         dropout: dropout before the output layer.
+        edge_dropout: dropout on the edgeRNN outputs where the nodeRNNs read them (training only; no effect
+            without edgeRNNs).
         inputs: what the edgeRNNs and nodeRNNs read of the node and edge features (:data:`INPUTS`): ``pose`` the
             features as given, ``velocity`` their change since the previous step (computed inside the model, the
             previous step's features kept in the state; 0 at the first step), ``both`` the two concatenated (twice
@@ -117,10 +119,14 @@ class SRNNConfig:
     use_edge_rnns: bool = True
     residual: bool = False
     dropout: float = 0.0
+    edge_dropout: float = 0.0
     inputs: str = "pose"
 
     def __post_init__(self) -> None:
         check_inputs(self.inputs, "SRNNConfig")
+        for name in ("dropout", "edge_dropout"):
+            if not 0.0 <= getattr(self, name) < 1.0:
+                raise ValueError(f"SRNNConfig.{name} must be in [0, 1), got {getattr(self, name)}")
 
     # conveniences over the one size table (srnn_models/sizes.py); ``kw`` sets the other fields
     @classmethod
@@ -157,6 +163,7 @@ class SRNNConfig:
             "use_edge_rnns": self.use_edge_rnns,
             "residual": self.residual,
             "dropout": self.dropout,
+            "edge_dropout": self.edge_dropout,
             "inputs": self.inputs,
         }
 
@@ -317,6 +324,7 @@ class StructuralRNN(GraphModel):
         self.node_rnns = nn.ModuleDict()
         self.heads = nn.ModuleDict()
         self.dropout = nn.Dropout(cfg.dropout)
+        self.edge_dropout = nn.Dropout(cfg.edge_dropout) if cfg.edge_dropout > 0 else None
         for spec in architecture.node_rnns:
             in_size = widen * spec.input_size + sum(edge_out[e] for e in spec.edge_rnns)
             layers = cfg.node_overrides.get(spec.name, cfg.node_layers)
@@ -374,6 +382,8 @@ class StructuralRNN(GraphModel):
             x = torch.cat(parts, dim=1)
             y, st = self.edge_rnns[self._key(spec.name)](x, None if state is None else state[f"edge:{spec.name}"])
             new_state[f"edge:{spec.name}"] = st
+            if self.edge_dropout is not None:
+                y = self.edge_dropout(y)
             offset = 0
             for v, p in zip(fed, parts):
                 n_v = nodes[v].shape[2]

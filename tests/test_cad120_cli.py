@@ -54,7 +54,7 @@ def test_evaluate_tiny_synthetic(tmp_path: Path, capsys):
     assert "S-RNN w/o edgeRNNs (ours)" in text and "mean of per-class F1" in text and "last segment" in text
     assert len(d["plots"]) == 12 and all(Path(p).read_bytes()[:4] == b"\x89PNG" for p in d["plots"])
     assert json.loads((out / "results.json").read_text())["iterations"] == 3
-    assert d["recipe"] == {"dropout": 0.5, "input_dropout": 0.2, "select": "f1", "edge_layers": []} and "input dropout 0.2" in text
+    assert d["recipe"] == {"dropout": 0.5, "input_dropout": 0.2, "select": "f1", "edge_layers": [], "edge_dropout": 0.0} and "input dropout 0.2" in text
     for r in d["results"]:  # the kept weights' validation scores, per fold and task
         (f,) = r["metrics"]["folds"]
         for mode in (("multitask",) if r["predictor"] == "multitask" else ("detection", "anticipation")):
@@ -273,21 +273,49 @@ def test_cli_recipe_flags_reach_the_training(tmp_path: Path, capsys):
     run = tmp_path / "run"
     assert main(["train", "--task", "cad120", "--model", "srnn", "--size", "tiny", "--iterations", "4",
                  "--weight-decay", "0.01", "--dropout", "0.3", "--input-dropout", "0.1", "--select", "loss",
-                 "--out", str(run), "--no-progress"]) == 0
+                 "--edge-dropout", "0.25", "--out", str(run), "--no-progress"]) == 0
     capsys.readouterr()
     ck = torch.load(run / "checkpoint.pt", weights_only=False)
     assert ck["train_config"]["weight_decay"] == 0.01
-    assert ck["extra"]["recipe"] == {"dropout": 0.3, "input_dropout": 0.1, "select": "loss", "edge_layers": ()}
+    assert ck["extra"]["recipe"] == {"dropout": 0.3, "input_dropout": 0.1, "select": "loss", "edge_layers": (),
+                                      "edge_dropout": 0.25}
     default = tmp_path / "default"
     assert main(["train", "--task", "cad120", "--size", "tiny", "--iterations", "2", "--out", str(default),
                  "--no-progress"]) == 0
     ck = torch.load(default / "checkpoint.pt", weights_only=False)
     assert ck["extra"]["recipe"] == asdict(RECIPE) and ck["train_config"]["weight_decay"] == WEIGHT_DECAY
-    for bad in (["--dropout", "1"], ["--input-dropout", "-0.2"], ["--weight-decay", "-1"]):
+    for bad in (["--dropout", "1"], ["--input-dropout", "-0.2"], ["--weight-decay", "-1"], ["--edge-dropout", "1.5"]):
         with pytest.raises(SystemExit) as exit_:
             main(["train", "--task", "cad120", "--size", "tiny", "--iterations", "1", "--no-progress", *bad])
         assert exit_.value.code == 2
         assert "expected" in capsys.readouterr().err
+
+
+def test_edge_dropout_acts_on_the_edge_rnn_outputs_in_training_only():
+    """``--edge-dropout`` (``Recipe.edge_dropout``, ``SRNNConfig.edge_dropout``) drops edgeRNN outputs while
+    training: the same weights give other outputs in train mode, the same outputs in eval mode; S-RNN without
+    edgeRNNs gets none."""
+    from srnn_envs.stgraph import batch_sequences
+    from srnn_models.srnn import to_batch
+
+    g = activity_graph(5)
+    videos = generate_videos(2, 2, seed=0)
+    batch = to_batch(batch_sequences([video_to_sequence(v, g) for v in videos]))
+    torch.manual_seed(0)
+    plain = build_model("srnn", g, "tiny")
+    torch.manual_seed(0)
+    dropped = build_model("srnn", g, "tiny", edge_dropout=0.5)
+    assert dropped.config.edge_dropout == 0.5 and build_model("srnn-noedge", g, "tiny", edge_dropout=0.5).config.edge_dropout == 0
+    dropped.load_state_dict(plain.state_dict())
+    plain.eval(), dropped.eval()
+    a, b = plain(batch)[0], dropped(batch)[0]
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    dropped.train()
+    torch.manual_seed(1)
+    c = dropped(batch)[0]
+    assert any(not torch.allclose(a[k], c[k]) for k in a)
+    with pytest.raises(ValueError, match="edge_dropout"):
+        build_model("srnn", g, "tiny", edge_dropout=1.0)
 
 
 def test_edge_layers_replace_the_srnn_edge_rnns_only(tmp_path: Path, capsys):

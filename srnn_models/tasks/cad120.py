@@ -91,14 +91,15 @@ _PUBLISHED_OF = {"srnn": "S-RNN", "multitask": "S-RNN multi-task"}
 
 # ---------------------------------------------------------------------------------------------------- models
 def build_model(name: str, graph: STGraph, size: str = "paper", dropout: float = 0.0,
-                edge_layers: Sequence[str] = ()) -> StructuralRNN:
+                edge_layers: Sequence[str] = (), edge_dropout: float = 0.0) -> StructuralRNN:
     """The S-RNN of a predictor (module docstring) at a size of :mod:`srnn_models.sizes`, ``dropout`` before the
-    softmax layers (training only; the weights do not depend on it), ``edge_layers`` the edgeRNNs' layer stack
-    in place of the size's (empty: the size's; no effect without edgeRNNs). The multi-task model's heads give 2C
-    logits per node."""
+    softmax layers and ``edge_dropout`` on the edgeRNN outputs (training only; the weights do not depend on
+    them), ``edge_layers`` the edgeRNNs' layer stack in place of the size's (empty: the size's; these two have no
+    effect without edgeRNNs). The multi-task model's heads give 2C logits per node."""
     if name not in MODELS:
         raise ValueError(f"CAD-120 model must be one of {MODELS}, got {name!r}")
-    config = srnn_config("cad120", size, use_edge_rnns=name != "srnn-noedge", dropout=dropout)
+    config = srnn_config("cad120", size, use_edge_rnns=name != "srnn-noedge", dropout=dropout,
+                         edge_dropout=edge_dropout if name != "srnn-noedge" else 0.0)
     if edge_layers:
         config = config.with_(edge_layers=tuple(edge_layers))
     model = StructuralRNN.from_stgraph(graph, config)
@@ -153,16 +154,18 @@ class Recipe:
       (or, without edgeRNNs, the nodeRNNs) are the same ones;
     - ``select``: the validation score of :data:`SELECT` whose best validation keeps the weights;
     - ``edge_layers``: the edgeRNNs' layer stack (``("lstm:64",)``) in place of the size's (empty: the size's);
-      S-RNN without edgeRNNs has none, so it is the same model whatever this is.
+      S-RNN without edgeRNNs has none, so it is the same model whatever this is;
+    - ``edge_dropout``: dropout on the edgeRNN outputs the nodeRNNs read (likewise no effect without edgeRNNs).
     """
 
     dropout: float = 0.0
     input_dropout: float = 0.0
     select: str = "f1"
     edge_layers: tuple[str, ...] = ()
+    edge_dropout: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ("dropout", "input_dropout"):
+        for name in ("dropout", "input_dropout", "edge_dropout"):
             v = getattr(self, name)
             if not 0.0 <= v < 1.0:
                 raise ValueError(f"Recipe.{name} must be in [0, 1), got {v}")
@@ -228,7 +231,7 @@ def train_model(
     "f1"`` (among equal F1, the lower loss: the score is ``-f1 + 1e-3 * loss``), the lowest loss with ``"loss"``.
     The last history row carries ``best_iteration``, ``best_val_f1`` and ``best_val_loss`` of the returned weights."""
     torch.manual_seed(config.seed)
-    model = build_model(name, graph, size, recipe.dropout, recipe.edge_layers)
+    model = build_model(name, graph, size, recipe.dropout, recipe.edge_layers, recipe.edge_dropout)
     train_seqs, val_seqs = _hold_out(train_seqs, val_fraction if config.validate_every else 0.0, config.seed)
     bs = min(config.batch_size, len(train_seqs))
 
@@ -384,7 +387,8 @@ def _train_config(ctx: FitContext) -> TrainConfig:
 def _recipe(ctx: FitContext) -> Recipe:
     o = ctx.options
     return Recipe(dropout=float(o.get("dropout", RECIPE.dropout)), input_dropout=float(o.get("input_dropout", RECIPE.input_dropout)),
-                  select=str(o.get("select", RECIPE.select)), edge_layers=tuple(o.get("edge_layers") or RECIPE.edge_layers))
+                  select=str(o.get("select", RECIPE.select)), edge_layers=tuple(o.get("edge_layers") or RECIPE.edge_layers),
+                  edge_dropout=float(o.get("edge_dropout", RECIPE.edge_dropout)))
 
 
 def fit_predictor(name: str, ctx: FitContext) -> LabelPredictor:
@@ -508,6 +512,8 @@ def _add_training(p: argparse.ArgumentParser, iterations: int) -> None:
                    help=f"what the validation videos select the weights by (default {RECIPE.select})")
     p.add_argument("--edge-layers", nargs="+", default=list(RECIPE.edge_layers), metavar="LAYER",
                    help="the S-RNN's edgeRNN layer stack in place of the size's (e.g. lstm:64; default: the size's)")
+    p.add_argument("--edge-dropout", type=_rate, default=RECIPE.edge_dropout,
+                   help=f"dropout on the S-RNN's edgeRNN outputs (default {RECIPE.edge_dropout})")
     p.add_argument("--max-objects", type=number(int), default=5, help="object slots of the st-graph")
     p.add_argument("--out", default=None, help="output folder (confusion plots, results.json, checkpoints)")
 
@@ -541,7 +547,8 @@ def _context(args: argparse.Namespace, videos: Sequence, fold: str | None, log: 
         task="cad120", make_env=env, graph=activity_graph(args.max_objects), size=args.size,
         iterations=args.iterations, seed=args.seed, fold=fold, progress=not args.no_progress, out_dir=out_dir,
         options={"batch_size": args.batch_size, "lr": args.lr, "weight_decay": args.weight_decay, "dropout": args.dropout,
-                 "input_dropout": args.input_dropout, "select": args.select, "edge_layers": tuple(args.edge_layers)},
+                 "input_dropout": args.input_dropout, "select": args.select, "edge_layers": tuple(args.edge_layers),
+                 "edge_dropout": args.edge_dropout},
         log=log, device=args.device,
     )
 
@@ -681,6 +688,7 @@ def _run_evaluate(args: argparse.Namespace, resolved: Resolved) -> Evaluation:
     lines = [f"CAD-120 (source: {name}), leave-one-subject-out over {len(folds)} folds {folds}; "
              f"size {args.size}, {args.iterations} iterations of batch {args.batch_size} per model; Adam step {args.lr}, "
              f"weight decay {args.weight_decay}, dropout {args.dropout}, input dropout {args.input_dropout}, "
+             f"edge dropout {args.edge_dropout}, "
              f"weights of the best validation {args.select}", ANTICIPATION_LAST_SEGMENT]
     for way, title in (("f1_mean", "mean of per-class F1"), ("f1_of_means", "F1 of macro precision and recall")):
         lines.append(f"\nTable 2 layout: macro F1 (%) = {title}; ours: mean±std over folds")
@@ -697,7 +705,7 @@ def _run_evaluate(args: argparse.Namespace, resolved: Resolved) -> Evaluation:
         "source": name, "folds": folds, "size": args.size, "iterations": args.iterations,
         "batch_size": args.batch_size, "lr": args.lr, "weight_decay": args.weight_decay,
         "recipe": {"dropout": args.dropout, "input_dropout": args.input_dropout, "select": args.select,
-                   "edge_layers": list(args.edge_layers)},
+                   "edge_layers": list(args.edge_layers), "edge_dropout": args.edge_dropout},
         "train_seconds": train_seconds, "train_cpu_seconds": train_cpu,
         "wall_seconds": round(wall, 2), "anticipation_last_segment": ANTICIPATION_LAST_SEGMENT,
         "published": {k: dict(zip(_COLUMNS, v)) for k, v in PUBLISHED.items()}, "plots": plots,
