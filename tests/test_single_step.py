@@ -205,6 +205,7 @@ def same_step_data(a, b, where):
     ("srnn/ActivityAnticipation-v0", {}), ("srnn/ActivityAnticipation-v0", {"mode": "multitask"}),
     (SYNTHETIC, {"sequences": 4, "length": 6}), (SYNTHETIC, {"sequences": 4, "length": 6, "leaves": 70}),
     (MOCAP, MOCAP_SHORT), (MOCAP, {**MOCAP_SHORT, "protocol": True}),
+    ("srnn/GraphSequence-v0", {}), ("srnn/GraphSequence-v0", {"seed_frames": 3, "horizon": 4, "split": "all"}),
 ])
 def test_the_fused_single_step_gives_what_the_batched_path_gives(env_id, kwargs):
     """A task's fused ``step_one`` (one frame, the action as given) against the same task's batched path (the
@@ -250,6 +251,14 @@ def test_the_fused_single_step_gives_what_the_batched_path_gives(env_id, kwargs)
      r"action\['node:torso'\] has shape \(2, 18\), expected \(1, 18\) \(per slot\)"),
     (MOCAP, mocap_action(**{"node:legs": np.zeros((2, 8), np.float32)}), r"action keys \[.*\] do not match the action space"),
     (MOCAP, {"node:torso": np.zeros((1, 18), np.float32)}, r"action keys \['node:torso'\] do not match the action space"),
+    ("srnn/GraphSequence-v0", {"node:mass": np.full((4, 2), np.nan, np.float32), "node:driver": np.zeros((1, 2), np.float32),
+                               "node:monitor": np.array([0])}, r"action\['node:mass'\] holds a non-finite value"),
+    ("srnn/GraphSequence-v0", {"node:mass": np.zeros((4, 2), np.float32), "node:driver": np.zeros((1, 2), np.float32),
+                               "node:monitor": np.array([3])}, r"action\['node:monitor'\] holds label 3"),
+    ("srnn/GraphSequence-v0", {"node:mass": np.zeros((4, 2), np.float32), "node:driver": np.zeros((2, 2), np.float32),
+                               "node:monitor": np.array([1])}, r"action\['node:driver'\] has shape"),
+    ("srnn/GraphSequence-v0", {"node:mass": np.zeros((4, 2), np.float32), "node:monitor": np.array([1])},
+     r"action keys \[.*\] do not match the action space"),
 ])
 def test_the_fused_single_step_rejects_what_the_batched_path_rejects(env_id, bad, message):
     """An action the fused path does not take goes the batched way, which words the error; the step is not
@@ -381,8 +390,9 @@ def test_the_synthetic_step_sums_its_squared_errors_in_one_block_with_the_per_ty
     env mid-episode (its block's views are rebuilt over the copied block)."""
     kwargs = {"sequences": 4, "length": 6, "leaves": leaves}
     block, per_type, batched = (gymnasium.make(SYNTHETIC, **kwargs) for _ in range(3))
-    assert block.unwrapped.task._block_sizes == (2, 2 * leaves)
-    per_type.unwrapped.task._block_sizes = None
+    errors = block.unwrapped.task._errors
+    assert errors.usable and errors.sizes == (2, 2 * leaves)
+    per_type.unwrapped.task._errors.usable = False
     batched.unwrapped.task._fused = False
     envs = [block, per_type, batched]
     for env in envs:
@@ -408,3 +418,67 @@ def test_the_synthetic_step_sums_its_squared_errors_in_one_block_with_the_per_ty
             for env in envs:
                 env.reset()
     assert episodes >= 3
+
+
+def test_the_graph_kernel_sums_float32_as_numpy():
+    """The graph step's compiled float32 sum is numpy's pairwise reduction bit for bit, across the sizes where
+    numpy's order changes (below 8, up to 128, halves beyond), and the per-process probe says so."""
+    from srnn_envs.graph.kernel import kernel_matches_numpy, pairwise_sum
+
+    rng = np.random.default_rng(3)
+    for n in [*range(1, 300), 511, 1000, 1031, 4097]:
+        a = np.square((rng.normal(size=n) * 10.0 ** rng.integers(-8, 9)).astype(np.float32))
+        assert np.float32(pairwise_sum(a, 0, n)).tobytes() == np.add.reduce(a, None).tobytes(), n
+    assert kernel_matches_numpy()
+
+
+def _wide_graph_folder(root, nodes=70, T=14, count=3):
+    """A graph folder of one regression type of ``nodes`` nodes (2 * nodes > 128 scored entries: the pairwise
+    sum's halves) and a label type, temporal self edges and a chain of spatial edges."""
+    from graph_folders import write_folder
+
+    names = [f"p{i}" for i in range(nodes)]
+    graph = {"node_types": {"p": {"features": 2, "output": 2}, "q": {"features": 1, "output": {"classes": 4}}},
+             "nodes": {**{n: "p" for n in names}, "q0": "q", "q1": "q"},
+             "spatial_edges": [[a, b] for a, b in zip(names, names[1:])] + [["p0", "q0"], ["p1", "q1"]],
+             "temporal_edges": [[n, n] for n in names] + [["q0", "q0"]]}
+    rng = np.random.default_rng(1)
+    seqs = {f"s{k}": {**{f"node:{n}": rng.normal(size=(T, 2)).astype(np.float32) * 1e3 for n in names},
+                      "node:q0": rng.normal(size=(T, 1)).astype(np.float32), "node:q1": rng.normal(size=(T, 1)).astype(np.float32),
+                      "label:q0": rng.integers(0, 4, size=T), "label:q1": rng.integers(0, 4, size=T)}
+            for k in range(count)}
+    return write_folder(root, seqs, graph)
+
+
+@pytest.mark.parametrize("folder", ["tests", "wide"])
+def test_the_graph_kernel_step_gives_the_batched_path_on_other_graphs(tmp_path, folder):
+    """The graph task's compiled single step against its batched path on graphs unlike the shipped example: one
+    regression type with given edge features and a context type (the tests' folder), and a wide regression type
+    with two label nodes (sums past 128 entries), bit for bit over several episodes, with other action forms
+    mixed in (float64, a strided view: the batched path) and a deep copy mid-way."""
+    from graph_folders import good_folder
+
+    root = good_folder(tmp_path / "g") if folder == "tests" else _wide_graph_folder(tmp_path / "g")
+    kw = {"data": str(root), "split": "all", "seed_frames": 4, "horizon": 5}
+    fused, batched = gymnasium.make("srnn/GraphSequence-v0", **kw), gymnasium.make("srnn/GraphSequence-v0", **kw)
+    assert fused.unwrapped.task._fused
+    batched.unwrapped.task._fused = False
+    fused.action_space.seed(2)
+    for env in (fused, batched):
+        env.reset(seed=6)
+    episodes = 0
+    for i in range(60):
+        action = fused.action_space.sample()
+        if i % 5 == 3:
+            action = {k: v.astype(np.float64) if v.dtype == np.float32 else v for k, v in action.items()}
+        elif i % 5 == 4:
+            action = {k: np.repeat(v, 2, axis=-1)[..., ::2] if v.dtype == np.float32 else v for k, v in action.items()}
+        if i == 23:
+            fused = copy.deepcopy(fused)
+        a, b = fused.step(action), batched.step(action)
+        same_step_data(a[:4], b[:4], f"step {i}")
+        same_step_data(a[4], b[4], f"step {i} info")
+        if a[2] or a[3]:
+            episodes += 1
+            same_step_data(fused.reset(), batched.reset(), f"reset after step {i}")
+    assert episodes >= 5

@@ -24,18 +24,20 @@ The episode has S + H - 1 steps. ``forecast_step`` k is 0-based (the metrics rep
 
 from __future__ import annotations
 
+import math
 import os
 from typing import Any, Mapping
 
 import numpy as np
 
 from ..actions import check_labels, check_values, part_checks
-from ..core import EpisodeState, STGraphTask
+from ..core import EpisodeState, STGraphTask, concat_feature_index
 from ..entry import check_episode_limit, pop_episode_limit, refuse_vector_render
 from ..render import RENDER_MODES, PictureEnv
 from ..stgraph import STSequence
 from ..vector import STGraphVectorEnv
 from .data import GraphData, SequenceFile, load_folder
+from .kernel import kernel_matches_numpy, step_one as _kernel_step
 from .graph import classification_types, concatenation_graph, regression_types
 from .protocol import Window, protocol_windows
 
@@ -46,6 +48,8 @@ __all__ = ["DEFAULT_SEED_FRAMES", "DEFAULT_HORIZON", "GraphSequenceTask", "Graph
 DEFAULT_SEED_FRAMES = 20
 DEFAULT_HORIZON = 10
 _RESET_OPTIONS = ("window", "sequence", "start")
+_F32 = np.dtype(np.float32)
+_I64 = np.dtype(np.int64)
 
 
 def _positive_int(name: str, v: Any) -> int:
@@ -116,6 +120,107 @@ class GraphSequenceTask(STGraphTask):
                                    "per classification node type its labels")
         self._batch = 0
         self._alloc(1)
+        self._plan_fused_step()
+
+    def _plan_fused_step(self) -> None:
+        """What :meth:`step_one` hands the compiled step (:mod:`srnn_envs.graph.kernel`), built once: per scored
+        type in the reward's order its action key, shape, target and info keys; per regression type its count
+        and its first column in the closed loop's buffer; and whether the fused step applies (``_fused``: a Dict
+        action; every fed type one run of columns; float32 regression and int64 label targets; none of the hooks
+        it stands for overridden by a subclass)."""
+        hooks = ("check_action", "reward_and_info", "targets", "on_step", "observe", "step_batch", "fed_action")
+        shapes = {key: shape for key, _, shape, _ in self._checks.entries}
+        values, labels, order, info = [], [], [], []
+        for key, name, classification, width, _, count, score_key, target_key in self._scored:
+            part = labels if classification else values
+            order.append(-1 - len(labels) if classification else len(values))
+            info.append((score_key, target_key, classification, len(part)))
+            part.append((key, shapes[key], name, count, width))
+        loop = self._loop
+        # the buffer layout of the closed loop (its D node features), as _ClosedLoop builds it
+        D, index = concat_feature_index(self._concat if self._concat is not None else self.graph,
+                                        edges=self._concat is not None)
+        starts, contiguous = [], D == loop.D
+        for key, *_ in values:
+            cols = index[key].reshape(-1) if key.split(":", 1)[1] in loop.fed else None
+            if cols is None or not cols.size:
+                starts.append(-1)
+                continue
+            contiguous &= bool(np.array_equal(cols, np.arange(cols[0], cols[0] + cols.size)))
+            starts.append(int(cols[0]))
+        self._value_parts = tuple((key, shape, name) for key, shape, name, _, _ in values)
+        self._label_parts = tuple((key, shape, name) for key, shape, name, _, _ in labels)
+        V, L = len(values), len(labels)
+        gather = loop.gather_index if loop.gather_index is not None else np.zeros(0, np.int64)
+        # the kernel's two work arrays (srnn_envs.graph.kernel.step_one): ints [V, L, G, order, classes, fed starts,
+        # gather, correct (out)], floats [count, mse (out), scratch]; the info reads its outputs at fixed places
+        self._ints = np.concatenate([[V, L, gather.size], order, [width for *_, width in labels], starts, gather,
+                                     np.zeros(L)]).astype(np.int64)
+        self._floats = np.zeros(2 * V + max([math.prod(shape) for _, shape, *_ in values] or [1]), np.float32)
+        self._floats[:V] = [count for *_, count, _ in values]
+        self._info_plan = tuple((score_key, target_key, classification,
+                                 self._ints.size - L + k if classification else V + k, k)
+                                for score_key, target_key, classification, k in info)
+        self._pads = (np.zeros((1, 1), np.float32),), (np.zeros(1, np.int64),)  # a tuple's one entry when empty
+        self._no_row = np.zeros(0, np.float32)
+        self._fused = (self._flat_layout is None and contiguous
+                       and all(self._target_rows[name].dtype == _F32 for _, _, name in self._value_parts)
+                       and all(self._target_rows[name].dtype == _I64 for _, _, name in self._label_parts)
+                       and all(m is None for *_, m, _, _, _ in self._scored)
+                       and all(getattr(type(self), h) is getattr(GraphSequenceTask, h) for h in hooks))
+
+    def step_one(self, state: EpisodeState, action: Any) -> tuple[dict[str, np.ndarray], float, bool, dict[str, Any]]:
+        """The single env's step in one frame: one compiled call (:func:`srnn_envs.graph.kernel.step_one`) checks
+        the action's parts as given (C-contiguous float32 regression parts, int64 labels, of their shapes),
+        scores them as the default reward, advances the closed loop and gathers the next observation into its row
+        of the episode copy; then the clock and the info. The values (bit for bit) and types of the batched path
+        (:meth:`~srnn_envs.core.STGraphTask.step_one`), which takes any other action (to convert it or word its
+        error), every step of a subclass that overrides a hook of the step, and every step where this machine's
+        numpy sums otherwise (:func:`~srnn_envs.graph.kernel.kernel_matches_numpy`)."""
+        ep = state.episode
+        if (type(action) is not dict or ep is None or not self._fused or len(action) != len(self._info_plan)
+                or not kernel_matches_numpy()):
+            return super().step_one(state, action)
+        values, labels = [], []
+        for key, shape, _ in self._value_parts:
+            a = action.get(key)
+            if type(a) is not np.ndarray or a.dtype is not _F32 or a.shape != shape or not a.flags.c_contiguous:
+                return super().step_one(state, action)  # it converts the array, or words the error
+            values.append(a)
+        for key, shape, _ in self._label_parts:
+            a = action.get(key)
+            if type(a) is not np.ndarray or a.dtype is not _I64 or a.shape != shape or not a.flags.c_contiguous:
+                return super().step_one(state, action)
+            labels.append(a)
+        t, n = state.t.item(), state.length.item()
+        targets = ep.target_steps[t] if t < ep.length - 1 else ep.step_targets(t)
+        ys = [targets[name][0] for _, _, name in self._value_parts]  # slot 0's, as the batched path unbatches them
+        zs = [targets[name][0] for _, _, name in self._label_parts]
+        closed = t + 1 >= self.seed_frames
+        nxt = -1 if closed and self._loop.fed_pos is None else (
+            state.seq.item() * self._steps_per_row + state.start.item() + min(t + 1, n - 1))
+        pad_values, pad_labels = self._pads
+        code, reward = _kernel_step(
+            tuple(values) or pad_values, tuple(ys) or pad_values, tuple(labels) or pad_labels, tuple(zs) or pad_labels,
+            self._ints, self._floats, state.loop[0], self._loop.rows,
+            ep.loop_row(t + 1) if t + 1 < n and self._loop.gather_index is not None else self._no_row, nxt, closed)
+        if code:
+            return super().step_one(state, action)  # a non-finite entry or a label out of range: it words the error
+        info: dict[str, Any] = {}
+        ints, floats = self._ints, self._floats
+        for score_key, target_key, classification, at, k in self._info_plan:
+            if classification:
+                info[score_key], info[target_key] = ints[at], zs[k]
+            else:
+                info[score_key], info[target_key] = floats[at], ys[k]
+        k = t - (self.seed_frames - 1)
+        info["forecast_step"] = np.int64(k if k >= 0 else -1)
+        info["window"] = self._window[0]
+        info["t"] = t
+        state.t[0] = t + 1
+        if t + 1 < n:
+            return ep.loop_observation(self, state, t + 1, written=True), reward, False, info
+        return self.observe(state, 0), reward, True, info
 
     @property
     def episode_length(self) -> int:
@@ -136,6 +241,12 @@ class GraphSequenceTask(STGraphTask):
         a vector reset takes them per slot as lists ``{"sequences": [...], "starts": [...]}``.
         Without options: a sequence and a start drawn uniformly."""
         self._alloc(state.seq.shape[0])
+        if state.single and not options:  # the single env's one slot, drawn (what the loop below does for it)
+            seq, start = self._draw(rng, {})
+            state.seq[0], state.start[0], state.length[0], state.t[0] = seq, start, self.episode_length, 0
+            self._window[0] = -1
+            self.on_reset(state, slots)
+            return
         opts = self.checked_reset_options(options, _RESET_OPTIONS, "GraphSequence")
         if "window" in opts and set(opts) - {"window"}:
             raise ValueError("reset options: give 'window' or 'sequence'/'start', not both")
@@ -154,6 +265,9 @@ class GraphSequenceTask(STGraphTask):
         self.on_reset(state, np.asarray(slots))
 
     def _draw(self, rng: np.random.Generator, opts: Mapping[str, Any]) -> tuple[int, int]:
+        if not opts:  # both drawn, in the order below
+            seq = int(rng.integers(len(self.files)))
+            return seq, int(rng.integers(self.files[seq].length - (self.seed_frames + self.horizon) + 1))
         names = [f.name for f in self.files]
         if "sequence" in opts:
             s = opts["sequence"]
