@@ -300,6 +300,43 @@ def test_training_never_reads_the_test_subject(tmp_path, capsys) -> None:
     assert rc == 2 and "S5/walking_1.txt" in capsys.readouterr().err
 
 
+def test_a_validation_subject_is_held_out_of_training_and_statistics(tmp_path, capsys) -> None:
+    """``--val-subject S7``: S7's files validate (whole, its windows from their start) and are neither trained on
+    nor in the normalisation statistics; the test subject stays unread; bad choices are clear errors."""
+    from srnn_envs.mocap.data import NormStats, read_h36m_file
+
+    root = tmp_path / "h36m"
+    write_h36m_root(root, ["S1", "S6", "S7"], ["walking"])
+    out = tmp_path / "run"
+    base = ["train", "--task", "mocap", "--preset", "tiny", "--no-progress", "--data-root", str(root), "--subject", "S5",
+            "--actions", "walking", "--iterations", "6", "--validate-every", "3"]
+    rc = main(base + ["--train-subjects", "S1,S6,S7", "--val-subject", "S7", "--out", str(out)])
+    assert rc == 0, capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "windows from the 2 files of validation subject S7 (held out from training)" in err
+    best = torch.load(out / "best.pt", weights_only=False)
+    extra = best["extra"]
+    assert extra["train_subjects"] == ["S1", "S6"] and extra["val_subject"] == "S7" and extra["val_fraction"] is None
+    files = [root / "dataset" / s / f"walking_{k}.txt" for s in ("S1", "S6") for k in (1, 2)]
+    want = NormStats.fit([read_h36m_file(f) for f in files])
+    assert np.array_equal(np.asarray(extra["stats"]["mean"]), want.mean)
+    rows = [json.loads(ln) for ln in (out / "metrics.jsonl").read_text().splitlines()]
+    assert [r["iteration"] for r in rows if "val_loss" in r] == [3, 6]
+    # a validation subject outside --train-subjects is read for validation only
+    assert main(base + ["--train-subjects", "S1,S6", "--val-subject", "7", "--out", str(tmp_path / "r2")]) == 0
+    assert torch.load(tmp_path / "r2" / "best.pt", weights_only=False)["extra"]["train_subjects"] == ["S1", "S6"]
+    capsys.readouterr()
+    for extra_args, message in (
+        (["--val-subject", "S5"], "--val-subject S5 is the test subject"),
+        (["--train-subjects", "S7", "--val-subject", "S7"], "no training subject left"),
+        (["--train-subjects", "S1", "--val-subject", "S9"], "S9/walking_*.txt"),
+        (["--train-subjects", "S1", "--val-subject", "S9", "--skip-missing"], "--val-subject S9: no file of actions ['walking']"),
+        (["--train-subjects", "S1", "--val-subject", "S7", "--validate-every", "0"], "needs validation"),
+    ):
+        assert main(base + extra_args + ["--out", str(tmp_path / "bad")]) == 2, extra_args
+        assert message in capsys.readouterr().err, extra_args
+
+
 def test_validation_tail_needs_room(tmp_path, capsys) -> None:
     rc = train(tmp_path / "run", "--iterations", "2", "--validate-every", "1", "--val-horizon", "600")
     assert rc == 2 and "cannot hold a validation tail" in capsys.readouterr().err

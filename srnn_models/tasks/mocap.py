@@ -227,6 +227,25 @@ def _train_subjects(args: argparse.Namespace) -> list[str]:
     return list(subjects)
 
 
+def _val_subject(args: argparse.Namespace, subjects: Sequence[str]) -> str | None:
+    """``--val-subject`` (train only) checked against the skeleton, the test subject and the training subjects
+    (one must be left to train on); None without it."""
+    val = getattr(args, "val_subject", None)
+    if val is None:
+        return None
+    sk = _skeleton(args)
+    try:
+        val = sk.subject(val)
+    except ValueError as err:
+        raise MocapCLIError(f"--val-subject: {err}") from None
+    if val == args.subject:
+        raise MocapCLIError(f"--val-subject {val} is the test subject (--subject): validation never reads it; "
+                            "name another subject")
+    if not [x for x in subjects if x != val]:
+        raise MocapCLIError(f"--val-subject {val}: no training subject left (training subjects {','.join(subjects)})")
+    return val
+
+
 def test_actions(args: argparse.Namespace, log=lambda s: None) -> list[str]:
     """The actions evaluated on ``args.subject``: the named ones (default the four of the S-RNN paper), or for
     ``all`` every action of the skeleton for which the subject has test files (the others logged)."""
@@ -261,13 +280,18 @@ def load_training_frames(args: argparse.Namespace, quiet: bool = False) -> tuple
 
     sk = _skeleton(args)
     subjects = _train_subjects(args)
+    val = _val_subject(args, subjects)
+    if val is not None:  # read with the training subjects, held out of training whole (_run_train splits it off)
+        subjects = [x for x in subjects if x != val] + [val]
     root = _root(args)
     every = args.actions == ["all"]
     actions = list(sk.actions) if every else list(args.actions or DEFAULT_ACTIONS)
+    training = [x for x in subjects if x != val]
+    held = {} if val is None else {"val_subject": val}
     if root is None:
         data = synthetic_h36m(subjects, actions, seed=args.data_seed, skeleton=sk)
-        return data, {"source": "synthetic", "data_seed": args.data_seed, "train_subjects": subjects, "missing": [],
-                      "actions": actions}
+        return data, {"source": "synthetic", "data_seed": args.data_seed, "train_subjects": training, "missing": [],
+                      "actions": actions, **held}
     present, missing = available_h36m(root, subjects, actions, None, sk)  # every subaction that exists
     if missing and not (args.skip_missing or every):
         names = ", ".join(str(missing_path(root, k, sk)) for k in missing)
@@ -277,6 +301,11 @@ def load_training_frames(args: argparse.Namespace, quiet: bool = False) -> tuple
         )
     if not present:
         raise MocapCLIError(f"no training file of subjects {subjects} and actions {actions} under {root}")
+    if val is not None and not any(k[0] == val for k in present):
+        raise MocapCLIError(f"--val-subject {val}: no file of actions {actions} under {root}")
+    if val is not None and all(k[0] == val for k in present):
+        raise MocapCLIError(f"no training file of subjects {training} and actions {actions} under {root} "
+                            f"(--val-subject {val} is held out of training)")
     if missing and not quiet:
         print(f"note: {len(missing)} training file(s) missing, training without them: "
               + ", ".join(str(missing_path(root, k, sk).relative_to(root)) for k in missing), file=sys.stderr)
@@ -291,8 +320,8 @@ def load_training_frames(args: argparse.Namespace, quiet: bool = False) -> tuple
         raise MocapCLIError(f"no training file at all for action(s) {lacking} under {root}")
     if lacking and not quiet:
         print(f"note: no training file at all for action(s) {lacking}; training on the others", file=sys.stderr)
-    return data, {"source": "h36m", "data_root": str(root), "train_subjects": subjects,
-                  "missing": [list(k) for k in missing], "actions": [a for a in actions if a in covered]}
+    return data, {"source": "h36m", "data_root": str(root), "train_subjects": training,
+                  "missing": [list(k) for k in missing], "actions": [a for a in actions if a in covered], **held}
 
 
 def motion_sequences(data: Mapping[Any, np.ndarray], stats, graph, odd_phase: bool, skeleton=None,
@@ -465,6 +494,10 @@ def _add_train_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--val-fraction", type=_fraction, default=0.1,
                    help="the last part of every training file held out for validation (default 0.1; at least one "
                         "window; 0: none, and no validation)")
+    g.add_argument("--val-subject", default=None, metavar="S",
+                   help="validate on this subject's files instead (read whole, held out of training and of the "
+                        "normalisation statistics; not the test subject): model selection on a person the model "
+                        "was not trained on; --val-fraction is then not used")
     g.add_argument("--val-score", choices=("windows", "actions"), default=None,
                    help="validation score: the mean over the held-out windows, or over the actions of each action's "
                         "mean (every action weighs the same)")
@@ -582,6 +615,13 @@ def fit(args: argparse.Namespace) -> dict[str, Any]:
         raise MocapCLIError(f"{ck_path} exists: pass --resume to continue that run, or choose another --out")
 
     data, source = load_training_frames(args, quiet=not rank0)
+    val_subject = source.get("val_subject")
+    held: dict = {}
+    if val_subject is not None:  # the validation subject's files: not trained on, not in the statistics
+        if not s["validate_every"]:
+            raise MocapCLIError(f"--val-subject {val_subject} needs validation; --validate-every is 0")
+        held = {k: v for k, v in data.items() if k[0] == val_subject}
+        data = {k: v for k, v in data.items() if k[0] != val_subject}
     if resuming:
         previous = load_checkpoint(ck_path)
         extra = previous.get("extra", {})
@@ -614,17 +654,23 @@ def fit(args: argparse.Namespace) -> dict[str, Any]:
     else:
         length, loss_fn, bptt = s["seq_length"], None, s["bptt"]
     validate = None
-    if s["validate_every"] and args.val_fraction > 0:
-        # model selection on the last part of every training file: the test subject is never read
-        data, tails = hold_out_tails(data, args.val_fraction, VAL_SEED_FRAMES + s["val_horizon"], length)
+    if s["validate_every"] and (held or args.val_fraction > 0):
+        # model selection on the last part of every training file, or on a validation subject's files: the test
+        # subject is never read
+        if held:
+            tails = held
+        else:
+            data, tails = hold_out_tails(data, args.val_fraction, VAL_SEED_FRAMES + s["val_horizon"], length)
         validate = tail_validator(tails, stats, graph, s["val_horizon"], skeleton=sk,
                                   per_action=s["val_score"] == "actions",
                                   guard=BranchGuard(stats, sk, graph=graph) if s["branch_guard"] else None)
         if rank0:
             zv = validate(build_model("zero-velocity", graph))
+            where = (f"the {len(tails)} files of validation subject {val_subject}" if held else
+                     f"the last {args.val_fraction:.0%} of the {len(tails)} training files")
             print(f"mocap train: validation = mean Euler error ({s['val_score']} mean) over {s['val_horizon']} "
-                  f"forecast frames of {validate.windows} windows from the last {args.val_fraction:.0%} of the {len(tails)} training "
-                  f"files (held out from training); zero-velocity gives {zv:.4f}", file=sys.stderr)
+                  f"forecast frames of {validate.windows} windows from {where} (held out from training); "
+                  f"zero-velocity gives {zv:.4f}", file=sys.stderr)
     keys: list = []
     seqs = motion_sequences(data, stats, graph, args.odd_phase, sk, keys=keys)
     sampler = MotionWindows(graph, seqs, length, s["batch_size"], source=source["source"],
@@ -642,7 +688,8 @@ def fit(args: argparse.Namespace) -> dict[str, Any]:
     settings["noise_schedule"] = [list(p) for p in s["noise_schedule"]]
     extra = {
         "task": "mocap", "model": args.model, "spec": spec, "stats": stats.to_dict(), "subject": args.subject,
-        "odd_phase": bool(args.odd_phase), "settings": settings, "val_fraction": args.val_fraction, **source,
+        "odd_phase": bool(args.odd_phase), "settings": settings,
+        "val_fraction": None if val_subject is not None else args.val_fraction, **source,
         "skeleton": sk.to_dict(), "branch_guard": {"jump": DEFAULT_JUMP} if s["branch_guard"] else None,
     }
     if rank0:
