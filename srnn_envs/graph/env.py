@@ -161,8 +161,11 @@ class GraphSequenceTask(STGraphTask):
         self._info_plan = tuple((score_key, target_key, classification,
                                  self._ints.size - L + k if classification else V + k, k)
                                 for score_key, target_key, classification, k in info)
-        self._pads = (np.zeros((1, 1), np.float32),), (np.zeros(1, np.int64),)  # a tuple's one entry when empty
-        self._no_row = np.zeros(0, np.float32)
+        self._pads = (np.zeros((1, 1), np.float32),) * 2, (np.zeros(1, np.int64),) * 2  # a tuple's entries when empty
+        self._no_block = np.zeros((1, 0), np.float32)
+        #: info["forecast_step"] of each step t (numpy int64 scalars, immutable: shared by every episode)
+        self._forecast_steps = tuple(np.int64(t - (self.seed_frames - 1) if t >= self.seed_frames - 1 else -1)
+                                     for t in range(self.episode_length))
         self._fused = (self._flat_layout is None and contiguous
                        and all(self._target_rows[name].dtype == _F32 for _, _, name in self._value_parts)
                        and all(self._target_rows[name].dtype == _I64 for _, _, name in self._label_parts)
@@ -199,11 +202,11 @@ class GraphSequenceTask(STGraphTask):
         closed = t + 1 >= self.seed_frames
         nxt = -1 if closed and self._loop.fed_pos is None else (
             state.seq.item() * self._steps_per_row + state.start.item() + min(t + 1, n - 1))
-        pad_values, pad_labels = self._pads
+        block = ep.loop_block
         code, reward = _kernel_step(
-            tuple(values) or pad_values, tuple(ys) or pad_values, tuple(labels) or pad_labels, tuple(zs) or pad_labels,
-            self._ints, self._floats, state.loop[0], self._loop.rows,
-            ep.loop_row(t + 1) if t + 1 < n and self._loop.gather_index is not None else self._no_row, nxt, closed)
+            tuple(values + ys) or self._pads[0], tuple(labels + zs) or self._pads[1], self._ints, self._floats,
+            state.loop, self._loop.rows, self._no_block if block is None else block,
+            t + 1 if t + 1 < n and block is not None else -1, nxt, closed)
         if code:
             return super().step_one(state, action)  # a non-finite entry or a label out of range: it words the error
         info: dict[str, Any] = {}
@@ -213,8 +216,7 @@ class GraphSequenceTask(STGraphTask):
                 info[score_key], info[target_key] = ints[at], zs[k]
             else:
                 info[score_key], info[target_key] = floats[at], ys[k]
-        k = t - (self.seed_frames - 1)
-        info["forecast_step"] = np.int64(k if k >= 0 else -1)
+        info["forecast_step"] = self._forecast_steps[t]
         info["window"] = self._window[0]
         info["t"] = t
         state.t[0] = t + 1

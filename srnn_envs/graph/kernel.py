@@ -98,18 +98,18 @@ def pairwise_sum(a, lo, n):
 
 
 @njit(**_JIT)
-def step_one(values, value_targets, labels, label_targets, ints, floats, loop, rows, shown, nxt, closed):
+def step_one(values, labels, ints, floats, loop, rows, block, shown, nxt, closed):
     """One slot's step; returns ``(code, reward)``.
 
-    ``values`` / ``value_targets``: per regression type its (N, F) float32 action part and target (C-contiguous),
-    ``labels`` / ``label_targets``: per classification type its (N,) int64 labels and targets (each tuple padded
-    with one unused entry when there are none). ``ints`` (int64): ``[V, L, G, order (V + L: the reward's order, k >=
+    ``values``: per regression type its (N, F) float32 action part (C-contiguous), then as many targets in the same
+    order; ``labels``: per classification type its (N,) int64 labels, then their targets (each tuple padded with
+    two unused entries when there are none). ``ints`` (int64): ``[V, L, G, order (V + L: the reward's order, k >=
     0 regression type k, -1 - j classification type j), classes (L), fed starts (V: the type's first column in the
     buffer, -1 not fed), gather (G), correct (L, out)]``; ``floats`` (float32): ``[count (V),
-    mse (V, out), scratch (at least the largest N * F)]``. The closed loop: ``loop`` the slot's (2D,) [previous |
-    current] buffer, ``rows`` the sequence rows, ``nxt`` the next step's row (-1: none, every column is fed),
-    ``closed`` whether the fed types show the action, ``shown`` the next observation's row of gathered features
-    (empty: none to write).
+    mse (V, out), scratch (at least the largest N * F)]``. The closed loop: ``loop`` the (1, 2D) [previous |
+    current] buffer of the slot, ``rows`` the sequence rows, ``nxt`` the next step's row (-1: none, every column is
+    fed), ``closed`` whether the fed types show the action, ``block`` the episode copy's (rows, G) block of gathered
+    features and ``shown`` the row the next observation's gather goes to (-1: none).
 
     ``code``: 0 the step was taken; 1 + k regression part k holds a non-finite entry; -1 - j classification part j
     holds a label out of range (then nothing was changed but the outputs and the scratch)."""
@@ -118,6 +118,7 @@ def step_one(values, value_targets, labels, label_targets, ints, floats, loop, r
     o_fed = o_classes + L
     o_gather = o_fed + V
     o_correct = o_gather + G
+    buf = loop[0]
     for k in range(V):
         a = values[k].ravel()
         for i in range(a.size):
@@ -132,7 +133,7 @@ def step_one(values, value_targets, labels, label_targets, ints, floats, loop, r
     o_scratch = 2 * V
     for k in range(V):
         a = values[k].ravel()
-        y = value_targets[k].ravel()
+        y = values[V + k].ravel()
         n = a.size
         for i in range(n):
             d = a[i] - y[i]
@@ -140,7 +141,7 @@ def step_one(values, value_targets, labels, label_targets, ints, floats, loop, r
         floats[V + k] = pairwise_sum(floats, o_scratch, n) / floats[k]
     for j in range(L):
         a = labels[j]
-        y = label_targets[j]
+        y = labels[L + j]
         hits = 0
         for i in range(a.size):
             if a[i] == y[i]:
@@ -153,12 +154,12 @@ def step_one(values, value_targets, labels, label_targets, ints, floats, loop, r
             reward -= np.float64(floats[V + o])
         else:
             reward += np.float64(ints[o_correct - 1 - o])
-    D = loop.size // 2
+    D = buf.size // 2
     for i in range(D):
-        loop[i] = loop[D + i]
+        buf[i] = buf[D + i]
     if nxt >= 0:
         for i in range(D):
-            loop[D + i] = rows[nxt, i]
+            buf[D + i] = rows[nxt, i]
     if closed:
         for k in range(V):
             s = ints[o_fed + k]
@@ -166,9 +167,11 @@ def step_one(values, value_targets, labels, label_targets, ints, floats, loop, r
                 continue
             a = values[k].ravel()
             for i in range(a.size):
-                loop[s + i] = a[i]
-    for i in range(shown.size):
-        shown[i] = loop[ints[o_gather + i]]
+                buf[s + i] = a[i]
+    if shown >= 0:
+        out = block[shown]
+        for i in range(G):
+            out[i] = buf[ints[o_gather + i]]
     return 0, reward
 
 
