@@ -175,8 +175,10 @@ class Recipe:
 
 
 #: the default recipe of `srnn train|evaluate --task cad120` (chosen on the validation videos; README)
-RECIPE = Recipe(dropout=0.5, input_dropout=0.2, select="f1")
+RECIPE = Recipe(dropout=0.5, input_dropout=0.2, select="f1", edge_dropout=0.5)
 WEIGHT_DECAY = 0.0
+#: the default iterations of every CAD-120 model (chosen with the recipe on the validation videos; README)
+ITERATIONS = 600
 
 
 def _input_dropout(batch: dict[str, Any], p: float, rng: np.random.Generator) -> dict[str, Any]:
@@ -722,7 +724,7 @@ def _add_data_check(p: argparse.ArgumentParser) -> None:
 
 def _add_train(p: argparse.ArgumentParser) -> None:
     _add_source(p)
-    _add_training(p, iterations=300)
+    _add_training(p, iterations=ITERATIONS)
     p.add_argument("--model", choices=MODELS, default="srnn", help="the predictor to train (default srnn)")
     p.add_argument("--mode", choices=TASKS, default="detection", help="the task (ignored by --model multitask)")
     p.add_argument("--fold", default=None, help="held-out subject (name or index); default: train on every video")
@@ -731,7 +733,7 @@ def _add_train(p: argparse.ArgumentParser) -> None:
 
 def _add_evaluate(p: argparse.ArgumentParser) -> None:
     _add_source(p, common=False)
-    _add_training(p, iterations=300)
+    _add_training(p, iterations=ITERATIONS)
     add_folds_argument(p, "held-out subjects (names or indices)")
     p.add_argument("--threads", type=number(int), default=1, help="torch intra-op threads")
 
