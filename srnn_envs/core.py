@@ -811,12 +811,23 @@ class STGraphTask:
             state.seq[0], state.start[0], state.length[0], state.t[0] = seq, start, length, 0
             self.on_reset(state, slots)
             return
+        slots = np.asarray(slots)
+        if not options and slots.size and type(self).sample_episode is STGraphTask.sample_episode:
+            # every slot draws a whole sequence: the draws of the loop below in one call (the same stream: k
+            # draws of integers(n) are integers(n, size=k))
+            seqs = rng.integers(len(self.bank), size=slots.shape[0])
+            lengths = self.bank.lengths[seqs]
+            if lengths.min() < 1:
+                raise STGraphError(f"episode of sequence {seqs[lengths < 1][0]} has no step")
+            state.seq[slots], state.start[slots], state.length[slots], state.t[slots] = seqs, 0, lengths, 0
+            self.on_reset(state, slots)
+            return
         for b, opts in zip(slots, self.slot_options(options, len(slots))):
             seq, start, length = self.sample_episode(rng, opts)
             if length < 1:
                 raise STGraphError(f"episode of sequence {seq} has no step")
             state.seq[b], state.start[b], state.length[b], state.t[b] = seq, start, length, 0
-        self.on_reset(state, np.asarray(slots))
+        self.on_reset(state, slots)
 
     def observe(self, state: EpisodeState, slot: int | None = None) -> dict[str, np.ndarray]:
         """The observation of every slot, (B, ...) per key, or with ``slot`` that slot's alone (no batch axis).
