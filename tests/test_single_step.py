@@ -211,22 +211,34 @@ def test_the_fused_single_step_gives_what_the_batched_path_gives(env_id, kwargs)
     """A task's fused ``step_one`` (one frame, the action as given) against the same task's batched path (the
     core's ``step_one``: ``step_batch`` of the batched action): the same observations, rewards (bit for bit),
     ends and infos (keys in order, types, dtypes, shapes, values), over several episodes."""
+    assert play_fused_and_batched(env_id, kwargs, steps=200, seed=2) >= 3
+
+
+def play_fused_and_batched(env_id, kwargs, steps, seed, form=None, copy_at=None):
+    """Two envs of ``env_id``, one with the task's fused single step and one with the batched path, played with the
+    same sampled actions (``form(i, action)``: the action of step i as handed in; ``copy_at``: the step before
+    which the fused env is replaced by its deep copy), every step's and reset's results the same bit for bit;
+    returns the number of episodes that ended."""
     fused, batched = gymnasium.make(env_id, **kwargs), gymnasium.make(env_id, **kwargs)
     assert fused.unwrapped.task._fused
     batched.unwrapped.task._fused = False
-    fused.action_space.seed(1)
+    fused.action_space.seed(seed - 1)
     for env in (fused, batched):
-        env.reset(seed=2)
+        env.reset(seed=seed)
     episodes = 0
-    for i in range(200):
+    for i in range(steps):
         action = fused.action_space.sample()
+        if form is not None:
+            action = form(i, action)
+        if i == copy_at:
+            fused = copy.deepcopy(fused)
         a, b = fused.step(action), batched.step(action)
         same_step_data(a[:4], b[:4], f"step {i}")
         same_step_data(a[4], b[4], f"step {i} info")
         if a[2] or a[3]:
             episodes += 1
             same_step_data(fused.reset(), batched.reset(), f"reset after step {i}")
-    assert episodes >= 3
+    return episodes
 
 
 @pytest.mark.parametrize("env_id, bad, message", [
@@ -459,26 +471,37 @@ def test_the_graph_kernel_step_gives_the_batched_path_on_other_graphs(tmp_path, 
     from graph_folders import good_folder
 
     root = good_folder(tmp_path / "g") if folder == "tests" else _wide_graph_folder(tmp_path / "g")
-    kw = {"data": str(root), "split": "all", "seed_frames": 4, "horizon": 5}
-    fused, batched = gymnasium.make("srnn/GraphSequence-v0", **kw), gymnasium.make("srnn/GraphSequence-v0", **kw)
-    assert fused.unwrapped.task._fused
-    batched.unwrapped.task._fused = False
-    fused.action_space.seed(2)
-    for env in (fused, batched):
-        env.reset(seed=6)
-    episodes = 0
-    for i in range(60):
-        action = fused.action_space.sample()
+
+    def form(i, action):
         if i % 5 == 3:
-            action = {k: v.astype(np.float64) if v.dtype == np.float32 else v for k, v in action.items()}
-        elif i % 5 == 4:
-            action = {k: np.repeat(v, 2, axis=-1)[..., ::2] if v.dtype == np.float32 else v for k, v in action.items()}
-        if i == 23:
-            fused = copy.deepcopy(fused)
-        a, b = fused.step(action), batched.step(action)
-        same_step_data(a[:4], b[:4], f"step {i}")
-        same_step_data(a[4], b[4], f"step {i} info")
-        if a[2] or a[3]:
-            episodes += 1
-            same_step_data(fused.reset(), batched.reset(), f"reset after step {i}")
-    assert episodes >= 5
+            return {k: v.astype(np.float64) if v.dtype == np.float32 else v for k, v in action.items()}
+        if i % 5 == 4:
+            return {k: np.repeat(v, 2, axis=-1)[..., ::2] if v.dtype == np.float32 else v for k, v in action.items()}
+        return action
+
+    kw = {"data": str(root), "split": "all", "seed_frames": 4, "horizon": 5}
+    assert play_fused_and_batched("srnn/GraphSequence-v0", kw, steps=60, seed=6, form=form, copy_at=23) >= 5
+
+
+def test_a_vector_reset_draws_its_whole_sequences_in_one_call_as_the_loop_does():
+    """A vector reset without options whose task keeps the default ``sample_episode`` draws every slot's sequence
+    in one ``rng.integers(n, size=k)``: the same episodes, autoresets included, as the per-slot loop that a task
+    overriding ``sample_episode`` gets."""
+    from srnn_envs.core import STGraphTask
+
+    def sequences(force_loop):
+        venv = gymnasium.make_vec("srnn/ActivityAnticipation-v0", num_envs=16, vectorization_mode="vector_entry_point")
+        task = venv.unwrapped.task
+        if force_loop:  # a subclass with its own (here: the same) sample_episode takes the per-slot loop
+            task.__class__ = type("Looped", (type(task),), {
+                "sample_episode": lambda self, rng, opts: STGraphTask.sample_episode(self, rng, opts)})
+        venv.reset(seed=3)
+        venv.action_space.seed(0)
+        seen = [venv.unwrapped._state.seq.copy()]
+        for _ in range(40):
+            venv.step(venv.action_space.sample())
+            seen.append(venv.unwrapped._state.seq.copy())
+        return np.stack(seen)
+
+    one_call, loop = sequences(False), sequences(True)
+    assert len(np.unique(one_call)) > 5 and np.array_equal(one_call, loop)
