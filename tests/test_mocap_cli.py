@@ -518,6 +518,7 @@ def test_velocity_inputs_train_record_and_evaluate(tmp_path, capsys) -> None:
     assert train(old, "--iterations", "2", "--validate-every", "0") == 0
     ck = torch.load(old / "checkpoint.pt", weights_only=False)
     del ck["extra"]["spec"]["config"]["inputs"]
+    del ck["extra"]["spec"]["config"]["edge_dropout"]  # and from before --edge-dropout (make run resumes its run)
     torch.save(ck, old / "checkpoint.pt")
     assert train(old, "--iterations", "3", "--validate-every", "0", "--resume") == 0
     assert train(old, "--iterations", "4", "--validate-every", "0", "--resume", "--inputs", "velocity") == 2

@@ -584,8 +584,14 @@ def zero_output_layers(model) -> None:
 
 
 def _spec_summary(spec: Mapping[str, Any]) -> dict[str, Any]:
-    # a checkpoint from before --inputs holds no "inputs": it is a pose model
-    return {"class": spec["class"], "config": {"inputs": "pose", **spec["config"]}}
+    """What a resumed run must match: the model class and its config, a field that an older checkpoint does not
+    hold at the default that version built (before ``--inputs``: a pose model; before ``edge_dropout``: none)."""
+    from ..srnn import SRNNConfig
+
+    config = dict(spec["config"])
+    if spec["class"] == "StructuralRNN":
+        config = SRNNConfig.from_dict(config).to_dict()
+    return {"class": spec["class"], "config": {"inputs": "pose", **config}}
 
 
 def fit(args: argparse.Namespace) -> dict[str, Any]:
