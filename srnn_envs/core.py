@@ -53,7 +53,6 @@ from .stgraph import STGraph, STGraphError, STSequence, batch_sequences, obs_key
 __all__ = [
     "graph_observation_space", "flat_action_space", "SequenceBank", "EpisodeState", "STGraphTask", "STGraphEnv",
     "obs_key", "batch_action", "ARRAY_ACTION_KEY", "ACTION_FORMATS", "concat_feature_index", "fresh",
-    "SquaredErrorBlock",
 ]
 
 #: ``"dict"``: one action entry per output key; ``"flat"``: one flat Box / MultiDiscrete (see the module docstring)
@@ -928,6 +927,8 @@ class _ClosedLoop:
             raise STGraphError(f"closed loop: every node and edge must be present; masked entries in {absent}")
         self.fed, self.seed_frames, self.first_previous = tuple(fed), int(seed_frames), first_previous
         self.D, index = concat_feature_index(g if isinstance(rebuilt, bool) else rebuilt, edges=rebuilt is not False)
+        #: per observation key, its features' columns in the [previous | current] buffer (concat_feature_index)
+        self.index = index
         S, T = len(bank), task._steps_per_row
         #: (S*T, D) the sequence's node features of every (sequence, step) in the loop's layout
         self.rows = np.concatenate([bank.nodes[t].reshape(S * T, -1) for t in g.node_type_names], axis=1)
@@ -1063,31 +1064,6 @@ def batch_action(action: Any, batched: bool = False) -> dict[str, np.ndarray]:
 
 
 _SLOT0 = np.zeros(1, dtype=np.int64)
-
-
-class SquaredErrorBlock:
-    """A fused single step's scratch for the default reward's squared errors of two float32 regression parts of
-    one slot (``shapes``, the parts' shapes without the slot axis; ``dtypes``, their targets' dtypes), where one
-    (2, K) block holds both and one square and one row-wise sum score them with the bits of one square and one
-    sum per part: K the larger size, the other row padded with zeros only when it has at most 2 entries (adding
-    zeros in any order is exact; a full row is the same reduction over K contiguous entries). ``usable`` says
-    whether the parts are of that form; :meth:`views` gives the block and per part its row's view in the part's
-    shape, built on first use and again in a copy (a deep copy or pickle unlinks the views from the block)."""
-
-    def __init__(self, shapes: Sequence[tuple[int, ...]], dtypes: Sequence[np.dtype]) -> None:
-        self.sizes = tuple(math.prod(s) for s in shapes)
-        self.shapes = tuple(tuple(s) for s in shapes)
-        self.usable = (len(self.sizes) == 2 and all(n == max(self.sizes) or n <= 2 for n in self.sizes)
-                       and all(np.dtype(d) == np.float32 for d in dtypes))
-        self._block: tuple[np.ndarray, tuple[np.ndarray, ...]] | None = None
-
-    def views(self) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
-        b = self._block
-        if b is not None and b[1][0].base is b[0]:
-            return b
-        block = np.zeros((2, max(self.sizes)), np.float32)
-        self._block = block, tuple(block[i, :n].reshape(shape) for i, (n, shape) in enumerate(zip(self.sizes, self.shapes)))
-        return self._block
 
 
 class STGraphEnv(gym.Env):

@@ -17,7 +17,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from .actions import check_parts, check_values, part_checks
-from .core import EpisodeState, SquaredErrorBlock, STGraphTask
+from .core import EpisodeState, STGraphTask
 from .entry import check_episode_limit, pop_episode_limit, refuse_vector_render
 from .render import RENDER_MODES, PictureEnv
 from .stgraph import NodeType, STGraph, STSequence
@@ -113,9 +113,24 @@ class SyntheticCoupledTask(STGraphTask):
                                     for key, name, _, _, _, count, score_key, target_key in self._scored)
         self._fused = self._fused and len(shapes) == len(self._fused_entries) and all(
             e[1] is not None for e in self._fused_entries)
-        # two float32 types in one block of squared errors (SquaredErrorBlock), else one sum per type
-        self._errors = SquaredErrorBlock([shape for _, shape, *_ in self._fused_entries] if self._fused else [],
-                                         [self._target_rows[name].dtype for _, _, name, *_ in self._fused_entries])
+        # two float32 types whose squared errors fit one (2, K) block, K the larger size, the other's row padded
+        # with zeros only when it has at most 2 entries: the block's one row-wise sum then gives each row the bits
+        # of its type's own sum (a padded row of <= 2 entries: adding zeros in any order is exact; a full row: the
+        # same reduction over K contiguous entries); None: one sum per type
+        sizes = [math.prod(shape) for _, shape, *_ in self._fused_entries] if self._fused else []
+        self._block_sizes = tuple(sizes) if (
+            len(sizes) == 2 and all(n == max(sizes) or n <= 2 for n in sizes)
+            and all(self._target_rows[name].dtype == np.float32 for _, _, name, *_ in self._fused_entries)) else None
+        self._block: tuple[np.ndarray, tuple[np.ndarray, ...]] | None = None
+
+    def _sum_block(self) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
+        """A new (2, K) float32 scratch block of step_one's squared errors (zeros past each row's size) and per
+        type its row's (N, F) view; step_one builds it on first use and again in a copy (a deep copy or pickle
+        unlinks the views from the block)."""
+        block = np.zeros((2, max(self._block_sizes)), np.float32)
+        self._block = block, tuple(block[i, :n].reshape(shape) for i, (n, (_, shape, *_)) in
+                                   enumerate(zip(self._block_sizes, self._fused_entries)))
+        return self._block
 
     def check_action(self, action: Mapping[str, np.ndarray], batch: int) -> Mapping[str, np.ndarray]:
         # finiteness: the default reward's squared errors cover every entry (reward_checks_finite)
@@ -126,7 +141,7 @@ class SyntheticCoupledTask(STGraphTask):
         """The single env's step in one frame: the check of :meth:`check_action` and the default reward's
         squared errors on the action's (N, F) entries as given, the clock and the episode copy's next observation,
         without the batched action dict; the values (bit for bit: the same float32 subtraction, square and
-        reduction per type, float32 parts of both types in one block: :class:`~srnn_envs.core.SquaredErrorBlock`) and types of the batched path (:meth:`~srnn_envs.core.STGraphTask.step_one`), which
+        reduction per type, float32 parts of both types in one block: ``_block_sizes``) and types of the batched path (:meth:`~srnn_envs.core.STGraphTask.step_one`), which
         takes any other action (to word its error) and every step of a subclass that overrides a hook of the
         step."""
         ep = state.episode
@@ -139,8 +154,9 @@ class SyntheticCoupledTask(STGraphTask):
         targets = ep.target_steps[t] if t < ep.length - 1 else ep.step_targets(t)
         reward: float | None = None  # None: not yet scored
         info: dict[str, Any] = {}
-        if self._errors.usable:  # float32 parts: the squared errors in the block, one square, one sum
-            block, outs = self._errors.views()
+        if self._block_sizes is not None:  # float32 parts: the squared errors in the block, one square, one sum
+            block, outs = self._block if self._block is not None and self._block[1][0].base is self._block[0] \
+                else self._sum_block()
             for (key, shape, name, _, score_key, target_key), out in zip(entries, outs):
                 a = action.get(key)
                 if type(a) is not np.ndarray or a.shape != shape or a.dtype != _F32:

@@ -402,9 +402,8 @@ def test_the_synthetic_step_sums_its_squared_errors_in_one_block_with_the_per_ty
     env mid-episode (its block's views are rebuilt over the copied block)."""
     kwargs = {"sequences": 4, "length": 6, "leaves": leaves}
     block, per_type, batched = (gymnasium.make(SYNTHETIC, **kwargs) for _ in range(3))
-    errors = block.unwrapped.task._errors
-    assert errors.usable and errors.sizes == (2, 2 * leaves)
-    per_type.unwrapped.task._errors.usable = False
+    assert block.unwrapped.task._block_sizes == (2, 2 * leaves)
+    per_type.unwrapped.task._block_sizes = None
     batched.unwrapped.task._fused = False
     envs = [block, per_type, batched]
     for env in envs:

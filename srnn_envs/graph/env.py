@@ -31,7 +31,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from ..actions import check_labels, check_values, part_checks
-from ..core import EpisodeState, STGraphTask, concat_feature_index
+from ..core import EpisodeState, STGraphTask
 from ..entry import check_episode_limit, pop_episode_limit, refuse_vector_render
 from ..render import RENDER_MODES, PictureEnv
 from ..stgraph import STSequence
@@ -137,12 +137,9 @@ class GraphSequenceTask(STGraphTask):
             info.append((score_key, target_key, classification, len(part)))
             part.append((key, shapes[key], name, count, width))
         loop = self._loop
-        # the buffer layout of the closed loop (its D node features), as _ClosedLoop builds it
-        D, index = concat_feature_index(self._concat if self._concat is not None else self.graph,
-                                        edges=self._concat is not None)
-        starts, contiguous = [], D == loop.D
+        starts, contiguous = [], True
         for key, *_ in values:
-            cols = index[key].reshape(-1) if key.split(":", 1)[1] in loop.fed else None
+            cols = loop.index[key].reshape(-1) if key.split(":", 1)[1] in loop.fed else None
             if cols is None or not cols.size:
                 starts.append(-1)
                 continue
