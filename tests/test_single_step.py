@@ -211,18 +211,18 @@ def test_the_fused_single_step_gives_what_the_batched_path_gives(env_id, kwargs)
     """A task's fused ``step_one`` (one frame, the action as given) against the same task's batched path (the
     core's ``step_one``: ``step_batch`` of the batched action): the same observations, rewards (bit for bit),
     ends and infos (keys in order, types, dtypes, shapes, values), over several episodes."""
-    assert play_fused_and_batched(env_id, kwargs, steps=200, seed=2) >= 3
+    assert play_fused_and_batched(env_id, kwargs, steps=200, seed=2, action_seed=1) >= 3
 
 
-def play_fused_and_batched(env_id, kwargs, steps, seed, form=None, copy_at=None):
+def play_fused_and_batched(env_id, kwargs, steps, seed, action_seed, form=None, copy_at=None):
     """Two envs of ``env_id``, one with the task's fused single step and one with the batched path, played with the
-    same sampled actions (``form(i, action)``: the action of step i as handed in; ``copy_at``: the step before
-    which the fused env is replaced by its deep copy), every step's and reset's results the same bit for bit;
-    returns the number of episodes that ended."""
+    same sampled actions (reset with ``seed``, actions drawn with ``action_seed``; ``form(i, action)``: the action of
+    step i as handed in; ``copy_at``: the step before which the fused env is replaced by its deep copy), every
+    step's and reset's results the same bit for bit; returns the number of episodes that ended."""
     fused, batched = gymnasium.make(env_id, **kwargs), gymnasium.make(env_id, **kwargs)
     assert fused.unwrapped.task._fused
     batched.unwrapped.task._fused = False
-    fused.action_space.seed(seed - 1)
+    fused.action_space.seed(action_seed)
     for env in (fused, batched):
         env.reset(seed=seed)
     episodes = 0
@@ -479,7 +479,8 @@ def test_the_graph_kernel_step_gives_the_batched_path_on_other_graphs(tmp_path, 
         return action
 
     kw = {"data": str(root), "split": "all", "seed_frames": 4, "horizon": 5}
-    assert play_fused_and_batched("srnn/GraphSequence-v0", kw, steps=60, seed=6, form=form, copy_at=23) >= 5
+    assert play_fused_and_batched("srnn/GraphSequence-v0", kw, steps=60, seed=6, action_seed=5, form=form,
+                                  copy_at=23) >= 5
 
 
 def test_a_vector_reset_draws_its_whole_sequences_in_one_call_as_the_loop_does():

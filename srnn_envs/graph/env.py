@@ -264,28 +264,27 @@ class GraphSequenceTask(STGraphTask):
         self.on_reset(state, np.asarray(slots))
 
     def _draw(self, rng: np.random.Generator, opts: Mapping[str, Any]) -> tuple[int, int]:
-        if not opts:  # both drawn, in the order below
-            seq = int(rng.integers(len(self.files)))
-            return seq, int(rng.integers(self.files[seq].length - (self.seed_frames + self.horizon) + 1))
-        names = [f.name for f in self.files]
+        files = self.files
         if "sequence" in opts:
             s = opts["sequence"]
             if isinstance(s, str):
+                names = [f.name for f in files]
                 if s not in names:
                     raise ValueError(f"reset option 'sequence'={s!r}: no such sequence in split {self.split!r}; "
                                      f"sequences: {', '.join(names)}")
                 seq = names.index(s)
-            elif not isinstance(s, bool) and isinstance(s, (int, np.integer)) and 0 <= s < len(names):
+            elif not isinstance(s, bool) and isinstance(s, (int, np.integer)) and 0 <= s < len(files):
                 seq = int(s)
             else:
-                raise ValueError(f"reset option 'sequence'={s!r}: expected a name or an integer in [0, {len(names)})")
+                raise ValueError(f"reset option 'sequence'={s!r}: expected a name or an integer in [0, {len(files)})")
         else:
-            seq = int(rng.integers(len(names)))
-        last = self.files[seq].length - (self.seed_frames + self.horizon)
+            seq = int(rng.integers(len(files)))
+        length = files[seq].length
+        last = length - (self.seed_frames + self.horizon)
         if "start" in opts:
             st = opts["start"]
             if isinstance(st, bool) or not isinstance(st, (int, np.integer)) or not 0 <= st <= last:
-                raise ValueError(f"reset option 'start'={st!r}: sequence {names[seq]!r} has {self.files[seq].length} "
+                raise ValueError(f"reset option 'start'={st!r}: sequence {files[seq].name!r} has {length} "
                                  f"frames, so a window of {self.seed_frames + self.horizon} starts in [0, {last}]")
             return seq, int(st)
         return seq, int(rng.integers(last + 1))

@@ -279,15 +279,15 @@ def load_training_frames(args: argparse.Namespace, quiet: bool = False) -> tuple
     from srnn_envs.mocap.synthetic import synthetic_h36m
 
     sk = _skeleton(args)
-    subjects = _train_subjects(args)
-    val = _val_subject(args, subjects)
-    if val is not None:  # read with the training subjects, held out of training whole (_run_train splits it off)
-        subjects = [x for x in subjects if x != val] + [val]
+    training = _train_subjects(args)
+    val = _val_subject(args, training)
+    held = {} if val is None else {"val_subject": val}
+    if val is not None:  # read with the training subjects, held out of training whole (fit splits it off)
+        training = [x for x in training if x != val]
+    subjects = training + ([] if val is None else [val])  # the subjects read
     root = _root(args)
     every = args.actions == ["all"]
     actions = list(sk.actions) if every else list(args.actions or DEFAULT_ACTIONS)
-    training = [x for x in subjects if x != val]
-    held = {} if val is None else {"val_subject": val}
     if root is None:
         data = synthetic_h36m(subjects, actions, seed=args.data_seed, skeleton=sk)
         return data, {"source": "synthetic", "data_seed": args.data_seed, "train_subjects": training, "missing": [],
