@@ -206,7 +206,8 @@ class EpisodeTables:
     longest sequence); an episode refilled into them uses its first ``length`` observation rows, and row
     ``length`` holds the last one again, copied at refill (the observation shown after the final step: its own
     memory, not the step before's), and its first ``length`` target rows.
-    ``steps[t]`` / ``target_steps[t]`` are the dicts of row-t views, built once. A step hands out those views:
+    ``steps[t]`` / ``target_steps[t]`` are the dicts of row-t views, built once (``target_rows[t]``: the target
+    views without the slot axis, (...) per key, for a fused step's info). A step hands out those views:
     memory that no other step's arrays share (each row is handed out once; the final step's targets are copies)
     and that the env never writes while anyone can still reach it, so a returned observation stays as it was, as
     a fresh copy would. A per-sequence entry (a mask) is repeated to C + 1 rows, so that every step's array is its
@@ -232,10 +233,11 @@ class EpisodeTables:
     # refill writes: the state is the owned arrays, and the views and dicts are built again over their copies
     def __getstate__(self) -> dict[str, Any]:
         return {"task": self._task, "capacity": self.capacity, "length": self.length, "shown": self.shown,
-                "owned": self._owned}
+                "first_row": self.first_row, "owned": self._owned}
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self._task, self.capacity, self.length, self.shown = state["task"], state["capacity"], state["length"], state["shown"]
+        self.first_row = state["first_row"]
         self._build(self._task, self.capacity)
         self._fill(state["owned"])
         self._counts = self._built_counts()
@@ -281,15 +283,18 @@ class EpisodeTables:
         self.targets = {k: np.empty((C, 1) + v.shape[1:], v.dtype) for k, v in task._target_rows.items()}
         self.steps = [{k: None if v is None else v[t] for k, v in self.obs} for t in range(rows)]
         self.target_steps = [{k: v[t] for k, v in self.targets.items()} for t in range(C)] + [{}]
+        #: the same without the slot axis, (...) per target key (row t of slot 0)
+        self.target_rows = [{k: v[t, 0] for k, v in self.targets.items()} for t in range(C)] + [{}]
         self._owned = [self.block, *(a for a, _ in self._repeated), *self.targets.values()]
         if self.loop_block is not None:
             self._owned.append(self.loop_block)
         # row by row (row t's observation views, then its target views), so that the rows of one episode are a
         # prefix: ``_row_ends[n]`` views belong to rows < n (row C has no targets: an empty dict)
-        self._views = [v for t in range(rows) for d in (self.steps[t], self.target_steps[t]) for v in d.values()
-                       if v is not None]
+        self._views = [v for t in range(rows) for d in (self.steps[t], self.target_steps[t], self.target_rows[t])
+                       for v in d.values() if v is not None]
         self._row_ends = [0, *itertools.accumulate(
-            sum(v is not None for v in self.steps[t].values()) + len(self.target_steps[t]) for t in range(rows))]
+            sum(v is not None for v in self.steps[t].values()) + len(self.target_steps[t]) + len(self.target_rows[t])
+            for t in range(rows))]
 
     def refill(self, task: "STGraphTask", state: "EpisodeState") -> None:
         """Copy slot 0's episode in: its rows of every by-row table (the feature keys in one block), a
@@ -303,6 +308,7 @@ class EpisodeTables:
         for k, v in self.targets.items():
             v[:L, 0] = task._target_rows[k][r0 : r0 + L]
         self.length = L
+        self.first_row = r0  # the task's row of the episode's first step (its rows are first_row + t)
         self.shown = -1  # the last step whose closed-loop row is written
 
     def step_targets(self, t: int) -> dict[str, np.ndarray]:
@@ -311,8 +317,9 @@ class EpisodeTables:
         return self.target_steps[t] if t < self.length - 1 else {k: v.copy() for k, v in self.target_steps[t].items()}
 
     def step_target_rows(self, t: int) -> dict[str, np.ndarray]:
-        """:meth:`step_targets` without the slot axis, (...) per target key (views of those)."""
-        return {k: v[0] for k, v in self.step_targets(t).items()}
+        """:meth:`step_targets` without the slot axis, (...) per target key: the dict of row-t views without it,
+        or for the final step views of copies."""
+        return self.target_rows[t] if t < self.length - 1 else {k: v[0] for k, v in self.step_targets(t).items()}
 
     def loop_row(self, t: int) -> np.ndarray:
         """Row t of the closed loop's gather block, for a fused step that writes step t's gather itself (then
@@ -321,20 +328,20 @@ class EpisodeTables:
 
     def loop_observation(self, task: "STGraphTask", state: "EpisodeState", t: int,
                          written: bool = False) -> dict[str, np.ndarray]:
-        """Step t's observation of a closed-loop task (t < ``length``): the buffer's gather written into row t
+        """Step t's observation of a closed-loop task (t <= ``length``; row ``length``: the observation after the
+        final step): the buffer's gather written into row t
         of ``loop_block`` once (a second call at the same step shows the same row; ``written``: the caller wrote
         it into :meth:`loop_row` already), the dict of row-t views; a key built every step (given edges) in a
         copy of that dict."""
-        loop = task._loop
-        src = state.loop[0]
         if written:
             self.shown = t
-        if t != self.shown and self.loop_block is not None:
+        elif t != self.shown and self.loop_block is not None:
             # indices are in range by construction (no bounds buffering: "clip")
-            np.take(src, loop.gather_index, out=self.loop_block[t], mode="clip")
+            np.take(state.loop[0], task._loop.gather_index, out=self.loop_block[t], mode="clip")
         self.shown = t
         if not self.dynamic:
             return self.steps[t]
+        loop, src = task._loop, state.loop[0]
         obs = dict(self.steps[t])
         r, s = task.row(state, 0), state.seq.item()
         for key, index, table, given in self.dynamic:
@@ -839,9 +846,8 @@ class STGraphTask:
         ep = state.episode
         if self._loop is not None:
             if ep is not None and slot is not None:
-                t = state.t.item()
-                if t < ep.length:
-                    return ep.loop_observation(self, state, t)
+                # t <= length: after the last step, row length (its own memory, as every row)
+                return ep.loop_observation(self, state, state.t.item())
             return self._loop.observe(self, state, slot)
         if ep is not None and state.seq.shape[0] == 1:
             t = state.t.item()

@@ -466,12 +466,17 @@ def test_the_graph_kernel_step_gives_the_batched_path_on_other_graphs(tmp_path, 
     """The graph task's compiled single step against its batched path on graphs unlike the shipped example: one
     regression type with given edge features and a context type (the tests' folder), and a wide regression type
     with two label nodes (sums past 128 entries), bit for bit over several episodes, with other action forms
-    mixed in (float64, a strided view: the batched path) and a deep copy mid-way."""
+    mixed in (float64, a strided view, read-only parts: the batched path) and a deep copy mid-way."""
     from graph_folders import good_folder
 
     root = good_folder(tmp_path / "g") if folder == "tests" else _wide_graph_folder(tmp_path / "g")
 
     def form(i, action):
+        if i % 5 == 2:  # read-only parts (not what the compiled entry takes unchecked): the batched path
+            action = {k: v.copy() for k, v in action.items()}
+            for v in action.values():
+                v.flags.writeable = False
+            return action
         if i % 5 == 3:
             return {k: v.astype(np.float64) if v.dtype == np.float32 else v for k, v in action.items()}
         if i % 5 == 4:
@@ -505,3 +510,65 @@ def test_a_vector_reset_draws_its_whole_sequences_in_one_call_as_the_loop_does()
 
     one_call, loop = sequences(False), sequences(True)
     assert len(np.unique(one_call)) > 5 and np.array_equal(one_call, loop)
+
+
+def test_the_graph_kernel_entry_is_the_compiled_step_of_its_argument_types():
+    """The fused graph step calls the compiled function's own entry (no dispatcher type resolution), kept per
+    argument-type key; it computes what the dispatcher computes on the same arguments."""
+    from srnn_envs.graph import kernel
+
+    env = gymnasium.make("srnn/GraphSequence-v0")
+    env.reset(seed=0)
+    env.step(env.action_space.sample())
+    task, state = env.unwrapped.task, env.unwrapped._state
+    entry = kernel._ENTRIES[task._kernel_key]
+    assert entry is not kernel.step_one  # this numba keeps the entry
+    ep = state.episode
+    action = env.action_space.sample()
+    rows = ep.target_rows[1]
+    parts = [action[k] for k, _, _ in task._value_parts], [action[k] for k, _, _ in task._label_parts]
+    ys, zs = [rows[n] for _, _, n in task._value_parts], [rows[n] for _, _, n in task._label_parts]
+
+    def run(fn):
+        ints, floats, loop, block = task._ints.copy(), task._floats.copy(), state.loop.copy(), ep.loop_block.copy()
+        out = fn(tuple(parts[0] + ys), tuple(parts[1] + zs), ints, floats, loop, task._loop.rows, block, 2,
+                 ep.first_row + 2, False)
+        return out, ints, floats, loop, block
+
+    for a, b in zip(run(entry), run(kernel.step_one)):
+        if isinstance(a, tuple):
+            assert a == b
+        else:
+            assert a.tobytes() == b.tobytes()
+
+
+def test_the_graph_episode_copy_hands_out_its_final_row_and_keeps_what_is_held():
+    """The graph env's final observation is the episode copy's last row (memory no other step's observation
+    shares); held observations and info targets (the final step's too) stay as they were over later episodes,
+    and an episode copy nobody holds is refilled."""
+    env = gymnasium.make("srnn/GraphSequence-v0", split="all")
+    action = env.action_space.sample()
+    state = env.unwrapped._state
+    env.reset(seed=4)
+    episode = play_episode(env, action)
+    final, before = episode[-1][0], episode[-2][0]
+    for k in final:
+        assert not np.shares_memory(final[k], before[k]), k
+    del episode, final, before
+    tables = state.episode
+    play_episode(env, action)
+    assert state.episode is tables  # nothing held: refilled
+    # each alone: the final observation, a step's info target, a step's observation entry (the copy is not
+    # refilled), the final step's target (a copy of its own: the copy is refilled)
+    for keep, recycled in ((lambda ep: ep[-1][0], False), (lambda ep: ep[3][1]["target:mass"], False),
+                           (lambda ep: ep[5][0]["node:mass"], False), (lambda ep: ep[-1][1]["target:driver"], True)):
+        episode = play_episode(env, action)
+        kept = keep(episode)
+        snapshot = {k: v.copy() for k, v in kept.items()} if isinstance(kept, dict) else kept.copy()
+        del episode
+        held = state.episode
+        for _ in range(5):
+            play_episode(env, action)
+        assert (state.episode is held) == recycled
+        for k in (kept if isinstance(kept, dict) else [None]):
+            np.testing.assert_array_equal(kept[k] if k else kept, snapshot[k] if k else snapshot)

@@ -37,7 +37,7 @@ from ..render import RENDER_MODES, PictureEnv
 from ..stgraph import STSequence
 from ..vector import STGraphVectorEnv
 from .data import GraphData, SequenceFile, load_folder
-from .kernel import kernel_matches_numpy, step_one as _kernel_step
+from .kernel import compiled_step, kernel_matches_numpy
 from .graph import classification_types, concatenation_graph, regression_types
 from .protocol import Window, protocol_windows
 
@@ -160,6 +160,9 @@ class GraphSequenceTask(STGraphTask):
                                 for score_key, target_key, classification, k in info)
         self._pads = (np.zeros((1, 1), np.float32),) * 2, (np.zeros(1, np.int64),) * 2  # a tuple's entries when empty
         self._no_block = np.zeros((1, 0), np.float32)
+        #: the kernel's argument types, as :func:`~srnn_envs.graph.kernel.compiled_step` keys its entry: the
+        #: numbers of dimensions of the value and label parts (the targets' are the same), all else fixed
+        self._kernel_key = ("graph", tuple(len(shape) for _, shape, *_ in values), tuple(len(shape) for _, shape, *_ in labels))
         #: info["forecast_step"] of each step t (numpy int64 scalars, immutable: shared by every episode)
         self._forecast_steps = tuple(np.int64(t - (self.seed_frames - 1) if t >= self.seed_frames - 1 else -1)
                                      for t in range(self.episode_length))
@@ -184,26 +187,25 @@ class GraphSequenceTask(STGraphTask):
         values, labels = [], []
         for key, shape, _ in self._value_parts:
             a = action.get(key)
-            if type(a) is not np.ndarray or a.dtype is not _F32 or a.shape != shape or not a.flags.c_contiguous:
+            if type(a) is not np.ndarray or a.dtype is not _F32 or a.shape != shape or not a.flags.carray:
                 return super().step_one(state, action)  # it converts the array, or words the error
             values.append(a)
         for key, shape, _ in self._label_parts:
             a = action.get(key)
-            if type(a) is not np.ndarray or a.dtype is not _I64 or a.shape != shape or not a.flags.c_contiguous:
+            if type(a) is not np.ndarray or a.dtype is not _I64 or a.shape != shape or not a.flags.carray:
                 return super().step_one(state, action)
             labels.append(a)
         t, n = state.t.item(), state.length.item()
-        targets = ep.target_steps[t] if t < ep.length - 1 else ep.step_targets(t)
-        ys = [targets[name][0] for _, _, name in self._value_parts]  # slot 0's, as the batched path unbatches them
-        zs = [targets[name][0] for _, _, name in self._label_parts]
+        targets = ep.target_rows[t] if t < n - 1 else ep.step_target_rows(t)  # slot 0's, as the batched path unbatches them
+        ys = [targets[name] for _, _, name in self._value_parts]
+        zs = [targets[name] for _, _, name in self._label_parts]
         closed = t + 1 >= self.seed_frames
-        nxt = -1 if closed and self._loop.fed_pos is None else (
-            state.seq.item() * self._steps_per_row + state.start.item() + min(t + 1, n - 1))
+        nxt = -1 if closed and self._loop.fed_pos is None else ep.first_row + min(t + 1, n - 1)
         block = ep.loop_block
-        code, reward = _kernel_step(
-            tuple(values + ys) or self._pads[0], tuple(labels + zs) or self._pads[1], self._ints, self._floats,
-            state.loop, self._loop.rows, self._no_block if block is None else block,
-            t + 1 if t + 1 < n and block is not None else -1, nxt, closed)
+        args = (tuple(values + ys) or self._pads[0], tuple(labels + zs) or self._pads[1], self._ints, self._floats,
+                state.loop, self._loop.rows, self._no_block if block is None else block,
+                t + 1 if block is not None else -1, nxt, closed)
+        code, reward = compiled_step(self._kernel_key, args)(*args)
         if code:
             return super().step_one(state, action)  # a non-finite entry or a label out of range: it words the error
         info: dict[str, Any] = {}
@@ -217,9 +219,7 @@ class GraphSequenceTask(STGraphTask):
         info["window"] = self._window[0]
         info["t"] = t
         state.t[0] = t + 1
-        if t + 1 < n:
-            return ep.loop_observation(self, state, t + 1, written=True), reward, False, info
-        return self.observe(state, 0), reward, True, info
+        return ep.loop_observation(self, state, t + 1, written=True), reward, t + 1 >= n, info
 
     @property
     def episode_length(self) -> int:

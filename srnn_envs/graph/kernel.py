@@ -30,7 +30,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["pairwise_sum", "step_one", "kernel_matches_numpy"]
+__all__ = ["pairwise_sum", "step_one", "compiled_step", "kernel_matches_numpy"]
 
 _JIT = dict(nogil=True, cache=True, error_model="numpy")  # IEEE division, as numpy
 
@@ -113,6 +113,7 @@ def step_one(values, labels, ints, floats, loop, rows, block, shown, nxt, closed
 
     ``code``: 0 the step was taken; 1 + k regression part k holds a non-finite entry; -1 - j classification part j
     holds a label out of range (then nothing was changed but the outputs and the scratch)."""
+    # (a C-contiguous part's reshape(-1) is a view; numba's ravel() copies it)
     V, L, G = ints[0], ints[1], ints[2]
     o_order, o_classes = 3, 3 + V + L
     o_fed = o_classes + L
@@ -120,7 +121,7 @@ def step_one(values, labels, ints, floats, loop, rows, block, shown, nxt, closed
     o_correct = o_gather + G
     buf = loop[0]
     for k in range(V):
-        a = values[k].ravel()
+        a = values[k].reshape(-1)
         for i in range(a.size):
             if not np.isfinite(a[i]):
                 return 1 + k, 0.0
@@ -132,8 +133,8 @@ def step_one(values, labels, ints, floats, loop, rows, block, shown, nxt, closed
                 return -1 - j, 0.0
     o_scratch = 2 * V
     for k in range(V):
-        a = values[k].ravel()
-        y = values[V + k].ravel()
+        a = values[k].reshape(-1)
+        y = values[V + k].reshape(-1)
         n = a.size
         for i in range(n):
             d = a[i] - y[i]
@@ -165,7 +166,7 @@ def step_one(values, labels, ints, floats, loop, rows, block, shown, nxt, closed
             s = ints[o_fed + k]
             if s < 0:
                 continue
-            a = values[k].ravel()
+            a = values[k].reshape(-1)
             for i in range(a.size):
                 buf[s + i] = a[i]
     if shown >= 0:
@@ -173,6 +174,31 @@ def step_one(values, labels, ints, floats, loop, rows, block, shown, nxt, closed
         for i in range(G):
             out[i] = buf[ints[o_gather + i]]
     return 0, reward
+
+
+_ENTRIES: dict = {}  # compiled_step's entries, per key
+
+
+def compiled_step(key, args):
+    """:func:`step_one`'s compiled entry for arguments of the types of ``args`` (compiled, or loaded from numba's disk
+    cache, for their types), kept per ``key``: the caller's name for those types.
+
+    The entry is the compiled function's own wrapper (``overloads[types].entry_point``), which unboxes its
+    arguments without the dispatcher's type resolution (about 0.4 us of ten arguments; nothing is run here): it trusts them to have
+    the types it was compiled for, so the caller hands it only arguments it checked (dtype, number of dimensions,
+    C-contiguous, aligned) against ``key``. Where numba keeps no such entry the dispatcher itself is returned."""
+    entry = _ENTRIES.get(key)
+    if entry is None:
+        try:
+            types = tuple(map(step_one.typeof_pyval, args))
+            step_one.compile(types)  # compiled, or loaded from the disk cache; not run
+            entry = step_one.overloads[types].entry_point
+        except (AttributeError, KeyError, TypeError):  # another numba's internals: the dispatcher, as it is
+            entry = step_one
+        if not callable(entry):
+            entry = step_one
+        _ENTRIES[key] = entry
+    return entry
 
 
 _MATCHES: list[bool] = []  # kernel_matches_numpy's answer, once per process
