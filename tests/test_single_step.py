@@ -521,7 +521,7 @@ def test_the_graph_kernel_entry_is_the_compiled_step_of_its_argument_types():
     env.reset(seed=0)
     env.step(env.action_space.sample())
     task, state = env.unwrapped.task, env.unwrapped._state
-    entry = kernel._ENTRIES[task._kernel_key]
+    entry = kernel.ENTRIES[task._kernel_key]
     assert entry is not kernel.step_one  # this numba keeps the entry
     ep = state.episode
     action = env.action_space.sample()

@@ -37,7 +37,7 @@ from ..render import RENDER_MODES, PictureEnv
 from ..stgraph import STSequence
 from ..vector import STGraphVectorEnv
 from .data import GraphData, SequenceFile, load_folder
-from .kernel import compiled_step, kernel_matches_numpy
+from .kernel import ENTRIES as _KERNEL_ENTRIES, compiled_step, kernel_matches_numpy
 from .graph import classification_types, concatenation_graph, regression_types
 from .protocol import Window, protocol_windows
 
@@ -181,8 +181,7 @@ class GraphSequenceTask(STGraphTask):
         error), every step of a subclass that overrides a hook of the step, and every step where this machine's
         numpy sums otherwise (:func:`~srnn_envs.graph.kernel.kernel_matches_numpy`)."""
         ep = state.episode
-        if (type(action) is not dict or ep is None or not self._fused or len(action) != len(self._info_plan)
-                or not kernel_matches_numpy()):
+        if type(action) is not dict or ep is None or not self._fused or len(action) != len(self._info_plan):
             return super().step_one(state, action)
         values, labels = [], []
         for key, shape, _ in self._value_parts:
@@ -195,7 +194,7 @@ class GraphSequenceTask(STGraphTask):
             if type(a) is not np.ndarray or a.dtype is not _I64 or a.shape != shape or not a.flags.carray:
                 return super().step_one(state, action)
             labels.append(a)
-        t, n = state.t.item(), state.length.item()
+        t, n = state.t.item(), ep.length
         targets = ep.target_rows[t] if t < n - 1 else ep.step_target_rows(t)  # slot 0's, as the batched path unbatches them
         ys = [targets[name] for _, _, name in self._value_parts]
         zs = [targets[name] for _, _, name in self._label_parts]
@@ -205,7 +204,12 @@ class GraphSequenceTask(STGraphTask):
         args = (tuple(values + ys) or self._pads[0], tuple(labels + zs) or self._pads[1], self._ints, self._floats,
                 state.loop, self._loop.rows, self._no_block if block is None else block,
                 t + 1 if block is not None else -1, nxt, closed)
-        code, reward = compiled_step(self._kernel_key, args)(*args)
+        entry = _KERNEL_ENTRIES.get(self._kernel_key)  # the compiled step of these types, once it was needed
+        if entry is None:
+            if not kernel_matches_numpy():  # nothing changed yet
+                return super().step_one(state, action)
+            entry = compiled_step(self._kernel_key, args)
+        code, reward = entry(*args)
         if code:
             return super().step_one(state, action)  # a non-finite entry or a label out of range: it words the error
         info: dict[str, Any] = {}
@@ -219,7 +223,10 @@ class GraphSequenceTask(STGraphTask):
         info["window"] = self._window[0]
         info["t"] = t
         state.t[0] = t + 1
-        return ep.loop_observation(self, state, t + 1, written=True), reward, t + 1 >= n, info
+        # ep.loop_observation(self, state, t + 1, written=True), inlined: the kernel wrote row t + 1
+        ep.shown = t + 1
+        obs = ep.steps[t + 1] if not ep.dynamic else ep.loop_observation(self, state, t + 1, written=True)
+        return obs, reward, t + 1 >= n, info
 
     @property
     def episode_length(self) -> int:

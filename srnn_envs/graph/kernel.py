@@ -176,7 +176,8 @@ def step_one(values, labels, ints, floats, loop, rows, block, shown, nxt, closed
     return 0, reward
 
 
-_ENTRIES: dict = {}  # compiled_step's entries, per key
+#: compiled_step's entries, per key (the env reads it directly: a dict lookup is cheaper than a call)
+ENTRIES: dict = {}
 
 
 def compiled_step(key, args):
@@ -187,7 +188,7 @@ def compiled_step(key, args):
     arguments without the dispatcher's type resolution (about 0.4 us of ten arguments; nothing is run here): it trusts them to have
     the types it was compiled for, so the caller hands it only arguments it checked (dtype, number of dimensions,
     C-contiguous, aligned) against ``key``. Where numba keeps no such entry the dispatcher itself is returned."""
-    entry = _ENTRIES.get(key)
+    entry = ENTRIES.get(key)
     if entry is None:
         try:
             types = tuple(map(step_one.typeof_pyval, args))
@@ -197,7 +198,7 @@ def compiled_step(key, args):
             entry = step_one
         if not callable(entry):
             entry = step_one
-        _ENTRIES[key] = entry
+        ENTRIES[key] = entry
     return entry
 
 
