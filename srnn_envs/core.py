@@ -206,8 +206,9 @@ class EpisodeTables:
     longest sequence); an episode refilled into them uses its first ``length`` observation rows, and row
     ``length`` holds the last one again, copied at refill (the observation shown after the final step: its own
     memory, not the step before's), and its first ``length`` target rows.
-    ``steps[t]`` / ``target_steps[t]`` are the dicts of row-t views, built once (``target_rows[t]``: the target
-    views without the slot axis, (...) per key, for a fused step's info). A step hands out those views:
+    ``steps[t]`` / ``target_rows[t]`` are the dicts of row-t views, built once (the targets without the slot
+    axis, (...) per key, what a fused single step hands out; :meth:`step_targets` gives them with it, (1, ...),
+    as views made on the call, for the batched path). A step hands out those views:
     memory that no other step's arrays share (each row is handed out once; the final step's targets are copies)
     and that the env never writes while anyone can still reach it, so a returned observation stays as it was, as
     a fresh copy would. A per-sequence entry (a mask) is repeated to C + 1 rows, so that every step's array is its
@@ -282,19 +283,16 @@ class EpisodeTables:
                 self.obs.append((k, repeated[dtype][:, a:b].reshape((rows,) + shape)))
         self.targets = {k: np.empty((C, 1) + v.shape[1:], v.dtype) for k, v in task._target_rows.items()}
         self.steps = [{k: None if v is None else v[t] for k, v in self.obs} for t in range(rows)]
-        self.target_steps = [{k: v[t] for k, v in self.targets.items()} for t in range(C)] + [{}]
-        #: the same without the slot axis, (...) per target key (row t of slot 0)
         self.target_rows = [{k: v[t, 0] for k, v in self.targets.items()} for t in range(C)] + [{}]
         self._owned = [self.block, *(a for a, _ in self._repeated), *self.targets.values()]
         if self.loop_block is not None:
             self._owned.append(self.loop_block)
         # row by row (row t's observation views, then its target views), so that the rows of one episode are a
         # prefix: ``_row_ends[n]`` views belong to rows < n (row C has no targets: an empty dict)
-        self._views = [v for t in range(rows) for d in (self.steps[t], self.target_steps[t], self.target_rows[t])
-                       for v in d.values() if v is not None]
+        self._views = [v for t in range(rows) for d in (self.steps[t], self.target_rows[t]) for v in d.values()
+                       if v is not None]
         self._row_ends = [0, *itertools.accumulate(
-            sum(v is not None for v in self.steps[t].values()) + len(self.target_steps[t]) + len(self.target_rows[t])
-            for t in range(rows))]
+            sum(v is not None for v in self.steps[t].values()) + len(self.target_rows[t]) for t in range(rows))]
 
     def refill(self, task: "STGraphTask", state: "EpisodeState") -> None:
         """Copy slot 0's episode in: its rows of every by-row table (the feature keys in one block), a
@@ -312,14 +310,17 @@ class EpisodeTables:
         self.shown = -1  # the last step whose closed-loop row is written
 
     def step_targets(self, t: int) -> dict[str, np.ndarray]:
-        """Step t's targets (t < ``length``), (1, ...) per target key: the dict of row-t views, or for the final
-        step copies (its info is what a user holds over the next reset)."""
-        return self.target_steps[t] if t < self.length - 1 else {k: v.copy() for k, v in self.target_steps[t].items()}
+        """Step t's targets (t < ``length``), (1, ...) per target key: views of row t made on the call (the
+        batched path's; a fused step reads :meth:`step_target_rows`), or for the final step copies (its info is
+        what a user holds over the next reset)."""
+        if t < self.length - 1:  # views of the owned arrays: one a user holds holds the array (reusable says so)
+            return {k: v[t] for k, v in self.targets.items()}
+        return {k: v[t].copy() for k, v in self.targets.items()}
 
     def step_target_rows(self, t: int) -> dict[str, np.ndarray]:
-        """:meth:`step_targets` without the slot axis, (...) per target key: the dict of row-t views without it,
-        or for the final step views of copies."""
-        return self.target_rows[t] if t < self.length - 1 else {k: v[0] for k, v in self.step_targets(t).items()}
+        """:meth:`step_targets` without the slot axis, (...) per target key: the prebuilt dict of row-t views
+        (``target_rows[t]``), or for the final step copies."""
+        return self.target_rows[t] if t < self.length - 1 else {k: v[t, 0].copy() for k, v in self.targets.items()}
 
     def loop_row(self, t: int) -> np.ndarray:
         """Row t of the closed loop's gather block, for a fused step that writes step t's gather itself (then
@@ -354,7 +355,7 @@ class EpisodeTables:
         counts)."""
         count = sys.getrefcount
         return (tuple(map(count, self._owned)), [0, *itertools.accumulate(map(count, self._views))],
-                [0, *itertools.accumulate(map(count, self.steps))], [0, *itertools.accumulate(map(count, self.target_steps))])
+                [0, *itertools.accumulate(map(count, self.steps))], [0, *itertools.accumulate(map(count, self.target_rows))])
 
     def reusable(self, state: "EpisodeState") -> bool:
         """Whether slot 0's new episode fits (no longer than the capacity) and nothing outside this object holds
@@ -371,7 +372,7 @@ class EpisodeTables:
         return (tuple(map(count, self._owned)) == owned
                 and sum(map(count, itertools.islice(self._views, self._row_ends[n]))) == views[self._row_ends[n]]
                 and sum(map(count, itertools.islice(self.steps, n))) == steps[n]
-                and sum(map(count, itertools.islice(self.target_steps, n))) == targets[n])
+                and sum(map(count, itertools.islice(self.target_rows, n))) == targets[n])
 
 
 class BorrowedEpisode:
@@ -379,7 +380,7 @@ class BorrowedEpisode:
     :attr:`STGraphTask.borrow_rows` (open loop, single env): nothing is copied at reset but the first observation.
 
     The interface of :class:`EpisodeTables` that a step reads: ``length``, ``steps[t]`` (the observation after t
-    steps, t <= ``length``) and :meth:`step_targets`. Row t's feature arrays are views of the task's feature
+    steps, t <= ``length``), ``target_rows[t]``, :meth:`step_targets` and :meth:`step_target_rows`. Row t's feature arrays are views of the task's feature
     table, its masks views of the sequence's masks repeated to ``length + 1`` rows (so every step's arrays are
     memory of their own within the episode), row ``length`` the last row again as a copy of its own; all of it is
     read-only, and the same memory again when the sequence is played again: neither the env nor a user can write
@@ -415,7 +416,7 @@ class BorrowedEpisode:
                     row[k] = masks[dtype][t, a:b].reshape(shape)
             self._template.append(row)
         self.target_steps = [{k: v[t : t + 1] for k, v in targets.items()} for t in range(L)]
-        self._target_rows = [{k: v[t] for k, v in targets.items()} for t in range(L)]
+        self.target_rows = [{k: v[t] for k, v in targets.items()} for t in range(L)]
         self.steps = self._template
 
     def __reduce__(self):
@@ -432,7 +433,7 @@ class BorrowedEpisode:
 
     def step_target_rows(self, t: int) -> dict[str, np.ndarray]:
         """:meth:`step_targets` without the slot axis, (...) per target key (prebuilt read-only views)."""
-        return self._target_rows[t]
+        return self.target_rows[t]
 
 
 class _BorrowedCache(dict):

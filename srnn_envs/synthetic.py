@@ -150,8 +150,8 @@ class SyntheticCoupledTask(STGraphTask):
         if type(action) is not dict or ep is None or not self._fused or len(action) != len(entries):
             return super().step_one(state, action)
         t = state.t.item()
-        # step_targets(t) inlined: the final step's targets are copies
-        targets = ep.target_steps[t] if t < ep.length - 1 else ep.step_targets(t)
+        # step_target_rows(t) inlined (slot 0's, as the batched path unbatches them): the final step's are copies
+        targets = ep.target_rows[t] if t < ep.length - 1 else ep.step_target_rows(t)
         reward: float | None = None  # None: not yet scored
         info: dict[str, Any] = {}
         if self._block_sizes is not None:  # float32 parts: the squared errors in the block, one square, one sum
@@ -162,7 +162,7 @@ class SyntheticCoupledTask(STGraphTask):
                 if type(a) is not np.ndarray or a.shape != shape or a.dtype != _F32:
                     info.clear()  # nothing changed but the scratch block: the per-type pass below
                     break
-                y = targets[name][0]  # slot 0's, as the batched path unbatches it
+                y = targets[name]
                 _subtract(a, y, out=out)
                 info[score_key] = None  # the info's order: each type's score, then its target
                 info[target_key] = y
@@ -183,7 +183,7 @@ class SyntheticCoupledTask(STGraphTask):
                 a = action.get(key)
                 if type(a) is not np.ndarray or a.shape != shape or a.dtype.kind not in "fiu":
                     return super().step_one(state, action)
-                y = targets[name][0]  # slot 0's, as the batched path unbatches it
+                y = targets[name]
                 d = a - y
                 d *= d  # np.square's bits
                 mse = _sum(d, None) / count  # a contiguous array: the same pairwise sum as over its ravel

@@ -105,6 +105,8 @@ class SRNNConfig:
         dropout: dropout before the output layer.
         edge_dropout: dropout on the edgeRNN outputs where the nodeRNNs read them (training only; no effect
             without edgeRNNs).
+        edge_skip: each nodeRNN also reads, beside every edgeRNN output, that edge type's summed features as
+            given (what the nodeRNN of S-RNN without edgeRNNs reads in its place); no effect without edgeRNNs.
         inputs: what the edgeRNNs and nodeRNNs read of the node and edge features (:data:`INPUTS`): ``pose`` the
             features as given, ``velocity`` their change since the previous step (computed inside the model, the
             previous step's features kept in the state; 0 at the first step), ``both`` the two concatenated (twice
@@ -120,6 +122,7 @@ class SRNNConfig:
     residual: bool = False
     dropout: float = 0.0
     edge_dropout: float = 0.0
+    edge_skip: bool = False
     inputs: str = "pose"
 
     def __post_init__(self) -> None:
@@ -164,6 +167,7 @@ class SRNNConfig:
             "residual": self.residual,
             "dropout": self.dropout,
             "edge_dropout": self.edge_dropout,
+            "edge_skip": self.edge_skip,
             "inputs": self.inputs,
         }
 
@@ -318,7 +322,7 @@ class StructuralRNN(GraphModel):
                 layers = cfg.edge_overrides.get(spec.name, cfg.edge_layers)
                 stack = LayerStack(widen * spec.input_size, layers, where=f"edgeRNN {spec.name}")
                 self.edge_rnns[self._key(spec.name)] = stack
-                edge_out[spec.name] = stack.output_size
+                edge_out[spec.name] = stack.output_size + (widen * spec.input_size if cfg.edge_skip else 0)
             else:
                 edge_out[spec.name] = widen * spec.input_size
         self.node_rnns = nn.ModuleDict()
@@ -387,7 +391,9 @@ class StructuralRNN(GraphModel):
             offset = 0
             for v, p in zip(fed, parts):
                 n_v = nodes[v].shape[2]
-                edge_outputs[(spec.name, v)] = y[:, offset : offset + p.shape[1]].reshape(T, B, n_v, -1)
+                out_v = y[:, offset : offset + p.shape[1]].reshape(T, B, n_v, -1)
+                # edge_skip: the summed features beside the edgeRNN's output (as S-RNN w/o edgeRNNs reads them)
+                edge_outputs[(spec.name, v)] = torch.cat([out_v, summed[(spec.name, v)]], dim=-1) if self.config.edge_skip else out_v
                 offset += p.shape[1]
         # 3) every nodeRNN once, over all nodes of its type across the batch
         outputs: dict[str, Tensor] = {}

@@ -54,7 +54,8 @@ def test_evaluate_tiny_synthetic(tmp_path: Path, capsys):
     assert "S-RNN w/o edgeRNNs (ours)" in text and "mean of per-class F1" in text and "last segment" in text
     assert len(d["plots"]) == 12 and all(Path(p).read_bytes()[:4] == b"\x89PNG" for p in d["plots"])
     assert json.loads((out / "results.json").read_text())["iterations"] == 3
-    assert d["recipe"] == {"dropout": 0.5, "input_dropout": 0.2, "select": "f1", "edge_layers": [], "edge_dropout": 0.5} and "input dropout 0.2" in text
+    assert d["recipe"] == {"dropout": 0.5, "input_dropout": 0.2, "select": "f1", "edge_layers": [], "edge_dropout": 0.5,
+                           "edge_skip": False} and "input dropout 0.2" in text and "edge skip off" in text
     for r in d["results"]:  # the kept weights' validation scores, per fold and task
         (f,) = r["metrics"]["folds"]
         for mode in (("multitask",) if r["predictor"] == "multitask" else ("detection", "anticipation")):
@@ -273,12 +274,16 @@ def test_cli_recipe_flags_reach_the_training(tmp_path: Path, capsys):
     run = tmp_path / "run"
     assert main(["train", "--task", "cad120", "--model", "srnn", "--size", "tiny", "--iterations", "4",
                  "--weight-decay", "0.01", "--dropout", "0.3", "--input-dropout", "0.1", "--select", "loss",
-                 "--edge-dropout", "0.25", "--out", str(run), "--no-progress"]) == 0
+                 "--edge-dropout", "0.25", "--edge-skip", "--out", str(run), "--no-progress"]) == 0
     capsys.readouterr()
     ck = torch.load(run / "checkpoint.pt", weights_only=False)
     assert ck["train_config"]["weight_decay"] == 0.01
     assert ck["extra"]["recipe"] == {"dropout": 0.3, "input_dropout": 0.1, "select": "loss", "edge_layers": (),
-                                      "edge_dropout": 0.25}
+                                      "edge_dropout": 0.25, "edge_skip": True}
+    capsys.readouterr()  # played back with its own layout (the skip's wider nodeRNN inputs load)
+    assert main(["evaluate", "--task", "cad120", "--size", "tiny", "--folds", "S1", "--predictor", f"srnn={run}",
+                 "--out", str(tmp_path / "eval"), "--json", "--no-progress"]) == 0
+    assert _last_json(capsys)[0]["results"][0]["predictor"] == f"srnn={run}"
     default = tmp_path / "default"
     assert main(["train", "--task", "cad120", "--size", "tiny", "--iterations", "2", "--out", str(default),
                  "--no-progress"]) == 0
@@ -316,6 +321,37 @@ def test_edge_dropout_acts_on_the_edge_rnn_outputs_in_training_only():
     assert any(not torch.allclose(a[k], c[k]) for k in a)
     with pytest.raises(ValueError, match="edge_dropout"):
         build_model("srnn", g, "tiny", edge_dropout=1.0)
+
+
+def test_edge_skip_feeds_the_summed_edge_features_beside_the_edge_rnn_outputs():
+    """``--edge-skip`` (``Recipe.edge_skip``, ``SRNNConfig.edge_skip``): each nodeRNN reads, beside every edgeRNN
+    output, the summed edge features S-RNN without edgeRNNs reads in its place (its input that much wider); the
+    features reach the nodeRNN (changing an edge feature changes the output through them alone once the
+    edgeRNNs' outputs are held fixed); S-RNN without edgeRNNs is unchanged."""
+    from srnn_envs.stgraph import batch_sequences
+    from srnn_models.srnn import to_batch
+
+    g = activity_graph(5)
+    plain, skipped = build_model("srnn", g, "tiny"), build_model("srnn", g, "tiny", edge_skip=True)
+    noedge = build_model("srnn-noedge", g, "tiny")
+    assert skipped.config.edge_skip and not build_model("srnn-noedge", g, "tiny", edge_skip=True).config.edge_skip
+    def width(model, spec):  # the nodeRNN's input width: its first layer's input weights
+        return next(model.node_rnns[model._key(spec.node_type)].layers[0].parameters()).shape[1]
+
+    for spec in skipped.architecture.node_rnns:
+        summed = sum(e.input_size for e in skipped.architecture.edge_rnns if e.name in spec.edge_rnns)
+        assert width(skipped, spec) == width(plain, spec) + summed
+        assert width(noedge, spec) == spec.input_size + summed  # what the skip adds is what w/o edgeRNNs reads
+    batch = to_batch(batch_sequences([video_to_sequence(v, g) for v in generate_videos(2, 2, seed=0)]))
+    skipped.eval()
+    for stack in skipped.edge_rnns.values():  # edgeRNN outputs fixed at 0: only the skipped features vary
+        for prm in stack.parameters():
+            prm.data.zero_()
+    a = skipped(batch)[0]
+    e = next(iter(batch["edges"]))
+    batch["edges"][e] = batch["edges"][e] + 1.0
+    b = skipped(batch)[0]
+    assert any(not torch.allclose(a[k], b[k]) for k in a)
 
 
 def test_edge_layers_replace_the_srnn_edge_rnns_only(tmp_path: Path, capsys):

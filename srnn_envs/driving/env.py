@@ -280,7 +280,7 @@ class ManeuverTask(ManeuverActionTask):
         if p is None:  # a value to reject: the batched path words the error
             return super().step_one(state, action)
         t, n = state.t.item(), ep.length
-        target = ep.step_targets(t)[self.label_type][0]  # slot 0's, as the batched path unbatches it
+        target = ep.step_target_rows(t)[self.label_type]  # slot 0's, as the batched path unbatches it
         reward, info = self._one_slot_reward(state.seq.item(), p, self._ttm[n - t], target)
         info["t"] = t
         state.t[0] = t + 1

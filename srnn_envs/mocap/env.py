@@ -221,7 +221,6 @@ class MocapForecastTask(STGraphTask):
         hooks = ("check_action", "reward_and_info", "targets", "fed_action", "on_step", "observe", "step_batch")
         self._fused = (self._flat_layout is None and self._loop.fed_pos is None and self._loop.gather_index is not None
                        and all(getattr(type(self), h) is getattr(MocapForecastTask, h) for h in hooks))
-        self._no_row = np.empty(0, np.float32)  # the final step's gather: none (its observation is fresh)
         # the info's int64 scalars, built once (a numpy scalar costs more to make than to look up): 0..frames
         self._int64s = tuple(np.arange(self.ground_truth.shape[1] + 1))
         self._one_parts = tuple((k, shape, np.empty(shape, np.float32).strides) for k, shape in self._action_shapes.items())
@@ -487,14 +486,14 @@ class MocapForecastTask(STGraphTask):
         # gather into its row of the episode copy (EpisodeTables.loop_observation) are the compiled pass's
         loop = self._loop
         nxt = -1 if t + 1 >= self.seed_frames else seq * self._steps_per_row + start + min(t + 1, n - 1)
-        shown = ep.loop_row(t + 1) if t + 1 < n else self._no_row
+        shown = ep.loop_row(t + 1)  # row n after the final step: the observation shown then
         bad, out, err = self._euler_step.step_one(
             tuple(parts), self._action_flat, seq * self.ground_truth.shape[1] + index, self._unnormalize,
             self._gt_rows, self._columns[0], (state.loop, loop.rows, nxt, loop.gather_index, shown))
         if out is None:  # before anything of the step is changed
             raise self._non_finite(bad)
-        targets = ep.step_targets(t)
-        info: dict[str, Any] = {key: targets[name][0] for key, name in self._target_keys}
+        targets = ep.step_target_rows(t)  # slot 0's, as the batched path unbatches them
+        info: dict[str, Any] = {key: targets[name] for key, name in self._target_keys}
         info["euler_error"] = np.float64(err)
         info["frame"] = out[1]
         info["prediction"] = out[0]
@@ -503,9 +502,7 @@ class MocapForecastTask(STGraphTask):
         info["frame_index"] = self._int64s[index]
         info["t"] = t
         state.t[0] = t + 1
-        if t + 1 < n:
-            return ep.loop_observation(self, state, t + 1, written=True), -err, False, info
-        return self.observe(state, 0), -err, True, info
+        return ep.loop_observation(self, state, t + 1, written=True), -err, t + 1 >= n, info
 
     # ------------------------------------------------------------------ the vector env's gathers (B > 1)
     def _build_batch_plan(self) -> tuple[Any, Any, Any]:

@@ -91,15 +91,17 @@ _PUBLISHED_OF = {"srnn": "S-RNN", "multitask": "S-RNN multi-task"}
 
 # ---------------------------------------------------------------------------------------------------- models
 def build_model(name: str, graph: STGraph, size: str = "paper", dropout: float = 0.0,
-                edge_layers: Sequence[str] = (), edge_dropout: float = 0.0) -> StructuralRNN:
+                edge_layers: Sequence[str] = (), edge_dropout: float = 0.0, edge_skip: bool = False) -> StructuralRNN:
     """The S-RNN of a predictor (module docstring) at a size of :mod:`srnn_models.sizes`, ``dropout`` before the
     softmax layers and ``edge_dropout`` on the edgeRNN outputs (training only; the weights do not depend on
-    them), ``edge_layers`` the edgeRNNs' layer stack in place of the size's (empty: the size's; these two have no
-    effect without edgeRNNs). The multi-task model's heads give 2C logits per node."""
+    them), ``edge_layers`` the edgeRNNs' layer stack in place of the size's (empty: the size's), ``edge_skip``
+    the summed edge features beside the edgeRNN outputs (:class:`~srnn_models.srnn.SRNNConfig`; these three have
+    no effect without edgeRNNs). The multi-task model's heads give 2C logits per node."""
     if name not in MODELS:
         raise ValueError(f"CAD-120 model must be one of {MODELS}, got {name!r}")
     config = srnn_config("cad120", size, use_edge_rnns=name != "srnn-noedge", dropout=dropout,
-                         edge_dropout=edge_dropout if name != "srnn-noedge" else 0.0)
+                         edge_dropout=edge_dropout if name != "srnn-noedge" else 0.0,
+                         edge_skip=bool(edge_skip) and name != "srnn-noedge")
     if edge_layers:
         config = config.with_(edge_layers=tuple(edge_layers))
     model = StructuralRNN.from_stgraph(graph, config)
@@ -155,7 +157,9 @@ class Recipe:
     - ``select``: the validation score of :data:`SELECT` whose best validation keeps the weights;
     - ``edge_layers``: the edgeRNNs' layer stack (``("lstm:64",)``) in place of the size's (empty: the size's);
       S-RNN without edgeRNNs has none, so it is the same model whatever this is;
-    - ``edge_dropout``: dropout on the edgeRNN outputs the nodeRNNs read (likewise no effect without edgeRNNs).
+    - ``edge_dropout``: dropout on the edgeRNN outputs the nodeRNNs read (likewise no effect without edgeRNNs);
+    - ``edge_skip``: the nodeRNNs also read each edge type's summed features beside its edgeRNN's output
+      (likewise).
     """
 
     dropout: float = 0.0
@@ -163,6 +167,7 @@ class Recipe:
     select: str = "f1"
     edge_layers: tuple[str, ...] = ()
     edge_dropout: float = 0.0
+    edge_skip: bool = False
 
     def __post_init__(self) -> None:
         for name in ("dropout", "input_dropout", "edge_dropout"):
@@ -233,7 +238,7 @@ def train_model(
     "f1"`` (among equal F1, the lower loss: the score is ``-f1 + 1e-3 * loss``), the lowest loss with ``"loss"``.
     The last history row carries ``best_iteration``, ``best_val_f1`` and ``best_val_loss`` of the returned weights."""
     torch.manual_seed(config.seed)
-    model = build_model(name, graph, size, recipe.dropout, recipe.edge_layers, recipe.edge_dropout)
+    model = build_model(name, graph, size, recipe.dropout, recipe.edge_layers, recipe.edge_dropout, recipe.edge_skip)
     train_seqs, val_seqs = _hold_out(train_seqs, val_fraction if config.validate_every else 0.0, config.seed)
     bs = min(config.batch_size, len(train_seqs))
 
@@ -390,7 +395,8 @@ def _recipe(ctx: FitContext) -> Recipe:
     o = ctx.options
     return Recipe(dropout=float(o.get("dropout", RECIPE.dropout)), input_dropout=float(o.get("input_dropout", RECIPE.input_dropout)),
                   select=str(o.get("select", RECIPE.select)), edge_layers=tuple(o.get("edge_layers") or RECIPE.edge_layers),
-                  edge_dropout=float(o.get("edge_dropout", RECIPE.edge_dropout)))
+                  edge_dropout=float(o.get("edge_dropout", RECIPE.edge_dropout)),
+                  edge_skip=bool(o.get("edge_skip", RECIPE.edge_skip)))
 
 
 def fit_predictor(name: str, ctx: FitContext) -> LabelPredictor:
@@ -422,7 +428,9 @@ def load_predictor(name: str, ctx: FitContext, checkpoint: str) -> LabelPredicto
     slots = len(ctx.graph.nodes_of_type("object"))
     if int(extra.get("max_objects", slots)) != slots:
         raise ValueError(f"{path}: trained with --max-objects {extra['max_objects']}, evaluated with {slots}")
-    model = build_model(name, ctx.graph, extra["size"], edge_layers=(extra.get("recipe") or {}).get("edge_layers") or ())
+    recipe = extra.get("recipe") or {}
+    model = build_model(name, ctx.graph, extra["size"], edge_layers=recipe.get("edge_layers") or (),
+                        edge_skip=bool(recipe.get("edge_skip", False)))  # the layout of its weights
     model.load_state_dict(ck["model"])
     return LabelPredictor({extra["mode"]: model.to(resolve_device(ctx.device)).eval()}, ctx.graph, name)
 
@@ -516,6 +524,9 @@ def _add_training(p: argparse.ArgumentParser, iterations: int) -> None:
                    help="the S-RNN's edgeRNN layer stack in place of the size's (e.g. lstm:64; default: the size's)")
     p.add_argument("--edge-dropout", type=_rate, default=RECIPE.edge_dropout,
                    help=f"dropout on the S-RNN's edgeRNN outputs (default {RECIPE.edge_dropout})")
+    p.add_argument("--edge-skip", action=argparse.BooleanOptionalAction, default=RECIPE.edge_skip,
+                   help="the S-RNN's nodeRNNs also read each edge type's summed features beside its edgeRNN's "
+                        f"output (default {'on' if RECIPE.edge_skip else 'off'})")
     p.add_argument("--max-objects", type=number(int), default=5, help="object slots of the st-graph")
     p.add_argument("--out", default=None, help="output folder (confusion plots, results.json, checkpoints)")
 
@@ -550,7 +561,7 @@ def _context(args: argparse.Namespace, videos: Sequence, fold: str | None, log: 
         iterations=args.iterations, seed=args.seed, fold=fold, progress=not args.no_progress, out_dir=out_dir,
         options={"batch_size": args.batch_size, "lr": args.lr, "weight_decay": args.weight_decay, "dropout": args.dropout,
                  "input_dropout": args.input_dropout, "select": args.select, "edge_layers": tuple(args.edge_layers),
-                 "edge_dropout": args.edge_dropout},
+                 "edge_dropout": args.edge_dropout, "edge_skip": args.edge_skip},
         log=log, device=args.device,
     )
 
@@ -690,7 +701,7 @@ def _run_evaluate(args: argparse.Namespace, resolved: Resolved) -> Evaluation:
     lines = [f"CAD-120 (source: {name}), leave-one-subject-out over {len(folds)} folds {folds}; "
              f"size {args.size}, {args.iterations} iterations of batch {args.batch_size} per model; Adam step {args.lr}, "
              f"weight decay {args.weight_decay}, dropout {args.dropout}, input dropout {args.input_dropout}, "
-             f"edge dropout {args.edge_dropout}, "
+             f"edge dropout {args.edge_dropout}, edge skip {'on' if args.edge_skip else 'off'}, "
              f"weights of the best validation {args.select}", ANTICIPATION_LAST_SEGMENT]
     for way, title in (("f1_mean", "mean of per-class F1"), ("f1_of_means", "F1 of macro precision and recall")):
         lines.append(f"\nTable 2 layout: macro F1 (%) = {title}; ours: mean±std over folds")
@@ -707,7 +718,8 @@ def _run_evaluate(args: argparse.Namespace, resolved: Resolved) -> Evaluation:
         "source": name, "folds": folds, "size": args.size, "iterations": args.iterations,
         "batch_size": args.batch_size, "lr": args.lr, "weight_decay": args.weight_decay,
         "recipe": {"dropout": args.dropout, "input_dropout": args.input_dropout, "select": args.select,
-                   "edge_layers": list(args.edge_layers), "edge_dropout": args.edge_dropout},
+                   "edge_layers": list(args.edge_layers), "edge_dropout": args.edge_dropout,
+                   "edge_skip": args.edge_skip},
         "train_seconds": train_seconds, "train_cpu_seconds": train_cpu,
         "wall_seconds": round(wall, 2), "anticipation_last_segment": ANTICIPATION_LAST_SEGMENT,
         "published": {k: dict(zip(_COLUMNS, v)) for k, v in PUBLISHED.items()}, "plots": plots,
