@@ -381,3 +381,31 @@ def test_edge_layers_replace_the_srnn_edge_rnns_only(tmp_path: Path, capsys):
     assert d["results"][0]["predictor"] == f"srnn={run}"
     with pytest.raises(ValueError, match="lstm:x"):
         build_model("srnn", g, "tiny", edge_layers=["lstm:x"])
+
+
+def test_validation_subject_selects_on_a_training_subject_the_model_does_not_train_on(tmp_path: Path, capsys):
+    """``--validation subject``: the first training subject's videos validate, the other subjects' train (the
+    test subject is neither); ``videos`` (the default) holds out a seeded share of every training subject's;
+    fewer than two training subjects is an error naming the fix."""
+    from srnn_models.tasks.cad120 import validation_split
+
+    g = activity_graph(5)
+    seqs = [video_to_sequence(v, g) for v in generate_videos(3, 4, seed=0)]
+    subjects = sorted({s.meta["subject"] for s in seqs})
+    assert len(subjects) >= 3
+    pool = [s for s in seqs if s.meta["subject"] != subjects[-1]]  # a fold's training videos
+    train, val = validation_split(pool, "subject", 0.15, 0)
+    assert {s.meta["subject"] for s in val} == {subjects[0]} and subjects[0] not in {s.meta["subject"] for s in train}
+    assert len(train) + len(val) == len(pool)
+    train, val = validation_split(pool, "videos", 0.15, 0)
+    assert val and {s.meta["subject"] for s in train} == {s.meta["subject"] for s in pool}
+    assert validation_split(pool, "subject", 0.0, 0)[1] == []  # validation off
+    with pytest.raises(ValueError, match="two training subjects"):
+        validation_split([s for s in seqs if s.meta["subject"] == subjects[0]], "subject", 0.15, 0)
+    with pytest.raises(ValueError, match="validation must be one of"):
+        validation_split(pool, "people", 0.15, 0)
+    assert main(["evaluate", "--task", "cad120", "--size", "tiny", "--iterations", "2", "--folds", "0",
+                 "--predictor", "srnn", "--validation", "subject", "--json", "--no-progress",
+                 "--out", str(tmp_path / "e")]) == 0
+    d, text = _last_json(capsys)
+    assert d["validation"] == "subject" and "(validation subject)" in text

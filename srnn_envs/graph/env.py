@@ -158,6 +158,15 @@ class GraphSequenceTask(STGraphTask):
         self._info_plan = tuple((score_key, target_key, classification,
                                  self._ints.size - L + k if classification else V + k, k)
                                 for score_key, target_key, classification, k in info)
+        # step_one's reads, flat: the parts to check (values, then labels: key, shape, dtype), the target names in
+        # that order, and per scored type (score key, the work array and place holding its score, target key,
+        # its target's place in that order)
+        self._fused_parts = tuple((key, shape, _F32) for key, shape, _ in self._value_parts) + tuple(
+            (key, shape, _I64) for key, shape, _ in self._label_parts)
+        self._fused_targets = tuple(name for _, _, name in self._value_parts + self._label_parts)
+        self._info_reads = tuple((score_key, self._ints if classification else self._floats, at, target_key,
+                                  V + k if classification else k)
+                                 for score_key, target_key, classification, at, k in self._info_plan)
         self._pads = (np.zeros((1, 1), np.float32),) * 2, (np.zeros(1, np.int64),) * 2  # a tuple's entries when empty
         self._no_block = np.zeros((1, 0), np.float32)
         #: the kernel's argument types, as :func:`~srnn_envs.graph.kernel.compiled_step` keys its entry: the
@@ -183,26 +192,21 @@ class GraphSequenceTask(STGraphTask):
         ep = state.episode
         if type(action) is not dict or ep is None or not self._fused or len(action) != len(self._info_plan):
             return super().step_one(state, action)
-        values, labels = [], []
-        for key, shape, _ in self._value_parts:
+        parts = []
+        for key, shape, dtype in self._fused_parts:  # the values' parts, then the labels'
             a = action.get(key)
-            if type(a) is not np.ndarray or a.dtype is not _F32 or a.shape != shape or not a.flags.carray:
+            if type(a) is not np.ndarray or a.dtype is not dtype or a.shape != shape or not a.flags.carray:
                 return super().step_one(state, action)  # it converts the array, or words the error
-            values.append(a)
-        for key, shape, _ in self._label_parts:
-            a = action.get(key)
-            if type(a) is not np.ndarray or a.dtype is not _I64 or a.shape != shape or not a.flags.carray:
-                return super().step_one(state, action)
-            labels.append(a)
+            parts.append(a)
         t, n = state.t.item(), ep.length
         targets = ep.target_rows[t] if t < n - 1 else ep.step_target_rows(t)  # slot 0's, as the batched path unbatches them
-        ys = [targets[name] for _, _, name in self._value_parts]
-        zs = [targets[name] for _, _, name in self._label_parts]
+        ys = [targets[name] for name in self._fused_targets]  # in the parts' order
+        V = len(self._value_parts)
         closed = t + 1 >= self.seed_frames
         nxt = -1 if closed and self._loop.fed_pos is None else ep.first_row + min(t + 1, n - 1)
         block = ep.loop_block
-        args = (tuple(values + ys) or self._pads[0], tuple(labels + zs) or self._pads[1], self._ints, self._floats,
-                state.loop, self._loop.rows, self._no_block if block is None else block,
+        args = (tuple(parts[:V] + ys[:V]) or self._pads[0], tuple(parts[V:] + ys[V:]) or self._pads[1], self._ints,
+                self._floats, state.loop, self._loop.rows, self._no_block if block is None else block,
                 t + 1 if block is not None else -1, nxt, closed)
         entry = _KERNEL_ENTRIES.get(self._kernel_key)  # the compiled step of these types, once it was needed
         if entry is None:
@@ -213,12 +217,9 @@ class GraphSequenceTask(STGraphTask):
         if code:
             return super().step_one(state, action)  # a non-finite entry or a label out of range: it words the error
         info: dict[str, Any] = {}
-        ints, floats = self._ints, self._floats
-        for score_key, target_key, classification, at, k in self._info_plan:
-            if classification:
-                info[score_key], info[target_key] = ints[at], zs[k]
-            else:
-                info[score_key], info[target_key] = floats[at], ys[k]
+        for score_key, scores, at, target_key, k in self._info_reads:
+            info[score_key] = scores[at]
+            info[target_key] = ys[k]
         info["forecast_step"] = self._forecast_steps[t]
         info["window"] = self._window[0]
         info["t"] = t

@@ -228,18 +228,22 @@ def train_model(
     max_objects: int = 5,
     val_fraction: float = VAL_FRACTION,
     recipe: Recipe = RECIPE,
+    validation: str = "videos",
 ) -> tuple[StructuralRNN, list[dict[str, Any]]]:
     """Train one model on ``train_seqs`` (targets of ``mode``; ``multitask`` for the multi-task model).
 
-    Model selection stays inside the training videos: a seeded ``val_fraction`` of them (at least one, when there
-    are two or more) is held out from training and scored every ``config.validate_every`` iterations
+    Model selection stays inside the training videos (:func:`validation_split`): with ``validation="videos"`` a
+    seeded ``val_fraction`` of them (at least one, when there are two or more), with ``"subject"`` every video of
+    their first subject (sorted; the model trains on the other subjects'), held out from training and scored every
+    ``config.validate_every`` iterations
     (:func:`validation_scores`); the returned model has the weights of the best validation (the Trainer's
     best-weights mechanism, ``OUT/best.pt`` with an ``out_dir``): the highest macro F1 with ``recipe.select ==
     "f1"`` (among equal F1, the lower loss: the score is ``-f1 + 1e-3 * loss``), the lowest loss with ``"loss"``.
     The last history row carries ``best_iteration``, ``best_val_f1`` and ``best_val_loss`` of the returned weights."""
     torch.manual_seed(config.seed)
     model = build_model(name, graph, size, recipe.dropout, recipe.edge_layers, recipe.edge_dropout, recipe.edge_skip)
-    train_seqs, val_seqs = _hold_out(train_seqs, val_fraction if config.validate_every else 0.0, config.seed)
+    train_seqs, val_seqs = validation_split(train_seqs, validation, val_fraction if config.validate_every else 0.0,
+                                            config.seed)
     bs = min(config.batch_size, len(train_seqs))
 
     def sample(rng: np.random.Generator, noise: float):
@@ -248,7 +252,7 @@ def train_model(
 
     loss = multitask_loss(graph) if name == "multitask" else masked_loss(graph)
     extra = {"task": "cad120", "model": name, "mode": mode, "size": size, "max_objects": max_objects,
-             "validation_videos": len(val_seqs), "recipe": asdict(recipe)}
+             "validation_videos": len(val_seqs), "validation": validation, "recipe": asdict(recipe)}
     validate = None
     if val_seqs:
         val_batch = batch_sequences(list(val_seqs))
@@ -264,6 +268,30 @@ def train_model(
         sc = validation_scores(model, name, val_batch, graph)
         history[-1].update(best_iteration=trainer.best_iteration, best_val_f1=sc["f1"], best_val_loss=sc["loss"])
     return model, history
+
+
+#: how a CAD-120 model's training videos are split for model selection (:func:`validation_split`)
+VALIDATION = ("videos", "subject")
+
+
+def validation_split(seqs: Sequence[STSequence], how: str, fraction: float, seed: int
+                     ) -> tuple[list[STSequence], list[STSequence]]:
+    """(training, validation) videos of a model's training videos: ``how="videos"`` a seeded ``fraction`` of them
+    (:func:`_hold_out`; none when ``fraction`` is 0), ``"subject"`` every video of their first subject in sorted
+    order (``meta["subject"]``), the others train: selection on a person the model does not train on, as the
+    test subject is (with ``fraction`` 0, no validation either)."""
+    if how not in VALIDATION:
+        raise ValueError(f"validation must be one of {VALIDATION}, got {how!r}")
+    if how == "videos" or fraction <= 0:
+        return _hold_out(seqs, fraction, seed)
+    subjects = sorted({s.meta.get("subject") for s in seqs if s.meta.get("subject") is not None})
+    if any(s.meta.get("subject") is None for s in seqs):
+        raise ValueError("validation 'subject' needs a subject for every training video (subjects.tsv)")
+    if len(subjects) < 2:
+        raise ValueError(f"validation 'subject' needs two training subjects or more; the training videos have "
+                         f"{subjects or 'none'}: use validation 'videos'")
+    held = subjects[0]
+    return [s for s in seqs if s.meta["subject"] != held], [s for s in seqs if s.meta["subject"] == held]
 
 
 def _hold_out(seqs: Sequence[STSequence], fraction: float, seed: int) -> tuple[list[STSequence], list[STSequence]]:
@@ -408,7 +436,7 @@ def fit_predictor(name: str, ctx: FitContext) -> LabelPredictor:
         seqs = ctx.make_env("train", mode=mode).unwrapped.task.sequences
         ctx.log(f"fold {ctx.fold}: training {name} ({mode}) on {len(seqs)} videos, {cfg.iterations} iterations")
         models[mode], hist = train_model(name, mode, seqs, ctx.graph, cfg, ctx.size, len(ctx.graph.nodes_of_type("object")),
-                                         recipe=_recipe(ctx))
+                                         recipe=_recipe(ctx), validation=str(ctx.options.get("validation", "videos")))
         ctx.train_log.extend({"mode": mode, **r} for r in hist)
         if "best_val_f1" in hist[-1]:
             ctx.log(f"fold {ctx.fold}: {name} ({mode}) kept iteration {hist[-1]['best_iteration']}: validation macro F1 "
@@ -527,6 +555,9 @@ def _add_training(p: argparse.ArgumentParser, iterations: int) -> None:
     p.add_argument("--edge-skip", action=argparse.BooleanOptionalAction, default=RECIPE.edge_skip,
                    help="the S-RNN's nodeRNNs also read each edge type's summed features beside its edgeRNN's "
                         f"output (default {'on' if RECIPE.edge_skip else 'off'})")
+    p.add_argument("--validation", choices=VALIDATION, default="videos",
+                   help="the videos that select the kept weights: a seeded 15%% of the training videos (videos, the "
+                        "default) or every video of the first training subject, the others train (subject)")
     p.add_argument("--max-objects", type=number(int), default=5, help="object slots of the st-graph")
     p.add_argument("--out", default=None, help="output folder (confusion plots, results.json, checkpoints)")
 
@@ -561,7 +592,7 @@ def _context(args: argparse.Namespace, videos: Sequence, fold: str | None, log: 
         iterations=args.iterations, seed=args.seed, fold=fold, progress=not args.no_progress, out_dir=out_dir,
         options={"batch_size": args.batch_size, "lr": args.lr, "weight_decay": args.weight_decay, "dropout": args.dropout,
                  "input_dropout": args.input_dropout, "select": args.select, "edge_layers": tuple(args.edge_layers),
-                 "edge_dropout": args.edge_dropout, "edge_skip": args.edge_skip},
+                 "edge_dropout": args.edge_dropout, "edge_skip": args.edge_skip, "validation": args.validation},
         log=log, device=args.device,
     )
 
@@ -622,7 +653,7 @@ def _run_train(args: argparse.Namespace) -> int:
     train_v = ctx.make_env("train", mode=mode).unwrapped.task.sequences
     t0 = time.perf_counter()
     model, hist = train_model(args.model, mode, train_v, ctx.graph, _train_config(ctx), args.size, args.max_objects,
-                              recipe=_recipe(ctx))
+                              recipe=_recipe(ctx), validation=args.validation)
     seconds = time.perf_counter() - t0
     row: dict[str, Any] = {
         "task": "cad120", "source": name, "model": args.model, "mode": mode, "fold": fold, "size": args.size,
@@ -702,7 +733,7 @@ def _run_evaluate(args: argparse.Namespace, resolved: Resolved) -> Evaluation:
              f"size {args.size}, {args.iterations} iterations of batch {args.batch_size} per model; Adam step {args.lr}, "
              f"weight decay {args.weight_decay}, dropout {args.dropout}, input dropout {args.input_dropout}, "
              f"edge dropout {args.edge_dropout}, edge skip {'on' if args.edge_skip else 'off'}, "
-             f"weights of the best validation {args.select}", ANTICIPATION_LAST_SEGMENT]
+             f"weights of the best validation {args.select} (validation {args.validation})", ANTICIPATION_LAST_SEGMENT]
     for way, title in (("f1_mean", "mean of per-class F1"), ("f1_of_means", "F1 of macro precision and recall")):
         lines.append(f"\nTable 2 layout: macro F1 (%) = {title}; ours: mean±std over folds")
         lines.append(format_table([(r, summaries[r.label]["mean"]) for r, _ in resolved], way))
@@ -716,7 +747,7 @@ def _run_evaluate(args: argparse.Namespace, resolved: Resolved) -> Evaluation:
                for r, s in ((r, summaries[r.label]) for r, _ in resolved)]
     extra = {
         "source": name, "folds": folds, "size": args.size, "iterations": args.iterations,
-        "batch_size": args.batch_size, "lr": args.lr, "weight_decay": args.weight_decay,
+        "batch_size": args.batch_size, "lr": args.lr, "weight_decay": args.weight_decay, "validation": args.validation,
         "recipe": {"dropout": args.dropout, "input_dropout": args.input_dropout, "select": args.select,
                    "edge_layers": list(args.edge_layers), "edge_dropout": args.edge_dropout,
                    "edge_skip": args.edge_skip},
