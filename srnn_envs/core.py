@@ -355,7 +355,8 @@ class EpisodeTables:
         counts)."""
         count = sys.getrefcount
         return (tuple(map(count, self._owned)), [0, *itertools.accumulate(map(count, self._views))],
-                [0, *itertools.accumulate(map(count, self.steps))], [0, *itertools.accumulate(map(count, self.target_rows))])
+                [0, *itertools.accumulate(map(count, self.steps))],
+                [0, *itertools.accumulate(map(count, self.target_rows))])
 
     def reusable(self, state: "EpisodeState") -> bool:
         """Whether slot 0's new episode fits (no longer than the capacity) and nothing outside this object holds
@@ -380,8 +381,8 @@ class BorrowedEpisode:
     :attr:`STGraphTask.borrow_rows` (open loop, single env): nothing is copied at reset but the first observation.
 
     The interface of :class:`EpisodeTables` that a step reads: ``length``, ``steps[t]`` (the observation after t
-    steps, t <= ``length``), ``target_rows[t]``, :meth:`step_targets` and :meth:`step_target_rows`. Row t's feature arrays are views of the task's feature
-    table, its masks views of the sequence's masks repeated to ``length + 1`` rows (so every step's arrays are
+    steps, t <= ``length``), ``target_rows[t]``, :meth:`step_targets` and :meth:`step_target_rows`. Row t's
+    feature arrays are views of the task's feature table, its masks views of the sequence's masks repeated to ``length + 1`` rows (so every step's arrays are
     memory of their own within the episode), row ``length`` the last row again as a copy of its own; all of it is
     read-only, and the same memory again when the sequence is played again: neither the env nor a user can write
     into it (numpy refuses), so what a user keeps stays as it was. The first observation (the reset's) is a fresh,

@@ -392,8 +392,9 @@ class StructuralRNN(GraphModel):
             for v, p in zip(fed, parts):
                 n_v = nodes[v].shape[2]
                 out_v = y[:, offset : offset + p.shape[1]].reshape(T, B, n_v, -1)
-                # edge_skip: the summed features beside the edgeRNN's output (as S-RNN w/o edgeRNNs reads them)
-                edge_outputs[(spec.name, v)] = torch.cat([out_v, summed[(spec.name, v)]], dim=-1) if self.config.edge_skip else out_v
+                if self.config.edge_skip:  # the summed features beside the edgeRNN's output (what w/o edgeRNNs reads)
+                    out_v = torch.cat([out_v, summed[(spec.name, v)]], dim=-1)
+                edge_outputs[(spec.name, v)] = out_v
                 offset += p.shape[1]
         # 3) every nodeRNN once, over all nodes of its type across the batch
         outputs: dict[str, Tensor] = {}

@@ -170,12 +170,17 @@ class GraphSequenceTask(STGraphTask):
         self._pads = (np.zeros((1, 1), np.float32),) * 2, (np.zeros(1, np.int64),) * 2  # a tuple's entries when empty
         self._no_block = np.zeros((1, 0), np.float32)
         #: the kernel's argument types, as :func:`~srnn_envs.graph.kernel.compiled_step` keys its entry: the
-        #: numbers of dimensions of the value and label parts (the targets' are the same), all else fixed
-        self._kernel_key = ("graph", tuple(len(shape) for _, shape, *_ in values), tuple(len(shape) for _, shape, *_ in labels))
+        #: numbers of dimensions of the value and label parts (the targets' are the same); all else is fixed (the
+        #: work arrays, the loop buffer and the episode block are built here as int64 / float32 C arrays, the
+        #: sequence rows are checked for it in _fused)
+        self._kernel_key = ("graph", tuple(len(shape) for _, shape, *_ in values),
+                            tuple(len(shape) for _, shape, *_ in labels))
         #: info["forecast_step"] of each step t (numpy int64 scalars, immutable: shared by every episode)
         self._forecast_steps = tuple(np.int64(t - (self.seed_frames - 1) if t >= self.seed_frames - 1 else -1)
                                      for t in range(self.episode_length))
         self._fused = (self._flat_layout is None and contiguous
+                       # the kernel entry's fixed argument types (_kernel_key): the sequence rows float32, C order
+                       and loop.rows.dtype == _F32 and loop.rows.ndim == 2 and loop.rows.flags.c_contiguous
                        and all(self._target_rows[name].dtype == _F32 for _, _, name in self._value_parts)
                        and all(self._target_rows[name].dtype == _I64 for _, _, name in self._label_parts)
                        and all(m is None for *_, m, _, _, _ in self._scored)
@@ -199,8 +204,9 @@ class GraphSequenceTask(STGraphTask):
                 return super().step_one(state, action)  # it converts the array, or words the error
             parts.append(a)
         t, n = state.t.item(), ep.length
-        targets = ep.target_rows[t] if t < n - 1 else ep.step_target_rows(t)  # slot 0's, as the batched path unbatches them
-        ys = [targets[name] for name in self._fused_targets]  # in the parts' order
+        # slot 0's targets, as the batched path unbatches them (step_target_rows inlined), in the parts' order
+        targets = ep.target_rows[t] if t < n - 1 else ep.step_target_rows(t)
+        ys = [targets[name] for name in self._fused_targets]
         V = len(self._value_parts)
         closed = t + 1 >= self.seed_frames
         nxt = -1 if closed and self._loop.fed_pos is None else ep.first_row + min(t + 1, n - 1)

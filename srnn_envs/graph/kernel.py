@@ -181,13 +181,15 @@ ENTRIES: dict = {}
 
 
 def compiled_step(key, args):
-    """:func:`step_one`'s compiled entry for arguments of the types of ``args`` (compiled, or loaded from numba's disk
-    cache, for their types), kept per ``key``: the caller's name for those types.
+    """:func:`step_one`'s compiled entry for arguments of the types of ``args`` (compiled, or loaded from numba's
+    disk cache, for their types; nothing is run here), kept in :data:`ENTRIES` per ``key``: the caller's name for
+    the types of every argument.
 
     The entry is the compiled function's own wrapper (``overloads[types].entry_point``), which unboxes its
-    arguments without the dispatcher's type resolution (about 0.4 us of ten arguments; nothing is run here): it trusts them to have
+    arguments without the dispatcher's type resolution (about 0.4 us of ten arguments): it trusts them to have
     the types it was compiled for, so the caller hands it only arguments it checked (dtype, number of dimensions,
-    C-contiguous, aligned) against ``key``. Where numba keeps no such entry the dispatcher itself is returned."""
+    C-contiguous, aligned, writeable) against ``key``. Where numba keeps no such entry the dispatcher itself is
+    returned."""
     entry = ENTRIES.get(key)
     if entry is None:
         try:
