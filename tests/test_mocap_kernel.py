@@ -201,3 +201,35 @@ def test_env_step_with_the_numpy_fallback_gives_the_same_steps():
         np.testing.assert_array_equal(got[1], want[1])
         for k in want[4]:
             np.testing.assert_array_equal(got[4][k], want[4][k])
+
+
+def test_window_columns_are_euler_columns():
+    """The compiled scored columns of a window (the env's reset) are ``euler_columns``' (its std bits): on random
+    frames with columns whose std sits at the threshold, on constant and ignored columns, and on every window the
+    synthetic env's bank holds; a window outside the frames is an error."""
+    import gymnasium
+
+    import srnn_envs  # noqa: F401
+    from srnn_envs.mocap.kernel import window_columns
+
+    rng = np.random.default_rng(7)
+    scored = np.ones(99, dtype=bool)
+    scored[list(DEFAULT_IGNORE)] = False
+    for trial in range(200):
+        H = int(rng.integers(1, 120))
+        g = rng.normal(size=(H + 30, 99)) * 10.0 ** rng.integers(-6, 1, size=99)
+        g[:, rng.integers(0, 99, 8)] = rng.normal()  # constant columns
+        for c in rng.integers(0, 99, 6):  # a std of about the threshold, either side
+            g[:, c] = rng.normal() + 1e-4 * (1 + rng.normal() * 1e-9) * rng.choice([-1.0, 1.0], size=H + 30)
+        first = int(rng.integers(0, 31))
+        want = np.zeros(99, dtype=bool)
+        want[euler_columns(g[first : first + H])] = True
+        np.testing.assert_array_equal(window_columns(g, first, H, scored), want, err_msg=f"trial {trial}")
+    task = gymnasium.make("srnn/MocapForecast-v0", seed_frames=5, horizon=10).unwrapped.task
+    for s, frames in enumerate(task._frames25):
+        for start in range(0, frames - 15 + 1, 7):
+            want = np.zeros(99, dtype=bool)
+            want[euler_columns(task._gt_euler[s, start + 5 : start + 15], ignore=task.skeleton.metric_ignore)] = True
+            np.testing.assert_array_equal(task._window_columns(s, start), want)
+    with pytest.raises(ValueError, match="window_columns: frames"):
+        window_columns(np.zeros((10, 99)), 5, 6, scored)

@@ -41,7 +41,7 @@ from .data import (
     resolve_root,
 )
 from .graph import frames_to_sequence, mocap_graph, node_indices
-from .kernel import EulerStepError
+from .kernel import EulerStepError, window_columns
 from .metrics import (
     MS_FRAMES,
     at_horizons,
@@ -197,6 +197,8 @@ class MocapForecastTask(STGraphTask):
         self._euler_joints = joint_columns(varying)
         # every step's error, compiled (bit for bit metrics.step_euler_error: srnn_envs.mocap.kernel)
         self._euler_step = EulerStepError(self._gt_euler_rows, self._euler_joints, self.skeleton.metric_ignore)
+        self._scorable = np.ones(N_COLUMNS, dtype=bool)  # the columns a window may score (window_columns)
+        self._scorable[list(self.skeleton.metric_ignore)] = False
         super().__init__(graph, seqs, source=f"mocap {self.source} {self.subject}", action_format=action_format)
         # the action in the graph's node layout (node types in order, their nodes, their features: D values) ->
         # the raw columns it fills: pred[cols] = a * std[cols] + mean[cols], the other columns 0 * std + mean, which
@@ -312,8 +314,12 @@ class MocapForecastTask(STGraphTask):
         mask = self._column_memo.get((seq, start))
         if mask is None:
             first = start + self.seed_frames
-            mask = np.zeros(self.skeleton.columns, dtype=bool)
-            mask[euler_columns(self._gt_euler[seq, first : first + self.horizon], ignore=self.skeleton.metric_ignore)] = True
+            if self._euler_step.compiled:  # euler_columns compiled (the same std bits; srnn_envs.mocap.kernel)
+                mask = window_columns(self._gt_euler[seq], first, self.horizon, self._scorable)
+            else:
+                mask = np.zeros(self.skeleton.columns, dtype=bool)
+                mask[euler_columns(self._gt_euler[seq, first : first + self.horizon],
+                                   ignore=self.skeleton.metric_ignore)] = True
             mask.flags.writeable = False
             self._column_memo[(seq, start)] = mask  # at most one entry per window of the bank
         return mask
