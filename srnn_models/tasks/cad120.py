@@ -180,7 +180,7 @@ class Recipe:
 
 
 #: the default recipe of `srnn train|evaluate --task cad120` (chosen on the validation videos; README)
-RECIPE = Recipe(dropout=0.5, input_dropout=0.2, select="f1", edge_dropout=0.5)
+RECIPE = Recipe(dropout=0.5, input_dropout=0.4, select="f1", edge_dropout=0.5)
 WEIGHT_DECAY = 0.0
 #: the default iterations of every CAD-120 model (chosen with the recipe on the validation videos; README)
 ITERATIONS = 600
