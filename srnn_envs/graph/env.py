@@ -155,18 +155,17 @@ class GraphSequenceTask(STGraphTask):
                                      np.zeros(L)]).astype(np.int64)
         self._floats = np.zeros(2 * V + max([math.prod(shape) for _, shape, *_ in values] or [1]), np.float32)
         self._floats[:V] = [count for *_, count, _ in values]
-        self._info_plan = tuple((score_key, target_key, classification,
-                                 self._ints.size - L + k if classification else V + k, k)
-                                for score_key, target_key, classification, k in info)
         # step_one's reads, flat: the parts to check (values, then labels: key, shape, dtype), the target names in
-        # that order, and per scored type (score key, the work array and place holding its score, target key,
-        # its target's place in that order)
+        # that order, and per scored type in the reward's order (score key, the work array and place holding its
+        # score, target key, its target's place in the parts' order)
         self._fused_parts = tuple((key, shape, _F32) for key, shape, _ in self._value_parts) + tuple(
             (key, shape, _I64) for key, shape, _ in self._label_parts)
         self._fused_targets = tuple(name for _, _, name in self._value_parts + self._label_parts)
-        self._info_reads = tuple((score_key, self._ints if classification else self._floats, at, target_key,
-                                  V + k if classification else k)
-                                 for score_key, target_key, classification, at, k in self._info_plan)
+        self._n_values = V
+        self._info_reads = tuple(
+            (score_key, self._ints, self._ints.size - L + k, target_key, V + k) if classification
+            else (score_key, self._floats, V + k, target_key, k)
+            for score_key, target_key, classification, k in info)
         self._pads = (np.zeros((1, 1), np.float32),) * 2, (np.zeros(1, np.int64),) * 2  # a tuple's entries when empty
         self._no_block = np.zeros((1, 0), np.float32)
         #: the kernel's argument types, as :func:`~srnn_envs.graph.kernel.compiled_step` keys its entry: the
@@ -195,7 +194,7 @@ class GraphSequenceTask(STGraphTask):
         error), every step of a subclass that overrides a hook of the step, and every step where this machine's
         numpy sums otherwise (:func:`~srnn_envs.graph.kernel.kernel_matches_numpy`)."""
         ep = state.episode
-        if type(action) is not dict or ep is None or not self._fused or len(action) != len(self._info_plan):
+        if type(action) is not dict or ep is None or not self._fused or len(action) != len(self._fused_parts):
             return super().step_one(state, action)
         parts = []
         for key, shape, dtype in self._fused_parts:  # the values' parts, then the labels'
@@ -207,7 +206,7 @@ class GraphSequenceTask(STGraphTask):
         # slot 0's targets, as the batched path unbatches them (step_target_rows inlined), in the parts' order
         targets = ep.target_rows[t] if t < n - 1 else ep.step_target_rows(t)
         ys = [targets[name] for name in self._fused_targets]
-        V = len(self._value_parts)
+        V = self._n_values
         closed = t + 1 >= self.seed_frames
         nxt = -1 if closed and self._loop.fed_pos is None else ep.first_row + min(t + 1, n - 1)
         block = ep.loop_block

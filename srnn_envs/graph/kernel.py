@@ -198,8 +198,6 @@ def compiled_step(key, args):
             entry = step_one.overloads[types].entry_point
         except (AttributeError, KeyError, TypeError):  # another numba's internals: the dispatcher, as it is
             entry = step_one
-        if not callable(entry):
-            entry = step_one
         ENTRIES[key] = entry
     return entry
 
