@@ -90,11 +90,15 @@ class STGraphVectorEnv(VectorEnv):
         names = self._flag_names.get(keys)
         if names is None:
             names = self._flag_names[keys] = tuple(f"_{k}" for k in keys)
-        valid = ~resetting
-        for name in names:
-            info[name] = valid.copy()
-        info["sequence"], info["_sequence"] = self._state.seq.copy(), resetting.copy()
-        info["start"], info["_start"] = self._state.start.copy(), resetting.copy()
+        # the flags: rows of one fresh block (each its own memory), the valid slots' then the resetting slots'
+        flags = np.empty((len(names) + 2, self.num_envs), dtype=bool)
+        np.logical_not(resetting, out=flags[0])
+        flags[1 : len(names)] = flags[0]
+        flags[len(names) :] = resetting
+        for i, name in enumerate(names):
+            info[name] = flags[i]
+        info["sequence"], info["_sequence"] = self._state.seq.copy(), flags[-2]
+        info["start"], info["_start"] = self._state.start.copy(), flags[-1]
         info["_reset"] = resetting
         return obs, reward, terminated, truncated, info
 

@@ -233,3 +233,99 @@ def test_window_columns_are_euler_columns():
             np.testing.assert_array_equal(task._window_columns(s, start), want)
     with pytest.raises(ValueError, match="window_columns: frames"):
         window_columns(np.zeros((10, 99)), 5, 6, scored)
+
+
+def _generic_vector_env(B, **kw):
+    """The vector env on the generic step (core's step_batch, targets and observe: no compiled pass, no recycled
+    observations), the reference of the fused one."""
+    from srnn_envs.core import STGraphTask
+    from srnn_envs.mocap.env import MocapForecastTask, MocapForecastVectorEnv
+
+    class Generic(MocapForecastTask):
+        step_batch, targets, observe = STGraphTask.step_batch, STGraphTask.targets, STGraphTask.observe
+
+    task = Generic(**kw)
+    assert not task._fused
+    return MocapForecastVectorEnv(task, B)
+
+
+def _assert_same_step(got, want):
+    for x, y in zip(got, want):
+        if isinstance(x, dict):
+            assert list(x) == list(y)  # the same keys in the same order
+            for k in x:
+                assert type(x[k]) is type(y[k]), k
+                np.testing.assert_array_equal(x[k], y[k], err_msg=k)
+                if isinstance(x[k], np.ndarray):
+                    assert x[k].dtype == y[k].dtype and x[k].shape == y[k].shape, k
+        else:
+            assert type(x) is type(y) and x.dtype == y.dtype
+            np.testing.assert_array_equal(x, y)
+
+
+@pytest.mark.parametrize("protocol", [False, True])
+def test_vector_step_is_the_generic_step_bit_for_bit(protocol):
+    # the fused vector step (one compiled pass: the action's layout, the error's first pass, the targets, the closed
+    # loop's advance, the clock; the observation gathered into recycled blocks) against core's generic step:
+    # observations, rewards, flags and every info entry, over autoresets, the seed frames and the closed loop
+    from srnn_envs.mocap.env import make_vector_env
+
+    kw = dict(actions=["walking", "eating"], seed_frames=5, horizon=10, protocol=protocol)
+    fused, ref = make_vector_env(5, **kw), _generic_vector_env(5, **kw)
+    assert fused.task._fused
+    _assert_same_step(fused.reset(seed=4), ref.reset(seed=4))
+    rng = np.random.default_rng(9)
+    for t in range(40):  # past the ends: the autoreset steps (the action ignored, reward 0)
+        a = {k: rng.normal(size=(5,) + sp.shape).astype(np.float32) for k, sp in fused.single_action_space.spaces.items()}
+        if t % 7 == 3:  # a part not C-ordered float32: converted, the same step
+            k0 = next(iter(a))
+            a[k0] = np.asfortranarray(a[k0].astype(np.float64))
+        _assert_same_step(fused.step(a), ref.step(a))
+        if t == 20:  # slots reset at different steps from here on
+            fused.task.reset_slots(fused._state, np.array([1, 3]), np.random.default_rng(t), None)
+            ref.task.reset_slots(ref._state, np.array([1, 3]), np.random.default_rng(t), None)
+
+
+def test_vector_observations_held_stay_as_they_were():
+    # the vector step writes its observation into a recycled block only when nothing outside holds any of its
+    # arrays or its dict: every observation (or one of its arrays, or a view of one) kept stays as it was
+    from srnn_envs.mocap.env import make_vector_env
+
+    env = make_vector_env(3, actions=["walking"], seed_frames=5, horizon=10)
+    obs, _ = env.reset(seed=2)
+    rng = np.random.default_rng(3)
+    kept, copies = [], []
+    for t in range(30):
+        a = {k: rng.normal(size=(3,) + sp.shape).astype(np.float32) for k, sp in env.single_action_space.spaces.items()}
+        held = obs if t % 5 == 0 else (obs["edge:arm-torso"] if t % 5 == 1 else obs["node:torso"][:, 0])
+        if t % 5 < 3:
+            kept.append(held)
+            copies.append({k: v.copy() for k, v in held.items()} if isinstance(held, dict) else held.copy())
+        obs = env.step(a)[0]
+    for held, want in zip(kept, copies):
+        if isinstance(held, dict):
+            assert held.keys() == want.keys() and all(np.array_equal(held[k], want[k]) for k in held)
+        else:
+            np.testing.assert_array_equal(held, want)
+    pool = env.task._obs_pool
+    assert pool is not None and len(pool.sets) <= pool.LIMIT
+    # a loop that keeps only the last observation cycles over two sets
+    env2 = make_vector_env(3, actions=["walking"], seed_frames=5, horizon=10)
+    obs, _ = env2.reset(seed=2)
+    seen = set()
+    for _ in range(12):
+        obs = env2.step(a)[0]
+        seen.add(id(obs))
+    assert len(seen) == 2 and len(env2.task._obs_pool.sets) == 2
+
+
+def test_index_runs_gather_the_columns():
+    from srnn_envs.mocap.kernel import gather_columns, index_runs
+
+    rng = np.random.default_rng(1)
+    src = rng.normal(size=(6, 40)).astype(np.float32)
+    for index in (np.arange(40), np.array([3]), np.array([5, 6, 7, 2, 3, 9, 9, 10, 0]), rng.integers(0, 40, 60),
+                  np.zeros(0, np.int64)):
+        runs = index_runs(index)
+        assert runs.shape == (runs.shape[0], 3) and runs[:, 2].sum() == index.size
+        np.testing.assert_array_equal(gather_columns(src, runs, np.empty((6, index.size), np.float32)), src[:, index])

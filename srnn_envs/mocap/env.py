@@ -24,6 +24,7 @@ The episode has S + H - 1 steps and terminates after the last one. The standard 
 from __future__ import annotations
 
 import os
+import sys
 from dataclasses import dataclass
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
@@ -41,7 +42,7 @@ from .data import (
     resolve_root,
 )
 from .graph import frames_to_sequence, mocap_graph, node_indices
-from .kernel import EulerStepError, window_columns
+from .kernel import EulerStepError, gather_columns, index_runs, window_columns
 from .metrics import (
     MS_FRAMES,
     at_horizons,
@@ -214,6 +215,7 @@ class MocapForecastTask(STGraphTask):
             np.concatenate([self._pred_scale, self._pred_shift, self._pred_rest]).astype(np.float64),
         )
         self._action_shapes = {k: sp.shape for k, sp in self.action_parts()}  # in the node layout's order
+        self._batched_shapes: dict[int, tuple[tuple[str, tuple[int, ...]], ...]] = {}  # check_action's, per B
         self._target_keys = tuple((f"target:{t}", t) for t in graph.node_type_names)
         # closed loop: every node type is fed back; x(-1) = x(0) at a window's first step, as in training
         self.closed_loop(graph.node_type_names, self.seed_frames)
@@ -227,6 +229,8 @@ class MocapForecastTask(STGraphTask):
         self._int64s = tuple(np.arange(self.ground_truth.shape[1] + 1))
         self._one_parts = tuple((k, shape, np.empty(shape, np.float32).strides) for k, shape in self._action_shapes.items())
         self._batch_plan: tuple[Any, Any, Any] | None = None  # _build_batch_plan, on a batch's first step
+        self._obs_pool: _ObservationPool | None = None  # the vector step's recycled observations (observe)
+        self._target_spans: tuple[tuple[str, int, int, tuple[int, ...]], ...] | None = None  # step_batch's
 
         # ---- the standard test windows, in protocol order (8 per action)
         # (a source too short for them still plays random windows; asking for the protocol then raises)
@@ -432,11 +436,16 @@ class MocapForecastTask(STGraphTask):
                 f"action keys {sorted(action)} do not match the action space {sorted(expected)} "
                 "(the predicted next frame per node type, normalised)"
             )
+        shapes = self._batched_shapes.get(batch)
+        if shapes is None:
+            shapes = self._batched_shapes[batch] = tuple((k, (batch,) + shape) for k, shape in expected.items())
         parts = []
-        for k, shape in expected.items():
-            a = np.ascontiguousarray(action[k], dtype=np.float32)  # the same array when it is one already
-            if a.shape != (batch,) + shape:
-                raise ValueError(f"action[{k!r}] has shape {a.shape[1:]}, expected {shape} (per slot)")
+        for k, shape in shapes:
+            a = action[k]
+            if type(a) is not np.ndarray or a.dtype is not _FLOAT32 or not a.flags.c_contiguous:
+                a = np.ascontiguousarray(a, dtype=np.float32)  # the same array when it is one already
+            if a.shape != shape:
+                raise ValueError(f"action[{k!r}] has shape {a.shape[1:]}, expected {shape[1:]} (per slot)")
             parts.append(a)
         self._action_parts = tuple(parts)
         return action
@@ -537,6 +546,44 @@ class MocapForecastTask(STGraphTask):
         self._batch_plan = targets, observation if loop.gather_index is not None else None, joined
         return self._batch_plan
 
+    def step_batch(
+        self, state: EpisodeState, action: Mapping[str, np.ndarray]
+    ) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+        """The vector env's step (more than one slot) in one compiled pass where the single env's fused step
+        applies (a Dict action, every feature fed back, the compiled error, no hook overridden): the action's
+        check and layout, the error's first pass, the targets' gather, the closed loop's advance and the clock
+        (:meth:`EulerStepError.env_step_loop`), then the error's other passes; the same values (bit for bit),
+        types and info as the generic step (:meth:`~srnn_envs.core.STGraphTask.step_batch`), which runs otherwise."""
+        B = state.seq.shape[0]
+        if B == 1 or not self._fused or not self._euler_step.compiled or type(action) is not dict:
+            return super().step_batch(state, action)
+        plan = (self._batch_plan or self._build_batch_plan())[0]
+        if plan is None:
+            return super().step_batch(state, action)
+        self.check_action(action, B)
+        bad, out = self._euler_step.env_step_loop(
+            self._action_parts, self._action_flat, state.seq, state.start, state.t, state.length,
+            self.ground_truth.shape[1], self.seed_frames, self._unnormalize, self._gt_rows, self._columns,
+            state.loop, self._loop.rows, self._steps_per_row, plan[0])
+        if out is None:  # before anything of the step is changed
+            raise self._non_finite(bad)
+        pred, frame, idx, step, err, block, t_before, done = out
+        spans = self._target_spans
+        if spans is None:
+            where = {name: (a, b, shape) for name, a, b, shape in plan[1]}
+            spans = self._target_spans = tuple((key, *where[name]) for key, name in self._target_keys)
+        info: dict[str, Any] = {key: block[:, a:b].reshape((B,) + shape) for key, a, b, shape in spans}
+        info.update(
+            euler_error=err,
+            frame=frame,
+            prediction=pred,
+            forecast_step=step,
+            window=self._window.copy(),
+            frame_index=idx,
+            t=t_before,
+        )
+        return -err, done, info
+
     def targets(self, state: EpisodeState) -> dict[str, np.ndarray]:
         """As the generic targets; with more than one slot one gather of the side-by-side target rows, each key a
         view of that fresh block (one gather instead of one per node type)."""
@@ -556,10 +603,78 @@ class MocapForecastTask(STGraphTask):
         if slot is None and B > 1:
             plan = self._batch_plan or self._build_batch_plan()
             if plan[1] is not None:
+                pool = self._obs_pool
+                if pool is None or pool.batch != B:
+                    pool = self._obs_pool = _ObservationPool(B, self._loop.gather_index, plan[1], plan[2])
+                held = pool.free_set()
+                if held is not None:  # the arrays of an observation no one holds any more, written again
+                    gather_columns(state.loop, pool.runs, held.block)
+                    for d, table in plan[2].items():
+                        np.take(table, state.seq, axis=0, out=held.masks[d], mode="clip")  # seq is in range
+                    return held.obs
                 blocks: dict[Any, np.ndarray] = {d: table[state.seq] for d, table in plan[2].items()}
                 blocks[None] = state.loop[:, self._loop.gather_index]
                 return {k: blocks[src][:, a:b].reshape((B,) + shape) for k, src, a, b, shape in plan[1]}
         return super().observe(state, slot)
+
+
+class _ObservationSet:
+    """One observation of the vector env's batch (B slots): its closed-loop block (B, K) float32, its mask blocks
+    per dtype (B, W) and the dict of views of them in the space's order, built once; :meth:`free` says whether
+    nothing outside holds any of them (every reference count as when built, as
+    :meth:`~srnn_envs.core.EpisodeTables.free` does for a single env's episode copy)."""
+
+    def __init__(self, B: int, K: int, plan: Sequence[tuple[str, Any, int, int, tuple[int, ...]]],
+                 tables: Mapping[Any, np.ndarray]) -> None:
+        self.block = np.empty((B, K), np.float32)
+        self.masks = {d: np.empty((B,) + t.shape[1:], t.dtype) for d, t in tables.items()}
+        blocks: dict[Any, np.ndarray] = {None: self.block, **self.masks}
+        self.obs = {k: blocks[src][:, a:b].reshape((B,) + shape) for k, src, a, b, shape in plan}
+        self._owned = (self.block, *self.masks.values())
+        self._views = tuple(self.obs.values())
+        del blocks  # no local name holds an array when the counts are taken
+        self._counts = self._now()
+
+    def _now(self) -> tuple[Any, ...]:
+        count = sys.getrefcount
+        return tuple(map(count, self._owned)), sum(map(count, self._views)), count(self.obs), len(self.obs)
+
+    def free(self) -> bool:
+        # the dict first: the set a loop still holds (its last observation) is told apart by one count
+        return sys.getrefcount(self.obs) == self._counts[2] and self._now() == self._counts
+
+
+class _ObservationPool:
+    """The vector env's observations (:meth:`MocapForecastTask.observe` of every slot): a few
+    :class:`_ObservationSet` handed out in turn, each written again only when nobody holds any of its arrays or its
+    dict (what a user keeps stays as it was, as a fresh observation would: a loop that keeps the last observation
+    or two cycles over two or three sets). When every set is held and there are :attr:`LIMIT` of them, the
+    observation is a fresh one (``free_set`` None). A copy of the task (``copy.deepcopy``, pickle) starts with no
+    set."""
+
+    LIMIT = 4
+
+    def __init__(self, batch: int, gather_index: np.ndarray, plan: Sequence[tuple[str, Any, int, int, tuple[int, ...]]],
+                 tables: Mapping[Any, np.ndarray]) -> None:
+        self.batch, self._plan, self._tables = batch, tuple(plan), dict(tables)
+        self._K = int(gather_index.size)
+        self.runs = index_runs(gather_index)  # the closed loop's gather as runs of columns (kernel.gather_columns)
+        self.sets: list[_ObservationSet] = []
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = dict(self.__dict__)
+        state["sets"] = []
+        return state
+
+    def free_set(self) -> _ObservationSet | None:
+        for held in self.sets:
+            if held.free():
+                return held
+        if len(self.sets) >= self.LIMIT:
+            return None
+        held = _ObservationSet(self.batch, self._K, self._plan, self._tables)
+        self.sets.append(held)
+        return held
 
 
 # ---------------------------------------------------------------------------------------------------- the envs

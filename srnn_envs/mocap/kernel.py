@@ -40,11 +40,12 @@ from typing import Sequence
 import numpy as np
 from llvmlite import ir
 from numba import njit, types
+from numba import uint64 as _u
 from numba.extending import intrinsic
 
 from .metrics import _EPS, DEFAULT_IGNORE, column_groups, euler_rows_error, joint_columns, scored_euler, step_euler_error
 
-__all__ = ["EulerStepError", "kernel_matches_numpy", "window_columns"]
+__all__ = ["EulerStepError", "gather_columns", "index_runs", "kernel_matches_numpy", "window_columns"]
 
 #: ``colsrc`` codes of a column outside the converted joints: scored as given (columns 0-2, as expmap_to_euler keeps
 #: them), as 0 (an ignored column), or a joint column left unconverted (NaN: ``check_columns`` refuses to score it)
@@ -91,9 +92,9 @@ def _rotation_of(pred, b, jcols, F):
     the same bits): theta and u (into the Y, X planes, free until the pairs), sin and cos (into AT), then R."""
     J = jcols.shape[0] // 3
     for j in range(J):
-        r0 = pred[b, jcols[3 * j]]
-        r1 = pred[b, jcols[3 * j + 1]]
-        r2 = pred[b, jcols[3 * j + 2]]
+        r0 = pred[b, _u(jcols[3 * j])]
+        r1 = pred[b, _u(jcols[3 * j + 1])]
+        r2 = pred[b, _u(jcols[3 * j + 2])]
         theta = math.sqrt((r0 * r0 + r1 * r1) + r2 * r2)
         den = theta + _EPS
         F[_Y, b, j] = r0 / den
@@ -153,7 +154,7 @@ def _flatten_part(a, row, col):
     for n in range(a.shape[0]):
         for f in range(a.shape[1]):
             v = a[n, f]
-            row[col] = v
+            row[_u(col)] = v
             col += 1
             if finite and not math.isfinite(v):
                 finite = False
@@ -198,11 +199,12 @@ def _slot_frames(flat, b, g, ints, floats, gt_rows, pred, truth, F):
     """Slot b's ``truth[b]`` = row g of ``gt_rows``, ``pred[b]`` = ``flat[b]`` mapped back to raw columns (see
     :func:`_step_parts`) and Rodrigues of its joints (F)."""
     D, C = flat.shape[1], pred.shape[1]
+    g, D2 = _u(g), _u(2 * D)
     for c in range(C):
         truth[b, c] = gt_rows[g, c]
-        pred[b, c] = floats[2 * D + c]
+        pred[b, c] = floats[D2 + _u(c)]
     for i in range(D):
-        pred[b, ints[i]] = np.float64(flat[b, i]) * floats[i] + floats[D + i]
+        pred[b, _u(ints[i])] = np.float64(flat[b, i]) * floats[i] + floats[_u(D + i)]
     _rotation_of(pred, b, ints[D:], F)
 
 
@@ -235,6 +237,88 @@ def _step_one(parts, flat, g, ints, floats, gt_rows, out, F, loop, rows, nxt, ga
 
 
 @njit(**_JIT)
+def _step_loop(parts, seq, start, t, length, frames, seed_frames, ints, floats, gt_rows, flat, pred, truth, index,
+               step, F, I, loop, rows, steps_per_row, targets, target_block, t_before, done):
+    """:func:`_step_parts` of a vector env step, then the rest of the step that depends on nothing but the slots'
+    state (:meth:`~srnn_envs.mocap.env.MocapForecastTask.step_batch`), when every value is finite (else nothing but
+    ``flat`` is written and the first part holding a NaN or an inf is returned; -1 otherwise). Per slot b:
+
+    * ``target_block[b]`` = row ``seq * steps_per_row + start + min(t, length - 1)`` of ``targets`` (the target
+      tables side by side: the step's targets, :meth:`~srnn_envs.core.STGraphTask.rows`);
+    * the closed loop's advance with every feature fed back (``_ClosedLoop.advance``): ``loop`` (B, 2D) float32
+      [previous | current] takes the current as the previous and as the current ``flat[b]`` once ``t + 1 >=
+      seed_frames``, else the sequence's next row of ``rows`` (``seq * steps_per_row + start + min(t + 1,
+      length - 1)``);
+    * the clock: ``t_before[b] = t[b]``, ``t[b] += 1``, ``done[b] = t[b] >= length[b]``.
+    """
+    B = flat.shape[0]
+    bad = -1
+    for b in range(B):
+        p = _flatten_slot(parts, b, flat)
+        if p >= 0 and (bad < 0 or p < bad):
+            bad = p
+    if bad >= 0:
+        return bad
+    D, W = flat.shape[1], targets.shape[1]
+    for b in range(B):
+        tb, n, s0 = t[b], length[b], seq[b] * steps_per_row + start[b]
+        k = start[b] + min(tb, n - 1) + 1
+        index[b] = k
+        g = seq[b] * frames + k
+        I[_FRAME, b] = g
+        over = tb >= n
+        I[_OVER, b] = over
+        step[b] = -1 if over else max(tb - (seed_frames - 1), -1)
+        _slot_frames(flat, b, g, ints, floats, gt_rows, pred, truth, F)
+        r = _u(s0 + min(tb, n - 1))
+        for w in range(W):
+            target_block[b, w] = targets[r, w]
+        for i in range(D):
+            loop[b, i] = loop[b, _u(D + i)]
+        if tb + 1 >= seed_frames:
+            for i in range(D):
+                loop[b, _u(D + i)] = flat[b, i]
+        else:
+            r = _u(s0 + min(tb + 1, n - 1))
+            for i in range(D):
+                loop[b, _u(D + i)] = rows[r, i]
+        t_before[b] = tb
+        t[b] = tb + 1
+        done[b] = tb + 1 >= n
+    return -1
+
+
+@njit(**_JIT)
+def _gather_runs(src, runs, out):
+    """``out[b, d : d + n] = src[b, s : s + n]`` for every row b and every run ``(s, d, n)`` of ``runs`` (R, 3):
+    a gather of columns given as contiguous runs (a closed loop's observation)."""
+    for b in range(src.shape[0]):
+        for r in range(runs.shape[0]):
+            s, d, n = _u(runs[r, 0]), _u(runs[r, 1]), _u(runs[r, 2])
+            for i in range(n):
+                out[b, d + i] = src[b, s + i]
+
+
+def index_runs(index: np.ndarray) -> np.ndarray:
+    """(R, 3) int64 ``(source, destination, length)`` of the maximal runs of consecutive values in ``index`` (K,):
+    what :func:`gather_columns` reads."""
+    index = np.asarray(index, dtype=np.int64).reshape(-1)
+    if index.size == 0:
+        return np.zeros((0, 3), np.int64)
+    cut = np.flatnonzero(np.diff(index) != 1) + 1
+    first = np.concatenate([[0], cut])
+    ends = np.concatenate([cut, [index.size]])
+    return np.stack([index[first], first, ends - first], axis=1).astype(np.int64)
+
+
+def gather_columns(src: np.ndarray, runs: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """``out[...] = src[:, index]`` for the ``index`` whose :func:`index_runs` are ``runs`` (compiled, run by run;
+    ``src`` and ``out`` 2-D C-ordered of one dtype, B rows each)."""
+    _gather_runs(src, runs, out)
+    return out
+
+
+@njit(**_JIT)
 def _euler_pairs(F):
     """E2 = -arcsin and the arctan2 arguments of (E1, E3) with c2 = cos(E2). Returns the number of gimbal locks
     (|R02| == 1 exactly)."""
@@ -256,7 +340,7 @@ def _euler_pairs(F):
 @njit(**_JIT)
 def _rows_error(F, locks, pred, colsrc, gt, columns, I, err):
     """Per slot b: sqrt of the sum, one column after the other from 0, over its scored columns (``columns[b]``) of
-    ``(gt[I[_FRAME, b], c] - pe_c)^2``, pe_c the prediction's angle (``colsrc[c]`` = 3j + k: joint j's E1, E2, E3),
+    ``(gt[I[_FRAME, b], c] - pe_c)^2``, pe_c the prediction's angle (``colsrc[:, c]``: its plane of F and joint),
     its raw value (``_RAW``) or 0 (``_ZERO``, an ignored column); 0 where ``I[_OVER, b]``."""
     for b in range(pred.shape[0]):
         err[b] = 0.0 if I[_OVER, b] else _slot_error(F, locks, pred, b, colsrc, gt, I[_FRAME, b], columns[b])
@@ -271,33 +355,34 @@ def _error_one(F, locks, out, colsrc, gt, g, columns):
 
 @njit(inline="always", **_JIT)
 def _slot_error(F, locks, pred, b, colsrc, gt, g, columns):
-    """Slot b's error against row g of ``gt`` over ``columns`` (C,) bool (see :func:`_rows_error`)."""
+    """Slot b's error against row g of ``gt`` over ``columns`` (C,) bool (see :func:`_rows_error`). ``colsrc``
+    (2, C): per column the plane of F that holds its angle (E1 ``_AT``, E2 ``_E2``, E3 ``_AT + 1``) and the joint,
+    or a code (``_RAW``, ``_ZERO``, ``_MISSING``)."""
     acc = 0.0
+    g = _u(g)
     for c in range(columns.shape[0]):
         if not columns[c]:
             continue
-        src = colsrc[c]
-        if src == _RAW:
+        plane = colsrc[0, c]
+        if plane >= 0:
+            j = _u(colsrc[1, c])
+            p = F[_u(plane), b, j]
+            if locks > 0:
+                r02 = F[_R02, b, j]
+                if abs(r02) == 1.0:
+                    # gimbal lock: E3 = 0, E2 = +-pi/2, E1 = arctan2(R01, R02) (metrics._euler_into)
+                    if plane == _AT:
+                        p = F[_D, b, j]
+                    elif plane == _E2:
+                        p = np.pi / 2 if r02 == -1.0 else -np.pi / 2
+                    else:
+                        p = 0.0
+        elif plane == _RAW:
             p = pred[b, c]
-        elif src == _ZERO:
+        elif plane == _ZERO:
             p = 0.0
-        elif src == _MISSING:
-            p = np.nan
         else:
-            j, k = src // 3, src % 3
-            r02 = F[_R02, b, j]
-            if locks > 0 and abs(r02) == 1.0:
-                # gimbal lock: E3 = 0, E2 = +-pi/2, E1 = arctan2(R01, R02) (metrics._euler_into)
-                if k == 0:
-                    p = F[_D, b, j]
-                elif k == 1:
-                    p = np.pi / 2 if r02 == -1.0 else -np.pi / 2
-                else:
-                    p = 0.0
-            elif k == 1:
-                p = F[_E2, b, j]
-            else:
-                p = F[_AT + k // 2, b, j]
+            p = np.nan
         diff = gt[g, c] - p
         acc += diff * diff
     return math.sqrt(acc)
@@ -312,13 +397,15 @@ def _window_columns(g, first, horizon, scored, threshold, out):
     C = g.shape[1]
     mean, dev = np.zeros(C), np.zeros(C)
     for i in range(horizon):
+        r = _u(first + i)  # unsigned: no wraparound test per element (numba's, for signed indices)
         for c in range(C):
-            mean[c] += g[first + i, c]
+            mean[c] += g[r, c]
     for c in range(C):
         mean[c] = mean[c] / horizon
     for i in range(horizon):
+        r = _u(first + i)
         for c in range(C):
-            d = g[first + i, c] - mean[c]
+            d = g[r, c] - mean[c]
             dev[c] += d * d
     for c in range(C):
         out[c] = scored[c] and math.sqrt(dev[c] / horizon) > threshold
@@ -362,10 +449,14 @@ class EulerStepError:
         self.joints = np.ascontiguousarray(joints, dtype=np.int64)
         if self.joints.ndim != 1 or self.joints.shape[0] % 3 or (self.joints < 3).any() or (self.joints >= C).any():
             raise ValueError(f"EulerStepError: joints must be whole triplets of columns 3..{C - 1}, got {joints!r}")
-        self.colsrc = np.full(C, _MISSING, dtype=np.int64)
-        self.colsrc[:3] = _RAW
-        self.colsrc[self.joints] = np.arange(self.joints.shape[0])
-        self.colsrc[list(ignore)] = _ZERO  # zeroed after the conversion, as scored_euler does
+        # per column (2, C): the plane of the scratch block holding its angle and its joint (_slot_error), or a code
+        self.colsrc = np.zeros((2, C), dtype=np.int64)
+        self.colsrc[0] = _MISSING
+        self.colsrc[0, :3] = _RAW
+        k = np.arange(self.joints.shape[0])
+        self.colsrc[0, self.joints] = np.array([_AT, _E2, _AT + 1])[k % 3]
+        self.colsrc[1, self.joints] = k // 3
+        self.colsrc[0, list(ignore)] = _ZERO  # zeroed after the conversion, as scored_euler does
         self._B = -1
         self._one = self._scratch(1)  # step_one's (the single env's), apart from the batch's
 
@@ -385,7 +476,7 @@ class EulerStepError:
 
     def check_columns(self, columns: np.ndarray) -> None:
         """Raise when a scored column is a joint column this error does not convert."""
-        bad = np.flatnonzero(np.asarray(columns, dtype=bool).any(axis=0) & (self.colsrc == _MISSING))
+        bad = np.flatnonzero(np.asarray(columns, dtype=bool).any(axis=0) & (self.colsrc[0] == _MISSING))
         if bad.size:
             raise ValueError(f"EulerStepError: columns {bad.tolist()} are scored but their joints are not converted")
 
@@ -442,6 +533,30 @@ class EulerStepError:
         self._finish(pred, columns, err)
         return bad, (pred, truth, index, step, err)
 
+
+    def env_step_loop(
+        self, parts: tuple[np.ndarray, ...], flat: np.ndarray, seq: np.ndarray, start: np.ndarray, t: np.ndarray,
+        length: np.ndarray, frames: int, seed_frames: int, unnormalize: tuple[np.ndarray, np.ndarray],
+        gt_rows: np.ndarray, columns: np.ndarray, loop: np.ndarray, rows: np.ndarray, steps_per_row: int,
+        targets: np.ndarray,
+    ) -> tuple[int, tuple[np.ndarray, ...] | None]:
+        """:meth:`env_step` and the rest of a vector env step in the same first pass (:func:`_step_loop`; compiled
+        only): the targets' rows, the closed loop's advance in ``loop`` (B, 2D) float32 from ``rows`` (every feature
+        fed back) and the clock ``t`` (advanced in place). Returns ``(bad, arrays)``: ``bad`` the first part holding
+        a NaN or an inf (then ``arrays`` is None and nothing but ``flat`` was written), else -1 and fresh arrays:
+        :meth:`env_step`'s five, the targets (B, W) (rows of ``targets``, the target tables side by side), the
+        clock before the step (B,) and whether each slot's episode ended with it (B,) bool."""
+        B, C = flat.shape[0], self.gt_euler.shape[1]
+        self._buffers(B)
+        pred, truth, err = np.empty((B, C)), np.empty((B, C)), np.empty(B)
+        index, step, t_before = np.empty(B, dtype=np.int64), np.empty(B, dtype=np.int64), np.empty(B, dtype=np.int64)
+        block, done = np.empty((B, targets.shape[1]), targets.dtype), np.empty(B, dtype=bool)
+        bad = _step_loop(parts, seq, start, t, length, frames, seed_frames, *unnormalize, gt_rows, flat, pred, truth,
+                         index, step, self._F, self._I, loop, rows, steps_per_row, targets, block, t_before, done)
+        if bad >= 0:
+            return bad, None
+        self._finish(pred, columns, err)
+        return bad, (pred, truth, index, step, err, block, t_before, done)
 
     def step_one(
         self, parts: tuple[np.ndarray, ...], flat: np.ndarray, g: int, unnormalize: tuple[np.ndarray, np.ndarray],
