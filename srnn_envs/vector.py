@@ -66,14 +66,14 @@ class STGraphVectorEnv(VectorEnv):
         self._started = True
         slots = np.arange(self.num_envs)
         self.task.reset_slots(self._state, slots, self._np_random, options)
-        self._needs_reset[:] = False
+        self._needs_reset = np.zeros(self.num_envs, dtype=bool)  # a new array: the last one may be handed out
         obs = self.task.observe(self._state)
         return obs, {"sequence": self._state.seq.copy(), "start": self._state.start.copy()}
 
     def step(self, actions: Mapping[str, np.ndarray] | np.ndarray):
         if not self._started:
             raise RuntimeError("step() called before reset(); call reset() first")
-        resetting = self._needs_reset.copy()
+        resetting = self._needs_reset  # replaced below, never written in place while handed out (info["_reset"])
         reward, terminated, info = self.task.step_batch(self._state, batch_action(actions, batched=True))
         if resetting.any():
             slots = np.flatnonzero(resetting)

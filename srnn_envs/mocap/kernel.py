@@ -21,7 +21,13 @@ fixes every operation and its order:
 
 The single env's step (:meth:`EulerStepError.step_one`, one slot) is three compiled calls and the two numpy calls
 (the fewest: the numpy calls sit between the compiled ones), its first pass also the closed loop's advance and the
-next observation's gather.
+next observation's gather. The vector env's (:meth:`EulerStepError.env_step_loop`) is the same, its first pass also
+the targets' gather, the closed loop's advance and the clock of every slot; its observation is one more compiled
+call (:func:`gather_columns`, the closed loop's gather as runs of columns), after the autoresets.
+
+Indices computed at run time are cast to unsigned (``_u``): numba tests every signed index for wraparound (a
+negative index counts from the end), which keeps a copy loop from running in SIMD lanes (a run-by-run gather took
+27 us with signed indices, 10 with unsigned, 128 x 306 values). Every such index is in range by construction.
 
 Where this machine's numpy computes otherwise (another BLAS, a CPU without FMA), :func:`kernel_matches_numpy` (one
 probe per process) says so and :class:`EulerStepError` takes the numpy metric for the angles and the error.
