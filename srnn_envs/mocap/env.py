@@ -390,6 +390,8 @@ class MocapForecastTask(STGraphTask):
             state.seq[b], state.start[b], state.length[b], state.t[b] = seq, start, L, 0
             self._window[b] = window
         self.on_reset(state, np.asarray(slots))
+        if self._obs_pool is not None:
+            self._obs_pool.reset(state, slots)  # a step's pending gather of these slots is stale
 
     def _draw(self, rng: np.random.Generator, opts: Mapping[str, Any]) -> tuple[int, int]:
         n = len(self.sequence_keys)
@@ -561,12 +563,19 @@ class MocapForecastTask(STGraphTask):
         if plan is None:
             return super().step_batch(state, action)
         self.check_action(action, B)
+        # the next observation's gather in the same pass, into a free set of the pool (observe hands it out, the
+        # slots reset in between gathered again)
+        pool = self._pool(B)
+        held = pool.free_set() if pool is not None else None
         bad, out = self._euler_step.env_step_loop(
             self._action_parts, self._action_flat, state.seq, state.start, state.t, state.length,
             self.ground_truth.shape[1], self.seed_frames, self._unnormalize, self._gt_rows, self._columns,
-            state.loop, self._loop.rows, self._steps_per_row, plan[0])
+            state.loop, self._loop.rows, self._steps_per_row, plan[0],
+            None if held is None else (pool.runs, held.block))
         if out is None:  # before anything of the step is changed
             raise self._non_finite(bad)
+        if held is not None:
+            pool.pend(state, held)
         pred, frame, idx, step, err, block, t_before, done = out
         spans = self._target_spans
         if spans is None:
@@ -583,6 +592,17 @@ class MocapForecastTask(STGraphTask):
             t=t_before,
         )
         return -err, done, info
+
+    def _pool(self, B: int) -> "_ObservationPool | None":
+        """The vector step's recycled observations for B slots (None where the observation is not of the batch
+        plan's form)."""
+        pool = self._obs_pool
+        if pool is None or pool.batch != B:
+            plan = self._batch_plan or self._build_batch_plan()
+            if plan[1] is None:
+                return None
+            pool = self._obs_pool = _ObservationPool(B, self._loop.gather_index, plan[1], plan[2])
+        return pool
 
     def targets(self, state: EpisodeState) -> dict[str, np.ndarray]:
         """As the generic targets; with more than one slot one gather of the side-by-side target rows, each key a
@@ -603,12 +623,15 @@ class MocapForecastTask(STGraphTask):
         if slot is None and B > 1:
             plan = self._batch_plan or self._build_batch_plan()
             if plan[1] is not None:
-                pool = self._obs_pool
-                if pool is None or pool.batch != B:
-                    pool = self._obs_pool = _ObservationPool(B, self._loop.gather_index, plan[1], plan[2])
-                held = pool.free_set()
-                if held is not None:  # the arrays of an observation no one holds any more, written again
-                    gather_columns(state.loop, pool.runs, held.block)
+                pool = self._pool(B)
+                held, stale = pool.take_pending(state)  # the step's gather, made in its compiled pass
+                if held is not None and stale is not None:  # slots reset since: gathered again
+                    held.block[stale] = state.loop[stale][:, self._loop.gather_index]
+                if held is None:
+                    held = pool.free_set()
+                    if held is not None:  # the arrays of an observation no one holds any more, written again
+                        gather_columns(state.loop, pool.runs, held.block)
+                if held is not None:
                     for d, table in plan[2].items():
                         np.take(table, state.seq, axis=0, out=held.masks[d], mode="clip")  # seq is in range
                     return held.obs
@@ -660,11 +683,31 @@ class _ObservationPool:
         self._K = int(gather_index.size)
         self.runs = index_runs(gather_index)  # the closed loop's gather as runs of columns (kernel.gather_columns)
         self.sets: list[_ObservationSet] = []
+        #: a step's gather for the next observation: (state, set, slots reset since or None)
+        self._pending: tuple[EpisodeState, _ObservationSet, list[np.ndarray]] | None = None
 
     def __getstate__(self) -> dict[str, Any]:
         state = dict(self.__dict__)
-        state["sets"] = []
+        state["sets"], state["_pending"] = [], None
         return state
+
+    def pend(self, state: EpisodeState, held: _ObservationSet) -> None:
+        """``held`` (from :meth:`free_set`, not handed out) holds ``state``'s next observation, its closed-loop block
+        gathered by the step."""
+        self._pending = (state, held, [])
+
+    def reset(self, state: EpisodeState, slots: np.ndarray) -> None:
+        if self._pending is not None and self._pending[0] is state:
+            self._pending[2].append(np.asarray(slots))
+
+    def take_pending(self, state: EpisodeState) -> tuple[_ObservationSet | None, np.ndarray | None]:
+        """The set a step gathered ``state``'s observation into (None: no step did since the last observation)
+        and the slots reset since (their rows stale; None: none)."""
+        pending, self._pending = self._pending, None
+        if pending is None or pending[0] is not state:
+            return None, None
+        stale = pending[2]
+        return pending[1], (np.unique(np.concatenate(stale)) if stale else None)
 
     def free_set(self) -> _ObservationSet | None:
         for held in self.sets:

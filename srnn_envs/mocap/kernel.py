@@ -244,7 +244,7 @@ def _step_one(parts, flat, g, ints, floats, gt_rows, out, F, loop, rows, nxt, ga
 
 @njit(**_JIT)
 def _step_loop(parts, seq, start, t, length, frames, seed_frames, ints, floats, gt_rows, flat, pred, truth, index,
-               step, F, I, loop, rows, steps_per_row, targets, target_block, t_before, done):
+               step, F, I, loop, rows, steps_per_row, targets, target_block, t_before, done, runs, shown, gather):
     """:func:`_step_parts` of a vector env step, then the rest of the step that depends on nothing but the slots'
     state (:meth:`~srnn_envs.mocap.env.MocapForecastTask.step_batch`), when every value is finite (else nothing but
     ``flat`` is written and the first part holding a NaN or an inf is returned; -1 otherwise). Per slot b:
@@ -255,7 +255,9 @@ def _step_loop(parts, seq, start, t, length, frames, seed_frames, ints, floats, 
       [previous | current] takes the current as the previous and as the current ``flat[b]`` once ``t + 1 >=
       seed_frames``, else the sequence's next row of ``rows`` (``seq * steps_per_row + start + min(t + 1,
       length - 1)``);
-    * the clock: ``t_before[b] = t[b]``, ``t[b] += 1``, ``done[b] = t[b] >= length[b]``.
+    * the clock: ``t_before[b] = t[b]``, ``t[b] += 1``, ``done[b] = t[b] >= length[b]``;
+    * when ``gather``, the next observation's gather: ``shown[b]`` = the columns of ``loop[b]`` (after the advance)
+      given by ``runs`` (:func:`gather_columns`).
     """
     B = flat.shape[0]
     bad = -1
@@ -291,6 +293,11 @@ def _step_loop(parts, seq, start, t, length, frames, seed_frames, ints, floats, 
         t_before[b] = tb
         t[b] = tb + 1
         done[b] = tb + 1 >= n
+        if gather:
+            for q in range(runs.shape[0]):
+                src, dst, m = _u(runs[q, 0]), _u(runs[q, 1]), _u(runs[q, 2])
+                for i in range(m):
+                    shown[b, dst + i] = loop[b, src + i]
     return -1
 
 
@@ -544,21 +551,25 @@ class EulerStepError:
         self, parts: tuple[np.ndarray, ...], flat: np.ndarray, seq: np.ndarray, start: np.ndarray, t: np.ndarray,
         length: np.ndarray, frames: int, seed_frames: int, unnormalize: tuple[np.ndarray, np.ndarray],
         gt_rows: np.ndarray, columns: np.ndarray, loop: np.ndarray, rows: np.ndarray, steps_per_row: int,
-        targets: np.ndarray,
+        targets: np.ndarray, gather: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> tuple[int, tuple[np.ndarray, ...] | None]:
         """:meth:`env_step` and the rest of a vector env step in the same first pass (:func:`_step_loop`; compiled
         only): the targets' rows, the closed loop's advance in ``loop`` (B, 2D) float32 from ``rows`` (every feature
         fed back) and the clock ``t`` (advanced in place). Returns ``(bad, arrays)``: ``bad`` the first part holding
         a NaN or an inf (then ``arrays`` is None and nothing but ``flat`` was written), else -1 and fresh arrays:
         :meth:`env_step`'s five, the targets (B, W) (rows of ``targets``, the target tables side by side), the
-        clock before the step (B,) and whether each slot's episode ended with it (B,) bool."""
+        clock before the step (B,) and whether each slot's episode ended with it (B,) bool. ``gather = (runs,
+        shown)``: also the next observation's gather of every slot into ``shown`` (B, K) float32, the columns of
+        ``loop`` after the advance (:func:`gather_columns`)."""
         B, C = flat.shape[0], self.gt_euler.shape[1]
         self._buffers(B)
         pred, truth, err = np.empty((B, C)), np.empty((B, C)), np.empty(B)
         index, step, t_before = np.empty(B, dtype=np.int64), np.empty(B, dtype=np.int64), np.empty(B, dtype=np.int64)
         block, done = np.empty((B, targets.shape[1]), targets.dtype), np.empty(B, dtype=bool)
+        runs, shown = gather if gather is not None else (_NO_RUNS, _NO_ROWS)
         bad = _step_loop(parts, seq, start, t, length, frames, seed_frames, *unnormalize, gt_rows, flat, pred, truth,
-                         index, step, self._F, self._I, loop, rows, steps_per_row, targets, block, t_before, done)
+                         index, step, self._F, self._I, loop, rows, steps_per_row, targets, block, t_before, done,
+                         runs, shown, gather is not None)
         if bad >= 0:
             return bad, None
         self._finish(pred, columns, err)
@@ -589,6 +600,7 @@ class EulerStepError:
         return -1, out, _error_one(F, locks, out, self.colsrc, self.gt_euler, g, columns)
 
 
+_NO_RUNS, _NO_ROWS = np.zeros((0, 3), np.int64), np.zeros((0, 0), np.float32)  # env_step_loop without a gather
 _MATCHES: list[bool] = []  # kernel_matches_numpy's answer, once per process
 
 
