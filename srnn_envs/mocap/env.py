@@ -319,7 +319,9 @@ class MocapForecastTask(STGraphTask):
         if mask is None:
             first = start + self.seed_frames
             if self._euler_step.compiled:  # euler_columns compiled (the same std bits; srnn_envs.mocap.kernel)
-                mask = window_columns(self._gt_euler[seq], first, self.horizon, self._scorable)
+                # the window's frames as rows of the (sequences * frames, C) table: in range by construction
+                mask = window_columns(self._gt_euler_rows, seq * self._gt_euler.shape[1] + first, self.horizon,
+                                      self._scorable)
             else:
                 mask = np.zeros(self.skeleton.columns, dtype=bool)
                 mask[euler_columns(self._gt_euler[seq, first : first + self.horizon],
@@ -376,8 +378,9 @@ class MocapForecastTask(STGraphTask):
         explicit = any(k in opts for k in ("sequence", "start", *self.slot_option_lists))
         if explicit and self.protocol and ("protocol" in opts or "window" in opts):
             raise ValueError("reset options: 'sequence'/'start' pick a random-mode window; do not combine them with 'protocol'/'window'")
-        L = self.episode_length
-        for b, opts in zip(np.asarray(slots), self.slot_options(opts, len(slots))):
+        slots = np.asarray(slots)
+        seqs, starts, windows = [], [], []
+        for b, opts in zip(slots.tolist(), self.slot_options(opts, len(slots))):
             if self.protocol and not explicit:
                 window = self._cursor % len(self.windows)
                 self._cursor += 1
@@ -387,14 +390,21 @@ class MocapForecastTask(STGraphTask):
                 seq, start = self._draw(rng, opts)
                 window = -1
                 self._columns[b] = self._window_columns(seq, start)
-            state.seq[b], state.start[b], state.length[b], state.t[b] = seq, start, L, 0
-            self._window[b] = window
-        self.on_reset(state, np.asarray(slots))
+            seqs.append(seq)
+            starts.append(start)
+            windows.append(window)
+        # the slots' state in one assignment per array (the slots are distinct)
+        state.seq[slots], state.start[slots], state.length[slots], state.t[slots] = seqs, starts, self.episode_length, 0
+        self._window[slots] = windows
+        self.on_reset(state, slots)
         if self._obs_pool is not None:
             self._obs_pool.reset(state, slots)  # a step's pending gather of these slots is stale
 
-    def _draw(self, rng: np.random.Generator, opts: Mapping[str, Any]) -> tuple[int, int]:
+    def _draw(self, rng: np.random.Generator, opts: Mapping[str, Any] | None) -> tuple[int, int]:
         n = len(self.sequence_keys)
+        if not opts:  # the usual draw (an autoreset): a sequence, then a start in it
+            seq = int(rng.integers(n))
+            return seq, int(rng.integers(self._frames25[seq] - (self.seed_frames + self.horizon) + 1))
         if "sequence" in opts:
             seq = opts["sequence"]
             if not _int_in(seq, 0, n - 1):
