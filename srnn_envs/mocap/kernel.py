@@ -22,8 +22,9 @@ fixes every operation and its order:
 The single env's step (:meth:`EulerStepError.step_one`, one slot) is three compiled calls and the two numpy calls
 (the fewest: the numpy calls sit between the compiled ones), its first pass also the closed loop's advance and the
 next observation's gather. The vector env's (:meth:`EulerStepError.env_step_loop`) is the same, its first pass also
-the targets' gather, the closed loop's advance and the clock of every slot; its observation is one more compiled
-call (:func:`gather_columns`, the closed loop's gather as runs of columns), after the autoresets.
+the targets' gather, the closed loop's advance, the clock and the next observation's gather (the closed loop's
+columns as runs, :func:`index_runs`) of every slot; the env gathers the rows of the slots it resets afterwards
+again.
 
 Indices computed at run time are cast to unsigned (``_u``): numba tests every signed index for wraparound (a
 negative index counts from the end), which keeps a copy loop from running in SIMD lanes (a run-by-run gather took
@@ -474,9 +475,13 @@ class EulerStepError:
         self._one = self._scratch(1)  # step_one's (the single env's), apart from the batch's
 
     def _scratch(self, B: int) -> tuple[np.ndarray, ...]:
-        """A scratch block F (16, B, J) and the planes the numpy calls read and write: F, sin_arg, asin, y, x, at,
-        r01, r02, d."""
-        F = np.empty((_PLANES, B, self.joints.shape[0] // 3))
+        """A scratch block F (planes, B + k, J) and the planes the numpy calls read and write: F, sin_arg, asin, y,
+        x, at, r01, r02, d. The k >= 1 rows past the slots (zeros, and kept zero: a pass reads and writes them as a
+        slot at rest) set the planes apart in the cache: with B * J * 8 bytes a multiple of 4096 (B = 128, J = 20)
+        every plane starts on the same cache sets, and a slot's pass over its joints, which reads or writes eleven
+        planes at once, evicts its own lines (a vector step took 250 instead of 160 us in some processes)."""
+        J = self.joints.shape[0] // 3
+        F = np.zeros((_PLANES, B + _pad_rows(B, J), J))
         return F, F[_SIN_ARG], F[_ASIN], F[_Y : _Y + 2], F[_X : _X + 2], F[_AT : _AT + 2], F[_R01], F[_R02], F[_D]
 
     def _buffers(self, B: int) -> None:
@@ -598,6 +603,16 @@ class EulerStepError:
         if locks:
             np.arctan2(r01, r02, out=d)
         return -1, out, _error_one(F, locks, out, self.colsrc, self.gt_euler, g, columns)
+
+
+def _pad_rows(B: int, J: int, line: int = 64, page: int = 4096) -> int:
+    """The fewest rows k >= 1 past B such that the planes of a (planes, B + k, J) float64 block start on distinct
+    cache sets (their offsets modulo ``page``, in ``line``-byte lines, all different)."""
+    for k in range(1, page // line + 1):
+        stride = (B + k) * J * 8
+        if len({(p * stride % page) // line for p in range(_PLANES)}) == _PLANES:
+            return k
+    return 1
 
 
 _NO_RUNS, _NO_ROWS = np.zeros((0, 3), np.int64), np.zeros((0, 0), np.float32)  # env_step_loop without a gather
