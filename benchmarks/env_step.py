@@ -178,7 +178,9 @@ def gather_floor_stepper(space: gymnasium.spaces.Dict, batch: int, seed: int, ro
 
 def calibrate(run: Callable[[int], float], seconds: float, multiple: int = 1) -> int:
     """Steps that take about ``seconds`` (from a short warm-up run), rounded up to a multiple of ``multiple`` (an
-    episode length: every block then holds the same number of resets)."""
+    episode length: every block then holds the same number of resets). The first step is run apart first: it may
+    compile a kernel (numba, seconds on a machine without its cache), which would make every block one step long."""
+    run(1)
     n, dt = 1, run(1)
     while dt < 0.05:
         n *= 4
