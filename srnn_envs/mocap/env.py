@@ -476,7 +476,12 @@ class MocapForecastTask(STGraphTask):
         if out is None:  # before anything of the step is changed
             raise self._non_finite(bad)
         pred, frame, idx, step, err = out
-        info: dict[str, Any] = {key: targets[t] for key, t in self._target_keys}
+        info = self._step_info({key: targets[t] for key, t in self._target_keys}, err, frame, pred, step, idx)
+        return (-err.item() if state.single else -err), info
+
+    def _step_info(self, info: dict[str, Any], err: np.ndarray, frame: np.ndarray, pred: np.ndarray,
+                   step: np.ndarray, idx: np.ndarray) -> dict[str, Any]:
+        """A batched step's info: ``info`` (the targets) and the step's metric terms, in this order."""
         info.update(
             euler_error=err,
             frame=frame,
@@ -485,7 +490,7 @@ class MocapForecastTask(STGraphTask):
             window=self._window.copy(),
             frame_index=idx,
         )
-        return (-err.item() if state.single else -err), info
+        return info
 
     def _non_finite(self, part: int) -> ValueError:
         return ValueError(f"action[{list(self._action_shapes)[part]!r}] holds a non-finite value (NaN or inf)")
@@ -591,16 +596,9 @@ class MocapForecastTask(STGraphTask):
         if spans is None:
             where = {name: (a, b, shape) for name, a, b, shape in plan[1]}
             spans = self._target_spans = tuple((key, *where[name]) for key, name in self._target_keys)
-        info: dict[str, Any] = {key: block[:, a:b].reshape((B,) + shape) for key, a, b, shape in spans}
-        info.update(
-            euler_error=err,
-            frame=frame,
-            prediction=pred,
-            forecast_step=step,
-            window=self._window.copy(),
-            frame_index=idx,
-            t=t_before,
-        )
+        info = self._step_info({key: block[:, a:b].reshape((B,) + shape) for key, a, b, shape in spans}, err, frame,
+                               pred, step, idx)
+        info["t"] = t_before
         return -err, done, info
 
     def _pool(self, B: int) -> "_ObservationPool | None":

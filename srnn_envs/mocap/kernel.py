@@ -189,16 +189,25 @@ def _step_parts(parts, seq, start, t, length, frames, seed_frames, ints, floats,
         p = _flatten_slot(parts, b, flat)
         if p >= 0 and (bad < 0 or p < bad):
             bad = p
-        tb, n = t[b], length[b]
-        k = start[b] + min(tb, n - 1) + 1
-        index[b] = k
-        g = seq[b] * frames + k
-        I[_FRAME, b] = g
-        over = tb >= n
-        I[_OVER, b] = over
-        step[b] = -1 if over else max(tb - (seed_frames - 1), -1)
+        g = _slot_clock(b, seq, start, t, length, frames, seed_frames, index, step, I)
         _slot_frames(flat, b, g, ints, floats, gt_rows, pred, truth, F)
     return bad
+
+
+@njit(inline="always", **_JIT)
+def _slot_clock(b, seq, start, t, length, frames, seed_frames, index, step, I):
+    """Slot b's predicted frame (``index[b]``, 25 Hz), its ground-truth row (``I[_FRAME, b]``, returned), whether it
+    scores nothing (``I[_OVER, b]``: past its episode's end) and its forecast step (``step[b]``); see
+    :func:`_step_parts`."""
+    tb, n = t[b], length[b]
+    k = start[b] + min(tb, n - 1) + 1
+    index[b] = k
+    g = seq[b] * frames + k
+    I[_FRAME, b] = g
+    over = tb >= n
+    I[_OVER, b] = over
+    step[b] = -1 if over else max(tb - (seed_frames - 1), -1)
+    return g
 
 
 @njit(inline="always", **_JIT)
@@ -271,13 +280,7 @@ def _step_loop(parts, seq, start, t, length, frames, seed_frames, ints, floats, 
     D, W = flat.shape[1], targets.shape[1]
     for b in range(B):
         tb, n, s0 = t[b], length[b], seq[b] * steps_per_row + start[b]
-        k = start[b] + min(tb, n - 1) + 1
-        index[b] = k
-        g = seq[b] * frames + k
-        I[_FRAME, b] = g
-        over = tb >= n
-        I[_OVER, b] = over
-        step[b] = -1 if over else max(tb - (seed_frames - 1), -1)
+        g = _slot_clock(b, seq, start, t, length, frames, seed_frames, index, step, I)
         _slot_frames(flat, b, g, ints, floats, gt_rows, pred, truth, F)
         r = _u(s0 + min(tb, n - 1))
         for w in range(W):
