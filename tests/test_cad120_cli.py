@@ -54,8 +54,8 @@ def test_evaluate_tiny_synthetic(tmp_path: Path, capsys):
     assert "S-RNN w/o edgeRNNs (ours)" in text and "mean of per-class F1" in text and "last segment" in text
     assert len(d["plots"]) == 12 and all(Path(p).read_bytes()[:4] == b"\x89PNG" for p in d["plots"])
     assert json.loads((out / "results.json").read_text())["iterations"] == 3
-    assert d["recipe"] == {"dropout": 0.5, "input_dropout": 0.4, "select": "f1", "edge_layers": [], "edge_dropout": 0.5,
-                           "edge_skip": False} and "input dropout 0.4" in text and "edge skip off" in text
+    assert d["recipe"] == {"dropout": 0.5, "input_dropout": 0.6, "select": "f1", "edge_layers": [], "edge_dropout": 0.5,
+                           "edge_skip": False} and "input dropout 0.6" in text and "edge skip off" in text
     for r in d["results"]:  # the kept weights' validation scores, per fold and task
         (f,) = r["metrics"]["folds"]
         for mode in (("multitask",) if r["predictor"] == "multitask" else ("detection", "anticipation")):

@@ -179,8 +179,9 @@ class Recipe:
         object.__setattr__(self, "edge_layers", tuple(self.edge_layers))
 
 
-#: the default recipe of `srnn train|evaluate --task cad120` (chosen on the validation videos; README)
-RECIPE = Recipe(dropout=0.5, input_dropout=0.4, select="f1", edge_dropout=0.5)
+#: the default recipe of `srnn train|evaluate --task cad120` (chosen on validation: the training subjects' videos;
+#: the input dropout on a training subject held out, the sixth and seventh rounds; README)
+RECIPE = Recipe(dropout=0.5, input_dropout=0.6, select="f1", edge_dropout=0.5)
 WEIGHT_DECAY = 0.0
 #: the default iterations of every CAD-120 model (chosen with the recipe on the validation videos; README)
 ITERATIONS = 600
