@@ -329,3 +329,23 @@ def test_index_runs_gather_the_columns():
         runs = index_runs(index)
         assert runs.shape == (runs.shape[0], 3) and runs[:, 2].sum() == index.size
         np.testing.assert_array_equal(gather_columns(src, runs, np.empty((6, index.size), np.float32)), src[:, index])
+
+
+def test_scratch_planes_start_on_distinct_cache_sets():
+    # the scratch block's rows past the slots set its planes apart in the cache (B * J * 8 bytes a multiple of
+    # 4096 put every plane on the same sets); the pad rows are zeros and stay zeros over steps
+    from srnn_envs.mocap.kernel import _PLANES, _pad_rows
+
+    for B, J in ((128, 20), (64, 32), (1, 20), (7, 13), (256, 16)):
+        k = _pad_rows(B, J)
+        stride = (B + k) * J * 8
+        assert k >= 1 and len({(p * stride % 4096) // 64 for p in range(_PLANES)}) == _PLANES, (B, J, k)
+    from srnn_envs.mocap.env import make_vector_env
+
+    env = make_vector_env(4, actions=["walking"], seed_frames=5, horizon=10)
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    for _ in range(12):
+        env.step({k: rng.normal(size=(4,) + sp.shape).astype(np.float32) for k, sp in env.single_action_space.spaces.items()})
+    F = env.task._euler_step._F
+    assert F.shape[1] > 4 and not F[:, 4:].any()

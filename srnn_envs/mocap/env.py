@@ -400,11 +400,8 @@ class MocapForecastTask(STGraphTask):
         if self._obs_pool is not None:
             self._obs_pool.reset(state, slots)  # a step's pending gather of these slots is stale
 
-    def _draw(self, rng: np.random.Generator, opts: Mapping[str, Any] | None) -> tuple[int, int]:
+    def _draw(self, rng: np.random.Generator, opts: Mapping[str, Any]) -> tuple[int, int]:
         n = len(self.sequence_keys)
-        if not opts:  # the usual draw (an autoreset): a sequence, then a start in it
-            seq = int(rng.integers(n))
-            return seq, int(rng.integers(self._frames25[seq] - (self.seed_frames + self.horizon) + 1))
         if "sequence" in opts:
             seq = opts["sequence"]
             if not _int_in(seq, 0, n - 1):
