@@ -75,6 +75,10 @@ def input_differences(xs: Sequence[Tensor], previous: list | None, with_features
     return diffs, [f[-1:] for f in flat] + [flat[0].new_ones(1, B, 1)]
 
 
+#: the ways :class:`SRNNConfig` pools a node's incident edges of one type (``edge_pool``)
+EDGE_POOLS = ("sum", "mean")
+
+
 def _parse_layers(layers: Sequence[str], where: str) -> list[tuple[str, int]]:
     out = []
     for spec in layers:
@@ -107,6 +111,11 @@ class SRNNConfig:
             without edgeRNNs).
         edge_skip: each nodeRNN also reads, beside every edgeRNN output, that edge type's summed features as
             given (what the nodeRNN of S-RNN without edgeRNNs reads in its place); no effect without edgeRNNs.
+        edge_pool: how a node's incident edges of one type are pooled into the edgeRNN's input (and, without
+            edgeRNNs or with ``edge_skip``, the nodeRNN's): ``sum`` (the paper's s^T F) or ``mean`` (the sum over the
+            edges present, mask 1, divided by their number; a node with none reads zeros), so that one edgeRNN
+            shared by node types with different numbers of incident edges (CAD-120's human-object edgeRNN: one
+            edge per object, up to five per human) reads inputs of one scale.
         inputs: what the edgeRNNs and nodeRNNs read of the node and edge features (:data:`INPUTS`): ``pose`` the
             features as given, ``velocity`` their change since the previous step (computed inside the model, the
             previous step's features kept in the state; 0 at the first step), ``both`` the two concatenated (twice
@@ -123,10 +132,13 @@ class SRNNConfig:
     dropout: float = 0.0
     edge_dropout: float = 0.0
     edge_skip: bool = False
+    edge_pool: str = "sum"
     inputs: str = "pose"
 
     def __post_init__(self) -> None:
         check_inputs(self.inputs, "SRNNConfig")
+        if self.edge_pool not in EDGE_POOLS:
+            raise ValueError(f"SRNNConfig.edge_pool must be one of {EDGE_POOLS}, got {self.edge_pool!r}")
         for name in ("dropout", "edge_dropout"):
             if not 0.0 <= getattr(self, name) < 1.0:
                 raise ValueError(f"SRNNConfig.{name} must be in [0, 1), got {getattr(self, name)}")
@@ -168,6 +180,7 @@ class SRNNConfig:
             "dropout": self.dropout,
             "edge_dropout": self.edge_dropout,
             "edge_skip": self.edge_skip,
+            "edge_pool": self.edge_pool,
             "inputs": self.inputs,
         }
 
@@ -365,7 +378,7 @@ class StructuralRNN(GraphModel):
         new_state: State = {}
         if self.config.inputs != "pose":
             nodes, edges, new_state["inputs"] = self._input_features(nodes, edges, None if state is None else state["inputs"])
-        # 1) edgeRNN inputs: for each wired (E, V), the sum of v's incident edges of type E
+        # 1) edgeRNN inputs: for each wired (E, V), the sum of v's incident edges of type E  (their mean with edge_pool "mean")
         rows: dict[str, Tensor] = {}
         summed: dict[tuple[str, str], Tensor] = {}
         for e, v in self._wired:
@@ -373,7 +386,11 @@ class StructuralRNN(GraphModel):
                 rows[e] = edge_rows(edges[e], batch["edge_mask"][e])  # [E, T, B, F], padded edges zero
             blocks = [(None if edge_buf is None else getattr(self, edge_buf), getattr(self, node_buf))
                       for edge_buf, node_buf in self._blocks[(e, v)]]
-            summed[(e, v)] = incident_sum(rows[e], blocks, nodes[v].shape[2]).permute(1, 2, 0, 3)  # [T, B, N, F]
+            pooled = incident_sum(rows[e], blocks, nodes[v].shape[2])  # [N, T, B, F]
+            if self.config.edge_pool == "mean":  # divided by the number of edges present (mask 1) at each node
+                present = batch["edge_mask"][e].t().to(pooled.dtype)[:, None, :, None]  # [E, 1, B, 1]
+                pooled = pooled / incident_sum(present, blocks, nodes[v].shape[2]).clamp_min(1.0)
+            summed[(e, v)] = pooled.permute(1, 2, 0, 3)  # [T, B, N, F]
         # 2) every edgeRNN once, over all (node, batch) pairs of all node types it feeds
         edge_outputs: dict[tuple[str, str], Tensor] = {}
         for spec in self.architecture.edge_rnns:

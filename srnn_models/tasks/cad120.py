@@ -56,7 +56,7 @@ from srnn_models.outputs import atomic_write
 from srnn_models.predictor import ModelPredictor, Predictor, rollout_sequences_vector
 from srnn_models.registry import FitContext, PredictorEntry, register as register_predictor
 from srnn_models.sizes import srnn_config
-from srnn_models.srnn import StructuralRNN, to_batch
+from srnn_models.srnn import EDGE_POOLS, StructuralRNN, to_batch
 from srnn_models.train import TrainConfig, Trainer, checkpoint_file, load_checkpoint, masked_loss, resolve_device
 
 __all__ = [
@@ -91,17 +91,19 @@ _PUBLISHED_OF = {"srnn": "S-RNN", "multitask": "S-RNN multi-task"}
 
 # ---------------------------------------------------------------------------------------------------- models
 def build_model(name: str, graph: STGraph, size: str = "paper", dropout: float = 0.0,
-                edge_layers: Sequence[str] = (), edge_dropout: float = 0.0, edge_skip: bool = False) -> StructuralRNN:
+                edge_layers: Sequence[str] = (), edge_dropout: float = 0.0, edge_skip: bool = False,
+                edge_pool: str = "sum") -> StructuralRNN:
     """The S-RNN of a predictor (module docstring) at a size of :mod:`srnn_models.sizes`, ``dropout`` before the
     softmax layers and ``edge_dropout`` on the edgeRNN outputs (training only; the weights do not depend on
     them), ``edge_layers`` the edgeRNNs' layer stack in place of the size's (empty: the size's), ``edge_skip``
     the summed edge features beside the edgeRNN outputs (:class:`~srnn_models.srnn.SRNNConfig`; these three have
-    no effect without edgeRNNs). The multi-task model's heads give 2C logits per node."""
+    no effect without edgeRNNs); ``edge_pool`` how a node's incident edges of one type are pooled (``sum`` or
+    ``mean``; every predictor, with or without edgeRNNs, reads the pooled features). The multi-task model's heads give 2C logits per node."""
     if name not in MODELS:
         raise ValueError(f"CAD-120 model must be one of {MODELS}, got {name!r}")
     config = srnn_config("cad120", size, use_edge_rnns=name != "srnn-noedge", dropout=dropout,
                          edge_dropout=edge_dropout if name != "srnn-noedge" else 0.0,
-                         edge_skip=bool(edge_skip) and name != "srnn-noedge")
+                         edge_skip=bool(edge_skip) and name != "srnn-noedge", edge_pool=edge_pool)
     if edge_layers:
         config = config.with_(edge_layers=tuple(edge_layers))
     model = StructuralRNN.from_stgraph(graph, config)
@@ -159,7 +161,9 @@ class Recipe:
       S-RNN without edgeRNNs has none, so it is the same model whatever this is;
     - ``edge_dropout``: dropout on the edgeRNN outputs the nodeRNNs read (likewise no effect without edgeRNNs);
     - ``edge_skip``: the nodeRNNs also read each edge type's summed features beside its edgeRNN's output
-      (likewise).
+      (likewise);
+    - ``edge_pool``: ``sum`` (the paper's) or ``mean``: how each node's incident edges of one type are pooled
+      before the edgeRNN (without edgeRNNs: before the nodeRNN), :attr:`~srnn_models.srnn.SRNNConfig.edge_pool`.
     """
 
     dropout: float = 0.0
@@ -168,8 +172,11 @@ class Recipe:
     edge_layers: tuple[str, ...] = ()
     edge_dropout: float = 0.0
     edge_skip: bool = False
+    edge_pool: str = "sum"
 
     def __post_init__(self) -> None:
+        if self.edge_pool not in EDGE_POOLS:
+            raise ValueError(f"Recipe.edge_pool must be one of {EDGE_POOLS}, got {self.edge_pool!r}")
         for name in ("dropout", "input_dropout", "edge_dropout"):
             v = getattr(self, name)
             if not 0.0 <= v < 1.0:
@@ -242,7 +249,8 @@ def train_model(
     "f1"`` (among equal F1, the lower loss: the score is ``-f1 + 1e-3 * loss``), the lowest loss with ``"loss"``.
     The last history row carries ``best_iteration``, ``best_val_f1`` and ``best_val_loss`` of the returned weights."""
     torch.manual_seed(config.seed)
-    model = build_model(name, graph, size, recipe.dropout, recipe.edge_layers, recipe.edge_dropout, recipe.edge_skip)
+    model = build_model(name, graph, size, recipe.dropout, recipe.edge_layers, recipe.edge_dropout, recipe.edge_skip,
+                        recipe.edge_pool)
     train_seqs, val_seqs = validation_split(train_seqs, validation, val_fraction if config.validate_every else 0.0,
                                             config.seed)
     bs = min(config.batch_size, len(train_seqs))
@@ -425,7 +433,8 @@ def _recipe(ctx: FitContext) -> Recipe:
     return Recipe(dropout=float(o.get("dropout", RECIPE.dropout)), input_dropout=float(o.get("input_dropout", RECIPE.input_dropout)),
                   select=str(o.get("select", RECIPE.select)), edge_layers=tuple(o.get("edge_layers") or RECIPE.edge_layers),
                   edge_dropout=float(o.get("edge_dropout", RECIPE.edge_dropout)),
-                  edge_skip=bool(o.get("edge_skip", RECIPE.edge_skip)))
+                  edge_skip=bool(o.get("edge_skip", RECIPE.edge_skip)),
+                  edge_pool=str(o.get("edge_pool", RECIPE.edge_pool)))
 
 
 def fit_predictor(name: str, ctx: FitContext) -> LabelPredictor:
@@ -459,7 +468,8 @@ def load_predictor(name: str, ctx: FitContext, checkpoint: str) -> LabelPredicto
         raise ValueError(f"{path}: trained with --max-objects {extra['max_objects']}, evaluated with {slots}")
     recipe = extra.get("recipe") or {}
     model = build_model(name, ctx.graph, extra["size"], edge_layers=recipe.get("edge_layers") or (),
-                        edge_skip=bool(recipe.get("edge_skip", False)))  # the layout of its weights
+                        edge_skip=bool(recipe.get("edge_skip", False)),  # the layout of its weights
+                        edge_pool=str(recipe.get("edge_pool", "sum")))
     model.load_state_dict(ck["model"])
     return LabelPredictor({extra["mode"]: model.to(resolve_device(ctx.device)).eval()}, ctx.graph, name)
 
@@ -556,6 +566,9 @@ def _add_training(p: argparse.ArgumentParser, iterations: int) -> None:
     p.add_argument("--edge-skip", action=argparse.BooleanOptionalAction, default=RECIPE.edge_skip,
                    help="the S-RNN's nodeRNNs also read each edge type's summed features beside its edgeRNN's "
                         f"output (default {'on' if RECIPE.edge_skip else 'off'})")
+    p.add_argument("--edge-pool", choices=EDGE_POOLS, default=RECIPE.edge_pool,
+                   help="how each node's incident edges of one type are pooled before the edgeRNN (w/o edgeRNNs: "
+                        f"the nodeRNN): sum (the paper's) or mean over the edges present (default {RECIPE.edge_pool})")
     p.add_argument("--validation", choices=VALIDATION, default="videos",
                    help="the videos that select the kept weights: a seeded 15%% of the training videos (videos, the "
                         "default) or every video of the first training subject, the others train (subject)")
@@ -593,7 +606,8 @@ def _context(args: argparse.Namespace, videos: Sequence, fold: str | None, log: 
         iterations=args.iterations, seed=args.seed, fold=fold, progress=not args.no_progress, out_dir=out_dir,
         options={"batch_size": args.batch_size, "lr": args.lr, "weight_decay": args.weight_decay, "dropout": args.dropout,
                  "input_dropout": args.input_dropout, "select": args.select, "edge_layers": tuple(args.edge_layers),
-                 "edge_dropout": args.edge_dropout, "edge_skip": args.edge_skip, "validation": args.validation},
+                 "edge_dropout": args.edge_dropout, "edge_skip": args.edge_skip, "edge_pool": args.edge_pool,
+                 "validation": args.validation},
         log=log, device=args.device,
     )
 
@@ -734,6 +748,7 @@ def _run_evaluate(args: argparse.Namespace, resolved: Resolved) -> Evaluation:
              f"size {args.size}, {args.iterations} iterations of batch {args.batch_size} per model; Adam step {args.lr}, "
              f"weight decay {args.weight_decay}, dropout {args.dropout}, input dropout {args.input_dropout}, "
              f"edge dropout {args.edge_dropout}, edge skip {'on' if args.edge_skip else 'off'}, "
+             f"edge pool {args.edge_pool}, "
              f"weights of the best validation {args.select} (validation {args.validation})", ANTICIPATION_LAST_SEGMENT]
     for way, title in (("f1_mean", "mean of per-class F1"), ("f1_of_means", "F1 of macro precision and recall")):
         lines.append(f"\nTable 2 layout: macro F1 (%) = {title}; ours: mean±std over folds")
@@ -751,7 +766,7 @@ def _run_evaluate(args: argparse.Namespace, resolved: Resolved) -> Evaluation:
         "batch_size": args.batch_size, "lr": args.lr, "weight_decay": args.weight_decay, "validation": args.validation,
         "recipe": {"dropout": args.dropout, "input_dropout": args.input_dropout, "select": args.select,
                    "edge_layers": list(args.edge_layers), "edge_dropout": args.edge_dropout,
-                   "edge_skip": args.edge_skip},
+                   "edge_skip": args.edge_skip, "edge_pool": args.edge_pool},
         "train_seconds": train_seconds, "train_cpu_seconds": train_cpu,
         "wall_seconds": round(wall, 2), "anticipation_last_segment": ANTICIPATION_LAST_SEGMENT,
         "published": {k: dict(zip(_COLUMNS, v)) for k, v in PUBLISHED.items()}, "plots": plots,
