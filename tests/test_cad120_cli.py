@@ -55,7 +55,8 @@ def test_evaluate_tiny_synthetic(tmp_path: Path, capsys):
     assert len(d["plots"]) == 12 and all(Path(p).read_bytes()[:4] == b"\x89PNG" for p in d["plots"])
     assert json.loads((out / "results.json").read_text())["iterations"] == 3
     assert d["recipe"] == {"dropout": 0.5, "input_dropout": 0.6, "select": "f1", "edge_layers": [], "edge_dropout": 0.5,
-                           "edge_skip": False} and "input dropout 0.6" in text and "edge skip off" in text
+                           "edge_skip": False, "edge_pool": "sum"} and "input dropout 0.6" in text and "edge skip off" in text
+    assert "edge pool sum" in text
     for r in d["results"]:  # the kept weights' validation scores, per fold and task
         (f,) = r["metrics"]["folds"]
         for mode in (("multitask",) if r["predictor"] == "multitask" else ("detection", "anticipation")):
@@ -274,12 +275,18 @@ def test_cli_recipe_flags_reach_the_training(tmp_path: Path, capsys):
     run = tmp_path / "run"
     assert main(["train", "--task", "cad120", "--model", "srnn", "--size", "tiny", "--iterations", "4",
                  "--weight-decay", "0.01", "--dropout", "0.3", "--input-dropout", "0.1", "--select", "loss",
-                 "--edge-dropout", "0.25", "--edge-skip", "--out", str(run), "--no-progress"]) == 0
+                 "--edge-dropout", "0.25", "--edge-skip", "--edge-pool", "mean", "--out", str(run), "--no-progress"]) == 0
     capsys.readouterr()
     ck = torch.load(run / "checkpoint.pt", weights_only=False)
     assert ck["train_config"]["weight_decay"] == 0.01
     assert ck["extra"]["recipe"] == {"dropout": 0.3, "input_dropout": 0.1, "select": "loss", "edge_layers": (),
-                                      "edge_dropout": 0.25, "edge_skip": True}
+                                      "edge_dropout": 0.25, "edge_skip": True, "edge_pool": "mean"}
+    from types import SimpleNamespace
+
+    from srnn_models.tasks.cad120 import load_predictor
+
+    loaded = load_predictor("srnn", SimpleNamespace(graph=activity_graph(5), device="cpu"), str(run))
+    assert [m.config.edge_pool for m in loaded.models.values()] == ["mean"]  # played back as trained
     capsys.readouterr()  # played back with its own layout (the skip's wider nodeRNN inputs load)
     assert main(["evaluate", "--task", "cad120", "--size", "tiny", "--folds", "S1", "--predictor", f"srnn={run}",
                  "--out", str(tmp_path / "eval"), "--json", "--no-progress"]) == 0
@@ -289,11 +296,13 @@ def test_cli_recipe_flags_reach_the_training(tmp_path: Path, capsys):
                  "--no-progress"]) == 0
     ck = torch.load(default / "checkpoint.pt", weights_only=False)
     assert ck["extra"]["recipe"] == asdict(RECIPE) and ck["train_config"]["weight_decay"] == WEIGHT_DECAY
-    for bad in (["--dropout", "1"], ["--input-dropout", "-0.2"], ["--weight-decay", "-1"], ["--edge-dropout", "1.5"]):
+    for bad in (["--dropout", "1"], ["--input-dropout", "-0.2"], ["--weight-decay", "-1"], ["--edge-dropout", "1.5"],
+                ["--edge-pool", "max"]):
         with pytest.raises(SystemExit) as exit_:
             main(["train", "--task", "cad120", "--size", "tiny", "--iterations", "1", "--no-progress", *bad])
         assert exit_.value.code == 2
-        assert "expected" in capsys.readouterr().err
+        err = capsys.readouterr().err
+        assert ("choose from 'sum', 'mean'" if bad[0] == "--edge-pool" else "expected") in err
 
 
 def test_edge_dropout_acts_on_the_edge_rnn_outputs_in_training_only():
@@ -352,6 +361,65 @@ def test_edge_skip_feeds_the_summed_edge_features_beside_the_edge_rnn_outputs():
     batch["edges"][e] = batch["edges"][e] + 1.0
     b = skipped(batch)[0]
     assert any(not torch.allclose(a[k], b[k]) for k in a)
+
+
+def test_edge_pool_mean_divides_each_node_s_pooled_edges_by_the_edges_present():
+    """``--edge-pool mean`` (``Recipe.edge_pool``, ``SRNNConfig.edge_pool``): a node's incident edges of one type
+    are averaged over the edges present (mask 1) where ``sum`` adds them. The human's human-object input with k
+    objects whose edges are all the same vector x is x (mean) or k x (sum): with mean, the human's outputs do not
+    depend on k, with sum they do; padded edges (mask 0, features not zero) count for nothing; with and without
+    edgeRNNs; one step at a time gives the whole sequence's outputs."""
+    from srnn_models.srnn import SRNNConfig, to_batch
+
+    g = activity_graph(5)
+    rng = np.random.default_rng(0)
+    T = 3
+
+    def batch_with(k: int) -> dict:
+        x = rng.random((T, 1, 1, 400)).astype(np.float32)
+        nodes = {"human": rng.random((T, 1, 1, 630)).astype(np.float32),
+                 "object": rng.random((T, 1, 5, 180)).astype(np.float32)}
+        edges = {"human-object": np.repeat(x, 5, axis=2),  # every slot the same vector, padded ones too
+                 "object-object": rng.random((T, 1, 10, 200)).astype(np.float32),
+                 "human/temporal": rng.random((T, 1, 1, 160)).astype(np.float32),
+                 "object/temporal": rng.random((T, 1, 5, 40)).astype(np.float32)}
+        object_mask = (np.arange(5) < k)[None].astype(np.float32)
+        return {"nodes": nodes, "edges": edges,
+                "node_mask": {"human": np.ones((1, 1), np.float32), "object": object_mask},
+                "edge_mask": {"human-object": object_mask, "object-object": np.zeros((1, 10), np.float32),
+                              "human/temporal": np.ones((1, 1), np.float32), "object/temporal": object_mask}}
+
+    base = batch_with(1)
+    for name in ("srnn", "srnn-noedge"):
+        torch.manual_seed(0)
+        mean = build_model(name, g, "tiny", edge_pool="mean").eval()
+        summ = build_model(name, g, "tiny").eval()
+        summ.load_state_dict(mean.state_dict())
+        assert mean.config.edge_pool == "mean" and summ.config.edge_pool == "sum"
+        outs = {}
+        for k in (1, 3, 5):
+            b = {part: {key: (v.copy() if part != "edge_mask" and part != "node_mask" else v) for key, v in d.items()}
+                 for part, d in base.items()}
+            b["node_mask"] = dict(base["node_mask"], object=(np.arange(5) < k)[None].astype(np.float32))
+            b["edge_mask"] = dict(base["edge_mask"], **{"human-object": b["node_mask"]["object"],
+                                                        "object/temporal": b["node_mask"]["object"]})
+            tb = to_batch(b)
+            with torch.no_grad():
+                outs[k] = (mean(tb)[0]["human"], summ(tb)[0]["human"])
+                steps, state = [], None
+                for t in range(T):
+                    one = {part: {key: v[t:t + 1] if part in ("nodes", "edges") else v for key, v in d.items()}
+                           for part, d in tb.items()}
+                    y, state = mean(one, state)
+                    steps.append(y["human"])
+                torch.testing.assert_close(torch.cat(steps), outs[k][0])
+        for k in (3, 5):
+            torch.testing.assert_close(outs[k][0], outs[1][0])  # mean: the number of objects does not show
+            assert not torch.allclose(outs[k][1], outs[1][1])    # sum: it does
+        torch.testing.assert_close(outs[1][0], outs[1][1])       # one edge: mean and sum agree
+    with pytest.raises(ValueError, match="edge_pool"):
+        SRNNConfig(edge_pool="max")
+    assert SRNNConfig.from_dict(SRNNConfig(edge_pool="mean").to_dict()).edge_pool == "mean"
 
 
 def test_edge_layers_replace_the_srnn_edge_rnns_only(tmp_path: Path, capsys):
