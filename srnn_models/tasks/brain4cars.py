@@ -173,9 +173,12 @@ def _val_f1(model: Any, task: Any, maneuvers: Sequence[int]) -> float:
 #: folds (README "Maneuver anticipation"): ``select`` the validation score that keeps the best weights (``f1``:
 #: the best F1 of the threshold sweep, ``nll``: the last step's NLL), ``class_weight`` the power of
 #: :func:`class_weights`, ``lr`` Adam's step, ``weight_decay`` its L2 term, ``dropout`` the dropout before the
-#: softmax, ``edge_dropout`` the dropout on the edgeRNN outputs (S-RNN only; both training only); the CLI's
-#: ``--select`` / ``--class-weight`` / ``--lr`` / ``--weight-decay`` / ``--dropout`` / ``--edge-dropout`` set them
-SRNN_RECIPE = {"select": "f1", "class_weight": 1.0, "lr": 1e-3, "weight_decay": 0.0, "dropout": 0.3, "edge_dropout": 0.0}
+#: softmax, ``edge_dropout`` the dropout on the edgeRNN outputs (S-RNN only; both training only), ``edge_skip``
+#: the driver nodeRNN also reading each edge's features beside its edgeRNN's output (S-RNN only,
+#: :attr:`~srnn_models.srnn.SRNNConfig.edge_skip`); the CLI's ``--select`` / ``--class-weight`` / ``--lr`` /
+#: ``--weight-decay`` / ``--dropout`` / ``--edge-dropout`` / ``--edge-skip`` set them
+SRNN_RECIPE = {"select": "f1", "class_weight": 1.0, "lr": 1e-3, "weight_decay": 0.0, "dropout": 0.3, "edge_dropout": 0.0,
+               "edge_skip": False}
 #: the probability of replacing an S-RNN training sequence by one of the authors' augmented sub-sequences
 #: (``--augment``; the authors' 0.8 gives 4 extra samples per sequence): 0.5 won the third validation round
 #: (README "Maneuver anticipation"; validation min(P, R) 79.3 against 77.8 at 0.8)
@@ -213,7 +216,8 @@ def _build_srnn(ctx: FitContext, use_edge_rnns: bool = True):
     recipe = {**SRNN_RECIPE, **ctx.options}
     model = StructuralRNN.from_stgraph(graph, srnn_config(
         "brain4cars", ctx.size, use_edge_rnns=use_edge_rnns, dropout=float(recipe["dropout"]),
-        edge_dropout=float(recipe["edge_dropout"]) if use_edge_rnns else 0.0))
+        edge_dropout=float(recipe["edge_dropout"]) if use_edge_rnns else 0.0,
+        edge_skip=bool(recipe["edge_skip"]) and use_edge_rnns))
     n = len(task.bank)
     batch_size = min(64, n)
 
@@ -614,6 +618,9 @@ def _add_cv_args(p: argparse.ArgumentParser, common: bool = True) -> None:
                    help=f"S-RNN dropout before the softmax, training only (default {SRNN_RECIPE['dropout']})")
     p.add_argument("--edge-dropout", type=_rate, default=SRNN_RECIPE["edge_dropout"],
                    help=f"S-RNN dropout on the edgeRNN outputs, training only (default {SRNN_RECIPE['edge_dropout']})")
+    p.add_argument("--edge-skip", action=argparse.BooleanOptionalAction, default=SRNN_RECIPE["edge_skip"],
+                   help="the S-RNN's driver nodeRNN also reads each edge's features beside its edgeRNN's output "
+                        f"(default {'on' if SRNN_RECIPE['edge_skip'] else 'off'})")
     if common:
         p.add_argument("--no-progress", action="store_true", help="no progress lines on stderr")
 
@@ -621,7 +628,7 @@ def _add_cv_args(p: argparse.ArgumentParser, common: bool = True) -> None:
 def _recipe(args: argparse.Namespace) -> dict[str, Any]:
     """The :data:`SRNN_RECIPE` keys of the command line."""
     return {"select": args.select, "class_weight": args.class_weight, "lr": args.lr, "weight_decay": args.weight_decay,
-            "dropout": args.dropout, "edge_dropout": args.edge_dropout}
+            "dropout": args.dropout, "edge_dropout": args.edge_dropout, "edge_skip": args.edge_skip}
 
 
 def _add_train(p: argparse.ArgumentParser) -> None:
