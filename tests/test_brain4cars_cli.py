@@ -435,12 +435,13 @@ def test_srnn_lr_weight_decay_and_dropout_flags_reach_the_training(tmp_path, cap
     norms = {}
     for wd in ("0", "0.5"):
         out = tmp_path / wd
-        assert main(base + ["--lr", "0.02", "--weight-decay", wd, "--dropout", "0.3", "--edge-dropout", "0.25",
+        assert main(base + ["--lr", "0.02", "--weight-decay", wd, "--dropout", "0.3", "--edge-dropout", "0.25", "--edge-skip",
                             "--out", str(out)]) == 0
         rows = [r for r in read_metrics_log(out / "metrics.jsonl") if "lr" in r]
         assert rows and all(r["lr"] == pytest.approx(0.02) for r in rows)
         ck = torch.load(out / "checkpoint.pt", weights_only=False)
         assert ck["model_config"]["dropout"] == 0.3 and ck["model_config"]["edge_dropout"] == 0.25
+        assert ck["model_config"]["edge_skip"] is True
         norms[wd] = float(sum((v.float() ** 2).sum() for k, v in ck["model"].items() if "weight" in k))
     assert norms["0.5"] < norms["0"]
     capsys.readouterr()
@@ -451,7 +452,7 @@ def test_srnn_lr_weight_decay_and_dropout_flags_reach_the_training(tmp_path, cap
     from srnn_models.tasks.brain4cars import SRNN_RECIPE
 
     assert (js["lr"], js["weight_decay"], js["dropout"]) == tuple(SRNN_RECIPE[k] for k in ("lr", "weight_decay", "dropout"))
-    assert js["edge_dropout"] == SRNN_RECIPE["edge_dropout"] == 0.0
+    assert js["edge_dropout"] == SRNN_RECIPE["edge_dropout"] == 0.0 and js["edge_skip"] is SRNN_RECIPE["edge_skip"] is False
     assert main(argv + ["--lr", "1e-3", "--weight-decay", "1e-4", "--dropout", "0.2", "--edge-dropout", "0.4"]) == 0
     js, _ = _last_json(capsys)
     assert (js["lr"], js["weight_decay"], js["dropout"], js["edge_dropout"]) == (1e-3, 1e-4, 0.2, 0.4)
