@@ -48,6 +48,39 @@ def test_train_then_evaluate_with_json_on_a_generated_folder(folder, tmp_path, c
     assert res["results"][1]["metrics"]["rmse"] == res["results"][2]["metrics"]["rmse"]
 
 
+def test_edge_pool_mean_reaches_the_model_and_plays_back_as_trained(tmp_path, capsys):
+    """``--edge-pool mean`` on `train` and `evaluate`: the checkpoint's model spec says mean, the played model reads
+    mean-pooled edges (in the shipped example the driver has four driver-mass edges and each mass one, the
+    monitor four mass-monitor edges: the same weights forecast otherwise when their spec says sum), and evaluate's own training uses it too."""
+    import torch
+
+    runs = {}
+    for pool in ("sum", "mean"):
+        runs[pool] = out = tmp_path / pool
+        assert main(["train", "--task", "graph", "--data", str(EXAMPLE_DIR), "--out", str(out), "--iterations", "2",
+                     "--batch-size", "4", "--edge-pool", pool, "--size", "tiny", "--no-progress"]) == 0
+        ck = torch.load(out / "checkpoint.pt", weights_only=False)
+        assert ck["extra"]["spec"]["config"]["edge_pool"] == pool
+    capsys.readouterr()
+    ck = torch.load(runs["mean"] / "checkpoint.pt", weights_only=False)  # the same weights, told to sum
+    ck["extra"]["spec"]["config"]["edge_pool"] = "sum"
+    torch.save(ck, tmp_path / "summed.pt")
+    assert main(["evaluate", "--task", "graph", "--data", str(EXAMPLE_DIR), "--predictor", f"srnn={tmp_path / 'summed.pt'}",
+                 "--predictor", f"srnn={runs['mean'] / 'checkpoint.pt'}", "--json", "--no-progress"]) == 0
+    a, b = (r["metrics"]["rmse"] for r in last_json(capsys)["results"])
+    assert a != b
+    out = tmp_path / "ev"
+    assert main(["evaluate", "--task", "graph", "--data", str(EXAMPLE_DIR), "--predictor", "srnn", "--iterations", "2",
+                 "--batch-size", "4", "--size", "tiny", "--edge-pool", "mean", "--out", str(out), "--json",
+                 "--no-progress"]) == 0
+    capsys.readouterr()
+    ck = torch.load(out / "srnn" / "checkpoint.pt", weights_only=False)
+    assert ck["extra"]["spec"]["config"]["edge_pool"] == "mean"
+    with pytest.raises(SystemExit):
+        main(["train", "--task", "graph", "--out", str(tmp_path / "bad"), "--edge-pool", "max", "--no-progress"])
+    assert "choose from 'sum', 'mean'" in capsys.readouterr().err
+
+
 def test_train_and_evaluate_on_the_shipped_example(tmp_path, capsys):
     out = tmp_path / "ex"
     assert main(["train", "--task", "graph", "--data", str(EXAMPLE_DIR), "--out", str(out), "--model", "srnn-noedge",
