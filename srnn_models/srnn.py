@@ -116,6 +116,10 @@ class SRNNConfig:
             edges present, mask 1, divided by their number; a node with none reads zeros), so that one edgeRNN
             shared by node types with different numbers of incident edges (CAD-120's human-object edgeRNN: one
             edge per object, up to five per human) reads inputs of one scale.
+        split_edge_rnns: an edge type that feeds two node types (a spatial edge between two types: CAD-120's
+            human-object) gets one edgeRNN for each instead of the paper's one shared by both ends; the state
+            then has one entry per pair (``edge:<edge type>><node type>``). Sharing within a node type stays, so the
+            model size still does not grow with the number of nodes. No effect without edgeRNNs.
         inputs: what the edgeRNNs and nodeRNNs read of the node and edge features (:data:`INPUTS`): ``pose`` the
             features as given, ``velocity`` their change since the previous step (computed inside the model, the
             previous step's features kept in the state; 0 at the first step), ``both`` the two concatenated (twice
@@ -133,6 +137,7 @@ class SRNNConfig:
     edge_dropout: float = 0.0
     edge_skip: bool = False
     edge_pool: str = "sum"
+    split_edge_rnns: bool = False
     inputs: str = "pose"
 
     def __post_init__(self) -> None:
@@ -181,6 +186,7 @@ class SRNNConfig:
             "edge_dropout": self.edge_dropout,
             "edge_skip": self.edge_skip,
             "edge_pool": self.edge_pool,
+            "split_edge_rnns": self.split_edge_rnns,
             "inputs": self.inputs,
         }
 
@@ -330,14 +336,25 @@ class StructuralRNN(GraphModel):
         self.edge_rnns = nn.ModuleDict()
         edge_out: dict[str, int] = {}
         widen = 2 if cfg.inputs == "both" else 1  # both: [features, their differences]
+        # the edgeRNN stacks: (edge type, module key, state key, the node types it feeds); one per edge type, or
+        # with split_edge_rnns one per (edge type, node type) where an edge type feeds two node types
+        self._edge_stacks: list[tuple[str, str, str, tuple[str, ...]]] = []
         for spec in architecture.edge_rnns:
             if cfg.use_edge_rnns:
+                fed = architecture.node_types_fed_by(spec.name)
+                groups = [(v,) for v in fed] if cfg.split_edge_rnns and len(fed) > 1 else [fed]
                 layers = cfg.edge_overrides.get(spec.name, cfg.edge_layers)
-                stack = LayerStack(widen * spec.input_size, layers, where=f"edgeRNN {spec.name}")
-                self.edge_rnns[self._key(spec.name)] = stack
+                for group in groups:
+                    split = len(groups) > 1
+                    key = self._key(spec.name) + (f"__for__{self._key(group[0])}" if split else "")
+                    where = f"edgeRNN {spec.name}" + (f" (for {group[0]})" if split else "")
+                    stack = LayerStack(widen * spec.input_size, layers, where=where)
+                    self.edge_rnns[key] = stack
+                    self._edge_stacks.append((spec.name, key, f"edge:{spec.name}" + (f">{group[0]}" if split else ""), group))
                 edge_out[spec.name] = stack.output_size + (widen * spec.input_size if cfg.edge_skip else 0)
             else:
                 edge_out[spec.name] = widen * spec.input_size
+        self._state_fed = {state_key: group for _, _, state_key, group in self._edge_stacks}
         self.node_rnns = nn.ModuleDict()
         self.heads = nn.ModuleDict()
         self.dropout = nn.Dropout(cfg.dropout)
@@ -391,18 +408,15 @@ class StructuralRNN(GraphModel):
                 present = batch["edge_mask"][e].t().to(pooled.dtype)[:, None, :, None]  # [E, 1, B, 1]
                 pooled = pooled / incident_sum(present, blocks, nodes[v].shape[2]).clamp_min(1.0)
             summed[(e, v)] = pooled.permute(1, 2, 0, 3)  # [T, B, N, F]
-        # 2) every edgeRNN once, over all (node, batch) pairs of all node types it feeds
+        # 2) every edgeRNN stack once, over all (node, batch) pairs of all node types it feeds
         edge_outputs: dict[tuple[str, str], Tensor] = {}
-        for spec in self.architecture.edge_rnns:
-            fed = self.architecture.node_types_fed_by(spec.name)
-            if not self.config.use_edge_rnns:
-                for v in fed:
-                    edge_outputs[(spec.name, v)] = summed[(spec.name, v)]
-                continue
-            parts = [summed[(spec.name, v)].flatten(1, 2) for v in fed]  # [T, B*N_v, F] (2F with inputs "both")
-            x = torch.cat(parts, dim=1)
-            y, st = self.edge_rnns[self._key(spec.name)](x, None if state is None else state[f"edge:{spec.name}"])
-            new_state[f"edge:{spec.name}"] = st
+        if not self.config.use_edge_rnns:
+            edge_outputs = summed
+        for e, key, state_key, fed in self._edge_stacks:
+            parts = [summed[(e, v)].flatten(1, 2) for v in fed]  # [T, B*N_v, F] (2F with inputs "both")
+            x = parts[0] if len(parts) == 1 else torch.cat(parts, dim=1)
+            y, st = self.edge_rnns[key](x, None if state is None else state[state_key])
+            new_state[state_key] = st
             if self.edge_dropout is not None:
                 y = self.edge_dropout(y)
             offset = 0
@@ -410,8 +424,8 @@ class StructuralRNN(GraphModel):
                 n_v = nodes[v].shape[2]
                 out_v = y[:, offset : offset + p.shape[1]].reshape(T, B, n_v, -1)
                 if self.config.edge_skip:  # the summed features beside the edgeRNN's output (what w/o edgeRNNs reads)
-                    out_v = torch.cat([out_v, summed[(spec.name, v)]], dim=-1)
-                edge_outputs[(spec.name, v)] = out_v
+                    out_v = torch.cat([out_v, summed[(e, v)]], dim=-1)
+                edge_outputs[(e, v)] = out_v
                 offset += p.shape[1]
         # 3) every nodeRNN once, over all nodes of its type across the batch
         outputs: dict[str, Tensor] = {}
@@ -447,7 +461,7 @@ class StructuralRNN(GraphModel):
             return keep  # input_differences' state: one row per sample
         # the M axis of a stack's state is [B*N_v for v in fed], batch-major within each node type
         kind, name = key.split(":", 1)
-        fed = self.architecture.node_types_fed_by(name) if kind == "edge" else (name,)
+        fed = self._state_fed[key] if kind == "edge" else (name,)
         return torch.cat([keep.repeat_interleave(len(self.graph.nodes_of_type(v))) for v in fed])
 
 

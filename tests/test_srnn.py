@@ -19,7 +19,8 @@ CONFIGS = {
 }
 #: also streamed: models reading frame differences (the previous frame kept in the state)
 STREAMED = {**CONFIGS, "velocity": SRNNConfig.tiny(inputs="velocity", residual=True),
-            "both-no-edge-rnns": SRNNConfig.tiny(inputs="both", use_edge_rnns=False)}
+            "both-no-edge-rnns": SRNNConfig.tiny(inputs="both", use_edge_rnns=False),
+            "split-mean": SRNNConfig.tiny(split_edge_rnns=True, edge_pool="mean")}
 
 
 def _model(graph: STGraph, cfg: SRNNConfig, seed: int = 0) -> StructuralRNN:
@@ -118,9 +119,10 @@ def test_streaming_step_equals_full_forward(cfg_name):
     assert set(state) == set(full_state)
 
 
-def test_reset_state_clears_exactly_the_given_slots():
+@pytest.mark.parametrize("split", [False, True])
+def test_reset_state_clears_exactly_the_given_slots(split):
     graph = synthetic_graph(3)
-    model = _model(graph, SRNNConfig(edge_layers=("lstm:6",), node_layers=("gru:8",)))
+    model = _model(graph, SRNNConfig(edge_layers=("lstm:6",), node_layers=("gru:8",), split_edge_rnns=split))
     batch = random_batch(graph, T=5, B=3, rng=np.random.default_rng(3))
     with torch.no_grad():
         _, state = model({p: ({k: v[:4] for k, v in d.items()} if p in ("nodes", "edges") else d) for p, d in batch.items()})
@@ -169,6 +171,33 @@ def test_shared_edge_rnn_gets_gradient_from_every_node_type_it_feeds(human_objec
     (out["human"].square().sum() + out["object"].square().sum()).backward()
     for total, gh, go in zip((p.grad for p in shared.parameters()), grads["human"], grads["object"]):
         torch.testing.assert_close(total, gh + go, atol=1e-5, rtol=1e-4)
+
+
+def test_split_edge_rnns_give_each_end_of_an_edge_type_its_own_edge_rnn(human_object_graph):
+    """``split_edge_rnns``: the human-object edge type (it feeds the human and the object nodeRNNs) gets one edgeRNN
+    per node type, each trained by its own node type's loss alone; the edge types that feed one node type keep
+    one; one more stack's parameters, still independent of the number of nodes; the state has one entry per stack."""
+    g = human_object_graph
+    shared = _model(g, SRNNConfig.tiny())
+    split = _model(g, SRNNConfig.tiny(split_edge_rnns=True))
+    key = split._key("human-object")
+    assert set(split.edge_rnns) == (set(shared.edge_rnns) - {key}) | {f"{key}__for__human", f"{key}__for__object"}
+    extra = sum(p.numel() for p in shared.edge_rnns[key].parameters())
+    assert split.num_parameters() == shared.num_parameters() + extra
+    batch = random_batch(g, T=3, B=2, rng=np.random.default_rng(1))
+    out, state = split(batch)
+    assert {"edge:human-object>human", "edge:human-object>object"} <= set(state) and "edge:human-object" not in state
+    for v, other in (("human", "object"), ("object", "human")):
+        split.zero_grad()
+        out, _ = split(batch)
+        out[v].square().sum().backward()
+        assert all(p.grad.abs().sum() > 0 for p in split.edge_rnns[f"{key}__for__{v}"].parameters())
+        assert all(p.grad is None or p.grad.abs().sum() == 0 for p in split.edge_rnns[f"{key}__for__{other}"].parameters())
+    cfg = SRNNConfig.tiny(split_edge_rnns=True)
+    assert SRNNConfig.from_dict(cfg.to_dict()) == cfg
+    assert SRNNConfig.tiny(split_edge_rnns=True, use_edge_rnns=False).to_dict()["split_edge_rnns"]  # kept, no effect
+    plain = _model(g, SRNNConfig.tiny(use_edge_rnns=False))
+    assert _model(g, SRNNConfig.tiny(split_edge_rnns=True, use_edge_rnns=False)).num_parameters() == plain.num_parameters()
 
 
 # ---------------------------------------------------------------------- masks

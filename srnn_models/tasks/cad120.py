@@ -92,18 +92,20 @@ _PUBLISHED_OF = {"srnn": "S-RNN", "multitask": "S-RNN multi-task"}
 # ---------------------------------------------------------------------------------------------------- models
 def build_model(name: str, graph: STGraph, size: str = "paper", dropout: float = 0.0,
                 edge_layers: Sequence[str] = (), edge_dropout: float = 0.0, edge_skip: bool = False,
-                edge_pool: str = "sum") -> StructuralRNN:
+                edge_pool: str = "sum", split_edge_rnns: bool = False) -> StructuralRNN:
     """The S-RNN of a predictor (module docstring) at a size of :mod:`srnn_models.sizes`, ``dropout`` before the
     softmax layers and ``edge_dropout`` on the edgeRNN outputs (training only; the weights do not depend on
     them), ``edge_layers`` the edgeRNNs' layer stack in place of the size's (empty: the size's), ``edge_skip``
     the summed edge features beside the edgeRNN outputs (:class:`~srnn_models.srnn.SRNNConfig`; these three have
     no effect without edgeRNNs); ``edge_pool`` how a node's incident edges of one type are pooled (``sum`` or
-    ``mean``; every predictor, with or without edgeRNNs, reads the pooled features). The multi-task model's heads give 2C logits per node."""
+    ``mean``; every predictor, with or without edgeRNNs, reads the pooled features); ``split_edge_rnns`` one
+    human-object edgeRNN for the human and one for the objects (no effect without edgeRNNs). The multi-task model's heads give 2C logits per node."""
     if name not in MODELS:
         raise ValueError(f"CAD-120 model must be one of {MODELS}, got {name!r}")
     config = srnn_config("cad120", size, use_edge_rnns=name != "srnn-noedge", dropout=dropout,
                          edge_dropout=edge_dropout if name != "srnn-noedge" else 0.0,
-                         edge_skip=bool(edge_skip) and name != "srnn-noedge", edge_pool=edge_pool)
+                         edge_skip=bool(edge_skip) and name != "srnn-noedge", edge_pool=edge_pool,
+                         split_edge_rnns=bool(split_edge_rnns) and name != "srnn-noedge")
     if edge_layers:
         config = config.with_(edge_layers=tuple(edge_layers))
     model = StructuralRNN.from_stgraph(graph, config)
@@ -163,7 +165,9 @@ class Recipe:
     - ``edge_skip``: the nodeRNNs also read each edge type's summed features beside its edgeRNN's output
       (likewise);
     - ``edge_pool``: ``sum`` (the paper's) or ``mean``: how each node's incident edges of one type are pooled
-      before the edgeRNN (without edgeRNNs: before the nodeRNN), :attr:`~srnn_models.srnn.SRNNConfig.edge_pool`.
+      before the edgeRNN (without edgeRNNs: before the nodeRNN), :attr:`~srnn_models.srnn.SRNNConfig.edge_pool`;
+    - ``split_edge_rnns``: the human-object edgeRNN split in one for the human node and one for the object nodes
+      (:attr:`~srnn_models.srnn.SRNNConfig.split_edge_rnns`; no effect without edgeRNNs).
     """
 
     dropout: float = 0.0
@@ -173,6 +177,7 @@ class Recipe:
     edge_dropout: float = 0.0
     edge_skip: bool = False
     edge_pool: str = "sum"
+    split_edge_rnns: bool = False
 
     def __post_init__(self) -> None:
         if self.edge_pool not in EDGE_POOLS:
@@ -250,7 +255,7 @@ def train_model(
     The last history row carries ``best_iteration``, ``best_val_f1`` and ``best_val_loss`` of the returned weights."""
     torch.manual_seed(config.seed)
     model = build_model(name, graph, size, recipe.dropout, recipe.edge_layers, recipe.edge_dropout, recipe.edge_skip,
-                        recipe.edge_pool)
+                        recipe.edge_pool, recipe.split_edge_rnns)
     train_seqs, val_seqs = validation_split(train_seqs, validation, val_fraction if config.validate_every else 0.0,
                                             config.seed)
     bs = min(config.batch_size, len(train_seqs))
@@ -434,7 +439,8 @@ def _recipe(ctx: FitContext) -> Recipe:
                   select=str(o.get("select", RECIPE.select)), edge_layers=tuple(o.get("edge_layers") or RECIPE.edge_layers),
                   edge_dropout=float(o.get("edge_dropout", RECIPE.edge_dropout)),
                   edge_skip=bool(o.get("edge_skip", RECIPE.edge_skip)),
-                  edge_pool=str(o.get("edge_pool", RECIPE.edge_pool)))
+                  edge_pool=str(o.get("edge_pool", RECIPE.edge_pool)),
+                  split_edge_rnns=bool(o.get("split_edge_rnns", RECIPE.split_edge_rnns)))
 
 
 def fit_predictor(name: str, ctx: FitContext) -> LabelPredictor:
@@ -469,7 +475,8 @@ def load_predictor(name: str, ctx: FitContext, checkpoint: str) -> LabelPredicto
     recipe = extra.get("recipe") or {}
     model = build_model(name, ctx.graph, extra["size"], edge_layers=recipe.get("edge_layers") or (),
                         edge_skip=bool(recipe.get("edge_skip", False)),  # the layout of its weights
-                        edge_pool=str(recipe.get("edge_pool", "sum")))
+                        edge_pool=str(recipe.get("edge_pool", "sum")),
+                        split_edge_rnns=bool(recipe.get("split_edge_rnns", False)))
     model.load_state_dict(ck["model"])
     return LabelPredictor({extra["mode"]: model.to(resolve_device(ctx.device)).eval()}, ctx.graph, name)
 
@@ -569,6 +576,9 @@ def _add_training(p: argparse.ArgumentParser, iterations: int) -> None:
     p.add_argument("--edge-pool", choices=EDGE_POOLS, default=RECIPE.edge_pool,
                    help="how each node's incident edges of one type are pooled before the edgeRNN (w/o edgeRNNs: "
                         f"the nodeRNN): sum (the paper's) or mean over the edges present (default {RECIPE.edge_pool})")
+    p.add_argument("--split-edge-rnns", action=argparse.BooleanOptionalAction, default=RECIPE.split_edge_rnns,
+                   help="the S-RNN's human-object edgeRNN split in one for the human and one for the objects (the "
+                        f"paper shares one; default {'on' if RECIPE.split_edge_rnns else 'off'})")
     p.add_argument("--validation", choices=VALIDATION, default="videos",
                    help="the videos that select the kept weights: a seeded 15%% of the training videos (videos, the "
                         "default) or every video of the first training subject, the others train (subject)")
@@ -607,7 +617,7 @@ def _context(args: argparse.Namespace, videos: Sequence, fold: str | None, log: 
         options={"batch_size": args.batch_size, "lr": args.lr, "weight_decay": args.weight_decay, "dropout": args.dropout,
                  "input_dropout": args.input_dropout, "select": args.select, "edge_layers": tuple(args.edge_layers),
                  "edge_dropout": args.edge_dropout, "edge_skip": args.edge_skip, "edge_pool": args.edge_pool,
-                 "validation": args.validation},
+                 "split_edge_rnns": args.split_edge_rnns, "validation": args.validation},
         log=log, device=args.device,
     )
 
@@ -748,7 +758,7 @@ def _run_evaluate(args: argparse.Namespace, resolved: Resolved) -> Evaluation:
              f"size {args.size}, {args.iterations} iterations of batch {args.batch_size} per model; Adam step {args.lr}, "
              f"weight decay {args.weight_decay}, dropout {args.dropout}, input dropout {args.input_dropout}, "
              f"edge dropout {args.edge_dropout}, edge skip {'on' if args.edge_skip else 'off'}, "
-             f"edge pool {args.edge_pool}, "
+             f"edge pool {args.edge_pool}, split edgeRNNs {'on' if args.split_edge_rnns else 'off'}, "
              f"weights of the best validation {args.select} (validation {args.validation})", ANTICIPATION_LAST_SEGMENT]
     for way, title in (("f1_mean", "mean of per-class F1"), ("f1_of_means", "F1 of macro precision and recall")):
         lines.append(f"\nTable 2 layout: macro F1 (%) = {title}; ours: mean±std over folds")
@@ -766,7 +776,8 @@ def _run_evaluate(args: argparse.Namespace, resolved: Resolved) -> Evaluation:
         "batch_size": args.batch_size, "lr": args.lr, "weight_decay": args.weight_decay, "validation": args.validation,
         "recipe": {"dropout": args.dropout, "input_dropout": args.input_dropout, "select": args.select,
                    "edge_layers": list(args.edge_layers), "edge_dropout": args.edge_dropout,
-                   "edge_skip": args.edge_skip, "edge_pool": args.edge_pool},
+                   "edge_skip": args.edge_skip, "edge_pool": args.edge_pool,
+                   "split_edge_rnns": args.split_edge_rnns},
         "train_seconds": train_seconds, "train_cpu_seconds": train_cpu,
         "wall_seconds": round(wall, 2), "anticipation_last_segment": ANTICIPATION_LAST_SEGMENT,
         "published": {k: dict(zip(_COLUMNS, v)) for k, v in PUBLISHED.items()}, "plots": plots,
