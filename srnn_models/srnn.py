@@ -395,7 +395,7 @@ class StructuralRNN(GraphModel):
         new_state: State = {}
         if self.config.inputs != "pose":
             nodes, edges, new_state["inputs"] = self._input_features(nodes, edges, None if state is None else state["inputs"])
-        # 1) edgeRNN inputs: for each wired (E, V), the sum of v's incident edges of type E  (their mean with edge_pool "mean")
+        # 1) edgeRNN inputs: for each wired (E, V), the sum (edge_pool "mean": the mean) of v's incident edges of type E
         rows: dict[str, Tensor] = {}
         summed: dict[tuple[str, str], Tensor] = {}
         for e, v in self._wired:
