@@ -192,8 +192,9 @@ class Recipe:
 
 
 #: the default recipe of `srnn train|evaluate --task cad120` (chosen on validation: the training subjects' videos;
-#: the input dropout and the edge pooling on a training subject held out, the sixth to eighth rounds; README)
-RECIPE = Recipe(dropout=0.5, input_dropout=0.6, select="f1", edge_dropout=0.5, edge_pool="mean")
+#: the input dropout, the edge pooling and the split edgeRNNs on a training subject held out, the sixth to ninth
+#: rounds; README)
+RECIPE = Recipe(dropout=0.5, input_dropout=0.6, select="f1", edge_dropout=0.5, edge_pool="mean", split_edge_rnns=True)
 WEIGHT_DECAY = 0.0
 #: the default iterations of every CAD-120 model (chosen with the recipe on the validation videos; README)
 ITERATIONS = 600
