@@ -55,8 +55,8 @@ def test_evaluate_tiny_synthetic(tmp_path: Path, capsys):
     assert len(d["plots"]) == 12 and all(Path(p).read_bytes()[:4] == b"\x89PNG" for p in d["plots"])
     assert json.loads((out / "results.json").read_text())["iterations"] == 3
     assert d["recipe"] == {"dropout": 0.5, "input_dropout": 0.6, "select": "f1", "edge_layers": [], "edge_dropout": 0.5,
-                           "edge_skip": False, "edge_pool": "mean", "split_edge_rnns": True} and "input dropout 0.6" in text and "edge skip off" in text
-    assert "edge pool mean" in text
+                           "edge_skip": False, "edge_pool": None, "split_edge_rnns": True} and "input dropout 0.6" in text and "edge skip off" in text
+    assert "edge pool each predictor's own (srnn mean, multitask mean, srnn-noedge sum)" in text
     for r in d["results"]:  # the kept weights' validation scores, per fold and task
         (f,) = r["metrics"]["folds"]
         for mode in (("multitask",) if r["predictor"] == "multitask" else ("detection", "anticipation")):
@@ -296,7 +296,7 @@ def test_cli_recipe_flags_reach_the_training(tmp_path: Path, capsys):
     assert main(["train", "--task", "cad120", "--size", "tiny", "--iterations", "2", "--out", str(default),
                  "--no-progress"]) == 0
     ck = torch.load(default / "checkpoint.pt", weights_only=False)
-    assert ck["extra"]["recipe"] == asdict(RECIPE) and ck["train_config"]["weight_decay"] == WEIGHT_DECAY
+    assert ck["extra"]["recipe"] == {**asdict(RECIPE), "edge_pool": "mean"} and ck["train_config"]["weight_decay"] == WEIGHT_DECAY
     for bad in (["--dropout", "1"], ["--input-dropout", "-0.2"], ["--weight-decay", "-1"], ["--edge-dropout", "1.5"],
                 ["--edge-pool", "max"]):
         with pytest.raises(SystemExit) as exit_:
@@ -394,7 +394,7 @@ def test_edge_pool_mean_divides_each_node_s_pooled_edges_by_the_edges_present():
     for name in ("srnn", "srnn-noedge"):
         torch.manual_seed(0)
         mean = build_model(name, g, "tiny", edge_pool="mean").eval()
-        summ = build_model(name, g, "tiny").eval()
+        summ = build_model(name, g, "tiny", edge_pool="sum").eval()
         summ.load_state_dict(mean.state_dict())
         assert mean.config.edge_pool == "mean" and summ.config.edge_pool == "sum"
         outs = {}
@@ -420,6 +420,9 @@ def test_edge_pool_mean_divides_each_node_s_pooled_edges_by_the_edges_present():
         torch.testing.assert_close(outs[1][0], outs[1][1])       # one edge: mean and sum agree
     with pytest.raises(ValueError, match="edge_pool"):
         SRNNConfig(edge_pool="max")
+    # no pooling named: each predictor's own (EDGE_POOL_OF, each chosen on its own validation)
+    assert {n: build_model(n, g, "tiny").config.edge_pool for n in ("srnn", "multitask", "srnn-noedge")} == {
+        "srnn": "mean", "multitask": "mean", "srnn-noedge": "sum"}
     assert SRNNConfig.from_dict(SRNNConfig(edge_pool="mean").to_dict()).edge_pool == "mean"
 
 
