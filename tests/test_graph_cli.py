@@ -75,7 +75,16 @@ def test_edge_pool_mean_reaches_the_model_and_plays_back_as_trained(tmp_path, ca
                  "--no-progress"]) == 0
     capsys.readouterr()
     ck = torch.load(out / "srnn" / "checkpoint.pt", weights_only=False)
-    assert ck["extra"]["spec"]["config"]["edge_pool"] == "mean"
+    assert ck["extra"]["spec"]["config"]["edge_pool"] == "mean" and not ck["extra"]["spec"]["config"]["split_edge_rnns"]
+    split = tmp_path / "split"  # --split-edge-rnns: the driver-mass and mass-monitor edgeRNNs one per end, played back
+    assert main(["train", "--task", "graph", "--data", str(EXAMPLE_DIR), "--out", str(split), "--iterations", "2",
+                 "--batch-size", "4", "--split-edge-rnns", "--size", "tiny", "--no-progress"]) == 0
+    ck = torch.load(split / "checkpoint.pt", weights_only=False)
+    assert ck["extra"]["spec"]["config"]["split_edge_rnns"] and any("__for__" in k for k in ck["model"])
+    capsys.readouterr()
+    assert main(["evaluate", "--task", "graph", "--data", str(EXAMPLE_DIR), "--predictor", f"srnn={split}", "--json",
+                 "--no-progress"]) == 0
+    assert last_json(capsys)["results"][0]["metrics"]["windows"] == 24
     with pytest.raises(SystemExit):
         main(["train", "--task", "graph", "--out", str(tmp_path / "bad"), "--edge-pool", "max", "--no-progress"])
     assert "choose from 'sum', 'mean'" in capsys.readouterr().err

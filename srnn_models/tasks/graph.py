@@ -211,13 +211,15 @@ def regression_graph(graph: STGraph) -> STGraph:
     return STGraph([t for t in graph.node_types if t.name in keep], nodes, spatial, temporal)
 
 
-def build_model(name: str, graph: STGraph, size: str = "small", residual: bool = True, edge_pool: str = "sum") -> nn.Module:
+def build_model(name: str, graph: STGraph, size: str = "small", residual: bool = True, edge_pool: str = "sum",
+                split_edge_rnns: bool = False) -> nn.Module:
     """An untrained ``srnn``, ``srnn-noedge`` or ``rgru`` for the graph at a size of :mod:`srnn_models.sizes`;
     ``edge_pool`` (``sum`` or ``mean``, :attr:`~srnn_models.srnn.SRNNConfig.edge_pool`) is how the S-RNNs pool a
-    node's incident edges of one type (rgru reads the whole frame: it has no edges to pool)."""
+    node's incident edges of one type (rgru reads the whole frame: it has no edges to pool), ``split_edge_rnns``
+    one edgeRNN per node type an edge type feeds (:attr:`~srnn_models.srnn.SRNNConfig.split_edge_rnns`; srnn only)."""
     if name in ("srnn", "srnn-noedge"):
         return StructuralRNN.from_stgraph(graph, srnn_config(TASK, size, use_edge_rnns=(name == "srnn"), residual=residual,
-                                                             edge_pool=edge_pool))
+                                                             edge_pool=edge_pool, split_edge_rnns=split_edge_rnns))
     if name == "rgru":
         return FrameRNN(regression_graph(graph), FrameRNNConfig.rgru(size, residual=residual))
     raise GraphCLIError(f"unknown model {name!r}; choose from {list(TRAINABLE)}")
@@ -267,7 +269,7 @@ def train_predictor(
     name: str, data: GraphData, out_dir: str | os.PathLike | None, size: str = "small", iterations: int = 300,
     seed_frames: int = DEFAULT_SEED_FRAMES, horizon: int = DEFAULT_HORIZON, batch_size: int = 32, lr: float = 3e-3,
     seed: int = 0, residual: bool = True, progress: bool = False, log: Callable[[str], None] = lambda s: None,
-    device: str = "cpu", edge_pool: str = "sum",
+    device: str = "cpu", edge_pool: str = "sum", split_edge_rnns: bool = False,
 ) -> tuple[GraphModelPredictor, list[dict[str, Any]]]:
     """Train ``name`` on ``data``'s train split (validation: the val split's windows played closed loop, when it
     has any) and return it as a predictor with the Trainer's history. With ``out_dir``: ``checkpoint.pt`` and
@@ -277,7 +279,7 @@ def train_predictor(
     norm = Normalizer.fit(data)
     labels = majority_labels(data)
     torch.manual_seed(seed)
-    model = build_model(name, graph, size, residual, edge_pool)
+    model = build_model(name, graph, size, residual, edge_pool, split_edge_rnns)
     spec = model_spec(model)
     validate = None
     validate_every = 0
@@ -342,6 +344,7 @@ def _trainer_of(name: str) -> Callable[[FitContext], Predictor]:
             name, _context_data(ctx), out, size=ctx.size, iterations=ctx.iterations, seed_frames=o["seed_frames"],
             horizon=o["horizon"], batch_size=o.get("batch_size", 32), lr=o.get("lr", 3e-3), seed=ctx.seed,
             progress=ctx.progress, log=ctx.log, device=ctx.device, edge_pool=o.get("edge_pool", "sum"),
+            split_edge_rnns=o.get("split_edge_rnns", False),
         )
         ctx.train_log.extend(history)
         return predictor
@@ -404,6 +407,8 @@ def _add_training(p: argparse.ArgumentParser) -> None:
     p.add_argument("--edge-pool", choices=EDGE_POOLS, default="sum",
                    help="how the S-RNNs pool a node's incident edges of one type: sum (the paper's, the default) or "
                         "mean over the edges present (nodes of one type with different numbers of neighbours)")
+    p.add_argument("--split-edge-rnns", action="store_true",
+                   help="srnn: an edge type between two node types gets one edgeRNN for each (the paper shares one)")
 
 
 def _guard(command: str, fn: Callable[[argparse.Namespace], Any]) -> Callable[[argparse.Namespace], Any]:
@@ -480,6 +485,7 @@ def _run_train(args: argparse.Namespace) -> int:
         args.model, data, args.out, size=args.size, iterations=args.iterations, seed_frames=args.seed_frames,
         horizon=args.horizon, batch_size=args.batch_size, lr=args.lr, seed=args.seed, progress=not args.no_progress,
         log=lambda s: print(s, file=sys.stderr), device=args.device, edge_pool=args.edge_pool,
+        split_edge_rnns=args.split_edge_rnns,
     )
     wall = time.perf_counter() - t0
     vals = [r["val_loss"] for r in history if "val_loss" in r]
@@ -502,9 +508,9 @@ def _add_evaluate(p: argparse.ArgumentParser) -> None:
 def evaluate(data: GraphData, resolved: Resolved, seed_frames: int, horizon: int, **fit: Any) -> Evaluation:
     """Play the test windows with every requested predictor (trained on the train split first when it is trainable
     and has no checkpoint) and score them. ``fit``: FitContext fields (size, iterations, seed, progress, out_dir,
-    log) and ``batch_size`` / ``lr`` / ``edge_pool``."""
+    log) and ``batch_size`` / ``lr`` / ``edge_pool`` / ``split_edge_rnns``."""
     options = {"data": data, "seed_frames": seed_frames, "horizon": horizon,
-               **{k: fit.pop(k) for k in ("batch_size", "lr", "edge_pool") if k in fit}}
+               **{k: fit.pop(k) for k in ("batch_size", "lr", "edge_pool", "split_edge_rnns") if k in fit}}
     ctx = FitContext(
         TASK, make_env=lambda split, **kw: make_env(data=data, split=split, seed_frames=seed_frames, horizon=horizon, **kw),
         graph=data.graph, options=options,
@@ -531,7 +537,7 @@ def _run_evaluate(args: argparse.Namespace, resolved: Resolved) -> Evaluation:
     data = load_folder(args.data_root, args.split_seed)
     return evaluate(data, resolved, args.seed_frames, args.horizon, size=args.size, iterations=args.iterations,
                     seed=args.seed, progress=not args.no_progress, out_dir=args.out, batch_size=args.batch_size,
-                    device=args.device, edge_pool=args.edge_pool,
+                    device=args.device, edge_pool=args.edge_pool, split_edge_rnns=args.split_edge_rnns,
                     lr=args.lr, log=(lambda s: None) if args.no_progress else (lambda s: print(s, file=sys.stderr)))
 
 
