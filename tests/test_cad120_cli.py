@@ -55,8 +55,8 @@ def test_evaluate_tiny_synthetic(tmp_path: Path, capsys):
     assert len(d["plots"]) == 12 and all(Path(p).read_bytes()[:4] == b"\x89PNG" for p in d["plots"])
     assert json.loads((out / "results.json").read_text())["iterations"] == 3
     assert d["recipe"] == {"dropout": 0.5, "input_dropout": 0.6, "select": "f1", "edge_layers": [], "edge_dropout": 0.5,
-                           "edge_skip": False, "edge_pool": None, "split_edge_rnns": True} and "input dropout 0.6" in text and "edge skip off" in text
-    assert "edge pool each predictor's own (srnn mean, multitask mean, srnn-noedge sum)" in text
+                           "edge_skip": False, "edge_pool": "sum", "split_edge_rnns": False} and "input dropout 0.6" in text and "edge skip off" in text
+    assert "edge pool sum, split edgeRNNs off" in text
     for r in d["results"]:  # the kept weights' validation scores, per fold and task
         (f,) = r["metrics"]["folds"]
         for mode in (("multitask",) if r["predictor"] == "multitask" else ("detection", "anticipation")):
@@ -275,19 +275,19 @@ def test_cli_recipe_flags_reach_the_training(tmp_path: Path, capsys):
     run = tmp_path / "run"
     assert main(["train", "--task", "cad120", "--model", "srnn", "--size", "tiny", "--iterations", "4",
                  "--weight-decay", "0.01", "--dropout", "0.3", "--input-dropout", "0.1", "--select", "loss",
-                 "--edge-dropout", "0.25", "--edge-skip", "--edge-pool", "sum", "--no-split-edge-rnns", "--out", str(run), "--no-progress"]) == 0
+                 "--edge-dropout", "0.25", "--edge-skip", "--edge-pool", "mean", "--split-edge-rnns", "--out", str(run), "--no-progress"]) == 0
     capsys.readouterr()
     ck = torch.load(run / "checkpoint.pt", weights_only=False)
     assert ck["train_config"]["weight_decay"] == 0.01
     assert ck["extra"]["recipe"] == {"dropout": 0.3, "input_dropout": 0.1, "select": "loss", "edge_layers": (),
-                                      "edge_dropout": 0.25, "edge_skip": True, "edge_pool": "sum",
-                                      "split_edge_rnns": False}
+                                      "edge_dropout": 0.25, "edge_skip": True, "edge_pool": "mean",
+                                      "split_edge_rnns": True}
     from types import SimpleNamespace
 
     from srnn_models.tasks.cad120 import load_predictor
 
     loaded = load_predictor("srnn", SimpleNamespace(graph=activity_graph(5), device="cpu"), str(run))
-    assert [(m.config.edge_pool, m.config.split_edge_rnns) for m in loaded.models.values()] == [("sum", False)]
+    assert [(m.config.edge_pool, m.config.split_edge_rnns) for m in loaded.models.values()] == [("mean", True)]
     capsys.readouterr()  # played back with its own layout (the skip's wider nodeRNN inputs load)
     assert main(["evaluate", "--task", "cad120", "--size", "tiny", "--folds", "S1", "--predictor", f"srnn={run}",
                  "--out", str(tmp_path / "eval"), "--json", "--no-progress"]) == 0
@@ -296,7 +296,7 @@ def test_cli_recipe_flags_reach_the_training(tmp_path: Path, capsys):
     assert main(["train", "--task", "cad120", "--size", "tiny", "--iterations", "2", "--out", str(default),
                  "--no-progress"]) == 0
     ck = torch.load(default / "checkpoint.pt", weights_only=False)
-    assert ck["extra"]["recipe"] == {**asdict(RECIPE), "edge_pool": "mean"} and ck["train_config"]["weight_decay"] == WEIGHT_DECAY
+    assert ck["extra"]["recipe"] == asdict(RECIPE) and ck["train_config"]["weight_decay"] == WEIGHT_DECAY
     for bad in (["--dropout", "1"], ["--input-dropout", "-0.2"], ["--weight-decay", "-1"], ["--edge-dropout", "1.5"],
                 ["--edge-pool", "max"]):
         with pytest.raises(SystemExit) as exit_:
@@ -420,9 +420,8 @@ def test_edge_pool_mean_divides_each_node_s_pooled_edges_by_the_edges_present():
         torch.testing.assert_close(outs[1][0], outs[1][1])       # one edge: mean and sum agree
     with pytest.raises(ValueError, match="edge_pool"):
         SRNNConfig(edge_pool="max")
-    # no pooling named: each predictor's own (EDGE_POOL_OF, each chosen on its own validation)
     assert {n: build_model(n, g, "tiny").config.edge_pool for n in ("srnn", "multitask", "srnn-noedge")} == {
-        "srnn": "mean", "multitask": "mean", "srnn-noedge": "sum"}
+        "srnn": "sum", "multitask": "sum", "srnn-noedge": "sum"}  # the default: the paper's
     assert SRNNConfig.from_dict(SRNNConfig(edge_pool="mean").to_dict()).edge_pool == "mean"
 
 

@@ -92,19 +92,19 @@ _PUBLISHED_OF = {"srnn": "S-RNN", "multitask": "S-RNN multi-task"}
 # ---------------------------------------------------------------------------------------------------- models
 def build_model(name: str, graph: STGraph, size: str = "paper", dropout: float = 0.0,
                 edge_layers: Sequence[str] = (), edge_dropout: float = 0.0, edge_skip: bool = False,
-                edge_pool: str | None = None, split_edge_rnns: bool = False) -> StructuralRNN:
+                edge_pool: str = "sum", split_edge_rnns: bool = False) -> StructuralRNN:
     """The S-RNN of a predictor (module docstring) at a size of :mod:`srnn_models.sizes`, ``dropout`` before the
     softmax layers and ``edge_dropout`` on the edgeRNN outputs (training only; the weights do not depend on
     them), ``edge_layers`` the edgeRNNs' layer stack in place of the size's (empty: the size's), ``edge_skip``
     the summed edge features beside the edgeRNN outputs (:class:`~srnn_models.srnn.SRNNConfig`; these three have
     no effect without edgeRNNs); ``edge_pool`` how a node's incident edges of one type are pooled (``sum`` or
-    ``mean``, for any predictor; None: the predictor's own, :data:`EDGE_POOL_OF`); ``split_edge_rnns`` one
+    ``mean``, for any predictor); ``split_edge_rnns`` one
     human-object edgeRNN for the human and one for the objects (no effect without edgeRNNs). The multi-task model's heads give 2C logits per node."""
     if name not in MODELS:
         raise ValueError(f"CAD-120 model must be one of {MODELS}, got {name!r}")
     config = srnn_config("cad120", size, use_edge_rnns=name != "srnn-noedge", dropout=dropout,
                          edge_dropout=edge_dropout if name != "srnn-noedge" else 0.0,
-                         edge_skip=bool(edge_skip) and name != "srnn-noedge", edge_pool=edge_pool or EDGE_POOL_OF[name],
+                         edge_skip=bool(edge_skip) and name != "srnn-noedge", edge_pool=edge_pool,
                          split_edge_rnns=bool(split_edge_rnns) and name != "srnn-noedge")
     if edge_layers:
         config = config.with_(edge_layers=tuple(edge_layers))
@@ -165,8 +165,8 @@ class Recipe:
     - ``edge_skip``: the nodeRNNs also read each edge type's summed features beside its edgeRNN's output
       (likewise);
     - ``edge_pool``: ``sum`` (the paper's) or ``mean``: how each node's incident edges of one type are pooled
-      before the edgeRNN (without edgeRNNs: before the nodeRNN), :attr:`~srnn_models.srnn.SRNNConfig.edge_pool`;
-      None (the default): each predictor's own, :data:`EDGE_POOL_OF` (each chosen on its own validation);
+      before the edgeRNN (without edgeRNNs: before the nodeRNN), for every predictor,
+      :attr:`~srnn_models.srnn.SRNNConfig.edge_pool`;
     - ``split_edge_rnns``: the human-object edgeRNN split in one for the human node and one for the object nodes
       (:attr:`~srnn_models.srnn.SRNNConfig.split_edge_rnns`; no effect without edgeRNNs).
     """
@@ -177,12 +177,12 @@ class Recipe:
     edge_layers: tuple[str, ...] = ()
     edge_dropout: float = 0.0
     edge_skip: bool = False
-    edge_pool: str | None = None
+    edge_pool: str = "sum"
     split_edge_rnns: bool = False
 
     def __post_init__(self) -> None:
-        if self.edge_pool is not None and self.edge_pool not in EDGE_POOLS:
-            raise ValueError(f"Recipe.edge_pool must be None or one of {EDGE_POOLS}, got {self.edge_pool!r}")
+        if self.edge_pool not in EDGE_POOLS:
+            raise ValueError(f"Recipe.edge_pool must be one of {EDGE_POOLS}, got {self.edge_pool!r}")
         for name in ("dropout", "input_dropout", "edge_dropout"):
             v = getattr(self, name)
             if not 0.0 <= v < 1.0:
@@ -193,14 +193,9 @@ class Recipe:
 
 
 #: the default recipe of `srnn train|evaluate --task cad120` (chosen on validation: the training subjects' videos;
-#: the input dropout, the edge pooling and the split edgeRNNs on a training subject held out, the sixth to ninth
-#: rounds; README)
-RECIPE = Recipe(dropout=0.5, input_dropout=0.6, select="f1", edge_dropout=0.5, split_edge_rnns=True)
-#: each predictor's edge pooling when the recipe names none, chosen on its own validation (a training subject held
-#: out, the eighth and ninth rounds; README): the S-RNNs average (their human-object edgeRNN reads one edge at an
-#: object and up to five at the human), w/o edgeRNNs sums (the paper's; 59.5 against 59.3 with the mean)
-EDGE_POOL_OF = {"srnn": "mean", "multitask": "mean", "srnn-noedge": "sum"}
-_OWN_POOLS = "each predictor's own (" + ", ".join(f"{k} {v}" for k, v in EDGE_POOL_OF.items()) + ")"
+#: the input dropout on a training subject held out, the sixth and seventh rounds; the edge pooling and the split
+#: edgeRNNs of the eighth and ninth rounds won that screen but lost on the paper-size validation: README)
+RECIPE = Recipe(dropout=0.5, input_dropout=0.6, select="f1", edge_dropout=0.5)
 WEIGHT_DECAY = 0.0
 #: the default iterations of every CAD-120 model (chosen with the recipe on the validation videos; README)
 ITERATIONS = 600
@@ -274,7 +269,7 @@ def train_model(
     loss = multitask_loss(graph) if name == "multitask" else masked_loss(graph)
     extra = {"task": "cad120", "model": name, "mode": mode, "size": size, "max_objects": max_objects,
              "validation_videos": len(val_seqs), "validation": validation,
-             "recipe": {**asdict(recipe), "edge_pool": model.config.edge_pool}}  # the pooling the model has
+             "recipe": asdict(recipe)}
     validate = None
     if val_seqs:
         val_batch = batch_sequences(list(val_seqs))
@@ -447,7 +442,7 @@ def _recipe(ctx: FitContext) -> Recipe:
                   select=str(o.get("select", RECIPE.select)), edge_layers=tuple(o.get("edge_layers") or RECIPE.edge_layers),
                   edge_dropout=float(o.get("edge_dropout", RECIPE.edge_dropout)),
                   edge_skip=bool(o.get("edge_skip", RECIPE.edge_skip)),
-                  edge_pool=o.get("edge_pool", RECIPE.edge_pool),
+                  edge_pool=str(o.get("edge_pool", RECIPE.edge_pool)),
                   split_edge_rnns=bool(o.get("split_edge_rnns", RECIPE.split_edge_rnns)))
 
 
@@ -584,7 +579,7 @@ def _add_training(p: argparse.ArgumentParser, iterations: int) -> None:
     p.add_argument("--edge-pool", choices=EDGE_POOLS, default=RECIPE.edge_pool,
                    help="how each node's incident edges of one type are pooled before the edgeRNN (w/o edgeRNNs: "
                         "the nodeRNN), for every predictor: sum (the paper's) or mean over the edges present "
-                        f"(default: {_OWN_POOLS})")
+                        f"(default {RECIPE.edge_pool})")
     p.add_argument("--split-edge-rnns", action=argparse.BooleanOptionalAction, default=RECIPE.split_edge_rnns,
                    help="the S-RNN's human-object edgeRNN split in one for the human and one for the objects (the "
                         f"paper shares one; default {'on' if RECIPE.split_edge_rnns else 'off'})")
@@ -767,7 +762,7 @@ def _run_evaluate(args: argparse.Namespace, resolved: Resolved) -> Evaluation:
              f"size {args.size}, {args.iterations} iterations of batch {args.batch_size} per model; Adam step {args.lr}, "
              f"weight decay {args.weight_decay}, dropout {args.dropout}, input dropout {args.input_dropout}, "
              f"edge dropout {args.edge_dropout}, edge skip {'on' if args.edge_skip else 'off'}, "
-             f"edge pool {args.edge_pool or _OWN_POOLS}, split edgeRNNs {'on' if args.split_edge_rnns else 'off'}, "
+             f"edge pool {args.edge_pool}, split edgeRNNs {'on' if args.split_edge_rnns else 'off'}, "
              f"weights of the best validation {args.select} (validation {args.validation})", ANTICIPATION_LAST_SEGMENT]
     for way, title in (("f1_mean", "mean of per-class F1"), ("f1_of_means", "F1 of macro precision and recall")):
         lines.append(f"\nTable 2 layout: macro F1 (%) = {title}; ours: mean±std over folds")
