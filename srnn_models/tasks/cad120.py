@@ -98,8 +98,8 @@ def build_model(name: str, graph: STGraph, size: str = "paper", dropout: float =
     them), ``edge_layers`` the edgeRNNs' layer stack in place of the size's (empty: the size's), ``edge_skip``
     the summed edge features beside the edgeRNN outputs (:class:`~srnn_models.srnn.SRNNConfig`; these three have
     no effect without edgeRNNs); ``edge_pool`` how a node's incident edges of one type are pooled (``sum`` or
-    ``mean``, for any predictor); ``split_edge_rnns`` one
-    human-object edgeRNN for the human and one for the objects (no effect without edgeRNNs). The multi-task model's heads give 2C logits per node."""
+    ``mean``, for any predictor); ``split_edge_rnns`` one human-object edgeRNN for the human and one for the
+    objects (no effect without edgeRNNs). The multi-task model's heads give 2C logits per node."""
     if name not in MODELS:
         raise ValueError(f"CAD-120 model must be one of {MODELS}, got {name!r}")
     config = srnn_config("cad120", size, use_edge_rnns=name != "srnn-noedge", dropout=dropout,
@@ -268,8 +268,7 @@ def train_model(
 
     loss = multitask_loss(graph) if name == "multitask" else masked_loss(graph)
     extra = {"task": "cad120", "model": name, "mode": mode, "size": size, "max_objects": max_objects,
-             "validation_videos": len(val_seqs), "validation": validation,
-             "recipe": asdict(recipe)}
+             "validation_videos": len(val_seqs), "validation": validation, "recipe": asdict(recipe)}
     validate = None
     if val_seqs:
         val_batch = batch_sequences(list(val_seqs))
