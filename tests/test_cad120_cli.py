@@ -55,7 +55,7 @@ def test_evaluate_tiny_synthetic(tmp_path: Path, capsys):
     assert len(d["plots"]) == 12 and all(Path(p).read_bytes()[:4] == b"\x89PNG" for p in d["plots"])
     assert json.loads((out / "results.json").read_text())["iterations"] == 3
     assert d["recipe"] == {"dropout": 0.5, "input_dropout": 0.6, "select": "f1", "edge_layers": [], "edge_dropout": 0.5,
-                           "edge_skip": False, "edge_pool": "sum", "split_edge_rnns": False} and "input dropout 0.6" in text and "edge skip off" in text
+                           "edge_skip": True, "edge_pool": "sum", "split_edge_rnns": False} and "input dropout 0.6" in text and "edge skip on" in text
     assert "edge pool sum, split edgeRNNs off" in text
     for r in d["results"]:  # the kept weights' validation scores, per fold and task
         (f,) = r["metrics"]["folds"]
@@ -275,20 +275,21 @@ def test_cli_recipe_flags_reach_the_training(tmp_path: Path, capsys):
     run = tmp_path / "run"
     assert main(["train", "--task", "cad120", "--model", "srnn", "--size", "tiny", "--iterations", "4",
                  "--weight-decay", "0.01", "--dropout", "0.3", "--input-dropout", "0.1", "--select", "loss",
-                 "--edge-dropout", "0.25", "--edge-skip", "--edge-pool", "mean", "--split-edge-rnns", "--out", str(run), "--no-progress"]) == 0
+                 "--edge-dropout", "0.25", "--no-edge-skip", "--edge-pool", "mean", "--split-edge-rnns", "--out", str(run), "--no-progress"]) == 0
     capsys.readouterr()
     ck = torch.load(run / "checkpoint.pt", weights_only=False)
     assert ck["train_config"]["weight_decay"] == 0.01
     assert ck["extra"]["recipe"] == {"dropout": 0.3, "input_dropout": 0.1, "select": "loss", "edge_layers": (),
-                                      "edge_dropout": 0.25, "edge_skip": True, "edge_pool": "mean",
+                                      "edge_dropout": 0.25, "edge_skip": False, "edge_pool": "mean",
                                       "split_edge_rnns": True}
     from types import SimpleNamespace
 
     from srnn_models.tasks.cad120 import load_predictor
 
     loaded = load_predictor("srnn", SimpleNamespace(graph=activity_graph(5), device="cpu"), str(run))
-    assert [(m.config.edge_pool, m.config.split_edge_rnns) for m in loaded.models.values()] == [("mean", True)]
-    capsys.readouterr()  # played back with its own layout (the skip's wider nodeRNN inputs load)
+    assert [(m.config.edge_pool, m.config.split_edge_rnns, m.config.edge_skip) for m in loaded.models.values()] == [
+        ("mean", True, False)]
+    capsys.readouterr()  # played back with its own layout
     assert main(["evaluate", "--task", "cad120", "--size", "tiny", "--folds", "S1", "--predictor", f"srnn={run}",
                  "--out", str(tmp_path / "eval"), "--json", "--no-progress"]) == 0
     assert _last_json(capsys)[0]["results"][0]["predictor"] == f"srnn={run}"
@@ -297,6 +298,10 @@ def test_cli_recipe_flags_reach_the_training(tmp_path: Path, capsys):
                  "--no-progress"]) == 0
     ck = torch.load(default / "checkpoint.pt", weights_only=False)
     assert ck["extra"]["recipe"] == asdict(RECIPE) and ck["train_config"]["weight_decay"] == WEIGHT_DECAY
+    assert RECIPE.edge_skip  # the default since the eleventh round: played back with the skip's wider inputs
+    assert main(["evaluate", "--task", "cad120", "--size", "tiny", "--folds", "S1", "--predictor", f"srnn={default}",
+                 "--out", str(tmp_path / "eval-default"), "--json", "--no-progress"]) == 0
+    capsys.readouterr()
     for bad in (["--dropout", "1"], ["--input-dropout", "-0.2"], ["--weight-decay", "-1"], ["--edge-dropout", "1.5"],
                 ["--edge-pool", "max"]):
         with pytest.raises(SystemExit) as exit_:

@@ -194,8 +194,9 @@ class Recipe:
 
 #: the default recipe of `srnn train|evaluate --task cad120` (chosen on validation: the training subjects' videos;
 #: the input dropout on a training subject held out, the sixth and seventh rounds; the edge pooling and the split
-#: edgeRNNs of the eighth and ninth rounds won that screen but lost on the paper-size validation: README)
-RECIPE = Recipe(dropout=0.5, input_dropout=0.6, select="f1", edge_dropout=0.5)
+#: edgeRNNs of the eighth and ninth rounds won that screen but lost on the paper-size validation; the edge skip won
+#: the paper-size validation of the eleventh round: README)
+RECIPE = Recipe(dropout=0.5, input_dropout=0.6, select="f1", edge_dropout=0.5, edge_skip=True)
 WEIGHT_DECAY = 0.0
 #: the default iterations of every CAD-120 model (chosen with the recipe on the validation videos; README)
 ITERATIONS = 600
