@@ -28,7 +28,7 @@ import json
 import os
 import sys
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
@@ -436,14 +436,18 @@ def _train_config(ctx: FitContext) -> TrainConfig:
     )
 
 
+#: the :class:`Recipe` fields, under the same names in a FitContext's options and on the command line
+_RECIPE_FIELDS = tuple(f.name for f in fields(Recipe))
+
+
 def _recipe(ctx: FitContext) -> Recipe:
-    o = ctx.options
-    return Recipe(dropout=float(o.get("dropout", RECIPE.dropout)), input_dropout=float(o.get("input_dropout", RECIPE.input_dropout)),
-                  select=str(o.get("select", RECIPE.select)), edge_layers=tuple(o.get("edge_layers") or RECIPE.edge_layers),
-                  edge_dropout=float(o.get("edge_dropout", RECIPE.edge_dropout)),
-                  edge_skip=bool(o.get("edge_skip", RECIPE.edge_skip)),
-                  edge_pool=str(o.get("edge_pool", RECIPE.edge_pool)),
-                  split_edge_rnns=bool(o.get("split_edge_rnns", RECIPE.split_edge_rnns)))
+    """The recipe of ``ctx.options``: :data:`RECIPE` with the fields the options give (None: RECIPE's)."""
+    return replace(RECIPE, **{k: ctx.options[k] for k in _RECIPE_FIELDS if ctx.options.get(k) is not None})
+
+
+def _args_recipe(args: argparse.Namespace) -> Recipe:
+    """The recipe of the command line (every :class:`Recipe` field is a flag of :func:`_add_training`)."""
+    return replace(RECIPE, **{k: getattr(args, k) for k in _RECIPE_FIELDS})
 
 
 def fit_predictor(name: str, ctx: FitContext) -> LabelPredictor:
@@ -618,10 +622,8 @@ def _context(args: argparse.Namespace, videos: Sequence, fold: str | None, log: 
     return FitContext(
         task="cad120", make_env=env, graph=activity_graph(args.max_objects), size=args.size,
         iterations=args.iterations, seed=args.seed, fold=fold, progress=not args.no_progress, out_dir=out_dir,
-        options={"batch_size": args.batch_size, "lr": args.lr, "weight_decay": args.weight_decay, "dropout": args.dropout,
-                 "input_dropout": args.input_dropout, "select": args.select, "edge_layers": tuple(args.edge_layers),
-                 "edge_dropout": args.edge_dropout, "edge_skip": args.edge_skip, "edge_pool": args.edge_pool,
-                 "split_edge_rnns": args.split_edge_rnns, "validation": args.validation},
+        options={"batch_size": args.batch_size, "lr": args.lr, "weight_decay": args.weight_decay,
+                 **asdict(_args_recipe(args)), "validation": args.validation},
         log=log, device=args.device,
     )
 
@@ -778,10 +780,7 @@ def _run_evaluate(args: argparse.Namespace, resolved: Resolved) -> Evaluation:
     extra = {
         "source": name, "folds": folds, "size": args.size, "iterations": args.iterations,
         "batch_size": args.batch_size, "lr": args.lr, "weight_decay": args.weight_decay, "validation": args.validation,
-        "recipe": {"dropout": args.dropout, "input_dropout": args.input_dropout, "select": args.select,
-                   "edge_layers": list(args.edge_layers), "edge_dropout": args.edge_dropout,
-                   "edge_skip": args.edge_skip, "edge_pool": args.edge_pool,
-                   "split_edge_rnns": args.split_edge_rnns},
+        "recipe": asdict(_args_recipe(args)),
         "train_seconds": train_seconds, "train_cpu_seconds": train_cpu,
         "wall_seconds": round(wall, 2), "anticipation_last_segment": ANTICIPATION_LAST_SEGMENT,
         "published": {k: dict(zip(_COLUMNS, v)) for k, v in PUBLISHED.items()}, "plots": plots,
