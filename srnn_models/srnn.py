@@ -397,21 +397,23 @@ class StructuralRNN(GraphModel):
             nodes, edges, new_state["inputs"] = self._input_features(nodes, edges, None if state is None else state["inputs"])
         # 1) edgeRNN inputs: for each wired (E, V), the sum (edge_pool "mean": the mean) of v's incident edges of type E
         rows: dict[str, Tensor] = {}
+        present: dict[str, Tensor] = {}  # edge_pool "mean": the mask of each edge type, edge-major [E, 1, B, 1]
         summed: dict[tuple[str, str], Tensor] = {}
+        mean = self.config.edge_pool == "mean"
         for e, v in self._wired:
             if e not in rows:
                 rows[e] = edge_rows(edges[e], batch["edge_mask"][e])  # [E, T, B, F], padded edges zero
+                if mean:
+                    present[e] = batch["edge_mask"][e].t().to(rows[e].dtype)[:, None, :, None]
             blocks = [(None if edge_buf is None else getattr(self, edge_buf), getattr(self, node_buf))
                       for edge_buf, node_buf in self._blocks[(e, v)]]
             pooled = incident_sum(rows[e], blocks, nodes[v].shape[2])  # [N, T, B, F]
-            if self.config.edge_pool == "mean":  # divided by the number of edges present (mask 1) at each node
-                present = batch["edge_mask"][e].t().to(pooled.dtype)[:, None, :, None]  # [E, 1, B, 1]
-                pooled = pooled / incident_sum(present, blocks, nodes[v].shape[2]).clamp_min(1.0)
+            if mean:  # divided by the number of edges present (mask 1) at each node
+                pooled = pooled / incident_sum(present[e], blocks, nodes[v].shape[2]).clamp_min(1.0)
             summed[(e, v)] = pooled.permute(1, 2, 0, 3)  # [T, B, N, F]
         # 2) every edgeRNN stack once, over all (node, batch) pairs of all node types it feeds
-        edge_outputs: dict[tuple[str, str], Tensor] = {}
-        if not self.config.use_edge_rnns:
-            edge_outputs = summed
+        # (without edgeRNNs there is no stack: the nodeRNNs read the pooled features themselves)
+        edge_outputs: dict[tuple[str, str], Tensor] = {} if self.config.use_edge_rnns else summed
         for e, key, state_key, fed in self._edge_stacks:
             parts = [summed[(e, v)].flatten(1, 2) for v in fed]  # [T, B*N_v, F] (2F with inputs "both")
             x = parts[0] if len(parts) == 1 else torch.cat(parts, dim=1)

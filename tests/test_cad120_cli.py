@@ -404,11 +404,9 @@ def test_edge_pool_mean_divides_each_node_s_pooled_edges_by_the_edges_present():
         assert mean.config.edge_pool == "mean" and summ.config.edge_pool == "sum"
         outs = {}
         for k in (1, 3, 5):
-            b = {part: {key: (v.copy() if part != "edge_mask" and part != "node_mask" else v) for key, v in d.items()}
-                 for part, d in base.items()}
-            b["node_mask"] = dict(base["node_mask"], object=(np.arange(5) < k)[None].astype(np.float32))
-            b["edge_mask"] = dict(base["edge_mask"], **{"human-object": b["node_mask"]["object"],
-                                                        "object/temporal": b["node_mask"]["object"]})
+            objects = (np.arange(5) < k)[None].astype(np.float32)  # the first k object slots present
+            b = dict(base, node_mask=dict(base["node_mask"], object=objects),
+                     edge_mask=dict(base["edge_mask"], **{"human-object": objects, "object/temporal": objects}))
             tb = to_batch(b)
             with torch.no_grad():
                 outs[k] = (mean(tb)[0]["human"], summ(tb)[0]["human"])

@@ -198,6 +198,16 @@ class Recipe:
 #: the paper-size validation of the eleventh round: README)
 RECIPE = Recipe(dropout=0.5, input_dropout=0.6, select="f1", edge_dropout=0.5, edge_skip=True)
 WEIGHT_DECAY = 0.0
+#: the :class:`Recipe` fields, under the same names in a FitContext's options, on the command line and in checkpoints
+_RECIPE_FIELDS = tuple(f.name for f in fields(Recipe))
+
+
+def _recipe_model(name: str, graph: STGraph, size: str, recipe: Recipe) -> StructuralRNN:
+    """:func:`build_model` with a recipe's model fields (its dropouts act in training only)."""
+    return build_model(name, graph, size, recipe.dropout, recipe.edge_layers, recipe.edge_dropout, recipe.edge_skip,
+                       recipe.edge_pool, recipe.split_edge_rnns)
+
+
 #: the default iterations of every CAD-120 model (chosen with the recipe on the validation videos; README)
 ITERATIONS = 600
 
@@ -257,8 +267,7 @@ def train_model(
     "f1"`` (among equal F1, the lower loss: the score is ``-f1 + 1e-3 * loss``), the lowest loss with ``"loss"``.
     The last history row carries ``best_iteration``, ``best_val_f1`` and ``best_val_loss`` of the returned weights."""
     torch.manual_seed(config.seed)
-    model = build_model(name, graph, size, recipe.dropout, recipe.edge_layers, recipe.edge_dropout, recipe.edge_skip,
-                        recipe.edge_pool, recipe.split_edge_rnns)
+    model = _recipe_model(name, graph, size, recipe)
     train_seqs, val_seqs = validation_split(train_seqs, validation, val_fraction if config.validate_every else 0.0,
                                             config.seed)
     bs = min(config.batch_size, len(train_seqs))
@@ -436,10 +445,6 @@ def _train_config(ctx: FitContext) -> TrainConfig:
     )
 
 
-#: the :class:`Recipe` fields, under the same names in a FitContext's options and on the command line
-_RECIPE_FIELDS = tuple(f.name for f in fields(Recipe))
-
-
 def _recipe(ctx: FitContext) -> Recipe:
     """The recipe of ``ctx.options``: :data:`RECIPE` with the fields the options give (None: RECIPE's)."""
     return replace(RECIPE, **{k: ctx.options[k] for k in _RECIPE_FIELDS if ctx.options.get(k) is not None})
@@ -479,11 +484,9 @@ def load_predictor(name: str, ctx: FitContext, checkpoint: str) -> LabelPredicto
     slots = len(ctx.graph.nodes_of_type("object"))
     if int(extra.get("max_objects", slots)) != slots:
         raise ValueError(f"{path}: trained with --max-objects {extra['max_objects']}, evaluated with {slots}")
-    recipe = extra.get("recipe") or {}
-    model = build_model(name, ctx.graph, extra["size"], edge_layers=recipe.get("edge_layers") or (),
-                        edge_skip=bool(recipe.get("edge_skip", False)),  # the layout of its weights
-                        edge_pool=str(recipe.get("edge_pool", "sum")),
-                        split_edge_rnns=bool(recipe.get("split_edge_rnns", False)))
+    # its recipe as trained; a field an older checkpoint lacks has Recipe's default, which it was trained with
+    recipe = Recipe(**{k: v for k, v in (extra.get("recipe") or {}).items() if k in _RECIPE_FIELDS})
+    model = _recipe_model(name, ctx.graph, extra["size"], recipe)
     model.load_state_dict(ck["model"])
     return LabelPredictor({extra["mode"]: model.to(resolve_device(ctx.device)).eval()}, ctx.graph, name)
 
