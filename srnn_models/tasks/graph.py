@@ -56,7 +56,7 @@ from ..evaluation import EvaluateCommand, Evaluation, Resolved, add_device_argum
 from ..predictor import ModelPredictor, Predictor
 from ..registry import FitContext, PredictorEntry
 from ..sizes import SIZES, srnn_config
-from ..srnn import EDGE_POOLS, StructuralRNN
+from ..srnn import EDGE_POOLS, SRNNConfig, StructuralRNN
 from ..train import TrainConfig, Trainer, checkpoint_file, load_checkpoint, resolve_device
 
 __all__ = ["TRAINABLE", "Normalizer", "GraphModelPredictor", "LastValuePredictor", "build_model", "train_predictor",
@@ -211,8 +211,8 @@ def regression_graph(graph: STGraph) -> STGraph:
     return STGraph([t for t in graph.node_types if t.name in keep], nodes, spatial, temporal)
 
 
-def build_model(name: str, graph: STGraph, size: str = "small", residual: bool = True, edge_pool: str = "sum",
-                split_edge_rnns: bool = False) -> nn.Module:
+def build_model(name: str, graph: STGraph, size: str = "small", residual: bool = True,
+                edge_pool: str = SRNNConfig.edge_pool, split_edge_rnns: bool = SRNNConfig.split_edge_rnns) -> nn.Module:
     """An untrained ``srnn``, ``srnn-noedge`` or ``rgru`` for the graph at a size of :mod:`srnn_models.sizes`;
     ``edge_pool`` (``sum`` or ``mean``, :attr:`~srnn_models.srnn.SRNNConfig.edge_pool`) is how the S-RNNs pool a
     node's incident edges of one type (rgru reads the whole frame: it has no edges to pool), ``split_edge_rnns``
@@ -269,7 +269,7 @@ def train_predictor(
     name: str, data: GraphData, out_dir: str | os.PathLike | None, size: str = "small", iterations: int = 300,
     seed_frames: int = DEFAULT_SEED_FRAMES, horizon: int = DEFAULT_HORIZON, batch_size: int = 32, lr: float = 3e-3,
     seed: int = 0, residual: bool = True, progress: bool = False, log: Callable[[str], None] = lambda s: None,
-    device: str = "cpu", edge_pool: str = "sum", split_edge_rnns: bool = False,
+    device: str = "cpu", edge_pool: str = SRNNConfig.edge_pool, split_edge_rnns: bool = SRNNConfig.split_edge_rnns,
 ) -> tuple[GraphModelPredictor, list[dict[str, Any]]]:
     """Train ``name`` on ``data``'s train split (validation: the val split's windows played closed loop, when it
     has any) and return it as a predictor with the Trainer's history. With ``out_dir``: ``checkpoint.pt`` and
@@ -343,8 +343,8 @@ def _trainer_of(name: str) -> Callable[[FitContext], Predictor]:
         predictor, history = train_predictor(
             name, _context_data(ctx), out, size=ctx.size, iterations=ctx.iterations, seed_frames=o["seed_frames"],
             horizon=o["horizon"], batch_size=o.get("batch_size", 32), lr=o.get("lr", 3e-3), seed=ctx.seed,
-            progress=ctx.progress, log=ctx.log, device=ctx.device, edge_pool=o.get("edge_pool", "sum"),
-            split_edge_rnns=o.get("split_edge_rnns", False),
+            progress=ctx.progress, log=ctx.log, device=ctx.device, edge_pool=o.get("edge_pool", SRNNConfig.edge_pool),
+            split_edge_rnns=o.get("split_edge_rnns", SRNNConfig.split_edge_rnns),
         )
         ctx.train_log.extend(history)
         return predictor
@@ -404,10 +404,10 @@ def _add_training(p: argparse.ArgumentParser) -> None:
     p.add_argument("--batch-size", type=_positive, default=32, help="windows per batch (default 32)")
     p.add_argument("--lr", type=number(float), default=3e-3, help="Adam step size (default 3e-3)")
     p.add_argument("--seed", type=int, default=0, help="seed of initialisation and batch order")
-    p.add_argument("--edge-pool", choices=EDGE_POOLS, default="sum",
+    p.add_argument("--edge-pool", choices=EDGE_POOLS, default=SRNNConfig.edge_pool,
                    help="how the S-RNNs pool a node's incident edges of one type: sum (the paper's, the default) or "
                         "mean over the edges present (nodes of one type with different numbers of neighbours)")
-    p.add_argument("--split-edge-rnns", action="store_true",
+    p.add_argument("--split-edge-rnns", action=argparse.BooleanOptionalAction, default=SRNNConfig.split_edge_rnns,
                    help="srnn: an edge type between two node types gets one edgeRNN for each (the paper shares one)")
 
 
