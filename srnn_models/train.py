@@ -33,6 +33,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import pickle
 import time
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
@@ -49,7 +50,7 @@ from .srnn import to_batch
 
 __all__ = [
     "TrainConfig", "Trainer", "masked_loss", "PAPER_NOISE_SCHEDULE", "atomic_save", "checkpoint_file", "load_checkpoint",
-    "read_metrics_log", "TornLogWarning", "resolve_device", "BEST", "CHECKPOINT",
+    "read_metrics_log", "TornLogWarning", "resolve_device", "BEST", "CHECKPOINT", "check_amp", "bf16_autocast_problem",
 ]
 
 #: file names inside a run folder: the best validation weights, the resumable last state
@@ -237,6 +238,37 @@ def resolve_device(name: str | torch.device = "auto") -> torch.device:
     return dev
 
 
+_BF16_PROBES: dict[str, str | None] = {}
+
+
+def bf16_autocast_problem(device: torch.device) -> str | None:
+    """None when the recurrent layers run under bf16 autocast on ``device``, else why not (the error they raise).
+
+    Found by running a tiny LSTM and GRU under autocast once per process, not by the CPU's name: on a CPU without
+    bf16 instructions (AVX2 only) oneDNN cannot build the bf16 LSTM primitive."""
+    key = str(device.type)
+    if key not in _BF16_PROBES:
+        problem = None
+        try:
+            x = torch.zeros(2, 1, 3, device=device)
+            with torch.no_grad(), torch.autocast(device.type, dtype=torch.bfloat16):
+                for layer in (nn.LSTM(3, 4), nn.GRU(3, 4)):
+                    layer.to(device)(x)
+        except RuntimeError as err:
+            problem = str(err).strip().splitlines()[0]
+        _BF16_PROBES[key] = problem
+    return _BF16_PROBES[key]
+
+
+def check_amp(device: torch.device) -> None:
+    """A ValueError before any training when ``--amp`` (bf16 autocast) cannot run on ``device``."""
+    problem = bf16_autocast_problem(device)
+    if problem is not None:
+        where = "this CPU has no bf16 support for recurrent layers" if device.type == "cpu" else f"on {device}"
+        raise ValueError(f"--amp: bf16 autocast cannot run here ({where}: {problem}); train without --amp "
+                         "(float32)")
+
+
 def atomic_save(obj: Any, path: str | os.PathLike) -> None:
     """torch.save to a temporary file in the same folder, then rename: a crash never leaves a half checkpoint.
     A failed write (a full disk) removes the temporary file and raises :class:`~srnn_models.outputs.OutputError`
@@ -254,15 +286,42 @@ def checkpoint_file(path: str | os.PathLike) -> Path:
     return path
 
 
+def _safe_globals() -> list[Any]:
+    """The non-tensor types a project checkpoint may hold besides plain containers and numbers: numpy arrays and
+    scalars (normalisation statistics, a data generator's state). Nothing else is unpickled."""
+    try:
+        from numpy._core import multiarray  # numpy >= 2: the module its pickles name
+    except ImportError:  # numpy 1.x
+        from numpy.core import multiarray  # type: ignore[no-redef]
+
+    dtypes = [type(np.dtype(t)) for t in ("float16", "float32", "float64", "int8", "int16", "int32", "int64",
+                                          "uint8", "uint16", "uint32", "uint64", "bool")]
+    return [multiarray._reconstruct, multiarray.scalar, np.ndarray, np.dtype, *dtypes]
+
+
 def load_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
-    """The checkpoint dictionary of a file or a run folder (:func:`checkpoint_file`), on the CPU."""
+    """The checkpoint dictionary of a file or a run folder (:func:`checkpoint_file`), on the CPU.
+
+    Loaded with ``weights_only=True``: a file that holds code or objects other than tensors, containers, numbers,
+    strings and numpy arrays is refused, never run. A file that is not a dictionary with ``model`` weights is a
+    ValueError naming the file and what was expected."""
     path = checkpoint_file(path)
     if not path.exists():
         raise FileNotFoundError(f"{path}: no such checkpoint")
     try:
-        return torch.load(path, map_location="cpu", weights_only=False)
+        with torch.serialization.safe_globals(_safe_globals()):
+            ck = torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as err:
+        first = str(err).strip().splitlines()[-1] if str(err).strip() else type(err).__name__
+        raise ValueError(f"{path}: not a srnn-gym checkpoint: it holds objects that are not weights, numbers or "
+                         f"arrays, and is not unpickled ({first})") from None
     except Exception as err:  # torch raises several kinds on a corrupt file
         raise ValueError(f"{path}: not a readable checkpoint ({err})") from None
+    if not isinstance(ck, dict) or not isinstance(ck.get("model"), Mapping):
+        what = type(ck).__name__ if not isinstance(ck, dict) else f"a dict with keys {sorted(map(str, ck))[:8]}"
+        raise ValueError(f"{path}: not a srnn-gym checkpoint: expected a dict with 'model' weights (as `srnn train` "
+                         f"writes), got {what}")
+    return ck
 
 
 class TornLogWarning(UserWarning):
@@ -336,6 +395,8 @@ class Trainer:
         self.validate = validate
         self.extra = dict(extra or {})
         self.device = resolve_device(config.device)
+        if config.amp:
+            check_amp(self.device)
         self.model.to(self.device)
         # data parallel under torchrun
         self.world_size = int(os.environ.get("WORLD_SIZE", "1"))

@@ -331,3 +331,57 @@ def test_data_check_mocap_reports_the_copy(tmp_path, capsys):
     assert "dataset/S11/walking_*.txt" in report["missing"]
     assert main(["data", "check", "--task", "mocap", "--data-root", str(tmp_path / "none")]) == 2
     assert "no such folder" in capsys.readouterr().err
+
+
+def test_a_folder_named_like_a_shipped_skeleton_in_the_working_folder_is_not_read(tmp_path, monkeypatch):
+    # a user's data folder called h36m (or h36m_legs) beside them: the shipped names still mean the shipped files
+    (tmp_path / "h36m").mkdir()
+    (tmp_path / "h36m_legs").write_text("not a skeleton")
+    monkeypatch.chdir(tmp_path)
+    res = subprocess.run([sys.executable, "-c", "from srnn_envs.mocap.skeleton_file import load_skeleton as l;"
+                          "print(l('h36m').name, l('h36m_legs').name)"], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert res.stdout.split() == ["h36m", "h36m_legs"]
+    from srnn_envs.mocap.skeleton_file import SkeletonError, load_skeleton
+
+    with pytest.raises(SkeletonError, match="no shipped skeleton of that name .*a file path needs a separator or .json"):
+        load_skeleton("h36m_arms")
+
+
+class _Evil:
+    def __reduce__(self):
+        return (os.system, ("touch PWNED",))
+
+
+def test_a_checkpoint_holding_code_is_refused_not_run(tmp_path, monkeypatch):
+    from srnn_models.train import load_checkpoint
+
+    monkeypatch.chdir(tmp_path)
+    bad = tmp_path / "evil.pt"
+    torch.save({"model": {}, "payload": _Evil()}, bad)
+    with pytest.raises(ValueError, match=r"evil.pt: not a srnn-gym checkpoint: it holds objects that are not weights"):
+        load_checkpoint(bad)
+    assert not (tmp_path / "PWNED").exists()
+    for name, obj, what in (("list.pt", [1, 2], "got list"), ("tensor.pt", torch.zeros(3), "got Tensor"),
+                            ("nomodel.pt", {"weights": 1}, "got a dict with keys \\['weights'\\]")):
+        torch.save(obj, tmp_path / name)
+        with pytest.raises(ValueError, match=f"{name}: not a srnn-gym checkpoint: expected a dict with 'model' "
+                                             f"weights .*{what}"):
+            load_checkpoint(tmp_path / name)
+
+
+def test_a_checkpoint_with_numpy_arrays_still_loads(tmp_path):
+    from srnn_models.train import load_checkpoint
+
+    torch.save({"model": {"w": torch.ones(2)}, "extra": {"mean": np.arange(3.0), "n": np.int64(4)}}, tmp_path / "ok.pt")
+    ck = load_checkpoint(tmp_path / "ok.pt")
+    np.testing.assert_array_equal(ck["extra"]["mean"], np.arange(3.0))
+    assert ck["extra"]["n"] == 4
+
+
+def test_a_foreign_checkpoint_given_to_evaluate_names_the_file(tmp_path, capsys):
+    torch.save([1, 2, 3], tmp_path / "foreign.pt")
+    rc = main(["evaluate", "--task", "mocap", "--synthetic", "--actions", "walking", "--no-progress",
+               "--predictor", f"srnn={tmp_path / 'foreign.pt'}"])
+    assert rc == 2
+    assert "foreign.pt: not a srnn-gym checkpoint: expected a dict with 'model' weights" in capsys.readouterr().err

@@ -399,12 +399,27 @@ def test_device_cuda_without_cuda_is_a_clear_error(tmp_path, capsys) -> None:
 
 
 def test_device_cpu_and_amp_train_and_evaluate(tmp_path, capsys) -> None:
+    from srnn_models.train import bf16_autocast_problem
+
+    problem = bf16_autocast_problem(torch.device("cpu"))
+    if problem is not None:
+        pytest.skip(f"this CPU cannot run bf16 recurrent layers ({problem})")
     out = tmp_path / "run"
     assert train(out, "--iterations", "4", "--validate-every", "2", "--device", "cpu", "--amp") == 0
     summary = last_json(capsys.readouterr().out)
     assert summary["device"] == "cpu" and np.isfinite(summary["train_loss"])
     assert evaluate("--predictor", f"srnn={out}", "--device", "auto", "--json") == 0
     assert np.isfinite(last_json(capsys.readouterr().out)["results"][0]["metrics"]["errors"]["walking"]["80"])
+
+
+def test_amp_where_bf16_cannot_run_is_one_line_before_the_data(tmp_path, capsys, monkeypatch) -> None:
+    import srnn_models.train as train_mod
+
+    monkeypatch.setitem(train_mod._BF16_PROBES, "cpu", "could not create a primitive descriptor")
+    assert train(tmp_path / "run", "--iterations", "4", "--device", "cpu", "--amp") == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("srnn train --task mocap: error: --amp: bf16 autocast cannot run here")
+    assert not (tmp_path / "run" / "checkpoint.pt").exists()
 
 
 def test_tail_validator_equals_a_direct_euler_computation() -> None:

@@ -201,7 +201,7 @@ def test_no_validation_means_no_best(tmp_path: Path):
     assert not (tmp_path / "best.pt").exists() and not t.restore_best()
 
 
-def test_device_rule_and_amp():
+def test_device_rule():
     assert resolve_device("cpu") == torch.device("cpu")
     assert resolve_device("auto") == torch.device("cuda" if torch.cuda.is_available() else "cpu")
     with pytest.raises(ValueError, match="expected auto, cpu or cuda"):
@@ -211,6 +211,22 @@ def test_device_rule_and_amp():
             resolve_device("cuda")
         with pytest.raises(ValueError, match="CUDA is not available"):
             Trainer(model(), TrainConfig(iterations=1, device="cuda", progress=False), sample)
+
+
+def test_amp_is_refused_before_training_where_bf16_cannot_run(monkeypatch):
+    import srnn_models.train as train_mod
+
+    monkeypatch.setitem(train_mod._BF16_PROBES, "cpu", "could not create a primitive descriptor")
+    with pytest.raises(ValueError, match=r"--amp: bf16 autocast cannot run here \(this CPU has no bf16"):
+        Trainer(model(), TrainConfig(iterations=1, amp=True, device="cpu", progress=False), sample)
+
+
+def test_amp_trains_where_bf16_runs():
+    from srnn_models.train import bf16_autocast_problem
+
+    problem = bf16_autocast_problem(torch.device("cpu"))
+    if problem is not None:
+        pytest.skip(f"this CPU cannot run bf16 recurrent layers ({problem})")
     # bf16 autocast on CPU: training runs, parameters stay float32, the loss falls
     m = model()
     hist = Trainer(m, TrainConfig(iterations=40, optimizer="adam", lr=1e-2, amp=True, device="cpu", progress=False), sample).fit()

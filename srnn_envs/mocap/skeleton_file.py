@@ -430,6 +430,11 @@ def _read_file(path: str, mtime: float) -> Skeleton:
     return _from_dict(d, path)
 
 
+def _is_shipped_name(text: str) -> bool:
+    """A bare name: no path separator and no ``.json`` suffix."""
+    return not (os.sep in text or "/" in text or (os.altsep and os.altsep in text) or text.lower().endswith(".json"))
+
+
 def load_skeleton(spec: "Skeleton | Mapping[str, Any] | str | os.PathLike | None" = None) -> Skeleton:
     """A :class:`Skeleton` from a file path, a shipped name (see :func:`shipped_skeletons`), a dict (e.g. a
     checkpoint's copy) or a Skeleton; None gives :data:`DEFAULT_SKELETON`. Raises :class:`SkeletonError`."""
@@ -441,9 +446,16 @@ def load_skeleton(spec: "Skeleton | Mapping[str, Any] | str | os.PathLike | None
         return _from_dict(spec, "skeleton dict")
     if not isinstance(spec, (str, os.PathLike)):
         raise TypeError(f"skeleton must be a path, a shipped name, a dict or a Skeleton, got {type(spec).__name__}")
+    text = os.fspath(spec)
+    # a bare name (no separator, no .json) is a shipped name, never a file of the working folder: a user's data
+    # folder called ``h36m`` must not shadow the shipped skeleton
+    if isinstance(spec, str) and _is_shipped_name(text):
+        shipped = SKELETON_DIR / f"{text}.json"
+        if not shipped.is_file():
+            raise SkeletonError(f"{text}: no shipped skeleton of that name (shipped skeletons: "
+                                f"{', '.join(shipped_skeletons())}; a file path needs a separator or .json)")
+        return _read_file(os.fspath(shipped), shipped.stat().st_mtime)
     path = Path(spec)
-    if not path.exists() and isinstance(spec, str) and (SKELETON_DIR / f"{spec}.json").is_file():
-        path = SKELETON_DIR / f"{spec}.json"
     if not path.is_file():
         raise SkeletonError(f"{os.fspath(spec)}: no such skeleton file (shipped skeletons: {', '.join(shipped_skeletons())})")
     return _read_file(os.fspath(path), path.stat().st_mtime)

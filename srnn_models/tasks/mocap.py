@@ -604,13 +604,15 @@ def fit(args: argparse.Namespace) -> dict[str, Any]:
 
     from ..baselines import build_model, model_spec
     from ..motion import MotionWindows, closed_loop_loss
-    from ..train import TrainConfig, Trainer, load_checkpoint, resolve_device
+    from ..train import TrainConfig, Trainer, check_amp, load_checkpoint, resolve_device
     from .mocap_guard import DEFAULT_JUMP, BranchGuard
 
     s = _settings(args)
     given = args.actions is not None
     sk = _skeleton(args)  # fills in this skeleton's default actions when none were given
     device = resolve_device(args.device)
+    if args.amp:
+        check_amp(device)  # before any data is read
     if not given and set(s["actions"]) <= set(sk.actions) | {"all"}:
         args.actions = list(s["actions"])  # the preset's actions
     rank0 = int(os.environ.get("RANK", "0")) == 0
