@@ -1,4 +1,5 @@
-"""The README runs: every ```python block and every shell command of README.md is executed, in README order.
+"""The README and the user guide run: every ```python block and every shell command of README.md and of each
+page of docs/guide/ is executed, in page order.
 
 What runs, and how (the rules are the honest minimum to keep a full suite within minutes):
 
@@ -35,6 +36,8 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 README = REPO / "README.md"
+#: the pages whose blocks run: the README, then the user guide
+PAGES = [README, *sorted((REPO / "docs" / "guide").glob("*.md"))]
 DATA_VARIABLES = {"SRNN_H36M_ROOT": "h36m", "SRNN_CAD120_ROOT": "cad120", "SRNN_BRAIN4CARS_ROOT": "brain4cars"}
 TINY = {"--iterations": "2", "--size": "tiny"}
 #: blocks kept out of the default run (module docstring): a phrase of the block -> why
@@ -53,10 +56,10 @@ EXPENSIVE = {
 }
 
 
-def readme_blocks() -> list[tuple[int, str, str]]:
-    """(line of the opening fence, language, text) of every fenced block."""
+def readme_blocks(page: Path = README) -> list[tuple[int, str, str]]:
+    """(line of the opening fence, language, text) of every fenced block of ``page``."""
     blocks, lang, start, body = [], None, 0, []
-    for n, line in enumerate(README.read_text(encoding="utf-8").splitlines(), start=1):
+    for n, line in enumerate(page.read_text(encoding="utf-8").splitlines(), start=1):
         if line.startswith("```"):
             if lang is None:
                 lang, start, body = line[3:].strip() or "plain", n, []
@@ -65,7 +68,7 @@ def readme_blocks() -> list[tuple[int, str, str]]:
                 lang = None
         elif lang is not None:
             body.append(line)
-    assert lang is None, f"README.md:{start}: unclosed code block"
+    assert lang is None, f"{page.name}:{start}: unclosed code block"
     return blocks
 
 
@@ -110,28 +113,47 @@ def tiny(argv: list[str]) -> list[str]:
 
 def blocks_to_run() -> list:
     params = []
-    for line, lang, text in readme_blocks():
-        if lang not in ("python", "bash", "plain"):
-            continue
-        if lang != "python" and not shell_commands(lang, text):
-            continue  # an output listing with no command
-        marks = [pytest.mark.expensive for phrase in EXPENSIVE if phrase in text][:1]
-        params.append(pytest.param(lang, text, id=f"README.md:{line}", marks=marks))
+    for page in PAGES:
+        name = page.relative_to(REPO).as_posix()
+        for line, lang, text in readme_blocks(page):
+            if lang not in ("python", "bash", "plain"):
+                continue
+            if lang != "python" and not shell_commands(lang, text):
+                continue  # an output listing with no command
+            marks = [pytest.mark.expensive for phrase in EXPENSIVE if phrase in text][:1]
+            params.append(pytest.param(name, lang, text, id=f"{name}:{line}", marks=marks))
     return params
 
 
 @pytest.fixture(scope="module")
-def scratch(tmp_path_factory) -> Path:
-    d = tmp_path_factory.mktemp("readme")
-    for name in ("examples", "srnn_envs", "Makefile", "pyproject.toml"):
-        (d / name).symlink_to(REPO / name)
-    return d
+def scratches(tmp_path_factory) -> dict[str, Path]:
+    """One scratch folder per page (a page's blocks share theirs, so a later block reads an earlier one's runs)."""
+    return {}
+
+
+@pytest.fixture
+def scratch(scratches, tmp_path_factory, request) -> Path:
+    page = request.node.callspec.params["page"]
+    if page not in scratches:
+        d = tmp_path_factory.mktemp("page")
+        for name in ("examples", "srnn_envs", "Makefile", "pyproject.toml", "benchmarks"):
+            (d / name).symlink_to(REPO / name)
+        scratches[page] = d
+    return scratches[page]
 
 
 def test_the_readme_has_blocks_of_each_kind():
     kinds = {lang for _, lang, _ in readme_blocks()}
     assert {"python", "bash", "json", "text"} <= kinds
     assert sum(1 for p in blocks_to_run()) >= 15
+    assert len(PAGES) >= 6, "the user guide pages are missing"
+
+
+def test_the_readme_stays_a_readme():
+    # results live in docs/results, the reference in docs/guide: the README is for a first reading
+    assert len(README.read_text(encoding="utf-8").splitlines()) <= 400
+    for link in re.findall(r"\]\(((?:docs|experiments|benchmarks)/[^)#]+)\)", README.read_text(encoding="utf-8")):
+        assert (REPO / link).exists(), f"README links {link}, which does not exist"
 
 
 def run_srnn(argv: list[str], where: str) -> None:
@@ -144,8 +166,8 @@ def run_srnn(argv: list[str], where: str) -> None:
     assert rc == 0, f"{where}: `{shlex.join(argv)}` exited {rc}"
 
 
-@pytest.mark.parametrize("lang, text", blocks_to_run())
-def test_readme_block_runs(lang, text, scratch, real_data_root, monkeypatch, capsys):
+@pytest.mark.parametrize("page, lang, text", blocks_to_run())
+def test_readme_block_runs(page, lang, text, scratch, real_data_root, monkeypatch, capsys):
     monkeypatch.chdir(scratch)
     names = set(re.findall(r"\$\{?(SRNN_\w+_ROOT)", text))
     for var in DATA_VARIABLES:
@@ -153,7 +175,7 @@ def test_readme_block_runs(lang, text, scratch, real_data_root, monkeypatch, cap
     for var in names:
         monkeypatch.setenv(var, str(real_data_root(var, DATA_VARIABLES[var])))  # skips without the data
     if lang == "python":
-        exec(compile(text, "README.md", "exec"), {"__name__": "__readme__"})
+        exec(compile(text, "docs-block", "exec"), {"__name__": "__readme__"})
         return
     variables = dict(os.environ)
     for command in shell_commands(lang, text):
@@ -172,6 +194,6 @@ def test_readme_block_runs(lang, text, scratch, real_data_root, monkeypatch, cap
                 if parts and parts[0].endswith("/srnn"):
                     run_srnn(tiny(["srnn", *parts[1:]]), f"make {argv[1]}")
             continue
-        assert argv[0] == "srnn", f"README command `{command}`: only srnn and make commands are written in the README"
+        assert argv[0] == "srnn", f"{page} command `{command}`: only srnn and make commands are written there"
         run_srnn(tiny(argv), command)
         capsys.readouterr()  # keep the captured output of one command from the next one's
