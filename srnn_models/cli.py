@@ -7,21 +7,18 @@ Task-specific commands live in :mod:`srnn_models.tasks` modules; each defines ``
 ``registry[command][task] = (add_arguments(parser), run(args) -> int)``. A task module that is absent only removes
 its tasks from the choices.
 
-Every task command runs through :func:`run_task_command`: an ``--out`` folder is created and tested for writing
-before the command starts (:func:`srnn_models.outputs.prepare_out_dir`), an output fault is one line
-``srnn COMMAND --task T: error: PATH: ...`` with exit status 2 for a bad path given and 1 for a write that failed
-during the run (:class:`~srnn_models.outputs.OutputError`), a folder created here is removed again when the
-command fails and leaves it empty, and the library's warnings print as one ``warning: ...`` line.
+Every task command runs through :func:`srnn_models.commands.run_task_command` (the output checks every task
+command shares).
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
-from typing import Any, Callable
+from typing import Callable
 
+from .commands import run_task_command
 from .evaluation import EvaluateCommand, run_evaluate_command
-from .outputs import OutputError, prepare_out_dir
 from .tasks import load_task_modules
 
 #: (add_arguments(parser), run(args) -> exit status); ``evaluate`` handlers may instead be an
@@ -35,46 +32,6 @@ def load_registry() -> dict[str, dict[str, Handler]]:
     for mod in load_task_modules():
         mod.register(registry)
     return registry
-
-
-def _warning_line(message, category, filename, lineno, file=None, line=None) -> None:
-    print(f"warning: {message}", file=sys.stderr if file is None else file)
-
-
-def run_task_command(prog: str, run: Callable[[argparse.Namespace], Any], args: argparse.Namespace) -> Any:
-    """``run(args)`` with the output checks of the module docstring; ``prog`` (``srnn train --task T``) starts
-    the error line. Returns what ``run`` returns (an exit status or an evaluation), or the status of an
-    :class:`~srnn_models.outputs.OutputError`."""
-    import warnings
-
-    out = getattr(args, "out", None)
-    created = False
-    with warnings.catch_warnings():
-        warnings.showwarning = _warning_line
-        try:
-            if out is not None:
-                created = prepare_out_dir(out)
-            result = run(args)
-        except OutputError as err:
-            print(f"{prog}: error: {err}", file=sys.stderr)
-            result = err.status
-        except BaseException:
-            _remove_if_empty(out, created)
-            raise
-    if isinstance(result, int) and result != 0:
-        _remove_if_empty(out, created)
-    return result
-
-
-def _remove_if_empty(out: Any, created: bool) -> None:
-    """A failed command leaves no empty output folder that it created itself."""
-    import os
-
-    if created:
-        try:
-            os.rmdir(out)
-        except OSError:
-            pass  # not empty (the run wrote something worth keeping) or already gone
 
 
 def _cmd_architecture(argv: list[str]) -> int:

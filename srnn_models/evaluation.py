@@ -23,12 +23,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from dataclasses import dataclass, field
 from typing import Any, Callable, Sequence
 
 from . import registry
+from .commands import number, rate, run_task_command
 from .registry import PredictorEntry, PredictorRequest, RegistryError
 
 __all__ = [
@@ -109,7 +109,6 @@ def run_evaluate_command(task: str, command: EvaluateCommand, argv: Sequence[str
         resolved = registry.resolve(task, requests)
     except RegistryError as err:  # a bad --predictor is a usage error, like a bad option: argparse's exit 2
         p.error(str(err))
-    from .cli import run_task_command  # the output checks every task command shares
 
     def run(args: argparse.Namespace) -> Evaluation | int:
         try:
@@ -161,31 +160,6 @@ def add_training_arguments(p: argparse.ArgumentParser, task: str, size: str, ite
     p.add_argument("--iterations", type=number(int), default=iterations,
                    help=f"training iterations of every trained predictor (default {iterations})")
     p.add_argument("--seed", type=int, default=0, help="seed of the initialisation and the batch order")
-
-
-def number(kind: type, zero_ok: bool = False) -> Callable[[str], Any]:
-    """argparse type: a ``kind`` number > 0 (>= 0 with ``zero_ok``), with a message naming the bad value."""
-
-    def parse(value: str):
-        try:
-            x = kind(value)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected a {kind.__name__}, got {value!r}") from None
-        if not math.isfinite(x):
-            raise argparse.ArgumentTypeError(f"expected a finite number, got {value!r}")
-        if x < 0 or (x == 0 and not zero_ok):
-            raise argparse.ArgumentTypeError(f"expected a value {'>=' if zero_ok else '>'} 0, got {value!r}")
-        return x
-
-    return parse
-
-
-def rate(value: str) -> float:
-    """argparse type: a rate in [0, 1) (a dropout probability), with a message naming the bad value."""
-    x = number(float, zero_ok=True)(value)
-    if x >= 1:
-        raise argparse.ArgumentTypeError(f"expected a rate in [0, 1), got {value!r}")
-    return x
 
 
 def stderr_log(args: argparse.Namespace) -> Callable[[str], None]:

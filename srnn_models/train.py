@@ -34,6 +34,7 @@ import json
 import math
 import os
 import pickle
+import re
 import time
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
@@ -312,9 +313,11 @@ def load_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
         with torch.serialization.safe_globals(_safe_globals()):
             ck = torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as err:
-        first = str(err).strip().splitlines()[-1] if str(err).strip() else type(err).__name__
+        found = re.search(r"(unsupported GLOBAL [^\n]*?)(?: whose module| because|\.?\n|$)", str(err), re.IGNORECASE)
+        if found is None:  # not a pickle torch can read at all (a text file, a torn write)
+            raise ValueError(f"{path}: not a readable checkpoint (not a file torch.save wrote)") from None
         raise ValueError(f"{path}: not a srnn-gym checkpoint: it holds objects that are not weights, numbers or "
-                         f"arrays, and is not unpickled ({first})") from None
+                         f"arrays, and is not unpickled ({found[1]})") from None
     except Exception as err:  # torch raises several kinds on a corrupt file
         raise ValueError(f"{path}: not a readable checkpoint ({err})") from None
     if not isinstance(ck, dict) or not isinstance(ck.get("model"), Mapping):

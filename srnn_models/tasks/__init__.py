@@ -11,7 +11,7 @@ from __future__ import annotations
 import importlib
 from types import ModuleType
 
-TASK_MODULES = ("synthetic", "mocap", "cad120", "brain4cars", "highway", "graph")
+TASK_MODULES = ("synthetic", "mocap", "mocap_skeleton", "cad120", "brain4cars", "highway", "graph")
 
 
 def load_task_modules() -> list[ModuleType]:

@@ -36,6 +36,7 @@ import numpy as np
 
 from ..evaluation import EvaluateCommand, Evaluation, Resolved, add_device_arguments, add_folds_argument, add_training_arguments
 from ..evaluation import folds_of, run_protocol, stderr_log
+from ..commands import set_threads
 from ..evaluation import number as _number
 from ..evaluation import rate as _rate
 from ..registry import FitContext, PredictorEntry, PredictorRequest
@@ -642,8 +643,6 @@ def _add_train(p: argparse.ArgumentParser) -> None:
 
 
 def _run_train(args: argparse.Namespace) -> int:
-    import torch
-
     from srnn_envs.driving.data import ManeuverDataError
     from srnn_envs.driving.data import load_source
     from srnn_envs.driving.env import make_env
@@ -652,7 +651,7 @@ def _run_train(args: argparse.Namespace) -> int:
     from ..registry import RegistryError, get
     from ..train import atomic_save
 
-    torch.set_num_threads(1)
+    set_threads()
     try:
         entry = get("brain4cars", args.model)
         if not entry.trainable:
@@ -729,9 +728,7 @@ def _add_evaluate(p: argparse.ArgumentParser) -> None:
 
 
 def _run_evaluate(args: argparse.Namespace, resolved: Resolved) -> Evaluation:
-    import torch
-
-    torch.set_num_threads(1)
+    set_threads()
     requests = [r for r, _ in resolved]
     labels = [r.label for r in requests]
     res = run_cross_validation(

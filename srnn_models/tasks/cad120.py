@@ -51,6 +51,7 @@ from srnn_envs.activity.synthetic import generate_videos
 from srnn_envs.stgraph import STGraph, STSequence, batch_sequences, obs_key
 from srnn_models.evaluation import EvaluateCommand, Evaluation, Resolved, add_folds_argument, add_training_arguments
 from srnn_models.evaluation import add_device_arguments, folds_of, number, run_protocol, stderr_log
+from srnn_models.commands import set_threads
 from srnn_models.evaluation import rate as _rate
 from srnn_models.outputs import atomic_write
 from srnn_models.predictor import ModelPredictor, Predictor, rollout_sequences_vector
@@ -736,7 +737,7 @@ def _summarise(request: Any, folds: Sequence[Any], videos: Sequence) -> dict[str
 
 
 def _run_evaluate(args: argparse.Namespace, resolved: Resolved) -> Evaluation:
-    torch.set_num_threads(args.threads)
+    set_threads(args.threads)
     name, videos = _source(args)
     folds = _fold_list(videos, folds_of(args))
     out = Path(args.out or os.path.join("runs", "cad120-evaluate"))

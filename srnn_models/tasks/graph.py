@@ -43,15 +43,16 @@ import numpy as np
 import torch
 from torch import nn
 
-from srnn_envs.graph.data import GraphData, GraphDataError, load_folder, scan_folder
+from srnn_envs.graph.data import GraphData, load_folder, scan_folder
 from srnn_envs.graph.env import DEFAULT_HORIZON, DEFAULT_SEED_FRAMES, GraphSequenceTask, file_to_sequence, make_env, make_vector_env
 from srnn_envs.graph.graph import classification_types, regression_types
 from srnn_envs.graph.metrics import format_table, score_rollout
 from srnn_envs.graph.protocol import play_windows, protocol_windows
-from srnn_envs.stgraph import STGraph, STGraphError, batch_sequences, obs_key
+from srnn_envs.stgraph import STGraph, batch_sequences, obs_key
 
 from .. import registry
 from ..baselines import FrameRNN, FrameRNNConfig, model_from_spec, model_spec
+from ..commands import CommandError, guard, positive_int, set_threads
 from ..evaluation import EvaluateCommand, Evaluation, Resolved, add_device_arguments, number, obtain
 from ..predictor import ModelPredictor, Predictor
 from ..registry import FitContext, PredictorEntry
@@ -64,10 +65,6 @@ __all__ = ["TRAINABLE", "Normalizer", "GraphModelPredictor", "LastValuePredictor
 
 TRAINABLE = ("srnn", "srnn-noedge", "rgru")
 TASK = "graph"
-
-
-class GraphCLIError(ValueError):
-    """A bad option or input; printed as ``srnn COMMAND --task graph: error: ...`` with exit status 2."""
 
 
 # ---------------------------------------------------------------------------------------------------- normalisation
@@ -203,7 +200,7 @@ def regression_graph(graph: STGraph) -> STGraph:
     frame-level baseline (rgru) forecasts."""
     keep = set(regression_types(graph))
     if not keep:
-        raise GraphCLIError("rgru forecasts regression node types; the graph has none (use srnn or srnn-noedge)")
+        raise CommandError("rgru forecasts regression node types; the graph has none (use srnn or srnn-noedge)")
     nodes = [(n, t) for n, t in graph.nodes if t in keep]
     names = {n for n, _ in nodes}
     spatial = [e for e in graph.spatial_edges if set(e) <= names]
@@ -222,7 +219,7 @@ def build_model(name: str, graph: STGraph, size: str = "small", residual: bool =
                                                              edge_pool=edge_pool, split_edge_rnns=split_edge_rnns))
     if name == "rgru":
         return FrameRNN(regression_graph(graph), FrameRNNConfig.rgru(size, residual=residual))
-    raise GraphCLIError(f"unknown model {name!r}; choose from {list(TRAINABLE)}")
+    raise CommandError(f"unknown model {name!r}; choose from {list(TRAINABLE)}")
 
 
 class WindowSampler:
@@ -252,7 +249,7 @@ class WindowSampler:
 def _play(data: GraphData, split: str, predictor: Predictor, seed_frames: int, horizon: int) -> dict[str, Any]:
     task = GraphSequenceTask(data, split, seed_frames, horizon)
     if not task.windows:
-        raise GraphCLIError(f"{data.root}: split {split!r} has no window of {seed_frames + horizon} frames")
+        raise CommandError(f"{data.root}: split {split!r} has no window of {seed_frames + horizon} frames")
     env = make_vector_env(num_envs=len(task.windows), data=data, split=split, seed_frames=seed_frames, horizon=horizon)
     rollout = play_windows(env, predictor)
     env.close()
@@ -316,12 +313,12 @@ def load_predictor(name: str, checkpoint: str | os.PathLike, data: GraphData, de
     ck = load_checkpoint(path)
     extra = ck.get("extra") or {}
     if extra.get("task") != TASK or "spec" not in extra or "norm" not in extra:
-        raise GraphCLIError(f"{path}: not a checkpoint of `srnn train --task graph` (no graph-task model spec)")
+        raise CommandError(f"{path}: not a checkpoint of `srnn train --task graph` (no graph-task model spec)")
     if extra.get("model") != name:
-        raise GraphCLIError(f"{path}: holds a {extra.get('model')!r} model, not {name!r}")
+        raise CommandError(f"{path}: holds a {extra.get('model')!r} model, not {name!r}")
     trained_on = STGraph.from_dict(extra["graph"], source=f"{path} graph")
     if trained_on != data.graph:
-        raise GraphCLIError(f"{path}: the model was trained on another st-graph than {data.root / 'graph.json'} "
+        raise CommandError(f"{path}: the model was trained on another st-graph than {data.root / 'graph.json'} "
                             f"(trained on {trained_on!r}, the folder has {data.graph!r})")
     model = model_from_spec(extra["spec"])
     model.load_state_dict(ck["model"])
@@ -375,16 +372,6 @@ registry.register(PredictorEntry("last-value", "last value", False, _build_last_
 
 
 # ---------------------------------------------------------------------------------------------------- commands
-def _positive(value: str) -> int:
-    try:
-        x = int(value)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {value!r}") from None
-    if x < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value!r}")
-    return x
-
-
 def _add_data(p: argparse.ArgumentParser, data_root_given: bool = False) -> None:
     # --data is the graph task's name for the data folder; with the common --data-root (evaluate) both set data_root
     flags = ("--data",) if data_root_given else ("--data", "--data-root")
@@ -392,16 +379,16 @@ def _add_data(p: argparse.ArgumentParser, data_root_given: bool = False) -> None
                    help="the graph-task folder (DIR/graph.json, DIR/sequences/NAME.npz, optional DIR/splits.json); "
                         "default: the example shipped in srnn_envs/graph/examples/oscillators")
     p.add_argument("--split-seed", type=int, default=0, help="seed of the 80/10/10 split when DIR has no splits.json")
-    p.add_argument("--seed-frames", type=_positive, default=DEFAULT_SEED_FRAMES,
+    p.add_argument("--seed-frames", type=positive_int, default=DEFAULT_SEED_FRAMES,
                    help=f"ground-truth frames before the closed loop (default {DEFAULT_SEED_FRAMES})")
-    p.add_argument("--horizon", type=_positive, default=DEFAULT_HORIZON,
+    p.add_argument("--horizon", type=positive_int, default=DEFAULT_HORIZON,
                    help=f"forecast frames per window (default {DEFAULT_HORIZON})")
 
 
 def _add_training(p: argparse.ArgumentParser) -> None:
     p.add_argument("--size", choices=SIZES, default="small", help="model size (srnn_models.sizes; default small)")
-    p.add_argument("--iterations", type=_positive, default=300, help="optimiser steps (default 300)")
-    p.add_argument("--batch-size", type=_positive, default=32, help="windows per batch (default 32)")
+    p.add_argument("--iterations", type=positive_int, default=300, help="optimiser steps (default 300)")
+    p.add_argument("--batch-size", type=positive_int, default=32, help="windows per batch (default 32)")
     p.add_argument("--lr", type=number(float), default=3e-3, help="Adam step size (default 3e-3)")
     p.add_argument("--seed", type=int, default=0, help="seed of initialisation and batch order")
     p.add_argument("--edge-pool", choices=EDGE_POOLS, default=SRNNConfig.edge_pool,
@@ -411,17 +398,8 @@ def _add_training(p: argparse.ArgumentParser) -> None:
                    help="srnn: an edge type between two node types gets one edgeRNN for each (the paper shares one)")
 
 
-def _guard(command: str, fn: Callable[[argparse.Namespace], Any]) -> Callable[[argparse.Namespace], Any]:
-    def run(args: argparse.Namespace, *rest: Any) -> Any:
-        try:
-            return fn(args, *rest)
-        except (GraphCLIError, STGraphError, FileNotFoundError, ValueError) as err:
-            print(f"srnn {command} --task graph: error: {err}", file=sys.stderr)
-            if command == "evaluate":  # an EvaluateCommand returns an Evaluation, so the status goes by SystemExit
-                raise SystemExit(2) from None
-            return 2
-
-    return run
+def _guard(command: str, fn: Callable[..., Any]) -> Callable[..., Any]:
+    return guard(f"srnn {command} --task graph", fn, evaluate=command == "evaluate")
 
 
 def _add_data_check(p: argparse.ArgumentParser) -> None:
@@ -478,7 +456,7 @@ def _add_train(p: argparse.ArgumentParser) -> None:
 
 
 def _run_train(args: argparse.Namespace) -> int:
-    torch.set_num_threads(int(os.environ.get("SRNN_THREADS", "1")))
+    set_threads()
     data = load_folder(args.data_root, args.split_seed)
     t0 = time.perf_counter()
     _, history = train_predictor(
@@ -533,7 +511,7 @@ def evaluate(data: GraphData, resolved: Resolved, seed_frames: int, horizon: int
 
 
 def _run_evaluate(args: argparse.Namespace, resolved: Resolved) -> Evaluation:
-    torch.set_num_threads(int(os.environ.get("SRNN_THREADS", "1")))
+    set_threads()
     data = load_folder(args.data_root, args.split_seed)
     return evaluate(data, resolved, args.seed_frames, args.horizon, size=args.size, iterations=args.iterations,
                     seed=args.seed, progress=not args.no_progress, out_dir=args.out, batch_size=args.batch_size,

@@ -27,6 +27,7 @@ import tempfile
 from typing import Any
 
 from ..evaluation import EvaluateCommand, Evaluation, Resolved, add_folds_argument, add_training_arguments, folds_of, stderr_log
+from ..commands import set_threads
 from ..evaluation import number
 from ..registry import PredictorEntry
 from ..registry import register as register_predictor
@@ -279,14 +280,12 @@ def _add_evaluate(p: argparse.ArgumentParser) -> None:
 
 
 def _run_evaluate(args: argparse.Namespace, resolved: Resolved) -> Evaluation:
-    import torch
-
     from srnn_envs.driving.highway import write_dataset
     from srnn_envs.driving.metrics import fold_summary
 
     from . import brain4cars
 
-    torch.set_num_threads(1)
+    set_threads()
     labels = [r.label for r, _ in resolved]
     settings = SCENARIO_SETTINGS[args.scenario]
     log = stderr_log(args)

@@ -69,6 +69,7 @@ from srnn_envs.mocap.protocol import N_WINDOWS
 from ..evaluation import (
     EvaluateCommand, Evaluation, Resolved, add_device_arguments, add_training_arguments, run_protocol, stderr_log,
 )
+from ..commands import CommandError, csv_list, guard, int_tuple, set_threads
 from ..evaluation import number as _number
 from ..registry import FitContext, PredictorEntry, PredictorRequest, parse_request, resolve
 from ..registry import register as register_predictor
@@ -120,44 +121,26 @@ PRESETS: dict[str, dict[str, Any]] = {
 }
 
 
-class MocapCLIError(ValueError):
-    """A bad option combination or input; printed as ``srnn COMMAND --task mocap: error: ...`` with exit status 2."""
-
-
 # ------------------------------------------------------------------------------------------------------ arguments
-def _csv(value: str) -> list[str]:
-    items = [v.strip() for v in value.split(",") if v.strip()]
-    if not items:
-        raise argparse.ArgumentTypeError(f"expected a comma-separated list, got {value!r}")
-    return items
-
-
 def _actions(value: str) -> list[str]:
     """``all`` or comma-separated action names (checked against the skeleton's actions by :func:`_skeleton`)."""
-    return _csv(value)
+    return csv_list(value)
 
 
 def _subject(value: str) -> str:
     from srnn_envs.mocap.skeleton_file import canonical_subject
 
     try:
-        return canonical_subject(value)  # a skeleton's own subject rule is applied by _skeleton(args)
+        return canonical_subject(value)  # a skeleton's own subject rule is applied by skeleton_of(args)
     except ValueError as err:
         raise argparse.ArgumentTypeError(str(err)) from None
 
 
 def _subjects(value: str) -> list[str]:
-    return [_subject(v) for v in _csv(value)]
+    return [_subject(v) for v in csv_list(value)]
 
 
-def _ints(value: str) -> tuple[int, ...]:
-    try:
-        return tuple(int(v) for v in _csv(value))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated iteration numbers, got {value!r}") from None
-
-
-def _add_data_arguments(p: argparse.ArgumentParser, data_root: bool = True) -> None:
+def add_data_arguments(p: argparse.ArgumentParser, data_root: bool = True) -> None:
     g = p.add_argument_group("data")
     if data_root:
         g.add_argument("--data-root", default=None,
@@ -183,7 +166,7 @@ def _add_data_arguments(p: argparse.ArgumentParser, data_root: bool = True) -> N
 
 
 # ---------------------------------------------------------------------------------------------------------- data
-def _skeleton(args: argparse.Namespace):
+def skeleton_of(args: argparse.Namespace):
     """The :class:`~srnn_envs.mocap.skeleton_file.Skeleton` of ``--skeleton`` (Human3.6M's without it); the first
     call fills in ``--subject`` (its test subject) and ``--actions`` (the paper's four, or all of the skeleton's)
     when they were not given, and checks them against it."""
@@ -198,12 +181,12 @@ def _skeleton(args: argparse.Namespace):
         if args.train_subjects is not None:
             args.train_subjects = [sk.subject(x) for x in args.train_subjects]
     except ValueError as err:
-        raise MocapCLIError(str(err)) from None
+        raise CommandError(str(err)) from None
     if args.actions is None:
         args.actions = list(DEFAULT_ACTIONS) if set(DEFAULT_ACTIONS) <= set(sk.actions) else list(sk.actions)
     unknown = [a for a in args.actions if a not in sk.actions] if args.actions != ["all"] else []
     if unknown:
-        raise MocapCLIError(f"--actions: unknown action(s) {', '.join(map(repr, unknown))}; the actions of skeleton "
+        raise CommandError(f"--actions: unknown action(s) {', '.join(map(repr, unknown))}; the actions of skeleton "
                             f"{sk.name} are {', '.join(sk.actions)}")
     args._skeleton = sk
     return sk
@@ -218,12 +201,12 @@ def _root(args: argparse.Namespace) -> Path | None:
 def _train_subjects(args: argparse.Namespace) -> list[str]:
     from srnn_envs.mocap.protocol import default_train_subjects
 
-    sk = _skeleton(args)
+    sk = skeleton_of(args)
     subjects = args.train_subjects if args.train_subjects is not None else default_train_subjects(args.subject, sk)
     if args.subject in subjects:
-        raise MocapCLIError(f"--subject {args.subject} is held out; it cannot also be in --train-subjects {','.join(subjects)}")
+        raise CommandError(f"--subject {args.subject} is held out; it cannot also be in --train-subjects {','.join(subjects)}")
     if not subjects:
-        raise MocapCLIError("no training subject left (check --train-subjects and --subject)")
+        raise CommandError("no training subject left (check --train-subjects and --subject)")
     return list(subjects)
 
 
@@ -233,16 +216,16 @@ def _val_subject(args: argparse.Namespace, subjects: Sequence[str]) -> str | Non
     val = getattr(args, "val_subject", None)
     if val is None:
         return None
-    sk = _skeleton(args)
+    sk = skeleton_of(args)
     try:
         val = sk.subject(val)
     except ValueError as err:
-        raise MocapCLIError(f"--val-subject: {err}") from None
+        raise CommandError(f"--val-subject: {err}") from None
     if val == args.subject:
-        raise MocapCLIError(f"--val-subject {val} is the test subject (--subject): validation never reads it; "
+        raise CommandError(f"--val-subject {val} is the test subject (--subject): validation never reads it; "
                             "name another subject")
     if not [x for x in subjects if x != val]:
-        raise MocapCLIError(f"--val-subject {val}: no training subject left (training subjects {','.join(subjects)})")
+        raise CommandError(f"--val-subject {val}: no training subject left (training subjects {','.join(subjects)})")
     return val
 
 
@@ -251,7 +234,7 @@ def test_actions(args: argparse.Namespace, log=lambda s: None) -> list[str]:
     ``all`` every action of the skeleton for which the subject has test files (the others logged)."""
     from srnn_envs.mocap.data import available_h36m, missing_path
 
-    sk = _skeleton(args)
+    sk = skeleton_of(args)
     if args.actions is None:
         return list(DEFAULT_ACTIONS)
     if args.actions != ["all"]:
@@ -266,7 +249,7 @@ def test_actions(args: argparse.Namespace, log=lambda s: None) -> list[str]:
             + ", ".join(str(missing_path(root, k, sk).relative_to(root)) for k in missing))
     actions = [a for a in sk.actions if a not in lacking]
     if not actions:
-        raise MocapCLIError(f"{root}: {args.subject} has the test files of no action")
+        raise CommandError(f"{root}: {args.subject} has the test files of no action")
     return actions
 
 
@@ -278,7 +261,7 @@ def load_training_frames(args: argparse.Namespace, quiet: bool = False) -> tuple
     from srnn_envs.mocap.data import available_h36m, h36m_path, missing_path, read_h36m_file
     from srnn_envs.mocap.synthetic import synthetic_h36m
 
-    sk = _skeleton(args)
+    sk = skeleton_of(args)
     training = _train_subjects(args)
     val = _val_subject(args, training)
     held = {} if val is None else {"val_subject": val}
@@ -295,16 +278,16 @@ def load_training_frames(args: argparse.Namespace, quiet: bool = False) -> tuple
     present, missing = available_h36m(root, subjects, actions, None, sk)  # every subaction that exists
     if missing and not (args.skip_missing or every):
         names = ", ".join(str(missing_path(root, k, sk)) for k in missing)
-        raise MocapCLIError(
+        raise CommandError(
             f"{len(missing)} training file(s) missing under {root}: {names}; pass --skip-missing to use the "
             f"{len(present)} present, or name --train-subjects / --actions that the copy holds"
         )
     if not present:
-        raise MocapCLIError(f"no training file of subjects {subjects} and actions {actions} under {root}")
+        raise CommandError(f"no training file of subjects {subjects} and actions {actions} under {root}")
     if val is not None and not any(k[0] == val for k in present):
-        raise MocapCLIError(f"--val-subject {val}: no file of actions {actions} under {root}")
+        raise CommandError(f"--val-subject {val}: no file of actions {actions} under {root}")
     if val is not None and all(k[0] == val for k in present):
-        raise MocapCLIError(f"no training file of subjects {training} and actions {actions} under {root} "
+        raise CommandError(f"no training file of subjects {training} and actions {actions} under {root} "
                             f"(--val-subject {val} is held out of training)")
     if missing and not quiet:
         print(f"note: {len(missing)} training file(s) missing, training without them: "
@@ -317,7 +300,7 @@ def load_training_frames(args: argparse.Namespace, quiet: bool = False) -> tuple
     covered = {a for _, a, _ in present}
     lacking = [a for a in actions if a not in covered]
     if lacking and not every:
-        raise MocapCLIError(f"no training file at all for action(s) {lacking} under {root}")
+        raise CommandError(f"no training file at all for action(s) {lacking} under {root}")
     if lacking and not quiet:
         print(f"note: no training file at all for action(s) {lacking}; training on the others", file=sys.stderr)
     return data, {"source": "h36m", "data_root": str(root), "train_subjects": training,
@@ -365,7 +348,7 @@ def hold_out_tails(
         T = frames.shape[0]
         n = max(int(np.ceil(fraction * T)), 2 * window)
         if T - n < 2 * (train_window + 1):
-            raise MocapCLIError(
+            raise CommandError(
                 f"{'/'.join(map(str, key))}: {T} frames (50 Hz) cannot hold a validation tail of {n} frames and a "
                 f"training window of {train_window + 1} frames at 25 Hz; lower --val-fraction / --val-horizon or "
                 f"pass --val-fraction 0 (no validation)")
@@ -407,7 +390,7 @@ def tail_validator(tails: Mapping[Any, np.ndarray], stats, graph, horizon: int, 
             truths.append(evaluation_ground_truth(w[seed_frames:], stats))
             groups.append(key[1] if per_action else None)
     if not seeds:
-        raise MocapCLIError(f"no held-out tail holds a validation window of {L} frames at 25 Hz")
+        raise CommandError(f"no held-out tail holds a validation window of {L} frames at 25 Hz")
     nm, em = graph.empty_masks()
     seqs = [STSequence({t: v.astype(np.float32) for t, v in split_nodes(s, stats, graph, skeleton).items()}, {}, nm, em, {})
             for s in seeds]
@@ -467,7 +450,7 @@ def _add_train_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print one JSON object (the run's summary) on the last line")
     p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.pt when it exists")
-    _add_data_arguments(p)
+    add_data_arguments(p)
     p.add_argument("--odd-phase", action=argparse.BooleanOptionalAction, default=True,
                    help="add the odd-frame 25 Hz sequences to the training data (the S-RNN code does; default on)")
     add_device_arguments(p)
@@ -484,7 +467,7 @@ def _add_train_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--clip-norm", type=_number(float, zero_ok=True), default=None, help="gradient L2-norm clip (0: off)")
     g.add_argument("--clip-value", type=_number(float, zero_ok=True), default=None, help="element-wise gradient clip (0: off)")
     g.add_argument("--lr-decay", type=_number(float), default=None, help="decay factor")
-    g.add_argument("--decay-at", type=_ints, default=None, help="comma-separated iterations to decay the step size at")
+    g.add_argument("--decay-at", type=int_tuple, default=None, help="comma-separated iterations to decay the step size at")
     g.add_argument("--plateau-patience", type=_number(int, zero_ok=True), default=None,
                    help="validations without improvement before a decay (0: off)")
     g.add_argument("--noise", default=None,
@@ -537,7 +520,7 @@ def _noise_schedule(spec: str) -> tuple[tuple[int, float], ...]:
             it, std = item.split(":")
             out.append((int(it), float(std)))
         except ValueError:
-            raise MocapCLIError(f"--noise {spec!r}: expected 'paper', 'none' or ITER:STD,... (bad item {item!r})") from None
+            raise CommandError(f"--noise {spec!r}: expected 'paper', 'none' or ITER:STD,... (bad item {item!r})") from None
     return tuple(out)
 
 
@@ -557,18 +540,18 @@ def _settings(args: argparse.Namespace) -> dict[str, Any]:
                             else bool(args.own_predictions))
     s["zero_init"] = s["residual"] if args.zero_init is None else bool(args.zero_init)
     if s["zero_init"] and not s["residual"]:
-        raise MocapCLIError("--zero-init needs --residual (a zero output layer predicts the input frame only then)")
+        raise CommandError("--zero-init needs --residual (a zero output layer predicts the input frame only then)")
     if s["loss_weights"] != "uniform" and not s["own_predictions"]:
-        raise MocapCLIError(f"--loss-weights {s['loss_weights']} needs --own-predictions (closed-loop training)")
+        raise CommandError(f"--loss-weights {s['loss_weights']} needs --own-predictions (closed-loop training)")
     if args.bptt is not None and s["own_predictions"]:
-        raise MocapCLIError(f"--bptt {args.bptt} has no effect with --own-predictions (the closed-loop window of "
+        raise CommandError(f"--bptt {args.bptt} has no effect with --own-predictions (the closed-loop window of "
                             "--seed-frames + --train-horizon frames is one chunk); leave it out")
     if args.bptt is not None and args.bptt > s["seq_length"]:
-        raise MocapCLIError(f"--bptt {args.bptt} is longer than the window (--seq-length {s['seq_length']}); expected "
+        raise CommandError(f"--bptt {args.bptt} is longer than the window (--seq-length {s['seq_length']}); expected "
                             f"--bptt <= {s['seq_length']} (0: the whole window)")
     s["noise_schedule"] = _noise_schedule(s.pop("noise"))
     if not 0.0 <= args.dropout < 1.0:
-        raise MocapCLIError(f"--dropout must be in [0, 1), got {args.dropout}")
+        raise CommandError(f"--dropout must be in [0, 1), got {args.dropout}")
     return s
 
 
@@ -609,7 +592,7 @@ def fit(args: argparse.Namespace) -> dict[str, Any]:
 
     s = _settings(args)
     given = args.actions is not None
-    sk = _skeleton(args)  # fills in this skeleton's default actions when none were given
+    sk = skeleton_of(args)  # fills in this skeleton's default actions when none were given
     device = resolve_device(args.device)
     if args.amp:
         check_amp(device)  # before any data is read
@@ -620,21 +603,21 @@ def fit(args: argparse.Namespace) -> dict[str, Any]:
     ck_path = out / "checkpoint.pt"
     resuming = bool(args.resume and ck_path.exists())
     if ck_path.exists() and not args.resume:
-        raise MocapCLIError(f"{ck_path} exists: pass --resume to continue that run, or choose another --out")
+        raise CommandError(f"{ck_path} exists: pass --resume to continue that run, or choose another --out")
 
     data, source = load_training_frames(args, quiet=not rank0)
     val_subject = source.get("val_subject")
     held: dict = {}
     if val_subject is not None:  # the validation subject's files: not trained on, not in the statistics
         if not s["validate_every"]:
-            raise MocapCLIError(f"--val-subject {val_subject} needs validation; --validate-every is 0")
+            raise CommandError(f"--val-subject {val_subject} needs validation; --validate-every is 0")
         held = {k: v for k, v in data.items() if k[0] == val_subject}
         data = {k: v for k, v in data.items() if k[0] != val_subject}
     if resuming:
         previous = load_checkpoint(ck_path)
         extra = previous.get("extra", {})
         if extra.get("task") != "mocap":
-            raise MocapCLIError(f"{ck_path}: not a mocap checkpoint (task {extra.get('task')!r})")
+            raise CommandError(f"{ck_path}: not a mocap checkpoint (task {extra.get('task')!r})")
         _same_skeleton(ck_path, extra, sk)
         stats = NormStats.load(extra["stats"])
     else:
@@ -646,7 +629,7 @@ def fit(args: argparse.Namespace) -> dict[str, Any]:
         zero_output_layers(model)
     spec = model_spec(model)
     if resuming and _spec_summary(extra["spec"]) != _spec_summary(spec):
-        raise MocapCLIError(
+        raise CommandError(
             f"{ck_path} holds a {extra.get('model')} {_spec_summary(extra['spec'])}, but the options ask for "
             f"{args.model} {_spec_summary(spec)}; resume with the options of the first run (a --preset's defaults "
             f"change between versions: name them), or start afresh in another --out or after removing {ck_path.parent}"
@@ -718,9 +701,7 @@ def fit(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def run_train(args: argparse.Namespace) -> int:
-    import torch
-
-    torch.set_num_threads(int(os.environ.get("SRNN_THREADS", "1")))
+    set_threads()
     r = fit(args)
     trainer, history, start_it, wall, cpu = r["trainer"], r["history"], r["start_it"], r["wall"], r["cpu"]
     ck_path, out = r["ck_path"], r["out"]
@@ -762,7 +743,7 @@ def load_predictor(name: str, checkpoint: str | None, args: argparse.Namespace, 
     from ..baselines import build_model, model_from_spec
     from ..train import checkpoint_file, load_checkpoint, resolve_device
 
-    sk = _skeleton(args)
+    sk = skeleton_of(args)
     device = resolve_device(getattr(args, "device", "cpu"))
     if checkpoint is None:
         stats = _training_stats(args, cache)
@@ -771,9 +752,9 @@ def load_predictor(name: str, checkpoint: str | None, args: argparse.Namespace, 
     ck = load_checkpoint(checkpoint)
     extra = ck.get("extra") or {}
     if extra.get("task") != "mocap" or "spec" not in extra or "stats" not in extra:
-        raise MocapCLIError(f"{checkpoint}: not a checkpoint of `srnn train --task mocap` (no mocap model spec)")
+        raise CommandError(f"{checkpoint}: not a checkpoint of `srnn train --task mocap` (no mocap model spec)")
     if extra.get("model") != name:
-        raise MocapCLIError(f"{checkpoint}: holds a {extra.get('model')!r} model, not {name!r}")
+        raise CommandError(f"{checkpoint}: holds a {extra.get('model')!r} model, not {name!r}")
     _same_skeleton(checkpoint, extra, sk)
     stats = NormStats.load(extra["stats"])
     model = model_from_spec(extra["spec"])
@@ -790,7 +771,7 @@ def _same_skeleton(checkpoint, extra: Mapping[str, Any], sk) -> None:
 
     theirs = load_skeleton(extra.get("skeleton"))
     if not theirs.same_as(sk):
-        raise MocapCLIError(f"{checkpoint}: trained on skeleton {theirs.name!r}, but the data is read with skeleton "
+        raise CommandError(f"{checkpoint}: trained on skeleton {theirs.name!r}, but the data is read with skeleton "
                             f"{sk.name!r} ({sk.source}); pass the --skeleton it was trained with")
 
 
@@ -803,7 +784,7 @@ def protocol_env(args: argparse.Namespace, stats, seed_frames: int | None = None
     kwargs = dict(
         actions=list(args.actions), data_root=SYNTHETIC if args.synthetic else args.data_root, subject=args.subject,
         seed_frames=seed_frames or args.seed_frames, horizon=horizon or args.horizon, protocol=True, stats=stats,
-        source_seed=args.data_seed, skeleton=_skeleton(args),
+        source_seed=args.data_seed, skeleton=skeleton_of(args),
     )
     return make_vector_env(num_envs=N_WINDOWS * len(args.actions), **kwargs)
 
@@ -826,7 +807,7 @@ def _playing(name: str, model, stats, ctx, extra: Mapping[str, Any] | None = Non
     predictor = ModelPredictor(model, env.task.graph, env.single_action_space, name=name)
     guard = (extra or {}).get("branch_guard")
     if guard and getattr(ctx.options["args"], "branch_guard", True):
-        sk = _skeleton(ctx.options["args"])
+        sk = skeleton_of(ctx.options["args"])
         predictor = BranchGuardPredictor(predictor, BranchGuard(stats, sk, jump=guard["jump"], graph=env.task.graph))
     predictor.env = env  # type: ignore[attr-defined]
     return predictor
@@ -904,7 +885,7 @@ def evaluate_predictors(args: argparse.Namespace, resolved: Resolved, log=lambda
 # ----------------------------------------------------------------------------------------------------- evaluate
 def _add_eval_common(p: argparse.ArgumentParser, data_root: bool = True) -> None:
     """The options of evaluate and render (``data_root``: also --data-root, which evaluate's front end adds)."""
-    _add_data_arguments(p, data_root=data_root)
+    add_data_arguments(p, data_root=data_root)
     p.add_argument("--seed-frames", type=_number(int), default=50, help="seed frames per window (default 50)")
     p.add_argument("--horizon", type=_number(int), default=100, help="forecast frames per window (default 100)")
     g = p.add_argument_group("a trainable predictor given without a checkpoint is trained first, by the train recipe")
@@ -942,12 +923,10 @@ def _titles(results: Sequence[Mapping[str, Any]]) -> list[str]:
 
 
 def run_evaluate(args: argparse.Namespace, resolved: Resolved) -> Evaluation:
-    import torch
-
     from srnn_envs.mocap.metrics import at_horizons, format_table
 
-    torch.set_num_threads(int(os.environ.get("SRNN_THREADS", "1")))
-    rate = float(_skeleton(args).target_rate)
+    set_threads()
+    rate = float(skeleton_of(args).target_rate)
     t0 = time.perf_counter()
     args.actions = test_actions(args, log=stderr_log(args))
     results = evaluate_predictors(args, resolved, log=stderr_log(args))
@@ -986,20 +965,18 @@ def _add_render_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run_render(args: argparse.Namespace) -> int:
-    import torch
-
     from srnn_envs.mocap import skeleton
     from srnn_envs.mocap.metrics import at_horizons
 
-    torch.set_num_threads(int(os.environ.get("SRNN_THREADS", "1")))
+    set_threads()
     resolved = resolve("mocap", args.predictor or [PredictorRequest("zero-velocity")])
-    sk = _skeleton(args)
+    sk = skeleton_of(args)
     args.actions = test_actions(args, log=stderr_log(args))
     action = args.gif_action or args.actions[0]
     if action not in args.actions:
-        raise MocapCLIError(f"--gif-action {action!r} is not among --actions {args.actions}")
+        raise CommandError(f"--gif-action {action!r} is not among --actions {args.actions}")
     if not 0 <= args.window < N_WINDOWS:
-        raise MocapCLIError(f"--window must be 0..{N_WINDOWS - 1} (the {N_WINDOWS} standard windows of an action), "
+        raise CommandError(f"--window must be 0..{N_WINDOWS - 1} (the {N_WINDOWS} standard windows of an action), "
                             f"got {args.window}")
     results = evaluate_predictors(args, resolved, log=stderr_log(args))
     out = Path(args.out)
@@ -1035,18 +1012,7 @@ def run_render(args: argparse.Namespace) -> int:
 
 # ----------------------------------------------------------------------------------------------------- register
 def _guard(command: str, fn):
-    def run(args: argparse.Namespace) -> int:
-        from srnn_envs.mocap.data import H36MFormatError
-        from srnn_envs.stgraph import STGraphError
-
-        try:
-            return fn(args)
-        except (MocapCLIError, H36MFormatError, STGraphError, FileNotFoundError, KeyError, ValueError) as err:
-            msg = err.args[0] if isinstance(err, KeyError) and err.args else err
-            print(f"srnn {command} --task mocap: error: {msg}", file=sys.stderr)
-            return 2
-
-    return run
+    return guard(f"srnn {command} --task mocap", fn)
 
 
 EVALUATE = EvaluateCommand(
@@ -1060,6 +1026,4 @@ def register(registry: dict) -> None:
     registry["train"]["mocap"] = (_add_train_arguments, _guard("train", run_train))
     registry["evaluate"]["mocap"] = EVALUATE
     registry["render"]["mocap"] = (_add_render_arguments, _guard("render", run_render))
-    from .mocap_skeleton import register as register_skeleton_commands  # data check, hybrid, cells
-
-    register_skeleton_commands(registry)
+    # data check, hybrid and cells: tasks/mocap_skeleton.py registers them (tasks.TASK_MODULES)

@@ -27,13 +27,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from ..commands import CommandError, guard, number, set_threads
 from . import mocap as M
 
 __all__ = ["register", "parse_quantity"]
@@ -71,7 +71,7 @@ def _checkpoint(path: str) -> tuple[str, dict[str, Any]]:
     path = str(checkpoint_file(path))
     extra = load_checkpoint(path).get("extra") or {}
     if extra.get("task") != "mocap" or "model" not in extra:
-        raise M.MocapCLIError(f"{path}: not a checkpoint of `srnn train --task mocap`")
+        raise CommandError(f"{path}: not a checkpoint of `srnn train --task mocap`")
     return path, extra
 
 
@@ -85,9 +85,9 @@ def _model(args: argparse.Namespace, path: str):
 
 
 def _add_common(p: argparse.ArgumentParser) -> None:
-    M._add_data_arguments(p)
-    p.add_argument("--seed-frames", type=M._number(int), default=50, help="seed frames per window (default 50)")
-    p.add_argument("--horizon", type=M._number(int), default=100, help="forecast frames per window (default 100)")
+    M.add_data_arguments(p)
+    p.add_argument("--seed-frames", type=number(int), default=50, help="seed frames per window (default 50)")
+    p.add_argument("--horizon", type=number(int), default=100, help="forecast frames per window (default 100)")
     p.add_argument("--node-type", required=True, help="the nodeRNN's node type (e.g. left_leg with h36m_legs, leg)")
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--json", action="store_true", help="print one JSON object on the last line")
@@ -114,32 +114,30 @@ def _add_hybrid(p: argparse.ArgumentParser) -> None:
 
 
 def _run_hybrid(args: argparse.Namespace) -> int:
-    import torch
-
     from srnn_envs.mocap import skeleton as pictures
     from srnn_envs.mocap.metrics import at_horizons, format_table, mean_over_windows
     from srnn_envs.mocap.protocol import N_WINDOWS
 
     from ..hybrid import swap_node_rnn
 
-    torch.set_num_threads(int(os.environ.get("SRNN_THREADS", "1")))
+    set_threads()
     base, stats_a, path_a = _model(args, args.base)
     donor, stats_b, path_b = _model(args, args.donor)
-    sk = M._skeleton(args)
+    sk = M.skeleton_of(args)
     try:
         hybrid = swap_node_rnn(base, donor, args.node_type).eval()
     except (TypeError, KeyError) as err:
-        raise M.MocapCLIError(err.args[0] if err.args else str(err)) from None
+        raise CommandError(err.args[0] if err.args else str(err)) from None
     action = args.gif_action or args.actions[0]
     if action not in args.actions or not 0 <= args.window < N_WINDOWS:
-        raise M.MocapCLIError(f"--gif-action {action!r} must be among --actions {args.actions} and --window in 0..7")
+        raise CommandError(f"--gif-action {action!r} must be among --actions {args.actions} and --window in 0..7")
     # the hybrid reads and writes the base model's normalisation (the body it keeps); each model on its own
     plays = {"base": _play(base, stats_a, args)[0], "donor": _play(donor, stats_b, args)[0],
              "hybrid": _play(hybrid, stats_a, args)[0]}
     errors = {}
     for name, play in plays.items():
         acts = np.asarray(play["actions"])
-        errors[name] = {a: at_horizons(mean_over_windows(play["errors"][acts == a]), rate=float(M._skeleton(args).target_rate))
+        errors[name] = {a: at_horizons(mean_over_windows(play["errors"][acts == a]), rate=float(M.skeleton_of(args).target_rate))
                         for a in args.actions}
     print(f"mocap hybrid: {path_a} with the {args.node_type} nodeRNN of {path_b}; subject {args.subject}, "
           f"{len(plays['base']['actions'])} windows")
@@ -184,11 +182,11 @@ def parse_quantity(text: str | None, sk, node_type: str, graph) -> tuple[str, st
     names = [x.strip() for x in rest.split(",") if x.strip()]
     want = {"angular-velocity": 1, "speed": 1, "distance": 2}
     if kind not in want or len(names) != want[kind]:
-        raise M.MocapCLIError(f"--quantity {text!r}: expected angular-velocity:JOINT, speed:JOINT or distance:JOINT,JOINT")
+        raise CommandError(f"--quantity {text!r}: expected angular-velocity:JOINT, speed:JOINT or distance:JOINT,JOINT")
     try:
         joints = [sk.joints.index(n) for n in names]
     except KeyError as err:
-        raise M.MocapCLIError(f"--quantity {text!r}: {err.args[0]}") from None
+        raise CommandError(f"--quantity {text!r}: {err.args[0]}") from None
     return kind, text, joints
 
 
@@ -199,13 +197,11 @@ def _add_cells(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quantity", default=None,
                    help="angular-velocity:JOINT, speed:JOINT or distance:JOINT,JOINT (names or numbers; default: "
                         "the angular velocity of the node type's first joint)")
-    p.add_argument("--top", type=M._number(int), default=3, help="cells drawn and listed (default 3)")
+    p.add_argument("--top", type=number(int), default=3, help="cells drawn and listed (default 3)")
     p.add_argument("--plot-window", type=int, default=0, help="test window drawn (default 0, the first)")
 
 
 def _run_cells(args: argparse.Namespace) -> int:
-    import torch
-
     from srnn_envs.mocap.graph import frames_to_sequence
     from srnn_envs.mocap.skeleton import joint_angular_velocity, joint_distance, joint_nodes
     from srnn_envs.stgraph import batch_sequences
@@ -213,20 +209,20 @@ def _run_cells(args: argparse.Namespace) -> int:
     from ..cells import lstm_cell_states, plot_cells, rank_cells
     from ..srnn import StructuralRNN, to_batch
 
-    torch.set_num_threads(int(os.environ.get("SRNN_THREADS", "1")))
+    set_threads()
     model, stats, path = _model(args, args.checkpoint)
-    sk = M._skeleton(args)
+    sk = M.skeleton_of(args)
     if not isinstance(model, StructuralRNN):
-        raise M.MocapCLIError(f"{path}: holds a {type(model).__name__}; memory cells of a nodeRNN need an S-RNN")
+        raise CommandError(f"{path}: holds a {type(model).__name__}; memory cells of a nodeRNN need an S-RNN")
     if sk.joints is None:
-        raise M.MocapCLIError(f"skeleton {sk.name} ({sk.source}) has no joints: the quantities need forward kinematics")
+        raise CommandError(f"skeleton {sk.name} ({sk.source}) has no joints: the quantities need forward kinematics")
     graph = model.graph
     if args.node_type not in graph.node_type_names:
-        raise M.MocapCLIError(f"--node-type {args.node_type!r}: the model's node types are {', '.join(graph.node_type_names)}")
+        raise CommandError(f"--node-type {args.node_type!r}: the model's node types are {', '.join(graph.node_type_names)}")
     kind, text, joints = parse_quantity(args.quantity, sk, args.node_type, graph)
     node = joint_nodes(sk)[joints[0]]
     if sk.node_types[node] != args.node_type:
-        raise M.MocapCLIError(f"--quantity {text!r}: joint {sk.joints.names[joints[0]]} belongs to node {node} of type "
+        raise CommandError(f"--quantity {text!r}: joint {sk.joints.names[joints[0]]} belongs to node {node} of type "
                               f"{sk.node_types[node]}, not {args.node_type}")
     env = M.protocol_env(args, stats)
     task = env.task
@@ -253,7 +249,7 @@ def _run_cells(args: argparse.Namespace) -> int:
     top = [int(i) for i in order[: args.top]]
     pw = args.plot_window
     if not 0 <= pw < len(frames):
-        raise M.MocapCLIError(f"--plot-window must be in 0..{len(frames) - 1}")
+        raise CommandError(f"--plot-window must be in 0..{len(frames) - 1}")
     out = Path(args.out)
     unit = "mm" if kind == "distance" else "rad/s"
     png = plot_cells(out / f"cells_{args.node_type}.png", q[pw], traces[pw][:, top],
@@ -272,6 +268,6 @@ def _run_cells(args: argparse.Namespace) -> int:
 
 
 def register(registry: dict) -> None:
-    registry["data check"]["mocap"] = (_add_data_check, M._guard("data check", _run_data_check))
-    registry["hybrid"]["mocap"] = (_add_hybrid, M._guard("hybrid", _run_hybrid))
-    registry["cells"]["mocap"] = (_add_cells, M._guard("cells", _run_cells))
+    for command, add, run in (("data check", _add_data_check, _run_data_check), ("hybrid", _add_hybrid, _run_hybrid),
+                              ("cells", _add_cells, _run_cells)):
+        registry[command]["mocap"] = (add, guard(f"srnn {command} --task mocap", run))
