@@ -42,7 +42,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from _args import parse_dataclass_args  # noqa: E402
 
-SIZES = ("default", "tiny")  # SRNNConfig() (what `srnn architecture` builds) or SRNNConfig.tiny()
+SIZES = ("default", "tiny")  # SRNNConfig() (what `srnn architecture` builds) or srnn_config("graph", "tiny")
 
 
 @dataclass
@@ -105,6 +105,7 @@ def child(args: Args) -> int:
     import torch
 
     from srnn_envs.stgraph import STGraph
+    from srnn_models.sizes import srnn_config
     from srnn_models.srnn import SRNNConfig, StructuralRNN
 
     torch.set_num_threads(args.threads)
@@ -113,7 +114,7 @@ def child(args: Args) -> int:
     graph = STGraph.from_json(args.child)
     graph_mb = _peak_mb()
     torch.manual_seed(args.seed)
-    model = StructuralRNN.from_stgraph(graph, SRNNConfig() if args.size == "default" else SRNNConfig.tiny()).eval()
+    model = StructuralRNN.from_stgraph(graph, SRNNConfig() if args.size == "default" else srnn_config("graph", "tiny")).eval()
     build_s = time.perf_counter() - t0
     build_mb = _peak_mb()
 

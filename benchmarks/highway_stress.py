@@ -126,13 +126,14 @@ def main() -> int:
     if args.srnn:
         import torch  # noqa: F811
 
-        from srnn_models.srnn import SRNNConfig, StructuralRNN, observation_to_batch
+        from srnn_models.sizes import srnn_config
+        from srnn_models.srnn import StructuralRNN, observation_to_batch
 
         torch.set_num_threads(1)
         torch.manual_seed(0)
 
         def model_for(graph):  # noqa: F811
-            return StructuralRNN.from_stgraph(graph, SRNNConfig.paper_driving()).eval()
+            return StructuralRNN.from_stgraph(graph, srnn_config("brain4cars", "paper")).eval()
 
     rows = []
     for k in ks:

@@ -12,6 +12,8 @@ from __future__ import annotations
 
 from typing import Any
 
+from .srnn import SRNNConfig
+
 __all__ = ["SIZES", "SRNN_SIZES", "FRAME_SIZES", "srnn_config", "frame_layers", "check_size"]
 
 SIZES = ("paper", "small", "tiny")
@@ -38,7 +40,7 @@ SRNN_SIZES: dict[str, dict[str, dict[str, Any]]] = {
     },
     # a user's own st-graph: the S-RNN defaults
     "graph": {
-        "paper": dict(edge_layers=("lstm:128",), node_layers=("lstm:256",)),
+        "paper": dict(edge_layers=SRNNConfig.edge_layers, node_layers=SRNNConfig.node_layers),
         "small": dict(edge_layers=("lstm:32",), node_layers=("lstm:64",)),
         "tiny": dict(edge_layers=("lstm:16",), node_layers=("lstm:32",)),
     },
@@ -67,11 +69,10 @@ def check_size(size: str) -> str:
     return size
 
 
-def srnn_config(task: str, size: str, **kw: Any):
-    """The :class:`~srnn_models.srnn.SRNNConfig` of ``task`` at ``size``; ``kw`` sets the other fields
+def srnn_config(task: str, size: str, **kw: Any) -> SRNNConfig:
+    """The :class:`~srnn_models.srnn.SRNNConfig` of ``task`` at ``size`` (``srnn_config("cad120", "paper")``: the
+    paper's activity S-RNN; ``srnn_config("graph", "tiny")``: seconds, for tests); ``kw`` sets the other fields
     (``use_edge_rnns``, ``residual``, ``dropout``, ...)."""
-    from .srnn import SRNNConfig
-
     if task not in SRNN_SIZES:
         raise ValueError(f"no S-RNN sizes for task {task!r}; tasks: {sorted(SRNN_SIZES)}")
     return SRNNConfig(**SRNN_SIZES[task][check_size(size)], **kw)

@@ -27,15 +27,15 @@ from srnn_envs.stgraph import STGraph, obs_key
 
 from .architecture import Architecture
 from .base import GraphModel, State
-from .sizes import SRNN_SIZES, srnn_config
 
 __all__ = [
     "SRNNConfig", "LayerStack", "StructuralRNN", "edge_rows", "incident_sum", "to_batch", "observation_to_batch", "State",
     "INPUTS", "check_inputs", "input_differences",
 ]
 
-#: the defaults of SRNNConfig: the generic graph's paper size (what `srnn architecture` builds)
-_DEFAULT = SRNN_SIZES["graph"]["paper"]
+#: the defaults of SRNNConfig (what `srnn architecture` builds): LSTM(128) edgeRNNs, LSTM(256) nodeRNNs; the size
+#: table srnn_models/sizes.py names them the generic graph's paper size
+_DEFAULT = {"edge_layers": ("lstm:128",), "node_layers": ("lstm:256",)}
 
 _LAYER = re.compile(r"^(fc|lstm|gru|rnn):(\d+)$")
 
@@ -147,28 +147,6 @@ class SRNNConfig:
         for name in ("dropout", "edge_dropout"):
             if not 0.0 <= getattr(self, name) < 1.0:
                 raise ValueError(f"SRNNConfig.{name} must be in [0, 1), got {getattr(self, name)}")
-
-    # conveniences over the one size table (srnn_models/sizes.py); ``kw`` sets the other fields
-    @classmethod
-    def paper_motion(cls, **kw: Any) -> "SRNNConfig":
-        """The paper's motion sizes (``SRNN_SIZES["mocap"]["paper"]``): FC-FC-LSTM edgeRNNs, LSTM-FC-FC-FC(out)
-        nodeRNNs with skip connections."""
-        return srnn_config("mocap", "paper", **kw)
-
-    @classmethod
-    def paper_activity(cls, **kw: Any) -> "SRNNConfig":
-        """CAD-120 (``SRNN_SIZES["cad120"]["paper"]``): LSTM edgeRNNs and nodeRNNs, softmax outputs."""
-        return srnn_config("cad120", "paper", **kw)
-
-    @classmethod
-    def paper_driving(cls, **kw: Any) -> "SRNNConfig":
-        """Brain4Cars (``SRNN_SIZES["brain4cars"]["paper"]``): LSTM edgeRNNs, RNN nodeRNN, softmax(5)."""
-        return srnn_config("brain4cars", "paper", **kw)
-
-    @classmethod
-    def tiny(cls, **kw: Any) -> "SRNNConfig":
-        """A few-second config for tests: the generic graph's tiny size (``SRNN_SIZES["graph"]["tiny"]``)."""
-        return srnn_config("graph", "tiny", **kw)
 
     def with_(self, **kw: Any) -> "SRNNConfig":
         return replace(self, **kw)

@@ -9,6 +9,7 @@ import torch
 from srnn_envs.stgraph import stack_sequences
 from srnn_envs.synthetic import generate_coupled_sequences, synthetic_graph
 from srnn_models.srnn import SRNNConfig, StructuralRNN
+from srnn_models.sizes import srnn_config
 from srnn_models.train import TrainConfig, Trainer
 
 out = sys.argv[1]
@@ -16,7 +17,7 @@ torch.set_num_threads(1)
 rank = int(os.environ["RANK"])
 torch.manual_seed(100 + rank)  # different inits on purpose: the trainer must broadcast rank 0's
 graph = synthetic_graph(2)
-model = StructuralRNN.from_stgraph(graph, SRNNConfig.tiny())
+model = StructuralRNN.from_stgraph(graph, srnn_config("graph", "tiny"))
 pool = generate_coupled_sequences(graph, 32, 12, seed=0)
 
 

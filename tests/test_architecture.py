@@ -8,6 +8,7 @@ from torch import nn
 
 from srnn_envs.synthetic import synthetic_graph
 from srnn_models.architecture import Architecture
+from srnn_models.sizes import srnn_config
 from srnn_models.srnn import LayerStack, SRNNConfig, StructuralRNN
 
 
@@ -56,7 +57,7 @@ def test_model_has_one_rnn_per_type_with_the_wired_input_sizes(human_object_grap
 
 def test_paper_motion_stacks_are_fc_fc_lstm_and_lstm_fc_fc_fc_with_skips():
     g = synthetic_graph(2)
-    model = StructuralRNN.from_stgraph(g, SRNNConfig.paper_motion())
+    model = StructuralRNN.from_stgraph(g, srnn_config("mocap", "paper"))
     edge = model.edge_rnns[model._key("hub-leaf")]
     assert [type(l) for l in edge.layers] == [nn.Linear, nn.Linear, nn.LSTM]
     assert [l.out_features if isinstance(l, nn.Linear) else l.hidden_size for l in edge.layers] == [256, 256, 512]
@@ -70,7 +71,7 @@ def test_paper_motion_stacks_are_fc_fc_lstm_and_lstm_fc_fc_fc_with_skips():
 
 
 def test_without_edge_rnns_summed_edge_features_feed_the_node_rnn(human_object_graph):
-    model = StructuralRNN.from_stgraph(human_object_graph, SRNNConfig.tiny(use_edge_rnns=False))
+    model = StructuralRNN.from_stgraph(human_object_graph, srnn_config("graph", "tiny", use_edge_rnns=False))
     assert len(model.edge_rnns) == 0
     assert model.node_rnns[model._key("human")].layers[0].input_size == 630 + 400 + 160
     assert model.node_rnns[model._key("object")].layers[0].input_size == 180 + 400 + 200 + 40
@@ -78,15 +79,15 @@ def test_without_edge_rnns_summed_edge_features_feed_the_node_rnn(human_object_g
 
 def test_overrides_replace_one_stack_and_unknown_names_raise():
     g = synthetic_graph(2)
-    cfg = SRNNConfig.tiny(edge_overrides={"hub/temporal": ("gru:5",)}, node_overrides={"hub": ("rnn:7", "fc:3")})
+    cfg = srnn_config("graph", "tiny", edge_overrides={"hub/temporal": ("gru:5",)}, node_overrides={"hub": ("rnn:7", "fc:3")})
     model = StructuralRNN.from_stgraph(g, cfg)
     assert isinstance(model.edge_rnns[model._key("hub/temporal")].layers[0], nn.GRU)
     assert isinstance(model.edge_rnns[model._key("leaf/temporal")].layers[0], nn.LSTM)
     assert [type(l) for l in model.node_rnns[model._key("hub")].layers] == [nn.RNN, nn.Linear]
     with pytest.raises(KeyError, match="no edgeRNN 'hub-hub'"):
-        StructuralRNN.from_stgraph(g, SRNNConfig.tiny(edge_overrides={"hub-hub": ("lstm:4",)}))
+        StructuralRNN.from_stgraph(g, srnn_config("graph", "tiny", edge_overrides={"hub-hub": ("lstm:4",)}))
     with pytest.raises(KeyError, match="unknown nodeRNN 'tail'"):
-        StructuralRNN.from_stgraph(g, SRNNConfig.tiny(node_overrides={"tail": ("lstm:4",)}))
+        StructuralRNN.from_stgraph(g, srnn_config("graph", "tiny", node_overrides={"tail": ("lstm:4",)}))
 
 
 def test_bad_layer_specs_and_residual_sizes_raise(human_object_graph):
@@ -95,16 +96,16 @@ def test_bad_layer_specs_and_residual_sizes_raise(human_object_graph):
     with pytest.raises(ValueError, match="at least one layer"):
         LayerStack(4, [])
     # human: 630 features but 10 class outputs is fine (classification); a regression size mismatch is not
-    StructuralRNN.from_stgraph(human_object_graph, SRNNConfig.tiny(residual=True))
+    StructuralRNN.from_stgraph(human_object_graph, srnn_config("graph", "tiny", residual=True))
     from srnn_envs.stgraph import NodeType, STGraph
 
     g = STGraph([NodeType("a", 3, output=2)], {"x": "a"}, temporal_edges=[("x", "x")])
     with pytest.raises(ValueError, match="residual output needs output size == feature size"):
-        StructuralRNN.from_stgraph(g, SRNNConfig.tiny(residual=True))
+        StructuralRNN.from_stgraph(g, srnn_config("graph", "tiny", residual=True))
 
 
 def test_config_dict_round_trip_and_unknown_keys():
-    cfg = SRNNConfig.paper_motion(residual=True, edge_overrides={"a-b": ("lstm:3",)})
+    cfg = srnn_config("mocap", "paper", residual=True, edge_overrides={"a-b": ("lstm:3",)})
     assert SRNNConfig.from_dict(cfg.to_dict()) == cfg
     with pytest.raises(ValueError, match="unknown key"):
         SRNNConfig.from_dict({"hidden": 3})

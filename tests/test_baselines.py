@@ -123,10 +123,9 @@ def test_presets_and_defaults_read_the_one_size_table() -> None:
     assert FrameRNNConfig().layers == FRAME_SIZES["lstm3lr"]["paper"]
     for size in SIZES:
         assert build_model("srnn", GRAPH, size=size).config == srnn_config("mocap", size)
-    assert SRNNConfig.paper_motion(residual=True) == srnn_config("mocap", "paper", residual=True)
-    assert SRNNConfig.paper_activity() == srnn_config("cad120", "paper")
-    assert SRNNConfig.paper_driving() == srnn_config("brain4cars", "paper")
-    assert SRNNConfig.tiny(use_edge_rnns=False) == srnn_config("graph", "tiny", use_edge_rnns=False)
+    assert srnn_config("graph", "paper") == SRNNConfig()  # the defaults are the generic paper row, one source
+    assert srnn_config("graph", "tiny", use_edge_rnns=False).use_edge_rnns is False
+    assert not any(hasattr(SRNNConfig, name) for name in ("paper_motion", "paper_activity", "paper_driving"))
     default = SRNNConfig()
     assert (default.edge_layers, default.node_layers) == (SRNN_SIZES["graph"]["paper"]["edge_layers"],
                                                           SRNN_SIZES["graph"]["paper"]["node_layers"])

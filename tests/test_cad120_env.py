@@ -16,6 +16,7 @@ from srnn_envs.activity.graph import NEXT_SUFFIX, activity_graph, video_to_seque
 from srnn_envs.activity.synthetic import generate_videos
 from srnn_envs.stgraph import batch_sequences
 from srnn_models.srnn import SRNNConfig, StructuralRNN, to_batch
+from srnn_models.sizes import srnn_config
 from srnn_models.train import masked_loss
 
 ENV_ID = "srnn/ActivityAnticipation-v0"
@@ -71,7 +72,7 @@ def test_one_object_slot_graph_has_no_object_object_edges():
 def test_padded_objects_change_nothing_and_get_no_gradient(n: int):
     torch.manual_seed(0)
     g = activity_graph(5)
-    model = StructuralRNN.from_stgraph(g, SRNNConfig.tiny())
+    model = StructuralRNN.from_stgraph(g, srnn_config("graph", "tiny"))
     seqs = [video_to_sequence(_video(n), g, "detection"), video_to_sequence(_video(3), g, "detection")]
     b = batch_sequences(seqs)
     batch = to_batch({k: v for k, v in b.items() if k != "time_mask"})

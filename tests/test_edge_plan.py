@@ -18,6 +18,7 @@ from srnn_envs.stgraph import (
     temporal_edge_type_name,
 )
 from srnn_models.srnn import SRNNConfig, StructuralRNN, edge_rows, incident_sum, to_batch
+from srnn_models.sizes import srnn_config
 from srnn_reference import random_batch, random_stgraph
 
 SEEDS = [0, 1, 2, 3]
@@ -194,7 +195,7 @@ def test_scatter_sum_equals_the_dense_incidence_product_with_masks(seed):
     g = _graph(seed)
     batch = random_batch(g, T=3, B=4, rng=np.random.default_rng(seed), pad_prob=0.35)
     assert any((~m).any() for m in batch["edge_mask"].values())
-    model = StructuralRNN.from_stgraph(g, SRNNConfig.tiny())
+    model = StructuralRNN.from_stgraph(g, srnn_config("graph", "tiny"))
     for e, v in g.wiring():
         feat = torch.randn(batch["edges"][e].shape, generator=torch.Generator().manual_seed(seed), requires_grad=True)
         s = torch.from_numpy(reference_incidence(g, e, v))
@@ -256,7 +257,7 @@ def test_model_memory_is_linear_in_the_edge_count():
                 [(names[i], names[j]) for i in range(n) for j in range(i + 1, min(n, i + band + 1))],
                 [(x, x) for x in names])
     edges = len(g.spatial_edges) + len(g.temporal_edges)
-    model = StructuralRNN.from_stgraph(g, SRNNConfig.tiny())
+    model = StructuralRNN.from_stgraph(g, srnn_config("graph", "tiny"))
     assert sum(b.numel() for b in model.buffers()) <= 2 * 2 * edges
     assert sum(a.size for blocks in g.edge_plan.incident.values() for b in blocks for a in b if a is not None) \
         <= 2 * 2 * edges

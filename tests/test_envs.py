@@ -627,7 +627,8 @@ def test_recurrent_state_carries_information_on_the_synthetic_task():
     from srnn_envs.stgraph import stack_sequences
     from srnn_envs.synthetic import generate_coupled_sequences, synthetic_graph
     from srnn_models.predictor import MemorylessPredictor, ModelPredictor, rollout
-    from srnn_models.srnn import SRNNConfig, StructuralRNN
+    from srnn_models.sizes import srnn_config
+    from srnn_models.srnn import StructuralRNN
     from srnn_models.train import TrainConfig, Trainer
 
     graph = synthetic_graph(3)
@@ -637,7 +638,7 @@ def test_recurrent_state_carries_information_on_the_synthetic_task():
         return stack_sequences([pool[i] for i in rng.choice(len(pool), size=16, replace=False)])
 
     torch.manual_seed(0)
-    model = StructuralRNN.from_stgraph(graph, SRNNConfig.tiny())
+    model = StructuralRNN.from_stgraph(graph, srnn_config("graph", "tiny"))
     Trainer(model, TrainConfig(iterations=40, optimizer="adam", lr=1e-2, bptt=0, progress=False), sample).fit()
 
     env = gymnasium.make("srnn/SyntheticCoupled-v0", sequences=12, length=24)

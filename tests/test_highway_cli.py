@@ -10,6 +10,7 @@ pytest.importorskip("highway_env")
 
 from srnn_envs.driving.data import load_maneuver_dataset  # noqa: E402
 from srnn_models.cli import main  # noqa: E402
+from srnn_models.sizes import srnn_config
 
 TINY = ["--vehicles", "2", "--horizon", "1.6", "--traffic", "5", "--seed", "2"]
 
@@ -75,7 +76,7 @@ def test_graph_srnn_batches_match_the_streaming_env():
     for t, f in enumerate(eps[1].frames):  # the batch holds the env's observations
         np.testing.assert_array_equal(batch["nodes"]["ego"][t, 1], f["node:ego"])
     torch.manual_seed(0)
-    model = StructuralRNN.from_stgraph(graph, SRNNConfig.tiny()).eval()
+    model = StructuralRNN.from_stgraph(graph, srnn_config("graph", "tiny")).eval()
     with torch.no_grad():
         full = model(to_batch(batch))[0]["ego"][:, 1, 0]  # [T, C] of the second episode
         state, steps = None, []

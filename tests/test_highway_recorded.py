@@ -104,13 +104,14 @@ def test_graph_srnn_play_equals_its_batched_forward(eps):
     probabilities of one forward over the episodes' batch, to float precision, and the same labels."""
     torch = pytest.importorskip("torch")
     from srnn_models.predictor import rollout_sequences, rollout_sequences_vector
-    from srnn_models.srnn import SRNNConfig, StructuralRNN
+    from srnn_models.sizes import srnn_config
+    from srnn_models.srnn import StructuralRNN
     from srnn_models.tasks.brain4cars import collect_probabilities
     from srnn_models.tasks.highway import graph_probabilities, graph_srnn_predictor
 
     graph = highway_graph(3)
     torch.manual_seed(0)
-    model = StructuralRNN.from_stgraph(graph, SRNNConfig.tiny())
+    model = StructuralRNN.from_stgraph(graph, srnn_config("graph", "tiny"))
     batched = graph_probabilities(model, graph, eps)
     pred = graph_srnn_predictor(model, graph)
     played, labels = collect_probabilities(make_recorded_vector_env(eps, len(eps)), pred)

@@ -9,18 +9,19 @@ import torch
 from srnn_envs.stgraph import NodeType, STGraph
 from srnn_envs.synthetic import synthetic_graph
 from srnn_models.srnn import SRNNConfig, StructuralRNN
+from srnn_models.sizes import srnn_config
 from srnn_reference import per_node_forward, random_batch, random_stgraph
 
 CONFIGS = {
-    "lstm": SRNNConfig.tiny(),
+    "lstm": srnn_config("graph", "tiny"),
     "fc-gru-skip": SRNNConfig(edge_layers=("fc:6", "gru:7"), node_layers=("lstm:9", "fc:5"), skip=True),
     "rnn-residual": SRNNConfig(edge_layers=("rnn:5",), node_layers=("gru:6",), residual=True),
-    "no-edge-rnns": SRNNConfig.tiny(use_edge_rnns=False),
+    "no-edge-rnns": srnn_config("graph", "tiny", use_edge_rnns=False),
 }
 #: also streamed: models reading frame differences (the previous frame kept in the state)
-STREAMED = {**CONFIGS, "velocity": SRNNConfig.tiny(inputs="velocity", residual=True),
-            "both-no-edge-rnns": SRNNConfig.tiny(inputs="both", use_edge_rnns=False),
-            "split-mean": SRNNConfig.tiny(split_edge_rnns=True, edge_pool="mean")}
+STREAMED = {**CONFIGS, "velocity": srnn_config("graph", "tiny", inputs="velocity", residual=True),
+            "both-no-edge-rnns": srnn_config("graph", "tiny", inputs="both", use_edge_rnns=False),
+            "split-mean": srnn_config("graph", "tiny", split_edge_rnns=True, edge_pool="mean")}
 
 
 def _model(graph: STGraph, cfg: SRNNConfig, seed: int = 0) -> StructuralRNN:
@@ -61,10 +62,10 @@ def test_vectorised_model_matches_per_node_reference(cfg_name, seed):
 def test_reference_match_on_varying_node_counts_of_one_graph_family():
     # the same types with 1, 3 and 6 leaves: the same parameters serve all three graphs (factor sharing)
     torch.manual_seed(0)
-    base = StructuralRNN.from_stgraph(synthetic_graph(2), SRNNConfig.tiny()).eval()
+    base = StructuralRNN.from_stgraph(synthetic_graph(2), srnn_config("graph", "tiny")).eval()
     for leaves in (2, 3, 6):
         g = synthetic_graph(leaves)
-        model = StructuralRNN.from_stgraph(g, SRNNConfig.tiny()).eval()
+        model = StructuralRNN.from_stgraph(g, srnn_config("graph", "tiny")).eval()
         model.load_state_dict(base.state_dict())
         batch = random_batch(g, T=4, B=2, rng=np.random.default_rng(leaves), pad_prob=0.25)
         with torch.no_grad():
@@ -76,7 +77,7 @@ def test_reference_match_on_varying_node_counts_of_one_graph_family():
 
 def test_edge_rnn_input_is_s_transpose_f(human_object_graph):
     """The paper's worked example: the human's human-object input is F_Hu + F_Hw, object u's is F_Hu."""
-    model = _model(human_object_graph, SRNNConfig.tiny())
+    model = _model(human_object_graph, srnn_config("graph", "tiny"))
     batch = random_batch(human_object_graph, T=2, B=2, rng=np.random.default_rng(0))
     seen = {}
     stack = model.edge_rnns[model._key("human-object")]
@@ -138,7 +139,7 @@ def test_reset_state_clears_exactly_the_given_slots(split):
 
 # ---------------------------------------------------------------------- factor sharing
 def test_parameter_count_does_not_depend_on_node_count(human_object_graph):
-    counts = {n: StructuralRNN.from_stgraph(synthetic_graph(n), SRNNConfig.tiny()).num_parameters() for n in (2, 4, 9)}
+    counts = {n: StructuralRNN.from_stgraph(synthetic_graph(n), srnn_config("graph", "tiny")).num_parameters() for n in (2, 4, 9)}
     assert len(set(counts.values())) == 1, counts
     g = human_object_graph
     bigger = STGraph(
@@ -148,12 +149,12 @@ def test_parameter_count_does_not_depend_on_node_count(human_object_graph):
         [("H", "H")] + [(f"o{i}", f"o{i}") for i in range(5)],
         {e.name: e.features for e in g.edge_types},
     )
-    cfg = SRNNConfig.paper_activity()
+    cfg = srnn_config("cad120", "paper")
     assert StructuralRNN.from_stgraph(bigger, cfg).num_parameters() == StructuralRNN.from_stgraph(g, cfg).num_parameters()
 
 
 def test_shared_edge_rnn_gets_gradient_from_every_node_type_it_feeds(human_object_graph):
-    model = _model(human_object_graph, SRNNConfig.tiny())
+    model = _model(human_object_graph, srnn_config("graph", "tiny"))
     batch = random_batch(human_object_graph, T=3, B=2, rng=np.random.default_rng(1))
     shared = model.edge_rnns[model._key("human-object")]
     grads = {}
@@ -178,8 +179,8 @@ def test_split_edge_rnns_give_each_end_of_an_edge_type_its_own_edge_rnn(human_ob
     per node type, each trained by its own node type's loss alone; the edge types that feed one node type keep
     one; one more stack's parameters, still independent of the number of nodes; the state has one entry per stack."""
     g = human_object_graph
-    shared = _model(g, SRNNConfig.tiny())
-    split = _model(g, SRNNConfig.tiny(split_edge_rnns=True))
+    shared = _model(g, srnn_config("graph", "tiny"))
+    split = _model(g, srnn_config("graph", "tiny", split_edge_rnns=True))
     key = split._key("human-object")
     assert set(split.edge_rnns) == (set(shared.edge_rnns) - {key}) | {f"{key}__for__human", f"{key}__for__object"}
     extra = sum(p.numel() for p in shared.edge_rnns[key].parameters())
@@ -193,11 +194,11 @@ def test_split_edge_rnns_give_each_end_of_an_edge_type_its_own_edge_rnn(human_ob
         out[v].square().sum().backward()
         assert all(p.grad.abs().sum() > 0 for p in split.edge_rnns[f"{key}__for__{v}"].parameters())
         assert all(p.grad is None or p.grad.abs().sum() == 0 for p in split.edge_rnns[f"{key}__for__{other}"].parameters())
-    cfg = SRNNConfig.tiny(split_edge_rnns=True)
+    cfg = srnn_config("graph", "tiny", split_edge_rnns=True)
     assert SRNNConfig.from_dict(cfg.to_dict()) == cfg
-    assert SRNNConfig.tiny(split_edge_rnns=True, use_edge_rnns=False).to_dict()["split_edge_rnns"]  # kept, no effect
-    plain = _model(g, SRNNConfig.tiny(use_edge_rnns=False))
-    assert _model(g, SRNNConfig.tiny(split_edge_rnns=True, use_edge_rnns=False)).num_parameters() == plain.num_parameters()
+    assert srnn_config("graph", "tiny", split_edge_rnns=True, use_edge_rnns=False).to_dict()["split_edge_rnns"]  # kept, no effect
+    plain = _model(g, srnn_config("graph", "tiny", use_edge_rnns=False))
+    assert _model(g, srnn_config("graph", "tiny", split_edge_rnns=True, use_edge_rnns=False)).num_parameters() == plain.num_parameters()
 
 
 # ---------------------------------------------------------------------- masks
@@ -229,7 +230,7 @@ def test_padded_nodes_output_zero_and_do_not_affect_others():
 
 def test_padded_nodes_and_edges_receive_no_gradient():
     graph, batch = _padded_case()
-    model = _model(graph, SRNNConfig.tiny())
+    model = _model(graph, srnn_config("graph", "tiny"))
     leaf = {p: ({k: v.clone().requires_grad_(True) for k, v in d.items()} if p in ("nodes", "edges") else d)
             for p, d in batch.items()}
     out, _ = model(leaf)
@@ -248,8 +249,8 @@ def test_a_padded_node_equals_a_graph_without_it():
     full = STGraph(types, {"H": "human", "u": "object", "w": "object"}, [("H", "u"), ("H", "w"), ("u", "w")],
                    [("H", "H"), ("u", "u"), ("w", "w")])
     small = STGraph(types, {"H": "human", "u": "object"}, [("H", "u")], [("H", "H"), ("u", "u")])
-    model = _model(full, SRNNConfig.tiny())
-    small_model = StructuralRNN.from_stgraph(small, SRNNConfig.tiny()).eval()
+    model = _model(full, srnn_config("graph", "tiny"))
+    small_model = StructuralRNN.from_stgraph(small, srnn_config("graph", "tiny")).eval()
     # the human's RNNs have the same shapes in both graphs (object-object feeds only the object nodeRNN)
     for part, name in (("edge_rnns", "human-object"), ("edge_rnns", "human/temporal"), ("node_rnns", "human"),
                        ("heads", "human")):

@@ -15,6 +15,7 @@ import torch
 from srnn_envs.stgraph import stack_sequences
 from srnn_envs.synthetic import generate_coupled_sequences, synthetic_graph
 from srnn_models.srnn import SRNNConfig, StructuralRNN, to_batch
+from srnn_models.sizes import srnn_config
 from srnn_models.train import (
     PAPER_NOISE_SCHEDULE, TrainConfig, Trainer, load_checkpoint, masked_loss, resolve_device, checkpoint_file,
 )
@@ -33,7 +34,7 @@ def sample(rng: np.random.Generator, noise: float):
 
 def model(seed: int = 0) -> StructuralRNN:
     torch.manual_seed(seed)
-    return StructuralRNN.from_stgraph(GRAPH, SRNNConfig.tiny())
+    return StructuralRNN.from_stgraph(GRAPH, srnn_config("graph", "tiny"))
 
 
 def test_loss_falls():
