@@ -1141,14 +1141,12 @@ class STGraphEnv(gym.Env):
         """Called by :meth:`step` with the action as given and what the step returns, after a valid step, while
         ``render_mode`` is set, when :attr:`_records_steps`."""
 
-    def vector_env(self, num_envs: int) -> Any:
-        """A native vector env (:class:`~srnn_envs.vector.STGraphVectorEnv`) of ``num_envs`` slots over this env's
-        task: the same sequences, tables and settings, shared, not rebuilt. A task's per-slot buffers follow the
-        env that reset last, so this env must be reset before its next step (it is marked so here)."""
-        from .vector import STGraphVectorEnv
-
+    def share_task(self) -> STGraphTask:
+        """This env's task, for another env to play (:meth:`srnn_envs.vector.STGraphVectorEnv.sharing`): the same
+        sequences, tables and settings, not rebuilt. A task's per-slot buffers follow the env that reset last, so
+        this env must be reset before its next step (it is marked so here)."""
         self._needs_reset = True
-        return STGraphVectorEnv(self.task, num_envs)
+        return self.task
 
     def render(self):
         return None

@@ -53,6 +53,13 @@ class STGraphVectorEnv(VectorEnv):
         self._started = False
         self._flag_names: dict[tuple[str, ...], tuple[str, ...]] = {}  # step: info keys -> their "_" flags' names
 
+    @classmethod
+    def sharing(cls, env: Any, num_envs: int) -> "STGraphVectorEnv":
+        """A vector env of ``num_envs`` slots over a single env's task (:meth:`srnn_envs.core.STGraphEnv.share_task`):
+        the same sequences, tables and settings, shared, not rebuilt; the single env must be reset before its next
+        step."""
+        return cls(env.share_task(), num_envs)
+
     @property
     def stgraph(self) -> STGraph:
         return self.task.graph

@@ -16,6 +16,7 @@ import torch
 from gymnasium import spaces
 
 from srnn_envs.stgraph import STGraph, obs_key
+from srnn_envs.vector import STGraphVectorEnv
 
 from .srnn import observation_to_batch
 
@@ -169,7 +170,7 @@ def rollout_sequences_vector(
 
     ``env``: a native vector env (:class:`~srnn_envs.vector.STGraphVectorEnv`; waves of its ``num_envs``), a
     function ``num_envs -> vector env``, or a single sequence-backed env (then a vector env over its task,
-    :meth:`~srnn_envs.core.STGraphEnv.vector_env`). ``batch``: slots per wave (default: every sequence in one wave;
+    :meth:`~srnn_envs.vector.STGraphVectorEnv.sharing`). ``batch``: slots per wave (default: every sequence in one wave;
     a given vector env: its ``num_envs``). Each wave resets with ``options={"sequences": [...]}`` (the last wave's
     spare slots replay its first sequences) and steps until each of its episodes has ended; a slot whose episode
     ended autoresets and is ignored from then on (its predictor state is cleared).
@@ -182,7 +183,7 @@ def rollout_sequences_vector(
         if batch is None and n is None:
             raise ValueError("rollout_sequences_vector: give batch= with a vector env factory")
         B = int(batch or n)
-        venv, owned = (single.vector_env(B) if single is not None else env(B)), True
+        venv, owned = (STGraphVectorEnv.sharing(single, B) if single is not None else env(B)), True
     task = venv.unwrapped.task
     n, B = len(task.bank), venv.num_envs
     episodes: list[Episode] = []

@@ -14,6 +14,7 @@ from srnn_envs.mocap import data as mdata
 from srnn_envs.mocap import graph as mgraph
 from srnn_envs.mocap import synthetic as msynthetic
 from srnn_envs.mocap.data import H36MFormatError, NormStats
+from srnn_envs.mocap.env import load_source
 from srnn_envs.mocap.protocol import protocol_windows
 
 
@@ -111,16 +112,16 @@ def test_roots_are_explicit(tmp_path, monkeypatch):
     with pytest.raises(FileNotFoundError, match="no such directory"):
         mdata.resolve_root(tmp_path / "nope")
     # no root anywhere: the synthetic source; the environment variable switches to the real loader
-    synth = mdata.load_source(None, ["S1"], ["walking"], subactions=[1], frames=400)
+    synth = load_source(None, ["S1"], ["walking"], subactions=[1], frames=400)
     np.testing.assert_array_equal(synth[("S1", "walking", 1)], msynthetic.synthetic_h36m(["S1"], ["walking"], subactions=[1], frames=400)[("S1", "walking", 1)])
     x, lines = good_lines(4)
     write_h36m(tmp_path, "S1", "walking", 1, lines)
     monkeypatch.setenv(mdata.ENV_VAR, str(tmp_path))
     assert mdata.resolve_root(None) == tmp_path
-    np.testing.assert_array_equal(mdata.load_source(None, ["S1"], ["walking"], subactions=[1])[("S1", "walking", 1)], x)
+    np.testing.assert_array_equal(load_source(None, ["S1"], ["walking"], subactions=[1])[("S1", "walking", 1)], x)
     monkeypatch.setenv(mdata.ENV_VAR, str(tmp_path / "wrong"))
     with pytest.raises(FileNotFoundError, match=r"\$SRNN_H36M_ROOT=.*wrong.*no such directory"):
-        mdata.load_source(None, ["S1"], ["walking"])
+        load_source(None, ["S1"], ["walking"])
     with pytest.raises(ValueError, match="subject 'five'"):
         mdata.subject_name("five")
     assert [mdata.subject_name(s) for s in (5, "5", "s5", "S5", " S11 ")] == ["S5"] * 4 + ["S11"]

@@ -104,8 +104,8 @@ def test_every_task_follows_the_one_rule(tmp_path, monkeypatch, task, resolve, e
 
 
 def test_the_cad120_and_brain4cars_envs_take_synthetic_whatever_the_variable_says(tmp_path, monkeypatch):
-    from srnn_envs.activity.data import load_videos
-    from srnn_envs.driving.data import load_source
+    from srnn_envs.activity.env import load_videos
+    from srnn_envs.driving.env import load_source
 
     monkeypatch.setenv("SRNN_CAD120_ROOT", str(tmp_path / "absent"))
     monkeypatch.setenv("SRNN_BRAIN4CARS_ROOT", str(tmp_path / "absent"))

@@ -51,7 +51,7 @@ import os
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable, Mapping
+from typing import Any, Iterable
 
 import numpy as np
 
@@ -70,7 +70,6 @@ __all__ = [
     "parse_temporal_file",
     "read_subjects",
     "load_cad120",
-    "load_videos",
     "resolve_root",
 ]
 
@@ -566,24 +565,3 @@ def load_cad120(
         quirks["subjects_without_video"] = sorted(set(subjects) - set(listed))
     subj = tuple(sorted({v.subject for v in out if v.subject is not None}))
     return CAD120Data(root, out, quirks, subj)
-
-
-_SYNTHETIC_KEYS = {"subjects", "videos_per_subject", "seed", "signal", "informative", "world_seed"}
-
-
-def load_videos(data_root: str | None = None, synthetic: Mapping[str, Any] | None = None,
-                include_unlisted: bool = False) -> list[Video]:
-    """The real videos under ``data_root`` (or ``SRNN_CAD120_ROOT``), else the synthetic ones (``synthetic`` are
-    keyword arguments of :func:`~srnn_envs.activity.synthetic.generate_videos`)."""
-    root = resolve_root(data_root)
-    if root is not None:
-        if synthetic:
-            raise ValueError("synthetic= options apply to the synthetic source only; a data_root was given")
-        return load_cad120(root, include_unlisted=include_unlisted).videos
-    syn = dict(synthetic or {})
-    unknown = set(syn) - _SYNTHETIC_KEYS
-    if unknown:
-        raise ValueError(f"synthetic: unknown option(s) {sorted(unknown)}; known {sorted(_SYNTHETIC_KEYS)}")
-    from .synthetic import generate_videos  # here, not at the top: the synthetic source builds on this module
-
-    return generate_videos(**syn)

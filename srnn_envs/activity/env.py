@@ -28,8 +28,9 @@ from ..render import RENDER_MODES, PictureEnv, figure, figure_rgb, label_table
 from ..stgraph import STSequence, obs_key
 from ..vector import STGraphVectorEnv
 from .graph import MODES, NEXT_SUFFIX, activity_graph, video_to_sequence
-from .data import AFFORDANCES, SUB_ACTIVITIES, Video, load_videos, resolve_root
+from .data import AFFORDANCES, SUB_ACTIVITIES, Video, load_cad120, resolve_root
 from .protocol import select_fold
+from .synthetic import generate_videos
 
 __all__ = [
     "ACTION_FORMATS",
@@ -332,3 +333,23 @@ def make_vector_env(num_envs: int = 1, **kwargs: Any) -> ActivityVectorEnv:
     """Vector entry point: ``gymnasium.make_vec(..., vectorization_mode="vector_entry_point")``."""
     refuse_vector_render(kwargs)
     return ActivityVectorEnv(_task(**kwargs), num_envs)
+
+
+#: the options of the synthetic source (keyword arguments of generate_videos)
+_SYNTHETIC_KEYS = {"subjects", "videos_per_subject", "seed", "signal", "informative", "world_seed"}
+
+
+def load_videos(data_root: str | None = None, synthetic: Mapping[str, Any] | None = None,
+                include_unlisted: bool = False) -> list[Video]:
+    """The real videos under ``data_root`` (or ``SRNN_CAD120_ROOT``), else the synthetic ones (``synthetic`` are
+    keyword arguments of :func:`~srnn_envs.activity.synthetic.generate_videos`)."""
+    root = resolve_root(data_root)
+    if root is not None:
+        if synthetic:
+            raise ValueError("synthetic= options apply to the synthetic source only; a data_root was given")
+        return load_cad120(root, include_unlisted=include_unlisted).videos
+    syn = dict(synthetic or {})
+    unknown = set(syn) - _SYNTHETIC_KEYS
+    if unknown:
+        raise ValueError(f"synthetic: unknown option(s) {sorted(unknown)}; known {sorted(_SYNTHETIC_KEYS)}")
+    return generate_videos(**syn)

@@ -56,7 +56,6 @@ __all__ = [
     "class_file",
     "load_maneuver_dataset",
     "load_brain4cars",
-    "load_source",
     "save_maneuver_dataset",
     "RNNPickle",
     "load_rnn_pickle",
@@ -345,16 +344,6 @@ def load_brain4cars(data_root: str | os.PathLike | None = None) -> ManeuverDatas
     root = resolve_root(data_root)
     if root is None:
         raise ManeuverDataError(f"no Brain4Cars folder given: pass data_root= / --data-root or set {ENV_VAR}")
-    return load_maneuver_dataset(root)
-
-
-def load_source(data_root: str | None = None, synthetic: Mapping[str, Any] | None = None) -> ManeuverDataset:
-    """The real data set under ``data_root`` (or ``$SRNN_BRAIN4CARS_ROOT``), else the synthetic one."""
-    root = resolve_root(data_root)
-    if root is None:
-        from .synthetic import synthetic_maneuver_dataset  # here, not at the top: the synthetic source builds on this module
-
-        return synthetic_maneuver_dataset(**dict(synthetic or {}))
     return load_maneuver_dataset(root)
 
 

@@ -38,10 +38,11 @@ from ..core import ARRAY_ACTION_KEY, EpisodeState, STGraphTask
 from ..entry import refuse_vector_render
 from ..render import RENDER_MODES, PictureEnv, figure, figure_rgb
 from ..stgraph import STGraphError
-from .data import MANEUVERS, ManeuverDataset, load_source
+from .data import MANEUVERS, ManeuverDataset, load_maneuver_dataset, resolve_root
 from .graph import DRIVER, maneuver_graph, maneuver_to_sequence
 from .metrics import normalize_probabilities
 from .protocol import split_indices
+from .synthetic import synthetic_maneuver_dataset
 
 __all__ = [
     "check_flat_action_format",
@@ -408,3 +409,11 @@ def make_vector_env(num_envs: int = 1, **kwargs: Any):
 
     refuse_vector_render(kwargs)
     return STGraphVectorEnv(_build_task(**kwargs), num_envs)
+
+
+def load_source(data_root: str | None = None, synthetic: Mapping[str, Any] | None = None) -> ManeuverDataset:
+    """The real data set under ``data_root`` (or ``$SRNN_BRAIN4CARS_ROOT``), else the synthetic one."""
+    root = resolve_root(data_root)
+    if root is None:
+        return synthetic_maneuver_dataset(**dict(synthetic or {}))
+    return load_maneuver_dataset(root)

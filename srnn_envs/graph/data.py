@@ -37,7 +37,8 @@ import numpy as np
 
 from ..sources import float32_checked, outside_range
 from ..stgraph import STGraph, STGraphError
-from .graph import GRAPH_FILE, classification_types, concatenation_graph, read_graph
+from .graph import GRAPH_FILE, GraphDataError, classification_types, concatenation_graph, read_graph
+from .protocol import split_sequences
 
 __all__ = [
     "SEQUENCES_DIR",
@@ -54,10 +55,6 @@ __all__ = [
 SEQUENCES_DIR = "sequences"
 #: the plausible magnitude of a feature value (the module docstring)
 VALUE_LIMIT = 1e15
-
-
-class GraphDataError(STGraphError):
-    """A graph-task folder breaks the format; the message names the file, the array and what was expected."""
 
 
 @dataclass(frozen=True)
@@ -315,7 +312,6 @@ class GraphData:
 def scan_folder(data: str | os.PathLike | None, split_seed: int = 0) -> tuple[GraphData | None, list[str]]:
     """Read every file of the folder and collect every problem: ``(data, [])`` when the folder is good, else
     ``(None, problems)``, each problem naming its file (and array or field)."""
-    from .protocol import split_sequences
 
     root = resolve_data(data)
     try:

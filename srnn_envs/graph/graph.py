@@ -22,6 +22,11 @@ __all__ = ["GRAPH_FILE", "read_graph", "concatenation_graph", "regression_types"
 GRAPH_FILE = "graph.json"
 
 
+class GraphDataError(STGraphError):
+    """A graph-task folder breaks the format; the message names the file, the array and what was expected."""
+
+
+
 def read_graph(root: str | os.PathLike) -> STGraph:
     """``root/graph.json`` as an :class:`STGraph`; raises :class:`STGraphError` naming the file and the field."""
     path = Path(root) / GRAPH_FILE

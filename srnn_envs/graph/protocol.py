@@ -21,22 +21,22 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from .graph import GraphDataError
+
 __all__ = ["SPLITS", "SPLITS_FILE", "Window", "split_sequences", "protocol_windows", "play_windows"]
 
 SPLITS = ("train", "val", "test")
 SPLITS_FILE = "splits.json"
 
 
-def _error(msg: str):
-    from .data import GraphDataError
-
+def _error(msg: str) -> GraphDataError:
     return GraphDataError(msg)
 
 
 def split_sequences(root: str | os.PathLike, names: Sequence[str], seed: int = 0) -> tuple[dict[str, tuple[str, ...]], str]:
     """``({"train", "val", "test"} -> names, source)``: from ``root/splits.json`` when it exists, else seeded.
 
-    Raises :class:`~srnn_envs.graph.data.GraphDataError` naming splits.json and the field for a malformed file, a
+    Raises :class:`~srnn_envs.graph.graph.GraphDataError` naming splits.json and the field for a malformed file, a
     name that is no sequence, a sequence in two splits or in none.
     """
     path = Path(root) / SPLITS_FILE

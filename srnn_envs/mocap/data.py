@@ -63,7 +63,6 @@ __all__ = [
     "available_h36m",
     "missing_path",
     "check_h36m",
-    "load_source",
     "downsample",
     "NormStats",
 ]
@@ -283,25 +282,6 @@ def check_h36m(
                for s in sk.subjects for a in sk.actions if a not in subjects.get(s, {})]
     return {"skeleton": sk.name, "subjects": subjects, "frames": int(frames), "columns": sk.columns,
             "constant_columns": constant, "missing": missing}
-
-
-def load_source(
-    data_root: str | os.PathLike | None,
-    subjects: Iterable[str | int],
-    actions: Iterable[str],
-    subactions: Iterable[int] | None = (1, 2),
-    seed: int = 0,
-    skeleton: Skeleton | str | None = None,
-    **synthetic_kwargs: Any,
-) -> dict[tuple[str, str, int], np.ndarray]:
-    """The real loader when a root is given (argument or ``$SRNN_H36M_ROOT``), else
-    :func:`~srnn_envs.mocap.synthetic.synthetic_h36m` (subactions 1 and 2 for ``subactions=None``)."""
-    if resolve_root(data_root) is not None:
-        return load_h36m(data_root, subjects, actions, subactions, skeleton)
-    from .synthetic import synthetic_h36m  # here, not at the top: the synthetic source builds on this module
-
-    return synthetic_h36m(subjects, actions, seed=seed, subactions=subactions or (1, 2), skeleton=skeleton,
-                          **synthetic_kwargs)
 
 
 def downsample(frames: np.ndarray, phase: int = 0, step: int = 2) -> np.ndarray:

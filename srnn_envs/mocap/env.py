@@ -935,3 +935,20 @@ def protocol_errors_from_episodes(episodes: Sequence[Any], actions: Sequence[str
         per.setdefault(str(info0["action"]), []).append(e)
     order = list(actions) if actions is not None else list(per)
     return {a: np.stack(per[a]) for a in order}
+
+
+def load_source(
+    data_root: str | os.PathLike | None,
+    subjects: Iterable[str | int],
+    actions: Iterable[str],
+    subactions: Iterable[int] | None = (1, 2),
+    seed: int = 0,
+    skeleton: Skeleton | str | None = None,
+    **synthetic_kwargs: Any,
+) -> dict[tuple[str, str, int], np.ndarray]:
+    """The real loader when a root is given (argument or ``$SRNN_H36M_ROOT``), else
+    :func:`~srnn_envs.mocap.synthetic.synthetic_h36m` (subactions 1 and 2 for ``subactions=None``)."""
+    if resolve_root(data_root) is not None:
+        return load_h36m(data_root, subjects, actions, subactions, skeleton)
+    return synthetic_h36m(subjects, actions, seed=seed, subactions=subactions or (1, 2), skeleton=skeleton,
+                          **synthetic_kwargs)

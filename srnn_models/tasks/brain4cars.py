@@ -385,7 +385,7 @@ def run_cross_validation(
     :func:`~srnn_models.evaluation.run_protocol`; ``predictors`` are registry names (of ``task``) or requests;
     ``threshold_on`` / ``threshold_rule`` where and how each fold's threshold is chosen (:func:`score_fold`;
     ``"test"`` only for the published protocol); ``recipe`` overrides :data:`SRNN_RECIPE` keys. Returns per (predictor label, setting) fold scores, summaries and sweep curves."""
-    from srnn_envs.driving.data import load_source
+    from srnn_envs.driving.env import load_source
     from srnn_envs.driving.env import make_env
     from srnn_envs.driving.metrics import DEFAULT_THRESHOLDS, fold_summary, threshold_sweep
 
@@ -554,7 +554,8 @@ def _add_data_check(p: argparse.ArgumentParser) -> None:
 
 
 def _run_data_check(args: argparse.Namespace) -> int:
-    from srnn_envs.driving.data import ManeuverDataError, load_source, released_split, resolve_root
+    from srnn_envs.driving.data import ManeuverDataError, released_split, resolve_root
+    from srnn_envs.driving.env import load_source
 
     try:
         ds = load_source(args.data_root, {"sequences": args.synthetic_sequences})
@@ -644,7 +645,7 @@ def _add_train(p: argparse.ArgumentParser) -> None:
 
 def _run_train(args: argparse.Namespace) -> int:
     from srnn_envs.driving.data import ManeuverDataError
-    from srnn_envs.driving.data import load_source
+    from srnn_envs.driving.env import load_source
     from srnn_envs.driving.env import make_env
 
     from ..outputs import atomic_write
