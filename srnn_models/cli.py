@@ -19,7 +19,7 @@ from typing import Callable
 
 from .commands import run_task_command
 from .evaluation import EvaluateCommand, run_evaluate_command
-from .tasks import load_task_modules
+from .registry import load_task_modules
 
 #: (add_arguments(parser), run(args) -> exit status); ``evaluate`` handlers may instead be an
 #: :class:`~srnn_models.evaluation.EvaluateCommand` (the common ``--predictor`` road)

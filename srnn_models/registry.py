@@ -109,10 +109,27 @@ def register(entry: PredictorEntry) -> PredictorEntry:
     return entry
 
 
-def _load_tasks() -> None:
-    # the task modules register their predictors on import
-    from .tasks import load_task_modules
+#: the task modules, the one declared list: each registers its predictors on import and its commands through
+#: ``register(commands)`` (:mod:`srnn_models.cli`); a module that is absent only removes its tasks
+TASK_MODULES = tuple(f"srnn_models.tasks.{name}" for name in (
+    "synthetic", "mocap", "mocap_skeleton", "cad120", "brain4cars", "highway", "graph"))
 
+
+def load_task_modules() -> list[Any]:
+    """Import every task module of :data:`TASK_MODULES` that is present; a module whose own file is absent is left
+    out, any other import error propagates."""
+    mods = []
+    for name in TASK_MODULES:
+        try:
+            mods.append(importlib.import_module(name))
+        except ModuleNotFoundError as err:
+            if err.name == name:
+                continue
+            raise
+    return mods
+
+
+def _load_tasks() -> None:
     load_task_modules()
 
 

@@ -1026,4 +1026,4 @@ def register(registry: dict) -> None:
     registry["train"]["mocap"] = (_add_train_arguments, _guard("train", run_train))
     registry["evaluate"]["mocap"] = EVALUATE
     registry["render"]["mocap"] = (_add_render_arguments, _guard("render", run_render))
-    # data check, hybrid and cells: tasks/mocap_skeleton.py registers them (tasks.TASK_MODULES)
+    # data check, hybrid and cells: tasks/mocap_skeleton.py registers them (registry.TASK_MODULES)
