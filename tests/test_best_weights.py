@@ -41,7 +41,7 @@ def test_brain4cars_keeps_the_best_validation_weights(monkeypatch):
     """The Brain4Cars S-RNN trains through the Trainer's mechanism: the returned model holds the weights of the
     best validation NLL, not the last ones."""
     from srnn_models import train as train_module
-    from srnn_models.tasks import brain4cars
+    from srnn_models import maneuver as brain4cars
 
     seen = {}
     original = train_module.Trainer.restore_best

@@ -91,7 +91,7 @@ def test_train_writes_checkpoint(tmp_path, capsys):
 def test_linear_classifier_and_predictor():
     from srnn_envs.driving.env import make_env
     from srnn_models.linear import LinearClassifier, LinearPredictor, window_features
-    from srnn_models.tasks.brain4cars import collect_probabilities
+    from srnn_models.maneuver import collect_probabilities
 
     np.testing.assert_array_equal(window_features(np.array([[1.0], [2.0], [3.0]]), 2), [[0, 1], [1, 2], [2, 3]])
     env = make_env(synthetic={"sequences": 80}, split="train")
@@ -116,7 +116,7 @@ def test_linear_classifier_and_predictor():
 
 
 def test_predictor_hook_accepts_new_builders():
-    from srnn_models.tasks import brain4cars as b4c
+    from srnn_models import maneuver as b4c
 
     calls = []
 
@@ -166,7 +166,7 @@ def test_evaluate_reads_a_generated_lane_only_data_set(tmp_path, capsys):
 
 def test_training_batches_and_the_authors_augmentation():
     from srnn_envs.driving.env import make_env
-    from srnn_models.tasks.brain4cars import _bank_batch
+    from srnn_models.maneuver import bank_batch as _bank_batch
 
     env = make_env(synthetic={"sequences": 40}, split="train")
     bank = env.unwrapped.task.bank
@@ -253,7 +253,7 @@ def test_bank_batches_through_batch_sequences_equal_the_old_gather(augment):
     steps, masks and decay weights; past a sequence's end they hold the house padding (zeros, label -1)."""
     import torch
 
-    from srnn_models.tasks.brain4cars import _bank_batch
+    from srnn_models.maneuver import bank_batch as _bank_batch
 
     task, _ = _mixed_length_task()
     idx = np.random.default_rng(1).choice(len(task.bank), size=16)
@@ -283,7 +283,7 @@ def test_brain4cars_training_on_the_built_batches_equals_training_on_the_old_gat
 
     from srnn_models.sizes import srnn_config
     from srnn_models.srnn import StructuralRNN
-    from srnn_models.tasks.brain4cars import _bank_batch, decay_loss
+    from srnn_models.maneuver import bank_batch as _bank_batch, decay_loss
     from srnn_models.train import TrainConfig, Trainer
 
     task, graph = _mixed_length_task()
@@ -307,7 +307,7 @@ def test_threshold_on_test_is_the_published_protocol_and_never_the_default(tmp_p
     """``--threshold-on test`` picks each fold's threshold on the test fold itself (the authors' protocol): its
     test F1 is the best of the sweep, so at least the validation-chosen one's, and the table says so."""
     from srnn_envs.driving.metrics import DEFAULT_THRESHOLDS, choose_threshold, threshold_sweep
-    from srnn_models.tasks.brain4cars import score_fold
+    from srnn_envs.driving.metrics import score_fold
 
     argv = ["evaluate", "--task", "brain4cars", "--synthetic-sequences", "80", "--iterations", "10", "--folds", "0",
             "--settings", "all", "--predictor", "linear", "--no-progress", "--json"]
@@ -342,7 +342,7 @@ def test_class_weights_and_the_weighted_decay_loss():
     cross-entropy by its label's weight, and weights of one give the unweighted loss."""
     import torch
 
-    from srnn_models.tasks.brain4cars import class_weights, decay_loss
+    from srnn_models.maneuver import class_weights, decay_loss
 
     labels = np.array([0] * 6 + [1] * 3 + [2] * 3)  # 12 sequences, classes 3 and 4 absent
     w = class_weights(labels, 5, 1.0)
@@ -374,7 +374,7 @@ def test_balanced_threshold_rule():
     """``balanced``: the threshold where min(precision, recall) is best (ties to the lowest), where the best-F1 rule
     would take a precise, low-recall point; ``--threshold-rule f1`` keeps the best F1."""
     from srnn_envs.driving.metrics import ManeuverScores, choose_threshold
-    from srnn_models.tasks.brain4cars import balanced_threshold, score_fold
+    from srnn_envs.driving.metrics import balanced_threshold, score_fold
 
     pr_re = [(0.50, 0.80), (0.66, 0.70), (0.70, 0.66), (0.90, 0.62), (0.95, 0.40)]
     sweep = [ManeuverScores(p, r, 1.0, 0.0, th) for (p, r), th in zip(pr_re, (0.3, 0.4, 0.5, 0.6, 0.7))]
@@ -449,7 +449,7 @@ def test_srnn_lr_weight_decay_and_dropout_flags_reach_the_training(tmp_path, cap
             "--folds", "0", "--settings", "all", "--predictor", "srnn", "--no-progress", "--json"]
     assert main(argv) == 0
     js, _ = _last_json(capsys)
-    from srnn_models.tasks.brain4cars import SRNN_RECIPE
+    from srnn_models.maneuver import SRNN_RECIPE
 
     assert (js["lr"], js["weight_decay"], js["dropout"]) == tuple(SRNN_RECIPE[k] for k in ("lr", "weight_decay", "dropout"))
     assert js["edge_dropout"] == SRNN_RECIPE["edge_dropout"] == 0.0 and js["edge_skip"] is SRNN_RECIPE["edge_skip"] is False

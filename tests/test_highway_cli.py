@@ -64,7 +64,7 @@ def test_graph_srnn_batches_match_the_streaming_env():
 
     from srnn_envs.driving.highway import HighwayConfig, generate_episodes, highway_graph
     from srnn_models.srnn import SRNNConfig, StructuralRNN, observation_to_batch, to_batch
-    from srnn_models.tasks.highway import episodes_batch
+    from srnn_models.maneuver import episodes_batch
 
     cfg = HighwayConfig(vehicles=3, horizon=2.4, traffic=8, warmup_steps=1, lookahead=4.0)
     eps = generate_episodes(cfg, 2, seed=5, progress=False)

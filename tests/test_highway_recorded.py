@@ -106,8 +106,7 @@ def test_graph_srnn_play_equals_its_batched_forward(eps):
     from srnn_models.predictor import rollout_sequences, rollout_sequences_vector
     from srnn_models.sizes import srnn_config
     from srnn_models.srnn import StructuralRNN
-    from srnn_models.tasks.brain4cars import collect_probabilities
-    from srnn_models.tasks.highway import graph_probabilities, graph_srnn_predictor
+    from srnn_models.maneuver import collect_probabilities, graph_probabilities, graph_srnn_predictor
 
     graph = highway_graph(3)
     torch.manual_seed(0)

@@ -45,6 +45,7 @@ import numpy as np
 from .data import MANEUVERS, STEP_SECONDS
 
 __all__ = [
+    "THRESHOLD_ON", "THRESHOLD_RULES", "PUBLISHED_PROTOCOL", "balanced_threshold", "score_fold", "check_threshold_on",
     "STRAIGHT",
     "SETTING_TITLES",
     "DEFAULT_THRESHOLDS",
@@ -262,3 +263,51 @@ def plot_threshold_sweep(
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+# ------------------------------------------------------------------------------------------ one fold
+# ------------------------------------------------------------------------------------------ cross-validation
+#: where a fold's threshold is chosen: ``val`` (the validation part of the training folds, the default) or
+#: ``test`` (the test fold itself: the authors' protocol, reported only as "published protocol")
+THRESHOLD_ON = ("val", "test")
+
+
+PUBLISHED_PROTOCOL = "published protocol: thresholds chosen on the test folds"
+
+
+#: how a threshold is chosen from a sweep: ``balanced`` (the default) the best min(precision, recall),
+#: ``f1`` the best F1 (:func:`srnn_envs.driving.metrics.choose_threshold`)
+THRESHOLD_RULES = ("balanced", "f1")
+
+
+def check_threshold_on(threshold_on: str, rule: str = "balanced") -> None:
+    if threshold_on not in THRESHOLD_ON:
+        raise ValueError(f"threshold_on: expected one of {list(THRESHOLD_ON)}, got {threshold_on!r}")
+    if rule not in THRESHOLD_RULES:
+        raise ValueError(f"threshold_rule: expected one of {list(THRESHOLD_RULES)}, got {rule!r}")
+
+
+def balanced_threshold(sweep: Sequence[Any]) -> float:
+    """The threshold of a sweep (ManeuverScores) where the worse of precision and recall is best; ties go to the
+    lowest threshold. The table is judged on both; the best-F1 threshold of a confident model sits where its
+    precision is well above its recall."""
+    if not sweep:
+        raise ValueError("balanced_threshold: empty sweep")
+    best = max(range(len(sweep)), key=lambda i: (round(min(sweep[i].precision, sweep[i].recall), 12), -i))
+    return sweep[best].threshold
+
+
+def score_fold(
+    val_probs: Sequence[np.ndarray], val_labels: np.ndarray, test_probs: Sequence[np.ndarray], test_labels: np.ndarray,
+    maneuvers: Sequence[int], step_seconds: float, threshold_on: str = "val", threshold_rule: str = "balanced",
+) -> tuple["ManeuverScores", list]:
+    """One fold of the protocol: the threshold chosen by ``threshold_rule`` (:data:`THRESHOLD_RULES`) on the
+    validation split (``threshold_on="test"``: the best F1 on the test split itself, the authors' choice,
+    optimistic), the test split scored at it. Returns (test ManeuverScores, validation sweep)."""
+    check_threshold_on(threshold_on, threshold_rule)
+    vsweep = threshold_sweep(val_probs, val_labels, maneuvers, DEFAULT_THRESHOLDS, step_seconds)
+    if threshold_on == "test":
+        th = choose_threshold(threshold_sweep(test_probs, test_labels, maneuvers, DEFAULT_THRESHOLDS, step_seconds))
+    else:
+        th = balanced_threshold(vsweep) if threshold_rule == "balanced" else choose_threshold(vsweep)
+    return evaluate_probabilities(test_probs, test_labels, th, maneuvers, step_seconds), vsweep

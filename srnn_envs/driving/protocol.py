@@ -14,7 +14,7 @@ import numpy as np
 
 from .data import MANEUVERS, ManeuverDataError, ManeuverDataset, released_split, resolve_root
 
-__all__ = ["SETTINGS", "SPLITS", "split_indices", "stratified_folds", "fold_splits", "stratified_holdout", "check_partition"]
+__all__ = ["SETTINGS", "SPLITS", "setting_maneuvers", "split_indices", "stratified_folds", "fold_splits", "stratified_holdout", "check_partition"]
 
 #: the paper's three settings: the classes whose sequences are used (straight is always in)
 SETTINGS: dict[str, tuple[str, ...]] = {
@@ -138,3 +138,10 @@ def split_indices(
         return test
     fit, val = stratified_holdout(train, dataset.labels, val_fraction, seed)
     return fit if split == "fit" else val
+
+
+def setting_maneuvers(dataset: ManeuverDataset, setting: str) -> list[int]:
+    """Indices of the setting's maneuver classes (straight left out) that ``dataset`` holds (a generated highway
+    set may lack turns)."""
+    counts = dataset.class_counts()
+    return [dataset.classes.index(c) for c in SETTINGS[setting] if c != dataset.classes[0] and counts.get(c, 0) > 0]

@@ -29,6 +29,7 @@ from typing import Any
 from ..evaluation import EvaluateCommand, Evaluation, Resolved, add_folds_argument, add_training_arguments, folds_of, stderr_log
 from ..commands import set_threads
 from ..evaluation import number
+from .. import maneuver
 from ..registry import PredictorEntry
 from ..registry import register as register_predictor
 
@@ -85,168 +86,8 @@ def generate(out: str, episodes: int, scenario: str, vehicles: int, horizon: flo
     return {"out": str(out), **summary, "files": [str(p) for p in paths]}
 
 
-# ------------------------------------------------------------------------------------------ S-RNN on the highway st-graph
-def episodes_batch(eps: list, graph: Any) -> dict[str, Any]:
-    """Equal-length episodes -> the house batch layout (:func:`srnn_envs.stgraph.batch_sequences`, numpy) of their
-    :func:`~srnn_envs.driving.highway.episode_sequences`: nodes / edges (T, B, N, F), masks (B, N),
-    ``targets["ego"]`` (T, B, 1), an all-true ``time_mask``."""
-    from srnn_envs.driving.highway import episode_sequences
-    from srnn_envs.stgraph import batch_sequences
-
-    return batch_sequences(episode_sequences(eps, graph), pad=False)
-
-
-def graph_probabilities(model: Any, graph: Any, eps: list) -> list:
-    """Per-episode (T, 5) maneuver probabilities of the ego from one forward over the episodes' batch (training's
-    validation only; the evaluation plays the recorded-scenes env, :func:`evaluate_graph_srnn`)."""
-    import torch
-
-    from ..srnn import to_batch
-
-    model.eval()
-    with torch.no_grad():
-        device = next(model.parameters()).device
-        out = model(to_batch(episodes_batch(eps, graph), device))[0]
-        p = torch.softmax(out["ego"][:, :, 0, :], dim=-1).cpu().numpy()
-    return [p[:, i] for i in range(len(eps))]
-
-
-def graph_srnn_predictor(model: Any, graph: Any) -> Any:
-    """The ``srnn-graph`` predictor: a :class:`~srnn_models.predictor.ModelPredictor` of the S-RNN of the highway
-    st-graph whose action is the ego nodeRNN's softmax (5,) (B, 5 from a vector env), the maneuver action of the
-    recorded-scenes env (:mod:`srnn_envs.driving.highway.recorded`) and of ``srnn/HighwayManeuver-v0``."""
-    import numpy as np
-    import torch
-    from gymnasium import spaces
-
-    from srnn_envs.driving.data import MANEUVERS
-
-    from ..predictor import ModelPredictor
-
-    def to_action(outputs: Any, single: bool) -> Any:
-        p = torch.softmax(outputs["ego"][:, 0, :], dim=-1).cpu().numpy().astype(np.float32)
-        return p[0] if single else p
-
-    space = spaces.Box(0.0, 1.0, (len(MANEUVERS),), np.float32)
-    pred = ModelPredictor(model.eval(), graph, space, to_action=to_action, name="srnn-graph")
-    pred.model_config = model.config  # type: ignore[attr-defined]
-    return pred
-
-
-def train_graph_srnn(fit: list, val: list, graph: Any, iterations: int, size: str, seed: int,
-                     progress: bool = False, train_log: list | None = None, device: str = "cpu") -> Any:
-    """S-RNN (sizes of :mod:`srnn_models.sizes`, task highway) on the ego label with the house
-    :class:`~srnn_models.train.Trainer`: the authors' decay-weighted cross-entropy
-    (:func:`~srnn_models.tasks.brain4cars.decay_loss`: step t of T weighs exp(-(T - 1 - t))), Adam, gradient-norm
-    clipping; the weights of the best validation NLL (last step) are kept."""
-    import numpy as np
-    import torch
-
-    from srnn_envs.driving.highway import episode_sequences
-    from srnn_envs.stgraph import batch_sequences
-
-    from ..sizes import srnn_config
-    from ..srnn import StructuralRNN
-    from ..train import TrainConfig, Trainer
-    from .brain4cars import decay_loss, decay_weights
-
-    torch.manual_seed(seed)
-    model = StructuralRNN.from_stgraph(graph, srnn_config("highway", size))
-    seqs = episode_sequences(fit, graph)
-    n = len(fit)
-    batch_size = min(32, n)
-
-    def sample(rng: np.random.Generator, noise: float) -> dict[str, Any]:
-        batch = batch_sequences([seqs[i] for i in rng.choice(n, size=batch_size, replace=False)], pad=False)
-        batch["step_weight"] = decay_weights(batch["time_mask"])
-        return batch
-
-    vy = torch.as_tensor([ep.label for ep in val], dtype=torch.long)
-
-    def validate(m: Any) -> float:
-        p = np.stack([q[-1] for q in graph_probabilities(m, graph, val)])  # [V, 5]
-        return float(torch.nn.functional.nll_loss(torch.log(torch.as_tensor(p).clamp_min(1e-12)), vy))
-
-    cfg = TrainConfig(iterations=iterations, batch_size=batch_size, optimizer="adam", lr=3e-3, clip_norm=5.0,
-                      clip_value=0.0, bptt=0, validate_every=25 if val else 0, seed=seed, progress=progress,
-                      device=device)
-    trainer = Trainer(model, cfg, sample, loss_fn=decay_loss("ego"), validate=validate if val else None)
-    hist = trainer.fit()
-    if train_log is not None:
-        train_log.extend(hist)
-    trainer.restore_best()  # the weights of the best validation NLL (the Trainer's best-weights mechanism)
-    return model.eval()
-
-
-def build_graph_srnn(ctx: Any) -> Any:
-    """The ``srnn-graph`` predictor of one (setting, fold): trained on the fold's fit scenes
-    (``ctx.options["episodes"]`` and the fold's ``"fit"`` / ``"val"`` index lists)."""
-    eps = ctx.options["episodes"]
-    model = train_graph_srnn([eps[i] for i in ctx.options["fit"]], [eps[i] for i in ctx.options["val"]], ctx.graph,
-                             ctx.iterations, ctx.size, ctx.seed, ctx.progress, ctx.train_log, ctx.device)
-    return graph_srnn_predictor(model, ctx.graph)
-
-
-def evaluate_graph_srnn(eps: list, resolved: Any, k: int, seed: int, settings: tuple, iterations: int, size: str,
-                        folds: Any = None, log: Any = lambda s: None, device: str = "cpu") -> dict[str, list]:
-    """The Brain4Cars protocol for the S-RNN on the highway st-graph, through
-    :func:`~srnn_models.evaluation.run_protocol`: per setting and fold, train on the fold's fit split, choose the
-    threshold on its validation split, score the test split (:func:`brain4cars.score_fold`). The predictor plays
-    the recorded scenes of each split in the native vector env of :mod:`srnn_envs.driving.highway.recorded`
-    (:func:`brain4cars.collect_probabilities`: :func:`~srnn_models.predictor.rollout_sequences_vector`, one wave).
-    Returns "<label>/<setting>" -> fold scores."""
-    import numpy as np
-
-    from srnn_envs.driving.data import MANEUVERS, STEP_SECONDS
-    from srnn_envs.driving.protocol import SETTINGS
-    from srnn_envs.driving.protocol import fold_splits, stratified_holdout
-    from srnn_envs.driving.highway import highway_graph, make_recorded_vector_env
-
-    from ..evaluation import run_protocol
-    from ..registry import FitContext
-    from .brain4cars import collect_probabilities, score_fold
-
-    graph = highway_graph(eps[0].frames[0]["node_mask:vehicle"].shape[0])
-    labels = np.array([ep.label for ep in eps])
-    splits = list(enumerate(fold_splits(labels, k, seed)))
-    if folds is not None:
-        bad = [f for f in folds if not 0 <= f < k]
-        if bad:
-            raise ValueError(f"--folds {bad}: the stratified split has folds {list(range(k))}")
-        splits = [sp for sp in splits if sp[0] in set(folds)]
-    runs, parts = [], {}
-    for setting in settings:
-        keep = np.isin(labels, [MANEUVERS.index(c) for c in SETTINGS[setting]])
-        for fold, (train, test) in splits:
-            train, test = train[keep[train]], test[keep[test]]
-            fit, val = stratified_holdout(train, labels, 0.2, seed)
-            runs.append((setting, fold))
-            parts[(setting, fold)] = {"fit": fit, "val": val, "test": test}
-
-    def context(run: tuple) -> FitContext:
-        return FitContext(task="highway", make_env=None, graph=graph, size=size, iterations=iterations,
-                          seed=seed + run[1], fold=run[1], device=device, options={"episodes": eps, **parts[run]})
-
-    def score(run: tuple, ctx: FitContext, pred: Any) -> dict[str, Any]:
-        setting, fold = run
-        maneuvers = [MANEUVERS.index(c) for c in SETTINGS[setting] if c != MANEUVERS[0]]
-        val, test = ctx.options["val"], ctx.options["test"]
-        vp, vy = collect_probabilities(make_recorded_vector_env([eps[i] for i in val], len(val)), pred)
-        tp, ty = collect_probabilities(make_recorded_vector_env([eps[i] for i in test], len(test)), pred)
-        sc, _ = score_fold(vp, vy, tp, ty, maneuvers, STEP_SECONDS)
-        log(f"{setting:5s} fold {fold} srnn-graph   th={sc.threshold:.2f} Pr={100 * sc.precision:5.1f} Re={100 * sc.recall:5.1f} "
-            f"TTM={sc.time_to_maneuver:.2f}s FPR={100 * sc.false_positive_rate:5.1f} ({len(test)} test seq)")
-        return {"scores": sc}
-
-    scores: dict[str, list] = {}
-    for label, frs in run_protocol(resolved, runs, context, score).items():
-        for fr in frs:
-            scores.setdefault(f"{label}/{fr.fold[0]}", []).append(fr.metrics["scores"])
-    return scores
-
-
 register_predictor(PredictorEntry(
-    "srnn-graph", "S-RNN, highway st-graph", True, build_graph_srnn, tasks=("highway",),
+    "srnn-graph", "S-RNN, highway st-graph", True, maneuver.build_graph_srnn, tasks=("highway",),
     description="S-RNN on the scene's own st-graph (ego, vehicle slots, road); needs generated scenes",
 ))
 
@@ -283,8 +124,6 @@ def _run_evaluate(args: argparse.Namespace, resolved: Resolved) -> Evaluation:
     from srnn_envs.driving.highway import write_dataset
     from srnn_envs.driving.metrics import fold_summary
 
-    from . import brain4cars
-
     set_threads()
     labels = [r.label for r, _ in resolved]
     settings = SCENARIO_SETTINGS[args.scenario]
@@ -306,19 +145,19 @@ def _run_evaluate(args: argparse.Namespace, resolved: Resolved) -> Evaluation:
             write_dataset(tmp, eps, args.vehicles, gen["step_seconds"])
         res: dict[str, Any] = {"scores": {}, "summary": {}, "k": args.k, "source": root, "folds": "stratified", "seconds": 0.0}
         if flat:
-            res = brain4cars.run_cross_validation(
+            res = maneuver.run_cross_validation(
                 root, "stratified", args.k, args.seed, [r for r, _ in flat], settings, args.iterations, args.size,
                 args.seed, folds, log=log, task="highway", device=args.device,
             )
         if scene:
-            graph_scores = evaluate_graph_srnn(eps, scene, args.k, args.seed, settings, args.iterations, args.size,
+            graph_scores = maneuver.evaluate_graph_srnn(eps, scene, args.k, args.seed, settings, args.iterations, args.size,
                                                folds, log, args.device)
             res["scores"].update(graph_scores)
             res["summary"].update({key: fold_summary(v) for key, v in graph_scores.items()})
     source = args.data_root or f"generated highway-env scenes ({args.scenario}, {gen['episodes']} episodes, K={args.vehicles})"
     table = (f"Maneuver anticipation on {source} ({res['k']} stratified folds; thresholds chosen on the training folds)\n"
-             + brain4cars.format_table(res, labels, settings))
-    summary = brain4cars._json_summary(res, labels, settings, {"iterations": args.iterations, "size": args.size}, task="highway")
+             + maneuver.format_table(res, labels, settings))
+    summary = maneuver.json_summary(res, labels, settings, {"iterations": args.iterations, "size": args.size}, task="highway")
     summary["source"] = source
     if gen is not None:
         summary["generated"] = gen
