@@ -12,7 +12,8 @@ from srnn_models.cli import main
 
 
 def test_cad120_model_selection_holds_out_training_videos(tmp_path: Path, capsys):
-    from srnn_models.tasks.cad120 import VAL_FRACTION, _hold_out
+    from srnn_envs.activity.protocol import _hold_out
+    from srnn_models.activity import VAL_FRACTION
 
     seqs = list(range(20))
     fit, val = _hold_out(seqs, VAL_FRACTION, 0)

@@ -12,7 +12,7 @@ import torch
 from srnn_envs.activity.graph import activity_graph, video_to_sequence
 from srnn_envs.activity.synthetic import generate_videos
 from srnn_models.cli import main
-from srnn_models.tasks.cad120 import PUBLISHED, build_model, predict
+from srnn_models.activity import PUBLISHED, build_model, predict
 from srnn_models.train import TrainConfig
 
 
@@ -125,7 +125,7 @@ def test_env_play_gives_the_confusions_of_the_direct_outputs():
     from srnn_envs.activity.env import make_env
     from srnn_envs.activity.protocol import select_fold
     from srnn_envs.activity.metrics import confusion_matrix
-    from srnn_models.tasks.cad120 import LabelPredictor, play_confusions
+    from srnn_models.activity import LabelPredictor, play_confusions
 
     videos = generate_videos(subjects=2, videos_per_subject=6, seed=1)
     g = activity_graph(5)
@@ -155,7 +155,7 @@ def test_training_learns_the_synthetic_task():
     """A few hundred tiny-model steps beat chance on a held-out synthetic subject (the labels are learnable)."""
     from srnn_envs.activity.protocol import select_fold
     from srnn_envs.activity.metrics import confusion_matrix, macro_scores
-    from srnn_models.tasks.cad120 import train_model
+    from srnn_models.activity import train_model
 
     torch.manual_seed(0)
     videos = generate_videos(subjects=2, videos_per_subject=16, seed=0)
@@ -188,7 +188,7 @@ def test_data_check_real(real_data_root, capsys):
 
 def test_input_dropout_zeroes_and_rescales_features_only():
     from srnn_envs.stgraph import batch_sequences
-    from srnn_models.tasks.cad120 import _input_dropout
+    from srnn_models.activity import _input_dropout
 
     g = activity_graph(5)
     seqs = [video_to_sequence(v, g, "detection") for v in generate_videos(1, 6, seed=1)]
@@ -215,7 +215,7 @@ def test_recipe_checks_and_validation_scores():
     from srnn_envs.activity.metrics import confusion_matrix, macro_scores
     from srnn_envs.stgraph import batch_sequences
     from srnn_models.srnn import to_batch
-    from srnn_models.tasks.cad120 import Recipe, validation_scores
+    from srnn_models.activity import Recipe, validation_scores
     from srnn_models.train import masked_loss
 
     with pytest.raises(ValueError, match="dropout must be in"):
@@ -245,7 +245,7 @@ def test_recipe_checks_and_validation_scores():
 
 @pytest.mark.parametrize("select", ["f1", "loss"])
 def test_training_keeps_the_best_validation_of_the_chosen_score(select: str):
-    from srnn_models.tasks.cad120 import Recipe, train_model
+    from srnn_models.activity import Recipe, train_model
 
     videos = generate_videos(subjects=1, videos_per_subject=14, seed=4)
     g = activity_graph(5)
@@ -270,7 +270,7 @@ def test_training_keeps_the_best_validation_of_the_chosen_score(select: str):
 def test_cli_recipe_flags_reach_the_training(tmp_path: Path, capsys):
     from dataclasses import asdict
 
-    from srnn_models.tasks.cad120 import RECIPE, WEIGHT_DECAY
+    from srnn_models.activity import RECIPE, WEIGHT_DECAY
 
     run = tmp_path / "run"
     assert main(["train", "--task", "cad120", "--model", "srnn", "--size", "tiny", "--iterations", "4",
@@ -284,7 +284,7 @@ def test_cli_recipe_flags_reach_the_training(tmp_path: Path, capsys):
                                       "split_edge_rnns": True}
     from types import SimpleNamespace
 
-    from srnn_models.tasks.cad120 import load_predictor
+    from srnn_models.activity import load_predictor
 
     loaded = load_predictor("srnn", SimpleNamespace(graph=activity_graph(5), device="cpu"), str(run))
     assert [(m.config.edge_pool, m.config.split_edge_rnns, m.config.edge_skip) for m in loaded.models.values()] == [
@@ -431,7 +431,7 @@ def test_edge_pool_mean_divides_each_node_s_pooled_edges_by_the_edges_present():
 def test_edge_layers_replace_the_srnn_edge_rnns_only(tmp_path: Path, capsys):
     """``--edge-layers`` (``Recipe.edge_layers``) sets the S-RNN's edgeRNN stack in place of the size's; S-RNN
     without edgeRNNs is the same model; a checkpoint of `srnn train` plays back with its own stack."""
-    from srnn_models.tasks.cad120 import Recipe
+    from srnn_models.activity import Recipe
 
     g = activity_graph(5)
     torch.manual_seed(0)
@@ -461,7 +461,7 @@ def test_validation_subject_selects_on_a_training_subject_the_model_does_not_tra
     """``--validation subject``: the first training subject's videos validate, the other subjects' train (the
     test subject is neither); ``videos`` (the default) holds out a seeded share of every training subject's;
     fewer than two training subjects is an error naming the fix."""
-    from srnn_models.tasks.cad120 import validation_split
+    from srnn_envs.activity.protocol import validation_split
 
     g = activity_graph(5)
     seqs = [video_to_sequence(v, g) for v in generate_videos(3, 4, seed=0)]

@@ -259,7 +259,7 @@ def test_folds_and_arguments():
 def test_env_rollout_matches_batched_predictions(mode: str):
     """A model played step by step through the env scores exactly what its batched forward predicts."""
     from srnn_models.predictor import ModelPredictor, rollout
-    from srnn_models.tasks.cad120 import build_model, predict
+    from srnn_models.activity import build_model, predict
 
     torch.manual_seed(1)
     env = make_env(mode=mode, synthetic=SMALL)

@@ -8,6 +8,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from ..stgraph import STSequence
 from .data import Video, read_subjects
 
 __all__ = ["SPLITS", "loso_folds", "select_fold"]
@@ -70,3 +71,35 @@ def select_fold(videos: Sequence[Video], fold: str | int | None, split: str) -> 
     if not out:
         raise ValueError(f"fold {subject!r}, split {split!r} holds no video")
     return out
+
+
+#: how a CAD-120 model's training videos are split for model selection (:func:`validation_split`)
+VALIDATION = ("videos", "subject")
+
+
+def validation_split(seqs: Sequence[STSequence], how: str, fraction: float, seed: int
+                     ) -> tuple[list[STSequence], list[STSequence]]:
+    """(training, validation) videos of a model's training videos: ``how="videos"`` a seeded ``fraction`` of them
+    (:func:`_hold_out`; none when ``fraction`` is 0), ``"subject"`` every video of their first subject in sorted
+    order (``meta["subject"]``), the others train: selection on a person the model does not train on, as the
+    test subject is (with ``fraction`` 0, no validation either)."""
+    if how not in VALIDATION:
+        raise ValueError(f"validation must be one of {VALIDATION}, got {how!r}")
+    if how == "videos" or fraction <= 0:
+        return _hold_out(seqs, fraction, seed)
+    subjects = sorted({s.meta.get("subject") for s in seqs if s.meta.get("subject") is not None})
+    if any(s.meta.get("subject") is None for s in seqs):
+        raise ValueError("validation 'subject' needs a subject for every training video (subjects.tsv)")
+    if len(subjects) < 2:
+        raise ValueError(f"validation 'subject' needs two training subjects or more; the training videos have "
+                         f"{subjects or 'none'}: use validation 'videos'")
+    held = subjects[0]
+    return [s for s in seqs if s.meta["subject"] != held], [s for s in seqs if s.meta["subject"] == held]
+
+
+def _hold_out(seqs: Sequence[STSequence], fraction: float, seed: int) -> tuple[list[STSequence], list[STSequence]]:
+    """(training, validation) videos: a seeded ``fraction`` of ``seqs`` (at least one of two or more) held out."""
+    n = len(seqs)
+    k = 0 if fraction <= 0 or n < 2 else max(1, int(round(fraction * n)))
+    held = set(np.random.default_rng([seed, 120]).permutation(n)[:k].tolist())
+    return [s for i, s in enumerate(seqs) if i not in held], [s for i, s in enumerate(seqs) if i in held]
