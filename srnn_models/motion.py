@@ -11,15 +11,25 @@ noise) and targets ``x[1:length+1]`` (clean): the next frame at every step.
 
 from __future__ import annotations
 
-from typing import Any, Mapping, Sequence
+from collections import Counter
+from typing import TYPE_CHECKING, Any, Mapping, Sequence
 
 import numpy as np
 import torch
 from torch import Tensor, nn
 
-from srnn_envs.stgraph import STGraph, STGraphError, STSequence, batch_sequences
+from srnn_envs.stgraph import STGraph, STGraphError, STSequence, batch_sequences, obs_key
 
-__all__ = ["EdgeFeatureBuilder", "MotionWindows", "closed_loop_loss", "forecast"]
+from .predictor import Predictor
+from .srnn import to_batch
+
+if TYPE_CHECKING:
+    from srnn_envs.mocap.guard import BranchGuard
+
+__all__ = [
+    "EdgeFeatureBuilder", "MotionWindows", "closed_loop_loss", "forecast", "tail_validator", "guard_feedback",
+    "BranchGuardPredictor", "VAL_SEED_FRAMES", "VAL_WINDOWS",
+]
 
 
 class EdgeFeatureBuilder:
@@ -183,7 +193,7 @@ def forecast(
         steps: number of predicted frames H >= 1 (the first comes from the last seed step).
         feedback: ``feedback(prediction, previous) -> prediction`` (``{type: (B, N, F)}`` each, ``previous`` the
             frame the model was given): applied to every forecast frame before it is kept and fed back (a decoding
-            rule such as :class:`srnn_models.tasks.mocap_guard.BranchGuard`); None keeps the model's outputs.
+            rule such as :class:`srnn_envs.mocap.guard.BranchGuard`); None keeps the model's outputs.
 
     Returns ``(seed_outputs {type: (S, B, N, F)}, predictions {type: (H, B, N, F)}, state)``. Gradients flow through
     the fed-back predictions (the model learns from its own errors, as in Martinez et al. 2017).
@@ -256,3 +266,110 @@ def closed_loop_loss(graph: STGraph, seed: int, seed_weight: float = 0.0,
         return loss, metrics, None
 
     return loss_fn
+
+
+# ------------------------------------------------------------------------------------ validation on held-out tails
+#: validation seed frames (those of the standard test windows) and windows per held-out part
+VAL_SEED_FRAMES, VAL_WINDOWS = 50, 2
+
+
+def tail_validator(tails: Mapping[Any, np.ndarray], stats, graph, horizon: int, seed_frames: int = VAL_SEED_FRAMES,
+                   windows: int = VAL_WINDOWS, skeleton=None, per_action: bool = False, guard=None):
+    """``validate(model) -> float``: the mean Euler-angle error (the protocol's metric, per forecast frame, over
+    the columns that move in the window) of ``model`` forecasting ``horizon`` frames closed loop after
+    ``seed_frames`` teacher-forced ones, on up to ``windows`` consecutive windows of every held-out tail (25 Hz,
+    even frames; ``skeleton``: another skeleton file's columns, nodes and rate). ``per_action``: the mean over the
+    actions (``key[1]`` of the ``(subject, action, subaction)`` keys) of each action's mean, so that an action with
+    few or short files weighs like one with many; else the mean over the windows. ``guard``: a
+    :class:`~srnn_envs.mocap.guard.BranchGuard` applied to every forecast frame (as the evaluation plays a
+    model trained with it). Never reads the test subject: ``tails`` come from :func:`hold_out_tails` of the
+    training files (:func:`srnn_envs.mocap.protocol.hold_out_tails`)."""
+    from srnn_envs.mocap.data import downsample
+    from srnn_envs.mocap.graph import join_nodes, split_nodes
+    from srnn_envs.mocap.metrics import euler_columns, evaluation_ground_truth, expmap_to_euler
+    from srnn_envs.mocap.skeleton_file import load_skeleton
+
+    L = seed_frames + horizon
+    seeds, truths, groups = [], [], []
+    step = load_skeleton(skeleton).step
+    for key, frames in tails.items():
+        x = downsample(frames, 0, step)
+        for k in range(min(windows, x.shape[0] // L)):
+            w = x[k * L : (k + 1) * L]
+            seeds.append(stats.normalize(w[:seed_frames]))
+            truths.append(evaluation_ground_truth(w[seed_frames:], stats))
+            groups.append(key[1] if per_action else None)
+    if not seeds:
+        raise ValueError(f"no held-out tail holds a validation window of {L} frames at 25 Hz")
+    nm, em = graph.empty_masks()
+    seqs = [STSequence({t: v.astype(np.float32) for t, v in split_nodes(s, stats, graph, skeleton).items()}, {}, nm, em, {})
+            for s in seeds]
+    batch = batch_sequences(seqs, pad=False)
+    gt_euler = expmap_to_euler(np.stack(truths))  # (W, H, 99)
+    ignore = list(load_skeleton(skeleton).metric_ignore)
+    gt_euler[..., ignore] = 0.0
+    columns = np.zeros(gt_euler.shape[::2], dtype=bool)  # (W, 99): the columns scored per window
+    for i, g in enumerate(gt_euler):
+        columns[i, euler_columns(g, ignore=ignore)] = True
+    builder = EdgeFeatureBuilder(graph)
+    feedback = None if guard is None else guard_feedback(guard)
+    size = Counter(groups)  # the weight of a window: 1 / (groups x windows of its group)
+    weight = np.array([1.0 / (len(size) * size[g]) for g in groups])
+
+    def validate(model, per_frame: bool = False):
+        """The (weighted) mean error (float), or with ``per_frame`` the (horizon,) mean over windows per forecast
+        frame."""
+        device = next(model.parameters()).device
+        b = to_batch({"nodes": batch["nodes"], "node_mask": batch["node_mask"]}, device)
+        with torch.no_grad():
+            _, preds, _ = forecast(model, b["nodes"], b["node_mask"], horizon, builder, feedback=feedback)
+        raw = stats.unnormalize(join_nodes({t: v.float().cpu().numpy().transpose(1, 0, 2, 3) for t, v in preds.items()},
+                                           stats, graph, skeleton))  # (W, H, columns)
+        pe = expmap_to_euler(raw)
+        pe[..., ignore] = 0.0
+        err = np.sqrt((((pe - gt_euler) ** 2) * columns[:, None, :]).sum(-1))  # (W, H)
+        per = (err * weight[:, None]).sum(0)
+        return per if per_frame else float(per.mean())
+
+    validate.windows = len(seeds)  # type: ignore[attr-defined]
+    return validate
+
+
+# ------------------------------------------------------------------------------------ the Euler-branch guard
+def guard_feedback(guard: BranchGuard):
+    """A ``feedback(prediction, previous)`` for :func:`srnn_models.motion.forecast` (torch ``{type: (B, N,
+    F)}``); the guarded frames come back on the prediction's device and dtype."""
+    def fb(pred: Mapping[str, Any], previous: Mapping[str, Any]) -> dict[str, Any]:
+        kept = guard.nodes({t: v.detach().cpu().numpy() for t, v in pred.items()},
+                          {t: previous[t].detach().cpu().numpy() for t in pred})
+        return {t: torch.as_tensor(kept[t], device=v.device, dtype=v.dtype) for t, v in pred.items()}
+
+    return fb
+
+
+class BranchGuardPredictor(Predictor):
+    """A mocap predictor with the guard: the reference is the observation's frame (the seed frame, then the
+    predictor's own fed-back forecast), so the env scores and feeds back the guarded frame."""
+
+    def __init__(self, inner: Predictor, guard: BranchGuard) -> None:
+        self.inner = inner
+        self.guard = guard
+        self.name = inner.name
+        self._keys = {t: obs_key("node", t) for t in guard.graph.node_type_names}
+
+    def reset(self, num_envs: int = 1) -> None:
+        self.inner.reset(num_envs)
+
+    def reset_slots(self, done: np.ndarray) -> None:
+        self.inner.reset_slots(done)
+
+    def act(self, observation: Mapping[str, np.ndarray]) -> Any:
+        action = self.inner.act(observation)
+        k = self._keys
+        kept = self.guard.nodes({t: action[k[t]] for t in k}, {t: observation[k[t]] for t in k})
+        return {**action, **{k[t]: kept[t] for t in k}}
+
+    def __getattr__(self, name: str) -> Any:  # env, model, ... of the wrapped predictor
+        if name == "inner":
+            raise AttributeError(name)
+        return getattr(self.inner, name)

@@ -429,7 +429,8 @@ def test_tail_validator_equals_a_direct_euler_computation() -> None:
     from srnn_envs.mocap.metrics import euler_error, evaluation_ground_truth
     from srnn_envs.mocap.synthetic import synthetic_h36m
     from srnn_models.baselines import build_model
-    from srnn_models.tasks.mocap import hold_out_tails, tail_validator
+    from srnn_envs.mocap.protocol import hold_out_tails
+    from srnn_models.motion import tail_validator
 
     data = synthetic_h36m(["S1", "S6"], ["walking", "eating"], seed=0)
     stats = NormStats.fit(list(data.values()))
@@ -455,7 +456,8 @@ def test_tail_validator_per_action_weighs_every_action_the_same() -> None:
     from srnn_envs.mocap.graph import mocap_graph
     from srnn_envs.mocap.synthetic import synthetic_h36m
     from srnn_models.baselines import build_model
-    from srnn_models.tasks.mocap import hold_out_tails, tail_validator
+    from srnn_envs.mocap.protocol import hold_out_tails
+    from srnn_models.motion import tail_validator
 
     data = synthetic_h36m(["S1", "S6", "S7"], ["walking"], seed=0)
     data.update(synthetic_h36m(["S1"], ["eating"], seed=1))
@@ -475,7 +477,8 @@ def test_tail_validator_per_action_weighs_every_action_the_same() -> None:
 def test_balance_actions_and_weight_decay_reach_the_sampler_and_optimizer(tmp_path) -> None:
     import argparse
 
-    from srnn_models.tasks.mocap import _add_train_arguments, fit
+    from srnn_models.motion_task import fit
+    from srnn_models.tasks.mocap import _add_train_arguments
 
     p = argparse.ArgumentParser()
     _add_train_arguments(p)
@@ -506,7 +509,8 @@ def test_velocity_inputs_train_record_and_evaluate(tmp_path, capsys) -> None:
     quick preset's S-RNN, and the frame baselines read the pose whatever the preset."""
     import argparse
 
-    from srnn_models.tasks.mocap import PRESETS, _add_train_arguments, _settings
+    from srnn_models.motion_task import PRESETS, _settings
+    from srnn_models.tasks.mocap import _add_train_arguments
 
     assert {n: p["inputs"] for n, p in PRESETS.items()} == {"paper": "pose", "quick": "velocity", "tiny": "pose"}
     parser = argparse.ArgumentParser()

@@ -1,4 +1,4 @@
-"""The Euler-branch guard (srnn_models.tasks.mocap_guard): which joints it holds, and where it plugs in."""
+"""The Euler-branch guard (srnn_envs.mocap.guard, srnn_models.motion): which joints it holds, and where it plugs in."""
 
 from __future__ import annotations
 
@@ -9,7 +9,8 @@ import torch
 from srnn_envs.mocap.data import NormStats
 from srnn_envs.mocap.graph import mocap_graph, split_nodes
 from srnn_envs.mocap.metrics import expmap_to_euler
-from srnn_models.tasks.mocap_guard import BranchGuard, BranchGuardPredictor
+from srnn_envs.mocap.guard import BranchGuard
+from srnn_models.motion import BranchGuardPredictor
 
 
 def _stats() -> NormStats:
@@ -134,7 +135,7 @@ def test_branch_guard_is_recorded_by_train_and_played_by_evaluate(tmp_path, caps
     import json
 
     from srnn_models.cli import main
-    from srnn_models.tasks import mocap_guard
+    from srnn_models import motion as mocap_guard
 
     out = tmp_path / "run"
     base = ["train", "--task", "mocap", "--preset", "tiny", "--no-progress", "--synthetic", "--actions", "walking",

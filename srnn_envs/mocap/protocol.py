@@ -33,6 +33,7 @@ __all__ = [
     "TRAIN_SUBJECTS",
     "TEST_SUBJECT",
     "default_train_subjects",
+    "hold_out_tails",
     "SEED",
     "N_WINDOWS",
     "test_windows",
@@ -153,3 +154,26 @@ def protocol_windows(
         x = seqs[sub]
         out.append(Window(subject, action, i, sub, s, x[seed_sl].copy(), x[tgt_sl].copy()))
     return out
+
+
+def hold_out_tails(
+    data: Mapping[tuple[str, str, int], np.ndarray], fraction: float, window: int, train_window: int
+) -> tuple[dict[tuple[str, str, int], np.ndarray], dict[tuple[str, str, int], np.ndarray]]:
+    """Split every training file (50 Hz frames) into a training head and a held-out validation tail.
+
+    The tail is the last ``fraction`` of the frames, at least ``2 * window`` (one validation window of ``window``
+    frames at 25 Hz); the head must keep a training window (``train_window`` + 1 frames at 25 Hz). A file too short
+    for both is an error naming it. ``fraction`` 0: no tail (``({...all}, {})``)."""
+    if fraction == 0:
+        return dict(data), {}
+    heads, tails = {}, {}
+    for key, frames in data.items():
+        T = frames.shape[0]
+        n = max(int(np.ceil(fraction * T)), 2 * window)
+        if T - n < 2 * (train_window + 1):
+            raise ValueError(
+                f"{'/'.join(map(str, key))}: {T} frames (50 Hz) cannot hold a validation tail of {n} frames and a "
+                f"training window of {train_window + 1} frames at 25 Hz; lower --val-fraction / --val-horizon or "
+                f"pass --val-fraction 0 (no validation)")
+        heads[key], tails[key] = frames[: T - n], frames[T - n :]
+    return heads, tails

@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from ..commands import CommandError, guard, number, set_threads
+from .. import motion_task
 from . import mocap as M
 
 __all__ = ["register", "parse_quantity"]
@@ -80,7 +81,7 @@ def _model(args: argparse.Namespace, path: str):
     path, extra = _checkpoint(path)
     if args.skeleton is None and getattr(args, "_skeleton", None) is None and extra.get("skeleton") is not None:
         args.skeleton = extra["skeleton"]
-    model, stats, _ = M.load_predictor(extra["model"], path, args, {})
+    model, stats, _ = motion_task.load_predictor(extra["model"], path, args, {})
     return model, stats, path
 
 
@@ -96,9 +97,9 @@ def _add_common(p: argparse.ArgumentParser) -> None:
 def _play(model, stats, args):
     from ..predictor import ModelPredictor
 
-    env = M.protocol_env(args, stats)
+    env = motion_task.protocol_env(args, stats)
     try:
-        return M.play_protocol(env, ModelPredictor(model, env.task.graph, env.single_action_space)), env.task
+        return motion_task.play_protocol(env, ModelPredictor(model, env.task.graph, env.single_action_space)), env.task
     finally:
         env.close()
 
@@ -123,7 +124,7 @@ def _run_hybrid(args: argparse.Namespace) -> int:
     set_threads()
     base, stats_a, path_a = _model(args, args.base)
     donor, stats_b, path_b = _model(args, args.donor)
-    sk = M.skeleton_of(args)
+    sk = motion_task.skeleton_of(args)
     try:
         hybrid = swap_node_rnn(base, donor, args.node_type).eval()
     except (TypeError, KeyError) as err:
@@ -137,7 +138,7 @@ def _run_hybrid(args: argparse.Namespace) -> int:
     errors = {}
     for name, play in plays.items():
         acts = np.asarray(play["actions"])
-        errors[name] = {a: at_horizons(mean_over_windows(play["errors"][acts == a]), rate=float(M.skeleton_of(args).target_rate))
+        errors[name] = {a: at_horizons(mean_over_windows(play["errors"][acts == a]), rate=float(motion_task.skeleton_of(args).target_rate))
                         for a in args.actions}
     print(f"mocap hybrid: {path_a} with the {args.node_type} nodeRNN of {path_b}; subject {args.subject}, "
           f"{len(plays['base']['actions'])} windows")
@@ -211,7 +212,7 @@ def _run_cells(args: argparse.Namespace) -> int:
 
     set_threads()
     model, stats, path = _model(args, args.checkpoint)
-    sk = M.skeleton_of(args)
+    sk = motion_task.skeleton_of(args)
     if not isinstance(model, StructuralRNN):
         raise CommandError(f"{path}: holds a {type(model).__name__}; memory cells of a nodeRNN need an S-RNN")
     if sk.joints is None:
@@ -224,7 +225,7 @@ def _run_cells(args: argparse.Namespace) -> int:
     if sk.node_types[node] != args.node_type:
         raise CommandError(f"--quantity {text!r}: joint {sk.joints.names[joints[0]]} belongs to node {node} of type "
                               f"{sk.node_types[node]}, not {args.node_type}")
-    env = M.protocol_env(args, stats)
+    env = motion_task.protocol_env(args, stats)
     task = env.task
     L = task.seed_frames + task.horizon
     frames = [task.ground_truth[ep.seq, ep.start : ep.start + L] for ep in task.windows]

@@ -10,9 +10,8 @@ model was given to the frame it forecasts keeps the given frame's values for tha
 joint only). The forecast is fed back guarded, so the next step starts from the kept values.
 
 It works on the normalised vectors the models read and write (:class:`srnn_envs.mocap.data.NormStats`): the
-dimensions of a held joint take the reference's values exactly. ``srnn train --task mocap --branch-guard`` selects
-and validates with it and records it in the checkpoint; ``srnn evaluate`` plays a checkpoint with the guard it was
-trained with (``--no-branch-guard`` plays it without).
+dimensions of a held joint take the reference's values exactly. The torch side (the feedback of :func:`srnn_models.motion.forecast` and the guarded predictor) is
+:func:`srnn_models.motion.guard_feedback` and :class:`srnn_models.motion.BranchGuardPredictor`.
 """
 
 from __future__ import annotations
@@ -21,11 +20,11 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from srnn_envs.stgraph import obs_key
+from .graph import join_nodes, mocap_graph, split_nodes
+from .metrics import expmap_to_euler, joint_columns
+from .skeleton_file import load_skeleton
 
-from ..predictor import Predictor
-
-__all__ = ["BranchGuard", "BranchGuardPredictor", "DEFAULT_JUMP"]
+__all__ = ["BranchGuard", "DEFAULT_JUMP"]
 
 #: an Euler angle that changes by more than this in one frame has crossed a branch (radians)
 DEFAULT_JUMP = float(np.pi / 2)
@@ -43,10 +42,6 @@ class BranchGuard:
     """
 
     def __init__(self, stats, skeleton: Any = None, jump: float = DEFAULT_JUMP, graph=None) -> None:
-        from srnn_envs.mocap.graph import mocap_graph
-        from srnn_envs.mocap.metrics import joint_columns
-        from srnn_envs.mocap.skeleton_file import load_skeleton
-
         if not np.isfinite(jump) or jump <= 0:
             raise ValueError(f"BranchGuard: jump must be a positive number of radians, got {jump}")
         self.stats = stats
@@ -71,8 +66,6 @@ class BranchGuard:
 
     def mask(self, pred: np.ndarray, ref: np.ndarray) -> np.ndarray:
         """(..., size) bool: the normalised dimensions to take from ``ref``."""
-        from srnn_envs.mocap.metrics import expmap_to_euler
-
         pred = np.asarray(pred, dtype=np.float64)
         ref = np.asarray(ref, dtype=np.float64)
         if pred.shape != ref.shape or pred.shape[-1] != self.stats.size:
@@ -100,48 +93,6 @@ class BranchGuard:
     def nodes(self, pred: Mapping[str, np.ndarray], ref: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
         """The guard on ``{node type: (..., N, F)}`` frames (:func:`srnn_envs.mocap.graph.join_nodes` order of
         :attr:`graph`); returns the same layout and dtypes as ``pred``."""
-        from srnn_envs.mocap.graph import join_nodes, split_nodes
-
         g, sk = self.graph, self.skeleton
         out = split_nodes(self(join_nodes(pred, self.stats, g, sk), join_nodes(ref, self.stats, g, sk)), self.stats, g, sk)
         return {t: out[t].astype(np.asarray(pred[t]).dtype, copy=False) for t in pred}
-
-    def feedback(self):
-        """A ``feedback(prediction, previous)`` for :func:`srnn_models.motion.forecast` (torch ``{type: (B, N,
-        F)}``); the guarded frames come back on the prediction's device and dtype."""
-        import torch
-
-        def fb(pred: Mapping[str, Any], previous: Mapping[str, Any]) -> dict[str, Any]:
-            kept = self.nodes({t: v.detach().cpu().numpy() for t, v in pred.items()},
-                              {t: previous[t].detach().cpu().numpy() for t in pred})
-            return {t: torch.as_tensor(kept[t], device=v.device, dtype=v.dtype) for t, v in pred.items()}
-
-        return fb
-
-
-class BranchGuardPredictor(Predictor):
-    """A mocap predictor with the guard: the reference is the observation's frame (the seed frame, then the
-    predictor's own fed-back forecast), so the env scores and feeds back the guarded frame."""
-
-    def __init__(self, inner: Predictor, guard: BranchGuard) -> None:
-        self.inner = inner
-        self.guard = guard
-        self.name = inner.name
-        self._keys = {t: obs_key("node", t) for t in guard.graph.node_type_names}
-
-    def reset(self, num_envs: int = 1) -> None:
-        self.inner.reset(num_envs)
-
-    def reset_slots(self, done: np.ndarray) -> None:
-        self.inner.reset_slots(done)
-
-    def act(self, observation: Mapping[str, np.ndarray]) -> Any:
-        action = self.inner.act(observation)
-        k = self._keys
-        kept = self.guard.nodes({t: action[k[t]] for t in k}, {t: observation[k[t]] for t in k})
-        return {**action, **{k[t]: kept[t] for t in k}}
-
-    def __getattr__(self, name: str) -> Any:  # env, model, ... of the wrapped predictor
-        if name == "inner":
-            raise AttributeError(name)
-        return getattr(self.inner, name)
