@@ -118,7 +118,7 @@ def test_a_metrics_log_that_cannot_be_written(tmp_path, capsys):
         "log file (one JSON line per iteration) (remove it or choose another --out)\n")
     # a write that fails during the run (here: the log is the full device) is a runtime fault, exit status 1
     from srnn_envs.graph.data import load_folder
-    from srnn_models.tasks.graph import train_predictor
+    from srnn_models.graph_task import train_predictor
 
     run = tmp_path / "full"
     run.mkdir()
