@@ -25,33 +25,32 @@ from .registry import FitContext
 __all__ = ["PRESETS", "fit", "load_predictor", "evaluate_predictors", "protocol_env", "skeleton_of", "test_actions"]
 
 
-#: Named training recipes (``--preset``); any explicit option overrides the preset's value.
+#: the S-RNN paper's supplementary recipe (``--preset paper``): every field of a recipe
+PAPER_RECIPE: dict[str, Any] = dict(
+    size="paper", iterations=10000, batch_size=100, seq_length=100, bptt=100, optimizer="sgd", lr=1e-3,
+    momentum=0.9, clip_norm=25.0, clip_value=5.0, lr_decay=0.1, decay_at=(), plateau_patience=5,
+    noise="paper", seed_frames=50, train_horizon=25, validate_every=250, val_horizon=25, checkpoint_every=250,
+    actions=list(DEFAULT_ACTIONS), residual=False, own_predictions=False, balance_actions=False,
+    val_score="windows", weight_decay=0.0, loss_weights="uniform", branch_guard=False, inputs="pose",
+)
+
+#: Named training recipes (``--preset``), each the paper's with its own overrides; any explicit option overrides
+#: the preset's value.
 PRESETS: dict[str, dict[str, Any]] = {
-    # the S-RNN paper's supplementary
-    "paper": dict(
-        size="paper", iterations=10000, batch_size=100, seq_length=100, bptt=100, optimizer="sgd", lr=1e-3,
-        momentum=0.9, clip_norm=25.0, clip_value=5.0, lr_decay=0.1, decay_at=(), plateau_patience=5,
-        noise="paper", seed_frames=50, train_horizon=25, validate_every=250, val_horizon=25, checkpoint_every=250,
-        actions=list(DEFAULT_ACTIONS), residual=False, own_predictions=False, balance_actions=False,
-        val_score="windows", weight_decay=0.0, loss_weights="uniform", branch_guard=False, inputs="pose",
-    ),
+    "paper": PAPER_RECIPE,
     # the best recipe found that trains in 15 CPU minutes on a 2-core CPU, chosen on validation data only
     # (its figures and what it was chosen against: docs/results/mocap.md)
-    "quick": dict(
-        size="small", iterations=800, batch_size=64, seq_length=50, bptt=0, optimizer="adam", lr=1e-3,
-        momentum=0.9, clip_norm=5.0, clip_value=0.0, lr_decay=0.3, decay_at=(), plateau_patience=2,
-        noise="none", seed_frames=25, train_horizon=25, validate_every=50, val_horizon=25, checkpoint_every=50,
-        actions=["all"], residual=True, own_predictions=True, balance_actions=True, val_score="actions",
-        weight_decay=0.0, loss_weights="uniform", branch_guard=True, inputs="velocity",
-    ),
+    "quick": {**PAPER_RECIPE, **dict(
+        size="small", iterations=800, batch_size=64, seq_length=50, bptt=0, optimizer="adam", clip_norm=5.0,
+        clip_value=0.0, lr_decay=0.3, plateau_patience=2, noise="none", seed_frames=25, validate_every=50,
+        checkpoint_every=50, actions=["all"], residual=True, own_predictions=True, balance_actions=True,
+        val_score="actions", branch_guard=True, inputs="velocity",
+    )},
     # seconds on a CPU: for tests and smoke runs
-    "tiny": dict(
+    "tiny": {**PAPER_RECIPE, **dict(
         size="tiny", iterations=10, batch_size=8, seq_length=20, bptt=10, optimizer="adam", lr=3e-3,
-        momentum=0.9, clip_norm=25.0, clip_value=5.0, lr_decay=0.1, decay_at=(), plateau_patience=0,
-        noise="paper", seed_frames=10, train_horizon=5, validate_every=5, val_horizon=10, checkpoint_every=5,
-        actions=list(DEFAULT_ACTIONS), residual=False, own_predictions=False, balance_actions=False,
-        val_score="windows", weight_decay=0.0, loss_weights="uniform", branch_guard=False, inputs="pose",
-    ),
+        plateau_patience=0, seed_frames=10, train_horizon=5, validate_every=5, val_horizon=10, checkpoint_every=5,
+    )},
 }
 
 
