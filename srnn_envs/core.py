@@ -1136,6 +1136,9 @@ class STGraphEnv(gym.Env):
     #: whether a valid step is handed to :meth:`record_step` while rendering (:class:`~srnn_envs.render.PictureEnv`);
     #: a flag, not an override of :meth:`step`: a layer more costs every step about 0.4 us
     _records_steps = False
+    #: the vector env class that plays this env's task (:meth:`srnn_envs.vector.STGraphVectorEnv.sharing`); None: the
+    #: plain STGraphVectorEnv
+    vector_class: Any = None
 
     def record_step(self, action: Any, out: tuple) -> None:
         """Called by :meth:`step` with the action as given and what the step returns, after a valid step, while

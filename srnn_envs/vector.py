@@ -57,8 +57,8 @@ class STGraphVectorEnv(VectorEnv):
     def sharing(cls, env: Any, num_envs: int) -> "STGraphVectorEnv":
         """A vector env of ``num_envs`` slots over a single env's task (:meth:`srnn_envs.core.STGraphEnv.share_task`):
         the same sequences, tables and settings, shared, not rebuilt; the single env must be reset before its next
-        step."""
-        return cls(env.share_task(), num_envs)
+        step. An env class names its own vector env class as ``vector_class`` (mocap's keeps the protocol replay)."""
+        return (getattr(env, "vector_class", None) or cls)(env.share_task(), num_envs)
 
     @property
     def stgraph(self) -> STGraph:

@@ -789,10 +789,6 @@ class MocapForecastEnv(STGraphEnv):
     def record_step(self, action: Any, out: tuple) -> None:
         self._last_info = out[4]  # what render draws
 
-    def vector_env(self, num_envs: int) -> "MocapForecastVectorEnv":
-        self._needs_reset = True
-        return MocapForecastVectorEnv(self.task, num_envs)
-
     def render(self):
         if self.render_mode != "rgb_array":
             return None
@@ -819,6 +815,9 @@ class MocapForecastVectorEnv(STGraphVectorEnv):
         info["window"] = self.task._window.copy()
         info["first_target"] = self._state.start + self.task.seed_frames
         return obs, info
+
+
+MocapForecastEnv.vector_class = MocapForecastVectorEnv  # what STGraphVectorEnv.sharing builds over its task
 
 
 def make_env(render_mode: str | None = None, **kwargs: Any) -> MocapForecastEnv:
