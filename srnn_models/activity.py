@@ -178,10 +178,8 @@ class Recipe:
         object.__setattr__(self, "edge_layers", tuple(self.edge_layers))
 
 
-#: the default recipe of `srnn train|evaluate --task cad120` (chosen on validation: the training subjects' videos;
-#: the input dropout on a training subject held out, the sixth and seventh rounds; the edge pooling and the split
-#: edgeRNNs of the eighth and ninth rounds won that screen but lost on the paper-size validation; the edge skip won
-#: the paper-size validation of the eleventh round: README)
+#: the default recipe of `srnn train|evaluate --task cad120`, chosen on validation videos of the training subjects
+#: only (docs/results/cad120.md)
 RECIPE = Recipe(dropout=0.5, input_dropout=0.6, select="f1", edge_dropout=0.5, edge_skip=True)
 WEIGHT_DECAY = 0.0
 #: the :class:`Recipe` fields, under the same names in a FitContext's options, on the command line and in checkpoints
@@ -194,7 +192,7 @@ def _recipe_model(name: str, graph: STGraph, size: str, recipe: Recipe) -> Struc
                        recipe.edge_pool, recipe.split_edge_rnns)
 
 
-#: the default iterations of every CAD-120 model (chosen with the recipe on the validation videos; README)
+#: the default iterations of every CAD-120 model (chosen with the recipe on the validation videos)
 ITERATIONS = 600
 
 

@@ -162,7 +162,7 @@ def _val_f1(model: Any, task: Any, maneuvers: Sequence[int]) -> float:
 
 
 #: the S-RNN training recipe of both variants (srnn, srnn-noedge), chosen on the validation parts of the training
-#: folds (README "Maneuver anticipation"): ``select`` the validation score that keeps the best weights (``f1``:
+#: folds (docs/results/brain4cars.md): ``select`` the validation score that keeps the best weights (``f1``:
 #: the best F1 of the threshold sweep, ``nll``: the last step's NLL), ``class_weight`` the power of
 #: :func:`class_weights`, ``lr`` Adam's step, ``weight_decay`` its L2 term, ``dropout`` the dropout before the
 #: softmax, ``edge_dropout`` the dropout on the edgeRNN outputs (S-RNN only; both training only), ``edge_skip``
@@ -174,8 +174,8 @@ SRNN_RECIPE = {"select": "f1", "class_weight": 1.0, "lr": 1e-3, "weight_decay": 
 
 
 #: the probability of replacing an S-RNN training sequence by one of the authors' augmented sub-sequences
-#: (``--augment``; the authors' 0.8 gives 4 extra samples per sequence): 0.5 won the third validation round
-#: (README "Maneuver anticipation"; validation min(P, R) 79.3 against 77.8 at 0.8)
+#: (``--augment``; the authors' 0.8 gives 4 extra samples per sequence), chosen on validation
+#: (docs/results/brain4cars.md)
 AUGMENT = 0.5
 
 

@@ -13,7 +13,7 @@ operation and its order:
 * a classification type's score is its number of correct labels;
 * the reward starts at 0.0 (float64) and takes each score in the reward's order (minus each mean squared error,
   plus each count);
-* the closed loop's advance is :meth:`~srnn_envs.core._ClosedLoop.advance` of one slot (the current half becomes
+* the closed loop's advance is :meth:`~srnn_envs.episodes.ClosedLoop.advance` of one slot (the current half becomes
   the previous one; the next one the sequence's row, the fed types' columns the action once past the seed frames),
   the next observation's gather that of :meth:`~srnn_envs.core.EpisodeTables.loop_observation`.
 
@@ -186,7 +186,7 @@ def compiled_step(key, args):
     the types of every argument.
 
     The entry is the compiled function's own wrapper (``overloads[types].entry_point``), which unboxes its
-    arguments without the dispatcher's type resolution (about 0.4 us of ten arguments): it trusts them to have
+    arguments without the dispatcher's type resolution: it trusts them to have
     the types it was compiled for, so the caller hands it only arguments it checked (dtype, number of dimensions,
     C-contiguous, aligned, writeable) against ``key``. Where numba keeps no such entry the dispatcher itself is
     returned."""

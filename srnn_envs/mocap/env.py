@@ -511,7 +511,7 @@ class MocapForecastTask(STGraphTask):
             parts.append(a)
         t, n, seq, start = state.t.item(), state.length.item(), state.seq.item(), state.start.item()
         index = start + t + 1  # the predicted frame (t < n: a single env steps no ended episode)
-        # the closed loop's advance (_ClosedLoop.advance of one slot, every feature fed) and the next observation's
+        # the closed loop's advance (ClosedLoop.advance of one slot, every feature fed) and the next observation's
         # gather into its row of the episode copy (EpisodeTables.loop_observation) are the compiled pass's
         loop = self._loop
         nxt = -1 if t + 1 >= self.seed_frames else seq * self._steps_per_row + start + min(t + 1, n - 1)
@@ -623,7 +623,7 @@ class MocapForecastTask(STGraphTask):
     def observe(self, state: EpisodeState, slot: int | None = None) -> dict[str, np.ndarray]:
         """As the generic observe; for every slot of a batch (``slot`` None, more than one slot) the closed loop's
         one gather and one gather of the per-sequence tables (the masks) per dtype, each key a view of those fresh
-        blocks (the same values; the masks' per-key gathers cost about 1 us each)."""
+        blocks (the same values)."""
         B = state.seq.shape[0]
         if slot is None and B > 1:
             plan = self._batch_plan or self._build_batch_plan()

@@ -27,8 +27,8 @@ columns as runs, :func:`index_runs`) of every slot; the env gathers the rows of 
 again.
 
 Indices computed at run time are cast to unsigned (``_u``): numba tests every signed index for wraparound (a
-negative index counts from the end), which keeps a copy loop from running in SIMD lanes (a run-by-run gather took
-27 us with signed indices, 10 with unsigned, 128 x 306 values). Every such index is in range by construction.
+negative index counts from the end), which keeps a copy loop from running in SIMD lanes. Every such index is in
+range by construction.
 
 Where this machine's numpy computes otherwise (another BLAS, a CPU without FMA), :func:`kernel_matches_numpy` (one
 probe per process) says so and :class:`EulerStepError` takes the numpy metric for the angles and the error.
@@ -261,7 +261,7 @@ def _step_loop(parts, seq, start, t, length, frames, seed_frames, ints, floats, 
 
     * ``target_block[b]`` = row ``seq * steps_per_row + start + min(t, length - 1)`` of ``targets`` (the target
       tables side by side: the step's targets, :meth:`~srnn_envs.core.STGraphTask.rows`);
-    * the closed loop's advance with every feature fed back (``_ClosedLoop.advance``): ``loop`` (B, 2D) float32
+    * the closed loop's advance with every feature fed back (``ClosedLoop.advance``): ``loop`` (B, 2D) float32
       [previous | current] takes the current as the previous and as the current ``flat[b]`` once ``t + 1 >=
       seed_frames``, else the sequence's next row of ``rows`` (``seq * steps_per_row + start + min(t + 1,
       length - 1)``);
@@ -433,7 +433,7 @@ def window_columns(gt_euler: np.ndarray, first: int, horizon: int, scored: np.nd
     """(C,) bool: the columns :func:`~srnn_envs.mocap.metrics.euler_columns` scores in the window
     ``gt_euler[first : first + horizon]`` ((T, C) float64 Euler-angle ground truth, C-contiguous), ``scored``
     (C,) bool the columns outside its ``ignore``; compiled, one pass and no copy, the same std bits, so the same
-    mask (``tests/test_mocap_kernel.py``): about 8 us where ``euler_columns`` takes 30 (99 columns, 100 frames)."""
+    mask (``tests/test_mocap_kernel.py``)."""
     if not (gt_euler.ndim == 2 and gt_euler.dtype == np.float64 and gt_euler.flags.c_contiguous and horizon >= 1
             and 0 <= first and first + horizon <= gt_euler.shape[0] and scored.shape == gt_euler.shape[1:]):
         raise ValueError(f"window_columns: frames [{first}, {first + horizon}) of a {gt_euler.shape} "
@@ -482,7 +482,7 @@ class EulerStepError:
         x, at, r01, r02, d. The k >= 1 rows past the slots (zeros, and kept zero: a pass reads and writes them as a
         slot at rest) set the planes apart in the cache: with B * J * 8 bytes a multiple of 4096 (B = 128, J = 20)
         every plane starts on the same cache sets, and a slot's pass over its joints, which reads or writes eleven
-        planes at once, evicts its own lines (a vector step took 250 instead of 160 us in some processes)."""
+        planes at once, evicts its own lines."""
         J = self.joints.shape[0] // 3
         F = np.zeros((_PLANES, B + _pad_rows(B, J), J))
         return F, F[_SIN_ARG], F[_ASIN], F[_Y : _Y + 2], F[_X : _X + 2], F[_AT : _AT + 2], F[_R01], F[_R02], F[_D]

@@ -51,7 +51,7 @@ class HighwayManeuverEnv(gym.Env):
     "flat" only (the action is one Box already, as ``srnn/ManeuverAnticipation-v0``'s).
     ``reset(options={"maneuver": NAME})`` forces one. ``render_mode="rgb_array"``: :meth:`render` returns
     highway-env's own frame of the scene at the current observation (recorded while the reset simulates the
-    episode, about 4 ms a frame; without a render mode nothing is drawn).
+    episode; without a render mode nothing is drawn).
 
     ## Speed and vectorisation
     There is no native vector env (no sequence bank to batch: every reset simulates a new scene, a few hundred
