@@ -33,10 +33,8 @@ from __future__ import annotations
 import json
 import math
 import os
-import pickle
-import re
 import time
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
@@ -46,6 +44,10 @@ from torch import Tensor, nn
 
 from srnn_envs.stgraph import STGraph
 
+from .checkpoints import (  # re-exported: the trainer's own names for them
+    BEST, CHECKPOINT, TornLogWarning, atomic_save, checkpoint_file, load_checkpoint, read_metrics_log,
+)
+from .devices import bf16_autocast_problem, check_amp, resolve_device  # noqa: F401 (re-exported)
 from .outputs import atomic_write, write_failure
 from .srnn import to_batch
 
@@ -54,8 +56,6 @@ __all__ = [
     "read_metrics_log", "TornLogWarning", "resolve_device", "BEST", "CHECKPOINT", "check_amp", "bf16_autocast_problem",
 ]
 
-#: file names inside a run folder: the best validation weights, the resumable last state
-BEST, CHECKPOINT = "best.pt", "checkpoint.pt"
 
 #: the paper's Gaussian noise curriculum for motion: (iteration, std) -- std applies from that iteration on
 PAPER_NOISE_SCHEDULE: tuple[tuple[int, float], ...] = (
@@ -215,153 +215,6 @@ def _detach(state: Any) -> Any:
     if isinstance(state, (list, tuple)):
         return type(state)(_detach(s) for s in state)
     return state
-
-
-def resolve_device(name: str | torch.device = "auto") -> torch.device:
-    """``auto`` -> CUDA when available, else CPU; ``cpu``; ``cuda`` / ``cuda:i`` (a ValueError when torch sees no
-    CUDA device, naming what it sees). The one rule behind every ``--device``."""
-    text = str(name).strip().lower()
-    if text == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    try:
-        dev = torch.device(text)
-    except RuntimeError:
-        raise ValueError(f"device {name!r}: expected auto, cpu or cuda[:index]") from None
-    if dev.type not in ("cpu", "cuda"):
-        raise ValueError(f"device {name!r}: expected auto, cpu or cuda[:index]")
-    if dev.type == "cuda":
-        if not torch.cuda.is_available():
-            why = "this torch build has no CUDA" if torch.version.cuda is None else "no CUDA device is visible"
-            raise ValueError(f"device {name!r}: CUDA is not available ({why}, torch {torch.__version__}); "
-                             "use --device cpu or --device auto")
-        if dev.index is not None and dev.index >= torch.cuda.device_count():
-            raise ValueError(f"device {name!r}: only {torch.cuda.device_count()} CUDA device(s) are visible")
-    return dev
-
-
-_BF16_PROBES: dict[str, str | None] = {}
-
-
-def bf16_autocast_problem(device: torch.device) -> str | None:
-    """None when the recurrent layers run under bf16 autocast on ``device``, else why not (the error they raise).
-
-    Found by running a tiny LSTM and GRU under autocast once per process, not by the CPU's name: on a CPU without
-    bf16 instructions (AVX2 only) oneDNN cannot build the bf16 LSTM primitive."""
-    key = str(device.type)
-    if key not in _BF16_PROBES:
-        problem = None
-        try:
-            x = torch.zeros(2, 1, 3, device=device)
-            with torch.no_grad(), torch.autocast(device.type, dtype=torch.bfloat16):
-                for layer in (nn.LSTM(3, 4), nn.GRU(3, 4)):
-                    layer.to(device)(x)
-        except RuntimeError as err:
-            problem = str(err).strip().splitlines()[0]
-        _BF16_PROBES[key] = problem
-    return _BF16_PROBES[key]
-
-
-def check_amp(device: torch.device) -> None:
-    """A ValueError before any training when ``--amp`` (bf16 autocast) cannot run on ``device``."""
-    problem = bf16_autocast_problem(device)
-    if problem is not None:
-        where = "this CPU has no bf16 support for recurrent layers" if device.type == "cpu" else f"on {device}"
-        raise ValueError(f"--amp: bf16 autocast cannot run here ({where}: {problem}); train without --amp "
-                         "(float32)")
-
-
-def atomic_save(obj: Any, path: str | os.PathLike) -> None:
-    """torch.save to a temporary file in the same folder, then rename: a crash never leaves a half checkpoint.
-    A failed write (a full disk) removes the temporary file and raises :class:`~srnn_models.outputs.OutputError`
-    naming ``path`` (:func:`~srnn_models.outputs.atomic_write`)."""
-    atomic_write(path, lambda tmp: torch.save(obj, tmp), "the checkpoint")
-
-
-def checkpoint_file(path: str | os.PathLike) -> Path:
-    """The weights a user names: ``path`` itself when it is a file; for a run folder (the ``--out`` of ``srnn
-    train``) its ``best.pt`` (the best validation weights) when it has one, else its ``checkpoint.pt`` (a run
-    without validation)."""
-    path = Path(path)
-    if path.is_dir():
-        return path / BEST if (path / BEST).is_file() else path / CHECKPOINT
-    return path
-
-
-def _safe_globals() -> list[Any]:
-    """The non-tensor types a project checkpoint may hold besides plain containers and numbers: numpy arrays and
-    scalars (normalisation statistics, a data generator's state). Nothing else is unpickled."""
-    try:
-        from numpy._core import multiarray  # numpy >= 2: the module its pickles name
-    except ImportError:  # numpy 1.x
-        from numpy.core import multiarray  # type: ignore[no-redef]
-
-    dtypes = [type(np.dtype(t)) for t in ("float16", "float32", "float64", "int8", "int16", "int32", "int64",
-                                          "uint8", "uint16", "uint32", "uint64", "bool")]
-    return [multiarray._reconstruct, multiarray.scalar, np.ndarray, np.dtype, *dtypes]
-
-
-def load_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
-    """The checkpoint dictionary of a file or a run folder (:func:`checkpoint_file`), on the CPU.
-
-    Loaded with ``weights_only=True``: a file that holds code or objects other than tensors, containers, numbers,
-    strings and numpy arrays is refused, never run. A file that is not a dictionary with ``model`` weights is a
-    ValueError naming the file and what was expected."""
-    path = checkpoint_file(path)
-    if not path.exists():
-        raise FileNotFoundError(f"{path}: no such checkpoint")
-    try:
-        with torch.serialization.safe_globals(_safe_globals()):
-            ck = torch.load(path, map_location="cpu", weights_only=True)
-    except pickle.UnpicklingError as err:
-        found = re.search(r"(unsupported GLOBAL [^\n]*?)(?: whose module| because|\.?\n|$)", str(err), re.IGNORECASE)
-        if found is None:  # not a pickle torch can read at all (a text file, a torn write)
-            raise ValueError(f"{path}: not a readable checkpoint (not a file torch.save wrote)") from None
-        raise ValueError(f"{path}: not a srnn-gym checkpoint: it holds objects that are not weights, numbers or "
-                         f"arrays, and is not unpickled ({found[1]})") from None
-    except Exception as err:  # torch raises several kinds on a corrupt file
-        raise ValueError(f"{path}: not a readable checkpoint ({err})") from None
-    if not isinstance(ck, dict) or not isinstance(ck.get("model"), Mapping):
-        what = type(ck).__name__ if not isinstance(ck, dict) else f"a dict with keys {sorted(map(str, ck))[:8]}"
-        raise ValueError(f"{path}: not a srnn-gym checkpoint: expected a dict with 'model' weights (as `srnn train` "
-                         f"writes), got {what}")
-    return ck
-
-
-class TornLogWarning(UserWarning):
-    """A resume met a half-written last line in ``metrics.jsonl`` (a run stopped mid-write) and dropped it."""
-
-
-def read_metrics_log(path: str | os.PathLike) -> list[dict[str, Any]]:
-    """The rows of a ``metrics.jsonl`` (one JSON object per line, each with ``iteration``).
-
-    A last line that is not a whole JSON object is what a run stopped mid-write leaves: it is dropped with a
-    :class:`TornLogWarning` naming the file. Any other bad line raises :class:`ValueError` naming ``file:line``.
-    """
-    import warnings
-
-    path = Path(path)
-    try:
-        lines = path.read_text(encoding="utf-8").splitlines()
-    except (OSError, UnicodeDecodeError) as err:
-        raise ValueError(f"{path}: cannot be read as the metrics log ({getattr(err, 'strerror', None) or err})") from None
-    rows: list[dict[str, Any]] = []
-    for n, line in enumerate(lines, start=1):
-        if not line.strip():
-            continue
-        try:
-            row = json.loads(line)
-            ok = isinstance(row, dict) and isinstance(row.get("iteration"), int)
-        except json.JSONDecodeError:
-            row, ok = None, False
-        if ok:
-            rows.append(row)
-        elif n == len(lines):
-            warnings.warn(f"{path}:{n}: the last line is not a whole JSON log row (a run stopped while writing it); "
-                          "dropped it", TornLogWarning, stacklevel=2)
-        else:
-            raise ValueError(f"{path}:{n}: not a JSON object with an integer 'iteration'; expected one JSON row per "
-                             "line (only a torn last line is dropped on --resume)")
-    return rows
 
 
 class Trainer:

@@ -413,7 +413,7 @@ def test_device_cpu_and_amp_train_and_evaluate(tmp_path, capsys) -> None:
 
 
 def test_amp_where_bf16_cannot_run_is_one_line_before_the_data(tmp_path, capsys, monkeypatch) -> None:
-    import srnn_models.train as train_mod
+    import srnn_models.devices as train_mod
 
     monkeypatch.setitem(train_mod._BF16_PROBES, "cpu", "could not create a primitive descriptor")
     assert train(tmp_path / "run", "--iterations", "4", "--device", "cpu", "--amp") == 2

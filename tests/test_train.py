@@ -215,7 +215,7 @@ def test_device_rule():
 
 
 def test_amp_is_refused_before_training_where_bf16_cannot_run(monkeypatch):
-    import srnn_models.train as train_mod
+    import srnn_models.devices as train_mod
 
     monkeypatch.setitem(train_mod._BF16_PROBES, "cpu", "could not create a primitive descriptor")
     with pytest.raises(ValueError, match=r"--amp: bf16 autocast cannot run here \(this CPU has no bf16"):
