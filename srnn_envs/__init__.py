@@ -17,7 +17,9 @@ play episodes as long as their sequences (videos of 4 to 16 segments; a maneuver
 
 from __future__ import annotations
 
-from .stgraph import EdgePlan, EdgeType, NodeType, STGraph, STGraphError, STSequence, batch_sequences, stack_sequences
+from .batches import STSequence, batch_sequences, stack_sequences
+from .edge_plan import EdgePlan
+from .stgraph import EdgeType, NodeType, STGraph, STGraphError
 
 __all__ = [
     "EdgePlan", "EdgeType", "NodeType", "STGraph", "STGraphError", "STSequence", "batch_sequences", "stack_sequences", "register_envs", "ENV_IDS",

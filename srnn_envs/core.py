@@ -35,7 +35,8 @@ from .episodes import (
 from .spaces import (
     ACTION_FORMATS, ARRAY_ACTION_KEY, batch_action, flat_action_space, graph_observation_space, unbatch_info,
 )
-from .stgraph import STGraph, STGraphError, STSequence, obs_key
+from .stgraph import STGraph, STGraphError, obs_key
+from .batches import STSequence
 
 __all__ = [
     "graph_observation_space", "flat_action_space", "SequenceBank", "EpisodeState", "STGraphTask", "STGraphEnv",

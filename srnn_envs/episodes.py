@@ -27,7 +27,8 @@ from typing import TYPE_CHECKING, Any, Mapping, Sequence
 
 import numpy as np
 
-from .stgraph import STGraph, STGraphError, STSequence, batch_sequences, obs_key
+from .stgraph import STGraph, STGraphError, obs_key
+from .batches import STSequence, batch_sequences
 
 if TYPE_CHECKING:
     from .core import STGraphTask
@@ -70,7 +71,7 @@ def concat_feature_index(graph: STGraph, edges: bool = True) -> tuple[int, dict[
 
 class SequenceBank:
     """All sequences of a source padded to a common length: arrays (S, T_max, ...), masks (S, ...), built by the one
-    batch builder (:func:`srnn_envs.stgraph.batch_sequences`, so padding past a sequence's end is its: features 0,
+    batch builder (:func:`srnn_envs.batches.batch_sequences`, so padding past a sequence's end is its: features 0,
     integer targets -1, float targets 0).
 
     Edges are stored only when the sequences carry them; a closed-loop task derives them from node features.

@@ -14,7 +14,8 @@ Default edge features (when a graph file gives no ``edge_features`` size): the c
 features. For a spatial edge the end in the alphabetically first type comes first (declaration order breaks ties);
 for a temporal edge (u at t-1) -> (v at t) it is ``[x_u(t-1), x_v(t)]``, with ``x(-1) = x(0)``.
 
-The data shape (one sequence, numpy; a batch adds B after T, see :func:`batch_sequences`):
+The data shape (one sequence, numpy: :class:`srnn_envs.batches.STSequence`; a batch adds B after T, see
+:func:`srnn_envs.batches.batch_sequences`):
 
 - ``nodes[node_type]``: (T, N_type, F_type) float32, nodes in declaration order;
 - ``edges[edge_type]``: (T, E_type, F_edge) float32, edges in declaration order;
@@ -32,18 +33,16 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
+from .edge_plan import EdgePlan
+
 __all__ = [
     "STGraphError",
     "NodeType",
     "EdgeType",
     "STGraph",
-    "STSequence",
     "spatial_edge_type_name",
     "temporal_edge_type_name",
     "EdgePlan",
-    "batch_sequences",
-    "stack_sequences",
-    "BATCH_PARTS",
     "obs_key",
 ]
 
@@ -128,81 +127,6 @@ class EdgeType:
 
 def _is_pos_int(x: Any) -> bool:
     return isinstance(x, (int, np.integer)) and not isinstance(x, bool) and x > 0
-
-
-@dataclass(frozen=True)
-class EdgePlan:
-    """The index arrays of an st-graph's edges, built once per graph (:attr:`STGraph.edge_plan`).
-
-    Everything that moves features between nodes and edges reads these arrays: the numpy observation code
-    (:meth:`STGraph.default_edge_features`, :meth:`STGraph.edge_mask_from_nodes`) gathers with ``ends``, and the
-    torch model (:class:`srnn_models.srnn.StructuralRNN`) sums incident edges with ``incident`` (a scatter-add,
-    the sparse form of the paper's s^T F). Memory and time are linear in the number of edges. The arrays are
-    read-only.
-
-    Attributes:
-        node_counts: ``{node type: N_type}``.
-        edge_counts: ``{edge type: E_type}``.
-        ends: ``{edge type: (first, second)}``, two (E_type,) int64 arrays: edge j of the type joins node
-            ``first[j]`` of node type ``node_types[0]`` and node ``second[j]`` of ``node_types[1]`` (indices into
-            :meth:`STGraph.nodes_of_type`), ends in feature-layout order, edges in declaration order.
-        incident: ``{(edge type, node type): blocks}`` for every wired pair: the non-zeros of s as one block
-            ``(edge_index, node_index)`` per end of the edge type that is of the node type (one block, or two for
-            an edge type within one node type): edge ``edge_index[k]`` touches node ``node_index[k]``. The first
-            end's block has ``edge_index`` None, meaning every edge in order (``node_index`` is then ``first``), so
-            a scatter needs no gather for it; the second end's block is None too unless some edges are temporal
-            self edges (v, v), which count once and are left out of it.
-    """
-
-    node_counts: Mapping[str, int]
-    edge_counts: Mapping[str, int]
-    ends: Mapping[str, tuple[np.ndarray, np.ndarray]]
-    incident: Mapping[tuple[str, str], tuple[tuple[np.ndarray | None, np.ndarray], ...]]
-
-    @classmethod
-    def build(
-        cls,
-        node_counts: Mapping[str, int],
-        edge_types: Mapping[str, "EdgeType"],
-        ends: Mapping[str, tuple[np.ndarray, np.ndarray]],
-        wiring: Iterable[tuple[str, str]],
-    ) -> "EdgePlan":
-        incident = {}
-        for e, v in wiring:
-            first, second = ends[e]
-            ta, tb = edge_types[e].node_types
-            blocks: list[tuple[np.ndarray | None, np.ndarray]] = []
-            if ta == v:
-                blocks.append((None, _frozen(first)))
-            if tb == v:
-                # both ends of a same-type edge count, but a self edge (v, v) counts once
-                own = first != second if ta == v else np.ones(first.shape, dtype=bool)
-                if own.all():
-                    blocks.append((None, _frozen(second)))
-                elif own.any():
-                    blocks.append((_frozen(np.flatnonzero(own)), _frozen(second[own])))
-            incident[(e, v)] = tuple(blocks)
-        return cls(
-            dict(node_counts),
-            {e: int(f.shape[0]) for e, (f, _) in ends.items()},
-            {e: (_frozen(f), _frozen(s)) for e, (f, s) in ends.items()},
-            incident,
-        )
-
-    def incidence(self, edge_type: str, node_type: str) -> np.ndarray:
-        """Dense (N_node_type, E_edge_type) 0/1 float32 s of a wired pair, built on demand (for display and tests;
-        N x E memory, so never on a hot path)."""
-        s = np.zeros((self.node_counts[node_type], self.edge_counts[edge_type]), dtype=np.float32)
-        # an unwired pair (no node of the type touches the edges) has no blocks: all zeros
-        for ei, ni in self.incident.get((edge_type, node_type), ()):
-            s[ni, np.arange(s.shape[1]) if ei is None else ei] = 1.0
-        return s
-
-
-def _frozen(a: np.ndarray) -> np.ndarray:
-    a = np.ascontiguousarray(a, dtype=np.int64)
-    a.setflags(write=False)
-    return a
 
 
 @dataclass(frozen=True)
@@ -633,139 +557,3 @@ def _check_pair(e: Any, field_name: str, i: int) -> None:
         ok = False
     if not ok:
         raise STGraphError(f"{field_name}[{i}]: expected a pair [A, B] of node names, got {e!r}")
-
-
-@dataclass
-class STSequence:
-    """One st-graph sequence in the data shape of the module docstring (numpy, no batch axis).
-
-    ``meta`` carries task-specific identifiers (video id, subject, object ids, ...).
-    """
-
-    nodes: dict[str, np.ndarray]
-    edges: dict[str, np.ndarray]
-    node_mask: dict[str, np.ndarray]
-    edge_mask: dict[str, np.ndarray]
-    targets: dict[str, np.ndarray]
-    meta: dict[str, Any] = field(default_factory=dict)
-
-    @property
-    def length(self) -> int:
-        return int(next(iter(self.nodes.values())).shape[0])
-
-    def check(self, graph: STGraph, source: str = "sequence") -> "STSequence":
-        """Validate shapes against ``graph``; raise :class:`STGraphError` naming the field otherwise."""
-        T = self.length
-        for t in graph.node_types:
-            n = len(graph.nodes_of_type(t.name))
-            _expect(self.nodes, t.name, (T, n, t.features), f"{source}: nodes")
-            _expect(self.node_mask, t.name, (n,), f"{source}: node_mask")
-            if t.output_size:
-                shape = (T, n) if t.is_classification else (T, n, t.output_size)
-                _expect(self.targets, t.name, shape, f"{source}: targets")
-        for e in graph.edge_types:
-            m = graph.num_edges(e.name)
-            _expect(self.edges, e.name, (T, m, e.features), f"{source}: edges")
-            _expect(self.edge_mask, e.name, (m,), f"{source}: edge_mask")
-        return self
-
-    def slice(self, start: int, stop: int) -> "STSequence":
-        """Time slice [start, stop)."""
-        return STSequence(
-            {k: v[start:stop] for k, v in self.nodes.items()},
-            {k: v[start:stop] for k, v in self.edges.items()},
-            dict(self.node_mask),
-            dict(self.edge_mask),
-            {k: v[start:stop] for k, v in self.targets.items()},
-            dict(self.meta),
-        )
-
-
-def _expect(d: Mapping[str, np.ndarray], key: str, shape: tuple[int, ...], where: str) -> None:
-    if key not in d:
-        raise STGraphError(f"{where}: missing entry {key!r}")
-    got = tuple(np.shape(d[key]))
-    if got != shape:
-        raise STGraphError(f"{where}[{key!r}]: expected shape {shape}, got {got}")
-
-
-BATCH_PARTS = ("nodes", "edges", "node_mask", "edge_mask", "targets", "time_mask")
-
-
-def batch_sequences(seqs: Sequence[STSequence], pad: bool = True) -> dict[str, Any]:
-    """Batch st-graph sequences into the house batch layout, the one data shape every model and trainer reads.
-
-    The batch is time-major; B = ``len(seqs)``, T = the longest sequence's length, N_type / E_type the node and edge
-    counts of a type (padding slots included), F its feature size::
-
-        {
-          "nodes":     {node type: (T, B, N_type, F_type) float32},     zeros past a sequence's end
-          "edges":     {edge type: (T, B, E_type, F_edge) float32},     zeros past a sequence's end
-          "node_mask": {node type: (B, N_type) bool},                    False: a padded node slot
-          "edge_mask": {edge type: (B, E_type) bool},                    False: a padded edge (either end padded)
-          "targets":   {key: (T, B, N_type, out) float32 | (T, B, N_type) int64},
-          "time_mask": (T, B) bool,                                      True on a sequence's own steps
-        }
-
-    ``targets`` keys are those of the sequences (node-type names, plus task keys such as ``"human:next"``); past a
-    sequence's end integer targets (class labels) are -1, the house's "no label, never scored", and float targets
-    are 0. A slot is real at step t of sample b iff ``node_mask[type][b, n]`` and ``time_mask[t, b]``; masks are
-    per sample, not per step (a node absent at some steps carries zero features there). Losses
-    (:func:`srnn_models.train.masked_loss`) count exactly those entries; the models give padded nodes zero output
-    and no gradient. ``srnn_models.srnn.to_batch`` turns this dict into tensors, and an env observation is the
-    same layout without the T axis (``srnn_models.srnn.observation_to_batch``).
-
-    Args:
-        seqs: the sequences, all with the same node, edge and target keys and per-step shapes.
-        pad: False requires equal lengths (a ValueError otherwise) and gives an all-true ``time_mask``.
-    """
-    if not seqs:
-        raise ValueError("batch_sequences: no sequence given")
-    lengths = np.array([s.length for s in seqs], dtype=np.int64)
-    if not pad and (lengths != lengths[0]).any():
-        raise ValueError(
-            f"batch_sequences(pad=False): sequences have different lengths {sorted(set(lengths.tolist()))}; "
-            "slice them first or pad"
-        )
-    T, B = int(lengths.max()), len(seqs)
-
-    def stack(part: str, key: str) -> np.ndarray:
-        arrays = []
-        for b, s in enumerate(seqs):
-            d = getattr(s, part)
-            if key not in d:
-                raise ValueError(f"batch_sequences: sequence {b} has no {part}[{key!r}] (sequence 0 has)")
-            arrays.append(np.asarray(d[key]))
-        first = arrays[0]
-        per_step = part in ("nodes", "edges", "targets")
-        dtype = np.float32 if part in ("nodes", "edges") else (bool if not per_step else first.dtype)
-        if per_step:
-            fill = -1 if np.issubdtype(dtype, np.integer) else 0
-            out = np.full((T, B) + first.shape[1:], fill, dtype=dtype)
-        else:
-            out = np.empty((B,) + first.shape, dtype=dtype)
-        for b, a in enumerate(arrays):
-            want = first.shape[1:] if per_step else first.shape
-            got = a.shape[1:] if per_step else a.shape
-            if got != want:
-                raise ValueError(
-                    f"batch_sequences: sequence {b} {part}[{key!r}] has {'per-step ' if per_step else ''}shape "
-                    f"{got}; sequence 0 has {want}"
-                )
-            if per_step:
-                out[: a.shape[0], b] = a
-            else:
-                out[b] = a
-        return out
-
-    batch: dict[str, Any] = {
-        part: {k: stack(part, k) for k in getattr(seqs[0], part)} for part in BATCH_PARTS if part != "time_mask"
-    }
-    batch["time_mask"] = np.arange(T)[:, None] < lengths[None, :]
-    return batch
-
-
-def stack_sequences(seqs: Sequence[STSequence]) -> dict[str, Any]:
-    """Batch equal-length sequences: :func:`batch_sequences` with ``pad=False`` (the same layout, all-true
-    ``time_mask``). Raises ValueError on different lengths."""
-    return batch_sequences(seqs, pad=False)

@@ -20,7 +20,8 @@ from .actions import check_parts, check_values, part_checks
 from .core import EpisodeState, STGraphTask
 from .entry import check_episode_limit, pop_episode_limit, refuse_vector_render
 from .render import RENDER_MODES, PictureEnv
-from .stgraph import NodeType, STGraph, STSequence
+from .stgraph import NodeType, STGraph
+from .batches import STSequence
 
 __all__ = ["synthetic_graph", "generate_coupled_sequences", "SyntheticCoupledTask", "make_synthetic_env",
            "make_synthetic_vector_env"]

@@ -36,7 +36,8 @@ from srnn_envs.activity.graph import NEXT_SUFFIX
 from srnn_envs.activity.data import AFFORDANCES, SUB_ACTIVITIES
 from srnn_envs.activity.protocol import validation_split
 from srnn_envs.activity.metrics import confusion_matrix, macro_scores
-from srnn_envs.stgraph import STGraph, STSequence, batch_sequences, obs_key
+from srnn_envs.stgraph import STGraph, obs_key
+from srnn_envs.batches import STSequence, batch_sequences
 from srnn_models.predictor import ModelPredictor, Predictor, rollout_sequences_vector
 from srnn_models.registry import FitContext
 from srnn_models.sizes import srnn_config

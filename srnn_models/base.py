@@ -1,4 +1,4 @@
-"""The base class of every model that reads the house batch layout (:func:`srnn_envs.stgraph.batch_sequences`).
+"""The base class of every model that reads the house batch layout (:func:`srnn_envs.batches.batch_sequences`).
 
 A :class:`GraphModel` implements ``forward(batch, state=None) -> (outputs, state)`` over a time-major batch
 (``nodes[type]``: (T, B, N, F), masks (B, N)) with outputs ``{node type: (T, B, N, out)}``. The base gives it, once

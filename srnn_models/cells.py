@@ -27,7 +27,7 @@ def lstm_cell_states(model: StructuralRNN, batch: Mapping[str, Any], node_type: 
     """The memory cells of ``node_type``'s nodeRNN (its first LSTM layer) at every step: (T, B, N, H) float32.
 
     ``batch``: a tensor batch in the house layout (:func:`srnn_models.srnn.to_batch` of
-    :func:`srnn_envs.stgraph.batch_sequences`), T steps, B samples, N nodes of the type, H the layer's width.
+    :func:`srnn_envs.batches.batch_sequences`), T steps, B samples, N nodes of the type, H the layer's width.
     Step t's cells have read the inputs 0..t (teacher forced: the batch's own node features every step).
     Raises KeyError for an unknown node type, ValueError when the nodeRNN has no LSTM layer.
     """

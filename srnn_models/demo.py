@@ -13,7 +13,8 @@ import argparse
 import numpy as np
 import torch
 
-from srnn_envs.stgraph import NodeType, STGraph, STSequence, batch_sequences
+from srnn_envs.stgraph import NodeType, STGraph
+from srnn_envs.batches import STSequence, batch_sequences
 
 from .architecture import Architecture
 from .sizes import srnn_config

@@ -20,7 +20,8 @@ from srnn_envs.graph.env import DEFAULT_HORIZON, DEFAULT_SEED_FRAMES, GraphSeque
 from srnn_envs.graph.graph import classification_types, regression_types
 from srnn_envs.graph.metrics import format_table, score_rollout
 from srnn_envs.graph.protocol import play_windows
-from srnn_envs.stgraph import STGraph, batch_sequences, obs_key
+from srnn_envs.stgraph import STGraph, obs_key
+from srnn_envs.batches import batch_sequences
 
 from .baselines import FrameRNN, FrameRNNConfig, model_from_spec, model_spec
 from .commands import CommandError

@@ -34,7 +34,8 @@ from srnn_envs.driving.metrics import (
     normalize_probabilities, plot_threshold_sweep, score_fold, threshold_sweep,
 )
 from srnn_envs.driving.protocol import SETTINGS, fold_splits, setting_maneuvers, stratified_holdout
-from srnn_envs.stgraph import STGraph, STSequence, batch_sequences
+from srnn_envs.stgraph import STGraph
+from srnn_envs.batches import STSequence, batch_sequences
 
 from .evaluation import run_protocol
 from .linear import LinearClassifier, LinearPredictor
@@ -68,7 +69,7 @@ def bank_batch(
     task: Any, idx: np.ndarray, rng: np.random.Generator | None = None, augment: float = 0.0, min_length: int = 4
 ) -> dict[str, Any]:
     """A time-major training batch from a ManeuverTask's bank: the house batch layout of
-    :func:`srnn_envs.stgraph.batch_sequences` (zeros and label -1 past a sequence's end, ``time_mask`` (T, B)) plus
+    :func:`srnn_envs.batches.batch_sequences` (zeros and label -1 past a sequence's end, ``time_mask`` (T, B)) plus
     ``step_weight`` (T, B), the decay weights of :func:`decay_weights`.
 
     ``augment`` > 0: each sequence is, with that probability, replaced by one of the authors' augmented
@@ -438,7 +439,7 @@ def plot_sweeps(results: Mapping[str, Any], path: Path) -> str:
 
 # ------------------------------------------------------------------------------------------ S-RNN on the highway st-graph
 def episodes_batch(eps: list, graph: Any) -> dict[str, Any]:
-    """Equal-length episodes -> the house batch layout (:func:`srnn_envs.stgraph.batch_sequences`, numpy) of their
+    """Equal-length episodes -> the house batch layout (:func:`srnn_envs.batches.batch_sequences`, numpy) of their
     :func:`~srnn_envs.driving.highway.episode_sequences`: nodes / edges (T, B, N, F), masks (B, N),
     ``targets["ego"]`` (T, B, 1), an all-true ``time_mask``."""
     return batch_sequences(episode_sequences(eps, graph), pad=False)

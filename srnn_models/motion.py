@@ -18,7 +18,8 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
-from srnn_envs.stgraph import STGraph, STGraphError, STSequence, batch_sequences, obs_key
+from srnn_envs.stgraph import STGraph, STGraphError, obs_key
+from srnn_envs.batches import STSequence, batch_sequences
 
 from .predictor import Predictor
 from .srnn import to_batch
@@ -133,7 +134,7 @@ class MotionWindows:
         self._nm, self._em = graph.empty_masks()
 
     def __call__(self, rng: np.random.Generator, noise_std: float = 0.0) -> dict[str, Any]:
-        """A batch in the house layout (:func:`srnn_envs.stgraph.batch_sequences`): T = ``length``, B = ``batch_size``."""
+        """A batch in the house layout (:func:`srnn_envs.batches.batch_sequences`): T = ``length``, B = ``batch_size``."""
         L, B = self.length, self.batch_size
         seq_idx = rng.choice(len(self.sequences), size=B, p=self.weights)
         windows = []

@@ -8,7 +8,7 @@ node-by-edge matrix); the nodeRNN reads the concatenation of v's features and th
 nodes of one type, over the whole batch, go through their nodeRNN in one call; all (node, edge type) pairs of one
 edgeRNN likewise. Padded nodes and edges (mask 0) contribute nothing and receive no gradient.
 
-Batches are dicts in the house batch layout (time-major, documented in :func:`srnn_envs.stgraph.batch_sequences`):
+Batches are dicts in the house batch layout (time-major, documented in :func:`srnn_envs.batches.batch_sequences`):
 ``{"nodes": {type: (T, B, N, F)}, "edges": {etype: (T, B, E, F)}, "node_mask": {type: (B, N)},
 "edge_mask": {etype: (B, E)}}``; outputs are ``{type: (T, B, N, out)}`` (logits for classification types).
 """
@@ -446,7 +446,7 @@ class StructuralRNN(GraphModel):
 
 
 def to_batch(arrays: Mapping[str, Any], device: torch.device | str | None = None) -> dict[str, Any]:
-    """A numpy batch (from :func:`srnn_envs.stgraph.batch_sequences`) -> the same dict of tensors: masks and
+    """A numpy batch (from :func:`srnn_envs.batches.batch_sequences`) -> the same dict of tensors: masks and
     ``time_mask`` bool, float arrays float32, integer targets as they are."""
     out: dict[str, Any] = {}
     for part, d in arrays.items():

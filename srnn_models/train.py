@@ -6,7 +6,7 @@ plateau or at given iterations, the gradient clipped element-wise and in L2 norm
 through time, and a Gaussian noise curriculum on the inputs. Everything is in :class:`TrainConfig`.
 
 Data comes from ``sample_batch(rng, noise_std)``: it returns a batch in the house batch layout, numpy or torch,
-time-major, as :func:`srnn_envs.stgraph.batch_sequences` builds it (the layout is documented there): ``nodes`` /
+time-major, as :func:`srnn_envs.batches.batch_sequences` builds it (the layout is documented there): ``nodes`` /
 ``edges`` (T, B, N, F), ``node_mask`` / ``edge_mask`` (B, N), ``targets`` and, optionally, ``time_mask`` (T, B)
 marking the valid steps of padded sequences. Classification targets below 0 are ignored. The other (T, B) entries
 named in :data:`TIME_MAJOR_PARTS` (Brain4Cars' ``step_weight``) are cut with each truncated-BPTT window like the

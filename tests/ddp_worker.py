@@ -6,7 +6,7 @@ import sys
 import numpy as np
 import torch
 
-from srnn_envs.stgraph import stack_sequences
+from srnn_envs.batches import stack_sequences
 from srnn_envs.synthetic import generate_coupled_sequences, synthetic_graph
 from srnn_models.srnn import SRNNConfig, StructuralRNN
 from srnn_models.sizes import srnn_config

@@ -235,7 +235,7 @@ def _mixed_length_task():
 
     from srnn_envs.core import SequenceBank
     from srnn_envs.driving.env import make_env
-    from srnn_envs.stgraph import STSequence
+    from srnn_envs.batches import STSequence
 
     env = make_env(synthetic={"sequences": 40}, split="train")
     bank, graph = env.unwrapped.task.bank, env.unwrapped.stgraph
@@ -249,7 +249,7 @@ def _mixed_length_task():
 
 @pytest.mark.parametrize("augment", [0.0, 0.8])
 def test_bank_batches_through_batch_sequences_equal_the_old_gather(augment):
-    """The batches built through srnn_envs.stgraph.batch_sequences are today's batches: the same draws, the same
+    """The batches built through srnn_envs.batches.batch_sequences are today's batches: the same draws, the same
     steps, masks and decay weights; past a sequence's end they hold the house padding (zeros, label -1)."""
     import torch
 

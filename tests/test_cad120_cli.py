@@ -187,7 +187,7 @@ def test_data_check_real(real_data_root, capsys):
 
 
 def test_input_dropout_zeroes_and_rescales_features_only():
-    from srnn_envs.stgraph import batch_sequences
+    from srnn_envs.batches import batch_sequences
     from srnn_models.activity import _input_dropout
 
     g = activity_graph(5)
@@ -213,7 +213,7 @@ def test_input_dropout_zeroes_and_rescales_features_only():
 
 def test_recipe_checks_and_validation_scores():
     from srnn_envs.activity.metrics import confusion_matrix, macro_scores
-    from srnn_envs.stgraph import batch_sequences
+    from srnn_envs.batches import batch_sequences
     from srnn_models.srnn import to_batch
     from srnn_models.activity import Recipe, validation_scores
     from srnn_models.train import masked_loss
@@ -315,7 +315,7 @@ def test_edge_dropout_acts_on_the_edge_rnn_outputs_in_training_only():
     """``--edge-dropout`` (``Recipe.edge_dropout``, ``SRNNConfig.edge_dropout``) drops edgeRNN outputs while
     training: the same weights give other outputs in train mode, the same outputs in eval mode; S-RNN without
     edgeRNNs gets none."""
-    from srnn_envs.stgraph import batch_sequences
+    from srnn_envs.batches import batch_sequences
     from srnn_models.srnn import to_batch
 
     g = activity_graph(5)
@@ -343,7 +343,7 @@ def test_edge_skip_feeds_the_summed_edge_features_beside_the_edge_rnn_outputs():
     output, the summed edge features S-RNN without edgeRNNs reads in its place (its input that much wider); the
     features reach the nodeRNN (changing an edge feature changes the output through them alone once the
     edgeRNNs' outputs are held fixed); S-RNN without edgeRNNs is unchanged."""
-    from srnn_envs.stgraph import batch_sequences
+    from srnn_envs.batches import batch_sequences
     from srnn_models.srnn import to_batch
 
     g = activity_graph(5)

@@ -14,7 +14,7 @@ from srnn_envs.activity.env import ActivityTask, make_env, make_vector_env
 from srnn_envs.activity.protocol import select_fold
 from srnn_envs.activity.graph import NEXT_SUFFIX, activity_graph, video_to_sequence
 from srnn_envs.activity.synthetic import generate_videos
-from srnn_envs.stgraph import batch_sequences
+from srnn_envs.batches import batch_sequences
 from srnn_models.srnn import SRNNConfig, StructuralRNN, to_batch
 from srnn_models.sizes import srnn_config
 from srnn_models.train import masked_loss

@@ -7,16 +7,8 @@ import numpy as np
 import pytest
 import torch
 
-from srnn_envs.stgraph import (
-    NodeType,
-    STGraph,
-    STGraphError,
-    STSequence,
-    batch_sequences,
-    spatial_edge_type_name,
-    stack_sequences,
-    temporal_edge_type_name,
-)
+from srnn_envs.stgraph import NodeType, STGraph, STGraphError, spatial_edge_type_name, temporal_edge_type_name
+from srnn_envs.batches import STSequence, batch_sequences, stack_sequences
 from srnn_models.srnn import SRNNConfig, StructuralRNN, edge_rows, incident_sum, to_batch
 from srnn_models.sizes import srnn_config
 from srnn_reference import random_batch, random_stgraph

@@ -624,7 +624,7 @@ def test_module_qualified_id_makes_an_env_without_importing_the_package(tmp_path
 def test_recurrent_state_carries_information_on_the_synthetic_task():
     """A briefly trained tiny S-RNN with its state beats the same model with its state cleared at every step."""
     torch = pytest.importorskip("torch")
-    from srnn_envs.stgraph import stack_sequences
+    from srnn_envs.batches import stack_sequences
     from srnn_envs.synthetic import generate_coupled_sequences, synthetic_graph
     from srnn_models.predictor import MemorylessPredictor, ModelPredictor, rollout
     from srnn_models.sizes import srnn_config

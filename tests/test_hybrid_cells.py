@@ -11,7 +11,7 @@ import pytest
 torch = pytest.importorskip("torch")
 
 from srnn_envs.mocap.env import MocapForecastTask  # noqa: E402
-from srnn_envs.stgraph import batch_sequences  # noqa: E402
+from srnn_envs.batches import batch_sequences
 from srnn_models import swap_node_rnn  # noqa: E402
 from srnn_models.baselines import build_model  # noqa: E402
 from srnn_models.cells import lstm_cell_states, rank_cells  # noqa: E402

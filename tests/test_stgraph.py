@@ -7,7 +7,8 @@ import json
 import numpy as np
 import pytest
 
-from srnn_envs.stgraph import NodeType, STGraph, STGraphError, STSequence, stack_sequences
+from srnn_envs.stgraph import NodeType, STGraph, STGraphError
+from srnn_envs.batches import STSequence, stack_sequences
 
 
 # ---------------------------------------------------------------------- the paper's Figure 3(a)

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import torch
 
-from srnn_envs.stgraph import stack_sequences
+from srnn_envs.batches import stack_sequences
 from srnn_envs.synthetic import generate_coupled_sequences, synthetic_graph
 from srnn_models.srnn import SRNNConfig, StructuralRNN, to_batch
 from srnn_models.sizes import srnn_config

@@ -25,7 +25,8 @@ from ..actions import check_parts, one_slot_labels, part_checks
 from ..core import BorrowedEpisode, EpisodeState, STGraphTask, fresh
 from ..entry import refuse_vector_render
 from ..render import RENDER_MODES, PictureEnv, figure, figure_rgb, label_table
-from ..stgraph import STSequence, obs_key
+from ..stgraph import obs_key
+from ..batches import STSequence
 from ..vector import STGraphVectorEnv
 from .graph import MODES, NEXT_SUFFIX, activity_graph, video_to_sequence
 from .data import AFFORDANCES, SUB_ACTIVITIES, Video, load_cad120, resolve_root

@@ -28,7 +28,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..stgraph import NodeType, STGraph, STSequence
+from ..stgraph import NodeType, STGraph
+from ..batches import STSequence
 from .data import AFFORDANCES, FEATURE_SIZES, SUB_ACTIVITIES, Video
 
 __all__ = ["MODES", "NEXT_SUFFIX", "activity_graph", "video_to_sequence", "next_labels"]

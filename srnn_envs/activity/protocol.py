@@ -8,7 +8,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from ..stgraph import STSequence
+from ..batches import STSequence
 from .data import Video, read_subjects
 
 __all__ = ["SPLITS", "loso_folds", "select_fold"]

@@ -27,7 +27,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from ..stgraph import NodeType, STGraph, STSequence
+from ..stgraph import NodeType, STGraph
+from ..batches import STSequence
 
 __all__ = ["DRIVER", "INSIDE", "OUTSIDE", "INSIDE_EDGE", "OUTSIDE_EDGE", "maneuver_graph", "maneuver_to_sequence"]
 

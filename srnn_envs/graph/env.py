@@ -34,7 +34,7 @@ from ..actions import check_labels, check_values, part_checks
 from ..core import EpisodeState, STGraphTask
 from ..entry import check_episode_limit, pop_episode_limit, refuse_vector_render
 from ..render import RENDER_MODES, PictureEnv
-from ..stgraph import STSequence
+from ..batches import STSequence
 from ..vector import STGraphVectorEnv
 from .data import GraphData, SequenceFile, load_folder
 from .kernel import ENTRIES as _KERNEL_ENTRIES, compiled_step, kernel_matches_numpy

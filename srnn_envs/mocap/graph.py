@@ -18,7 +18,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from ..stgraph import NodeType, STGraph, STGraphError, STSequence
+from ..stgraph import NodeType, STGraph, STGraphError
+from ..batches import STSequence
 from .data import NormStats
 from .skeleton_file import Skeleton, load_skeleton
 

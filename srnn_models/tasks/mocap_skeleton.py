@@ -205,7 +205,7 @@ def _add_cells(p: argparse.ArgumentParser) -> None:
 def _run_cells(args: argparse.Namespace) -> int:
     from srnn_envs.mocap.graph import frames_to_sequence
     from srnn_envs.mocap.skeleton import joint_angular_velocity, joint_distance, joint_nodes
-    from srnn_envs.stgraph import batch_sequences
+    from srnn_envs.batches import batch_sequences
 
     from ..cells import lstm_cell_states, plot_cells, rank_cells
     from ..srnn import StructuralRNN, to_batch

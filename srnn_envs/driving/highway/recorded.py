@@ -1,6 +1,6 @@
 """Recorded highway scenes replayed as a sequence-backed env: the highway st-graph of episodes already simulated.
 
-:func:`episode_sequences` turns :class:`~.episodes.HighwayEpisode` s into :class:`~srnn_envs.stgraph.STSequence` s
+:func:`episode_sequences` turns :class:`~.episodes.HighwayEpisode` s into :class:`~srnn_envs.batches.STSequence` s
 of :func:`~.graph.highway_graph`; :class:`RecordedManeuverTask` plays them, one episode per sequence, through the
 house env base (:class:`~srnn_envs.core.STGraphEnv`, and the native vector env
 :class:`~srnn_envs.vector.STGraphVectorEnv`: ``reset(options={"sequences": [...]})`` plays a list of episodes in
@@ -30,7 +30,8 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from ...core import ARRAY_ACTION_KEY, EpisodeState, STGraphEnv
-from ...stgraph import STGraph, STGraphError, STSequence, obs_key
+from ...stgraph import STGraph, STGraphError, obs_key
+from ...batches import STSequence
 from ..data import MANEUVERS
 from ..env import REWARDS, ManeuverActionTask, check_flat_action_format
 from .episodes import HighwayEpisode
@@ -42,7 +43,7 @@ EGO = "ego"
 
 
 def episode_sequences(eps: Sequence[HighwayEpisode], graph: STGraph) -> list[STSequence]:
-    """Episodes -> :class:`~srnn_envs.stgraph.STSequence` s of the highway st-graph: nodes / edges (T, N, F) from the
+    """Episodes -> :class:`~srnn_envs.batches.STSequence` s of the highway st-graph: nodes / edges (T, N, F) from the
     frames, ``targets["ego"]`` (T, 1) the episode's maneuver label at every step, ``meta`` the episode's index in
     ``eps``, label, maneuver, scene seed and redraws.
 
