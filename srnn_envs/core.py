@@ -14,9 +14,8 @@ Observation keys (a ``spaces.Dict`` of fixed-shape spaces, which vector envs and
 ``"node:<type>"`` (N_type, F_type), ``"edge:<edge type>"`` (E_type, F_edge), ``"node_mask:<type>"`` (N_type,) and
 ``"edge_mask:<edge type>"`` (E_type,), masks as ``MultiBinary``. Padded nodes and edges are zeros with mask 0.
 
-Actions: ``action_format="dict"`` or ``"flat"`` (:mod:`srnn_envs.spaces`).
-
-Speed, and what a returned observation may share: :mod:`srnn_envs.episodes`.
+Actions: ``action_format="dict"`` or ``"flat"`` (:mod:`srnn_envs.spaces`). Speed, and what a returned observation
+may share: :mod:`srnn_envs.episodes`.
 """
 
 from __future__ import annotations
@@ -29,14 +28,13 @@ import numpy as np
 from gymnasium import spaces
 
 from .actions import check_values, entry_name
-from .episodes import (
-    BorrowedEpisode, ClosedLoop, EpisodeState, EpisodeTables, SequenceBank, BorrowedCache, concat_feature_index, fresh,
-)
-from .spaces import (
-    ACTION_FORMATS, ARRAY_ACTION_KEY, batch_action, flat_action_space, graph_observation_space, unbatch_info,
-)
-from .stgraph import STGraph, STGraphError, obs_key
 from .batches import STSequence
+from .episodes import (
+    BorrowedCache, BorrowedEpisode, ClosedLoop, EpisodeState, EpisodeTables, SequenceBank, concat_feature_index, fresh,
+)
+from .spaces import ACTION_FORMATS, ARRAY_ACTION_KEY, batch_action, flat_action_space, graph_observation_space
+from .spaces import unbatch_info
+from .stgraph import STGraph, STGraphError, obs_key
 
 __all__ = [
     "graph_observation_space", "flat_action_space", "SequenceBank", "EpisodeState", "STGraphTask", "STGraphEnv",

@@ -5,12 +5,9 @@ numpy (observations) and torch (the S-RNN's incident-edge sums), linear in the n
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Iterable, Mapping
+from typing import Iterable, Mapping
 
 import numpy as np
-
-if TYPE_CHECKING:
-    from .stgraph import EdgeType
 
 __all__ = ["EdgePlan"]
 

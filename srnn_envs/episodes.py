@@ -23,15 +23,12 @@ from __future__ import annotations
 import itertools
 import sys
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Mapping, Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
 from .stgraph import STGraph, STGraphError, obs_key
 from .batches import STSequence, batch_sequences
-
-if TYPE_CHECKING:
-    from .core import STGraphTask
 
 __all__ = ["fresh", "concat_feature_index", "SequenceBank", "EpisodeState", "EpisodeTables", "BorrowedEpisode",
            "ClosedLoop"]

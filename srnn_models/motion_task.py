@@ -465,7 +465,7 @@ def protocol_env(args: argparse.Namespace, stats, seed_frames: int | None = None
 
 def play_protocol(env, predictor) -> dict[str, Any]:
     """:func:`srnn_envs.mocap.env.play_protocol`: every window of a protocol vector env played once."""
-    from srnn_envs.mocap.env import play_protocol as play
+    from srnn_envs.mocap.evaluate import play_protocol as play
 
     return play(env, predictor)
 

@@ -15,11 +15,10 @@ from srnn_envs.mocap.env import (
     MocapForecastEnv,
     MocapForecastTask,
     MocapForecastVectorEnv,
-    evaluate_protocol,
     make_env,
     make_vector_env,
-    protocol_errors_from_episodes,
 )
+from srnn_envs.mocap.evaluate import evaluate_protocol, protocol_errors_from_episodes
 from srnn_envs.mocap.metrics import at_horizons, euler_error, evaluation_ground_truth, mean_over_windows, step_euler_error
 from srnn_envs.mocap import protocol as mprotocol
 from srnn_envs.mocap.protocol import protocol_windows

@@ -6,7 +6,7 @@ import platform
 import numpy as np
 import pytest
 
-from srnn_envs.mocap.kernel import EulerStepError, kernel_matches_numpy
+from srnn_envs.mocap.fast import EulerStepError, kernel_matches_numpy
 from srnn_envs.mocap.metrics import (
     DEFAULT_IGNORE,
     euler_columns,
@@ -32,13 +32,17 @@ def _kernel_should_match() -> bool:
     return platform.machine().lower() in ("x86_64", "amd64") and "openblas" in blas.lower() and "fma" in flags
 
 
-SHOULD_MATCH = _kernel_should_match()
-compiled_only = pytest.mark.skipif(not SHOULD_MATCH, reason="not x86-64 + FMA + OpenBLAS: the env scores with numpy")
+#: the equivalence tests run wherever the env uses the kernels (the probe's answer; SRNN_COMPILED=0 turns them off)
+SHOULD_MATCH = kernel_matches_numpy()
+compiled_only = pytest.mark.skipif(not SHOULD_MATCH, reason="the env does not use the compiled step here (the probe, or "
+                                                            "SRNN_COMPILED=0): it scores with numpy")
 
 
 def test_the_kernels_are_used_where_they_match_numpy():
-    if SHOULD_MATCH:
-        assert kernel_matches_numpy()  # else a kernel bug would silently fall back to the numpy metric
+    from srnn_envs.compiled import compiled_enabled
+
+    if _kernel_should_match() and compiled_enabled():
+        assert kernel_matches_numpy()  # on these machines a mismatch is a kernel bug, not numpy's other bits
     assert EulerStepError(np.zeros((1, 99)), ALL_JOINTS).compiled == kernel_matches_numpy()
 
 
@@ -192,7 +196,7 @@ def test_env_step_with_the_numpy_fallback_gives_the_same_steps():
 
     kw = dict(actions=["walking", "eating"], seed_frames=5, horizon=10)
     fast, slow = make_vector_env(4, **kw), make_vector_env(4, **kw)
-    slow.task._euler_step.compiled = False
+    assert not slow.task.use_compiled(False)  # the one switch of the step path
     fast.reset(seed=3), slow.reset(seed=3)
     rng = np.random.default_rng(8)
     for _ in range(40):  # past the ends of the episodes: the autoreset steps score 0 in both
@@ -334,7 +338,8 @@ def test_index_runs_gather_the_columns():
 def test_scratch_planes_start_on_distinct_cache_sets():
     # the scratch block's rows past the slots set its planes apart in the cache (B * J * 8 bytes a multiple of
     # 4096 put every plane on the same sets); the pad rows are zeros and stay zeros over steps
-    from srnn_envs.mocap.kernel import _PLANES, _pad_rows
+    from srnn_envs.mocap.fast import _pad_rows
+    from srnn_envs.mocap.kernel import _PLANES
 
     for B, J in ((128, 20), (64, 32), (1, 20), (7, 13), (256, 16)):
         k = _pad_rows(B, J)
@@ -349,3 +354,45 @@ def test_scratch_planes_start_on_distinct_cache_sets():
         env.step({k: rng.normal(size=(4,) + sp.shape).astype(np.float32) for k, sp in env.single_action_space.spaces.items()})
     F = env.task._euler_step._F
     assert F.shape[1] > 4 and not F[:, 4:].any()
+
+
+def test_the_switch_turns_the_compiled_steps_off(monkeypatch):
+    # SRNN_COMPILED=0: both envs' probes say no, the mocap task takes its numpy path, and nothing is said (asked for)
+    import warnings
+
+    from srnn_envs.graph.kernel import kernel_matches_numpy as graph_matches
+    from srnn_envs.mocap.env import make_vector_env
+
+    monkeypatch.setenv("SRNN_COMPILED", "0")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert not kernel_matches_numpy() and not graph_matches()
+        venv = make_vector_env(2, actions=["walking"], seed_frames=3, horizon=4)
+    assert not venv.task._compiled and not venv.task._fast
+
+
+def test_a_probe_that_finds_other_bits_says_so_once(monkeypatch):
+    from srnn_envs import compiled
+    from srnn_envs.mocap import fast
+
+    monkeypatch.setattr(fast, "_MATCHES", [])
+    monkeypatch.setattr(compiled, "_NOTED", set())
+    monkeypatch.setattr(fast, "step_euler_error", lambda pred, gt, cols: np.full(len(pred), -1.0))  # "other bits"
+    with pytest.warns(compiled.CompiledPathWarning, match="srnn/MocapForecast-v0: the compiled step is not used"):
+        assert not fast.kernel_matches_numpy()
+    with warnings_none():
+        compiled.numpy_path_note("srnn/MocapForecast-v0", "again")
+
+
+class warnings_none:
+    """A context in which any warning is an error."""
+
+    def __enter__(self):
+        import warnings
+
+        self._c = warnings.catch_warnings()
+        self._c.__enter__()
+        warnings.simplefilter("error")
+
+    def __exit__(self, *exc):
+        return self._c.__exit__(*exc)

@@ -352,7 +352,7 @@ def test_the_one_slot_mocap_kernel_is_the_batched_kernel_bit_for_bit():
     """``EulerStepError.step_one`` (the fused step's three compiled calls) against ``env_step`` of one slot: the
     prediction, the ground truth, the error (bit for bit, gimbal locks and rotations near pi included), the
     closed loop's buffer and the gather; a non-finite value names its part and leaves the loop as it was."""
-    from srnn_envs.mocap.kernel import EulerStepError, kernel_matches_numpy
+    from srnn_envs.mocap.fast import EulerStepError, kernel_matches_numpy
     from srnn_envs.mocap.metrics import joint_columns, scored_euler
 
     if not kernel_matches_numpy():
@@ -440,7 +440,9 @@ def test_the_graph_kernel_sums_float32_as_numpy():
     for n in [*range(1, 300), 511, 1000, 1031, 4097]:
         a = np.square((rng.normal(size=n) * 10.0 ** rng.integers(-8, 9)).astype(np.float32))
         assert np.float32(pairwise_sum(a, 0, n)).tobytes() == np.add.reduce(a, None).tobytes(), n
-    assert kernel_matches_numpy()
+    from srnn_envs.compiled import compiled_enabled
+
+    assert kernel_matches_numpy() == compiled_enabled()
 
 
 def _wide_graph_folder(root, nodes=70, T=14, count=3):

@@ -30,6 +30,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from ..compiled import compiled_enabled, numpy_path_note
+
 __all__ = ["pairwise_sum", "step_one", "compiled_step", "kernel_matches_numpy"]
 
 _JIT = dict(nogil=True, cache=True, error_model="numpy")  # IEEE division, as numpy
@@ -207,7 +209,10 @@ _MATCHES: list[bool] = []  # kernel_matches_numpy's answer, once per process
 
 def kernel_matches_numpy() -> bool:
     """Whether :func:`pairwise_sum` gives numpy's float32 sums on this machine (probed once per process: squares
-    of random float32 numbers of many magnitudes, 1 to 600 entries, against ``np.add.reduce``)."""
+    of random float32 numbers of many magnitudes, 1 to 600 entries, against ``np.add.reduce``); False where
+    ``$SRNN_COMPILED`` switches the compiled paths off (:mod:`srnn_envs.compiled`)."""
+    if not compiled_enabled():
+        return False
     if not _MATCHES:
         rng = np.random.default_rng(0)
         ok = True
@@ -217,4 +222,6 @@ def kernel_matches_numpy() -> bool:
                 ok = False
                 break
         _MATCHES.append(ok)
+        if not ok:
+            numpy_path_note("srnn/GraphSequence-v0", "its float32 sums differ from numpy's pairwise order here")
     return _MATCHES[0]

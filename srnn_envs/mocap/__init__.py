@@ -9,7 +9,8 @@ windows), :mod:`.metrics` (Euler-angle error), :mod:`.skeleton` (forward kinemat
 from .data import H36MFormatError, NormStats, available_h36m, downsample, load_h36m
 from .graph import NODE_COLUMNS, NODE_TYPES, frames_to_sequence, join_nodes, mocap_graph, split_nodes
 from .synthetic import synthetic_h36m
-from .env import MocapForecastTask, ProtocolResult, evaluate_protocol, load_source, make_env, make_vector_env
+from .env import MocapForecastTask, load_source, make_env, make_vector_env
+from .evaluate import ProtocolResult, evaluate_protocol
 from .skeleton import forward_kinematics, plot_error_vs_horizon, render_gif
 
 __all__ = [

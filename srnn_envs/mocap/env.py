@@ -6,7 +6,7 @@ observation is the ground truth; from then on the env runs closed loop, exactly 
 next observation is built from the agent's own prediction (its node features are the action, its temporal edges
 join the previous observation to it). ``protocol=True`` replays the standard test windows of
 :mod:`srnn_envs.mocap.protocol` in order, so a rollout gives the published error table
-(:func:`evaluate_protocol`, :func:`protocol_errors_from_episodes`).
+(:func:`srnn_envs.mocap.evaluate.evaluate_protocol`, :func:`~srnn_envs.mocap.evaluate.protocol_errors_from_episodes`).
 
 Time line of an episode (S = seed_frames, H = horizon, x_k the window's k-th frame, normalised):
 
@@ -24,9 +24,8 @@ The episode has S + H - 1 steps and terminates after the last one. The standard 
 from __future__ import annotations
 
 import os
-import sys
 from dataclasses import dataclass
-from typing import Any, Callable, Iterable, Mapping, Sequence
+from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
@@ -42,17 +41,9 @@ from .data import (
     resolve_root,
 )
 from .graph import frames_to_sequence, mocap_graph, node_indices
-from .kernel import EulerStepError, gather_columns, index_runs, window_columns
-from .metrics import (
-    MS_FRAMES,
-    at_horizons,
-    euler_columns,
-    evaluation_ground_truth,
-    joint_columns,
-    mean_over_windows,
-    scored_euler,
-)
-from .protocol import N_WINDOWS, default_train_subjects, protocol_windows, window_frames
+from .fast import CompiledSteps, EulerStepError
+from .metrics import evaluation_ground_truth, joint_columns, scored_euler
+from .protocol import default_train_subjects, protocol_windows, window_frames
 from .skeleton_file import Skeleton, load_skeleton
 from .synthetic import synthetic_h36m
 
@@ -64,10 +55,7 @@ __all__ = [
     "MocapForecastVectorEnv",
     "make_env",
     "make_vector_env",
-    "ProtocolResult",
-    "evaluate_protocol",
-    "play_protocol",
-    "protocol_errors_from_episodes",
+    "load_source",
 ]
 
 #: The four actions of the S-RNN paper's table.
@@ -119,7 +107,7 @@ class _Episode:
     draw: int
 
 
-class MocapForecastTask(STGraphTask):
+class MocapForecastTask(CompiledSteps, STGraphTask):
     """Batched episode logic of ``srnn/MocapForecast-v0`` (see the module docstring and :class:`MocapForecastEnv`).
 
     Attributes useful to a caller: ``stats`` (the :class:`NormStats` in use), ``graph`` (``mocap_graph(stats)``),
@@ -225,11 +213,12 @@ class MocapForecastTask(STGraphTask):
         hooks = ("check_action", "reward_and_info", "targets", "fed_action", "on_step", "observe", "step_batch")
         self._fused = (self._flat_layout is None and self._loop.fed_pos is None and self._loop.gather_index is not None
                        and all(getattr(type(self), h) is getattr(MocapForecastTask, h) for h in hooks))
+        self.use_compiled()  # the one choice of the step path (srnn_envs.mocap.fast)
         # the info's int64 scalars, built once (a numpy scalar costs more to make than to look up): 0..frames
         self._int64s = tuple(np.arange(self.ground_truth.shape[1] + 1))
         self._one_parts = tuple((k, shape, np.empty(shape, np.float32).strides) for k, shape in self._action_shapes.items())
         self._batch_plan: tuple[Any, Any, Any] | None = None  # _build_batch_plan, on a batch's first step
-        self._obs_pool: _ObservationPool | None = None  # the vector step's recycled observations (observe)
+        self._obs_pool: Any = None  # the vector step's recycled observations (observe)
         self._target_spans: tuple[tuple[str, int, int, tuple[int, ...]], ...] | None = None  # step_batch's
 
         # ---- the standard test windows, in protocol order (8 per action)
@@ -312,23 +301,6 @@ class MocapForecastTask(STGraphTask):
         st.meta.update({"source": self.source, "files": list(files), "test_subject": self.subject})
         return st, files
 
-    def _window_columns(self, seq: int, start: int) -> np.ndarray:
-        """(99,) bool: the columns scored in the window starting at ``start`` (std of its target frames), read-only:
-        computed once per window (a reset of a random window would spend more on it than on the rest of the reset)."""
-        mask = self._column_memo.get((seq, start))
-        if mask is None:
-            first = start + self.seed_frames
-            if self._euler_step.compiled:  # euler_columns compiled (the same std bits; srnn_envs.mocap.kernel)
-                # the window's frames as rows of the (sequences * frames, C) table: in range by construction
-                mask = window_columns(self._gt_euler_rows, seq * self._gt_euler.shape[1] + first, self.horizon,
-                                      self._scorable)
-            else:
-                mask = np.zeros(self.skeleton.columns, dtype=bool)
-                mask[euler_columns(self._gt_euler[seq, first : first + self.horizon],
-                                   ignore=self.skeleton.metric_ignore)] = True
-            mask.flags.writeable = False
-            self._column_memo[(seq, start)] = mask  # at most one entry per window of the bank
-        return mask
 
     # ------------------------------------------------------------------ per-slot buffers
     def _alloc(self, B: int) -> None:
@@ -492,238 +464,6 @@ class MocapForecastTask(STGraphTask):
     def _non_finite(self, part: int) -> ValueError:
         return ValueError(f"action[{list(self._action_shapes)[part]!r}] holds a non-finite value (NaN or inf)")
 
-    def step_one(self, state: EpisodeState, action: Any) -> tuple[dict[str, np.ndarray], float, bool, dict[str, Any]]:
-        """The single env's step in one frame: the compiled error of one slot on the action's (N, F) parts as
-        given (:meth:`EulerStepError.step_one`), the closed loop's advance, the clock, the episode copy's next
-        observation and the info without the batched action dict; the values (bit for bit) and types of the
-        batched path (:meth:`~srnn_envs.core.STGraphTask.step_one`), which takes any other action (to convert it
-        or word its error) and every step of a subclass that overrides a hook of the step."""
-        ep = state.episode
-        # the space's keys: as many, each present (get: None is no array)
-        if (type(action) is not dict or ep is None or not self._fused or len(action) != len(self._one_parts)
-                or not self._euler_step.compiled):  # the numpy metric: the batched path
-            return super().step_one(state, action)
-        parts = []
-        for key, shape, strides in self._one_parts:
-            a = action.get(key)
-            if type(a) is not np.ndarray or a.dtype is not _FLOAT32 or a.shape != shape or a.strides != strides:
-                return super().step_one(state, action)  # it converts the array, or words the error
-            parts.append(a)
-        t, n, seq, start = state.t.item(), state.length.item(), state.seq.item(), state.start.item()
-        index = start + t + 1  # the predicted frame (t < n: a single env steps no ended episode)
-        # the closed loop's advance (ClosedLoop.advance of one slot, every feature fed) and the next observation's
-        # gather into its row of the episode copy (EpisodeTables.loop_observation) are the compiled pass's
-        loop = self._loop
-        nxt = -1 if t + 1 >= self.seed_frames else seq * self._steps_per_row + start + min(t + 1, n - 1)
-        shown = ep.loop_row(t + 1)  # row n after the final step: the observation shown then
-        bad, out, err = self._euler_step.step_one(
-            tuple(parts), self._action_flat, seq * self.ground_truth.shape[1] + index, self._unnormalize,
-            self._gt_rows, self._columns[0], (state.loop, loop.rows, nxt, loop.gather_index, shown))
-        if out is None:  # before anything of the step is changed
-            raise self._non_finite(bad)
-        targets = ep.step_target_rows(t)  # slot 0's, as the batched path unbatches them
-        info: dict[str, Any] = {key: targets[name] for key, name in self._target_keys}
-        info["euler_error"] = np.float64(err)
-        info["frame"] = out[1]
-        info["prediction"] = out[0]
-        info["forecast_step"] = self._int64s[t - (self.seed_frames - 1)] if t >= self.seed_frames - 1 else _MINUS_ONE
-        info["window"] = self._window[0]
-        info["frame_index"] = self._int64s[index]
-        info["t"] = t
-        state.t[0] = t + 1
-        return ep.loop_observation(self, state, t + 1, written=True), -err, t + 1 >= n, info
-
-    # ------------------------------------------------------------------ the vector env's gathers (B > 1)
-    def _build_batch_plan(self) -> tuple[Any, Any, Any]:
-        """What the batched :meth:`targets` and :meth:`observe` read, built once: ``(targets, observation,
-        per-sequence tables)``. ``targets`` = the target tables side by side, ((S*T, W) table, per target name
-        (name, start, stop, per-slot shape)); ``observation`` = per observation key, in the space's order, (key,
-        source, start, stop, per-slot shape), source None for the closed loop's gather (its spans), else the dtype
-        of the per-sequence table (:meth:`~srnn_envs.core.STGraphTask._per_sequence_tables`) holding it; each None
-        where the layout is not of that form (then the generic paths run)."""
-        rows = self._target_rows
-        targets = None
-        if len({v.dtype for v in rows.values()}) == 1:
-            widths = np.cumsum([0] + [int(np.prod(v.shape[1:])) for v in rows.values()])
-            table = np.concatenate([v.reshape(v.shape[0], -1) for v in rows.values()], axis=1)
-            targets = table, tuple((k, int(a), int(b), v.shape[1:]) for (k, v), a, b in zip(rows.items(), widths[:-1], widths[1:]))
-        loop, joined, where = self._loop, *self._per_sequence_tables()
-        observation: list[tuple[str, Any, int, int, tuple[int, ...]]] | None = []
-        for key, index, _table, by_row, given in loop.layout if loop.gather_index is not None else ():
-            if index is not None and given is None:
-                observation.append((key, None, *loop.spans[key]))
-            elif index is None and not by_row and key in where:
-                observation.append((key, *where[key]))
-            else:
-                observation = None
-                break
-        self._batch_plan = targets, observation if loop.gather_index is not None else None, joined
-        return self._batch_plan
-
-    def step_batch(
-        self, state: EpisodeState, action: Mapping[str, np.ndarray]
-    ) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
-        """The vector env's step (more than one slot) in one compiled pass where the single env's fused step
-        applies (a Dict action, every feature fed back, the compiled error, no hook overridden): the action's
-        check and layout, the error's first pass, the targets' gather, the closed loop's advance and the clock
-        (:meth:`EulerStepError.env_step_loop`), then the error's other passes; the same values (bit for bit),
-        types and info as the generic step (:meth:`~srnn_envs.core.STGraphTask.step_batch`), which runs otherwise."""
-        B = state.seq.shape[0]
-        if B == 1 or not self._fused or not self._euler_step.compiled or type(action) is not dict:
-            return super().step_batch(state, action)
-        plan = (self._batch_plan or self._build_batch_plan())[0]
-        if plan is None:
-            return super().step_batch(state, action)
-        self.check_action(action, B)
-        # the next observation's gather in the same pass, into a free set of the pool (observe hands it out, the
-        # slots reset in between gathered again)
-        pool = self._pool(B)
-        held = pool.free_set() if pool is not None else None
-        bad, out = self._euler_step.env_step_loop(
-            self._action_parts, self._action_flat, state.seq, state.start, state.t, state.length,
-            self.ground_truth.shape[1], self.seed_frames, self._unnormalize, self._gt_rows, self._columns,
-            state.loop, self._loop.rows, self._steps_per_row, plan[0],
-            None if held is None else (pool.runs, held.block))
-        if out is None:  # before anything of the step is changed
-            raise self._non_finite(bad)
-        if held is not None:
-            pool.pend(state, held)
-        pred, frame, idx, step, err, block, t_before, done = out
-        spans = self._target_spans
-        if spans is None:
-            where = {name: (a, b, shape) for name, a, b, shape in plan[1]}
-            spans = self._target_spans = tuple((key, *where[name]) for key, name in self._target_keys)
-        info = self._step_info({key: block[:, a:b].reshape((B,) + shape) for key, a, b, shape in spans}, err, frame,
-                               pred, step, idx)
-        info["t"] = t_before
-        return -err, done, info
-
-    def _pool(self, B: int) -> "_ObservationPool | None":
-        """The vector step's recycled observations for B slots (None where the observation is not of the batch
-        plan's form)."""
-        pool = self._obs_pool
-        if pool is None or pool.batch != B:
-            plan = self._batch_plan or self._build_batch_plan()
-            if plan[1] is None:
-                return None
-            pool = self._obs_pool = _ObservationPool(B, self._loop.gather_index, plan[1], plan[2])
-        return pool
-
-    def targets(self, state: EpisodeState) -> dict[str, np.ndarray]:
-        """As the generic targets; with more than one slot one gather of the side-by-side target rows, each key a
-        view of that fresh block (one gather instead of one per node type)."""
-        B = state.seq.shape[0]
-        if B > 1:
-            plan = (self._batch_plan or self._build_batch_plan())[0]
-            if plan is not None:
-                block = np.take(plan[0], self.rows(state), axis=0)
-                return {k: block[:, a:b].reshape((B,) + shape) for k, a, b, shape in plan[1]}
-        return super().targets(state)
-
-    def observe(self, state: EpisodeState, slot: int | None = None) -> dict[str, np.ndarray]:
-        """As the generic observe; for every slot of a batch (``slot`` None, more than one slot) the closed loop's
-        one gather and one gather of the per-sequence tables (the masks) per dtype, each key a view of those fresh
-        blocks (the same values)."""
-        B = state.seq.shape[0]
-        if slot is None and B > 1:
-            plan = self._batch_plan or self._build_batch_plan()
-            if plan[1] is not None:
-                pool = self._pool(B)
-                held, stale = pool.take_pending(state)  # the step's gather, made in its compiled pass
-                if held is not None and stale is not None:  # slots reset since: gathered again
-                    held.block[stale] = state.loop[stale][:, self._loop.gather_index]
-                if held is None:
-                    held = pool.free_set()
-                    if held is not None:  # the arrays of an observation no one holds any more, written again
-                        gather_columns(state.loop, pool.runs, held.block)
-                if held is not None:
-                    for d, table in plan[2].items():
-                        np.take(table, state.seq, axis=0, out=held.masks[d], mode="clip")  # seq is in range
-                    return held.obs
-                blocks: dict[Any, np.ndarray] = {d: table[state.seq] for d, table in plan[2].items()}
-                blocks[None] = state.loop[:, self._loop.gather_index]
-                return {k: blocks[src][:, a:b].reshape((B,) + shape) for k, src, a, b, shape in plan[1]}
-        return super().observe(state, slot)
-
-
-class _ObservationSet:
-    """One observation of the vector env's batch (B slots): its closed-loop block (B, K) float32, its mask blocks
-    per dtype (B, W) and the dict of views of them in the space's order, built once; :meth:`free` says whether
-    nothing outside holds any of them (every reference count as when built, as
-    :meth:`~srnn_envs.core.EpisodeTables.free` does for a single env's episode copy)."""
-
-    def __init__(self, B: int, K: int, plan: Sequence[tuple[str, Any, int, int, tuple[int, ...]]],
-                 tables: Mapping[Any, np.ndarray]) -> None:
-        self.block = np.empty((B, K), np.float32)
-        self.masks = {d: np.empty((B,) + t.shape[1:], t.dtype) for d, t in tables.items()}
-        blocks: dict[Any, np.ndarray] = {None: self.block, **self.masks}
-        self.obs = {k: blocks[src][:, a:b].reshape((B,) + shape) for k, src, a, b, shape in plan}
-        self._owned = (self.block, *self.masks.values())
-        self._views = tuple(self.obs.values())
-        del blocks  # no local name holds an array when the counts are taken
-        self._counts = self._now()
-
-    def _now(self) -> tuple[Any, ...]:
-        count = sys.getrefcount
-        return tuple(map(count, self._owned)), sum(map(count, self._views)), count(self.obs), len(self.obs)
-
-    def free(self) -> bool:
-        # the dict first: the set a loop still holds (its last observation) is told apart by one count
-        return sys.getrefcount(self.obs) == self._counts[2] and self._now() == self._counts
-
-
-class _ObservationPool:
-    """The vector env's observations (:meth:`MocapForecastTask.observe` of every slot): a few
-    :class:`_ObservationSet` handed out in turn, each written again only when nobody holds any of its arrays or its
-    dict (what a user keeps stays as it was, as a fresh observation would: a loop that keeps the last observation
-    or two cycles over two or three sets). When every set is held and there are :attr:`LIMIT` of them, the
-    observation is a fresh one (``free_set`` None). A copy of the task (``copy.deepcopy``, pickle) starts with no
-    set."""
-
-    LIMIT = 4
-
-    def __init__(self, batch: int, gather_index: np.ndarray, plan: Sequence[tuple[str, Any, int, int, tuple[int, ...]]],
-                 tables: Mapping[Any, np.ndarray]) -> None:
-        self.batch, self._plan, self._tables = batch, tuple(plan), dict(tables)
-        self._K = int(gather_index.size)
-        self.runs = index_runs(gather_index)  # the closed loop's gather as runs of columns (kernel.gather_columns)
-        self.sets: list[_ObservationSet] = []
-        #: a step's gather for the next observation: (state, set, slots reset since or None)
-        self._pending: tuple[EpisodeState, _ObservationSet, list[np.ndarray]] | None = None
-
-    def __getstate__(self) -> dict[str, Any]:
-        state = dict(self.__dict__)
-        state["sets"], state["_pending"] = [], None
-        return state
-
-    def pend(self, state: EpisodeState, held: _ObservationSet) -> None:
-        """``held`` (from :meth:`free_set`, not handed out) holds ``state``'s next observation, its closed-loop block
-        gathered by the step."""
-        self._pending = (state, held, [])
-
-    def reset(self, state: EpisodeState, slots: np.ndarray) -> None:
-        if self._pending is not None and self._pending[0] is state:
-            self._pending[2].append(np.asarray(slots))
-
-    def take_pending(self, state: EpisodeState) -> tuple[_ObservationSet | None, np.ndarray | None]:
-        """The set a step gathered ``state``'s observation into (None: no step did since the last observation)
-        and the slots reset since (their rows stale; None: none)."""
-        pending, self._pending = self._pending, None
-        if pending is None or pending[0] is not state:
-            return None, None
-        stale = pending[2]
-        return pending[1], (np.unique(np.concatenate(stale)) if stale else None)
-
-    def free_set(self) -> _ObservationSet | None:
-        for held in self.sets:
-            if held.free():
-                return held
-        if len(self.sets) >= self.LIMIT:
-            return None
-        held = _ObservationSet(self.batch, self._K, self._plan, self._tables)
-        self.sets.append(held)
-        return held
-
 
 # ---------------------------------------------------------------------------------------------------- the envs
 class MocapForecastEnv(STGraphEnv):
@@ -834,106 +574,6 @@ def make_vector_env(num_envs: int = 1, **kwargs: Any) -> MocapForecastVectorEnv:
     task = MocapForecastTask(**kwargs)
     check_episode_limit(limit, task.episode_length, "srnn/MocapForecast-v0")
     return MocapForecastVectorEnv(task, num_envs)
-
-
-# ---------------------------------------------------------------------------------------------------- evaluation
-@dataclass
-class ProtocolResult:
-    """Per action the per-window forecast errors (8, H) float64, their mean (H,) and the table at the horizons."""
-
-    subject: str
-    errors: dict[str, np.ndarray]
-
-    @property
-    def mean(self) -> dict[str, np.ndarray]:
-        return {a: mean_over_windows(e) for a, e in self.errors.items()}
-
-    def table(self, ms: Iterable[int] = tuple(MS_FRAMES), rate: float = 25.0) -> dict[str, dict[int, float]]:
-        """``{action: {ms: error}}`` (the paper's table); ``rate``: the forecast frames' rate (the skeleton's
-        ``target_rate``, 25 Hz for Human3.6M)."""
-        ms = tuple(ms)
-        return {a: at_horizons(m, ms, rate) for a, m in self.mean.items()}
-
-
-def _as_policy(predictor: Any) -> tuple[Callable[[int], None], Callable[[Any], Any]]:
-    if hasattr(predictor, "act"):
-        return getattr(predictor, "reset", lambda n: None), predictor.act
-    if callable(predictor):
-        return (lambda n: None), predictor
-    raise TypeError("predictor must have act(observation) (the Predictor interface) or be a callable obs -> action")
-
-
-def play_protocol(env: MocapForecastVectorEnv, predictor: Any) -> dict[str, Any]:
-    """Play every window of a protocol vector env (one slot per window) once, all in one batch.
-
-    ``predictor``: as for :func:`evaluate_protocol`. Returns ``errors`` (W, H) (the env's per-step Euler error),
-    ``forecasts`` (W, H, 99) (the env's raw-scale ``info["prediction"]``), ``truth`` (W, H, 99) and ``seed``
-    (W, S, 99) (ground truth as evaluated), and ``actions`` (per window its action), windows in protocol order
-    (action by action, 8 each).
-    """
-    task: MocapForecastTask = env.task
-    W, H, S = len(task.windows), task.horizon, task.seed_frames
-    if env.num_envs != W:
-        raise ValueError(f"play_protocol: the vector env has {env.num_envs} slots; it needs one per window ({W})")
-    reset, act = _as_policy(predictor)
-    obs, _ = env.reset(seed=0, options={"protocol": True})
-    reset(W)
-    errors = np.full((W, H), np.nan)
-    forecasts = np.zeros((W, H, task.skeleton.columns))
-    truth = np.zeros((W, H, task.skeleton.columns))
-    for _ in range(task.episode_length):
-        obs, _, _, _, info = env.step(act(obs))
-        k = np.asarray(info["forecast_step"])
-        rows = np.flatnonzero(k >= 0)
-        w = np.asarray(info["window"])[rows]
-        errors[w, k[rows]] = info["euler_error"][rows]
-        forecasts[w, k[rows]] = info["prediction"][rows]
-        truth[w, k[rows]] = info["frame"][rows]
-    if np.isnan(errors).any():
-        raise RuntimeError("play_protocol: some forecast frames were never scored")  # an env bug, not user input
-    seed = np.stack([task.ground_truth[ep.seq, ep.start : ep.start + S] for ep in task.windows])
-    return {"errors": errors, "forecasts": forecasts, "truth": truth, "seed": seed,
-            "actions": [ep.action for ep in task.windows]}
-
-
-def evaluate_protocol(predictor: Any, env: MocapForecastVectorEnv | None = None, **env_kwargs: Any) -> ProtocolResult:
-    """Play every standard test window once, all in one batch, and collect the forecast errors.
-
-    ``predictor``: anything with ``reset(num_envs)`` and ``act(obs) -> action`` (e.g.
-    :class:`srnn_models.predictor.ModelPredictor`) or a callable obs -> action, applied to batched observations.
-    ``env``: a vector env built with ``make_vector_env(num_envs=len(windows), ...)``; else one is built from
-    ``env_kwargs`` (``protocol`` is forced on).
-    """
-    if env is None:
-        env_kwargs = {**env_kwargs, "protocol": True}
-        probe = MocapForecastTask(**env_kwargs)
-        env = MocapForecastVectorEnv(probe, len(probe.windows))
-    elif env_kwargs:
-        raise ValueError("give either env= or env kwargs, not both")
-    task: MocapForecastTask = env.task
-    errors = play_protocol(env, predictor)["errors"]
-    out = {}
-    for i, a in enumerate(task.actions):
-        out[a] = errors[i * N_WINDOWS : (i + 1) * N_WINDOWS]
-    return ProtocolResult(task.subject, out)
-
-
-def protocol_errors_from_episodes(episodes: Sequence[Any], actions: Sequence[str] | None = None) -> dict[str, np.ndarray]:
-    """Forecast errors ``{action: (windows, H)}`` from played single-env episodes (objects with ``reset_info`` and
-    ``infos``, as :func:`srnn_models.predictor.rollout` returns), in the order played; windows of an action in
-    protocol order when the episodes replayed the protocol."""
-    per: dict[str, list[np.ndarray]] = {}
-    for ep in episodes:
-        info0 = ep.reset_info
-        steps = [(int(i["forecast_step"]), float(i["euler_error"])) for i in ep.infos if int(i["forecast_step"]) >= 0]
-        e = np.full(int(info0["horizon"]), np.nan)
-        for k, v in steps:
-            e[k] = v
-        if np.isnan(e).any():
-            raise ValueError(f"episode of {info0.get('action')} window {info0.get('window')} was not played to its end")
-        per.setdefault(str(info0["action"]), []).append(e)
-    order = list(actions) if actions is not None else list(per)
-    return {a: np.stack(per[a]) for a in order}
 
 
 def load_source(
