@@ -55,6 +55,9 @@ class STGraphTask:
 
     #: gymnasium metadata of the envs built on this task
     metadata: dict[str, Any] = {"render_modes": []}
+    #: the reset options the generic :meth:`reset_slots` accepts (``sequence``: :meth:`sample_episode`); any other
+    #: key, or options that are not a dict, is an error naming the key
+    reset_option_names: tuple[str, ...] = ("sequence",)
     #: per-slot list options of a vector reset (:meth:`slot_options`): list name -> the option each slot receives
     slot_option_lists: dict[str, str] = {"sequences": "sequence"}
     #: the default :meth:`reward_and_info` finishes the check of the regression actions (their finiteness: see
@@ -237,6 +240,9 @@ class STGraphTask:
     def checked_reset_options(self, options: Mapping[str, Any] | None, accepted: Sequence[str], env_name: str) -> dict[str, Any]:
         """``options`` as a dict, after refusing any key that is neither one of the task's ``accepted`` reset options
         nor a per-slot list (:attr:`slot_option_lists`); the error names the env and what it accepts."""
+        if options is not None and not isinstance(options, Mapping):
+            raise ValueError(f"reset options: expected a dict of option names, got {type(options).__name__} "
+                             f"{options!r}; {env_name} accepts {list(accepted) + list(self.slot_option_lists)}")
         opts = dict(options or {})
         unknown = sorted(set(opts) - set(accepted) - set(self.slot_option_lists))
         if unknown:
@@ -268,7 +274,10 @@ class STGraphTask:
         ``options={"sequence": i}`` picks sequence i (a vector reset: ``{"sequences": [...]}``, one per slot).
         """
         if options and "sequence" in options:
-            i = int(options["sequence"])
+            i = options["sequence"]
+            if isinstance(i, bool) or not isinstance(i, (int, np.integer)):
+                raise ValueError(f"reset option 'sequence'={i!r}: expected an integer index in [0, {len(self.bank)})")
+            i = int(i)
             if not 0 <= i < len(self.bank):
                 raise ValueError(f"reset option 'sequence'={i} out of range [0, {len(self.bank)})")
         else:
@@ -408,6 +417,8 @@ class STGraphTask:
     def reset_slots(
         self, state: EpisodeState, slots: np.ndarray, rng: np.random.Generator, options: Mapping[str, Any] | None
     ) -> None:
+        if options is not None:  # a task that overrides this hook checks its own options
+            options = self.checked_reset_options(options, self.reset_option_names, type(self).__name__)
         if state.single and not (options and any(k in options for k in self.slot_option_lists)):
             # the single env's one slot (what slot_options gives it, without building the list)
             seq, start, length = self.sample_episode(rng, options)

@@ -162,3 +162,32 @@ def test_the_native_vector_env_refuses_what_it_cannot_do():
     assert str(err.value) == ("max_episode_steps=10: srnn/SyntheticCoupled-v0 episodes have 40 steps and the native "
                               "vector env does not truncate; use vectorization_mode='sync' for a shorter time limit, "
                               "or the default limit")
+
+
+@pytest.mark.parametrize("env_id, kwargs", [
+    ("srnn/SyntheticCoupled-v0", {}),
+    ("srnn/ActivityAnticipation-v0", {}),
+    ("srnn/ManeuverAnticipation-v0", {}),
+    ("srnn/MocapForecast-v0", {"actions": ["walking"], "seed_frames": 5, "horizon": 5}),
+    ("srnn/GraphSequence-v0", {}),
+])
+def test_every_env_rejects_unknown_and_malformed_reset_options(env_id, kwargs):
+    env = gymnasium.make(f"srnn_envs:{env_id}", **kwargs)
+    with pytest.raises(ValueError, match=r"unknown reset option\(s\) \['bogus'\]"):
+        env.reset(seed=0, options={"bogus": 1})
+    with pytest.raises(ValueError, match="reset options: expected a dict of option names, got str 'x'"):
+        env.reset(seed=0, options="x")
+    env.reset(seed=0, options=None)  # nothing asked: fine
+    env.close()
+
+
+@pytest.mark.parametrize("env_id", ["srnn/SyntheticCoupled-v0", "srnn/ActivityAnticipation-v0",
+                                    "srnn/ManeuverAnticipation-v0"])
+def test_a_sequence_index_must_be_an_integer(env_id):
+    env = gymnasium.make(f"srnn_envs:{env_id}")
+    with pytest.raises(ValueError, match=r"reset option 'sequence'=2\.5: expected an integer index"):
+        env.reset(seed=0, options={"sequence": 2.5})
+    with pytest.raises(ValueError, match=r"reset option 'sequence'=True: expected an integer index"):
+        env.reset(seed=0, options={"sequence": True})
+    env.reset(seed=0, options={"sequence": 1})
+    env.close()

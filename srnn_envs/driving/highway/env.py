@@ -118,8 +118,13 @@ class HighwayManeuverEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
+        if options is not None and (not isinstance(options, dict) or set(options) - {"maneuver"}):
+            what = sorted(map(str, set(options) - {"maneuver"})) if isinstance(options, dict) else repr(options)
+            raise ValueError(f"reset options: {what} not understood; HighwayManeuver accepts a dict with 'maneuver'")
         if options and "maneuver" in options:
-            maneuver = str(options["maneuver"])
+            maneuver = options["maneuver"]
+            if maneuver not in self.config.classes:
+                raise ValueError(f"reset option 'maneuver'={maneuver!r}: expected one of {list(self.config.classes)}")
         else:
             maneuver = self.maneuvers[int(self.np_random.integers(len(self.maneuvers)))]
         self.episode = generate_episode(self.scene, maneuver, self.np_random)
