@@ -84,6 +84,39 @@ commands:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The ``srnn`` command; returns its exit status. SIGINT / SIGTERM during training stop it at the end of an
+    iteration with the checkpoint written: one line, status 130 / 143 (:class:`~srnn_models.train.TrainingStopped`)."""
+    import signal
+
+    stop_on_term = signal.getsignal(signal.SIGTERM)
+    try:
+        signal.signal(signal.SIGTERM, _terminate)  # outside training: stop as SIGINT does, with status 143
+    except ValueError:  # not the main thread
+        stop_on_term = None
+    try:
+        return _main(argv)
+    except KeyboardInterrupt as err:
+        status = getattr(err, "status", 130)
+        ck = getattr(err, "checkpoint", None)
+        where = (f" at iteration {err.iteration}; {ck} holds the last state (--resume continues)"
+                 if hasattr(err, "iteration") and ck is not None else "")
+        name = getattr(err, "name", "SIGTERM" if status == 143 else "SIGINT")
+        print(f"srnn: stopped by {name}{where}", file=sys.stderr)
+        return status
+    finally:
+        if stop_on_term is not None:
+            signal.signal(signal.SIGTERM, stop_on_term)
+
+
+class _Terminated(KeyboardInterrupt):
+    status, name = 143, "SIGTERM"
+
+
+def _terminate(signum, frame) -> None:
+    raise _Terminated()
+
+
+def _main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv or argv[0] in ("-h", "--help"):
         reg = load_registry()

@@ -11,8 +11,9 @@ and neither imports the other's caller.
 - :func:`run_task_command`: an ``--out`` folder is created and tested for writing before the command starts
   (:func:`srnn_models.outputs.prepare_out_dir`); an output fault is one line with exit status 2 for a bad path given
   and 1 for a write that failed during the run (:class:`~srnn_models.outputs.OutputError`); a folder created here
-  is removed again when the command fails and leaves it empty; the library's warnings print as one
-  ``warning: ...`` line.
+  is removed again when the command fails and leaves it empty; one command writes a folder at a time (an OS lock,
+  :func:`srnn_models.outputs.lock_out_dir`, which also removes dead writers' temporary files); the library's
+  warnings print as one ``warning: ...`` line.
 - :func:`set_threads`: torch's intra-op threads, ``--threads`` where a command has it, else ``$SRNN_THREADS``,
   else 1 (the small shared machines this runs on stall with more).
 """
@@ -25,7 +26,7 @@ import os
 import sys
 from typing import Any, Callable
 
-from .outputs import OutputError, prepare_out_dir
+from .outputs import OutputError, lock_out_dir, prepare_out_dir
 
 __all__ = [
     "CommandError", "guard", "run_task_command", "set_threads", "csv_list", "int_tuple", "positive_int", "number",
@@ -140,22 +141,31 @@ def run_task_command(prog: str, run: Callable[[argparse.Namespace], Any], args: 
     import warnings
 
     out = getattr(args, "out", None)
-    created = False
+    created, lock = False, None
     with warnings.catch_warnings():
         warnings.showwarning = _warning_line
         try:
             if out is not None:
                 created = prepare_out_dir(out)
+                if int(os.environ.get("RANK", "0")) == 0:  # torchrun: rank 0 writes the run folder
+                    lock = lock_out_dir(out)
             result = run(args)
         except OutputError as err:
             print(f"{prog}: error: {err}", file=sys.stderr)
             result = err.status
         except BaseException:
+            _release(lock)
             _remove_if_empty(out, created)
             raise
+    _release(lock)
     if isinstance(result, int) and result != 0:
         _remove_if_empty(out, created)
     return result
+
+
+def _release(lock: Any) -> None:
+    if lock is not None:
+        lock.release()
 
 
 def _remove_if_empty(out: Any, created: bool) -> None:

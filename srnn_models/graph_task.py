@@ -239,6 +239,7 @@ def train_predictor(
     seed_frames: int = DEFAULT_SEED_FRAMES, horizon: int = DEFAULT_HORIZON, batch_size: int = 32, lr: float = 3e-3,
     seed: int = 0, residual: bool = True, progress: bool = False, log: Callable[[str], None] = lambda s: None,
     device: str = "cpu", edge_pool: str = SRNNConfig.edge_pool, split_edge_rnns: bool = SRNNConfig.split_edge_rnns,
+    resume: bool = False,
 ) -> tuple[GraphModelPredictor, list[dict[str, Any]]]:
     """Train ``name`` on ``data``'s train split (validation: the val split's windows played closed loop, when it
     has any) and return it as a predictor with the Trainer's history. With ``out_dir``: ``checkpoint.pt`` and
@@ -264,7 +265,7 @@ def train_predictor(
             validate_every = max(1, iterations // 5)
     cfg = TrainConfig(iterations=iterations, batch_size=batch_size, optimizer="adam", lr=lr, bptt=0,
                       validate_every=validate_every, out_dir=None if out_dir is None else str(out_dir), seed=seed,
-                      progress=progress, device=device)
+                      progress=progress, device=device, resume=resume)
     extra = {"task": TASK, "model": name, "spec": spec, "graph": graph.to_dict(), "norm": norm.to_dict(),
              "majority_labels": labels, "size": size, "seed_frames": seed_frames, "horizon": horizon,
              "data": str(data.root), "train": list(data.splits["train"])}

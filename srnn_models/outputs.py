@@ -12,6 +12,7 @@ temporary file first, so nothing half-written is left and the previous file, if 
 from __future__ import annotations
 
 import os
+import re
 import shutil
 from pathlib import Path
 from typing import Any, Callable
@@ -115,3 +116,65 @@ def atomic_write(path: str | os.PathLike, write: Callable[[Path], Any], what: st
         tmp.unlink(missing_ok=True)
         raise
     return path
+
+
+#: the lock file of a run folder (:func:`lock_out_dir`)
+LOCK_FILE = ".srnn.lock"
+_TMP = re.compile(r"^\..+\.tmp(\d+)$")  # atomic_write's temporary files: .NAME.tmpPID
+
+
+class OutLock:
+    """An exclusive OS lock on a run folder, held while one command writes there (:func:`lock_out_dir`)."""
+
+    def __init__(self, path: Path, handle: Any) -> None:
+        self.path, self._handle = path, handle
+
+    def release(self) -> None:
+        if self._handle is not None:
+            try:
+                self.path.unlink(missing_ok=True)
+            finally:
+                self._handle.close()  # closing releases the lock
+                self._handle = None
+
+
+def lock_out_dir(path: str | os.PathLike, flag: str = "--out") -> OutLock:
+    """One run per output folder at a time: an exclusive, non-blocking OS lock (``flock``) on ``OUT/.srnn.lock``,
+    which holds the holder's pid; a second command on the same folder gets :class:`OutputError` (status 2) naming
+    the folder and the pid. The kernel drops the lock when its holder dies, so a killed run never blocks the next.
+    With the lock held, the temporary files of dead writers (``.NAME.tmpPID`` of a pid that no longer runs, what a
+    ``kill -9`` inside a write leaves) are removed. Where the OS has no ``flock`` (Windows), nothing is locked."""
+    out = Path(path).expanduser()
+    try:
+        import fcntl
+    except ImportError:
+        return OutLock(out / LOCK_FILE, None)
+    lock = out / LOCK_FILE
+    handle = open(lock, "a+", encoding="utf-8")
+    try:
+        fcntl.flock(handle.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        handle.seek(0)
+        holder = handle.read().strip() or "unknown"
+        handle.close()
+        raise OutputError(f"{flag} {os.fspath(path)}: another srnn command is writing there (pid {holder}); wait for "
+                          "it to end, or choose another folder", status=2) from None
+    handle.seek(0)
+    handle.truncate()
+    handle.write(f"{os.getpid()}\n")
+    handle.flush()
+    for f in out.iterdir():
+        m = _TMP.match(f.name)
+        if m and int(m[1]) != os.getpid() and not _alive(int(m[1])):
+            f.unlink(missing_ok=True)
+    return OutLock(lock, handle)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True

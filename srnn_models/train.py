@@ -53,9 +53,12 @@ from .srnn import to_batch
 
 __all__ = [
     "TrainConfig", "Trainer", "masked_loss", "PAPER_NOISE_SCHEDULE", "atomic_save", "checkpoint_file", "load_checkpoint",
-    "read_metrics_log", "TornLogWarning", "resolve_device", "BEST", "CHECKPOINT", "check_amp", "bf16_autocast_problem",
+    "read_metrics_log", "TornLogWarning", "TrainingStopped", "resolve_device", "BEST", "CHECKPOINT", "check_amp", "bf16_autocast_problem",
 ]
 
+
+#: the TrainConfig fields a resumed run may change: where and how it runs, not what it learns
+RESUME_FREE = frozenset({"out_dir", "resume", "progress", "max_seconds", "device", "checkpoint_every"})
 
 #: the paper's Gaussian noise curriculum for motion: (iteration, std) -- std applies from that iteration on
 PAPER_NOISE_SCHEDULE: tuple[tuple[int, float], ...] = (
@@ -63,6 +66,49 @@ PAPER_NOISE_SCHEDULE: tuple[tuple[int, float], ...] = (
 )
 
 LossFn = Callable[[nn.Module, Mapping[str, Any], Any], tuple[Tensor, dict[str, float], Any]]
+
+
+class TrainingStopped(KeyboardInterrupt):
+    """SIGINT or SIGTERM stopped :meth:`Trainer.fit` at the end of an iteration, after the checkpoint was written
+    (``checkpoint``; None without an ``out_dir``). ``status`` is the shell's exit status for it (130, 143)."""
+
+    def __init__(self, signum: int, iteration: int, checkpoint: Path | None) -> None:
+        import signal as _signal
+
+        self.signum, self.iteration, self.checkpoint = signum, iteration, checkpoint
+        self.status = 128 + int(signum)
+        self.name = _signal.Signals(signum).name
+        super().__init__(f"{self.name} at iteration {iteration}")
+
+
+def _catch_stop_signals(stop: list[int]) -> dict[int, Any] | None:
+    """While a fit runs, SIGINT and SIGTERM ask it to stop at the end of the iteration (a second SIGINT stops at
+    once); returns the handlers to put back (None off the main thread, where signals cannot be caught)."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return None
+
+    def ask(signum: int, frame: Any) -> None:
+        if stop and signum == signal.SIGINT:
+            raise KeyboardInterrupt
+        stop.append(signum)
+
+    previous = {}
+    for s in (signal.SIGINT, signal.SIGTERM):
+        previous[s] = signal.getsignal(s)
+        signal.signal(s, ask)
+    return previous
+
+
+def _restore_signals(previous: dict[int, Any] | None) -> None:
+    import signal
+
+    for s, handler in (previous or {}).items():
+        signal.signal(s, handler)
+    if previous:
+        previous.clear()
 
 
 @dataclass(frozen=True)
@@ -286,6 +332,9 @@ class Trainer:
                 raise ValueError("TrainConfig.resume needs out_dir")
             if (self.out_dir / CHECKPOINT).exists():
                 self._restore(self.out_dir / CHECKPOINT)
+        elif self.is_main and self.out_dir is not None and (self.out_dir / CHECKPOINT).exists():
+            raise ValueError(f"{self.out_dir / CHECKPOINT} exists: pass --resume to continue that run, or choose "
+                             "another --out")
 
     # ------------------------------------------------------------------ checkpoints
     @property
@@ -318,8 +367,35 @@ class Trainer:
         atomic_save(self.state_dict(), path)
         return Path(path)
 
+    def _check_resumed_config(self, path: Path, ck: Mapping[str, Any]) -> None:
+        """A resumed run continues the recipe it was started with: a field that differs from the checkpoint's is
+        refused naming both values, except ``iterations`` (applied, with a warning, when it is not below the
+        iterations done) and the fields of where and how it runs (:data:`RESUME_FREE`)."""
+        import warnings
+
+        if not isinstance(ck.get("train_config"), Mapping):
+            return  # a checkpoint from before the recipe was saved
+        try:
+            then = TrainConfig.from_dict(ck["train_config"])
+        except (TypeError, ValueError):
+            return
+        now, done = self.config, int(ck.get("iteration", 0))
+        if now.iterations < done:
+            raise ValueError(f"--resume: {path} has done {done} iterations already; --iterations {now.iterations} is "
+                             f"below that (give {done} or more)")
+        differ = [f.name for f in fields(TrainConfig) if f.name not in RESUME_FREE | {"iterations"}
+                  and getattr(now, f.name) != getattr(then, f.name)]
+        if differ:
+            what = ", ".join(f"{k} {getattr(then, k)!r} -> {getattr(now, k)!r}" for k in differ)
+            raise ValueError(f"--resume: {path} was trained with another recipe ({what}); a resumed run keeps its "
+                             "own (its optimiser state holds it): drop those options, or start a new --out")
+        if now.iterations != then.iterations:
+            warnings.warn(f"--resume: iterations changed from {then.iterations} to {now.iterations} "
+                          f"({done} done)", stacklevel=3)
+
     def _restore(self, path: Path) -> None:
         ck = load_checkpoint(path)
+        self._check_resumed_config(path, ck)
         self.model.load_state_dict(ck["model"])
         self.optimizer.load_state_dict(ck["optimizer"])
         self.best_iteration = int(ck.get("best_iteration", 0))
@@ -424,8 +500,10 @@ class Trainer:
             total=cfg.iterations, initial=self.iteration, disable=not (cfg.progress and self.is_main),
             desc="train", unit="it", dynamic_ncols=True,
         )
+        stop: list[int] = []  # the signal that asked the run to stop (SIGINT, SIGTERM), at an iteration's end
+        previous = _catch_stop_signals(stop)
         try:
-            while self.iteration < cfg.iterations:
+            while self.iteration < cfg.iterations and not stop:
                 it = self.iteration + 1
                 if it in cfg.decay_at:
                     self._decay()
@@ -468,6 +546,14 @@ class Trainer:
                     log.close()
                 except OSError:
                     pass  # the write error above is the one to report
-        if self.is_main and self.out_dir is not None:
-            self.save()
+            if not stop:
+                _restore_signals(previous)
+        try:
+            if self.is_main and self.out_dir is not None:
+                self.save()
+        finally:
+            _restore_signals(previous)
+        if stop:
+            raise TrainingStopped(stop[0], self.iteration,
+                                  self.out_dir / CHECKPOINT if self.is_main and self.out_dir is not None else None)
         return self.history

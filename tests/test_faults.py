@@ -385,3 +385,77 @@ def test_a_foreign_checkpoint_given_to_evaluate_names_the_file(tmp_path, capsys)
                "--predictor", f"srnn={tmp_path / 'foreign.pt'}"])
     assert rc == 2
     assert "foreign.pt: not a srnn-gym checkpoint: expected a dict with 'model' weights" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("signame, status", [("SIGINT", 130), ("SIGTERM", 143)])
+def test_a_signal_stops_training_at_the_iteration_end_with_the_checkpoint_and_one_line(tmp_path, capsys, monkeypatch,
+                                                                                       signame, status):
+    import signal
+
+    from srnn_models.train import Trainer
+
+    real = Trainer.train_step
+
+    def step(self, batch):
+        out = real(self, batch)
+        if self.iteration == 2:  # the third iteration is under way: the signal arrives mid-iteration
+            os.kill(os.getpid(), getattr(signal, signame))
+        return out
+
+    monkeypatch.setattr(Trainer, "train_step", step)
+    rc = mocap_train(tmp_path / "run", "--iterations", "50", "--checkpoint-every", "0")
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == status
+    assert err[-1] == (f"srnn: stopped by {signame} at iteration 3; {tmp_path / 'run' / 'checkpoint.pt'} holds the "
+                       "last state (--resume continues)")
+    assert "Traceback" not in "\n".join(err)
+    ck = torch.load(tmp_path / "run" / "checkpoint.pt", weights_only=False)
+    assert ck["iteration"] == 3
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # put back
+
+
+def test_resume_refuses_another_recipe_and_fewer_iterations_and_applies_more(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert mocap_train(out, "--iterations", "5") == 0
+    capsys.readouterr()
+    assert mocap_train(out, "--iterations", "5", "--resume", "--lr", "0.5") == 2
+    err = capsys.readouterr().err
+    assert "was trained with another recipe (lr 0.003 -> 0.5)" in err and "start a new --out" in err
+    assert mocap_train(out, "--iterations", "3", "--resume") == 2
+    assert "has done 5 iterations already; --iterations 3 is below that" in capsys.readouterr().err
+    assert mocap_train(out, "--iterations", "7", "--resume") == 0
+    assert "warning: --resume: iterations changed from 5 to 7 (5 done)" in capsys.readouterr().err
+    assert torch.load(out / "checkpoint.pt", weights_only=False)["iteration"] == 7
+
+
+def test_a_second_graph_training_into_a_finished_run_is_refused(tmp_path, capsys):
+    out = tmp_path / "g"
+    assert main(["train", "--task", "graph", *GRAPH_TINY, "--out", str(out)]) == 0
+    capsys.readouterr()
+    assert main(["train", "--task", "graph", *GRAPH_TINY, "--out", str(out)]) == 2
+    assert "checkpoint.pt exists: pass --resume to continue that run" in capsys.readouterr().err
+    assert main(["train", "--task", "graph", *GRAPH_TINY, "--iterations", "3", "--out", str(out), "--resume"]) == 0
+
+
+def test_one_command_per_out_folder_at_a_time_and_dead_writers_temporary_files_go(tmp_path, capsys):
+    import fcntl
+
+    out = tmp_path / "run"
+    out.mkdir()
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    stale = out / f".checkpoint.pt.tmp{int(dead.stdout)}"  # what a kill -9 inside a write leaves
+    stale.write_bytes(b"")
+    holder = open(out / ".srnn.lock", "a+")
+    fcntl.flock(holder.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+    holder.write("4242\n")
+    holder.flush()
+    try:
+        assert mocap_train(out, "--iterations", "2") == 2
+        err = capsys.readouterr().err
+        assert f"--out {out}: another srnn command is writing there (pid 4242)" in err
+        assert not (out / "checkpoint.pt").exists()
+    finally:
+        holder.close()
+    assert mocap_train(out, "--iterations", "2") == 0
+    assert not stale.exists() and not (out / ".srnn.lock").exists()
+    assert (out / "checkpoint.pt").exists()

@@ -169,6 +169,7 @@ def _add_train(p: argparse.ArgumentParser) -> None:
     p.add_argument("--model", choices=TRAINABLE, default="srnn", help="predictor to train (default srnn)")
     _add_training(p)
     p.add_argument("--out", required=True, help="output folder: checkpoint.pt, best.pt, metrics.jsonl")
+    p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.pt when it exists")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.add_argument("--json", action="store_true", help="print one JSON object (the run's summary) on the last line")
     add_device_arguments(p)
@@ -182,7 +183,7 @@ def _run_train(args: argparse.Namespace) -> int:
         args.model, data, args.out, size=args.size, iterations=args.iterations, seed_frames=args.seed_frames,
         horizon=args.horizon, batch_size=args.batch_size, lr=args.lr, seed=args.seed, progress=not args.no_progress,
         log=lambda s: print(s, file=sys.stderr), device=args.device, edge_pool=args.edge_pool,
-        split_edge_rnns=args.split_edge_rnns,
+        split_edge_rnns=args.split_edge_rnns, resume=args.resume,
     )
     wall = time.perf_counter() - t0
     vals = [r["val_loss"] for r in history if "val_loss" in r]
