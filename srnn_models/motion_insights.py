@@ -21,7 +21,7 @@ __all__ = ["run_hybrid", "run_cells", "parse_quantity"]
 
 # --------------------------------------------------------------------------------------------------- shared
 def _checkpoint(path: str) -> tuple[str, dict[str, Any]]:
-    from ..train import checkpoint_file, load_checkpoint
+    from .train import checkpoint_file, load_checkpoint
 
     path = str(checkpoint_file(path))
     extra = load_checkpoint(path).get("extra") or {}
@@ -40,7 +40,7 @@ def _model(args: argparse.Namespace, path: str):
 
 
 def _play(model, stats, args):
-    from ..predictor import ModelPredictor
+    from .predictor import ModelPredictor
 
     env = protocol_env(args, stats)
     try:
@@ -54,7 +54,7 @@ def run_hybrid(args: argparse.Namespace) -> int:
     from srnn_envs.mocap.metrics import at_horizons, format_table, mean_over_windows
     from srnn_envs.mocap.protocol import N_WINDOWS
 
-    from ..hybrid import swap_node_rnn
+    from .hybrid import swap_node_rnn
 
     set_threads()
     base, stats_a, path_a = _model(args, args.base)
@@ -131,8 +131,8 @@ def run_cells(args: argparse.Namespace) -> int:
     from srnn_envs.mocap.skeleton import joint_angular_velocity, joint_distance, joint_nodes
     from srnn_envs.batches import batch_sequences
 
-    from ..cells import lstm_cell_states, plot_cells, rank_cells
-    from ..srnn import StructuralRNN, to_batch
+    from .cells import lstm_cell_states, plot_cells, rank_cells
+    from .srnn import StructuralRNN, to_batch
 
     set_threads()
     model, stats, path = _model(args, args.checkpoint)
