@@ -218,7 +218,19 @@ def motion_sequences(data: Mapping[Any, np.ndarray], stats, graph, odd_phase: bo
     return out
 
 
+def default_preset(device: str) -> str:
+    """The recipe of ``srnn train --task mocap`` without ``--preset``: one that finishes on the device it runs on
+    (``quick`` on a CPU, ``paper`` on CUDA)."""
+    from .devices import resolve_device
+
+    return "paper" if resolve_device(device).type == "cuda" else "quick"
+
+
 def _settings(args: argparse.Namespace) -> dict[str, Any]:
+    if args.preset is None:
+        args.preset = default_preset(getattr(args, "device", "auto"))
+        print(f"mocap train: no --preset given: the {args.preset} recipe for this device (--preset paper is the "
+              "authors' configuration, days on a CPU)", file=sys.stderr)
     s = dict(PRESETS[args.preset])
     for key in list(s):
         v = getattr(args, key, None)
@@ -389,6 +401,14 @@ def fit(args: argparse.Namespace) -> dict[str, Any]:
               f"{cfg.optimizer} lr {cfg.lr}", file=sys.stderr)
     trainer = Trainer(model, cfg, sampler, loss_fn=loss_fn, validate=validate, extra=extra)
     start_it = trainer.iteration
+    if rank0 and args.preset == "paper" and trainer.device.type == "cpu" and trainer.iteration < cfg.iterations:
+        per_it = estimate_iteration_seconds(trainer, sampler)
+        if per_it is not None:
+            left = per_it * (cfg.iterations - trainer.iteration)
+            span = f"{left / 3600:.1f} hours" if left >= 3600 else f"{left / 60:.1f} minutes"
+            print(f"mocap train: --preset paper on a CPU: about {per_it:.1f} s per iteration here, so about {span} "
+                  f"for {cfg.iterations - trainer.iteration} iterations (estimated from slices of one batch; --preset "
+                  "quick trains in minutes)", file=sys.stderr)
     t0, c0 = time.perf_counter(), time.process_time()
     history = trainer.fit()
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
@@ -535,3 +555,42 @@ def _noise_schedule(spec: str) -> tuple[tuple[int, float], ...]:
         except ValueError:
             raise CommandError(f"--noise {spec!r}: expected 'paper', 'none' or ITER:STD,... (bad item {item!r})") from None
     return tuple(out)
+
+
+def estimate_iteration_seconds(trainer: Any, sampler: Any) -> float | None:
+    """Seconds per training iteration, estimated before training from forward and backward passes on slices of
+    one batch (2 x 4 and 8 x 16 sequences x frames, after one pass to warm up), extrapolated linearly to the whole
+    batch (batch size x window length); a teacher-forced batch only (None otherwise). The weights and gradients
+    are left as they were."""
+    import numpy as np
+
+    from .srnn import to_batch
+    from .train import masked_loss
+
+    batch = sampler(np.random.default_rng(0), 0.0)
+    nodes = batch.get("nodes")
+    if not isinstance(nodes, Mapping) or "targets" not in batch or set(batch) - {"nodes", "edges", "node_mask", "edge_mask",
+                                                                                  "targets", "time_mask"}:
+        return None
+    T, B = next(iter(nodes.values())).shape[:2]
+    model, loss_fn = trainer.model, masked_loss(trainer.model.graph)
+    saved = [p.grad for p in model.parameters()]
+
+    def seconds(b: int, f: int) -> tuple[int, float]:
+        b, f = min(b, B), min(f, T)
+        small = {k: ({t: (v[:f, :b] if k in ("nodes", "edges", "targets") else v[:b]) for t, v in d.items()}
+                     if isinstance(d, Mapping) else d[:f, :b]) for k, d in batch.items()}
+        tb = to_batch(small, trainer.device)
+        start = time.process_time()
+        loss, _, _ = loss_fn(model, tb, None)
+        loss.backward()
+        return b * f, time.process_time() - start
+
+    try:
+        seconds(2, 4)  # warm-up: first-call allocations
+        (n1, t1), (n2, t2) = seconds(2, 4), seconds(8, 16)
+    finally:
+        for p, g in zip(model.parameters(), saved):
+            p.grad = g
+    slope = max(t2 - t1, 0.0) / max(n2 - n1, 1)
+    return t1 + slope * (B * T - n1)

@@ -8,6 +8,7 @@ bad arguments give clear errors and exit status 2.
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -541,3 +542,17 @@ def test_velocity_inputs_train_record_and_evaluate(tmp_path, capsys) -> None:
     torch.save(ck, old / "checkpoint.pt")
     assert train(old, "--iterations", "3", "--validate-every", "0", "--resume") == 0
     assert train(old, "--iterations", "4", "--validate-every", "0", "--resume", "--inputs", "velocity") == 2
+
+
+def test_train_without_a_preset_takes_the_quick_recipe_on_a_cpu_and_paper_prints_its_estimate(tmp_path, capsys):
+    assert main(["train", "--task", "mocap", "--synthetic", "--size", "tiny", "--iterations", "1", "--validate-every",
+                 "0", "--no-progress", "--actions", "walking", "--device", "cpu", "--out", str(tmp_path / "q")]) == 0
+    err = capsys.readouterr().err
+    assert "no --preset given: the quick recipe for this device" in err
+    ck = torch.load(tmp_path / "q" / "checkpoint.pt", weights_only=False)
+    assert ck["extra"]["settings"]["branch_guard"] is True  # the quick preset's
+    assert main(["train", "--task", "mocap", "--synthetic", "--preset", "paper", "--size", "tiny", "--iterations", "1",
+                 "--validate-every", "0", "--no-progress", "--actions", "walking", "--device", "cpu",
+                 "--out", str(tmp_path / "p")]) == 0
+    assert re.search(r"--preset paper on a CPU: about [0-9.]+ s per iteration here, so about [0-9.]+ (minutes|hours) "
+                     r"for 1 iterations", capsys.readouterr().err)

@@ -132,9 +132,10 @@ def add_data_arguments(p: argparse.ArgumentParser, data_root: bool = True) -> No
 # -------------------------------------------------------------------------------------------------------- train
 def _add_train_arguments(p: argparse.ArgumentParser) -> None:
     p.description = "Train a motion forecaster on Human3.6M exp-map data (or the synthetic source)."
-    p.add_argument("--preset", choices=sorted(PRESETS), default="paper",
-                   help="named recipe: paper (the S-RNN supplementary, default), quick (the best recipe found that "
-                        "trains in 15 CPU minutes: docs/results/mocap.md) or tiny (seconds); every option below overrides it")
+    p.add_argument("--preset", choices=sorted(PRESETS), default=None,
+                   help="named recipe: paper (the S-RNN supplementary: days on a CPU, its estimated time is printed "
+                        "first), quick (the best recipe found that trains in 15 CPU minutes: docs/results/mocap.md) or "
+                        "tiny (seconds); default: quick on a CPU, paper on CUDA; every option below overrides it")
     p.add_argument("--model", choices=MODELS, default="srnn", help="predictor to train (default srnn)")
     p.add_argument("--size", choices=("paper", "small", "tiny"), default=None, help="model size (default: the config's)")
     p.add_argument("--residual", action=argparse.BooleanOptionalAction, default=None,
