@@ -111,7 +111,13 @@ def run_evaluate_command(task: str, command: EvaluateCommand, argv: Sequence[str
         p.error(str(err))
 
     def run(args: argparse.Namespace) -> Evaluation | int:
+        from .devices import check_amp, resolve_device
+
         try:
+            # --device and --amp are checked before any work, whatever the predictors (a training-free one too)
+            device = resolve_device(getattr(args, "device", "auto"))
+            if getattr(args, "amp", False):
+                check_amp(device)
             return command.run(args, resolved)
         except (RegistryError, *command.errors) as err:
             msg = err.args[0] if isinstance(err, KeyError) and err.args else err

@@ -459,3 +459,11 @@ def test_one_command_per_out_folder_at_a_time_and_dead_writers_temporary_files_g
     assert mocap_train(out, "--iterations", "2") == 0
     assert not stale.exists() and not (out / ".srnn.lock").exists()
     assert (out / "checkpoint.pt").exists()
+
+
+@pytest.mark.parametrize("task, predictor", [("graph", "last-value"), ("mocap", "zero-velocity")])
+def test_every_evaluate_checks_the_device_before_any_work(task, predictor, capsys):
+    rc = main(["evaluate", "--task", task, "--predictor", predictor, "--device", "tpu", "--no-progress"]
+              + (["--synthetic", "--actions", "walking"] if task == "mocap" else []))
+    assert rc == 2
+    assert "device 'tpu': expected auto, cpu or cuda[:index]" in capsys.readouterr().err
