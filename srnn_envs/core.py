@@ -31,6 +31,7 @@ from .actions import check_values, entry_name
 from .batches import STSequence
 from .episodes import (
     BorrowedCache, BorrowedEpisode, ClosedLoop, EpisodeState, EpisodeTables, SequenceBank, concat_feature_index, fresh,
+    slot_options,
 )
 from .spaces import ACTION_FORMATS, ARRAY_ACTION_KEY, batch_action, flat_action_space, graph_observation_space
 from .spaces import unbatch_info
@@ -55,17 +56,14 @@ class STGraphTask:
 
     #: gymnasium metadata of the envs built on this task
     metadata: dict[str, Any] = {"render_modes": []}
-    #: the reset options the generic :meth:`reset_slots` accepts (``sequence``: :meth:`sample_episode`); any other
-    #: key, or options that are not a dict, is an error naming the key
+    #: the reset options of the generic :meth:`reset_slots` (others, or options not a dict: an error naming them)
     reset_option_names: tuple[str, ...] = ("sequence",)
     #: per-slot list options of a vector reset (:meth:`slot_options`): list name -> the option each slot receives
     slot_option_lists: dict[str, str] = {"sequences": "sequence"}
-    #: the default :meth:`reward_and_info` finishes the check of the regression actions (their finiteness: see
-    #: there); a task sets it when its :meth:`check_action` leaves that out, which saves one reduction per entry
+    #: the default :meth:`reward_and_info` checks the regression actions' finiteness (a task's check_action skips it)
     reward_checks_finite: bool = False
-    #: the single env plays whole sequences of an open-loop task as read-only views of the tables
-    #: (:class:`BorrowedEpisode`) instead of a copy per episode (:class:`EpisodeTables`): a task with large
-    #: observation rows sets it, where copying an episode's rows at every reset is most of the cost of a step
+    #: the single env plays whole sequences as read-only views of the tables (:class:`BorrowedEpisode`), not a
+    #: copy per episode (:class:`EpisodeTables`): for a task with large rows, whose copy would cost most of a step
     borrow_rows: bool = False
 
     def __init__(
@@ -82,9 +80,8 @@ class STGraphTask:
         self._prepare_tables()
 
     def _prepare_tables(self) -> None:
-        """Lay out what depends only on the sequences, once: per observation key a table with one row per
-        (sequence, step) (features, masked) or per sequence (masks, int8), targets by row, and per scored node type
-        its mask and its count of unmasked nodes."""
+        """Lay out what depends only on the sequences, once: per observation key a table of rows per (sequence,
+        step) (masked features) or per sequence (masks, int8), targets by row, per scored node type its mask and count."""
         bank, g = self.bank, self.graph
         S = len(bank)
         T = int(next(iter(bank.nodes.values())).shape[1])
@@ -238,8 +235,7 @@ class STGraphTask:
 
     # ------------------------------------------------------------------ hooks
     def checked_reset_options(self, options: Mapping[str, Any] | None, accepted: Sequence[str], env_name: str) -> dict[str, Any]:
-        """``options`` as a dict, after refusing any key that is neither one of the task's ``accepted`` reset options
-        nor a per-slot list (:attr:`slot_option_lists`); the error names the env and what it accepts."""
+        """``options`` as a dict; a key neither ``accepted`` nor a per-slot list is an error naming what is accepted."""
         if options is not None and not isinstance(options, Mapping):
             raise ValueError(f"reset options: expected a dict of option names, got {type(options).__name__} "
                              f"{options!r}; {env_name} accepts {list(accepted) + list(self.slot_option_lists)}")
@@ -251,22 +247,8 @@ class STGraphTask:
         return opts
 
     def slot_options(self, options: Mapping[str, Any] | None, n: int) -> list[Mapping[str, Any] | None]:
-        """The reset options of each of ``n`` slots reset together (in order): ``options`` as given for every slot,
-        except that a per-slot list (a key of :attr:`slot_option_lists`, e.g. ``{"sequences": [i_0, ..., i_{n-1}]}``)
-        gives slot k its k-th entry under the single option's name (``{"sequence": i_k}``). A list must hold one
-        entry per slot and cannot be combined with its single option."""
-        if not options or not any(k in options for k in self.slot_option_lists):
-            return [options] * n
-        lists = {k: single for k, single in self.slot_option_lists.items() if k in options}
-        per_slot = {k: v for k, v in options.items() if k not in lists}
-        for k, single in lists.items():
-            v = options[k]
-            if isinstance(v, (str, bytes, Mapping)) or not hasattr(v, "__len__") or len(v) != n:
-                raise ValueError(f"reset option {k!r}: expected a list of one entry per slot ({n}), got {v!r}")
-            if single in options:
-                raise ValueError(f"reset options: give {single!r} (every slot) or {k!r} (one per slot), not both")
-        return [{**per_slot, **{single: options[k][i] for k, single in lists.items()}} for i in range(n)]
-
+        """The reset options of each of ``n`` slots reset together (:func:`srnn_envs.episodes.slot_options`)."""
+        return slot_options(options, n, self.slot_option_lists)
 
     def sample_episode(self, rng: np.random.Generator, options: Mapping[str, Any] | None) -> tuple[int, int, int]:
         """(sequence index, start, length) of a new episode. Default: a uniformly drawn whole sequence.
@@ -417,7 +399,7 @@ class STGraphTask:
     def reset_slots(
         self, state: EpisodeState, slots: np.ndarray, rng: np.random.Generator, options: Mapping[str, Any] | None
     ) -> None:
-        if options is not None:  # a task that overrides this hook checks its own options
+        if options is not None:  # (a task that overrides this hook checks its own)
             options = self.checked_reset_options(options, self.reset_option_names, type(self).__name__)
         if state.single and not (options and any(k in options for k in self.slot_option_lists)):
             # the single env's one slot (what slot_options gives it, without building the list)

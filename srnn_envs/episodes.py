@@ -31,7 +31,7 @@ from .stgraph import STGraph, STGraphError, obs_key
 from .batches import STSequence, batch_sequences
 
 __all__ = ["fresh", "concat_feature_index", "SequenceBank", "EpisodeState", "EpisodeTables", "BorrowedEpisode",
-           "ClosedLoop"]
+           "ClosedLoop", "slot_options"]
 
 
 def fresh(table: np.ndarray, index: slice | np.ndarray) -> np.ndarray:
@@ -479,3 +479,21 @@ class ClosedLoop:
             else:
                 obs[key] = np.where(given[seq], table[rows], src[..., index])
         return obs
+
+
+def slot_options(options: Mapping[str, Any] | None, n: int, lists_of: Mapping[str, str]) -> list[Mapping[str, Any] | None]:
+    """The reset options of each of ``n`` slots reset together (in order): ``options`` as given for every slot,
+    except that a per-slot list (a key of ``lists_of``, a task's ``slot_option_lists``, e.g. ``{"sequences": [i_0,
+    ..., i_{n-1}]}``) gives slot k its k-th entry under the single option's name (``{"sequence": i_k}``). A list
+    must hold one entry per slot and cannot be combined with its single option."""
+    if not options or not any(k in options for k in lists_of):
+        return [options] * n
+    lists = {k: single for k, single in lists_of.items() if k in options}
+    per_slot = {k: v for k, v in options.items() if k not in lists}
+    for k, single in lists.items():
+        v = options[k]
+        if isinstance(v, (str, bytes, Mapping)) or not hasattr(v, "__len__") or len(v) != n:
+            raise ValueError(f"reset option {k!r}: expected a list of one entry per slot ({n}), got {v!r}")
+        if single in options:
+            raise ValueError(f"reset options: give {single!r} (every slot) or {k!r} (one per slot), not both")
+    return [{**per_slot, **{single: options[k][i] for k, single in lists.items()}} for i in range(n)]
