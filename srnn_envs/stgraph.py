@@ -91,6 +91,10 @@ class NodeType:
             raise STGraphError(f"{where}: names may not contain '-' or '/' (they build edge-type names)")
         if not _is_pos_int(self.features):
             raise STGraphError(f"{where}: 'features' must be a positive integer, got {self.features!r}")
+        for k in ("features", "output", "classes"):
+            if getattr(self, k) is not None and _is_pos_int(getattr(self, k)) and getattr(self, k) > MAX_SIZE:
+                raise STGraphError(f"{where}: '{k}' {getattr(self, k)} is past the largest size a graph may declare "
+                                   f"({MAX_SIZE:,}); the arrays of one step would not fit in memory")
         if self.output is not None and self.classes is not None:
             raise STGraphError(f"{where}: give either a regression 'output' size or 'classes', not both")
         if self.output is not None and not _is_pos_int(self.output):
@@ -123,6 +127,10 @@ class EdgeType:
 
     def to_json(self) -> dict[str, Any]:
         return {"name": self.name, "kind": self.kind, "node_types": list(self.node_types), "features": self.features}
+
+
+#: the largest feature, output or class count a graph may declare (a bigger one is a typo, not a problem)
+MAX_SIZE = 1_000_000
 
 
 def _is_pos_int(x: Any) -> bool:
@@ -269,6 +277,9 @@ class STGraph:
                 )
             if not _is_pos_int(size):
                 raise STGraphError(f"edge_features[{name!r}] must be a positive integer, got {size!r}")
+            if size > MAX_SIZE:
+                raise STGraphError(f"edge_features[{name!r}] {size} is past the largest size a graph may declare "
+                                   f"({MAX_SIZE:,}); the arrays of one step would not fit in memory")
         object.__setattr__(self, "_types", types)
         object.__setattr__(self, "_node_type", node_type)
         object.__setattr__(self, "_nodes_of", {k: tuple(v) for k, v in nodes_of.items()})

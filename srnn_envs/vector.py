@@ -33,12 +33,31 @@ from .stgraph import STGraph
 __all__ = ["STGraphVectorEnv"]
 
 
+def _check_step_memory(task: STGraphTask, num_envs: int) -> None:
+    """A ValueError when ``num_envs`` slots would not fit in the memory this machine has free: the env keeps a
+    few observations of all slots (up to four) and some 256 bytes of bookkeeping per slot; names num_envs and
+    the bytes."""
+    import os
+
+    per_slot = sum(int(np.prod(sp.shape)) * np.dtype(sp.dtype).itemsize for sp in task.observation_space.spaces.values())
+    need = (4 * per_slot + 256) * num_envs
+    try:
+        free = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_AVPHYS_PAGES")
+    except (AttributeError, ValueError, OSError):  # no sysconf (Windows): no check
+        return
+    if need > free:
+        raise ValueError(f"num_envs={num_envs}: the vector env needs about {need / 2**30:.1f} GiB ({per_slot} bytes "
+                         f"of observation a slot, a few kept), more than the {free / 2**30:.1f} GiB of memory free "
+                         "here; use fewer slots")
+
+
 class STGraphVectorEnv(VectorEnv):
     """B slots of one task. ``env.unwrapped.stgraph`` is the task's st-graph, as for the single env."""
 
     def __init__(self, task: STGraphTask, num_envs: int) -> None:
-        if num_envs < 1:
-            raise ValueError(f"num_envs must be >= 1, got {num_envs}")
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        _check_step_memory(task, int(num_envs))
         self.task = task
         self.num_envs = int(num_envs)
         self.metadata = {**task.metadata, "autoreset_mode": AutoresetMode.NEXT_STEP}

@@ -467,3 +467,12 @@ def test_every_evaluate_checks_the_device_before_any_work(task, predictor, capsy
               + (["--synthetic", "--actions", "walking"] if task == "mocap" else []))
     assert rc == 2
     assert "device 'tpu': expected auto, cpu or cuda[:index]" in capsys.readouterr().err
+
+
+def test_a_graph_file_declaring_a_giant_feature_size_names_the_file_and_allocates_nothing(tmp_path, capsys):
+    g = {"node_types": {"a": {"features": 1000000000, "output": 2}}, "nodes": {"x": "a"}, "spatial_edges": [],
+         "temporal_edges": [["x", "x"]]}
+    (tmp_path / "big.json").write_text(json.dumps(g))
+    assert main(["architecture", str(tmp_path / "big.json")]) == 2
+    assert (f"{tmp_path / 'big.json'}: node type 'a': 'features' 1000000000 is past the largest size a graph may "
+            "declare (1,000,000)") in capsys.readouterr().err

@@ -191,3 +191,16 @@ def test_a_sequence_index_must_be_an_integer(env_id):
         env.reset(seed=0, options={"sequence": True})
     env.reset(seed=0, options={"sequence": 1})
     env.close()
+
+
+def test_a_vector_env_too_large_for_this_machine_is_refused_before_anything_is_allocated():
+    with pytest.raises(ValueError, match=r"num_envs=100000000: the vector env needs about [0-9.]+ GiB .* use fewer slots"):
+        gymnasium.make_vec("srnn_envs:srnn/SyntheticCoupled-v0", num_envs=10**8, vectorization_mode="vector_entry_point")
+    with pytest.raises(ValueError, match="num_envs must be an integer >= 1, got 2.5"):
+        gymnasium.make_vec("srnn_envs:srnn/SyntheticCoupled-v0", num_envs=2.5, vectorization_mode="vector_entry_point")
+
+
+def test_a_graph_window_start_that_is_not_an_integer_is_named_as_such():
+    env = gymnasium.make("srnn_envs:srnn/GraphSequence-v0")
+    with pytest.raises(ValueError, match=r"reset option 'start'=2\.7: expected an integer frame index in \[0, "):
+        env.reset(seed=0, options={"sequence": 0, "start": 2.7})

@@ -375,6 +375,7 @@ def test_a_probe_that_finds_other_bits_says_so_once(monkeypatch):
     from srnn_envs import compiled
     from srnn_envs.mocap import fast
 
+    monkeypatch.setenv("SRNN_COMPILED", "1")  # the probe runs (this test also runs in the suite's numpy-path pass)
     monkeypatch.setattr(fast, "_MATCHES", [])
     monkeypatch.setattr(compiled, "_NOTED", set())
     monkeypatch.setattr(fast, "step_euler_error", lambda pred, gt, cols: np.full(len(pred), -1.0))  # "other bits"

@@ -519,6 +519,9 @@ def test_the_graph_kernel_entry_is_the_compiled_step_of_its_argument_types():
     argument-type key; it computes what the dispatcher computes on the same arguments."""
     from srnn_envs.graph import kernel
 
+    if not kernel.kernel_matches_numpy():
+        pytest.skip("the graph env does not use its compiled step here (the probe, or SRNN_COMPILED=0)")
+
     env = gymnasium.make("srnn/GraphSequence-v0")
     env.reset(seed=0)
     env.step(env.action_space.sample())

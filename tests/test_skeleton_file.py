@@ -91,12 +91,16 @@ def _edit(fn):
         (lambda d: d["nodes"]["torso"].update(columns=[]), "nodes.torso.columns", "at least one inclusive column range"),
         (lambda d: d["nodes"]["left_leg"].update(columns=[[21, 24], [12, 12]]), "nodes.left_leg", "column 12 is also in node 'right_leg'"),
         (lambda d: d["spatial_edges"].append(["torso", "tail"]), "spatial_edges", "missing node 'tail'"),
+        (lambda d: d["nodes"]["left_arm"].update(columns=[[51, 57], [60, 61]]), "nodes.left_arm.columns",
+         "9 columns, but node 'right_arm' of the same type 'arm' has 10"),
+        (lambda d: d.update(frame_rate=1e308), "frame_rate", "beyond any capture system; expected at most 100000"),
         (lambda d: d.update(layout="dataset/{subject}/{action}.txt"), "layout", "has no {subaction}"),
         (lambda d: d.update(target_rate=20), "target_rate", "must be a whole number"),
         (lambda d: d["joints"].update(parents=d["joints"]["parents"][:-1]), "joints.offsets", "expected 31 bone offsets"),
         (lambda d: d.update(test_subject="S1"), "test_subject", "also in train_subjects"),
     ],
-    ids=["range-past-columns", "no-columns", "overlap", "edge-to-missing-node", "layout", "rates", "joints", "subjects"],
+    ids=["range-past-columns", "no-columns", "overlap", "edge-to-missing-node", "type-widths", "frame-rate", "layout",
+         "rates", "joints", "subjects"],
 )
 def test_bad_skeleton_files_name_the_file_and_the_field(tmp_path, edit, field, message):
     path = tmp_path / "bad.json"

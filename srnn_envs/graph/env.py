@@ -296,7 +296,9 @@ class GraphSequenceTask(STGraphTask):
         last = length - (self.seed_frames + self.horizon)
         if "start" in opts:
             st = opts["start"]
-            if isinstance(st, bool) or not isinstance(st, (int, np.integer)) or not 0 <= st <= last:
+            if isinstance(st, bool) or not isinstance(st, (int, np.integer)):
+                raise ValueError(f"reset option 'start'={st!r}: expected an integer frame index in [0, {last}]")
+            if not 0 <= st <= last:
                 raise ValueError(f"reset option 'start'={st!r}: sequence {files[seq].name!r} has {length} "
                                  f"frames, so a window of {self.seed_frames + self.horizon} starts in [0, {last}]")
             return seq, int(st)

@@ -59,6 +59,8 @@ __all__ = [
 SKELETON_DIR = Path(__file__).with_name("skeletons")
 #: the name of the default skeleton (Human3.6M's 99 exp-map columns, the paper's five body parts)
 DEFAULT_SKELETON = "h36m"
+#: the highest plausible frame rate of a data set's files (frames per second)
+MAX_FRAME_RATE = 1e5
 
 _FIELDS = ("name", "columns", "frame_rate", "target_rate", "layout", "actions", "train_subjects", "test_subject",
            "metric_ignore", "nodes", "spatial_edges", "joints")
@@ -340,6 +342,9 @@ def _from_dict(d: Mapping[str, Any], source: str) -> Skeleton:
     for k in ("frame_rate", "target_rate"):
         if not _number(d[k]) or d[k] <= 0:
             raise _fail(source, k, f"expected a positive number of frames per second, got {d[k]!r}")
+        if d[k] > MAX_FRAME_RATE:
+            raise _fail(source, k, f"{d[k]!r} frames per second is beyond any capture system; expected at most "
+                                   f"{MAX_FRAME_RATE:g}")
     ratio = float(d["frame_rate"]) / float(d["target_rate"])
     if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
         raise _fail(source, "target_rate", f"frame_rate / target_rate = {ratio:g} must be a whole number (the "
@@ -390,6 +395,13 @@ def _from_dict(d: Mapping[str, Any], source: str) -> Skeleton:
                 raise _fail(source, where, f"column {c} is also in node {owner[c]!r}; nodes must not overlap")
             owner[c] = n
         nodes[n], types[n] = cols, spec["type"].strip()
+    width: dict[str, tuple[str, int]] = {}  # node type -> (its first node, its column count)
+    for n, t in types.items():
+        first, w = width.setdefault(t, (n, len(nodes[n])))
+        if len(nodes[n]) != w:
+            raise _fail(source, f"nodes.{n}.columns", f"{len(nodes[n])} columns, but node {first!r} of the same type "
+                                                      f"{t!r} has {w}; nodes of one type share a nodeRNN, so they "
+                                                      "need the same number of columns")
     edges_in = d["spatial_edges"]
     if not isinstance(edges_in, list):
         raise _fail(source, "spatial_edges", f"expected a list of [node, node] pairs, got {edges_in!r}")
