@@ -162,7 +162,11 @@ def _main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog=f"srnn {cmd} --task {known.task}")
     p.add_argument("--task", choices=sorted(handlers), required=True)
     add(p)
-    return int(run_task_command(f"srnn {cmd} --task {known.task}", run, p.parse_args(rest)) or 0)
+    args = p.parse_args(rest)
+    if getattr(args, "synthetic", False) is True and hasattr(args, "data_root") and known.task != "mocap":
+        # --synthetic means the task's embedded data on every task (mocap reads the flag itself)
+        args.data_root = "synthetic"
+    return int(run_task_command(f"srnn {cmd} --task {known.task}", run, args) or 0)
 
 
 if __name__ == "__main__":

@@ -63,10 +63,15 @@ class EvaluateCommand:
     data_root_help: str = "the task's data folder (default: the task's environment variable, else the synthetic source)"
     #: exceptions of ``run`` that are the user's input (a bad file, a bad option): printed as one error line, exit 2
     errors: tuple[type[BaseException], ...] = (ValueError, FileNotFoundError, KeyError)
+    #: what ``--synthetic`` sets ``--data-root`` to: ``"synthetic"`` (the task's embedded source; the graph task's
+    #: shipped example), or None where the default is already embedded data (highway's scenes generated anew)
+    synthetic_root: str | None = "synthetic"
 
 
 def add_common_arguments(p: argparse.ArgumentParser, command: EvaluateCommand) -> None:
     p.add_argument("--data-root", default=None, help=command.data_root_help)
+    p.add_argument("--synthetic", action="store_true",
+                   help="the task's embedded synthetic data, whatever --data-root or the environment variable say")
     p.add_argument(
         "--predictor", action="append", type=_request, default=None, metavar="NAME[=CHECKPOINT]",
         help="a predictor to evaluate (repeat the flag to compare several; a checkpoint file or run folder after '='); "
@@ -101,6 +106,8 @@ def run_evaluate_command(task: str, command: EvaluateCommand, argv: Sequence[str
     add_common_arguments(p, command)
     command.add_arguments(p)
     args = p.parse_args(list(argv))
+    if args.synthetic:
+        args.data_root = command.synthetic_root
     if args.list_predictors:
         print(registry.describe(task))
         return 0

@@ -476,3 +476,15 @@ def test_a_graph_file_declaring_a_giant_feature_size_names_the_file_and_allocate
     assert main(["architecture", str(tmp_path / "big.json")]) == 2
     assert (f"{tmp_path / 'big.json'}: node type 'a': 'features' 1000000000 is past the largest size a graph may "
             "declare (1,000,000)") in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("task, variable, first_line", [
+    ("cad120", "SRNN_CAD120_ROOT", "CAD-120 source: synthetic"),
+    ("brain4cars", "SRNN_BRAIN4CARS_ROOT", "source: synthetic"),
+    ("graph", "SRNN_GRAPH_ROOT", "graph source: "),
+])
+def test_synthetic_means_the_embedded_data_on_every_task(task, variable, first_line, tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv(variable, str(tmp_path / "nowhere"))  # a root that does not exist: --synthetic wins
+    assert main(["data", "check", "--task", task, "--synthetic"]) == 0
+    assert capsys.readouterr().out.startswith(first_line)
+    assert main(["evaluate", "--task", "cad120", "--synthetic", "--list-predictors"]) == 0

@@ -84,3 +84,11 @@ def test_graph_srnn_batches_match_the_streaming_env():
             out, state = model.step(observation_to_batch(graph, f), state)
             steps.append(out["ego"][0, 0])
     np.testing.assert_allclose(torch.stack(steps).numpy(), full.numpy(), atol=1e-5)
+
+
+def test_too_few_generated_episodes_are_named_as_such_never_a_temporary_folder(capsys):
+    assert main(["evaluate", "--task", "highway", "--episodes", "4", "--predictor", "linear", "--no-progress",
+                 *TINY]) == 2
+    err = capsys.readouterr().err
+    assert "the 4 generated episodes: " in err and "--episodes 4 is too few for 3 stratified folds" in err
+    assert "/tmp" not in err

@@ -57,6 +57,8 @@ for _e in (
 def _add_common(p: argparse.ArgumentParser, common: bool = True) -> None:
     if common:
         p.add_argument("--data-root", default=None, help="Brain4Cars folder (features/*.mat); default $SRNN_BRAIN4CARS_ROOT, else synthetic")
+        p.add_argument("--synthetic", action="store_true",
+                       help="the synthetic source, whatever --data-root or $SRNN_BRAIN4CARS_ROOT say")
         p.add_argument("--json", action="store_true", help="print one JSON object on the last line")
     p.add_argument("--synthetic-sequences", type=_number(int), default=200, help="size of the synthetic source (no data root)")
 

@@ -65,6 +65,8 @@ def _add_source(p: argparse.ArgumentParser, common: bool = True) -> None:
         p.add_argument("--data-root", default=None,
                        help="CAD-120 folder (segments_svm_format/, features_binary_svm_format/, subjects.tsv); "
                             "default: $SRNN_CAD120_ROOT, else the synthetic source")
+        p.add_argument("--synthetic", action="store_true",
+                       help="the synthetic source, whatever --data-root or $SRNN_CAD120_ROOT say")
         p.add_argument("--json", action="store_true", help="print one JSON object on the last line")
         p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.add_argument("--include-unlisted", action="store_true",

@@ -97,6 +97,8 @@ def _add_data(p: argparse.ArgumentParser, data_root_given: bool = False) -> None
     p.add_argument(*flags, dest="data_root", default=None,
                    help="the graph-task folder (DIR/graph.json, DIR/sequences/NAME.npz, optional DIR/splits.json); "
                         "default: the example shipped in srnn_envs/graph/examples/oscillators")
+    if not data_root_given:
+        p.add_argument("--synthetic", action="store_true", help="the shipped example, whatever --data-root says")
     p.add_argument("--split-seed", type=int, default=0, help="seed of the 80/10/10 split when DIR has no splits.json")
     p.add_argument("--seed-frames", type=positive_int, default=DEFAULT_SEED_FRAMES,
                    help=f"ground-truth frames before the closed loop (default {DEFAULT_SEED_FRAMES})")

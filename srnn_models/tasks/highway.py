@@ -145,10 +145,18 @@ def _run_evaluate(args: argparse.Namespace, resolved: Resolved) -> Evaluation:
             write_dataset(tmp, eps, args.vehicles, gen["step_seconds"])
         res: dict[str, Any] = {"scores": {}, "summary": {}, "k": args.k, "source": root, "folds": "stratified", "seconds": 0.0}
         if flat:
-            res = maneuver.run_cross_validation(
-                root, "stratified", args.k, args.seed, [r for r, _ in flat], settings, args.iterations, args.size,
-                args.seed, folds, log=log, task="highway", device=args.device,
-            )
+            try:
+                res = maneuver.run_cross_validation(
+                    root, "stratified", args.k, args.seed, [r for r, _ in flat], settings, args.iterations,
+                    args.size, args.seed, folds, log=log, task="highway", device=args.device,
+                )
+            except ValueError as err:
+                if root != tmp:
+                    raise
+                # the user named no folder: name what they asked for, never the temporary one
+                raise ValueError(str(err).replace(str(tmp), f"the {args.episodes} generated episodes") +
+                                 f" (--episodes {args.episodes} is too few for {args.k} stratified folds; generate "
+                                 "more)") from None
         if scene:
             graph_scores = maneuver.evaluate_graph_srnn(eps, scene, args.k, args.seed, settings, args.iterations, args.size,
                                                folds, log, args.device)
@@ -168,7 +176,7 @@ def _run_evaluate(args: argparse.Namespace, resolved: Resolved) -> Evaluation:
 
 EVALUATE = EvaluateCommand(
     _add_evaluate, _run_evaluate, default_predictors=("srnn-graph", "srnn", "linear", "ppo"),
-    data_root_help="a folder written by `srnn generate highway` (default: generate now)",
+    data_root_help="a folder written by `srnn generate highway` (default: generate now)", synthetic_root=None,
     errors=(ValueError, FileNotFoundError, KeyError, RuntimeError, ImportError),
 )
 

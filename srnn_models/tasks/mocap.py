@@ -110,7 +110,7 @@ def add_data_arguments(p: argparse.ArgumentParser, data_root: bool = True) -> No
         g.add_argument("--data-root", default=None,
                        help="Human3.6M exp-map root (holding dataset/S*/ACTION_N.txt); default $SRNN_H36M_ROOT, "
                             "else the synthetic source")
-    g.add_argument("--synthetic", action="store_true", help="use the synthetic source even when a root is set")
+        g.add_argument("--synthetic", action="store_true", help="use the synthetic source even when a root is set")
     g.add_argument("--skeleton", default=None, metavar="FILE",
                    help="skeleton file of the data set (columns, body-part nodes, layout, subjects; see "
                         "examples/skeletons/), or a shipped name: h36m (default), h36m_legs")
