@@ -24,7 +24,7 @@ every ``--folds`` subject's videos (its own task only).
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
@@ -38,6 +38,7 @@ from srnn_envs.activity.protocol import validation_split
 from srnn_envs.activity.metrics import confusion_matrix, macro_scores
 from srnn_envs.stgraph import STGraph, obs_key
 from srnn_envs.batches import STSequence, batch_sequences
+from srnn_models.commands import rate
 from srnn_models.predictor import ModelPredictor, Predictor, rollout_sequences_vector
 from srnn_models.registry import FitContext
 from srnn_models.sizes import srnn_config
@@ -158,14 +159,24 @@ class Recipe:
       (:attr:`~srnn_models.srnn.SRNNConfig.split_edge_rnns`; no effect without edgeRNNs).
     """
 
-    dropout: float = 0.0
-    input_dropout: float = 0.0
-    select: str = "f1"
-    edge_layers: tuple[str, ...] = ()
-    edge_dropout: float = 0.0
-    edge_skip: bool = False
-    edge_pool: str = "sum"
-    split_edge_rnns: bool = False
+    dropout: float = field(default=0.0, metadata={"help": "dropout before the softmax layers", "type": rate})
+    input_dropout: float = field(default=0.0, metadata={
+        "help": "dropout on the node and edge features of training batches", "type": rate})
+    select: str = field(default="f1", metadata={
+        "help": "what the validation videos select the weights by", "choices": SELECT})
+    edge_layers: tuple[str, ...] = field(default=(), metadata={
+        "help": "the S-RNN's edgeRNN layer stack in place of the size's (e.g. lstm:64; none: the size's)",
+        "metavar": "LAYER"})
+    edge_dropout: float = field(default=0.0, metadata={"help": "dropout on the S-RNN's edgeRNN outputs", "type": rate})
+    edge_skip: bool = field(default=False, metadata={
+        "help": "the S-RNN's nodeRNNs also read each edge type's summed features beside its edgeRNN's output"})
+    edge_pool: str = field(default="sum", metadata={
+        "help": "how each node's incident edges of one type are pooled before the edgeRNN (w/o edgeRNNs: the "
+                "nodeRNN), for every predictor: sum (the paper's) or mean over the edges present",
+        "choices": EDGE_POOLS})
+    split_edge_rnns: bool = field(default=False, metadata={
+        "help": "the S-RNN's human-object edgeRNN split in one for the human and one for the objects (the paper "
+                "shares one)"})
 
     def __post_init__(self) -> None:
         if self.edge_pool not in EDGE_POOLS:

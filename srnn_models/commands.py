@@ -30,7 +30,7 @@ from .outputs import OutputError, lock_out_dir, prepare_out_dir
 
 __all__ = [
     "CommandError", "guard", "run_task_command", "set_threads", "csv_list", "int_tuple", "positive_int", "number",
-    "rate",
+    "rate", "add_recipe_arguments",
 ]
 
 
@@ -110,6 +110,27 @@ def rate(value: str) -> float:
     if x >= 1:
         raise argparse.ArgumentTypeError(f"expected a rate in [0, 1), got {value!r}")
     return x
+
+
+def add_recipe_arguments(p: Any, recipe: Any) -> None:
+    """One flag per field of a recipe dataclass instance, its value the default: ``--field-name``, the help text
+    from the field's ``metadata["help"]`` (and ``"type"`` / ``"choices"`` / ``"metavar"`` where given); a bool is
+    ``--x / --no-x``, a tuple takes one or more values. A new hyperparameter of a recipe is one field, so one line."""
+    import dataclasses
+
+    for f in dataclasses.fields(recipe):
+        meta, value = f.metadata, getattr(recipe, f.name)
+        flag = "--" + f.name.replace("_", "-")
+        shown = ("on" if value else "off") if isinstance(value, bool) else (" ".join(value) or "none") \
+            if isinstance(value, tuple) else value
+        help_ = f"{meta.get('help', f.name)} (default {shown})"
+        if isinstance(value, bool):
+            p.add_argument(flag, action=argparse.BooleanOptionalAction, default=value, help=help_)
+        elif isinstance(value, tuple):
+            p.add_argument(flag, nargs="+", default=list(value), metavar=meta.get("metavar", "VALUE"), help=help_)
+        else:
+            p.add_argument(flag, type=meta.get("type", type(value)), choices=meta.get("choices"), default=value,
+                           metavar=meta.get("metavar"), help=help_)
 
 
 # ------------------------------------------------------------------------------------------------ thread policy

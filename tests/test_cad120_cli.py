@@ -483,3 +483,17 @@ def test_validation_subject_selects_on_a_training_subject_the_model_does_not_tra
                  "--out", str(tmp_path / "e")]) == 0
     d, text = _last_json(capsys)
     assert d["validation"] == "subject" and "(validation subject)" in text
+
+
+def test_every_recipe_field_is_a_flag_with_its_help(capsys):
+    # the flags are generated from the Recipe's fields: a new hyperparameter is one field
+    from dataclasses import fields
+
+    from srnn_models.activity import RECIPE, Recipe
+
+    with pytest.raises(SystemExit):
+        main(["train", "--task", "cad120", "--help"])
+    out = capsys.readouterr().out
+    for f in fields(Recipe):
+        assert "--" + f.name.replace("_", "-") in out and f.metadata["help"].split()[0] in out
+    assert f"(default {RECIPE.dropout})" in out

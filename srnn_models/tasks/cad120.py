@@ -27,17 +27,15 @@ from srnn_envs.activity.protocol import VALIDATION, select_fold
 from srnn_envs.activity.synthetic import generate_videos
 
 from ..activity import (
-    COLUMNS, ITERATIONS, MODELS, PUBLISHED, RECIPE, RECIPE_FIELDS, SELECT, TASKS, TITLES, WEIGHT_DECAY, LabelPredictor, Recipe, fit_predictor,
-    format_folds, format_table, load_predictor, play_confusions, recipe_of, train_config, train_model,
+    COLUMNS, ITERATIONS, MODELS, PUBLISHED, RECIPE, RECIPE_FIELDS, TASKS, TITLES, WEIGHT_DECAY, LabelPredictor, Recipe, fit_predictor, format_folds, format_table, load_predictor, play_confusions, recipe_of, train_config, train_model,
 )
-from ..commands import set_threads
+from ..commands import add_recipe_arguments, set_threads
 from ..evaluation import EvaluateCommand, Evaluation, Resolved, add_device_arguments, add_folds_argument
-from ..evaluation import add_training_arguments, folds_of, number, rate, run_protocol, stderr_log
+from ..evaluation import add_training_arguments, folds_of, number, run_protocol, stderr_log
 from ..outputs import atomic_write
 from ..predictor import Predictor
 from ..registry import FitContext, PredictorEntry
 from ..registry import register as register_predictor
-from ..srnn import EDGE_POOLS
 from ..train import resolve_device
 
 __all__ = ["register"]
@@ -79,26 +77,7 @@ def _add_training(p: argparse.ArgumentParser, iterations: int) -> None:
     p.add_argument("--batch-size", type=number(int), default=16, help="videos per mini-batch")
     p.add_argument("--lr", type=number(float), default=1e-3, help="Adam step size")
     p.add_argument("--weight-decay", type=number(float, zero_ok=True), default=WEIGHT_DECAY, help=f"Adam weight decay (default {WEIGHT_DECAY})")
-    p.add_argument("--dropout", type=rate, default=RECIPE.dropout,
-                   help=f"dropout before the softmax layers (default {RECIPE.dropout})")
-    p.add_argument("--input-dropout", type=rate, default=RECIPE.input_dropout,
-                   help=f"dropout on the node and edge features of training batches (default {RECIPE.input_dropout})")
-    p.add_argument("--select", choices=SELECT, default=RECIPE.select,
-                   help=f"what the validation videos select the weights by (default {RECIPE.select})")
-    p.add_argument("--edge-layers", nargs="+", default=list(RECIPE.edge_layers), metavar="LAYER",
-                   help="the S-RNN's edgeRNN layer stack in place of the size's (e.g. lstm:64; default: the size's)")
-    p.add_argument("--edge-dropout", type=rate, default=RECIPE.edge_dropout,
-                   help=f"dropout on the S-RNN's edgeRNN outputs (default {RECIPE.edge_dropout})")
-    p.add_argument("--edge-skip", action=argparse.BooleanOptionalAction, default=RECIPE.edge_skip,
-                   help="the S-RNN's nodeRNNs also read each edge type's summed features beside its edgeRNN's "
-                        f"output (default {'on' if RECIPE.edge_skip else 'off'})")
-    p.add_argument("--edge-pool", choices=EDGE_POOLS, default=RECIPE.edge_pool,
-                   help="how each node's incident edges of one type are pooled before the edgeRNN (w/o edgeRNNs: "
-                        "the nodeRNN), for every predictor: sum (the paper's) or mean over the edges present "
-                        f"(default {RECIPE.edge_pool})")
-    p.add_argument("--split-edge-rnns", action=argparse.BooleanOptionalAction, default=RECIPE.split_edge_rnns,
-                   help="the S-RNN's human-object edgeRNN split in one for the human and one for the objects (the "
-                        f"paper shares one; default {'on' if RECIPE.split_edge_rnns else 'off'})")
+    add_recipe_arguments(p, RECIPE)  # one flag per Recipe field (srnn_models.activity.Recipe)
     p.add_argument("--validation", choices=VALIDATION, default="videos",
                    help="the videos that select the kept weights: a seeded 15%% of the training videos (videos, the "
                         "default) or every video of the first training subject, the others train (subject)")
