@@ -17,7 +17,7 @@ import argparse
 import sys
 from typing import Callable
 
-from .commands import run_task_command
+from .commands import run_task_command, synthetic_data_root
 from .evaluation import EvaluateCommand, run_evaluate_command
 from .registry import load_task_modules
 
@@ -163,9 +163,7 @@ def _main(argv: list[str] | None = None) -> int:
     p.add_argument("--task", choices=sorted(handlers), required=True)
     add(p)
     args = p.parse_args(rest)
-    if getattr(args, "synthetic", False) is True and hasattr(args, "data_root") and known.task != "mocap":
-        # --synthetic means the task's embedded data on every task (mocap reads the flag itself)
-        args.data_root = "synthetic"
+    synthetic_data_root(args)
     return int(run_task_command(f"srnn {cmd} --task {known.task}", run, args) or 0)
 
 

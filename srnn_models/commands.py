@@ -29,7 +29,7 @@ from typing import Any, Callable
 from .outputs import OutputError, lock_out_dir, prepare_out_dir
 
 __all__ = [
-    "CommandError", "guard", "run_task_command", "set_threads", "csv_list", "int_tuple", "positive_int", "number",
+    "CommandError", "guard", "run_task_command", "set_threads", "csv_list", "int_tuple", "number",
     "rate", "add_recipe_arguments",
 ]
 
@@ -42,21 +42,35 @@ class CommandError(ValueError):
 USER_ERRORS: tuple[type[BaseException], ...] = (ValueError, FileNotFoundError, KeyError)
 
 
-def guard(prog: str, fn: Callable[..., Any], *, evaluate: bool = False) -> Callable[..., Any]:
+def guard(prog: str, fn: Callable[[argparse.Namespace], int]) -> Callable[[argparse.Namespace], int]:
     """``fn`` with the user's errors as one line ``PROG: error: ...`` and exit status 2 (``prog``: ``srnn train
-    --task T``). An evaluate run returns an Evaluation, not a status, so there the status goes by SystemExit."""
+    --task T``). ``srnn evaluate`` needs none: :func:`srnn_models.evaluation.run_evaluate_command` does the same."""
 
-    def run(args: argparse.Namespace, *rest: Any) -> Any:
+    def run(args: argparse.Namespace) -> int:
         try:
-            return fn(args, *rest)
+            return fn(args)
         except USER_ERRORS as err:
-            msg = err.args[0] if isinstance(err, KeyError) and err.args else err
-            print(f"{prog}: error: {msg}", file=sys.stderr)
-            if evaluate:
-                raise SystemExit(2) from None
+            print(f"{prog}: error: {error_text(err)}", file=sys.stderr)
             return 2
 
     return run
+
+
+def error_text(err: BaseException) -> str:
+    """What the one error line says: a KeyError's key as given, not its repr."""
+    return str(err.args[0]) if isinstance(err, KeyError) and err.args else str(err)
+
+
+def add_synthetic_argument(p: Any, what: str = "the task's embedded synthetic data") -> None:
+    """``--synthetic``, the same on every command of every task (:func:`synthetic_data_root`)."""
+    p.add_argument("--synthetic", action="store_true", help=f"{what}, whatever --data-root or the variable say")
+
+
+def synthetic_data_root(args: argparse.Namespace, root: str | None = "synthetic") -> None:
+    """``--synthetic`` means ``--data-root synthetic`` (:func:`srnn_envs.sources.resolve_data_root`'s name of the
+    embedded source); ``root`` None where a task's default is already its embedded data (highway's scenes)."""
+    if getattr(args, "synthetic", False) is True and hasattr(args, "data_root"):
+        args.data_root = root
 
 
 # ------------------------------------------------------------------------------------------------ argument types
@@ -91,17 +105,6 @@ def number(kind: type, zero_ok: bool = False) -> Callable[[str], Any]:
         return x
 
     return parse
-
-
-def positive_int(value: str) -> int:
-    """argparse type: an integer >= 1."""
-    try:
-        x = int(value)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {value!r}") from None
-    if x < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value!r}")
-    return x
 
 
 def rate(value: str) -> float:

@@ -28,7 +28,8 @@ from dataclasses import dataclass, field
 from typing import Any, Callable, Sequence
 
 from . import registry
-from .commands import number, rate, run_task_command
+from .commands import USER_ERRORS, add_synthetic_argument, error_text, number, rate, run_task_command
+from .commands import synthetic_data_root
 from .registry import PredictorEntry, PredictorRequest, RegistryError
 
 __all__ = [
@@ -62,7 +63,7 @@ class EvaluateCommand:
     default_predictors: tuple[str, ...]
     data_root_help: str = "the task's data folder (default: the task's environment variable, else the synthetic source)"
     #: exceptions of ``run`` that are the user's input (a bad file, a bad option): printed as one error line, exit 2
-    errors: tuple[type[BaseException], ...] = (ValueError, FileNotFoundError, KeyError)
+    errors: tuple[type[BaseException], ...] = USER_ERRORS
     #: what ``--synthetic`` sets ``--data-root`` to: ``"synthetic"`` (the task's embedded source; the graph task's
     #: shipped example), or None where the default is already embedded data (highway's scenes generated anew)
     synthetic_root: str | None = "synthetic"
@@ -70,8 +71,7 @@ class EvaluateCommand:
 
 def add_common_arguments(p: argparse.ArgumentParser, command: EvaluateCommand) -> None:
     p.add_argument("--data-root", default=None, help=command.data_root_help)
-    p.add_argument("--synthetic", action="store_true",
-                   help="the task's embedded synthetic data, whatever --data-root or the environment variable say")
+    add_synthetic_argument(p)
     p.add_argument(
         "--predictor", action="append", type=_request, default=None, metavar="NAME[=CHECKPOINT]",
         help="a predictor to evaluate (repeat the flag to compare several; a checkpoint file or run folder after '='); "
@@ -106,8 +106,7 @@ def run_evaluate_command(task: str, command: EvaluateCommand, argv: Sequence[str
     add_common_arguments(p, command)
     command.add_arguments(p)
     args = p.parse_args(list(argv))
-    if args.synthetic:
-        args.data_root = command.synthetic_root
+    synthetic_data_root(args, command.synthetic_root)
     if args.list_predictors:
         print(registry.describe(task))
         return 0
@@ -127,8 +126,7 @@ def run_evaluate_command(task: str, command: EvaluateCommand, argv: Sequence[str
                 check_amp(device)
             return command.run(args, resolved)
         except (RegistryError, *command.errors) as err:
-            msg = err.args[0] if isinstance(err, KeyError) and err.args else err
-            print(f"srnn evaluate --task {task}: error: {msg}", file=sys.stderr)
+            print(f"srnn evaluate --task {task}: error: {error_text(err)}", file=sys.stderr)
             return 2
 
     evaluation = run_task_command(f"srnn evaluate --task {task}", run, args)

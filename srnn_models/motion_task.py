@@ -561,8 +561,9 @@ def estimate_iteration_seconds(trainer: Any, sampler: Any) -> float | None:
     """Seconds per training iteration, estimated before training from forward and backward passes on slices of
     one batch (2 x 4 and 8 x 16 sequences x frames, after one pass to warm up), extrapolated linearly to the whole
     batch (batch size x window length); a teacher-forced batch only (None otherwise). The weights and gradients
-    are left as they were."""
+    and torch's random state are left as they were."""
     import numpy as np
+    import torch
 
     from .srnn import to_batch
     from .train import masked_loss
@@ -575,6 +576,7 @@ def estimate_iteration_seconds(trainer: Any, sampler: Any) -> float | None:
     T, B = next(iter(nodes.values())).shape[:2]
     model, loss_fn = trainer.model, masked_loss(trainer.model.graph)
     saved = [p.grad for p in model.parameters()]
+    rng = torch.get_rng_state()  # the passes draw dropout masks: the run's own draws must not move
 
     def seconds(b: int, f: int) -> tuple[int, float]:
         b, f = min(b, B), min(f, T)
@@ -592,5 +594,6 @@ def estimate_iteration_seconds(trainer: Any, sampler: Any) -> float | None:
     finally:
         for p, g in zip(model.parameters(), saved):
             p.grad = g
+        torch.set_rng_state(rng)
     slope = max(t2 - t1, 0.0) / max(n2 - n1, 1)
     return t1 + slope * (B * T - n1)

@@ -539,6 +539,9 @@ class Trainer:
                     self.save()
                 if cfg.max_seconds and time.perf_counter() - start > cfg.max_seconds:
                     break
+        except BaseException:
+            _restore_signals(previous)  # no save after a failed iteration
+            raise
         finally:
             bar.close()
             if log is not None:
@@ -546,9 +549,7 @@ class Trainer:
                     log.close()
                 except OSError:
                     pass  # the write error above is the one to report
-            if not stop:
-                _restore_signals(previous)
-        try:
+        try:  # the stop handlers stay through the save: a SIGTERM meanwhile waits for it
             if self.is_main and self.out_dir is not None:
                 self.save()
         finally:

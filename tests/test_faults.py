@@ -487,4 +487,6 @@ def test_synthetic_means_the_embedded_data_on_every_task(task, variable, first_l
     monkeypatch.setenv(variable, str(tmp_path / "nowhere"))  # a root that does not exist: --synthetic wins
     assert main(["data", "check", "--task", task, "--synthetic"]) == 0
     assert capsys.readouterr().out.startswith(first_line)
-    assert main(["evaluate", "--task", "cad120", "--synthetic", "--list-predictors"]) == 0
+    if task == "graph":  # evaluate takes the same flag (the common options of every task)
+        assert main(["evaluate", "--task", "graph", "--synthetic", "--predictor", "last-value", "--json"]) == 0
+        assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["data"].endswith("oscillators")

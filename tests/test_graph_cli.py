@@ -135,11 +135,10 @@ def test_clear_errors(folder, tmp_path, capsys):
     other = good_folder(tmp_path / "g", count=3, T=10)
     assert main(["train", "--task", "graph", "--data", str(other), "--out", str(out), "--iterations", "1", *TINY]) == 0
     capsys.readouterr()
-    with pytest.raises(SystemExit) as exit_:
-        main(["evaluate", "--task", "graph", "--data", str(folder), "--predictor", f"srnn={out}", *TINY])
-    assert exit_.value.code == 2 and "trained on another st-graph" in capsys.readouterr().err
-    with pytest.raises(SystemExit):
-        main(["evaluate", "--task", "graph", "--data", str(other), "--predictor", f"rgru={out}", *TINY])
+    # exit status 2 and one line, as every task's evaluate (no SystemExit of its own)
+    assert main(["evaluate", "--task", "graph", "--data", str(folder), "--predictor", f"srnn={out}", *TINY]) == 2
+    assert "srnn evaluate --task graph: error: " in (err := capsys.readouterr().err) and "trained on another st-graph" in err
+    assert main(["evaluate", "--task", "graph", "--data", str(other), "--predictor", f"rgru={out}", *TINY]) == 2
     assert "holds a 'srnn' model, not 'rgru'" in capsys.readouterr().err
     with pytest.raises(SystemExit):  # a training-free predictor takes no checkpoint
         main(["evaluate", "--task", "graph", "--predictor", f"last-value={out}"])

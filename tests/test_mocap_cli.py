@@ -556,3 +556,17 @@ def test_train_without_a_preset_takes_the_quick_recipe_on_a_cpu_and_paper_prints
                  "--out", str(tmp_path / "p")]) == 0
     assert re.search(r"--preset paper on a CPU: about [0-9.]+ s per iteration here, so about [0-9.]+ (minutes|hours) "
                      r"for 1 iterations", capsys.readouterr().err)
+
+
+def test_the_paper_estimate_moves_none_of_the_runs_draws(tmp_path, monkeypatch):
+    # the estimate's forward passes draw dropout masks; the trained weights are those of a run without it
+    import srnn_models.motion_task as mt
+
+    base = ["train", "--task", "mocap", "--synthetic", "--preset", "paper", "--size", "tiny", "--iterations", "2",
+            "--validate-every", "0", "--no-progress", "--actions", "walking", "--device", "cpu", "--dropout", "0.3"]
+    assert main([*base, "--out", str(tmp_path / "with")]) == 0
+    monkeypatch.setattr(mt, "estimate_iteration_seconds", lambda trainer, sampler: None)
+    assert main([*base, "--out", str(tmp_path / "without")]) == 0
+    a = torch.load(tmp_path / "with" / "checkpoint.pt", weights_only=False)["model"]
+    b = torch.load(tmp_path / "without" / "checkpoint.pt", weights_only=False)["model"]
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)

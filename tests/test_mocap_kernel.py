@@ -381,19 +381,8 @@ def test_a_probe_that_finds_other_bits_says_so_once(monkeypatch):
     monkeypatch.setattr(fast, "step_euler_error", lambda pred, gt, cols: np.full(len(pred), -1.0))  # "other bits"
     with pytest.warns(compiled.CompiledPathWarning, match="srnn/MocapForecast-v0: the compiled step is not used"):
         assert not fast.kernel_matches_numpy()
-    with warnings_none():
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # said once: a second note for the same env is silent
         compiled.numpy_path_note("srnn/MocapForecast-v0", "again")
-
-
-class warnings_none:
-    """A context in which any warning is an error."""
-
-    def __enter__(self):
-        import warnings
-
-        self._c = warnings.catch_warnings()
-        self._c.__enter__()
-        warnings.simplefilter("error")
-
-    def __exit__(self, *exc):
-        return self._c.__exit__(*exc)

@@ -28,7 +28,7 @@ from srnn_envs.driving.metrics import PUBLISHED_PROTOCOL, THRESHOLD_ON, THRESHOL
 from srnn_envs.driving.protocol import setting_maneuvers
 
 from .. import maneuver
-from ..commands import set_threads
+from ..commands import add_synthetic_argument, set_threads
 from ..evaluation import EvaluateCommand, Evaluation, Resolved, add_device_arguments, add_folds_argument, add_training_arguments
 from ..evaluation import folds_of, stderr_log
 from ..evaluation import number as _number
@@ -57,8 +57,7 @@ for _e in (
 def _add_common(p: argparse.ArgumentParser, common: bool = True) -> None:
     if common:
         p.add_argument("--data-root", default=None, help="Brain4Cars folder (features/*.mat); default $SRNN_BRAIN4CARS_ROOT, else synthetic")
-        p.add_argument("--synthetic", action="store_true",
-                       help="the synthetic source, whatever --data-root or $SRNN_BRAIN4CARS_ROOT say")
+        add_synthetic_argument(p)
         p.add_argument("--json", action="store_true", help="print one JSON object on the last line")
     p.add_argument("--synthetic-sequences", type=_number(int), default=200, help="size of the synthetic source (no data root)")
 

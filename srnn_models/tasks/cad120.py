@@ -29,7 +29,7 @@ from srnn_envs.activity.synthetic import generate_videos
 from ..activity import (
     COLUMNS, ITERATIONS, MODELS, PUBLISHED, RECIPE, RECIPE_FIELDS, TASKS, TITLES, WEIGHT_DECAY, LabelPredictor, Recipe, fit_predictor, format_folds, format_table, load_predictor, play_confusions, recipe_of, train_config, train_model,
 )
-from ..commands import add_recipe_arguments, set_threads
+from ..commands import add_synthetic_argument, add_recipe_arguments, set_threads
 from ..evaluation import EvaluateCommand, Evaluation, Resolved, add_device_arguments, add_folds_argument
 from ..evaluation import add_training_arguments, folds_of, number, run_protocol, stderr_log
 from ..outputs import atomic_write
@@ -63,8 +63,7 @@ def _add_source(p: argparse.ArgumentParser, common: bool = True) -> None:
         p.add_argument("--data-root", default=None,
                        help="CAD-120 folder (segments_svm_format/, features_binary_svm_format/, subjects.tsv); "
                             "default: $SRNN_CAD120_ROOT, else the synthetic source")
-        p.add_argument("--synthetic", action="store_true",
-                       help="the synthetic source, whatever --data-root or $SRNN_CAD120_ROOT say")
+        add_synthetic_argument(p)
         p.add_argument("--json", action="store_true", help="print one JSON object on the last line")
         p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.add_argument("--include-unlisted", action="store_true",

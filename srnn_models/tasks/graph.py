@@ -42,7 +42,7 @@ from srnn_envs.graph.env import DEFAULT_HORIZON, DEFAULT_SEED_FRAMES
 from srnn_envs.graph.protocol import protocol_windows
 
 from .. import registry
-from ..commands import guard, positive_int, set_threads
+from ..commands import add_synthetic_argument, guard, set_threads
 from ..evaluation import EvaluateCommand, Evaluation, Resolved, add_device_arguments, number
 from ..graph_task import TASK, TRAINABLE, LastValuePredictor, evaluate, load_predictor, majority_labels, train_predictor
 from ..predictor import Predictor
@@ -98,18 +98,18 @@ def _add_data(p: argparse.ArgumentParser, data_root_given: bool = False) -> None
                    help="the graph-task folder (DIR/graph.json, DIR/sequences/NAME.npz, optional DIR/splits.json); "
                         "default: the example shipped in srnn_envs/graph/examples/oscillators")
     if not data_root_given:
-        p.add_argument("--synthetic", action="store_true", help="the shipped example, whatever --data-root says")
+        add_synthetic_argument(p, "the shipped example")
     p.add_argument("--split-seed", type=int, default=0, help="seed of the 80/10/10 split when DIR has no splits.json")
-    p.add_argument("--seed-frames", type=positive_int, default=DEFAULT_SEED_FRAMES,
+    p.add_argument("--seed-frames", type=number(int), default=DEFAULT_SEED_FRAMES,
                    help=f"ground-truth frames before the closed loop (default {DEFAULT_SEED_FRAMES})")
-    p.add_argument("--horizon", type=positive_int, default=DEFAULT_HORIZON,
+    p.add_argument("--horizon", type=number(int), default=DEFAULT_HORIZON,
                    help=f"forecast frames per window (default {DEFAULT_HORIZON})")
 
 
 def _add_training(p: argparse.ArgumentParser) -> None:
     p.add_argument("--size", choices=SIZES, default="small", help="model size (srnn_models.sizes; default small)")
-    p.add_argument("--iterations", type=positive_int, default=300, help="optimiser steps (default 300)")
-    p.add_argument("--batch-size", type=positive_int, default=32, help="windows per batch (default 32)")
+    p.add_argument("--iterations", type=number(int), default=300, help="optimiser steps (default 300)")
+    p.add_argument("--batch-size", type=number(int), default=32, help="windows per batch (default 32)")
     p.add_argument("--lr", type=number(float), default=3e-3, help="Adam step size (default 3e-3)")
     p.add_argument("--seed", type=int, default=0, help="seed of initialisation and batch order")
     p.add_argument("--edge-pool", choices=EDGE_POOLS, default=SRNNConfig.edge_pool,
@@ -119,8 +119,8 @@ def _add_training(p: argparse.ArgumentParser) -> None:
                    help="srnn: an edge type between two node types gets one edgeRNN for each (the paper shares one)")
 
 
-def _guard(command: str, fn: Callable[..., Any]) -> Callable[..., Any]:
-    return guard(f"srnn {command} --task graph", fn, evaluate=command == "evaluate")
+def _guard(command: str, fn: Callable[[argparse.Namespace], int]) -> Callable[[argparse.Namespace], int]:
+    return guard(f"srnn {command} --task graph", fn)
 
 
 def _add_data_check(p: argparse.ArgumentParser) -> None:
@@ -218,7 +218,7 @@ def register(reg: dict) -> None:
     reg["data check"][TASK] = (_add_data_check, _guard("data check", _run_data_check))
     reg["train"][TASK] = (_add_train, _guard("train", _run_train))
     reg["evaluate"][TASK] = EvaluateCommand(
-        _add_evaluate, _guard("evaluate", _run_evaluate), default_predictors=("last-value",),
+        _add_evaluate, _run_evaluate, default_predictors=("last-value",),
         data_root_help="the graph-task folder (the same as --data); default: the shipped example",
     )
 

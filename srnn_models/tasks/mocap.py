@@ -64,7 +64,7 @@ import numpy as np
 
 from srnn_envs.mocap.protocol import N_WINDOWS
 
-from ..commands import CommandError, csv_list, guard, int_tuple, set_threads
+from ..commands import CommandError, add_synthetic_argument, csv_list, guard, int_tuple, set_threads
 from ..evaluation import EvaluateCommand, Evaluation, Resolved, add_device_arguments, add_training_arguments, stderr_log
 from ..evaluation import number as _number
 from ..motion_task import (
@@ -110,7 +110,7 @@ def add_data_arguments(p: argparse.ArgumentParser, data_root: bool = True) -> No
         g.add_argument("--data-root", default=None,
                        help="Human3.6M exp-map root (holding dataset/S*/ACTION_N.txt); default $SRNN_H36M_ROOT, "
                             "else the synthetic source")
-        g.add_argument("--synthetic", action="store_true", help="use the synthetic source even when a root is set")
+        add_synthetic_argument(g)
     g.add_argument("--skeleton", default=None, metavar="FILE",
                    help="skeleton file of the data set (columns, body-part nodes, layout, subjects; see "
                         "examples/skeletons/), or a shipped name: h36m (default), h36m_legs")
